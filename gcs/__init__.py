@@ -1,0 +1,1 @@
+"""The ground service: planning (pure math, no I/O), slot assignment and the mission."""

@@ -1,0 +1,1 @@
+"""The simulated aircraft: the mock MAVLink vehicle and the offline swarm simulator."""
