@@ -1,0 +1,243 @@
+"""The receive rules: what a received message must pass before anyone sees it.
+
+:class:`ReceiveRules` is pure and clock-injected (no I/O, no Zenoh): given a key and the
+bytes that arrived on it, it returns a :class:`Received` message or ``None``. A message is
+dropped, in this order, when it is
+
+``too_large``      longer than ``max_payload_bytes`` (checked before parsing anything),
+``invalid``        on a key that is not this mission's, or not a valid envelope of the
+                   expected body type (malformed, out of range, NaN, unknown field, ...),
+``wrong_version``  a well-formed envelope of another schema version,
+``wrong_sender``   sent by a sender that may not publish on this key (a UAV on another
+                   UAV's key, anyone but the ground service on the plan), or with a body
+                   whose ``uav_id`` is not the key's,
+``future``         stamped more than ``max_future_s`` ahead of the receiver's clock,
+``stale``          stamped more than ``max_age_s`` before it,
+``replayed``       not newer (``seq`` not increasing) than the last message accepted on
+                   the same key from the same sender and boot.
+
+Every drop is counted per cause, and logged (WARNING) the first time its cause occurs.
+
+Replay and restarts: the sequence number counts per *stream*, a (key, sender, boot)
+triple, where ``boot`` is drawn at random each time a sender opens its session. A
+restarted companion starts a new stream at seq 0 and is accepted at once, while a copy of
+an old message is refused: within its stream by its seq, and once its stream is forgotten
+by its age. A stream is forgotten only after ``max_age_s + max_future_s`` without news,
+when any replay of it is stale anyway; at most ``max_streams`` are kept (least recently
+heard forgotten first), which bounds the memory a flood of bogus boot ids can take.
+
+Timestamps compare the sender's clock with the receiver's: the fleet's clocks must agree
+to well within ``max_future_s`` (NTP or GNSS time on every computer).
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import OrderedDict
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from enum import StrEnum
+from typing import Generic, TypeVar
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from protocol.encoding import peek_schema_version
+from protocol.errors import InvalidKeyError
+from protocol.keys import MissionKeys, ParsedKey, sender_allowed
+from protocol.messages import SCHEMA_VERSION, Envelope, Header
+
+B = TypeVar("B", bound=BaseModel)
+
+Clock = Callable[[], float]
+"""Returns the current UNIX time in seconds (``time.time`` outside tests)."""
+
+_log = logging.getLogger(__name__)
+
+
+class DropCause(StrEnum):
+    TOO_LARGE = "too_large"
+    INVALID = "invalid"
+    WRONG_VERSION = "wrong_version"
+    WRONG_SENDER = "wrong_sender"
+    FUTURE = "future"
+    STALE = "stale"
+    REPLAYED = "replayed"
+
+
+class ReceiveSettings(BaseModel):
+    """Limits of the receive rules. Defaults are the project's choices (docs/protocol.md)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    max_age_s: float = Field(
+        default=1.0, gt=0.0, le=3600.0,
+        description="older messages are stale, s (50 control periods at 50 Hz)",
+    )
+    max_future_s: float = Field(
+        default=0.5, ge=0.0, le=60.0,
+        description="tolerated clock skew of a sender ahead of the receiver, s",
+    )
+    max_payload_bytes: int = Field(
+        default=256 * 1024, ge=1024, le=64 * 1024 * 1024,
+        description="larger payloads are refused unparsed, bytes (a 64-UAV plan is ~20 KiB)",
+    )
+    max_streams: int = Field(
+        default=1024, ge=1, le=1_000_000,
+        description="(key, sender, boot) streams remembered for the replay check",
+    )
+
+
+@dataclass(frozen=True, slots=True)
+class Received(Generic[B]):
+    """A message that passed the rules, with where and when it arrived."""
+
+    key: str
+    header: Header
+    body: B
+    received_at: float
+    """The receiver's clock when the message was accepted, UNIX seconds."""
+
+    @property
+    def age(self) -> float:
+        """Seconds from sending to acceptance (sender's clock to receiver's)."""
+        return self.received_at - self.header.stamp
+
+
+@dataclass(slots=True)
+class _Stream:
+    last_seq: int
+    last_heard: float
+
+
+class ReceiveRules(Generic[B]):
+    """Decode, validate and filter the messages of one body type (thread-safe).
+
+    ``name`` prefixes the log lines (e.g. ``"companion 3 target"``).
+    """
+
+    def __init__(
+        self,
+        keys: MissionKeys,
+        body_type: type[B],
+        settings: ReceiveSettings | None = None,
+        *,
+        clock: Clock = time.time,
+        name: str = "",
+        logger: logging.Logger = _log,
+    ) -> None:
+        self.keys = keys
+        self.body_type = body_type
+        self.settings = settings or ReceiveSettings()
+        self._envelope: type[Envelope[B]] = Envelope[body_type]  # type: ignore[valid-type]
+        self._clock = clock
+        self._name = name or body_type.__name__
+        self._logger = logger
+        self._lock = threading.Lock()
+        self._streams: OrderedDict[tuple[str, str, str], _Stream] = OrderedDict()
+        self._dropped: dict[DropCause, int] = dict.fromkeys(DropCause, 0)
+        self._accepted = 0
+
+    # ---- counters ----------------------------------------------------------------------
+
+    @property
+    def accepted(self) -> int:
+        return self._accepted
+
+    @property
+    def dropped(self) -> Mapping[DropCause, int]:
+        """Drops so far, per cause (a copy; every cause present)."""
+        with self._lock:
+            return dict(self._dropped)
+
+    @property
+    def dropped_total(self) -> int:
+        with self._lock:
+            return sum(self._dropped.values())
+
+    # ---- the rules ---------------------------------------------------------------------
+
+    def accept(self, key: str, payload: bytes | bytearray) -> Received[B] | None:
+        """The message on ``key`` if it passes every rule, else ``None`` (counted)."""
+        verdict = self._judge(key, payload)
+        if isinstance(verdict, Received):
+            return verdict
+        cause, detail = verdict
+        with self._lock:
+            self._dropped[cause] += 1
+            first = self._dropped[cause] == 1
+        if first:
+            self._logger.warning(
+                "%s: dropped a message on %s: %s (%s); further %s drops are only counted",
+                self._name, key, cause.value, detail, cause.value,
+            )
+        return None
+
+    def _judge(self, key: str, payload: bytes | bytearray) -> Received[B] | tuple[DropCause, str]:
+        settings = self.settings
+        if len(payload) > settings.max_payload_bytes:
+            return DropCause.TOO_LARGE, f"{len(payload)} bytes"
+        try:
+            where = self.keys.parse(key)
+        except InvalidKeyError as exc:
+            return DropCause.INVALID, str(exc)
+        try:
+            envelope = self._envelope.model_validate_json(payload)
+        except ValidationError as exc:
+            version = peek_schema_version(payload)
+            if version is not None and version != SCHEMA_VERSION:
+                return DropCause.WRONG_VERSION, f"schema_version {version}"
+            first = exc.errors()[0]
+            return DropCause.INVALID, f"{_loc(first['loc'])}: {first['msg']}"
+        header = envelope.header
+        problem = _sender_problem(where, header.sender, envelope.body)
+        if problem:
+            return DropCause.WRONG_SENDER, problem
+        now = self._clock()
+        if header.stamp - now > settings.max_future_s:
+            return DropCause.FUTURE, f"{header.stamp - now:.3f} s ahead"
+        if now - header.stamp > settings.max_age_s:
+            return DropCause.STALE, f"{now - header.stamp:.3f} s old"
+        with self._lock:
+            if not self._advance(key, header, now):
+                return DropCause.REPLAYED, f"seq {header.seq} from {header.sender}"
+            self._accepted += 1
+        return Received(key=key, header=header, body=envelope.body, received_at=now)
+
+    def _advance(self, key: str, header: Header, now: float) -> bool:
+        """Record ``header`` on its stream; False if it is not newer (lock held)."""
+        streams = self._streams
+        horizon = self.settings.max_age_s + self.settings.max_future_s
+        while streams:  # forget streams whose replays would be stale anyway
+            oldest = next(iter(streams.values()))
+            if now - oldest.last_heard <= horizon:
+                break
+            streams.popitem(last=False)
+        stream_id = (key, header.sender, header.boot)
+        stream = streams.get(stream_id)
+        if stream is not None:
+            if header.seq <= stream.last_seq:
+                return False
+            stream.last_seq = header.seq
+            stream.last_heard = now
+            streams.move_to_end(stream_id)
+            return True
+        streams[stream_id] = _Stream(header.seq, now)
+        while len(streams) > self.settings.max_streams:
+            streams.popitem(last=False)
+        return True
+
+
+def _sender_problem(where: ParsedKey, sender: str, body: BaseModel) -> str:
+    """Why ``sender`` may not say ``body`` on this key ('' if it may)."""
+    if not sender_allowed(where, sender):
+        return f"{sender!r} may not publish on a {where.kind.value} key"
+    body_uav = getattr(body, "uav_id", None)
+    if "uav_id" in type(body).model_fields and body_uav != where.uav_id:
+        return f"body uav_id {body_uav} on the key of UAV {where.uav_id}"
+    return ""
+
+
+def _loc(loc: tuple[int | str, ...]) -> str:
+    return ".".join(str(p) for p in loc) or "<message>"

@@ -1,0 +1,551 @@
+"""The thin layer over zenoh-python: the only module of the project that imports ``zenoh``.
+
+A :class:`Transport` is one Zenoh session of one process (a companion, the ground service,
+an operator command, the router), opened from :class:`ZenohSettings`:
+
+- ``peer`` with explicit ``listen``/``connect`` endpoints: one machine, no router
+  (``tcp/127.0.0.1:<port>``); multicast scouting is off unless asked for.
+- ``client`` against a router (``connect = ["tcp/<ground>:7447"]``): a real fleet.
+- ``router``: what ``infoswarm router`` runs on the ground station.
+
+On it, typed publishers put an :class:`~protocol.messages.Envelope` (header filled in
+here: sender, boot id, sequence, stamp) and subscribers hand only messages that passed the
+receive rules (:mod:`protocol.receive`) to a sink, usually a channel of
+:mod:`protocol.channels`. The plan is also served as a queryable (:class:`PlanServer`) and
+fetched with :meth:`Transport.fetch`. Liveliness tokens say who is up.
+
+Zenoh's errors are translated once, here, into :class:`~protocol.errors.TransportError`.
+Callbacks run on Zenoh's threads: they validate, hand over and return; an exception in a
+sink is logged (once) and counted, never raised into Zenoh.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import secrets
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from enum import StrEnum
+from pathlib import Path
+from types import TracebackType
+from typing import Any, Generic, Self, TypeVar
+
+import zenoh
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+
+from infoswarm.errors import ProtocolError
+from protocol.encoding import ENCODING, encode
+from protocol.errors import InvalidKeyError, TransportError
+from protocol.keys import KeyKind, MissionKeys, ParsedKey, check_sender, sender_allowed
+from protocol.messages import BODY_OF_KIND, Envelope, Header, PlanMessage
+from protocol.receive import Clock, Received, ReceiveRules, ReceiveSettings
+
+B = TypeVar("B", bound=BaseModel)
+
+_log = logging.getLogger(__name__)
+
+_ENDPOINT = r"^[a-z][a-z0-9-]*/\S+$"
+
+
+class ZenohMode(StrEnum):
+    PEER = "peer"
+    CLIENT = "client"
+    ROUTER = "router"
+
+
+class ZenohSettings(BaseModel):
+    """How this process joins the Zenoh network."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    mode: ZenohMode = Field(default=ZenohMode.PEER, description="peer, client or router")
+    connect: tuple[str, ...] = Field(
+        default=(), description="endpoints to connect to, e.g. 'tcp/192.168.1.10:7447'"
+    )
+    listen: tuple[str, ...] = Field(
+        default=(), description="endpoints to listen on, e.g. 'tcp/0.0.0.0:7447'"
+    )
+    multicast_scouting: bool = Field(
+        default=False, description="find peers by UDP multicast (off: explicit endpoints only)"
+    )
+    config_file: Path | None = Field(
+        default=None, description="a Zenoh JSON5 config to start from (TLS, ACLs, ...)"
+    )
+    query_timeout_s: float = Field(
+        default=2.0, gt=0.0, le=60.0, description="default deadline of a fetch (plan), s"
+    )
+
+    @field_validator("connect", "listen")
+    @classmethod
+    def _endpoints(cls, value: tuple[str, ...]) -> tuple[str, ...]:
+        import re
+
+        for endpoint in value:
+            if re.fullmatch(_ENDPOINT, endpoint) is None:
+                raise ValueError(
+                    f"endpoint {endpoint!r} must look like 'tcp/<host>:<port>'"
+                )
+        return value
+
+    @model_validator(mode="after")
+    def _reachable(self) -> Self:
+        if self.multicast_scouting or self.config_file is not None:
+            return self
+        if self.mode is ZenohMode.CLIENT and not self.connect:
+            raise ValueError("a client needs at least one router endpoint in 'connect'")
+        if self.mode is ZenohMode.PEER and not (self.connect or self.listen):
+            raise ValueError(
+                "a peer without multicast scouting needs 'connect' or 'listen' endpoints"
+            )
+        if self.mode is ZenohMode.ROUTER and not self.listen:
+            raise ValueError("a router needs at least one 'listen' endpoint")
+        return self
+
+
+class Qos(StrEnum):
+    """How a publisher's messages travel."""
+
+    STREAM = "stream"
+    """States at the control rate: never block the sender (drop under congestion), no
+    batching delay. A lost state is replaced by the next one 20 ms later."""
+    CONTROL = "control"
+    """Plan, target, commands, acks, status: block rather than drop, higher priority."""
+
+
+class SessionState(StrEnum):
+    OPEN = "open"
+    CLOSED = "closed"
+
+
+@contextmanager
+def _zenoh_errors(operation: str) -> Iterator[None]:
+    try:
+        yield
+    except zenoh.ZError as exc:
+        raise TransportError(operation, str(exc)) from exc
+
+
+def zenoh_config(settings: ZenohSettings) -> zenoh.Config:
+    """The Zenoh config of ``settings`` (the config file, if any, then our keys on top)."""
+    with _zenoh_errors("config"):
+        config = (
+            zenoh.Config.from_file(settings.config_file)
+            if settings.config_file is not None
+            else zenoh.Config()
+        )
+        config.insert_json5("mode", json.dumps(settings.mode.value))
+        if settings.connect or settings.config_file is None:
+            config.insert_json5("connect/endpoints", json.dumps(list(settings.connect)))
+        if settings.listen or settings.config_file is None:
+            config.insert_json5("listen/endpoints", json.dumps(list(settings.listen)))
+        config.insert_json5(
+            "scouting/multicast/enabled", json.dumps(settings.multicast_scouting)
+        )
+    return config
+
+
+@dataclass(frozen=True)
+class AliveChange:
+    """A liveliness token appeared (``alive``) or went away (its session closed or died)."""
+
+    key: str
+    alive: bool
+    where: ParsedKey | None
+    """What the key is, or None if it is not one of the mission's liveliness keys."""
+
+
+class _Guard:
+    """Runs a sink on Zenoh's thread; logs its first exception, counts them all."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self.errors = 0
+
+    def run(self, fn: Callable[[], None]) -> None:
+        try:
+            fn()
+        except Exception:
+            self.errors += 1
+            if self.errors == 1:
+                _log.exception(
+                    "%s: a message handler failed; further failures are counted", self.name
+                )
+
+
+class Transport:
+    """One Zenoh session; a context manager (closing it undeclares everything on it)."""
+
+    def __init__(
+        self,
+        session: zenoh.Session,
+        keys: MissionKeys,
+        sender: str | None,
+        receive: ReceiveSettings,
+        clock: Clock,
+    ) -> None:
+        self._session = session
+        self.keys = keys
+        self.sender = sender
+        self.receive = receive
+        self.boot = secrets.token_hex(8)
+        """This session's boot id: a restarted process is a new stream to its receivers."""
+        self._clock = clock
+        self._state = SessionState.OPEN
+        self._tokens: list[AliveToken] = []  # a dropped zenoh token is undeclared: keep them
+
+    @classmethod
+    def open(
+        cls,
+        settings: ZenohSettings,
+        keys: MissionKeys,
+        sender: str | None = None,
+        *,
+        receive: ReceiveSettings | None = None,
+        clock: Clock = time.time,
+    ) -> Transport:
+        """Open a session. ``sender`` (``gcs``, ``operator``, ``uav/<id>``) is needed to
+        publish; a router or a pure listener leaves it out."""
+        if sender is not None:
+            check_sender(sender)
+        with _zenoh_errors("open"):
+            session = zenoh.open(zenoh_config(settings))
+        _log.info(
+            "zenoh %s session %s open (listen %s, connect %s)",
+            settings.mode.value, session.zid(), list(settings.listen), list(settings.connect),
+        )
+        return cls(session, keys, sender, receive or ReceiveSettings(), clock)
+
+    # ---- lifecycle ---------------------------------------------------------------------
+
+    @property
+    def state(self) -> SessionState:
+        return self._state
+
+    def close(self) -> None:
+        """Close the session (idempotent)."""
+        if self._state is SessionState.CLOSED:
+            return
+        self._state = SessionState.CLOSED
+        self._tokens.clear()
+        with _zenoh_errors("close"):
+            self._session.close()  # type: ignore[no-untyped-call]
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def _require_open(self, operation: str) -> zenoh.Session:
+        if self._state is SessionState.CLOSED:
+            raise TransportError(operation, "the session is closed")
+        return self._session
+
+    # ---- who is there ------------------------------------------------------------------
+
+    @property
+    def zid(self) -> str:
+        return str(self._session.zid())
+
+    def peers(self) -> list[str]:
+        """Zenoh ids of the peers this session is connected to."""
+        with _zenoh_errors("info"):
+            return [str(z) for z in self._require_open("info").info.peers_zid()]
+
+    def routers(self) -> list[str]:
+        """Zenoh ids of the routers this session is connected to (or knows, as a router)."""
+        with _zenoh_errors("info"):
+            return [str(z) for z in self._require_open("info").info.routers_zid()]
+
+    # ---- publishing --------------------------------------------------------------------
+
+    def publisher(self, key: str, body_type: type[B], qos: Qos = Qos.CONTROL) -> Publisher[B]:
+        """A publisher of ``body_type`` on ``key``; refuses a key, type or sender that does
+        not fit the key table (:mod:`protocol.keys`)."""
+        where = self._check_key(key, body_type)
+        if self.sender is None:
+            raise ProtocolError("this transport was opened without a sender id: it cannot publish")
+        if not sender_allowed(where, self.sender):
+            raise ProtocolError(f"{self.sender!r} may not publish on {key!r}")
+        session = self._require_open("declare publisher")
+        stream = qos is Qos.STREAM
+        with _zenoh_errors("declare publisher"):
+            zpub = session.declare_publisher(
+                key,
+                encoding=ENCODING,
+                congestion_control=(
+                    zenoh.CongestionControl.DROP if stream else zenoh.CongestionControl.BLOCK
+                ),
+                priority=zenoh.Priority.DATA if stream else zenoh.Priority.INTERACTIVE_HIGH,
+                express=stream,
+            )
+        return Publisher(zpub, key, body_type, _HeaderMaker(self.sender, self.boot, self._clock))
+
+    def put_raw(self, key: str, payload: bytes) -> None:
+        """Put bytes as they are on ``key``: for fault injection (fuzz tests, drills) only."""
+        session = self._require_open("put")
+        with _zenoh_errors("put"):
+            session.put(key, payload, encoding=ENCODING)
+
+    # ---- subscribing -------------------------------------------------------------------
+
+    def rules(self, body_type: type[B], name: str = "") -> ReceiveRules[B]:
+        """Receive rules for ``body_type`` with this transport's settings and clock."""
+        return ReceiveRules(self.keys, body_type, self.receive, clock=self._clock, name=name)
+
+    def subscribe(
+        self,
+        key_expr: str,
+        body_type: type[B],
+        sink: Callable[[Received[B]], None],
+        *,
+        rules: ReceiveRules[B] | None = None,
+    ) -> Subscription[B]:
+        """Call ``sink`` (on Zenoh's thread: keep it short) with every message on
+        ``key_expr`` that passes the receive rules."""
+        rules = rules or self.rules(body_type, name=f"{self.sender or 'listener'} {key_expr}")
+        guard = _Guard(rules_name(rules))
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            if sample.kind != zenoh.SampleKind.PUT:
+                return
+            received = rules.accept(str(sample.key_expr), sample.payload.to_bytes())
+            if received is not None:
+                guard.run(lambda: sink(received))
+
+        session = self._require_open("declare subscriber")
+        with _zenoh_errors("declare subscriber"):
+            zsub = session.declare_subscriber(key_expr, on_sample)
+        return Subscription(zsub, key_expr, rules, guard)
+
+    def fetch(
+        self,
+        key: str,
+        body_type: type[B],
+        timeout_s: float | None = None,
+        *,
+        rules: ReceiveRules[B] | None = None,
+    ) -> Received[B] | None:
+        """Query ``key`` (e.g. the plan) until a reply passes the receive rules or the
+        deadline passes (``None``). Queries again while nobody answers: a queryable that was
+        just declared takes a moment to be known."""
+        session = self._require_open("get")
+        rules = rules or self.rules(body_type, name=f"fetch {key}")
+        deadline = time.monotonic() + (timeout_s if timeout_s is not None else 2.0)
+        while True:
+            left = deadline - time.monotonic()
+            if left <= 0:
+                return None
+            with _zenoh_errors("get"):
+                replies = session.get(key, timeout=left)
+                for reply in replies:
+                    sample = reply.ok
+                    if sample is None:
+                        continue
+                    received = rules.accept(str(sample.key_expr), sample.payload.to_bytes())
+                    if received is not None:
+                        return received
+            time.sleep(min(0.02, max(0.0, deadline - time.monotonic())))
+
+    def serve_plan(self, plan: PlanMessage | None = None) -> PlanServer:
+        """Publish the plan on ``<p>/plan`` and answer queries for it (ground service)."""
+        publisher = self.publisher(self.keys.plan, PlanMessage, Qos.CONTROL)
+        server = PlanServer(publisher)
+        session = self._require_open("declare queryable")
+        guard = _Guard(f"plan queryable {self.keys.plan}")
+
+        def on_query(query: zenoh.Query) -> None:
+            guard.run(lambda: server._answer(query))
+
+        with _zenoh_errors("declare queryable"):
+            server._entity = session.declare_queryable(self.keys.plan, on_query)
+        if plan is not None:
+            server.set(plan)
+        return server
+
+    # ---- liveliness --------------------------------------------------------------------
+
+    def declare_alive(self, key: str) -> AliveToken:
+        """Declare this process alive on ``key`` until the token or the session is closed.
+
+        The transport keeps the token: dropping the returned object does not end it."""
+        where = self._parse(key)
+        if where.kind not in (KeyKind.ALIVE_GCS, KeyKind.ALIVE_UAV):
+            raise InvalidKeyError(f"{key!r} is not a liveliness key")
+        session = self._require_open("declare token")
+        with _zenoh_errors("declare token"):
+            token = AliveToken(session.liveliness().declare_token(key), key)
+        self._tokens.append(token)
+        return token
+
+    def watch_alive(
+        self, key_expr: str, sink: Callable[[AliveChange], None], *, history: bool = True
+    ) -> AliveWatch:
+        """Call ``sink`` (on Zenoh's thread) when a token under ``key_expr`` appears or goes;
+        with ``history`` the tokens already there are reported first."""
+        guard = _Guard(f"liveliness {key_expr}")
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            key = str(sample.key_expr)
+            try:
+                where: ParsedKey | None = self.keys.parse(key)
+            except InvalidKeyError:
+                where = None
+            change = AliveChange(key, sample.kind == zenoh.SampleKind.PUT, where)
+            guard.run(lambda: sink(change))
+
+        session = self._require_open("declare liveliness subscriber")
+        with _zenoh_errors("declare liveliness subscriber"):
+            zsub = session.liveliness().declare_subscriber(key_expr, on_sample, history=history)
+        return AliveWatch(zsub, key_expr, guard)
+
+    # ---- helpers -----------------------------------------------------------------------
+
+    def _parse(self, key: str) -> ParsedKey:
+        return self.keys.parse(key)
+
+    def _check_key(self, key: str, body_type: type[BaseModel]) -> ParsedKey:
+        where = self._parse(key)
+        expected = BODY_OF_KIND.get(where.kind)
+        if expected is not body_type:
+            wanted = expected.__name__ if expected else "no message"
+            raise ProtocolError(f"{key!r} carries {wanted}, not {body_type.__name__}")
+        return where
+
+
+def rules_name(rules: ReceiveRules[Any]) -> str:
+    return f"{rules.body_type.__name__} subscriber"
+
+
+class _HeaderMaker:
+    """Sequence numbers and stamps of one publisher (thread-safe)."""
+
+    def __init__(self, sender: str, boot: str, clock: Clock) -> None:
+        self._sender = sender
+        self._boot = boot
+        self._clock = clock
+        self._lock = threading.Lock()
+        self._seq = 0
+
+    def next(self) -> Header:
+        with self._lock:
+            seq = self._seq
+            self._seq += 1
+        return Header(sender=self._sender, boot=self._boot, seq=seq, stamp=self._clock())
+
+
+class _Declared:
+    """A Zenoh entity that is undeclared by ``close`` or at the end of a ``with``."""
+
+    _entity: Any
+
+    def close(self) -> None:
+        if self._entity is not None:
+            entity, self._entity = self._entity, None
+            with _zenoh_errors("undeclare"):
+                entity.undeclare()
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+class Publisher(_Declared, Generic[B]):
+    """Puts ``B`` bodies on one key, each in a fresh envelope."""
+
+    def __init__(
+        self, publisher: zenoh.Publisher, key: str, body_type: type[B], headers: _HeaderMaker
+    ) -> None:
+        self._entity = publisher
+        self.key = key
+        self._envelope: type[Envelope[B]] = Envelope[body_type]  # type: ignore[valid-type]
+        self._headers = headers
+
+    def envelope(self, body: B) -> bytes:
+        """The encoded envelope of ``body`` with the next header (for a put or a reply)."""
+        return encode(self._envelope(header=self._headers.next(), body=body))
+
+    def put(self, body: B) -> None:
+        if self._entity is None:
+            raise TransportError("put", f"the publisher of {self.key} is closed")
+        payload = self.envelope(body)
+        with _zenoh_errors("put"):
+            self._entity.put(payload)
+
+
+class Subscription(_Declared, Generic[B]):
+    """A subscriber; ``rules`` holds its counts (accepted, dropped per cause)."""
+
+    def __init__(
+        self, subscriber: Any, key_expr: str, rules: ReceiveRules[B], guard: _Guard
+    ) -> None:
+        self._entity = subscriber
+        self.key_expr = key_expr
+        self.rules = rules
+        self._guard = guard
+
+    @property
+    def sink_errors(self) -> int:
+        """Exceptions raised by the sink (logged once, then counted)."""
+        return self._guard.errors
+
+
+class AliveToken(_Declared):
+    def __init__(self, token: zenoh.LivelinessToken, key: str) -> None:
+        self._entity = token
+        self.key = key
+
+
+class AliveWatch(_Declared):
+    def __init__(self, subscriber: Any, key_expr: str, guard: _Guard) -> None:
+        self._entity = subscriber
+        self.key_expr = key_expr
+        self._guard = guard
+
+
+class PlanServer(_Declared):
+    """The current plan: published on every change, and the answer to every query."""
+
+    def __init__(self, publisher: Publisher[PlanMessage]) -> None:
+        self._publisher = publisher
+        self._entity = None  # the queryable, set by Transport.serve_plan
+        self._lock = threading.Lock()
+        self._plan: PlanMessage | None = None
+
+    @property
+    def plan(self) -> PlanMessage | None:
+        with self._lock:
+            return self._plan
+
+    def set(self, plan: PlanMessage) -> None:
+        """Make ``plan`` current and publish it."""
+        with self._lock:
+            self._plan = plan
+        self._publisher.put(plan)
+
+    def _answer(self, query: zenoh.Query) -> None:
+        plan = self.plan
+        if plan is None:
+            query.reply_err(b"no plan yet")
+            return
+        query.reply(self._publisher.key, self._publisher.envelope(plan), encoding=ENCODING)
+
+    def close(self) -> None:
+        super().close()
+        self._publisher.close()

@@ -1,0 +1,268 @@
+"""The transport over real Zenoh sessions on 127.0.0.1 (explicit endpoints, no scouting)."""
+
+from __future__ import annotations
+
+import random
+import time
+
+import pytest
+
+from protocol.channels import BoundedQueue, LatestByKey, LatestValue
+from protocol.encoding import encode
+from protocol.errors import InvalidKeyError, ProtocolError, TransportError
+from protocol.keys import GCS, KeyKind, MissionKeys, uav_sender
+from protocol.messages import (
+    Command,
+    CommandKind,
+    Envelope,
+    Header,
+    PlanMessage,
+    TargetEstimate,
+    UavState,
+    new_command_id,
+)
+from protocol.plan import Plan
+from protocol.receive import DropCause, Received
+from protocol.testing import LoopbackNet, free_port, wait_for
+from protocol.transport import AliveChange, Qos, Transport, ZenohMode, ZenohSettings
+
+KEYS = MissionKeys("test")
+Net = LoopbackNet
+
+
+def make_plan(m: int = 3, plan_id: str = "p1") -> Plan:
+    return Plan.model_validate(
+        {
+            "plan_id": plan_id,
+            "created_unix": 1_765_000_000.0,
+            "variant": "refined",
+            "target": (0.0, 0.0, 10.0),
+            "slots": [
+                {"index": i, "sensor": "camera" if i % 2 else "lidar",
+                 "offset": (6.0 * i - 6.0, 8.0, 3.0), "uav_id": i + 1}
+                for i in range(m)
+            ],
+            "edges": [(i, i + 1) for i in range(m - 1)],
+            "leader": 0,
+            "figures": {"logdet_f": 20.5, "objective_j": 15.25, "gamma": 0.8,
+                        "sinr_mean_db": 30.0, "sinr_min_db": 25.0, "sinr_floor_met": True},
+        }
+    )
+
+
+def state(uav_id: int, x: float = 1.0) -> UavState:
+    return UavState(uav_id=uav_id, position=(x, 2.0, 3.0), velocity=(0.5, 0.0, 0.0),
+                    yaw=0.25, stamp=time.time())
+
+
+def test_published_states_reach_a_subscriber_in_order(net: Net) -> None:
+    gcs = net.listener(GCS)
+    uav = net.connector(uav_sender(4))
+    queue: BoundedQueue[Received[UavState]] = BoundedQueue(1000)
+    sub = gcs.subscribe(KEYS.all_states, UavState, queue.put)
+    pub = uav.publisher(KEYS.state(4), UavState, Qos.STREAM)
+    wait_for(lambda: len(queue), every=lambda: pub.put(state(4, x=-1.0)))
+    queue.drain()
+    for i in range(50):
+        pub.put(state(4, x=float(i)))
+    got = wait_for(lambda: (items := queue.drain()) and items[-1].body.position[0] == 49.0
+                   and items)
+    xs = [r.body.position[0] for r in got]
+    assert xs == sorted(xs)
+    assert got[-1].key == KEYS.state(4)
+    assert got[-1].header.sender == "uav/4"
+    assert got[-1].header.boot == uav.boot
+    assert sub.rules.dropped_total == 0
+
+
+def test_latest_value_keeps_only_the_newest_target(net: Net) -> None:
+    gcs = net.listener(GCS)
+    uav = net.connector(uav_sender(2))
+    latest: LatestValue[Received[TargetEstimate]] = LatestValue()
+    uav.subscribe(KEYS.target, TargetEstimate, latest.put)
+    pub = gcs.publisher(KEYS.target, TargetEstimate)
+
+    def estimate(x: float) -> TargetEstimate:
+        return TargetEstimate(position=(x, 0.0, 10.0), velocity=(0.58, 0.0, 0.0),
+                              stamp=time.time())
+
+    wait_for(latest.get, every=lambda: pub.put(estimate(0.0)))
+    for i in range(1, 21):
+        pub.put(estimate(float(i)))
+    newest = wait_for(lambda: (r := latest.get()) is not None and r.body.position[0] == 20.0
+                      and r)
+    assert newest.body.velocity == (0.58, 0.0, 0.0)
+
+
+def test_neighbour_states_are_kept_per_key(net: Net) -> None:
+    hub = net.listener(uav_sender(1))
+    others = [net.connector(uav_sender(i)) for i in (2, 3)]
+    latest: LatestByKey[Received[UavState]] = LatestByKey()
+    hub.subscribe(KEYS.all_states, UavState, lambda r: latest.put(r.key, r))
+    pubs = [t.publisher(KEYS.state(i), UavState, Qos.STREAM) for t, i in zip(others, (2, 3),
+                                                                              strict=True)]
+
+    def put_all() -> None:
+        for p, i in zip(pubs, (2, 3), strict=True):
+            p.put(state(i, x=10.0 * i))
+
+    snap = wait_for(lambda: len(s := latest.snapshot()) == 2 and s, every=put_all)
+    assert {r.body.uav_id for r in snap.values()} == {2, 3}
+    assert snap[KEYS.state(3)].body.position[0] == 30.0
+
+
+def test_plan_is_answered_as_a_queryable(net: Net) -> None:
+    gcs = net.listener(GCS)
+    uav = net.connector(uav_sender(1))
+    assert uav.fetch(KEYS.plan, PlanMessage, timeout_s=0.2) is None  # nobody serves it yet
+    plan = make_plan(3)
+    with gcs.serve_plan(PlanMessage(plan=plan)) as server:
+        got = uav.fetch(KEYS.plan, PlanMessage, timeout_s=5.0)
+        assert got is not None
+        assert got.body.plan == plan
+        assert got.header.sender == GCS
+        newer = make_plan(4, plan_id="p2")
+        server.set(PlanMessage(plan=newer))
+        again = uav.fetch(KEYS.plan, PlanMessage, timeout_s=5.0)
+        assert again is not None and again.body.plan.plan_id == "p2"
+        assert again.header.seq > got.header.seq  # fresh envelope per answer
+
+
+def test_plan_server_without_a_plan_times_out(net: Net) -> None:
+    gcs = net.listener(GCS)
+    uav = net.connector(uav_sender(1))
+    with gcs.serve_plan():
+        t0 = time.monotonic()
+        assert uav.fetch(KEYS.plan, PlanMessage, timeout_s=0.3) is None
+        assert 0.25 <= time.monotonic() - t0 < 2.0
+
+
+def test_liveliness_join_and_leave_when_a_session_closes(net: Net) -> None:
+    gcs = net.listener(GCS)
+    events: BoundedQueue[AliveChange] = BoundedQueue()
+    gcs.watch_alive(KEYS.all_alive_uavs, events.put)
+    uav = net.connector(uav_sender(7))
+    uav.declare_alive(KEYS.alive_uav(7))
+    joined = events.get(timeout=5.0)
+    assert joined is not None and joined.alive
+    assert joined.where is not None
+    assert (joined.where.kind, joined.where.uav_id) == (KeyKind.ALIVE_UAV, 7)
+    uav.close()
+    left = events.get(timeout=5.0)
+    assert left is not None and not left.alive and left.key == KEYS.alive_uav(7)
+
+
+def test_liveliness_history_reports_tokens_already_there(net: Net) -> None:
+    gcs = net.listener(GCS)
+    gcs.declare_alive(KEYS.alive_gcs)
+    uav = net.connector(uav_sender(1))
+    events: BoundedQueue[AliveChange] = BoundedQueue()
+    uav.watch_alive(KEYS.alive_gcs, events.put, history=True)
+    first = events.get(timeout=5.0)
+    assert first is not None and first.alive and first.key == KEYS.alive_gcs
+
+
+def test_a_router_relays_between_two_clients(net: Net) -> None:
+    net.listener(None, mode=ZenohMode.ROUTER)
+    gcs = net.connector(GCS, mode=ZenohMode.CLIENT)
+    uav = net.connector(uav_sender(5), mode=ZenohMode.CLIENT)
+    assert gcs.routers() and not gcs.peers()  # a client talks to the router only
+    commands: BoundedQueue[Received[Command]] = BoundedQueue()
+    uav.subscribe(KEYS.command(5), Command, commands.put)
+    pub = gcs.publisher(KEYS.command(5), Command)
+    hold = Command(command_id=new_command_id(), kind=CommandKind.HOLD, uav_id=5)
+    got = wait_for(lambda: commands.get(), every=lambda: pub.put(hold))
+    assert got.body.command_id == hold.command_id
+    with gcs.serve_plan(PlanMessage(plan=make_plan(2))):
+        plan = uav.fetch(KEYS.plan, PlanMessage, timeout_s=5.0)
+        assert plan is not None and plan.body.plan.size == 2
+
+
+def test_fuzzed_payloads_are_dropped_counted_and_never_delivered(net: Net) -> None:
+    uav = net.listener(uav_sender(1))
+    attacker = net.connector(GCS)
+    delivered: BoundedQueue[Received[UavState]] = BoundedQueue(10_000)
+    sub = uav.subscribe(KEYS.all_states, UavState, delivered.put)
+    rng = random.Random(5)
+    valid = encode(Envelope[UavState](
+        header=Header(sender="uav/2", boot="0123456789abcdef", seq=1, stamp=time.time()),
+        body=state(2)))
+    bad: list[bytes] = [b"", b"{}", b"null", b"\xff\xfe", valid[:-1],
+                        valid.replace(b'"uav/2"', b'"uav/3"'),  # wrong sender for the key
+                        valid.replace(b"2.0,3.0]", b"2.0,NaN]")]
+    for _ in range(200):
+        n = rng.randrange(1, 300)
+        bad.append(bytes(rng.randrange(256) for _ in range(n)))
+        mutated = bytearray(valid)
+        for _ in range(rng.randrange(1, 4)):
+            mutated[rng.randrange(len(mutated))] = rng.randrange(256)
+        bad.append(bytes(mutated))
+    # a probe after the fuzz: once it arrives, everything before it has been judged
+    probe = Envelope[UavState](
+        header=Header(sender="uav/2", boot="fedcba9876543210", seq=0, stamp=time.time()),
+        body=state(2, x=42.0))
+    wait_for(lambda: sub.rules.dropped_total,
+             every=lambda: attacker.put_raw(KEYS.state(2), b"not json"))
+    for payload in bad:
+        attacker.put_raw(KEYS.state(2), payload)
+    attacker.put_raw(KEYS.state(2), encode(probe))
+    accepted: list[Received[UavState]] = []
+
+    def probe_arrived() -> bool:
+        accepted.extend(delivered.drain())
+        return any(r.header.boot == probe.header.boot for r in accepted)
+
+    wait_for(probe_arrived)
+    # nothing but intact messages from uav/2 on its own key gets through
+    for r in accepted:
+        assert r.header.sender == "uav/2" and r.body.uav_id == 2
+    assert accepted[-1].body.position[0] == 42.0  # the probe, last: nothing after it
+    dropped = sub.rules.dropped
+    assert dropped[DropCause.INVALID] > 100
+    assert dropped[DropCause.WRONG_SENDER] >= 1
+    assert sub.rules.accepted == len(accepted)
+
+
+def test_sink_errors_are_counted_not_raised(net: Net) -> None:
+    gcs = net.listener(GCS)
+    uav = net.connector(uav_sender(3))
+
+    def broken(_: Received[UavState]) -> None:
+        raise RuntimeError("consumer bug")
+
+    sub = gcs.subscribe(KEYS.state(3), UavState, broken)
+    pub = uav.publisher(KEYS.state(3), UavState, Qos.STREAM)
+    wait_for(lambda: sub.sink_errors >= 3, every=lambda: pub.put(state(3)))
+    assert sub.rules.accepted >= 3
+
+
+def test_publishers_refuse_what_the_key_table_forbids(net: Net) -> None:
+    uav = net.listener(uav_sender(1))
+    with pytest.raises(ProtocolError, match="may not publish"):
+        uav.publisher(KEYS.state(2), UavState)
+    with pytest.raises(ProtocolError, match="carries UavState"):
+        uav.publisher(KEYS.state(1), TargetEstimate)
+    with pytest.raises(InvalidKeyError):
+        uav.publisher("swarm/other/uav/1/state", UavState)
+    listener = net.connector(None)
+    with pytest.raises(ProtocolError, match="without a sender"):
+        listener.publisher(KEYS.state(1), UavState)
+
+
+def test_a_closed_transport_refuses_to_work(net: Net) -> None:
+    uav = net.listener(uav_sender(1))
+    pub = uav.publisher(KEYS.state(1), UavState)
+    uav.close()
+    uav.close()  # idempotent
+    with pytest.raises(TransportError, match="closed"):
+        uav.publisher(KEYS.state(1), UavState)
+    with pytest.raises(TransportError, match="put failed"):
+        pub.put(state(1))
+
+
+def test_open_failure_is_a_transport_error() -> None:
+    # a client with no router to reach fails to open, as Zenoh's error translated once
+    settings = ZenohSettings(mode=ZenohMode.CLIENT,
+                             connect=(f"tcp/127.0.0.1:{free_port()}",))
+    with pytest.raises(TransportError, match="open failed"):
+        Transport.open(settings, KEYS, GCS)
