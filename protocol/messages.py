@@ -68,7 +68,7 @@ MessageId = Annotated[str, Field(pattern=r"^[A-Za-z0-9_.:-]{1,64}$")]
 class Header(_Message):
     """What every message says about itself."""
 
-    schema_version: Literal[1] = SCHEMA_VERSION
+    schema_version: Literal[1] = Field(description="required: a sender states its version")
     sender: SenderId
     boot: BootId = Field(description="the sender's session id; a restarted sender draws anew")
     seq: int = Field(ge=0, le=MAX_SEQ, description="per (key, sender, boot), increasing")

@@ -41,7 +41,7 @@ from infoswarm.errors import ProtocolError
 from protocol.encoding import ENCODING, encode
 from protocol.errors import InvalidKeyError, TransportError
 from protocol.keys import KeyKind, MissionKeys, ParsedKey, check_sender, sender_allowed
-from protocol.messages import BODY_OF_KIND, Envelope, Header, PlanMessage
+from protocol.messages import BODY_OF_KIND, SCHEMA_VERSION, Envelope, Header, PlanMessage
 from protocol.receive import Clock, Received, ReceiveRules, ReceiveSettings
 
 B = TypeVar("B", bound=BaseModel)
@@ -74,6 +74,10 @@ class ZenohSettings(BaseModel):
     )
     config_file: Path | None = Field(
         default=None, description="a Zenoh JSON5 config to start from (TLS, ACLs, ...)"
+    )
+    lease_ms: int | None = Field(
+        default=None, ge=500, le=600_000,
+        description="a silent session is declared gone after this, ms (None: Zenoh's 10 s)",
     )
     query_timeout_s: float = Field(
         default=2.0, gt=0.0, le=60.0, description="default deadline of a fetch (plan), s"
@@ -145,6 +149,8 @@ def zenoh_config(settings: ZenohSettings) -> zenoh.Config:
         config.insert_json5(
             "scouting/multicast/enabled", json.dumps(settings.multicast_scouting)
         )
+        if settings.lease_ms is not None:
+            config.insert_json5("transport/link/tx/lease", json.dumps(settings.lease_ms))
     return config
 
 
@@ -182,12 +188,14 @@ class Transport:
     def __init__(
         self,
         session: zenoh.Session,
+        settings: ZenohSettings,
         keys: MissionKeys,
         sender: str | None,
         receive: ReceiveSettings,
         clock: Clock,
     ) -> None:
         self._session = session
+        self.settings = settings
         self.keys = keys
         self.sender = sender
         self.receive = receive
@@ -217,7 +225,7 @@ class Transport:
             "zenoh %s session %s open (listen %s, connect %s)",
             settings.mode.value, session.zid(), list(settings.listen), list(settings.connect),
         )
-        return cls(session, keys, sender, receive or ReceiveSettings(), clock)
+        return cls(session, settings, keys, sender, receive or ReceiveSettings(), clock)
 
     # ---- lifecycle ---------------------------------------------------------------------
 
@@ -335,12 +343,14 @@ class Transport:
         *,
         rules: ReceiveRules[B] | None = None,
     ) -> Received[B] | None:
-        """Query ``key`` (e.g. the plan) until a reply passes the receive rules or the
-        deadline passes (``None``). Queries again while nobody answers: a queryable that was
-        just declared takes a moment to be known."""
+        """Query ``key`` (e.g. the plan) until a reply passes the receive rules or
+        ``timeout_s`` (default ``query_timeout_s``) passes (``None``). Queries again while
+        nobody answers: a queryable that was just declared takes a moment to be known."""
         session = self._require_open("get")
         rules = rules or self.rules(body_type, name=f"fetch {key}")
-        deadline = time.monotonic() + (timeout_s if timeout_s is not None else 2.0)
+        if timeout_s is None:
+            timeout_s = self.settings.query_timeout_s
+        deadline = time.monotonic() + timeout_s
         while True:
             left = deadline - time.monotonic()
             if left <= 0:
@@ -440,7 +450,13 @@ class _HeaderMaker:
         with self._lock:
             seq = self._seq
             self._seq += 1
-        return Header(sender=self._sender, boot=self._boot, seq=seq, stamp=self._clock())
+        return Header(
+            schema_version=SCHEMA_VERSION,
+            sender=self._sender,
+            boot=self._boot,
+            seq=seq,
+            stamp=self._clock(),
+        )
 
 
 class _Declared:

@@ -185,7 +185,8 @@ def test_fuzzed_payloads_are_dropped_counted_and_never_delivered(net: Net) -> No
     sub = uav.subscribe(KEYS.all_states, UavState, delivered.put)
     rng = random.Random(5)
     valid = encode(Envelope[UavState](
-        header=Header(sender="uav/2", boot="0123456789abcdef", seq=1, stamp=time.time()),
+        header=Header(schema_version=1, sender="uav/2", boot="0123456789abcdef", seq=1,
+                      stamp=time.time()),
         body=state(2)))
     bad: list[bytes] = [b"", b"{}", b"null", b"\xff\xfe", valid[:-1],
                         valid.replace(b'"uav/2"', b'"uav/3"'),  # wrong sender for the key
@@ -199,7 +200,8 @@ def test_fuzzed_payloads_are_dropped_counted_and_never_delivered(net: Net) -> No
         bad.append(bytes(mutated))
     # a probe after the fuzz: once it arrives, everything before it has been judged
     probe = Envelope[UavState](
-        header=Header(sender="uav/2", boot="fedcba9876543210", seq=0, stamp=time.time()),
+        header=Header(schema_version=1, sender="uav/2", boot="fedcba9876543210", seq=0,
+                      stamp=time.time()),
         body=state(2, x=42.0))
     wait_for(lambda: sub.rules.dropped_total,
              every=lambda: attacker.put_raw(KEYS.state(2), b"not json"))

@@ -1,0 +1,98 @@
+"""``infoswarm router``: a Zenoh router in a small infoswarm process, for a real fleet.
+
+The ground station runs it; the ground service and the companions open their sessions in
+``client`` mode with ``connect = ["tcp/<ground station>:7447"]`` and reach each other
+through it (zenoh-python opens a session in router mode: no separate binary to install).
+It prints the liveliness tokens it sees come and go, so an operator can tell who is up.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+from pathlib import Path
+from types import FrameType
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--listen", action="append", default=[], metavar="ENDPOINT",
+        help="endpoint to listen on, e.g. tcp/0.0.0.0:7447 (repeatable)",
+    )
+    parser.add_argument(
+        "--connect", action="append", default=[], metavar="ENDPOINT",
+        help="another router to connect to (repeatable)",
+    )
+    parser.add_argument(
+        "--zenoh-config", type=Path, default=None, metavar="FILE",
+        help="a Zenoh JSON5 config to start from (see deploy/zenoh-router.json5)",
+    )
+    parser.add_argument(
+        "--config", type=Path, default=None, metavar="FILE",
+        help="infoswarm TOML settings; the [zenoh] table is read",
+    )
+    parser.add_argument(
+        "--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
+        help="override a [zenoh] setting, e.g. --set multicast_scouting=true",
+    )
+    parser.add_argument(
+        "--mission", default=None,
+        help="show only this mission's liveliness tokens (default: every mission's)",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from infoswarm.config import load_settings
+    from protocol.keys import MissionKeys
+    from protocol.transport import AliveChange, Transport, ZenohMode, ZenohSettings
+
+    overrides = [*args.overrides, "mode=router"]
+    if args.listen:
+        overrides.append(f"listen={_toml_list(args.listen)}")
+    if args.connect:
+        overrides.append(f"connect={_toml_list(args.connect)}")
+    if args.zenoh_config is not None:
+        overrides.append(f"config_file={_toml_str(str(args.zenoh_config))}")
+    settings = load_settings(ZenohSettings, args.config, overrides, section="zenoh")
+    assert settings.mode is ZenohMode.ROUTER
+
+    keys = MissionKeys(args.mission or "all")
+    watched = keys.all_alive if args.mission else f"{keys.root}/*/alive/**"
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: FrameType | None) -> None:
+        stop.set()
+
+    previous = {s: signal.signal(s, on_signal) for s in (signal.SIGTERM, signal.SIGINT)}
+
+    def show(change: AliveChange) -> None:
+        print(f"{'joined' if change.alive else 'left  '} {change.key}", flush=True)
+
+    try:
+        with Transport.open(settings, keys) as router:
+            router.watch_alive(watched, show, history=True)
+            listening = ", ".join(settings.listen) or "the endpoints of its config file"
+            print(f"zenoh router {router.zid} listening on {listening}", flush=True)
+            while not stop.wait(0.5):
+                pass
+            print("router stopping", flush=True)
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    return 0
+
+
+def _toml_str(text: str) -> str:
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def _toml_list(items: list[str]) -> str:
+    return "[" + ", ".join(_toml_str(i) for i in items) + "]"
+
+
+if __name__ == "__main__":  # pragma: no cover
+    from infoswarm.cli import main
+
+    sys.exit(main(["router", *sys.argv[1:]]))

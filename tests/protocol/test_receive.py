@@ -1,0 +1,202 @@
+"""The receive rules, pure and on an injected clock: each cause, and hypothesis on bytes."""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from protocol.encoding import encode
+from protocol.keys import MissionKeys
+from protocol.messages import Envelope, Header, UavState
+from protocol.receive import DropCause, ReceiveRules, ReceiveSettings
+
+KEYS = MissionKeys("test")
+NOW = 1_765_000_000.0
+KEY = KEYS.state(2)
+BOOT = "0123456789abcdef"
+
+
+class Clock:
+    def __init__(self, now: float = NOW) -> None:
+        self.now = now
+
+    def __call__(self) -> float:
+        return self.now
+
+
+def message(seq: int = 0, stamp: float = NOW, boot: str = BOOT, sender: str = "uav/2",
+            uav_id: int = 2, x: float = 1.0) -> bytes:
+    return encode(Envelope[UavState](
+        header=Header(schema_version=1, sender=sender, boot=boot, seq=seq, stamp=stamp),
+        body=UavState(uav_id=uav_id, position=(x, 2.0, 3.0), velocity=(0.0, 0.5, 0.0),
+                      yaw=-1.0, stamp=stamp),
+    ))
+
+
+def rules(clock: Clock | None = None, **limits: Any) -> ReceiveRules[UavState]:
+    return ReceiveRules(KEYS, UavState, ReceiveSettings(**limits), clock=clock or Clock())
+
+
+def only_drop(r: ReceiveRules[UavState]) -> DropCause:
+    causes = [c for c, n in r.dropped.items() if n]
+    assert len(causes) == 1 and r.dropped[causes[0]] == 1, r.dropped
+    return causes[0]
+
+
+def test_a_valid_message_is_accepted_with_its_arrival_time() -> None:
+    clock = Clock(NOW + 0.25)
+    r = rules(clock)
+    got = r.accept(KEY, message(seq=3))
+    assert got is not None
+    assert got.key == KEY and got.header.seq == 3 and got.body.uav_id == 2
+    assert got.received_at == NOW + 0.25 and got.age == pytest.approx(0.25)
+    assert r.accepted == 1 and r.dropped_total == 0
+
+
+@pytest.mark.parametrize(
+    ("key", "payload", "cause"),
+    [
+        (KEY, b"x" * 2000, DropCause.TOO_LARGE),
+        (KEY, b"", DropCause.INVALID),
+        (KEY, b"\x93\x01\x02", DropCause.INVALID),
+        (KEY, message()[:-1], DropCause.INVALID),
+        (KEY, message().replace(b"1.0,2.0", b"NaN,2.0"), DropCause.INVALID),
+        (KEY, message().replace(b"1.0,2.0", b"1e400,2.0"), DropCause.INVALID),  # inf
+        (KEY, message().replace(b'"yaw":-1.0', b'"yaw":-4.0'), DropCause.INVALID),
+        (KEY, message().replace(b'"yaw"', b'"colour":1,"yaw"'), DropCause.INVALID),
+        ("swarm/other/uav/2/state", message(), DropCause.INVALID),
+        (KEYS.prefix + "/uav/02/state", message(), DropCause.INVALID),
+        (KEY, message().replace(b'"schema_version":1', b'"schema_version":2'),
+         DropCause.WRONG_VERSION),
+        (KEY, message().replace(b'"schema_version":1,', b""), DropCause.INVALID),
+        (KEY, message(sender="uav/3"), DropCause.WRONG_SENDER),
+        (KEY, message(sender="gcs"), DropCause.WRONG_SENDER),
+        (KEY, message(uav_id=3), DropCause.WRONG_SENDER),
+        (KEY, message(stamp=NOW + 0.6), DropCause.FUTURE),
+        (KEY, message(stamp=NOW - 1.1), DropCause.STALE),
+    ],
+)
+def test_each_cause_is_dropped_and_counted(key: str, payload: bytes, cause: DropCause) -> None:
+    r = rules(max_payload_bytes=1024)
+    assert r.accept(key, payload) is None
+    assert only_drop(r) is cause
+    assert r.accepted == 0
+
+
+def test_limits_are_inclusive_at_the_boundary() -> None:
+    r = rules(max_age_s=1.0, max_future_s=0.5)
+    assert r.accept(KEY, message(seq=0, stamp=NOW - 1.0)) is not None
+    assert r.accept(KEY, message(seq=1, stamp=NOW + 0.5)) is not None
+
+
+def test_replays_and_reorderings_are_refused_per_stream() -> None:
+    r = rules()
+    assert r.accept(KEY, message(seq=5)) is not None
+    assert r.accept(KEY, message(seq=5)) is None  # a copy
+    assert r.accept(KEY, message(seq=4)) is None  # an older one, late
+    assert r.dropped[DropCause.REPLAYED] == 2
+    assert r.accept(KEY, message(seq=9)) is not None  # gaps are fine
+    # the same seq on another key of the same sender is another stream
+    status_rules = ReceiveRules(KEYS, UavState, clock=Clock())
+    assert status_rules.accept(KEYS.state(2), message(seq=9)) is not None
+
+
+def test_a_restarted_sender_is_accepted_at_once() -> None:
+    r = rules()
+    assert r.accept(KEY, message(seq=1000)) is not None
+    restarted = "fedcba9876543210"
+    assert r.accept(KEY, message(seq=0, boot=restarted)) is not None
+    assert r.accept(KEY, message(seq=1, boot=restarted)) is not None
+    assert r.accept(KEY, message(seq=1000)) is None  # the old boot's copy is still refused
+
+
+def test_a_forgotten_stream_can_only_be_replayed_stale() -> None:
+    clock = Clock()
+    r = rules(clock, max_age_s=1.0, max_future_s=0.5, max_streams=4)
+    old = message(seq=7, stamp=NOW + 0.5)  # as far in the future as allowed
+    assert r.accept(KEY, old) is not None
+    clock.now = NOW + 1.5 + 1e-3  # just past max_age + max_future since it was heard
+    assert r.accept(KEY, message(seq=0, boot="1111111111111111", stamp=clock.now)) is not None
+    assert len(r._streams) == 1  # the first stream is forgotten ...
+    assert r.accept(KEY, old) is None
+    assert r.dropped[DropCause.STALE] == 1  # ... and its replay is stale anyway
+
+
+def test_streams_are_bounded() -> None:
+    r = rules(max_streams=8)
+    for i in range(100):
+        assert r.accept(KEY, message(boot=f"{i:016x}")) is not None
+    assert len(r._streams) == 8
+
+
+def test_each_cause_is_logged_once(caplog: pytest.LogCaptureFixture) -> None:
+    r = rules()
+    with caplog.at_level(logging.WARNING, logger="protocol.receive"):
+        for _ in range(5):
+            r.accept(KEY, b"garbage")
+            r.accept(KEY, message(stamp=NOW - 60.0))
+    assert r.dropped[DropCause.INVALID] == 5 and r.dropped[DropCause.STALE] == 5
+    lines = [rec.getMessage() for rec in caplog.records]
+    assert len(lines) == 2
+    assert "invalid" in lines[0] and KEY in lines[0]
+    assert "stale" in lines[1] and "60.000 s old" in lines[1]
+
+
+# ---- hypothesis -------------------------------------------------------------------------
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=400))
+def test_random_bytes_are_never_accepted(payload: bytes) -> None:
+    r = rules()
+    assert r.accept(KEY, payload) is None
+    assert r.dropped_total == 1
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 400), st.integers(0, 255)), min_size=1, max_size=6))
+def test_mutated_messages_are_dropped_or_still_valid(edits: list[tuple[int, int]]) -> None:
+    data = bytearray(message(seq=1))
+    for pos, byte in edits:
+        data[pos % len(data)] = byte
+    r = rules()
+    got = r.accept(KEY, bytes(data))
+    assert r.accepted + r.dropped_total == 1
+    if got is not None:  # the mutation left a valid message: it obeys every rule
+        assert got.header.sender == "uav/2" and got.body.uav_id == 2
+        assert abs(got.header.stamp - NOW) <= 1.0
+        assert UavState.model_validate(got.body.model_dump()) == got.body
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.tuples(st.sampled_from(["a" * 16, "b" * 16, "c" * 16]),
+                          st.integers(0, 20)), max_size=60))
+def test_accepted_sequences_increase_per_boot(deliveries: list[tuple[str, int]]) -> None:
+    r = rules()
+    last: dict[str, int] = {}
+    for boot, seq in deliveries:
+        expected = seq > last.get(boot, -1)
+        got = r.accept(KEY, message(seq=seq, boot=boot))
+        assert (got is not None) == expected
+        if expected:
+            last[boot] = seq
+    assert r.dropped[DropCause.REPLAYED] == r.dropped_total
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.floats(-5.0, 5.0), st.floats(0.05, 3.0), st.floats(0.0, 2.0))
+def test_time_rules_match_their_definition(offset: float, max_age: float,
+                                           max_future: float) -> None:
+    r = rules(max_age_s=max_age, max_future_s=max_future)
+    stamp = NOW + offset
+    got = r.accept(KEY, message(stamp=stamp))
+    if stamp - NOW > max_future:
+        assert got is None and only_drop(r) is DropCause.FUTURE
+    elif NOW - stamp > max_age:
+        assert got is None and only_drop(r) is DropCause.STALE
+    else:
+        assert got is not None

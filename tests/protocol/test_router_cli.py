@@ -1,0 +1,118 @@
+"""``infoswarm router`` as a real process, and the deploy/ router config."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from protocol.channels import BoundedQueue, LatestValue
+from protocol.keys import GCS, MissionKeys, uav_sender
+from protocol.messages import UavState
+from protocol.receive import Received
+from protocol.testing import LoopbackNet, free_port, wait_for
+from protocol.transport import Qos, Transport, ZenohMode, ZenohSettings, zenoh_config
+
+KEYS = MissionKeys("test")
+ROOT = Path(__file__).resolve().parents[2]
+ROUTER_CONFIG = ROOT / "deploy" / "zenoh-router.json5"
+
+
+class Lines:
+    """The stdout lines of a process, read on a thread (no blocking reads in the test)."""
+
+    def __init__(self, proc: subprocess.Popen[str]) -> None:
+        self.queue: BoundedQueue[str] = BoundedQueue(1000)
+        self.seen: list[str] = []
+        assert proc.stdout is not None
+        stream = proc.stdout
+        self.thread = threading.Thread(
+            target=lambda: [self.queue.put(line.rstrip("\n")) for line in stream], daemon=True
+        )
+        self.thread.start()
+
+    def wait_for(self, text: str, timeout: float = 10.0) -> str:
+        def found() -> str | None:
+            self.seen.extend(self.queue.drain())
+            return next((line for line in self.seen if text in line), None)
+
+        return wait_for(found, timeout=timeout, poll_s=0.02)
+
+
+@pytest.fixture
+def router_process() -> Iterator[tuple[subprocess.Popen[str], Lines, str]]:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "infoswarm.cli", "router", "--listen", endpoint,
+         "--zenoh-config", str(ROUTER_CONFIG), "--mission", KEYS.mission],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    try:
+        yield proc, Lines(proc), endpoint
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait(timeout=10)
+        for stream in (proc.stdout, proc.stderr):
+            if stream is not None:
+                stream.close()
+
+
+@pytest.mark.slow
+def test_router_process_relays_clients_reports_tokens_and_stops_on_sigterm(
+    router_process: tuple[subprocess.Popen[str], Lines, str],
+) -> None:
+    proc, lines, endpoint = router_process
+    lines.wait_for("listening on " + endpoint)
+    client = ZenohSettings(mode=ZenohMode.CLIENT, connect=(endpoint,))
+    with Transport.open(client, KEYS, GCS) as gcs, \
+            Transport.open(client, KEYS, uav_sender(2)) as uav:
+        latest: LatestValue[Received[UavState]] = LatestValue()
+        gcs.subscribe(KEYS.state(2), UavState, latest.put)
+        pub = uav.publisher(KEYS.state(2), UavState, Qos.STREAM)
+        state = UavState(uav_id=2, position=(0.0, 0.0, 5.0), velocity=(0.0, 0.0, 0.0),
+                         yaw=0.0, stamp=time.time())
+        wait_for(latest.get, every=lambda: pub.put(state))
+        uav.declare_alive(KEYS.alive_uav(2))
+        lines.wait_for("joined " + KEYS.alive_uav(2))
+    lines.wait_for("left   " + KEYS.alive_uav(2))
+    proc.send_signal(signal.SIGTERM)
+    assert proc.wait(timeout=10) == 0
+    lines.thread.join(timeout=5)
+    lines.seen.extend(lines.queue.drain())
+    assert lines.seen[-1] == "router stopping"
+
+
+def test_router_refuses_settings_it_cannot_use() -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "infoswarm.cli", "router", "--listen", "not-an-endpoint"],
+        capture_output=True, text=True, timeout=30,
+    )
+    assert out.returncode == 2
+    assert "listen" in out.stderr and "tcp/<host>:<port>" in out.stderr
+
+
+def test_deploy_router_config_loads_and_our_endpoints_replace_its_own() -> None:
+    net = LoopbackNet(KEYS)
+    endpoint = net.endpoint
+    settings = ZenohSettings(mode=ZenohMode.ROUTER, listen=(endpoint,),
+                             config_file=ROUTER_CONFIG)
+    config = zenoh_config(settings)
+    assert json.loads(config.get_json("transport/link/tx/lease")) == 3000
+    assert json.loads(config.get_json("scouting/multicast/enabled")) is False
+    assert json.loads(config.get_json("listen/endpoints")) == [endpoint]
+    try:
+        net.open(settings, None)
+        uav = net.connector(uav_sender(1), mode=ZenohMode.CLIENT)
+        assert uav.routers()
+    finally:
+        net.close_all()
