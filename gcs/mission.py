@@ -1,0 +1,304 @@
+"""The mission as a state machine (pure: time and the fleet's view are arguments).
+
+::
+
+    connect -> plan -> arm -> takeoff -> formation -> track -> land -> done
+                                  \\________\\__________\\___ hold <-> (resume: formation)
+    any flying phase --operator--> hold | land | return | abort(-> land)
+    arm/takeoff timeout ----------> failed (every UAV told to land)
+
+The machine decides, the ground service acts: :meth:`MissionMachine.step` returns
+*intents* (make a plan, send a command) that the service carries out, and records every
+phase change with its time and reason in :attr:`MissionMachine.events`.
+
+What the machine sees of each UAV is a :class:`UavView` that the service derives from
+the companion's status and state messages and from its liveliness token.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from protocol.messages import CommandKind, Lifecycle
+
+
+class Phase(StrEnum):
+    CONNECT = "connect"
+    PLAN = "plan"
+    ARM = "arm"
+    TAKEOFF = "takeoff"
+    FORMATION = "formation"
+    TRACK = "track"
+    HOLD = "hold"
+    LAND = "land"
+    RETURN = "return"
+    DONE = "done"
+    FAILED = "failed"
+
+
+FLYING = frozenset({Phase.TAKEOFF, Phase.FORMATION, Phase.TRACK, Phase.HOLD})
+ENDED = frozenset({Phase.DONE, Phase.FAILED})
+
+
+class OperatorWord(StrEnum):
+    HOLD = "hold"
+    RESUME = "resume"
+    LAND = "land"
+    RETURN = "return"
+    ABORT = "abort"
+
+
+class MissionSettings(BaseModel):
+    """When the mission moves on, and how long it waits (seconds, metres)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    uavs_expected: int = Field(default=6, ge=1, le=255, description="UAVs to wait for")
+    uavs_min: int = Field(default=1, ge=1, le=255, description="fly with at least this many")
+    connect_timeout_s: float = Field(default=60.0, gt=0.0)
+    arm_timeout_s: float = Field(default=15.0, gt=0.0)
+    takeoff_altitude_m: float = Field(default=5.0, gt=0.0, le=120.0)
+    takeoff_timeout_s: float = Field(default=40.0, gt=0.0)
+    formation_tolerance_m: float = Field(
+        default=0.5, gt=0.0, description="every UAV this close to its slot: converged (issue 6)"
+    )
+    formation_timeout_s: float = Field(
+        default=120.0, gt=0.0, description="not converged by then: reported, tracking starts"
+    )
+    track_duration_s: float = Field(default=60.0, gt=0.0, description="the paper's horizon")
+    land_timeout_s: float = Field(default=60.0, gt=0.0)
+    rejoin_interval_s: float = Field(
+        default=2.0, gt=0.0, description="how often a UAV that came back is told to rejoin"
+    )
+
+    @model_validator(mode="after")
+    def _min_le_expected(self) -> MissionSettings:
+        if self.uavs_min > self.uavs_expected:
+            raise ValueError(
+                f"uavs_min = {self.uavs_min} must be <= uavs_expected = {self.uavs_expected}"
+            )
+        return self
+
+
+@dataclass(frozen=True)
+class UavView:
+    """What the mission needs to know of one UAV."""
+
+    uav_id: int
+    online: bool
+    lifecycle: Lifecycle | None = None
+    armed: bool = False
+    landed: bool = True
+    at_altitude: bool = False
+    slot_error_m: float | None = None
+
+
+@dataclass(frozen=True)
+class MakePlan:
+    """Plan for these UAVs, assign them slots, publish; then call ``plan_ready``."""
+
+    uav_ids: tuple[int, ...]
+
+
+@dataclass(frozen=True)
+class SendCommand:
+    kind: CommandKind
+    uav_id: int | None = None  # None: every UAV (cmd/all)
+    altitude_m: float | None = None
+
+
+Intent = MakePlan | SendCommand
+
+
+@dataclass(frozen=True)
+class Event:
+    t: float
+    phase: Phase
+    reason: str
+
+
+@dataclass
+class MissionMachine:
+    settings: MissionSettings
+    started: float
+    phase: Phase = Phase.CONNECT
+    since: float = 0.0
+    uav_ids: tuple[int, ...] = ()
+    converged_at: float | None = None
+    converged: bool = False
+    aborted: bool = False
+    failure: str | None = None
+    events: list[Event] = field(default_factory=list)
+    notices: list[Event] = field(default_factory=list)
+    _lost: set[int] = field(default_factory=set)
+    _rejoin_sent: dict[int, float] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.since = self.started
+        self.events.append(Event(self.started, self.phase, "mission started"))
+
+    # ---- helpers -----------------------------------------------------------------------
+
+    def _go(self, now: float, phase: Phase, reason: str) -> None:
+        self.phase = phase
+        self.since = now
+        self.events.append(Event(now, phase, reason))
+
+    def _notice(self, now: float, text: str) -> None:
+        self.notices.append(Event(now, self.phase, text))
+
+    def _elapsed(self, now: float) -> float:
+        return now - self.since
+
+    def _ours(self, fleet: Mapping[int, UavView]) -> list[UavView]:
+        return [fleet[i] for i in self.uav_ids if i in fleet]
+
+    def _online_ours(self, fleet: Mapping[int, UavView]) -> list[UavView]:
+        return [u for u in self._ours(fleet) if u.online]
+
+    def _fail(self, now: float, reason: str) -> list[Intent]:
+        self.failure = reason
+        self._go(now, Phase.FAILED, reason)
+        return [SendCommand(CommandKind.LAND)]
+
+    # ---- the operator ------------------------------------------------------------------
+
+    def operator(self, now: float, word: OperatorWord) -> list[Intent]:
+        """The operator's word; refused (no intents, a notice) where it does not apply."""
+        if self.phase in ENDED:
+            self._notice(now, f"'{word.value}' ignored: the mission has ended")
+            return []
+        flying = self.phase in FLYING or self.phase in (Phase.ARM, Phase.LAND, Phase.RETURN)
+        if word is OperatorWord.ABORT:
+            self.aborted = True
+            if not flying:
+                self._go(now, Phase.DONE, "aborted by the operator before take-off")
+                return []
+            self._go(now, Phase.LAND, "aborted by the operator")
+            return [SendCommand(CommandKind.ABORT)]
+        if not flying:
+            self._notice(now, f"'{word.value}' ignored in phase {self.phase.value}")
+            return []
+        if word is OperatorWord.HOLD:
+            self._go(now, Phase.HOLD, "hold at the operator's word")
+            return [SendCommand(CommandKind.HOLD)]
+        if word is OperatorWord.RESUME:
+            if self.phase is not Phase.HOLD:
+                self._notice(now, "'resume' ignored: not holding")
+                return []
+            self._go(now, Phase.FORMATION, "resumed by the operator")
+            self._rejoin_sent = dict.fromkeys(self.uav_ids, now)
+            return [SendCommand(CommandKind.START_FORMATION)]
+        if word is OperatorWord.LAND:
+            self._go(now, Phase.LAND, "land at the operator's word")
+            return [SendCommand(CommandKind.LAND)]
+        self._go(now, Phase.RETURN, "return at the operator's word")
+        return [SendCommand(CommandKind.RETURN)]
+
+    # ---- the plan ----------------------------------------------------------------------
+
+    def plan_ready(self, now: float, uav_ids: tuple[int, ...]) -> list[Intent]:
+        """The service planned and assigned slots to ``uav_ids``: arm them."""
+        if self.phase is not Phase.PLAN:
+            return []
+        self.uav_ids = tuple(sorted(uav_ids))
+        self._go(now, Phase.ARM, f"plan published for UAVs {list(self.uav_ids)}")
+        return [SendCommand(CommandKind.ARM, u) for u in self.uav_ids]
+
+    def plan_failed(self, now: float, reason: str) -> list[Intent]:
+        self.failure = reason
+        self._go(now, Phase.FAILED, f"planning failed: {reason}")
+        return []
+
+    # ---- time passes -------------------------------------------------------------------
+
+    def step(self, now: float, fleet: Mapping[int, UavView]) -> list[Intent]:
+        s = self.settings
+        self._watch_losses(now, fleet)
+        if self.phase is Phase.CONNECT:
+            online = tuple(sorted(u.uav_id for u in fleet.values() if u.online))
+            if len(online) >= s.uavs_expected:
+                self._go(now, Phase.PLAN, f"{len(online)} UAVs online")
+                return [MakePlan(online)]
+            if self._elapsed(now) >= s.connect_timeout_s:
+                if len(online) >= s.uavs_min:
+                    self._go(now, Phase.PLAN, f"connect timeout: flying the {len(online)} online")
+                    return [MakePlan(online)]
+                return self._fail(now, f"only {len(online)} UAVs online after "
+                                       f"{s.connect_timeout_s:.0f} s (need {s.uavs_min})")
+            return []
+        ours = self._online_ours(fleet)
+        if self.phase is Phase.ARM:
+            if ours and len(ours) == len(self.uav_ids) and all(u.armed for u in ours):
+                self._go(now, Phase.TAKEOFF, "every UAV armed")
+                return [SendCommand(CommandKind.TAKEOFF, u, s.takeoff_altitude_m)
+                        for u in self.uav_ids]
+            if self._elapsed(now) >= s.arm_timeout_s:
+                return self._fail(now, "not every UAV armed in time: "
+                                       f"{[u.uav_id for u in ours if not u.armed]} did not")
+            return []
+        if self.phase is Phase.TAKEOFF:
+            if ours and len(ours) == len(self.uav_ids) and all(u.at_altitude for u in ours):
+                self._go(now, Phase.FORMATION, "every UAV at take-off altitude")
+                self._rejoin_sent = dict.fromkeys(self.uav_ids, now)
+                return [SendCommand(CommandKind.START_FORMATION)]
+            if self._elapsed(now) >= s.takeoff_timeout_s:
+                return self._fail(now, "not every UAV reached take-off altitude in time")
+            return []
+        if self.phase in (Phase.FORMATION, Phase.TRACK):
+            intents = self._rejoin(now, fleet)
+            if self.phase is Phase.FORMATION:
+                errors = [u.slot_error_m for u in ours]
+                if ours and all(e is not None and e <= s.formation_tolerance_m for e in errors):
+                    self.converged, self.converged_at = True, now
+                    self._go(now, Phase.TRACK, "every UAV within "
+                             f"{s.formation_tolerance_m} m of its slot")
+                elif self._elapsed(now) >= s.formation_timeout_s:
+                    self._go(now, Phase.TRACK, "formation not reached in time; tracking anyway")
+            elif self._elapsed(now) >= s.track_duration_s:
+                self._go(now, Phase.LAND, f"tracked for {s.track_duration_s:.0f} s")
+                return [*intents, SendCommand(CommandKind.LAND)]
+            return intents
+        if self.phase in (Phase.LAND, Phase.RETURN):
+            down = [u for u in self._ours(fleet) if u.landed and not u.armed]
+            if len(down) == len(self.uav_ids):
+                self._go(now, Phase.DONE, "every UAV landed and disarmed")
+            elif self._elapsed(now) >= s.land_timeout_s:
+                missing = sorted(set(self.uav_ids) - {u.uav_id for u in down})
+                self.failure = f"UAVs {missing} not seen landed and disarmed in time"
+                self._go(now, Phase.FAILED, self.failure)
+            return []
+        return []
+
+    def _watch_losses(self, now: float, fleet: Mapping[int, UavView]) -> None:
+        for uid in self.uav_ids:
+            view = fleet.get(uid)
+            online = view is not None and view.online
+            if not online and uid not in self._lost:
+                self._lost.add(uid)
+                self._notice(now, f"UAV {uid} lost (its companion is gone)")
+            elif online and uid in self._lost:
+                self._lost.discard(uid)
+                self._notice(now, f"UAV {uid} is back")
+
+    def _rejoin(self, now: float, fleet: Mapping[int, UavView]) -> list[Intent]:
+        """A UAV of ours that is airborne but not flying the formation is told to rejoin."""
+        out: list[Intent] = []
+        for u in self._online_ours(fleet):
+            idle = u.lifecycle in (Lifecycle.HOLDING, Lifecycle.READY, Lifecycle.ARMED)
+            if not (idle and u.armed and not u.landed):
+                continue
+            last = self._rejoin_sent.get(u.uav_id, -1e18)
+            if now - last >= self.settings.rejoin_interval_s:
+                self._rejoin_sent[u.uav_id] = now
+                self._notice(now, f"UAV {u.uav_id} told to rejoin the formation")
+                out.append(SendCommand(CommandKind.START_FORMATION, u.uav_id))
+        return out
+
+    @property
+    def lost(self) -> frozenset[int]:
+        return frozenset(self._lost)

@@ -1,0 +1,141 @@
+"""The mission state machine on a virtual clock and a scripted fleet."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import pytest
+
+from gcs.mission import (
+    MakePlan,
+    MissionMachine,
+    MissionSettings,
+    OperatorWord,
+    Phase,
+    SendCommand,
+    UavView,
+)
+from infoswarm.config import load_settings
+from infoswarm.errors import SettingsError
+from protocol.messages import CommandKind, Lifecycle
+
+
+def fleet(n: int, **kw: object) -> dict[int, UavView]:
+    return {i: UavView(uav_id=i, online=True, **kw) for i in range(n)}  # type: ignore[arg-type]
+
+
+def fly_to_track(m: MissionMachine, n: int = 3) -> float:
+    t = 0.0
+    assert m.step(t, fleet(n)) == [MakePlan(tuple(range(n)))]
+    arms = m.plan_ready(t, tuple(range(n)))
+    assert arms == [SendCommand(CommandKind.ARM, i) for i in range(n)]
+    t += 1
+    takeoff = m.step(t, fleet(n, armed=True, landed=False))
+    assert {c.kind for c in takeoff if isinstance(c, SendCommand)} == {CommandKind.TAKEOFF}
+    t += 5
+    go = m.step(t, fleet(n, armed=True, landed=False, at_altitude=True))
+    assert go == [SendCommand(CommandKind.START_FORMATION)]
+    t += 10
+    m.step(t, fleet(n, armed=True, landed=False, lifecycle=Lifecycle.IN_FORMATION,
+                    slot_error_m=0.3))
+    assert m.phase is Phase.TRACK
+    return t
+
+
+def test_a_whole_mission() -> None:
+    s = MissionSettings(uavs_expected=3, track_duration_s=30.0)
+    m = MissionMachine(s, started=0.0)
+    t = fly_to_track(m)
+    assert m.converged and m.converged_at == t
+    assert m.step(t + 29, fleet(3, armed=True, landed=False)) == []
+    assert m.step(t + 30, fleet(3, armed=True, landed=False)) == [SendCommand(CommandKind.LAND)]
+    assert m.phase is Phase.LAND
+    m.step(t + 40, fleet(3, armed=False, landed=True))
+    assert m.phase is Phase.DONE
+    assert [e.phase for e in m.events] == [
+        Phase.CONNECT, Phase.PLAN, Phase.ARM, Phase.TAKEOFF, Phase.FORMATION, Phase.TRACK,
+        Phase.LAND, Phase.DONE,
+    ]
+
+
+def test_not_converging_is_reported_and_tracking_starts() -> None:
+    s = MissionSettings(uavs_expected=2, formation_timeout_s=20.0)
+    m = MissionMachine(s, started=0.0)
+    m.step(0, fleet(2))
+    m.plan_ready(0, (0, 1))
+    m.step(1, fleet(2, armed=True, landed=False))
+    m.step(2, fleet(2, armed=True, landed=False, at_altitude=True))
+    far = fleet(2, armed=True, landed=False, lifecycle=Lifecycle.IN_FORMATION, slot_error_m=0.9)
+    m.step(21, far)
+    assert m.phase is Phase.FORMATION
+    m.step(22, far)
+    assert m.phase is Phase.TRACK and not m.converged
+    assert "not reached" in m.events[-1].reason
+
+
+def test_connect_timeout_flies_with_fewer_or_fails() -> None:
+    s = MissionSettings(uavs_expected=6, uavs_min=2, connect_timeout_s=10.0)
+    m = MissionMachine(s, started=0.0)
+    assert m.step(5, fleet(3)) == []
+    assert m.step(10, fleet(3)) == [MakePlan((0, 1, 2))]
+    m2 = MissionMachine(s, started=0.0)
+    assert m2.step(10, fleet(1)) == [SendCommand(CommandKind.LAND)]
+    assert m2.phase is Phase.FAILED and "only 1 UAVs online" in (m2.failure or "")
+
+
+def test_arm_timeout_fails_and_lands_everyone() -> None:
+    m = MissionMachine(MissionSettings(uavs_expected=2, arm_timeout_s=5.0), started=0.0)
+    m.step(0, fleet(2))
+    m.plan_ready(0, (0, 1))
+    half = fleet(2, armed=True)
+    half[1] = replace(half[1], armed=False)
+    assert m.step(4, half) == []
+    assert m.step(5, half) == [SendCommand(CommandKind.LAND)]
+    assert m.phase is Phase.FAILED and "[1] did not" in (m.failure or "")
+
+
+def test_operator_hold_resume_abort() -> None:
+    m = MissionMachine(MissionSettings(uavs_expected=3), started=0.0)
+    t = fly_to_track(m)
+    assert m.operator(t, OperatorWord.HOLD) == [SendCommand(CommandKind.HOLD)]
+    assert m.phase is Phase.HOLD
+    assert m.operator(t + 1, OperatorWord.RESUME) == [SendCommand(CommandKind.START_FORMATION)]
+    assert m.phase is Phase.FORMATION
+    assert m.operator(t + 2, OperatorWord.ABORT) == [SendCommand(CommandKind.ABORT)]
+    assert m.phase is Phase.LAND and m.aborted
+    m.step(t + 3, fleet(3, landed=True))
+    assert m.phase is Phase.DONE
+    assert m.operator(t + 4, OperatorWord.LAND) == []
+    assert "ended" in m.notices[-1].reason
+
+
+def test_operator_words_that_do_not_apply_are_refused() -> None:
+    m = MissionMachine(MissionSettings(uavs_expected=3), started=0.0)
+    assert m.operator(0, OperatorWord.HOLD) == []
+    assert m.phase is Phase.CONNECT
+    assert m.operator(0, OperatorWord.ABORT) == []
+    assert m.phase is Phase.DONE and m.aborted
+
+
+def test_a_lost_uav_is_reported_and_told_to_rejoin_when_back() -> None:
+    s = MissionSettings(uavs_expected=3, rejoin_interval_s=2.0)
+    m = MissionMachine(s, started=0.0)
+    t = fly_to_track(m)
+    flying = fleet(3, armed=True, landed=False, lifecycle=Lifecycle.IN_FORMATION,
+                   slot_error_m=0.2)
+    gone = dict(flying)
+    gone[1] = replace(gone[1], online=False)
+    assert m.step(t + 1, gone) == []
+    assert m.lost == {1}
+    assert "UAV 1 lost" in m.notices[-1].reason
+    back = dict(flying)
+    back[1] = replace(back[1], lifecycle=Lifecycle.HOLDING)
+    assert m.step(t + 2, back) == [SendCommand(CommandKind.START_FORMATION, 1)]
+    assert m.step(t + 3, back) == []  # rate limited
+    assert m.step(t + 4, back) == [SendCommand(CommandKind.START_FORMATION, 1)]
+    assert m.lost == frozenset()
+
+
+def test_settings_refuse_min_above_expected() -> None:
+    with pytest.raises(SettingsError, match="uavs_min = 7 must be <= uavs_expected = 6"):
+        load_settings(MissionSettings, None, ["uavs_min=7"])
