@@ -20,7 +20,7 @@ from typing import Annotated, Generic, Literal, Self, TypeVar
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
 
 from protocol.keys import MAX_UAV_ID, KeyKind, check_sender
-from protocol.plan import Plan
+from protocol.plan import Plan, Sensor
 
 SCHEMA_VERSION: Literal[1] = 1
 """Version of every message schema here; bumped on any incompatible change."""
@@ -159,6 +159,7 @@ class UavStatus(_Message):
     """One UAV's health, at 1-2 Hz."""
 
     uav_id: UavId
+    sensor: Sensor | None = Field(default=None, description="what this UAV carries")
     lifecycle: Lifecycle
     mode: str = Field(max_length=32, description="the autopilot's flight mode, e.g. 'OFFBOARD'")
     armed: bool

@@ -1,0 +1,62 @@
+"""The fleet registry: who is online, with what sensor, and how far from its slot."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gcs.fleet import FleetRegistry
+from protocol.messages import Lifecycle, UavState, UavStatus
+from protocol.plan import Plan, Sensor
+
+
+def status(uid: int, lifecycle: Lifecycle, armed: bool, sensor: Sensor = Sensor.CAMERA
+           ) -> UavStatus:
+    return UavStatus(uav_id=uid, sensor=sensor, lifecycle=lifecycle, mode="OFFBOARD",
+                     armed=armed, link_age_s=0.1)
+
+
+def state(uid: int, pos: tuple[float, float, float]) -> UavState:
+    return UavState(uav_id=uid, position=pos, velocity=(0.0, 0.0, 0.0), yaw=0.0, stamp=1.0)
+
+
+def test_online_needs_liveliness_and_fresh_status() -> None:
+    reg = FleetRegistry(status_timeout_s=3.0)
+    reg.on_alive(1, True, now=0.0)
+    assert reg.online(0.0) == []  # no status, no state yet
+    reg.on_status(status(1, Lifecycle.READY, False, Sensor.LIDAR), now=1.0)
+    reg.on_state(state(1, (1.0, 2.0, 0.0)), now=1.0)
+    (uav,) = reg.online(2.0)
+    assert uav.sensor is Sensor.LIDAR and uav.position == (1.0, 2.0, 0.0)
+    assert reg.online(4.5) == []  # status 3.5 s old
+    reg.on_status(status(1, Lifecycle.READY, False, Sensor.LIDAR), now=5.0)
+    reg.on_alive(1, False, now=5.0)
+    assert reg.online(5.0) == []
+
+
+def test_views_derive_mission_facts(plan_of_two: Plan) -> None:
+    reg = FleetRegistry()
+    for uid, lc, armed, pos in [(7, Lifecycle.IN_FORMATION, True, (6.0, 0.0, 10.5)),
+                                (8, Lifecycle.LANDED, False, (0.0, 0.0, 0.0))]:
+        reg.on_alive(uid, True, 0.0)
+        reg.on_status(status(uid, lc, armed), 0.0)
+        reg.on_state(state(uid, pos), 0.0)
+    views = reg.views(0.5, plan_of_two, np.array([0.0, 0.0, 10.0]))
+    assert views[7].at_altitude and not views[7].landed
+    assert views[7].slot_error_m == pytest.approx(0.5)
+    assert views[8].landed and not views[8].armed and not views[8].at_altitude
+    assert views[8].slot_error_m == pytest.approx(np.linalg.norm([6.0, 0.0, 10.0]))
+
+
+@pytest.fixture
+def plan_of_two() -> Plan:
+    return Plan.model_validate({
+        "plan_id": "p", "created_unix": 0.0, "variant": "t", "target": (0.0, 0.0, 10.0),
+        "slots": [
+            {"index": 0, "sensor": "camera", "offset": (6.0, 0.0, 0.0), "uav_id": 7},
+            {"index": 1, "sensor": "camera", "offset": (-6.0, 0.0, 0.0), "uav_id": 8},
+        ],
+        "edges": [(0, 1)], "leader": 0,
+        "figures": {"logdet_f": 0.0, "objective_j": 0.0, "gamma": 0.0,
+                    "sinr_mean_db": 0.0, "sinr_min_db": 0.0, "sinr_floor_met": True},
+    })
