@@ -1,0 +1,182 @@
+"""The flip formation (paper Sec. IV-B, Alg. 2): the sector heuristic and the exact search.
+
+The central-symmetry flip moves a UAV to its antipode about the target, ``r -> -r``
+(azimuth + pi, elevation negated). It leaves every per-UAV FIM, hence log det F,
+unchanged. For a ground target the flip is reflected back above the plane:
+``(r_x, r_y, r_z) -> (-r_x, -r_y, r_z)``, which changes F a little.
+
+Problem P2: maximise Gamma over the 2^M flip patterns subject to every UAV's SINR >= the
+floor and every pair >= d_sep apart. Two solvers:
+
+- :func:`sector_search`, the paper's Alg. 2: UAVs binned by yaw into K sectors; in every
+  sector that holds more than one UAV each UAV's flip is tried on the current best
+  formation and kept when it is feasible and raises Gamma (flips accumulate).
+- :func:`exact_search`: every pattern. Gamma of all 2^M patterns costs O(2^M N) by
+  doubling (pattern bit i is UAV i); patterns are then checked for SINR and separation in
+  chunks in order of falling Gamma, and the search stops after the first Gamma level that
+  holds a feasible pattern (pruning). With an even number of directions, a pattern and its
+  complement are congruent (a half turn about the vertical), so only half are visited.
+
+When no pattern is feasible both return the pattern of largest minimum SINR that keeps
+d_sep (ties: larger Gamma), flagged ``floor_met=False``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+
+from gcs.planning.comms import adjacency, received_power, squared_distances, uav_sinr_db
+from gcs.planning.coverage import gamma as coverage_gamma
+from gcs.planning.coverage import gamma_of, intensity
+from gcs.planning.sensors import Array, facing_yaw
+from gcs.planning.settings import CommsSettings, CoverageSettings
+
+Bools = npt.NDArray[np.bool_]
+CHUNK = 4096
+
+
+def flip(r: Array, pattern: Bools, ground: bool = False) -> Array:
+    """Apply a flip pattern ``(..., M)`` to offsets ``(M, 3)`` -> ``(..., M, 3)``."""
+    sign = np.where(pattern[..., None], -1.0, 1.0)
+    if ground:
+        sign = np.concatenate([sign, np.ones_like(sign)], axis=-1)[..., [0, 0, 1]]
+    return r * sign
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One P2 instance: offsets from Alg. 1 and what constrains the flips."""
+
+    r: Array
+    hfov: Array
+    reach: Array
+    coverage: CoverageSettings
+    comms: CommsSettings
+    d_sep_m: float
+    ground: bool = False
+
+
+@dataclass(frozen=True)
+class FlipResult:
+    pattern: tuple[bool, ...]
+    r: Array
+    gamma: float
+    sinr_min_db: float
+    floor_met: bool
+    evaluated: int
+    """how many patterns had their SINR and separation evaluated"""
+
+
+def check_batch(p: Problem, pos: Array) -> tuple[Array, Bools]:
+    """Minimum UAV SINR (dB) and separation held, for formations ``(B, M, 3)``."""
+    d2 = squared_distances(pos)
+    m = pos.shape[-2]
+    off = ~np.eye(m, dtype=bool)
+    sep_ok = np.all(np.where(off, d2, np.inf) >= p.d_sep_m**2 * (1 - 1e-12), axis=(-1, -2))
+    if m < 2:
+        return np.full(pos.shape[0], np.inf), sep_ok
+    sinr = uav_sinr_db(received_power(d2, p.comms), adjacency(pos), p.comms)
+    return sinr.min(axis=-1), sep_ok
+
+
+def _result(p: Problem, pattern: Bools, evaluated: int) -> FlipResult:
+    pos = flip(p.r, pattern, p.ground)
+    sinr_min, _ = check_batch(p, pos[None])
+    g = float(coverage_gamma(pos, p.hfov, p.reach, p.coverage))
+    return FlipResult(tuple(bool(b) for b in pattern), pos, g, float(sinr_min[0]),
+                      bool(sinr_min[0] >= p.comms.sinr_min_db - 1e-9), evaluated)
+
+
+def sector_of(r: Array, sectors: int) -> npt.NDArray[np.int64]:
+    """The paper's sector of each UAV: floor((yaw mod 2 pi) / (2 pi / K))."""
+    theta = np.mod(facing_yaw(r), 2 * np.pi)
+    return np.minimum((theta // (2 * np.pi / sectors)).astype(np.int64), sectors - 1)
+
+
+def sector_search(p: Problem, sectors: int) -> FlipResult:
+    """Alg. 2 as the paper gives it (plus the separation constraint)."""
+    m = p.r.shape[0]
+    best = np.zeros(m, dtype=bool)
+    pos = flip(p.r, best, p.ground)
+    best_gamma = float(coverage_gamma(pos, p.hfov, p.reach, p.coverage))
+    sector = sector_of(p.r, sectors)
+    evaluated = 0
+    for k in range(sectors):
+        members = np.flatnonzero(sector == k)
+        if members.size < 2:
+            continue
+        for i in members:
+            trial = best.copy()
+            trial[i] = not trial[i]
+            pos = flip(p.r, trial, p.ground)
+            sinr_min, sep_ok = check_batch(p, pos[None])
+            evaluated += 1
+            g = float(coverage_gamma(pos, p.hfov, p.reach, p.coverage))
+            if sep_ok[0] and sinr_min[0] >= p.comms.sinr_min_db - 1e-9 and g > best_gamma:
+                best, best_gamma = trial, g
+    return _result(p, best, evaluated)
+
+
+def _patterns(indices: npt.NDArray[np.int64], m: int) -> Bools:
+    return ((indices[:, None] >> np.arange(m)) & 1).astype(bool)
+
+
+def all_gammas(p: Problem) -> Array:
+    """Gamma of every flip pattern, index bit i = UAV i flipped, shape (2^M,)."""
+    q0 = intensity(p.r, p.hfov, p.reach, p.coverage)
+    q1 = intensity(flip(p.r, np.ones(p.r.shape[0], bool), p.ground), p.hfov, p.reach,
+                   p.coverage)
+    phi = np.zeros((1, q0.shape[1]))
+    for i in range(p.r.shape[0]):
+        phi = np.concatenate([phi + q0[i], phi + q1[i]])
+    return gamma_of(phi)
+
+
+def _top(mask: Bools, keys: tuple[npt.NDArray[Any], ...]) -> tuple[float, float, int, int]:
+    """The lexicographically largest (primary key first) of the masked entries."""
+    idx = np.flatnonzero(mask)
+    j = idx[np.lexsort(tuple(k[idx] for k in reversed(keys)))[-1]]
+    return (float(keys[0][j]), float(keys[1][j]), int(keys[2][j]), int(keys[3][j]))
+
+
+def exact_search(p: Problem, max_uavs: int = 20) -> FlipResult:
+    """P2 over every flip pattern, pruned by Gamma level; see the module docstring."""
+    m = p.r.shape[0]
+    if m > max_uavs:
+        raise ValueError(f"exact flip search is capped at {max_uavs} UAVs, got {m}")
+    gammas = np.round(all_gammas(p), 10)  # equal Gammas compare equal (tie-breaks)
+    index = np.arange(gammas.size, dtype=np.int64)
+    if p.coverage.directions % 2 == 0 and m > 1:
+        index = index[index < (1 << (m - 1))]  # the complement is congruent
+    order = index[np.argsort(-gammas[index], kind="stable")]
+    floor = p.comms.sinr_min_db - 1e-9
+    best: tuple[float, float, int, int] | None = None  # (gamma, sinr, -flips, -index)
+    fallback: tuple[float, float, int, int] | None = None  # (sinr, gamma, -flips, -index)
+    evaluated = 0
+    for start in range(0, order.size, CHUNK):
+        chunk = order[start:start + CHUNK]
+        if best is not None and gammas[chunk[0]] < best[0] - 1e-12:
+            break
+        pats = _patterns(chunk, m)
+        sinr_min, sep_ok = check_batch(p, flip(p.r, pats, p.ground))
+        evaluated += chunk.size
+        flips = pats.sum(axis=1)
+        g = gammas[chunk]
+        feasible = sep_ok & (sinr_min >= floor)
+        if feasible.any():
+            top = _top(feasible, (g, sinr_min, -flips, -chunk))
+            best = top if best is None else max(best, top)
+        if sep_ok.any():
+            top = _top(sep_ok, (sinr_min, g, -flips, -chunk))
+            fallback = top if fallback is None else max(fallback, top)
+    if best is not None:
+        chosen = -best[3]
+    elif fallback is not None:
+        chosen = -fallback[3]
+    else:
+        chosen = 0  # no pattern keeps d_sep: report Alg. 1's own formation, flagged
+    return _result(p, _patterns(np.array([chosen]), m)[0], evaluated)

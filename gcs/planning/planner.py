@@ -1,0 +1,174 @@
+"""``plan_formation``: allocation, flip formations, baselines, as :class:`protocol.plan.Plan`.
+
+Variants (keys of ``PlanningResult.variants``), all computed on every call:
+
+- ``alg1``: the greedy allocation, as chosen (paper Alg. 1);
+- ``alg2_sector``: the paper's sector heuristic on it (Alg. 2);
+- ``alg2_exact``: the exact search over all 2^M flip patterns;
+- ``ground``: Alg. 1 on the el >= 0 half of V, then the exact search with the ground flip
+  (no UAV below the target);
+- ``uniform``: the uniform enclosure baseline;
+- ``refined``: the refinement beyond the paper (:mod:`gcs.planning.refine`), started from
+  ``alg2_exact``, or from ``ground`` (with el >= 0 only) when ``settings.ground``.
+
+``PlanningResult.plan`` is ``variants[settings.recommended]`` (default ``refined``); with
+``settings.ground`` a recommended variant that puts a UAV below the target is replaced by
+``ground``. The hemispherical baseline is a mean over random formations, so it is a row of
+figures (``figures["hemispherical"]``), not a plan.
+
+Leader rule: the slot of highest degree in the communication graph (it reaches the most
+followers directly), ties to the slot nearest the formation's centroid, then the lowest
+index.
+
+The function is pure: same settings, same result (seeded generators; ``created_unix`` is an
+argument, the plan id a hash of the settings and the variant).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+from gcs.planning.allocation import Allocation, Limits, greedy
+from gcs.planning.comms import adjacency, edges_of
+from gcs.planning.coverage import sensor_fov
+from gcs.planning.enclosure import hemispherical_draws, uniform_enclosure
+from gcs.planning.figures import FormationFigures, formation_figures, mean_figures
+from gcs.planning.formation import FlipResult, Problem, exact_search, sector_search
+from gcs.planning.grid import CandidateSet, default_candidates
+from gcs.planning.refine import refine
+from gcs.planning.sensors import LIDAR, SENSOR_NAMES, Array, prior_information
+from gcs.planning.settings import PlanSettings
+from infoswarm.errors import PlanningError
+from protocol.plan import Plan, PlanFigures, Sensor, Slot
+
+VARIANTS = ("alg1", "alg2_sector", "alg2_exact", "ground", "uniform", "refined")
+
+
+@dataclass(frozen=True)
+class Formation:
+    """Offsets from the target and sensors of one formation, before it becomes a Plan."""
+
+    r: Array
+    sensor: npt.NDArray[np.int8]
+    ground: bool = False
+
+
+@dataclass(frozen=True)
+class PlanningResult:
+    settings: PlanSettings
+    variants: dict[str, Plan]
+    figures: dict[str, FormationFigures]
+    """figures of every variant, and of "hemispherical" (mean of the random draws)"""
+    plan: Plan
+    allocation: Allocation
+    """Alg. 1's choice on the air candidate set"""
+    formations: dict[str, Formation]
+    flips: dict[str, FlipResult]
+    notes: tuple[str, ...] = field(default=())
+
+
+def limits_of(s: PlanSettings) -> Limits:
+    a = s.allocation
+    return Limits(a.n_max, a.d_sep_m, s.sensors.camera.fleet_max, s.sensors.lidar.fleet_max)
+
+
+def allocate(c: CandidateSet, s: PlanSettings) -> Allocation:
+    alloc = greedy(c, prior_information(s.prior.sigma_m), limits_of(s),
+                   threshold=s.allocation.threshold)
+    if len(alloc.chosen) < 2:
+        raise PlanningError(
+            f"Alg. 1 chose {len(alloc.chosen)} UAV(s); a formation needs at least 2: lower "
+            "allocation.threshold or the costs, or raise the fleet caps")
+    return alloc
+
+
+def flip_problem(f: Formation, s: PlanSettings) -> Problem:
+    hfov, reach = sensor_fov(f.sensor, s)
+    return Problem(f.r, hfov, reach, s.coverage, s.comms, s.allocation.d_sep_m, f.ground)
+
+
+def choose_leader(r: Array, adj: npt.NDArray[np.bool_]) -> int:
+    degree = adj.sum(axis=1)
+    gap = np.linalg.norm(r - r.mean(axis=0), axis=1)
+    order = np.lexsort((np.arange(r.shape[0]), gap, -degree))
+    return int(order[0])
+
+
+def to_plan(name: str, f: Formation, figs: FormationFigures, s: PlanSettings,
+            created_unix: float) -> Plan:
+    adj = adjacency(f.r[None])[0]
+    digest = hashlib.sha256((s.model_dump_json() + name).encode()).hexdigest()[:12]
+    slots = tuple(
+        Slot(index=i, sensor=Sensor(SENSOR_NAMES[int(f.sensor[i])]),
+             offset=(float(f.r[i, 0]), float(f.r[i, 1]), float(f.r[i, 2])))
+        for i in range(f.r.shape[0]))
+    return Plan(
+        plan_id=f"{name}-{digest}", created_unix=created_unix, variant=name, ground=f.ground,
+        target=s.target_enu_m, slots=slots, edges=edges_of(adj),
+        leader=choose_leader(f.r, adj),
+        figures=PlanFigures(logdet_f=figs.logdet_f, objective_j=figs.objective_j,
+                            gamma=figs.gamma, sinr_mean_db=figs.sinr_mean_db,
+                            sinr_min_db=figs.sinr_min_db, sinr_floor_met=figs.floor_met))
+
+
+def plan_formation(settings: PlanSettings, created_unix: float = 0.0) -> PlanningResult:
+    """Plan every variant; see the module docstring."""
+    s = settings
+    rng = np.random.default_rng(s.comms.seed)
+    air_v = default_candidates(s)
+    ground_v = default_candidates(s, above_only=True)
+    alloc = allocate(air_v, s)
+    idx = np.array(alloc.chosen)
+    alg1 = Formation(air_v.r[idx], air_v.sensor[idx])
+    g_alloc = allocate(ground_v, s)
+    g_idx = np.array(g_alloc.chosen)
+    ground_start = Formation(ground_v.r[g_idx], ground_v.sensor[g_idx], ground=True)
+
+    notes: list[str] = []
+    fm = s.formation
+    flips = {
+        "alg2_sector": sector_search(flip_problem(alg1, s), fm.sectors),
+        "alg2_exact": exact_search(flip_problem(alg1, s), fm.exact_max_uavs),
+        "ground": exact_search(flip_problem(ground_start, s), fm.exact_max_uavs),
+    }
+    formations: dict[str, Formation] = {"alg1": alg1}
+    for name, res in flips.items():
+        formations[name] = Formation(res.r, formations["alg1"].sensor if name != "ground"
+                                     else ground_start.sensor, ground=name == "ground")
+        if not res.floor_met:
+            notes.append(f"{name}: no flip pattern meets the SINR floor "
+                         f"({s.comms.sinr_min_db} dB); fell back to the largest minimum SINR")
+    formations["uniform"] = Formation(uniform_enclosure(alg1.r), alg1.sensor)
+    base = formations["ground"] if s.ground else formations["alg2_exact"]
+    pool = ground_v if s.ground else air_v
+    refined = refine(base.r, base.sensor, pool, s, target_logdet=alloc.logdet_f
+                     if not s.ground else g_alloc.logdet_f)
+    formations["refined"] = Formation(refined, base.sensor, ground=s.ground)
+
+    figures = {name: formation_figures(f.r, f.sensor, s, rng) for name, f in formations.items()}
+    draws = hemispherical_draws(ground_v, alg1.sensor, s.allocation.d_sep_m,
+                                fm.hemispherical_draws, np.random.default_rng(fm.seed))
+    if draws:
+        figures["hemispherical"] = mean_figures(
+            [formation_figures(r, alg1.sensor, s, rng) for r in draws])
+    if len(draws) < fm.hemispherical_draws:
+        notes.append(f"hemispherical: only {len(draws)} of {fm.hemispherical_draws} random "
+                     "formations fit the grid with d_sep")
+    n_lidar = int(np.sum(alg1.sensor == LIDAR))
+    notes.append(
+        f"Alg. 1 chose {n_lidar} LiDAR + {alg1.r.shape[0] - n_lidar} cameras; the paper "
+        "reports 2 LiDAR + 4 cameras, which does not follow from its printed covariances "
+        "(spec, UAV-sensor allocation)")
+    variants = {name: to_plan(name, formations[name], figures[name], s, created_unix)
+                for name in VARIANTS}
+    chosen = s.recommended
+    if s.ground and np.any(formations[chosen].r[:, 2] < -1e-9):
+        notes.append(f"recommended '{chosen}' puts a UAV below a ground target: 'ground' used")
+        chosen = "ground"
+    return PlanningResult(settings=s, variants=variants, figures=figures,
+                          plan=variants[chosen], allocation=alloc, formations=formations,
+                          flips=flips, notes=tuple(notes))
