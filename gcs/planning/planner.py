@@ -39,7 +39,7 @@ from gcs.planning.enclosure import hemispherical_draws, uniform_enclosure
 from gcs.planning.figures import FormationFigures, formation_figures, mean_figures
 from gcs.planning.formation import FlipResult, Problem, exact_search, sector_search
 from gcs.planning.grid import CandidateSet, default_candidates
-from gcs.planning.refine import refine
+from gcs.planning.refine import refine, snap
 from gcs.planning.sensors import LIDAR, SENSOR_NAMES, Array, prior_information
 from gcs.planning.settings import PlanSettings
 from infoswarm.errors import PlanningError
@@ -145,8 +145,10 @@ def plan_formation(settings: PlanSettings, created_unix: float = 0.0) -> Plannin
     formations["uniform"] = Formation(uniform_enclosure(alg1.r), alg1.sensor)
     base = formations["ground"] if s.ground else formations["alg2_exact"]
     pool = ground_v if s.ground else air_v
-    refined = refine(base.r, base.sensor, pool, s, target_logdet=alloc.logdet_f
-                     if not s.ground else g_alloc.logdet_f)
+    starts = [base.r, snap(uniform_enclosure(base.r), base.sensor, pool,
+                           s.allocation.d_sep_m)]
+    refined = refine(starts, base.sensor, pool, s,
+                     target_logdet=g_alloc.logdet_f if s.ground else alloc.logdet_f)
     formations["refined"] = Formation(refined, base.sensor, ground=s.ground)
 
     figures = {name: formation_figures(f.r, f.sensor, s, rng) for name, f in formations.items()}

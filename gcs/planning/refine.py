@@ -1,9 +1,10 @@
 """Refinement beyond the paper: single-UAV moves to other points of V.
 
 On this model the flips are a small space and Alg. 1 has many near-ties, so a formation
-with the same information and better geometry usually exists elsewhere in V. Starting from
-a flip formation, each round evaluates, in one batch, every move of one UAV to another
-candidate of V with the same sensor, and keeps the best move by
+with the same information and better geometry usually exists elsewhere in V. Two starts:
+the exact flip formation, and the uniform enclosure snapped to V (each UAV to the nearest
+free candidate of its sensor). From each start, each round evaluates, in one batch, every
+move of one UAV to another candidate of V with the same sensor, and keeps the best move by
 
     (SINR floor met, Gamma, minimum SINR)     (lexicographic, larger is better)
 
@@ -19,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 import numpy.typing as npt
 
+from gcs.planning.allocation import exclude_after_pick
 from gcs.planning.comms import adjacency, received_power, squared_distances, uav_sinr_db
 from gcs.planning.coverage import gamma_of, intensity, sensor_fov
 from gcs.planning.grid import CandidateSet
@@ -34,9 +36,34 @@ def _sinr_min(pos: Array, s: PlanSettings) -> Array:
     return out
 
 
-def refine(r0: Array, sensor: npt.NDArray[np.int8], pool: CandidateSet, s: PlanSettings,
-           target_logdet: float) -> Array:
-    """Offsets of the refined formation (same sensors, same order as ``r0``)."""
+def snap(r: Array, sensor: npt.NDArray[np.int8], pool: CandidateSet, d_sep_m: float) -> Array:
+    """Each UAV, in order, to the nearest free candidate of its sensor (d_sep kept)."""
+    free = np.ones(pool.size, dtype=bool)
+    out = r.copy()
+    for i in range(r.shape[0]):
+        gap = np.where(free & (pool.sensor == sensor[i]),
+                       np.sum((pool.r - r[i]) ** 2, axis=1), np.inf)
+        v = int(np.argmin(gap))
+        if not np.isfinite(gap[v]):
+            return r
+        out[i] = pool.r[v]
+        exclude_after_pick(pool, free, v, d_sep_m)
+    return out
+
+
+def refine(starts: list[Array], sensor: npt.NDArray[np.int8], pool: CandidateSet,
+           s: PlanSettings, target_logdet: float) -> Array:
+    """The best local optimum over several starts (same sensors and order as each start).
+
+    Best: the largest key, then the larger log det F.
+    """
+    found = [_climb(r0, sensor, pool, s, target_logdet) for r0 in starts]
+    return max(found, key=lambda t: (t[1], t[2]))[0]
+
+
+def _climb(r0: Array, sensor: npt.NDArray[np.int8], pool: CandidateSet, s: PlanSettings,
+           target_logdet: float) -> tuple[Array, Key, float]:
+    """Hill-climb from ``r0``: the formation reached, its key and its log det F."""
     cam, lid = s.sensors.camera, s.sensors.lidar
     floor = s.comms.sinr_min_db - 1e-9
     tol = s.formation.refine_logdet_tolerance
@@ -78,4 +105,7 @@ def refine(r0: Array, sensor: npt.NDArray[np.int8], pool: CandidateSet, s: PlanS
         f_uav[i] = pool.f[v]
         q_uav[i] = q_pool[v]
         key = cand
-    return r
+    ld_end = float(logdet(f0 + f_uav.sum(axis=0)))
+    if ld_end < need:
+        return r0, (False, -np.inf, -np.inf), ld_end  # the start itself breaks the bound
+    return r, key, ld_end

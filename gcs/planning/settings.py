@@ -165,6 +165,11 @@ class PlanSettings(_Settings):
     recommended: Variant = Field(default="refined", description="the variant result.plan is")
     sensors: SensorSettings = SensorSettings()
     grid: GridSettings = GridSettings()
+    exhaustive_grid: GridSettings = Field(
+        default=GridSettings(d_min_m=6.0, d_max_m=6.0, az_step_deg=60.0, el_step_deg=40.0),
+        description="small grid (12 points, 24 candidates) where exhaustive search fits; "
+        "greedy is compared with the optimum there (beyond the paper)",
+    )
     allocation: AllocationSettings = AllocationSettings()
     prior: PriorSettings = PriorSettings()
     coverage: CoverageSettings = CoverageSettings()
@@ -181,16 +186,17 @@ class PlanSettings(_Settings):
 
 def cross_field_problems(s: PlanSettings) -> list[FieldProblem]:
     """Checks that need more than one field; each names the field, value and allowed range."""
-    g = s.grid
     out: list[FieldProblem] = []
-    if g.el_min_deg > g.el_max_deg:
-        out.append(FieldProblem("grid.el_min_deg", g.el_min_deg,
-                                f"must be <= grid.el_max_deg ({g.el_max_deg})"))
-    if g.d_min_m > g.d_max_m:
-        out.append(FieldProblem("grid.d_min_m", g.d_min_m,
-                                f"must be <= grid.d_max_m ({g.d_max_m})"))
+    for name, grid in (("grid", s.grid), ("exhaustive_grid", s.exhaustive_grid)):
+        if grid.el_min_deg > grid.el_max_deg:
+            out.append(FieldProblem(f"{name}.el_min_deg", grid.el_min_deg,
+                                    f"must be <= {name}.el_max_deg ({grid.el_max_deg})"))
+        if grid.d_min_m > grid.d_max_m:
+            out.append(FieldProblem(f"{name}.d_min_m", grid.d_min_m,
+                                    f"must be <= {name}.d_max_m ({grid.d_max_m})"))
     if out:
         return out
+    g = s.grid
     cam, lid = s.sensors.camera, s.sensors.lidar
     reach = max(cam.range_max_m, lid.range_max_m)
     if g.d_min_m > reach:
