@@ -27,7 +27,8 @@ MAX_ASSIGNMENTS = 3**13
 def conflicts(c: CandidateSet, d_sep_m: float) -> npt.NDArray[np.bool_]:
     """``(n, n)``: candidates that cannot both be chosen (same point or closer than d_sep)."""
     gap2 = np.sum((c.r[:, None, :] - c.r[None, :, :]) ** 2, axis=-1)
-    out = (c.point[:, None] == c.point[None, :]) | (gap2 < d_sep_m**2 * (1 - 1e-12))
+    out: npt.NDArray[np.bool_] = (c.point[:, None] == c.point[None, :]) | (
+        gap2 < d_sep_m**2 * (1 - 1e-12))
     np.fill_diagonal(out, False)
     return out
 
