@@ -111,7 +111,7 @@ def reference_gain(comms: CommsSettings) -> float:
 def received_power(d2: Array, comms: CommsSettings) -> Array:
     """p = P_tx rho0 d^-alpha, watts; zero on the diagonal."""
     m = d2.shape[-1]
-    safe = np.where(np.eye(m, dtype=bool), 1.0, d2)
+    safe = np.where(np.eye(m, dtype=bool), 1.0, np.maximum(d2, 1e-12))  # coincident: huge
     p = reference_gain(comms) * safe ** (-comms.path_loss_exponent / 2)
     return np.where(np.eye(m, dtype=bool), 0.0, p)
 

@@ -1,0 +1,119 @@
+"""Measurement Jacobians against central finite differences; the flip leaves F unchanged."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+
+from gcs.planning.formation import flip
+from gcs.planning.grid import spherical_to_enu
+from gcs.planning.sensors import (
+    CAMERA,
+    LIDAR,
+    camera_jacobian,
+    camera_measurement,
+    facing_yaw,
+    fisher,
+    lidar_jacobian,
+    lidar_measurement,
+    logdet,
+    prior_information,
+    whitened_jacobians,
+)
+from gcs.planning.settings import CameraSettings, LidarSettings
+
+STEP = 1e-5  # m; central differences are O(h^2) accurate
+
+
+def random_uavs(rng: np.random.Generator, n: int) -> np.ndarray:
+    d = rng.uniform(4.0, 15.0, n)
+    az = rng.uniform(-np.pi, np.pi, n)
+    el = np.radians(rng.uniform(-30.0, 30.0, n))
+    return spherical_to_enu(d, az, el)
+
+
+def central_difference(
+    h: Callable[[np.ndarray], np.ndarray], target: np.ndarray, wrap_row: int | None = None
+) -> np.ndarray:
+    cols = []
+    for k in range(3):
+        e = np.zeros(3)
+        e[k] = STEP
+        diff = h(target + e) - h(target - e)
+        if wrap_row is not None:  # an angle: +-pi jumps are not derivatives
+            diff[..., wrap_row] = np.angle(np.exp(1j * diff[..., wrap_row]))
+        cols.append(diff / (2 * STEP))
+    return np.stack(cols, axis=-1)
+
+
+def test_camera_jacobian_matches_finite_differences() -> None:
+    rng = np.random.default_rng(1)
+    cam = CameraSettings()
+    uav = random_uavs(rng, 200)
+    yaw = facing_yaw(uav)  # the yaw belongs to the UAV: fixed while the target moves
+    target = rng.normal(0.0, 0.5, (200, 3))  # off the optical axis, as a real target is
+    numeric = central_difference(lambda t: camera_measurement(t, uav, yaw, cam), target)
+    analytic = camera_jacobian(target, uav, yaw, cam)
+    np.testing.assert_allclose(analytic, numeric, rtol=1e-6, atol=1e-6 * np.abs(analytic).max())
+
+
+def test_lidar_jacobian_matches_finite_differences() -> None:
+    rng = np.random.default_rng(2)
+    uav = random_uavs(rng, 200)
+    target = rng.normal(0.0, 0.5, (200, 3))
+    numeric = central_difference(lambda t: lidar_measurement(t, uav), target, wrap_row=1)
+    analytic = lidar_jacobian(target, uav)
+    np.testing.assert_allclose(analytic, numeric, rtol=1e-6, atol=1e-9)
+
+
+def test_camera_jacobian_is_the_papers_o_cam_on_axis() -> None:
+    """With the target on the optical axis the Jacobian is the paper's O_cam (eq. csdh...)."""
+    cam = CameraSettings()
+    r = spherical_to_enu(np.array([7.0]), np.array([0.7]), np.radians([15.0]))
+    yaw = facing_yaw(r)[0]
+    rx, ry, rz = r[0]
+    z = np.cos(yaw) * rx + np.sin(yaw) * ry  # the paper's Z_i (negative: behind its axis)
+    paper = np.array([[-cam.fx * ry / z**2, cam.fx * rx / z**2, 0.0],
+                      [-cam.fy * np.cos(yaw) * rz / z**2, -cam.fy * np.sin(yaw) * rz / z**2,
+                       cam.fy / z]])
+    ours = camera_jacobian(np.zeros((1, 3)), r, facing_yaw(r), cam)[0]
+    np.testing.assert_allclose(ours, paper, rtol=1e-12)
+
+
+@pytest.mark.parametrize("sensor", [CAMERA, LIDAR])
+def test_flip_leaves_log_det_unchanged(sensor: int) -> None:
+    rng = np.random.default_rng(3 + sensor)
+    cam, lid = CameraSettings(), LidarSettings()
+    f0 = prior_information(5.0)
+    for _ in range(50):
+        m = int(rng.integers(1, 12))
+        r = random_uavs(rng, m)
+        kinds = np.full(m, sensor, dtype=np.int8)
+        pattern = rng.random(m) < 0.5
+        before = fisher(whitened_jacobians(r, kinds, cam, lid))
+        after = fisher(whitened_jacobians(flip(r, pattern), kinds, cam, lid))
+        np.testing.assert_allclose(after, before, rtol=1e-9, atol=1e-9 * np.abs(before).max())
+        ld0, ld1 = logdet(f0 + before.sum(0)), logdet(f0 + after.sum(0))
+        assert abs(ld1 - ld0) <= 1e-9 * abs(ld0)
+
+
+def test_ground_flip_changes_camera_information() -> None:
+    """The ground flip (el kept) is not a symmetry of F: the planner must report the change."""
+    cam, lid = CameraSettings(), LidarSettings()
+    r = spherical_to_enu(np.array([6.0]), np.array([0.3]), np.radians([20.0]))
+    kinds = np.array([CAMERA], dtype=np.int8)
+    a = fisher(whitened_jacobians(r, kinds, cam, lid))[0]
+    b = fisher(whitened_jacobians(flip(r, np.array([True]), ground=True), kinds, cam, lid))[0]
+    assert not np.allclose(a, b, rtol=1e-3)
+
+
+def test_lidar_noise_reads_degrees() -> None:
+    """Spec: the angular Q_lidar entries are deg^2; the range row is in m^2."""
+    from gcs.planning.sensors import lidar_noise
+
+    q = lidar_noise(LidarSettings())
+    assert q[0, 0] == pytest.approx(0.1)
+    assert q[1, 1] == pytest.approx(0.02 * (np.pi / 180) ** 2)
+    assert q[2, 2] == pytest.approx(0.015 * (np.pi / 180) ** 2)
