@@ -130,3 +130,53 @@ def greedy(
             available &= c.sensor != s
     result = evaluate(c, chosen, f0)
     return Allocation(result.chosen, result.logdet_f, result.objective_j, tuple(gains))
+
+
+def _free_of(c: CandidateSet, others: Sequence[int], limits: Limits) -> npt.NDArray[np.bool_]:
+    """Candidates that can join ``others`` (separation, one per point, fleet caps)."""
+    free = np.ones(c.size, dtype=bool)
+    for v in others:
+        exclude_after_pick(c, free, v, limits.d_sep_m)
+    for sensor in (CAMERA, LIDAR):
+        cap = limits.cap(sensor)
+        if cap is not None and sum(int(c.sensor[v]) == sensor for v in others) >= cap:
+            free &= c.sensor != sensor
+    return free
+
+
+def local_search(c: CandidateSet, f0: Array, limits: Limits, start: Allocation,
+                 max_moves: int = 100) -> Allocation:
+    """Beyond the paper: improve J from ``start`` by add, remove and swap moves.
+
+    J is not monotone (the costs), and Alg. 1 cannot take back a pick: with the defaults
+    its first pick, the one LiDAR, is worth less than its cost once cameras are in. Each
+    round evaluates every move in batch (a swap of chosen i for candidate v costs one 3x3
+    determinant of ``F - F_i + F_v``) and takes the best; it stops when none raises J.
+    """
+    chosen = list(start.chosen)
+    current = evaluate(c, chosen, f0).objective_j
+    for _ in range(max_moves):
+        f = swarm_fim(c, chosen, f0)
+        best_j, best_set = current, None
+        if len(chosen) < limits.n_max:  # add
+            j_add = logdet(f[None] + c.f) - c.cost - c.cost[chosen].sum()
+            j_add = np.where(_free_of(c, chosen, limits), j_add, -np.inf)
+            v = int(np.argmax(j_add))
+            if j_add[v] > best_j:
+                best_j, best_set = float(j_add[v]), [*chosen, v]
+        for i, u in enumerate(chosen):
+            rest = chosen[:i] + chosen[i + 1:]
+            base_cost = c.cost[rest].sum() if rest else 0.0
+            if rest:  # remove
+                j_rm = float(logdet(f - c.f[u])) - base_cost
+                if j_rm > best_j:
+                    best_j, best_set = j_rm, rest
+            j_sw = logdet((f - c.f[u])[None] + c.f) - c.cost - base_cost  # swap u -> v
+            j_sw = np.where(_free_of(c, rest, limits), j_sw, -np.inf)
+            v = int(np.argmax(j_sw))
+            if j_sw[v] > best_j:
+                best_j, best_set = float(j_sw[v]), [*rest, v]
+        if best_set is None or best_j <= current + 1e-12:
+            break
+        chosen, current = best_set, best_j
+    return evaluate(c, chosen, f0)

@@ -34,12 +34,13 @@ import numpy.typing as npt
 
 from gcs.planning.allocation import Allocation, Limits, greedy
 from gcs.planning.comms import adjacency, edges_of
+from gcs.planning.coverage import gamma as coverage_gamma
 from gcs.planning.coverage import sensor_fov
 from gcs.planning.enclosure import hemispherical_draws, uniform_enclosure
 from gcs.planning.figures import FormationFigures, formation_figures, mean_figures
 from gcs.planning.formation import FlipResult, Problem, exact_search, sector_search
 from gcs.planning.grid import CandidateSet, default_candidates
-from gcs.planning.refine import refine, snap
+from gcs.planning.refine import refine, refine_pool
 from gcs.planning.sensors import LIDAR, SENSOR_NAMES, Array, prior_information
 from gcs.planning.settings import PlanSettings
 from infoswarm.errors import PlanningError
@@ -144,14 +145,18 @@ def plan_formation(settings: PlanSettings, created_unix: float = 0.0) -> Plannin
                          f"({s.comms.sinr_min_db} dB); fell back to the largest minimum SINR")
     formations["uniform"] = Formation(uniform_enclosure(alg1.r), alg1.sensor)
     base = formations["ground"] if s.ground else formations["alg2_exact"]
-    pool = ground_v if s.ground else air_v
-    starts = [base.r, snap(uniform_enclosure(base.r), base.sensor, pool,
-                           s.allocation.d_sep_m)]
-    refined = refine(starts, base.sensor, pool, s,
-                     target_logdet=g_alloc.logdet_f if s.ground else alloc.logdet_f)
-    formations["refined"] = Formation(refined, base.sensor, ground=s.ground)
+    hfov, reach = sensor_fov(base.sensor, s)
+    uniform_gamma = float(coverage_gamma(formations["uniform"].r, hfov, reach, s.coverage))
+    refined = refine(base.r, base.sensor, refine_pool(s, above_only=s.ground), s,
+                     target_logdet=g_alloc.logdet_f if s.ground else alloc.logdet_f,
+                     gamma_goal=round(uniform_gamma, 10) + 1e-9)
+    formations["refined"] = Formation(refined.r, base.sensor, ground=s.ground)
+    notes.append(f"refined: best climb started from the {refined.start}, "
+                 f"{refined.moves} move(s)")
 
     figures = {name: formation_figures(f.r, f.sensor, s, rng) for name, f in formations.items()}
+    notes.append(f"ground: the ground flips changed log det F from {g_alloc.logdet_f:.4f} "
+                 f"(Alg. 1 on el >= 0) to {figures['ground'].logdet_f:.4f}")
     draws = hemispherical_draws(ground_v, alg1.sensor, s.allocation.d_sep_m,
                                 fm.hemispherical_draws, np.random.default_rng(fm.seed))
     if draws:

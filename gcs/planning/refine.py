@@ -1,21 +1,30 @@
-"""Refinement beyond the paper: single-UAV moves to other points of V.
+"""Refinement beyond the paper: search past the flips for better geometry at the same F.
 
-On this model the flips are a small space and Alg. 1 has many near-ties, so a formation
-with the same information and better geometry usually exists elsewhere in V. Two starts:
-the exact flip formation, and the uniform enclosure snapped to V (each UAV to the nearest
-free candidate of its sensor). From each start, each round evaluates, in one batch, every
-move of one UAV to another candidate of V with the same sensor, and keeps the best move by
+On this model the flips are a small space and Alg. 1 has many near-ties, so formations
+with the same information and better coverage and links exist elsewhere. The refinement
+keeps the sensors and searches a candidate pool: the grid of V with a finer azimuth step
+(``formation.refine_az_step_deg``, default 5 deg, half the spacing of the coverage
+directions, so a UAV can sit midway between two directions).
+
+Starts: the exact flip formation, and the best ``refine_starts`` of the uniform enclosure
+turned by every multiple of the pool's azimuth step over one spacing, each snapped to the
+pool (every UAV to the nearest free candidate of its sensor). From each start, each round
+evaluates, in one batch, every move of one UAV to another pool candidate with the same
+sensor and takes the best by
 
     (SINR floor met, Gamma, minimum SINR)     (lexicographic, larger is better)
 
 among the moves that keep log det F within ``refine_logdet_tolerance`` (relative) of the
-reference (Alg. 1's), every pair ``d_sep`` apart and one UAV per grid point. It stops when
-no move improves the key or after ``refine_max_moves`` moves. log det F of a move is a rank
+reference (Alg. 1's), every pair ``d_sep`` apart and one UAV per point; it stops when no
+move improves the key or after ``refine_max_moves`` moves. log det F of a move is a rank
 update of the current F; Gamma a difference of per-direction intensities; the SINR is
-evaluated with the graph of each moved formation.
+evaluated with the communication graph of each moved formation.
 """
 
 from __future__ import annotations
+
+import math
+from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
@@ -23,21 +32,48 @@ import numpy.typing as npt
 from gcs.planning.allocation import exclude_after_pick
 from gcs.planning.comms import adjacency, received_power, squared_distances, uav_sinr_db
 from gcs.planning.coverage import gamma_of, intensity, sensor_fov
-from gcs.planning.grid import CandidateSet
+from gcs.planning.enclosure import uniform_enclosure
+from gcs.planning.grid import CandidateSet, candidates, grid_points
 from gcs.planning.sensors import Array, fisher, logdet, prior_information, whitened_jacobians
 from gcs.planning.settings import PlanSettings
 
-Key = tuple[bool, float, float]
+Key = tuple[float, float, float, float]
+SOFT_DB = 0.5  # phase B's soft minimum temperature, dB
+WORST: Key = (-math.inf, -math.inf, -math.inf, -math.inf)
 
 
-def _sinr_min(pos: Array, s: PlanSettings) -> Array:
+@dataclass(frozen=True)
+class Refined:
+    r: Array
+    start: str
+    """which start the winning climb began from"""
+    moves: int
+
+
+def refine_pool(s: PlanSettings, above_only: bool) -> CandidateSet:
+    """The grid of V with the refinement's azimuth step."""
+    grid = s.grid.model_copy(update={"az_step_deg": s.formation.refine_az_step_deg})
+    pts = grid_points(grid)
+    if above_only:
+        pts = pts[pts[:, 2] >= -1e-9]
+    return candidates(pts, s)
+
+
+def _sinr_min(pos: Array, s: PlanSettings, soft_db: float = 0.0) -> Array:
+    """Minimum UAV SINR (dB) of each formation; with ``soft_db`` > 0 a soft minimum
+    (``-t log sum exp(-x / t)``), which rewards raising the second-worst UAV too."""
     d2 = squared_distances(pos)
-    out: Array = uav_sinr_db(received_power(d2, s.comms), adjacency(pos), s.comms).min(-1)
+    per = uav_sinr_db(received_power(d2, s.comms), adjacency(pos), s.comms)
+    lo: Array = per.min(-1)
+    if soft_db <= 0:
+        return lo
+    out: Array = lo - soft_db * np.log(np.exp(-(per - lo[..., None]) / soft_db).sum(-1))
     return out
 
 
-def snap(r: Array, sensor: npt.NDArray[np.int8], pool: CandidateSet, d_sep_m: float) -> Array:
-    """Each UAV, in order, to the nearest free candidate of its sensor (d_sep kept)."""
+def snap(r: Array, sensor: npt.NDArray[np.int8], pool: CandidateSet,
+         d_sep_m: float) -> Array | None:
+    """Each UAV, in order, to the nearest free candidate of its sensor; None if none is."""
     free = np.ones(pool.size, dtype=bool)
     out = r.copy()
     for i in range(r.shape[0]):
@@ -45,67 +81,125 @@ def snap(r: Array, sensor: npt.NDArray[np.int8], pool: CandidateSet, d_sep_m: fl
                        np.sum((pool.r - r[i]) ** 2, axis=1), np.inf)
         v = int(np.argmin(gap))
         if not np.isfinite(gap[v]):
-            return r
+            return None
         out[i] = pool.r[v]
         exclude_after_pick(pool, free, v, d_sep_m)
     return out
 
 
-def refine(starts: list[Array], sensor: npt.NDArray[np.int8], pool: CandidateSet,
-           s: PlanSettings, target_logdet: float) -> Array:
-    """The best local optimum over several starts (same sensors and order as each start).
+def _turn(r: Array, angle: float) -> Array:
+    c, s = math.cos(angle), math.sin(angle)
+    out: Array = r @ np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])
+    return out
 
-    Best: the largest key, then the larger log det F.
+
+class _Climber:
+    """Hill-climbing on the refinement key for one sensor set and pool.
+
+    Keys compare lexicographically, larger better. Phase A (``goal`` None):
+    ``(floor met, Gamma, min SINR, 0)``. Phase B: ``(floor met, Gamma >= goal, min SINR,
+    Gamma)``: the minimum SINR rises while Gamma stays at or above the goal.
     """
-    found = [_climb(r0, sensor, pool, s, target_logdet) for r0 in starts]
-    return max(found, key=lambda t: (t[1], t[2]))[0]
+
+    def __init__(self, sensor: npt.NDArray[np.int8], pool: CandidateSet, s: PlanSettings,
+                 target_logdet: float) -> None:
+        self.sensor, self.pool, self.s = sensor, pool, s
+        self.floor = s.comms.sinr_min_db - 1e-9
+        tol = s.formation.refine_logdet_tolerance
+        self.need = target_logdet - tol * abs(target_logdet)
+        self.d_sep2 = s.allocation.d_sep_m**2 * (1 - 1e-12)
+        self.hfov, self.reach = sensor_fov(sensor, s)
+        p_hfov, p_reach = sensor_fov(pool.sensor, s)
+        self.q_pool = intensity(pool.r, p_hfov, p_reach, s.coverage)
+        self.f0 = prior_information(s.prior.sigma_m)
+        self.moves_of = np.nonzero(sensor[:, None] == pool.sensor[None, :])  # (i, v) pairs
+
+    def logdet_of(self, r: Array) -> float:
+        cam, lid = self.s.sensors.camera, self.s.sensors.lidar
+        return float(logdet(self.f0 + fisher(whitened_jacobians(r, self.sensor, cam, lid))
+                            .sum(axis=0)))
+
+    def gamma_of(self, r: Array) -> float:
+        q = intensity(r, self.hfov, self.reach, self.s.coverage)
+        return round(float(gamma_of(q.sum(axis=0))), 10)
+
+    def _keys(self, sinr: Array, gam: Array, goal: float | None) -> tuple[Array, ...]:
+        met = (sinr >= self.floor).astype(float)
+        sinr = np.round(sinr, 9)
+        if goal is None:
+            return met, gam, sinr, np.zeros_like(gam)
+        return met, (gam >= goal).astype(float), sinr, gam
+
+    def key(self, r: Array, goal: float | None = None) -> Key:
+        if self.logdet_of(r) < self.need:
+            return WORST
+        soft = SOFT_DB if goal is not None else 0.0
+        keys = self._keys(_sinr_min(r[None], self.s, soft), np.array([self.gamma_of(r)]), goal)
+        return tuple(float(k[0]) for k in keys)  # type: ignore[return-value]
+
+    def climb(self, r0: Array, goal: float | None = None) -> tuple[Array, Key, int]:
+        cam, lid, pool, s = self.s.sensors.camera, self.s.sensors.lidar, self.pool, self.s
+        r = r0.copy()
+        m = r.shape[0]
+        f_uav = fisher(whitened_jacobians(r, self.sensor, cam, lid))
+        q_uav = intensity(r, self.hfov, self.reach, s.coverage)
+        key = self.key(r, goal)
+        moves = 0
+        while moves < s.formation.refine_max_moves:
+            ui, vi = self.moves_of
+            ld = logdet(self.f0 + f_uav.sum(axis=0) - f_uav[ui] + pool.f[vi])
+            gap2 = np.sum((pool.r[vi][:, None, :] - r[None, :, :]) ** 2, axis=-1)  # (B, M)
+            gap2[np.arange(ui.size), ui] = np.inf  # the moved UAV leaves its own place
+            ok = (ld >= self.need) & np.all(gap2 >= self.d_sep2, axis=1)
+            ok &= np.all(gap2 > 1e-12, axis=1)
+            ui, vi = ui[ok], vi[ok]
+            if ui.size == 0:
+                break
+            gam = np.round(gamma_of(q_uav.sum(axis=0) - q_uav[ui] + self.q_pool[vi]), 10)
+            pos = np.broadcast_to(r, (ui.size, m, 3)).copy()
+            pos[np.arange(ui.size), ui] = pool.r[vi]
+            keys = self._keys(_sinr_min(pos, s, SOFT_DB if goal is not None else 0.0), gam,
+                              goal)
+            best = int(np.lexsort(tuple(reversed(keys)))[-1])
+            cand: Key = tuple(float(k[best]) for k in keys)  # type: ignore[assignment]
+            if cand <= key:
+                break
+            i, v = int(ui[best]), int(vi[best])
+            r[i], f_uav[i], q_uav[i] = pool.r[v], pool.f[v], self.q_pool[v]
+            key = cand
+            moves += 1
+        return r, key, moves
 
 
-def _climb(r0: Array, sensor: npt.NDArray[np.int8], pool: CandidateSet, s: PlanSettings,
-           target_logdet: float) -> tuple[Array, Key, float]:
-    """Hill-climb from ``r0``: the formation reached, its key and its log det F."""
-    cam, lid = s.sensors.camera, s.sensors.lidar
-    floor = s.comms.sinr_min_db - 1e-9
-    tol = s.formation.refine_logdet_tolerance
-    need = target_logdet - tol * abs(target_logdet)
-    d_sep2 = s.allocation.d_sep_m**2 * (1 - 1e-12)
-    m = r0.shape[0]
-    hfov, reach = sensor_fov(sensor, s)
-    pool_hfov, pool_reach = sensor_fov(pool.sensor, s)
-    q_pool = intensity(pool.r, pool_hfov, pool_reach, s.coverage)  # (n, N)
-    f0 = prior_information(s.prior.sigma_m)
+def refine(start: Array, sensor: npt.NDArray[np.int8], pool: CandidateSet, s: PlanSettings,
+           target_logdet: float, gamma_goal: float) -> Refined:
+    """The refined formation (same sensors and slot order as ``start``).
 
-    r = r0.copy()
-    f_uav = fisher(whitened_jacobians(r, sensor, cam, lid))
-    q_uav = intensity(r, hfov, reach, s.coverage)
-    sinr0 = float(_sinr_min(r[None], s)[0])
-    key: Key = (sinr0 >= floor, round(float(gamma_of(q_uav.sum(0))), 10), sinr0)
-    for _ in range(s.formation.refine_max_moves):
-        f_total = f0 + f_uav.sum(axis=0)
-        phi = q_uav.sum(axis=0)
-        ui, vi = np.nonzero(sensor[:, None] == pool.sensor[None, :])  # all moves (i -> v)
-        ld = logdet(f_total - f_uav[ui] + pool.f[vi])
-        gap2 = np.sum((pool.r[vi][:, None, :] - r[None, :, :]) ** 2, axis=-1)  # (B, M)
-        gap2[np.arange(ui.size), ui] = np.inf  # the moved UAV leaves its own place
-        ok = (ld >= need) & np.all(gap2 >= d_sep2, axis=1) & np.all(gap2 > 1e-12, axis=1)
-        ui, vi = ui[ok], vi[ok]
-        if ui.size == 0:
-            break
-        gam = np.round(gamma_of(phi - q_uav[ui] + q_pool[vi]), 10)
-        pos = np.broadcast_to(r, (ui.size, m, 3)).copy()
-        pos[np.arange(ui.size), ui] = pool.r[vi]
-        sinr = _sinr_min(pos, s)
-        met = sinr >= floor
-        best = int(np.lexsort((sinr, gam, met))[-1])
-        cand: Key = (bool(met[best]), float(gam[best]), float(sinr[best]))
-        if cand <= key or (cand[:2] == key[:2] and cand[2] <= key[2] + 1e-9):
-            break
-        i, v = int(ui[best]), int(vi[best])
-        r[i] = pool.r[v]
-        f_uav[i] = pool.f[v]
-        q_uav[i] = q_pool[v]
-        key = cand
-    ld_end = float(logdet(f0 + f_uav.sum(axis=0)))
-    if ld_end < need:
-        return r0, (False, -np.inf, -np.inf), ld_end  # the start itself breaks the bound
-    return r, key, ld_end
+    Phase A climbs from every start; the best result (key, then log det F) then goes
+    through phase B with the goal ``min(gamma_goal, its Gamma)`` (the planner passes a
+    hair above the uniform enclosure's Gamma).
+    """
+    climber = _Climber(sensor, pool, s, target_logdet)
+    m = start.shape[0]
+    step = math.radians(s.formation.refine_az_step_deg)
+    turns = max(1, math.ceil((2 * math.pi / m) / step - 1e-9))
+    seeds: list[tuple[Key, int, str, Array]] = []
+    uniform = uniform_enclosure(start)
+    for k in range(turns):
+        snapped = snap(_turn(uniform, k * step), sensor, pool, s.allocation.d_sep_m)
+        if snapped is not None:
+            name = f"uniform enclosure turned {math.degrees(k * step):g} deg"
+            seeds.append((climber.key(snapped), -k, name, snapped))
+    seeds.sort(key=lambda t: (t[0], t[1]), reverse=True)
+    chosen = [(climber.key(start), 0, "flip formation", start)]
+    chosen += [t for t in seeds if t[0] != WORST][: s.formation.refine_starts]
+    best: tuple[Key, float, Array, str, int] | None = None
+    for _, _, name, r0 in chosen:
+        r, key, moves = climber.climb(r0)
+        if best is None or (key, climber.logdet_of(r)) > best[:2]:
+            best = (key, climber.logdet_of(r), r, name, moves)
+    if best is None or best[0] == WORST:
+        return Refined(start, "flip formation (no start keeps log det F)", 0)
+    _, _, r_a, name, moves_a = best
+    r_b, _, moves_b = climber.climb(r_a, goal=min(gamma_goal, climber.gamma_of(r_a)))
+    return Refined(r_b, name, moves_a + moves_b)

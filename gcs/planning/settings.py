@@ -151,6 +151,11 @@ class FormationSettings(_Settings):
         "relative loss of Alg. 1's (issue: 0.1%)",
     )
     refine_max_moves: int = Field(default=50, ge=0, description="refinement move budget")
+    refine_az_step_deg: float = Field(
+        default=5.0, gt=0.0, le=360.0,
+        description="azimuth step of the refinement's pool (half the direction spacing)")
+    refine_starts: int = Field(
+        default=3, ge=0, description="turned uniform enclosures climbed besides the flips")
 
 
 class PlanSettings(_Settings):
