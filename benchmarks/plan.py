@@ -18,7 +18,7 @@ from collections.abc import Callable
 import numpy as np
 
 from gcs.planning import PlanSettings
-from gcs.planning.allocation import Limits, greedy
+from gcs.planning.allocation import Limits, greedy, local_search
 from gcs.planning.baselines import exhaustive, monte_carlo, particle_swarm
 from gcs.planning.formation import exact_search, sector_search
 from gcs.planning.grid import benchmark_points, candidates, default_candidates, grid_points
@@ -96,6 +96,9 @@ def main() -> None:
     print(f"small grid |V| = {small.size}: greedy J = {g_small.objective_j:.3f}, exhaustive "
           f"J = {ex.objective_j:.3f}, ratio {g_small.objective_j / ex.objective_j:.4f} "
           f"(target >= 0.95)")
+    ls_small = local_search(small, f0, lim, g_small)
+    print(f"  Alg. 1 + local search (beyond paper): J = {ls_small.objective_j:.3f}, ratio "
+          f"{ls_small.objective_j / ex.objective_j:.4f}")
     base = float(logdet(f0))
     for k in (2, 3, 4, 5, 6):
         gk = greedy(small, f0, lim, threshold=None, with_costs=False, size=k)
@@ -112,6 +115,11 @@ def main() -> None:
     ps = particle_swarm(v, f0, lim, al.pso_particles, al.pso_iterations,
                         np.random.default_rng(al.seed))
     t_ps = time.perf_counter() - t
+    t = time.perf_counter()
+    ls = local_search(v, f0, lim, alg1)
+    t_ls = time.perf_counter() - t
+    print(f"default grid: Alg. 1 + local search J = {ls.objective_j:.3f} in "
+          f"{1e3 * t_ls:.1f} ms (after Alg. 1)")
     print(f"default grid |V| = {v.size}: greedy J = {alg1.objective_j:.3f} "
           f"(log det {alg1.logdet_f:.3f}); particle swarm J = {ps.objective_j:.3f} "
           f"in {t_ps:.2f} s [paper: 3.5 s]; Monte Carlo J = {mc.objective_j:.3f} in "

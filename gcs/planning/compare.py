@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gcs.planning.allocation import Allocation, greedy
+from gcs.planning.allocation import Allocation, greedy, local_search
 from gcs.planning.baselines import exhaustive, monte_carlo, particle_swarm, single_modality
 from gcs.planning.grid import CandidateSet, candidates, grid_points
 from gcs.planning.planner import limits_of
@@ -66,6 +66,8 @@ def compare_allocations(s: PlanSettings, clock: Callable[[], float]) -> list[All
              lambda: single_modality(v, f0, lim, CAMERA, rho), clock),
         _row("Alg. 1, LiDAR only", "default", v,
              lambda: single_modality(v, f0, lim, LIDAR, rho), clock),
+        _row("Alg. 1 + local search (beyond paper)", "default", v,
+             lambda: local_search(v, f0, lim, greedy(v, f0, lim, threshold=rho)), clock),
         _row("Monte Carlo", "default", v,
              lambda: monte_carlo(v, f0, lim, al.monte_carlo_trials, al.monte_carlo_samples,
                                  np.random.default_rng(al.seed)), clock),
@@ -74,5 +76,8 @@ def compare_allocations(s: PlanSettings, clock: Callable[[], float]) -> list[All
                                     np.random.default_rng(al.seed)), clock),
         _row("Alg. 1 (multimodal)", "small", small,
              lambda: greedy(small, f0, lim, threshold=rho), clock),
+        _row("Alg. 1 + local search (beyond paper)", "small", small,
+             lambda: local_search(small, f0, lim, greedy(small, f0, lim, threshold=rho)),
+             clock),
         _row("exhaustive", "small", small, lambda: exhaustive(small, f0, lim), clock),
     ]

@@ -10,7 +10,13 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from gcs.planning import PlanSettings
-from gcs.planning.allocation import Limits, exclude_after_pick, greedy, information_gains
+from gcs.planning.allocation import (
+    Limits,
+    exclude_after_pick,
+    greedy,
+    information_gains,
+    local_search,
+)
 from gcs.planning.baselines import exhaustive, monte_carlo, particle_swarm, single_modality
 from gcs.planning.grid import CandidateSet, benchmark_points, candidates, default_candidates
 from gcs.planning.planner import limits_of
@@ -78,6 +84,19 @@ def test_greedy_j_against_the_exhaustive_optimum(
     assert g.objective_j / opt.objective_j > 0.9
 
 
+def test_local_search_reaches_the_exhaustive_optimum_of_j(
+    small_v: CandidateSet, small_settings: PlanSettings, record_property: pytest.RecordProperty
+) -> None:
+    lim = limits_of(small_settings)
+    g = greedy(small_v, F0, lim, threshold=small_settings.allocation.threshold)
+    ls = local_search(small_v, F0, lim, g)
+    opt = exhaustive(small_v, F0, lim)
+    record_property("local_search_j_ratio", ls.objective_j / opt.objective_j)
+    assert ls.objective_j >= g.objective_j
+    assert ls.objective_j >= 0.95 * opt.objective_j  # the quality target
+    assert ls.objective_j <= opt.objective_j + 1e-9
+
+
 def _min_gap(c: CandidateSet, chosen: tuple[int, ...]) -> float:
     r = c.r[np.array(chosen)]
     gaps = np.linalg.norm(r[:, None] - r[None], axis=-1)
@@ -94,6 +113,7 @@ def test_every_method_keeps_d_sep_and_one_uav_per_point(d_sep: float) -> None:
         greedy(V, F0, lim, threshold=None, with_costs=False, size=6),
         monte_carlo(V, F0, lim, 2, 20, rng),
         particle_swarm(V, F0, lim, 6, 4, rng),
+        local_search(V, F0, lim, greedy(V, F0, lim, threshold=0.17)),
     ]
     for a in results:
         if len(a.chosen) > 1:
