@@ -14,6 +14,7 @@ import math
 import statistics
 import time
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
@@ -82,7 +83,11 @@ def main() -> None:
     res16 = exact_search(p16)
     row(f"Alg. 2 exact, M = 16 ({res16.evaluated} of 65,536 checked)", med, p90, "<= 1000 ms",
         med <= 1.0, "")
-    dense = [k for k in sorted(sizes)]
+    worst = replace(p16, comms=s.comms.model_copy(update={"sinr_min_db": 60.0}))
+    med, p90 = timed(lambda: exact_search(worst), max(3, args.repeat // 3))
+    row("Alg. 2 exact, M = 16, floor unreachable (all 32,768)", med, p90, "<= 1000 ms",
+        med <= 1.0, "")
+    dense = sorted(sizes)
     per = [sizes[k][0] / k / sizes[k][1] for k in dense]
     print("\nAlg. 1 growth: time per candidate per pick (ns): "
           + ", ".join(f"|V|={k}: {1e9 * p:.1f}" for k, p in zip(dense, per, strict=True))
