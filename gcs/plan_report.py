@@ -33,7 +33,8 @@ FORMATION_LABELS = {
 }
 FORMATION_COLUMNS = ("formation", "sensors", "log det F", "J", "Gamma", "SINR mean dB",
                      "SINR min dB", "floor met", "fading mean/min dB", "outage")
-ALLOCATION_COLUMNS = ("method", "grid", "|V|", "sensors", "log det F", "J", "time ms", "note")
+ALLOCATION_COLUMNS = ("method", "grid", "candidates", "sensors", "log det F", "J", "time ms",
+                      "note")
 
 # The paper's Tab. "Performance of different formations" (its units; not comparable in
 # absolute value: see docs/planning.md).
