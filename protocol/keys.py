@@ -12,6 +12,7 @@ default), so two missions on one Zenoh network never hear each other::
     <p>/uav/<uav>/status     UavStatus        one UAV -> ground (1-2 Hz)
     <p>/alive/gcs            liveliness token of the ground service
     <p>/alive/uav/<uav>      liveliness token of a companion
+    <p>/sim/truth            TargetEstimate   simulator -> ground (the simulated target's truth)
 
 A UAV id is an integer 0..255 (the range of a MAVLink system id), written in decimal
 without leading zeros. A sender id is ``gcs``, ``operator`` or ``uav/<id>``; each key says
@@ -34,6 +35,7 @@ _UAV_CHUNK = re.compile(r"0|[1-9][0-9]{0,2}")
 
 GCS = "gcs"
 OPERATOR = "operator"
+SIM = "sim"
 
 
 class KeyKind(StrEnum):
@@ -46,6 +48,7 @@ class KeyKind(StrEnum):
     STATUS = "status"
     ALIVE_GCS = "alive_gcs"
     ALIVE_UAV = "alive_uav"
+    SIM_TRUTH = "sim_truth"
 
 
 def check_name(name: str, what: str = "mission name") -> str:
@@ -77,14 +80,16 @@ def uav_sender(uav_id: int) -> str:
 
 
 def check_sender(sender: str) -> str:
-    """``gcs``, ``operator`` or ``uav/<id>``; anything else raises :class:`InvalidKeyError`."""
-    if sender in (GCS, OPERATOR):
+    """``gcs``, ``operator``, ``sim`` or ``uav/<id>``; else :class:`InvalidKeyError`."""
+    if sender in (GCS, OPERATOR, SIM):
         return sender
     head, sep, tail = sender.partition("/") if isinstance(sender, str) else ("", "", "")
     if head == "uav" and sep:
         _parse_uav_chunk(tail)
         return sender
-    raise InvalidKeyError(f"sender {sender!r} must be 'gcs', 'operator' or 'uav/<0..255>'")
+    raise InvalidKeyError(
+        f"sender {sender!r} must be 'gcs', 'operator', 'sim' or 'uav/<0..255>'"
+    )
 
 
 @dataclass(frozen=True)
@@ -144,6 +149,10 @@ class MissionKeys:
     def alive_uav(self, uav_id: int) -> str:
         return f"{self.prefix}/alive/uav/{check_uav_id(uav_id)}"
 
+    @property
+    def sim_truth(self) -> str:
+        return f"{self.prefix}/sim/truth"
+
     # ---- wildcards (for subscribers) ---------------------------------------------------
 
     @property
@@ -194,6 +203,8 @@ class MissionKeys:
                 return ParsedKey(KeyKind.ALIVE_GCS)
             case ["alive", "uav", uav]:
                 return ParsedKey(KeyKind.ALIVE_UAV, _parse_uav_chunk(uav))
+            case ["sim", "truth"]:
+                return ParsedKey(KeyKind.SIM_TRUTH)
         raise InvalidKeyError(f"key {key!r} is not a key of mission {self.mission!r}")
 
 
@@ -208,5 +219,7 @@ def sender_allowed(key: ParsedKey, sender: str) -> bool:
             return sender in (GCS, OPERATOR)
         case KeyKind.PLAN | KeyKind.TARGET | KeyKind.ALIVE_GCS:
             return sender == GCS
+        case KeyKind.SIM_TRUTH:
+            return sender == SIM
         case _:  # ack, state, status, alive_uav: the UAV's own keys
             return key.uav_id is not None and sender == f"uav/{key.uav_id}"

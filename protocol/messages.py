@@ -241,5 +241,6 @@ BODY_OF_KIND: dict[KeyKind, type[BaseModel]] = {
     KeyKind.ACK: Ack,
     KeyKind.STATE: UavState,
     KeyKind.STATUS: UavStatus,
+    KeyKind.SIM_TRUTH: TargetEstimate,
 }
 """The body type published on each kind of key (liveliness keys carry no message)."""

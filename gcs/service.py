@@ -1,0 +1,383 @@
+"""The ground service: the mission's state machine wired to Zenoh.
+
+One :class:`GroundService` per mission. Zenoh's threads feed the fleet registry, the
+tracker and two queues (acknowledgements, the operator's commands); the mission loop
+(:meth:`GroundService.tick`, at ``loop_hz``) publishes the target estimate, asks the
+state machine what to do, does it, and reports commands that nobody acknowledged in time.
+Every message seen or sent is written to the mission log.
+
+Planning uses what is really there: the allocation is capped by the cameras and LiDARs
+online, the prior is the tracker's predicted covariance, and the planned slots are given
+to the UAVs by minimum total travel (:mod:`gcs.assignment`).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from gcs.assignment import OnlineUav, assign_slots
+from gcs.fleet import FleetRegistry
+from gcs.mission import (
+    Event,
+    MakePlan,
+    MissionMachine,
+    OperatorWord,
+    Phase,
+    SendCommand,
+)
+from gcs.missionlog import LogKind, MissionLog
+from gcs.planning import plan_formation
+from gcs.settings import GroundSettings, TargetSource
+from gcs.tracker import ConstantVelocityKF, ExternalTrack, TrackEstimate
+from infoswarm.errors import InfoswarmError
+from protocol.channels import BoundedQueue
+from protocol.keys import GCS, OPERATOR
+from protocol.messages import (
+    Ack,
+    AckResult,
+    Command,
+    CommandKind,
+    PlanMessage,
+    TargetEstimate,
+    UavState,
+    UavStatus,
+    new_command_id,
+)
+from protocol.plan import Plan, Sensor
+from protocol.receive import Received
+from protocol.transport import (
+    AliveChange,
+    AliveWatch,
+    Publisher,
+    Qos,
+    Subscription,
+    Transport,
+)
+
+log = logging.getLogger(__name__)
+
+OPERATOR_WORDS = {
+    CommandKind.HOLD: OperatorWord.HOLD,
+    CommandKind.START_FORMATION: OperatorWord.RESUME,
+    CommandKind.LAND: OperatorWord.LAND,
+    CommandKind.RETURN: OperatorWord.RETURN,
+    CommandKind.ABORT: OperatorWord.ABORT,
+}
+
+
+@dataclass
+class PendingCommand:
+    command: Command
+    sent_at: float
+    waiting_for: set[int]
+    refused: dict[int, str] = field(default_factory=dict)
+    reported: bool = False
+
+
+class TargetFeed:
+    """The target estimate, from the simulator's truth or from another tracker."""
+
+    def __init__(self, settings: GroundSettings) -> None:
+        self._s = settings.target
+        self._kf = ConstantVelocityKF(settings.tracker)
+        self._ext = ExternalTrack(settings.tracker.accel_psd)
+        self._rng = np.random.default_rng(self._s.seed)
+        self._lock = threading.Lock()
+        self._last_obs = -math.inf
+
+    def on_truth(self, truth: TargetEstimate, now: float) -> None:
+        """A message on ``<p>/sim/truth`` (Zenoh's thread)."""
+        pos = np.asarray(truth.position)
+        with self._lock:
+            if self._s.source is TargetSource.EXTERNAL:
+                sig = np.asarray(truth.position_sigma) ** 2
+                vsig = np.asarray(truth.velocity_sigma) ** 2
+                cov = np.diag(np.concatenate([np.maximum(sig, 1e-6), np.maximum(vsig, 1e-6)]))
+                self._ext.set(TrackEstimate(truth.stamp, pos, np.asarray(truth.velocity), cov))
+                return
+            if truth.stamp - self._last_obs < 1.0 / self._s.observation_hz - 1e-6:
+                return
+            self._last_obs = truth.stamp
+            z = pos + self._rng.normal(scale=self._s.observation_sigma_m, size=3)
+            self._kf.update(truth.stamp, z, self._s.observation_sigma_m)
+
+    def estimate(self, t: float) -> TrackEstimate | None:
+        with self._lock:
+            if self._s.source is TargetSource.EXTERNAL:
+                return self._ext.estimate(t)
+            return self._kf.estimate(t)
+
+
+def estimate_message(est: TrackEstimate) -> TargetEstimate:
+    var = np.clip(np.diag(est.covariance), 0.0, None)
+    return TargetEstimate(
+        position=tuple(float(x) for x in est.position),
+        velocity=tuple(float(x) for x in est.velocity),
+        position_sigma=tuple(float(math.sqrt(v)) for v in var[:3]),
+        velocity_sigma=tuple(min(100.0, math.sqrt(v)) for v in var[3:]),
+        stamp=est.stamp,
+    )
+
+
+class GroundService:
+    """The mission, on an open transport. Call :meth:`start`, then :meth:`tick` in a loop."""
+
+    def __init__(
+        self,
+        settings: GroundSettings,
+        transport: Transport,
+        mission_log: MissionLog,
+        clock: Callable[[], float] = time.time,
+    ) -> None:
+        if transport.sender != GCS:
+            raise InfoswarmError("the ground service's transport must be opened as 'gcs'")
+        self.settings = settings
+        self.transport = transport
+        self.log = mission_log
+        self.clock = clock
+        self.fleet = FleetRegistry(settings.status_timeout_s)
+        self.target = TargetFeed(settings)
+        self.machine = MissionMachine(settings.phases, started=clock())
+        self.plan: Plan | None = None
+        self.estimate: TrackEstimate | None = None
+        self.pending: list[PendingCommand] = []
+        self._acks: BoundedQueue[Received[Ack]] = BoundedQueue(1024)
+        self._operator: BoundedQueue[Received[Command]] = BoundedQueue(64)
+        self._events_logged = 0
+        self._notices_logged = 0
+        self._last_target_pub = -math.inf
+        self._closers: list[Callable[[], None]] = []
+
+    # ---- wiring ------------------------------------------------------------------------
+
+    def start(self) -> None:
+        t, keys = self.transport, self.transport.keys
+        self._target_pub = t.publisher(keys.target, TargetEstimate, Qos.CONTROL)
+        self._cmd_all = t.publisher(keys.command_all, Command, Qos.CONTROL)
+        self._cmd_pubs: dict[int, Publisher[Command]] = {}
+        self.plan_server = t.serve_plan()
+        subs: list[Subscription[Any] | AliveWatch] = [
+            t.subscribe(keys.all_states, UavState, self._on_state),
+            t.subscribe(keys.all_statuses, UavStatus, self._on_status),
+            t.subscribe(keys.all_acks, Ack, self._on_ack),
+            t.subscribe(keys.command_all, Command, self._on_command),
+            t.subscribe(keys.sim_truth, TargetEstimate, self._on_truth),
+            t.watch_alive(keys.all_alive_uavs, self._on_alive),
+        ]
+        self.subscriptions = subs
+        t.declare_alive(keys.alive_gcs)
+        self._closers += [s.close for s in subs] + [self.plan_server.close]
+
+    def close(self) -> None:
+        for close in reversed(self._closers):
+            try:
+                close()
+            except InfoswarmError:
+                log.debug("closing a declaration failed", exc_info=True)
+        self._closers.clear()
+
+    def _on_state(self, msg: Received[UavState]) -> None:
+        self.fleet.on_state(msg.body, msg.received_at)
+        self.log.write(msg.received_at, LogKind.STATE, msg.body)
+
+    def _on_status(self, msg: Received[UavStatus]) -> None:
+        self.fleet.on_status(msg.body, msg.received_at)
+        self.log.write(msg.received_at, LogKind.STATUS, msg.body)
+
+    def _on_ack(self, msg: Received[Ack]) -> None:
+        self._acks.put(msg)
+        self.log.write(msg.received_at, LogKind.ACK, msg.body)
+
+    def _on_command(self, msg: Received[Command]) -> None:
+        if msg.header.sender == OPERATOR:
+            self._operator.put(msg)
+            self.log.write(msg.received_at, LogKind.COMMAND,
+                           {**msg.body.model_dump(mode="json"), "sender": OPERATOR})
+
+    def _on_truth(self, msg: Received[TargetEstimate]) -> None:
+        self.target.on_truth(msg.body, msg.received_at)
+        self.log.write(msg.received_at, LogKind.TRUTH, msg.body)
+
+    def _on_alive(self, change: AliveChange) -> None:
+        if change.where is not None and change.where.uav_id is not None:
+            self.fleet.on_alive(change.where.uav_id, change.alive, self.clock())
+
+    # ---- the loop ----------------------------------------------------------------------
+
+    @property
+    def phase(self) -> Phase:
+        return self.machine.phase
+
+    @property
+    def finished(self) -> bool:
+        return self.machine.phase in (Phase.DONE, Phase.FAILED)
+
+    def operator(self, word: OperatorWord) -> None:
+        """The operator's word given to this process (e.g. Ctrl-C in the live view)."""
+        self._run(self.machine.operator(self.clock(), word))
+
+    def tick(self) -> None:
+        now = self.clock()
+        est = self.target.estimate(now)
+        self.estimate = est
+        if est is not None and now - self._last_target_pub >= 1.0 / self.settings.target.publish_hz:
+            msg = estimate_message(est)
+            self._target_pub.put(msg)
+            self.log.write(now, LogKind.TARGET, msg)
+            self._last_target_pub = now
+        for op in self._operator.drain():
+            word = OPERATOR_WORDS.get(op.body.kind)
+            if word is not None:
+                self.machine.operator(now, word)  # the operator's command already went out
+        self._collect_acks(now)
+        self._maybe_replan(now, est)
+        views = self.fleet.views(now, self.plan, None if est is None else est.position)
+        self._run(self.machine.step(now, views))
+        self._flush_events()
+
+    def _run(self, intents: list[MakePlan | SendCommand]) -> None:
+        for intent in intents:
+            if isinstance(intent, MakePlan):
+                self._make_plan(intent.uav_ids)
+            else:
+                self.send(intent.kind, intent.uav_id, intent.altitude_m)
+        self._flush_events()
+
+    def _flush_events(self) -> None:
+        for ev in self.machine.events[self._events_logged:]:
+            self.log.write(ev.t, LogKind.EVENT, {"phase": ev.phase.value, "reason": ev.reason})
+            log.info("phase %s: %s", ev.phase.value, ev.reason)
+        self._events_logged = len(self.machine.events)
+        for ev in self.machine.notices[self._notices_logged:]:
+            self._notice(ev)
+        self._notices_logged = len(self.machine.notices)
+
+    def _notice(self, ev: Event) -> None:
+        self.log.write(ev.t, LogKind.NOTICE, {"phase": ev.phase.value, "reason": ev.reason})
+        log.warning("%s", ev.reason)
+
+    # ---- planning ----------------------------------------------------------------------
+
+    def _make_plan(self, uav_ids: tuple[int, ...]) -> None:
+        now = self.clock()
+        online = [u for u in self.fleet.online(now) if u.uav_id in uav_ids]
+        est = self.target.estimate(now)
+        if est is None:
+            self._run(self.machine.plan_failed(now, "no target estimate yet"))
+            return
+        try:
+            plan = self._plan_for(online, est, now)
+        except InfoswarmError as exc:
+            self._run(self.machine.plan_failed(now, str(exc)))
+            return
+        self._publish_plan(plan, now)
+        self._run(self.machine.plan_ready(now, tuple(
+            s.uav_id for s in plan.slots if s.uav_id is not None
+        )))
+
+    def _plan_for(self, online: list[OnlineUav], est: TrackEstimate, now: float) -> Plan:
+        s = self.settings.plan
+        cams = sum(1 for u in online if u.sensor is Sensor.CAMERA)
+        lidars = sum(1 for u in online if u.sensor is Sensor.LIDAR)
+        if cams + lidars == 0:
+            raise InfoswarmError("no UAV online to plan for")
+        target = tuple(float(x) for x in est.position)
+        capped = s.model_copy(update={
+            "target_enu_m": target,
+            "sensors": s.sensors.model_copy(update={
+                "camera": s.sensors.camera.model_copy(update={"fleet_max": cams}),
+                "lidar": s.sensors.lidar.model_copy(update={"fleet_max": lidars}),
+            }),
+            "allocation": s.allocation.model_copy(
+                update={"n_max": max(2, min(s.allocation.n_max, cams + lidars))}
+            ),
+            "prior": s.prior.model_copy(update={"sigma_m": max(0.05, est.position_sigma_m)}),
+        })
+        result = plan_formation(capped, created_unix=now)
+        assignment = assign_slots(result.plan, online, est.position)
+        if assignment.unassigned:
+            self._notice(Event(now, self.phase, f"UAVs {list(assignment.unassigned)} have no "
+                               "slot in the plan and stay on the ground"))
+        return assignment.plan
+
+    def _publish_plan(self, plan: Plan, now: float) -> None:
+        self.plan = plan
+        msg = PlanMessage(plan=plan, origin=self.settings.origin)
+        self.plan_server.set(msg)
+        self.log.write(now, LogKind.PLAN, msg)
+
+    def _maybe_replan(self, now: float, est: TrackEstimate | None) -> None:
+        limit = self.settings.replan_distance_m
+        if limit is None or est is None or self.plan is None:
+            return
+        if self.phase not in (Phase.FORMATION, Phase.TRACK):
+            return
+        drift = float(np.linalg.norm(est.position - np.asarray(self.plan.target)))
+        if drift < limit:
+            return
+        ids = {s.uav_id for s in self.plan.slots}
+        online = [u for u in self.fleet.online(now) if u.uav_id in ids]
+        try:
+            plan = self._plan_for(online, est, now)
+        except InfoswarmError as exc:
+            self._notice(Event(now, self.phase, f"re-planning failed: {exc}"))
+            return
+        self._notice(Event(now, self.phase, f"target {drift:.1f} m from the plan's: re-planned"))
+        self._publish_plan(plan, now)
+        self.send(CommandKind.START_FORMATION, None)
+
+    # ---- commands ----------------------------------------------------------------------
+
+    def send(self, kind: CommandKind, uav_id: int | None, altitude_m: float | None = None
+             ) -> Command:
+        now = self.clock()
+        plan_id = self.plan.plan_id if kind is CommandKind.START_FORMATION and self.plan else None
+        cmd = Command(command_id=new_command_id(), kind=kind, uav_id=uav_id,
+                      altitude_m=altitude_m, plan_id=plan_id)
+        if uav_id is None:
+            self._cmd_all.put(cmd)
+            waiting = set(self.machine.uav_ids) or {
+                u.uav_id for u in self.fleet.online(now)
+            }
+        else:
+            pub = self._cmd_pubs.get(uav_id)
+            if pub is None:
+                pub = self.transport.publisher(self.transport.keys.command(uav_id), Command)
+                self._cmd_pubs[uav_id] = pub
+            pub.put(cmd)
+            waiting = {uav_id}
+        self.pending.append(PendingCommand(cmd, now, waiting))
+        self.log.write(now, LogKind.COMMAND, cmd)
+        return cmd
+
+    def _collect_acks(self, now: float) -> None:
+        by_id = {p.command.command_id: p for p in self.pending}
+        for msg in self._acks.drain():
+            p = by_id.get(msg.body.command_id)
+            if p is None:
+                continue
+            p.waiting_for.discard(msg.body.uav_id)
+            if msg.body.result is not AckResult.ACCEPTED:
+                p.refused[msg.body.uav_id] = msg.body.reason
+                b = msg.body
+                self._notice(Event(now, self.phase, f"UAV {b.uav_id} {b.result.value} "
+                                   f"'{p.command.kind.value}': {b.reason}"))
+        keep = []
+        for p in self.pending:
+            late = now - p.sent_at > self.settings.ack_timeout_s
+            if p.waiting_for and late and not p.reported:
+                p.reported = True
+                self._notice(Event(now, self.phase, f"'{p.command.kind.value}' not acknowledged "
+                                   f"by UAVs {sorted(p.waiting_for)} within "
+                                   f"{self.settings.ack_timeout_s:.1f} s"))
+            if p.waiting_for and not late:
+                keep.append(p)
+        self.pending = keep

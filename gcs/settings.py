@@ -1,0 +1,77 @@
+"""The ground service's settings: the ``[gcs]`` table of a mission file.
+
+``infoswarm launch --config FILE`` reads it (``deploy/mission.example.toml``); the demo
+builds it for its loopback network. Each default says where it came from.
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+from typing import Annotated
+
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field
+
+from gcs.mission import MissionSettings
+from gcs.planning import PlanSettings
+from gcs.tracker import TrackerSettings
+from protocol.keys import check_name
+from protocol.messages import GeodeticOrigin
+from protocol.receive import ReceiveSettings
+from protocol.transport import ZenohMode, ZenohSettings
+
+MissionName = Annotated[str, AfterValidator(check_name)]
+
+
+class _Settings(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class TargetSource(StrEnum):
+    SIMULATED = "simulated"  # a Kalman filter of noisy observations of <p>/sim/truth
+    EXTERNAL = "external"  # another tracker's estimates on <p>/sim/truth, used as they are
+
+
+class TargetSettings(_Settings):
+    source: TargetSource = TargetSource.SIMULATED
+    observation_sigma_m: float = Field(
+        default=0.5, gt=0.0, le=100.0,
+        description="noise of the simulated observations of the truth, 1-sigma per axis",
+    )
+    observation_hz: float = Field(
+        default=10.0, gt=0.0, le=100.0, description="observations fed to the filter per second"
+    )
+    publish_hz: float = Field(
+        default=20.0, gt=0.0, le=100.0, description="target estimates sent to the companions"
+    )
+    seed: int = Field(default=0, ge=0, description="seed of the observation noise")
+
+
+DEFAULT_ZENOH = ZenohSettings(mode=ZenohMode.CLIENT, connect=("tcp/127.0.0.1:7447",))
+"""A client of the router on the ground station (``infoswarm router``)."""
+
+
+class GroundSettings(_Settings):
+    mission: MissionName = Field(default="default", description="keys live under root/mission")
+    key_root: MissionName = "swarm"
+    zenoh: ZenohSettings = DEFAULT_ZENOH
+    receive: ReceiveSettings = ReceiveSettings()
+    origin: GeodeticOrigin = Field(
+        default=GeodeticOrigin(lat_deg=47.397742, lon_deg=8.545594, alt_m=488.0),
+        description="mission origin of the shared ENU frame (default: PX4 SITL's home)",
+    )
+    phases: MissionSettings = MissionSettings()
+    plan: PlanSettings = PlanSettings()
+    tracker: TrackerSettings = TrackerSettings()
+    target: TargetSettings = TargetSettings()
+    loop_hz: float = Field(default=10.0, gt=0.0, le=100.0, description="mission loop rate")
+    ack_timeout_s: float = Field(
+        default=2.0, gt=0.0, le=60.0, description="a command unacknowledged this long is reported"
+    )
+    status_timeout_s: float = Field(
+        default=3.0, gt=0.0, le=60.0, description="a UAV whose status is older is offline"
+    )
+    replan_distance_m: float | None = Field(
+        default=None, gt=0.0,
+        description="re-plan when the estimate is this far from the plan's target (None: "
+        "never; the plan's slots are relative to the target, so it follows without one)",
+    )
