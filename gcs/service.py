@@ -25,6 +25,7 @@ import numpy as np
 
 from gcs.assignment import OnlineUav, assign_slots
 from gcs.fleet import FleetRegistry
+from gcs.live_view import LiveSnapshot
 from gcs.mission import (
     Event,
     MakePlan,
@@ -153,6 +154,7 @@ class GroundService:
         self._operator: BoundedQueue[Received[Command]] = BoundedQueue(64)
         self._events_logged = 0
         self._notices_logged = 0
+        self.notices: list[Event] = []  # the machine's and the service's, in order
         self._last_target_pub = -math.inf
         self._closers: list[Callable[[], None]] = []
 
@@ -261,6 +263,7 @@ class GroundService:
         self._notices_logged = len(self.machine.notices)
 
     def _notice(self, ev: Event) -> None:
+        self.notices.append(ev)
         self.log.write(ev.t, LogKind.NOTICE, {"phase": ev.phase.value, "reason": ev.reason})
         log.warning("%s", ev.reason)
 
@@ -381,3 +384,20 @@ class GroundService:
             if p.waiting_for and not late:
                 keep.append(p)
         self.pending = keep
+
+    # ---- what the operator sees --------------------------------------------------------
+
+    def snapshot(self) -> LiveSnapshot:
+        now = self.clock()
+        uavs = self.fleet.snapshot()
+        return LiveSnapshot(
+            now=now,
+            started=self.machine.started,
+            phase=self.phase,
+            plan=self.plan,
+            target=None if self.estimate is None else self.estimate.position,
+            uavs=uavs,
+            online={u: self.fleet.is_online(r, now) for u, r in uavs.items()},
+            notices=tuple(self.notices),
+            comms=self.settings.plan.comms,
+        )

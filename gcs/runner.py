@@ -1,0 +1,134 @@
+"""Running the ground service: the loop at ``loop_hz``, the live view, the closing summary.
+
+Used by ``infoswarm launch`` (a real fleet) and ``infoswarm demo`` (mock vehicles).
+"""
+
+from __future__ import annotations
+
+import json
+import signal
+import threading
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager, nullcontext
+from dataclasses import dataclass
+from pathlib import Path
+from types import FrameType
+
+from rich.console import Console
+from rich.live import Live
+from rich.table import Table
+
+from gcs.live_view import render
+from gcs.mission import OperatorWord, Phase
+from gcs.missionlog import MissionLog, read_log
+from gcs.service import GroundService
+from gcs.settings import GroundSettings
+from gcs.summary import MissionSummary, summarize
+from protocol.keys import GCS, MissionKeys
+from protocol.transport import Transport
+
+
+@dataclass
+class Interrupts:
+    """Ctrl-C during a mission: first hold, second land, third leave the loop."""
+
+    count: int = 0
+    pending: OperatorWord | None = None
+    leave: bool = False
+
+    def handler(self, signum: int, frame: FrameType | None) -> None:
+        if signum == signal.SIGTERM:
+            self.leave = True  # a service manager stops us: the companions' failsafes act
+            return
+        self.count += 1
+        if self.count == 1:
+            self.pending = OperatorWord.HOLD
+        elif self.count == 2:
+            self.pending = OperatorWord.LAND
+        else:
+            self.leave = True
+
+
+@contextmanager
+def interrupts_handled() -> Iterator[Interrupts]:
+    state = Interrupts()
+    if threading.current_thread() is not threading.main_thread():
+        yield state
+        return
+    old = {s: signal.signal(s, state.handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield state
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+
+
+def open_transport(settings: GroundSettings) -> Transport:
+    keys = MissionKeys(settings.mission, settings.key_root)
+    return Transport.open(settings.zenoh, keys, GCS, receive=settings.receive)
+
+
+def run_mission(
+    service: GroundService,
+    *,
+    live: bool,
+    timeout_s: float,
+    console: Console | None = None,
+    stop: threading.Event | None = None,
+) -> Phase:
+    """Tick the service until the mission ends, ``timeout_s`` passes or ``stop`` is set."""
+    console = console or Console()
+    period = 1.0 / service.settings.loop_hz
+    deadline = time.monotonic() + timeout_s
+    with interrupts_handled() as intr:
+        view = Live(render(service.snapshot()), console=console, refresh_per_second=4,
+                    transient=False) if live else nullcontext()
+        with view:
+            next_tick = time.monotonic()
+            while not service.finished and time.monotonic() < deadline:
+                if intr.leave or (stop is not None and stop.is_set()):
+                    break
+                if intr.pending is not None:
+                    service.operator(intr.pending)
+                    intr.pending = None
+                service.tick()
+                if isinstance(view, Live):
+                    view.update(render(service.snapshot()))
+                next_tick += period
+                time.sleep(max(0.0, next_tick - time.monotonic()))
+    return service.phase
+
+
+def close_out(service: GroundService, log: MissionLog, out: Path) -> MissionSummary:
+    """Write the summary (computed from the log, as ``infoswarm report`` does)."""
+    log.close()
+    summary = summarize(read_log(log.path), service.settings.phases.formation_tolerance_m)
+    (out / "summary.json").write_text(json.dumps(summary.to_dict(), indent=2) + "\n")
+    return summary
+
+
+def summary_table(s: MissionSummary) -> Table:
+    t = Table(title="Mission summary", show_header=False)
+    t.add_column("what")
+    t.add_column("value", justify="right")
+
+    def fmt(x: float | None, unit: str) -> str:
+        return "-" if x is None else f"{x:.2f} {unit}"
+
+    rows = [
+        ("outcome", s.outcome),
+        ("UAVs flown", ", ".join(str(u) for u in s.uavs) or "-"),
+        ("duration", fmt(s.duration_s, "s")),
+        (f"time to converge (<= {s.tolerance_m} m)", fmt(s.time_to_converge_s, "s")),
+        ("worst slot error while tracking", fmt(s.worst_tracking_error_m, "m")),
+        ("mean slot error while tracking", fmt(s.mean_tracking_error_m, "m")),
+        ("minimum separation", fmt(s.min_separation_m, "m")),
+        ("E_total (sum of integral |a|^2 dt)", f"{s.e_total:.1f} m^2/s^3"),
+        ("failsafes seen", ", ".join(s.failsafes_seen) or "none"),
+        ("landed and disarmed", ", ".join(f"{u}: {'yes' if ok else 'NO'}"
+                                           for u, ok in s.landed_disarmed.items()) or "-"),
+    ]
+    for k, v in rows:
+        t.add_row(k, v)
+    return t
