@@ -27,10 +27,100 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from gcs.missionlog import LogKind, LogRecord
 
+Array = npt.NDArray[np.float64]
 FRAME_S = 0.1  # states are gathered into frames of this length to compare UAVs in time
+
+
+@dataclass
+class Flight:
+    """What a mission log holds, gathered per UAV (time-ordered)."""
+
+    plan_id: str | None = None
+    offsets: dict[int, Array] = field(default_factory=dict)  # uav -> slot offset, ENU m
+    sensors: dict[int, str] = field(default_factory=dict)  # uav -> "camera" | "lidar"
+    targets: list[tuple[float, Array, Array]] = field(default_factory=list)  # stamp, p, v
+    states: dict[int, list[tuple[float, Array, Array]]] = field(
+        default_factory=lambda: defaultdict(list)
+    )
+    last_status: dict[int, dict[str, Any]] = field(default_factory=dict)
+    failsafes: set[str] = field(default_factory=set)
+    phases: list[tuple[float, str, str]] = field(default_factory=list)
+    notices: list[str] = field(default_factory=list)
+    t0: float | None = None
+    t_end: float = 0.0
+
+    def phase_window(self, name: str) -> tuple[float, float] | None:
+        for k, (t, phase, _) in enumerate(self.phases):
+            if phase == name:
+                end = self.phases[k + 1][0] if k + 1 < len(self.phases) else math.inf
+                return t, end
+        return None
+
+    def frames(self) -> dict[int, dict[int, Array]]:
+        """Frame index -> UAV -> the last position it reported in that frame."""
+        frames: dict[int, dict[int, Array]] = defaultdict(dict)
+        for uid, seq in self.states.items():
+            for stamp, pos, _ in seq:
+                frames[math.floor(stamp / FRAME_S)][uid] = pos
+        return frames
+
+    def slot_errors(self) -> tuple[Array, Array, list[int]]:
+        """Times (s, absolute), errors ``(T, M)`` (m) of the assigned UAVs, their ids;
+        only frames in which every assigned UAV reported."""
+        ids = sorted(self.offsets)
+        if not ids or not self.targets:
+            return np.zeros(0), np.zeros((0, len(ids))), ids
+        stamps = [tr[0] for tr in self.targets]
+        times, rows = [], []
+        frames = self.frames()
+        for k in sorted(frames):
+            frame = frames[k]
+            if not all(u in frame for u in ids):
+                continue
+            t = (k + 1) * FRAME_S
+            j = max(0, bisect.bisect_right(stamps, t) - 1)
+            stamp, pos, vel = self.targets[j]
+            p_t = pos + vel * (t - stamp)
+            rows.append([float(np.linalg.norm(frame[u] - (p_t + self.offsets[u]))) for u in ids])
+            times.append(t)
+        return np.asarray(times), np.asarray(rows).reshape(-1, len(ids)), ids
+
+
+def collect(records: Iterable[LogRecord]) -> Flight:
+    f = Flight()
+    for rec in records:
+        f.t0 = rec.t if f.t0 is None else f.t0
+        f.t_end = max(f.t_end, rec.t)
+        b = rec.body
+        if rec.kind is LogKind.PLAN:
+            plan = b.get("plan", b)
+            f.plan_id = plan.get("plan_id")
+            slots = [sl for sl in plan["slots"] if sl.get("uav_id") is not None]
+            f.offsets = {int(sl["uav_id"]): np.asarray(sl["offset"], dtype=float) for sl in slots}
+            f.sensors = {int(sl["uav_id"]): str(sl["sensor"]) for sl in slots}
+        elif rec.kind is LogKind.TARGET:
+            f.targets.append((float(b["stamp"]), np.asarray(b["position"], dtype=float),
+                              np.asarray(b["velocity"], dtype=float)))
+        elif rec.kind is LogKind.STATE:
+            f.states[int(b["uav_id"])].append((float(b["stamp"]),
+                                               np.asarray(b["position"], dtype=float),
+                                               np.asarray(b["velocity"], dtype=float)))
+        elif rec.kind is LogKind.STATUS:
+            f.last_status[int(b["uav_id"])] = b
+            if b.get("failsafe", "none") != "none":
+                f.failsafes.add(f"uav {b['uav_id']}: {b['failsafe']}")
+        elif rec.kind is LogKind.EVENT:
+            f.phases.append((rec.t, str(b["phase"]), str(b["reason"])))
+        elif rec.kind is LogKind.NOTICE:
+            f.notices.append(str(b["reason"]))
+    f.targets.sort(key=lambda x: x[0])
+    for seq in f.states.values():
+        seq.sort(key=lambda x: x[0])
+    return f
 
 
 @dataclass
@@ -54,127 +144,56 @@ class MissionSummary:
         return asdict(self)
 
 
-def _target_at(targets: list[tuple[float, np.ndarray, np.ndarray]], stamps: list[float],
-               t: float) -> np.ndarray:
-    """The latest estimate stamped at or before ``t``, extrapolated at constant velocity."""
-    k = max(0, bisect.bisect_right(stamps, t) - 1)
-    stamp, pos, vel = targets[k]
-    return np.asarray(pos + vel * (t - stamp))
-
-
 def summarize(records: Iterable[LogRecord], tolerance_m: float = 0.5) -> MissionSummary:
-    s = MissionSummary(tolerance_m=tolerance_m)
-    offsets: dict[int, np.ndarray] = {}
-    targets: list[tuple[float, np.ndarray, np.ndarray]] = []
-    states: dict[int, list[tuple[float, np.ndarray, np.ndarray]]] = defaultdict(list)
-    last_status: dict[int, dict[str, Any]] = {}
-    failsafes: set[str] = set()
-    t0: float | None = None
-    t_end = 0.0
-    for rec in records:
-        t0 = rec.t if t0 is None else t0
-        t_end = max(t_end, rec.t)
-        b = rec.body
-        if rec.kind is LogKind.PLAN:
-            plan = b.get("plan", b)
-            s.plan_id = plan.get("plan_id")
-            offsets = {
-                int(sl["uav_id"]): np.asarray(sl["offset"], dtype=float)
-                for sl in plan["slots"] if sl.get("uav_id") is not None
-            }
-            s.uavs = sorted(offsets)
-        elif rec.kind is LogKind.TARGET:
-            targets.append((float(b["stamp"]), np.asarray(b["position"], dtype=float),
-                            np.asarray(b["velocity"], dtype=float)))
-        elif rec.kind is LogKind.STATE:
-            states[int(b["uav_id"])].append((float(b["stamp"]),
-                                             np.asarray(b["position"], dtype=float),
-                                             np.asarray(b["velocity"], dtype=float)))
-        elif rec.kind is LogKind.STATUS:
-            last_status[int(b["uav_id"])] = b
-            if b.get("failsafe", "none") != "none":
-                failsafes.add(f"uav {b['uav_id']}: {b['failsafe']}")
-        elif rec.kind is LogKind.EVENT:
-            s.phases.append((rec.t, str(b["phase"]), str(b["reason"])))
-        elif rec.kind is LogKind.NOTICE:
-            s.notices.append(str(b["reason"]))
-    s.duration_s = t_end - (t0 or t_end)
-    s.failsafes_seen = sorted(failsafes)
-    if s.phases:
-        last = s.phases[-1][1]
+    return summarize_flight(collect(records), tolerance_m)
+
+
+def summarize_flight(f: Flight, tolerance_m: float = 0.5) -> MissionSummary:
+    s = MissionSummary(tolerance_m=tolerance_m, plan_id=f.plan_id, uavs=sorted(f.offsets),
+                       phases=list(f.phases), notices=list(f.notices),
+                       failsafes_seen=sorted(f.failsafes))
+    s.duration_s = f.t_end - (f.t0 if f.t0 is not None else f.t_end)
+    if f.phases:
+        last = f.phases[-1][1]
         s.outcome = "success" if last == "done" else last
     for uid in s.uavs:
-        st = last_status.get(uid)
+        st = f.last_status.get(uid)
         s.landed_disarmed[uid] = bool(
             st is not None and not st["armed"] and st["lifecycle"] in ("landed", "ready")
         )
-    _kinematics(s, states)
-    if offsets and targets:
-        targets.sort(key=lambda x: x[0])
-        _slot_errors(s, states, offsets, targets)
+    s.e_total = _energy(f)
+    s.min_separation_m = _min_separation(f)
+    times, errors, _ = f.slot_errors()
+    formation, track = f.phase_window("formation"), f.phase_window("track")
+    if formation is not None and len(times):
+        ok = (times >= formation[0]) & (errors.max(axis=1) <= tolerance_m)
+        if ok.any():
+            s.time_to_converge_s = float(times[np.argmax(ok)] - formation[0])
+    if track is not None and len(times):
+        inside = (times >= track[0]) & (times < track[1])
+        if inside.any():
+            s.worst_tracking_error_m = float(errors[inside].max())
+            s.mean_tracking_error_m = float(errors[inside].mean())
     return s
 
 
-def _frames(states: dict[int, list[tuple[float, np.ndarray, np.ndarray]]]
-            ) -> dict[int, dict[int, np.ndarray]]:
-    """frame index -> uav -> the last position reported in that frame."""
-    frames: dict[int, dict[int, np.ndarray]] = defaultdict(dict)
-    for uid, seq in states.items():
-        for stamp, pos, _ in seq:
-            frames[math.floor(stamp / FRAME_S)][uid] = pos
-    return frames
-
-
-def _kinematics(s: MissionSummary,
-                states: dict[int, list[tuple[float, np.ndarray, np.ndarray]]]) -> None:
+def _energy(f: Flight) -> float:
     energy = 0.0
-    for seq in states.values():
-        seq.sort(key=lambda x: x[0])
+    for seq in f.states.values():
         for (ta, _, va), (tb, _, vb) in itertools.pairwise(seq):
             dt = tb - ta
             if 1e-4 < dt < 1.0:  # skip duplicates and gaps (a lost link is not a pulse)
                 energy += float(np.sum((vb - va) ** 2)) / dt
-    s.e_total = energy
+    return energy
+
+
+def _min_separation(f: Flight) -> float | None:
     best = math.inf
-    for frame in _frames(states).values():
+    for frame in f.frames().values():
         if len(frame) < 2:
             continue
         p = np.array(list(frame.values()))
         d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2)
         d[np.diag_indices(len(p))] = np.inf
         best = min(best, float(d.min()))
-    s.min_separation_m = None if math.isinf(best) else best
-
-
-def _phase_window(s: MissionSummary, name: str) -> tuple[float, float] | None:
-    for k, (t, phase, _) in enumerate(s.phases):
-        if phase == name:
-            end = s.phases[k + 1][0] if k + 1 < len(s.phases) else math.inf
-            return t, end
-    return None
-
-
-def _slot_errors(s: MissionSummary,
-                 states: dict[int, list[tuple[float, np.ndarray, np.ndarray]]],
-                 offsets: dict[int, np.ndarray],
-                 targets: list[tuple[float, np.ndarray, np.ndarray]]) -> None:
-    frames = _frames(states)
-    formation = _phase_window(s, "formation")
-    track = _phase_window(s, "track")
-    tracking: list[float] = []
-    stamps = [tr[0] for tr in targets]
-    for k in sorted(frames):
-        frame = frames[k]
-        t = (k + 1) * FRAME_S
-        if not all(u in frame for u in offsets):
-            continue
-        p_t = _target_at(targets, stamps, t)
-        errs = [float(np.linalg.norm(frame[u] - (p_t + offsets[u]))) for u in offsets]
-        if (formation and s.time_to_converge_s is None and t >= formation[0]
-                and max(errs) <= s.tolerance_m):
-            s.time_to_converge_s = t - formation[0]
-        if track and track[0] <= t < track[1]:
-            tracking.extend(errs)
-    if tracking:
-        s.worst_tracking_error_m = max(tracking)
-        s.mean_tracking_error_m = float(np.mean(tracking))
+    return None if math.isinf(best) else best

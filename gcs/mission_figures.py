@@ -1,0 +1,68 @@
+"""Pictures of a flown mission, from its log: 3D trajectories and slot error over time.
+
+Cameras and LiDARs are told apart as in the paper's figures: LiDAR UAVs solid lines and
+triangles, camera UAVs dashed lines and circles; the target's estimated path in purple.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from gcs.summary import Flight
+
+STYLE = {"lidar": ("-", "^", "tab:green"), "camera": ("--", "o", "tab:blue")}
+
+
+def draw_trajectories(f: Flight, path: Path) -> None:
+    fig = plt.figure(figsize=(8, 6.5))
+    ax = fig.add_subplot(projection="3d")
+    for uid, seq in sorted(f.states.items()):
+        if not seq:
+            continue
+        p = np.array([s[1] for s in seq])
+        line, marker, colour = STYLE.get(f.sensors.get(uid, "camera"), STYLE["camera"])
+        ax.plot(p[:, 0], p[:, 1], p[:, 2], line, color=colour, lw=1.0)
+        ax.scatter(*p[0], marker="o", facecolors="none", edgecolors=colour, s=25)
+        ax.scatter(*p[-1], marker=marker, color=colour, s=30)
+        ax.text(*p[-1], f" {uid}", fontsize=7)
+    if f.targets:
+        t = np.array([tr[1] for tr in f.targets])
+        ax.plot(t[:, 0], t[:, 1], t[:, 2], ":", color="purple", lw=1.5, label="target estimate")
+        ax.scatter(*t[0], marker="*", color="purple", s=80)
+    ax.set_xlabel("x east (m)")
+    ax.set_ylabel("y north (m)")
+    ax.set_zlabel("z up (m)")
+    ax.set_title("Trajectories (LiDAR solid, camera dashed)")
+    ax.legend(loc="upper left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def draw_slot_errors(f: Flight, path: Path, tolerance_m: float) -> None:
+    times, errors, ids = f.slot_errors()
+    fig, ax = plt.subplots(figsize=(8, 4))
+    t0 = f.t0 or 0.0
+    for k, uid in enumerate(ids):
+        line = STYLE.get(f.sensors.get(uid, "camera"), STYLE["camera"])[0]
+        ax.plot(times - t0, errors[:, k], line, lw=1.0, color=f"C{k % 10}",
+                label=f"UAV {uid} ({f.sensors[uid]})")
+    ax.axhline(tolerance_m, color="grey", lw=0.8, ls=":", label=f"{tolerance_m} m")
+    for t, phase, _ in f.phases:
+        if phase in ("formation", "track", "land"):
+            ax.axvline(t - t0, color="k", lw=0.5, alpha=0.4)
+            ax.text(t - t0, ax.get_ylim()[1] * 0.95, f" {phase}", fontsize=7, va="top")
+    ax.set_yscale("symlog", linthresh=0.1)
+    ax.set_xlabel("mission time (s)")
+    ax.set_ylabel("slot error (m)")
+    ax.set_title("Formation error over time")
+    ax.legend(fontsize=7, ncol=3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
