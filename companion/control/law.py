@@ -1,0 +1,267 @@
+"""One UAV's control update, in plain floats (a companion runs this at 50 Hz).
+
+The law, for UAV ``i`` with fresh formation neighbours ``M_i`` (spec "Flight control")::
+
+    q_i  = p_i - o_i                      (position minus the slot's offset from the target)
+    e_ij = q_i - q_j                      (= p_i - p_j - d_ij, d_ij = o_i - o_j)
+    w_i  = v_i - v_ref                    (v_ref = v_t with damping "target", else 0)
+    log:       u_i = -k1 sum_j e_ij / (1 + |e_ij|^2 / l^2) - k2 w_i [- kp (q_i - p_t)]
+    quadratic: u_i = -k1 sum_j e_ij                        - k2 w_i [- kp (q_i - p_t)]
+    apf:       u_i = -ka (q_i - p_t) + sum_j kr (1/r - 1/d0) r_ij / r^3 [r < d0] - k2 w_i
+
+The bracketed term is the leader's (and, with ``orphan_tracks_slot``, that of a follower
+with no fresh neighbour). Then, in this order: ``a = u / m``; the separation push (below)
+with priority over the law within ``a_max``; the velocity setpoint one period ahead,
+``v + a dt`` clamped to ``v_max``; the yaw that faces the target.
+
+Separation keeping: for every other UAV at distance ``r`` closing at ``v_c`` (m/s), the
+zone is ``d_sep + v_c t_react + v_c^2 / (2 a_brake)`` (reaction plus braking distance);
+inside it the UAV is pushed away along the line between them by ``gain * depth``.
+
+:func:`companion.control.batched.control_step_batched` is the same law on arrays for every
+UAV at once (the simulator's path); a test holds the two to 1e-12.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+from companion.control.settings import Law
+from companion.control.types import (
+    ControlParams,
+    NeighbourKinematics,
+    Setpoint,
+    SetpointStatus,
+    SlotGeometry,
+    TargetPrediction,
+    UavKinematics,
+    Vec3,
+)
+
+COINCIDENT_M = 1e-6
+"""Below this distance two UAVs are coincident: the push takes the fallback direction."""
+
+APF_MIN_RANGE_M = 1e-3
+"""The APF's 1/r^3 is evaluated at no less than this range (keeps it finite)."""
+
+_ZERO: Vec3 = (0.0, 0.0, 0.0)
+
+
+def _finite(v: Vec3) -> bool:
+    return math.isfinite(v[0]) and math.isfinite(v[1]) and math.isfinite(v[2])
+
+
+def fallback_direction(offsets: Sequence[Vec3], i: int, j: int) -> Vec3:
+    """Unit vector pushing ``i`` away from ``j`` when they coincide.
+
+    The planned direction ``o_i - o_j`` when the slots differ, else +x for the lower slot
+    and -x for the higher one: antisymmetric, so the two UAVs split apart.
+    """
+    m = len(offsets)
+    if 0 <= i < m and 0 <= j < m:
+        oi, oj = offsets[i], offsets[j]
+        dx, dy, dz = oi[0] - oj[0], oi[1] - oj[1], oi[2] - oj[2]
+        n = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if n > COINCIDENT_M:
+            return (dx / n, dy / n, dz / n)
+    return (1.0, 0.0, 0.0) if i < j else (-1.0, 0.0, 0.0)
+
+
+def face_target_yaw(rx: float, ry: float, fallback: float) -> float:
+    """``atan2(-r_y, -r_x)`` for ``r = p - p_t``; ``fallback`` when the target is overhead."""
+    if rx * rx + ry * ry <= 1e-12:
+        return fallback if math.isfinite(fallback) else 0.0
+    return math.atan2(-ry, -rx)
+
+
+def _hold(own: UavKinematics) -> Setpoint:
+    return Setpoint(
+        velocity=_ZERO,
+        yaw=own.yaw if math.isfinite(own.yaw) else 0.0,
+        accel=_ZERO,
+        status=SetpointStatus.HOLD,
+    )
+
+
+def _separation_push(
+    p: Vec3,
+    v: Vec3,
+    a_nom: Vec3,
+    others: Sequence[NeighbourKinematics],
+    offsets: Sequence[Vec3],
+    i: int,
+    params: ControlParams,
+) -> Vec3:
+    """The push away from every UAV whose zone this one is in, m/s^2.
+
+    Inside the zone of ``j`` (unit ``n`` from ``j`` to this UAV): ``gain * depth`` along
+    ``n``, plus whatever part of the law's acceleration ``a_nom`` points at ``j`` (so the
+    law cannot press two UAVs together).
+    """
+    sx = sy = sz = 0.0
+    d_sep, react, two_a = params.d_sep, params.reaction_s, 2.0 * params.a_brake
+    for nb in others:
+        pj, vj = nb.position, nb.velocity
+        rx, ry, rz = p[0] - pj[0], p[1] - pj[1], p[2] - pj[2]
+        r = math.sqrt(rx * rx + ry * ry + rz * rz)
+        if r < COINCIDENT_M:
+            nx, ny, nz = fallback_direction(offsets, i, nb.slot)
+        else:
+            nx, ny, nz = rx / r, ry / r, rz / r
+        vc = (vj[0] - v[0]) * nx + (vj[1] - v[1]) * ny + (vj[2] - v[2]) * nz
+        vc = max(vc, 0.0)
+        zone = d_sep + vc * react + vc * vc / two_a
+        if r < zone:
+            toward = a_nom[0] * nx + a_nom[1] * ny + a_nom[2] * nz
+            push = params.sep_gain * (zone - r) + max(-toward, 0.0)
+            side = params.sidestep * push
+            sx += push * nx - side * ny
+            sy += push * ny + side * nx
+            sz += push * nz
+    return (sx, sy, sz)
+
+
+def control_step(
+    own: UavKinematics,
+    others: Sequence[NeighbourKinematics],
+    geometry: SlotGeometry,
+    target: TargetPrediction,
+    dt: float,
+    params: ControlParams,
+    reference: Vec3 | None = None,
+) -> Setpoint:
+    """One control update of the UAV in slot ``geometry.slot``.
+
+    ``others`` are the fresh states of the other UAVs (any order; stale ones left out by
+    the caller): those in ``geometry.neighbours`` enter the formation sum, all of them the
+    separation keeping. ``dt`` is the time to the next setpoint, s; it is cut to
+    ``[0, dt_max]``. The setpoint integrates from ``reference`` (the previous setpoint, for a
+    vehicle under a velocity controller, which lags) held within ``reference_tolerance`` of
+    the measured velocity; without it, from the measured velocity (exact for the double
+    integrator). Never raises on bad numbers: a non-finite own state or target gives a
+    HOLD setpoint (zero velocity); a non-finite neighbour is dropped and counted.
+    """
+    p, v, t = own.position, own.velocity, target
+    if not (_finite(p) and _finite(v) and _finite(t.position) and _finite(t.velocity)):
+        return _hold(own)
+    status = SetpointStatus.NOMINAL
+    if not dt > 0.0:  # also NaN
+        dt = 0.0
+        status = SetpointStatus.DEGRADED
+    elif dt > params.dt_max:
+        dt = params.dt_max
+        status = SetpointStatus.DEGRADED
+
+    i = geometry.slot
+    offsets = geometry.offsets
+    oi = offsets[i]
+    qx, qy, qz = p[0] - oi[0], p[1] - oi[1], p[2] - oi[2]
+    if params.damp_target:
+        wx, wy, wz = v[0] - t.velocity[0], v[1] - t.velocity[1], v[2] - t.velocity[2]
+    else:
+        wx, wy, wz = v
+    law = params.law
+    inv_l2 = params.inv_l2
+    m = len(offsets)
+
+    fx = fy = fz = 0.0  # formation sum (e_ij terms for log/quadratic, repulsion for apf)
+    n_formation = 0
+    dropped = 0
+    usable: list[NeighbourKinematics] = []
+    for nb in others:
+        pj, vj = nb.position, nb.velocity
+        if not (_finite(pj) and _finite(vj)):
+            dropped += 1
+            continue
+        usable.append(nb)
+        j = nb.slot
+        if j not in geometry.neighbours or not 0 <= j < m:
+            continue
+        n_formation += 1
+        if law is Law.APF:
+            rx, ry, rz = p[0] - pj[0], p[1] - pj[1], p[2] - pj[2]
+            r = math.sqrt(rx * rx + ry * ry + rz * rz)
+            if r < params.apf_d0:
+                if r < COINCIDENT_M:
+                    rx, ry, rz = fallback_direction(offsets, i, j)
+                    r = 1.0
+                    re = APF_MIN_RANGE_M
+                else:
+                    re = max(r, APF_MIN_RANGE_M)
+                g = params.apf_kr * (1.0 / re - 1.0 / params.apf_d0) / (re * re * r)
+                fx += g * rx
+                fy += g * ry
+                fz += g * rz
+        else:
+            oj = offsets[j]
+            ex = qx - (pj[0] - oj[0])
+            ey = qy - (pj[1] - oj[1])
+            ez = qz - (pj[2] - oj[2])
+            if law is Law.LOG:
+                g = 1.0 / (1.0 + (ex * ex + ey * ey + ez * ez) * inv_l2)
+                fx += g * ex
+                fy += g * ey
+                fz += g * ez
+            else:
+                fx += ex
+                fy += ey
+                fz += ez
+    if dropped:
+        status = SetpointStatus.DEGRADED
+
+    k2 = params.k2
+    if law is Law.APF:
+        ka = params.apf_ka
+        ux = -ka * (qx - t.position[0]) + fx - k2 * wx
+        uy = -ka * (qy - t.position[1]) + fy - k2 * wy
+        uz = -ka * (qz - t.position[2]) + fz - k2 * wz
+    else:
+        k1 = params.k1
+        ux = -k1 * fx - k2 * wx
+        uy = -k1 * fy - k2 * wy
+        uz = -k1 * fz - k2 * wz
+        if geometry.is_leader or (n_formation == 0 and params.orphan_tracks_slot):
+            kp = params.kp
+            ux -= kp * (qx - t.position[0])
+            uy -= kp * (qy - t.position[1])
+            uz -= kp * (qz - t.position[2])
+    im = params.inv_mass
+    ax, ay, az = ux * im, uy * im, uz * im
+    a_max = params.a_max
+    an = math.sqrt(ax * ax + ay * ay + az * az)
+    if an > a_max:
+        c = a_max / an
+        ax, ay, az, an = ax * c, ay * c, az * c, a_max
+
+    if params.separation:
+        sx, sy, sz = _separation_push(p, v, (ax, ay, az), usable, offsets, i, params)
+        if a_max < math.inf:
+            sn = math.sqrt(sx * sx + sy * sy + sz * sz)
+            if sn > a_max:
+                c = a_max / sn
+                sx, sy, sz, sn = sx * c, sy * c, sz * c, a_max
+            room = a_max - sn
+            if an > room:
+                c = room / an
+                ax, ay, az = ax * c, ay * c, az * c
+        ax += sx
+        ay += sy
+        az += sz
+
+    bx, by, bz = v
+    if reference is not None and _finite(reference):
+        dx, dy, dz = reference[0] - bx, reference[1] - by, reference[2] - bz
+        dn = math.sqrt(dx * dx + dy * dy + dz * dz)
+        c = 1.0 if dn <= params.ref_tol else params.ref_tol / dn
+        bx, by, bz = bx + c * dx, by + c * dy, bz + c * dz
+    vx, vy, vz = bx + ax * dt, by + ay * dt, bz + az * dt
+    v_max = params.v_max
+    vn2 = vx * vx + vy * vy + vz * vz
+    if vn2 > v_max * v_max:
+        c = v_max / math.sqrt(vn2)
+        vx, vy, vz = vx * c, vy * c, vz * c
+    yaw = face_target_yaw(p[0] - t.position[0], p[1] - t.position[1], own.yaw)
+    if not (math.isfinite(vx + vy + vz) and math.isfinite(ax + ay + az)):
+        return _hold(own)  # overflow of a law without limits: never send it
+    return Setpoint((vx, vy, vz), yaw, (ax, ay, az), status, dropped)

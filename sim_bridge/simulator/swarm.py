@@ -1,0 +1,99 @@
+"""Fly a planned formation with the batched controller, offline and faster than real time.
+
+Fixed step ``dt = 1 / rate``; the vehicle model from :mod:`sim_bridge.physics` (the
+double integrator, or the mock vehicle's lagged velocity model, both semi-implicit Euler).
+At each step the controller sees the states (with seeded noise if set) and the target
+at that time; the vehicle then integrates one step.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from companion.control import ControlParams, ControlSettings, FormationArrays
+from companion.control.batched import control_step_batched
+from protocol.plan import Plan, Sensor
+from sim_bridge.physics import Limits, double_integrator_step, lagged_velocity_step
+from sim_bridge.simulator.scenario import ScenarioSettings, VehicleModel, start_line, target_track
+
+Array = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """One run. Time-indexed arrays have ``steps + 1`` rows (states) or ``steps`` (inputs)."""
+
+    t: Array  # (N+1,) s
+    p: Array  # (N+1, M, 3) m
+    v: Array  # (N+1, M, 3) m/s
+    u_applied: Array  # (N, M, 3) acceleration the vehicle got, m/s^2
+    u_command: Array  # (N, M, 3) commanded u / m, m/s^2
+    target_p: Array  # (N+1, 3)
+    target_v: Array  # (N+1, 3)
+    offsets: Array  # (M, 3)
+    sensors: tuple[Sensor, ...]
+    leader: int
+    edges: tuple[tuple[int, int], ...]
+    dt: float
+
+    @property
+    def slots_p(self) -> Array:
+        """Each slot's desired position over time, (N+1, M, 3)."""
+        return np.asarray(self.target_p[:, None, :] + self.offsets[None, :, :])
+
+
+def simulate(
+    plan: Plan,
+    control: ControlSettings,
+    scenario: ScenarioSettings | None = None,
+    start: Array | None = None,
+) -> SimResult:
+    """Fly ``plan`` about the scenario's target from ``start`` (default: the start line)."""
+    scenario = scenario or ScenarioSettings()
+    params = ControlParams.from_settings(control)
+    formation = FormationArrays.from_plan(plan)
+    m = plan.size
+    n = scenario.steps
+    dt = scenario.dt
+    tp, tv = target_track(scenario, np.asarray(plan.target, dtype=np.float64))
+    p = start_line(scenario, m, tp[0]) if start is None else np.array(start, dtype=np.float64)
+    v = np.zeros((m, 3))
+    limits = Limits(control.v_max_mps, control.a_max_mps2) if control.limits else Limits()
+    rng = np.random.default_rng(scenario.seed)
+    noise = scenario.state_noise_m
+    lagged = scenario.vehicle is VehicleModel.LAGGED_VELOCITY
+
+    ps = np.empty((n + 1, m, 3))
+    vs = np.empty((n + 1, m, 3))
+    ua = np.empty((n, m, 3))
+    uc = np.empty((n, m, 3))
+    ps[0], vs[0] = p, v
+    reference: Array | None = None
+    yaw = np.zeros(m)
+    for k in range(n):
+        seen = p + rng.normal(scale=noise, size=p.shape) if noise > 0 else p
+        sp = control_step_batched(seen, v, formation, tp[k], tv[k], dt, params, yaw, reference)
+        yaw = sp.yaw
+        if lagged:
+            p, v, a = lagged_velocity_step(p, v, sp.velocity, dt, scenario.lag_tau_s, limits)
+            reference = sp.velocity
+        else:
+            p, v, a = double_integrator_step(p, v, sp.accel, dt, limits)
+        ps[k + 1], vs[k + 1], ua[k], uc[k] = p, v, a, sp.accel
+    return SimResult(
+        t=np.arange(n + 1, dtype=np.float64) * dt,
+        p=ps,
+        v=vs,
+        u_applied=ua,
+        u_command=uc,
+        target_p=tp,
+        target_v=tv,
+        offsets=formation.offsets,
+        sensors=tuple(s.sensor for s in plan.slots),
+        leader=plan.leader,
+        edges=plan.edges,
+        dt=dt,
+    )
