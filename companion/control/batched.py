@@ -4,9 +4,11 @@ The simulator's path. Same equations, same order of limits; a test holds it to t
 function to 1e-12. States must be finite here (the simulator's are by construction); the
 guards for bad inputs live in the per-UAV function that flies on an aircraft.
 
-Pair terms use dense ``(M, M)`` matrices: with ``q = p - o`` the formation error is
-``e_ij = q_i - q_j``, so one broadcast gives every pair. For the sizes flown here
-(M <= a few hundred) this is faster than edge lists.
+Pair terms run over lists of directed pairs, summed back per UAV with ``bincount``: the
+graph's edges for the formation term (``e_ij = q_i - q_j`` with ``q = p - o``), and for the
+separation keeping only the pairs that can be inside a zone this step (a cheap ``(M, M)``
+distance screen with the largest zone the current speeds allow). That keeps a step linear
+in the number of UAVs near each other, not quadratic in M times 3.
 """
 
 from __future__ import annotations
@@ -17,22 +19,35 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from companion.control.law import APF_MIN_RANGE_M, COINCIDENT_M, fallback_direction
+from companion.control.law import (
+    APF_MIN_RANGE_M,
+    COINCIDENT_M,
+    fallback_direction,
+    setpoint_horizon,
+)
 from companion.control.settings import Law
 from companion.control.types import ControlParams
 from protocol.plan import Plan
 
 Array = npt.NDArray[np.float64]
+Index = npt.NDArray[np.intp]
 
 
 @dataclass(frozen=True)
 class FormationArrays:
-    """The plan as arrays: offsets ``(M, 3)``, adjacency ``(M, M)``, leader, fallbacks."""
+    """The plan as arrays: offsets ``(M, 3)``, directed edges, leader, fallback directions."""
 
     offsets: Array
-    adjacency: npt.NDArray[np.bool_]
+    src: Index  # (2E,) directed edges src -> dst, both directions of every graph edge
+    dst: Index
     leader: int
     fallback: Array  # (M, M, 3): push direction of i from j when they coincide
+    orphans: Array  # (M,) 1.0 for the leader and each slot with no graph neighbour, else 0
+    leader_only: Array  # (M,) 1.0 for the leader, else 0
+    edge_sum: Array  # (M, 2E) incidence: edge_sum @ x sums x over each UAV's edges
+    pair_i: Index | None  # every ordered pair (i, j), i != j, for small swarms (else None)
+    pair_j: Index | None
+    pair_sum: Array | None  # (M, M (M - 1)) incidence of those pairs
 
     @property
     def size(self) -> int:
@@ -41,12 +56,43 @@ class FormationArrays:
     @classmethod
     def from_plan(cls, plan: Plan) -> FormationArrays:
         m = plan.size
-        adj = np.zeros((m, m), dtype=bool)
-        for i, j in plan.edges:
-            adj[i, j] = adj[j, i] = True
+        pairs = [(i, j) for i, j in plan.edges] + [(j, i) for i, j in plan.edges]
+        pairs.sort()
+        src = np.array([i for i, _ in pairs], dtype=np.intp)
+        dst = np.array([j for _, j in pairs], dtype=np.intp)
         offs = [s.offset for s in plan.slots]
         fb = np.array([[fallback_direction(offs, i, j) for j in range(m)] for i in range(m)])
-        return cls(plan.offsets(), adj, plan.leader, fb.reshape(m, m, 3))
+        leader_only = np.zeros(m)
+        leader_only[plan.leader] = 1.0
+        orphans = np.maximum(leader_only, np.bincount(src, minlength=m) == 0)
+        pair_i = pair_j = pair_sum = None
+        if m <= SMALL_SWARM:
+            ii, jj = np.nonzero(~np.eye(m, dtype=bool))
+            pair_i, pair_j = ii.astype(np.intp), jj.astype(np.intp)
+            pair_sum = _incidence(pair_i, m)
+        return cls(
+            offsets=plan.offsets(),
+            src=src,
+            dst=dst,
+            leader=plan.leader,
+            fallback=fb.reshape(m, m, 3),
+            orphans=orphans,
+            leader_only=leader_only,
+            edge_sum=_incidence(src, m),
+            pair_i=pair_i,
+            pair_j=pair_j,
+            pair_sum=pair_sum,
+        )
+
+
+SMALL_SWARM = 24
+"""Up to this many UAVs, the separation checks every pair (no distance screen)."""
+
+
+def _incidence(rows: Index, m: int) -> Array:
+    out = np.zeros((m, rows.size))
+    out[rows, np.arange(rows.size)] = 1.0
+    return out
 
 
 @dataclass(frozen=True)
@@ -56,14 +102,112 @@ class BatchedSetpoints:
     accel: Array  # (M, 3) m/s^2, commanded u / m after the limits
 
 
+def _norms(x: Array) -> Array:
+    n: Array = np.sqrt(np.einsum("ij,ij->i", x, x))
+    return n
+
+
 def _clip_rows(x: Array, limit: Array | float) -> tuple[Array, Array]:
-    """Rows of ``x`` scaled to at most ``limit``; also the norms after scaling."""
+    """Rows of ``x`` scaled to at most ``limit``; also their norms (none for no limit)."""
+    if isinstance(limit, float) and limit == math.inf:
+        return x, _EMPTY
     n = np.sqrt(np.einsum("ij,ij->i", x, x))
-    over = n > limit
-    if not over.any():
+    if not np.count_nonzero(n > limit):
         return x, n
-    scale = np.where(over, limit / np.where(over, n, 1.0), 1.0)
-    return x * scale[:, None], np.where(over, limit, n)
+    scale = limit / np.maximum(np.maximum(n, limit), 1e-300)
+    return x * scale[:, None], np.minimum(n, limit)
+
+
+_EMPTY = np.empty(0)
+
+
+def _sum_rows(rows: Index, values: Array, m: int) -> Array:
+    """``out[i] = sum of values[k] over k with rows[k] == i``; ``values`` is ``(K, 3)``."""
+    out = np.empty((m, 3))
+    for c in range(3):
+        out[:, c] = np.bincount(rows, weights=values[:, c], minlength=m)
+    return out
+
+
+def _directions(
+    p: Array, i: Index, j: Index, fallback: Array
+) -> tuple[Array, Array, npt.NDArray[np.bool_]]:
+    """Unit vectors from ``p[j]`` to ``p[i]``, distances, and which pairs coincide."""
+    rvec = p[i] - p[j]
+    r = _norms(rvec)
+    coincident = r < COINCIDENT_M
+    if not np.count_nonzero(coincident):
+        return rvec / r[:, None], r, coincident
+    n = rvec / np.maximum(r, COINCIDENT_M)[:, None]
+    n[coincident] = fallback[i[coincident], j[coincident]]
+    return n, r, coincident
+
+
+def _apf_repulsion(p: Array, f: FormationArrays, params: ControlParams) -> Array:
+    m = p.shape[0]
+    src, dst = f.src, f.dst
+    rvec = p[src] - p[dst]
+    r = _norms(rvec)
+    act = r < params.apf_d0
+    if not np.count_nonzero(act):
+        return np.zeros((m, 3))
+    src, dst, rvec, r = src[act], dst[act], rvec[act], r[act]
+    coincident = r < COINCIDENT_M
+    re = np.where(coincident, APF_MIN_RANGE_M, np.maximum(r, APF_MIN_RANGE_M))
+    rr = np.where(coincident, 1.0, r)
+    if np.count_nonzero(coincident):
+        rvec[coincident] = f.fallback[src[coincident], dst[coincident]]
+    g = params.apf_kr * (1.0 / re - 1.0 / params.apf_d0) / (re * re * rr)
+    return _sum_rows(src, g[:, None] * rvec, m)
+
+
+def _separation(
+    p: Array, v: Array, a: Array, f: FormationArrays, params: ControlParams
+) -> Array | None:
+    """The separation push of every UAV, before the priority clip (see ``law``); None when
+    no UAV is in another's zone."""
+    m = p.shape[0]
+    if m < 2:
+        return None
+    if f.pair_i is not None and f.pair_j is not None and f.pair_sum is not None:
+        i, j = f.pair_i, f.pair_j
+        n, r, _ = _directions(p, i, j, f.fallback)
+        vc = np.maximum(np.einsum("ij,ij->i", v[j] - v[i], n), 0.0)
+        zone = params.d_sep + vc * params.reaction_s + vc * vc / (2.0 * params.a_brake)
+        toward = np.einsum("ij,ij->i", a[i], n)
+        inside = r < zone
+        if not np.count_nonzero(inside):
+            return None
+        push = (params.sep_gain * (zone - r) + np.maximum(-toward, 0.0)) * inside
+        return f.pair_sum @ _push_vectors(push, n, params)
+    vrel = 2.0 * float(_norms(v).max())
+    reach = params.d_sep + vrel * params.reaction_s + vrel * vrel / (2.0 * params.a_brake)
+    sq = np.einsum("ij,ij->i", p, p)
+    d2 = sq[:, None] + sq[None, :] - 2.0 * (p @ p.T)  # screen only: exact values below
+    np.fill_diagonal(d2, np.inf)
+    i, j = np.nonzero(d2 < (reach + 1.0) ** 2)
+    if i.size == 0:
+        return None
+    n, r, _ = _directions(p, i, j, f.fallback)
+    vc = np.maximum(np.einsum("ij,ij->i", v[j] - v[i], n), 0.0)
+    zone = params.d_sep + vc * params.reaction_s + vc * vc / (2.0 * params.a_brake)
+    inside = r < zone
+    if not np.count_nonzero(inside):
+        return None
+    i, n, r, zone = i[inside], n[inside], r[inside], zone[inside]
+    toward = np.einsum("ij,ij->i", a[i], n)
+    push = params.sep_gain * (zone - r) + np.maximum(-toward, 0.0)
+    return _sum_rows(i, _push_vectors(push, n, params), m)
+
+
+def _push_vectors(push: Array, n: Array, params: ControlParams) -> Array:
+    """Each pair's push: ``push`` along ``n`` plus the sidestep along ``z x n``."""
+    s = push[:, None] * n
+    if params.sidestep > 0.0:
+        side = params.sidestep * push
+        s[:, 0] -= side * n[:, 1]
+        s[:, 1] += side * n[:, 0]
+    return s
 
 
 def control_step_batched(
@@ -75,82 +219,42 @@ def control_step_batched(
     dt: float,
     params: ControlParams,
     yaw: Array | None = None,
-    reference: Array | None = None,
 ) -> BatchedSetpoints:
     """Every UAV's setpoint at once; ``p``, ``v`` are ``(M, 3)``, the target ``(3,)``.
 
-    ``yaw`` (kept when the target is overhead) and ``reference`` (the velocity the setpoint
-    integrates from, held within ``reference_tolerance`` of ``v``) as in ``control_step``.
+    ``yaw`` is kept where the target is straight overhead, as in ``control_step``.
     """
     m = p.shape[0]
     dt = min(max(dt, 0.0), params.dt_max)
     q = p - formation.offsets
     w = v - target_v if params.damp_target else v
-    adj = formation.adjacency
-    need_r = params.separation or params.law is Law.APF
-    if need_r:
-        rvec = p[:, None, :] - p[None, :, :]  # (M, M, 3): p_i - p_j
-        r = np.sqrt(np.einsum("ijk,ijk->ij", rvec, rvec))
-        coincident = r < COINCIDENT_M
-        np.fill_diagonal(coincident, False)
-        r_safe = np.where(r > 0.0, r, 1.0)  # the diagonal (and exact coincidence) only
 
     if params.law is Law.APF:
-        act = adj & (r < params.apf_d0)
-        if act.any():
-            re = np.where(coincident, APF_MIN_RANGE_M, np.maximum(r, APF_MIN_RANGE_M))
-            rr = np.where(coincident, 1.0, r_safe)
-            mag = params.apf_kr * (1.0 / re - 1.0 / params.apf_d0) / (re * re * rr)
-            g = np.where(act, mag, 0.0)
-            dirs = np.where(coincident[:, :, None], formation.fallback, rvec)
-            f = np.einsum("ij,ijk->ik", g, dirs)
-        else:
-            f = np.zeros((m, 3))
-        u = -params.apf_ka * (q - target_p) + f - params.k2 * w
+        u = -params.apf_ka * (q - target_p) + _apf_repulsion(p, formation, params)
+        u -= params.k2 * w
     else:
-        e = q[:, None, :] - q[None, :, :]
+        src, dst = formation.src, formation.dst
+        e = q[src] - q[dst]
         if params.law is Law.LOG:
-            g = adj / (1.0 + np.einsum("ijk,ijk->ij", e, e) * params.inv_l2)
-        else:
-            g = adj.astype(np.float64)
-        u = -params.k1 * np.einsum("ij,ijk->ik", g, e) - params.k2 * w
-        tracks = np.zeros(m, dtype=bool)
-        tracks[formation.leader] = True
-        if params.orphan_tracks_slot:
-            tracks |= ~adj.any(axis=1)
-        u[tracks] -= params.kp * (q[tracks] - target_p)
+            e = e / (1.0 + np.einsum("ij,ij->i", e, e) * params.inv_l2)[:, None]
+        u = -params.k1 * (formation.edge_sum @ e) - params.k2 * w
+        tracks = formation.orphans if params.orphan_tracks_slot else formation.leader_only
+        u -= (params.kp * tracks)[:, None] * (q - target_p)
     a, _ = _clip_rows(u * params.inv_mass, params.a_max)
 
-    if params.separation:
-        n = np.where(coincident[:, :, None], formation.fallback, rvec / r_safe[:, :, None])
-        dv = v[None, :, :] - v[:, None, :]  # v_j - v_i
-        vc = np.maximum(np.einsum("ijk,ijk->ij", dv, n), 0.0)
-        zone = params.d_sep + vc * params.reaction_s + vc * vc / (2.0 * params.a_brake)
-        inside = r < zone
-        np.fill_diagonal(inside, False)
-        if inside.any():
-            toward = np.einsum("ik,ijk->ij", a, n)
-            push = params.sep_gain * (zone - r) + np.maximum(-toward, 0.0)
-            push = np.where(inside, push, 0.0)
-            s = np.einsum("ij,ijk->ik", push, n)
-            if params.sidestep > 0.0:
-                side = params.sidestep * push
-                s[:, 0] -= np.einsum("ij,ij->i", side, n[:, :, 1])
-                s[:, 1] += np.einsum("ij,ij->i", side, n[:, :, 0])
-            if math.isfinite(params.a_max):
-                s, sn = _clip_rows(s, params.a_max)
-                a, _ = _clip_rows(a, params.a_max - sn)
-            a = a + s
-    base = v
-    if reference is not None:
-        lead, _ = _clip_rows(reference - v, params.ref_tol)
-        base = v + lead
-    v_sp, _ = _clip_rows(base + a * dt, params.v_max)
+    s = _separation(p, v, a, formation, params) if params.separation else None
+    if s is not None:
+        if math.isfinite(params.a_max):
+            s, sn = _clip_rows(s, params.a_max)
+            a, _ = _clip_rows(a, params.a_max - sn)
+        a = a + s
+
+    v_sp, _ = _clip_rows(v + a * setpoint_horizon(dt, params.lag), params.v_max)
     rx = p[:, 0] - target_p[0]
     ry = p[:, 1] - target_p[1]
     yaw_out = np.arctan2(-ry, -rx)
-    overhead = rx * rx + ry * ry <= 1e-12
-    if overhead.any():
+    overhead = np.hypot(rx, ry) <= 1e-6
+    if np.count_nonzero(overhead):
         keep = np.zeros(m) if yaw is None else yaw
         yaw_out = np.where(overhead, keep, yaw_out)
     return BatchedSetpoints(v_sp, yaw_out, a)

@@ -12,7 +12,8 @@ The law, for UAV ``i`` with fresh formation neighbours ``M_i`` (spec "Flight con
 The bracketed term is the leader's (and, with ``orphan_tracks_slot``, that of a follower
 with no fresh neighbour). Then, in this order: ``a = u / m``; the separation push (below)
 with priority over the law within ``a_max``; the velocity setpoint one period ahead,
-``v + a dt`` clamped to ``v_max``; the yaw that faces the target.
+``v + a h`` clamped to ``v_max`` (``h = dt`` for the
+double integrator, see :func:`setpoint_horizon`); the yaw that faces the target.
 
 Separation keeping: for every other UAV at distance ``r`` closing at ``v_c`` (m/s), the
 zone is ``d_sep + v_c t_react + v_c^2 / (2 a_brake)`` (reaction plus braking distance);
@@ -75,6 +76,19 @@ def face_target_yaw(rx: float, ry: float, fallback: float) -> float:
     return math.atan2(-ry, -rx)
 
 
+def setpoint_horizon(dt: float, lag: float) -> float:
+    """How far ahead the velocity setpoint integrates the acceleration, s.
+
+    ``dt`` for the double integrator (``lag = 0``). For a vehicle whose velocity follows
+    its setpoint with time constant ``lag`` (exactly, over a step: ``v' = v + (v_sp - v)
+    (1 - exp(-dt / lag))``), ``dt / (1 - exp(-dt / lag))``: the setpoint that makes the
+    velocity change by ``a dt`` in one step, i.e. the lag inverted.
+    """
+    if lag <= 0.0 or dt <= 0.0:
+        return dt
+    return dt / -math.expm1(-dt / lag)
+
+
 def _hold(own: UavKinematics) -> Setpoint:
     return Setpoint(
         velocity=_ZERO,
@@ -129,17 +143,13 @@ def control_step(
     target: TargetPrediction,
     dt: float,
     params: ControlParams,
-    reference: Vec3 | None = None,
 ) -> Setpoint:
     """One control update of the UAV in slot ``geometry.slot``.
 
     ``others`` are the fresh states of the other UAVs (any order; stale ones left out by
     the caller): those in ``geometry.neighbours`` enter the formation sum, all of them the
     separation keeping. ``dt`` is the time to the next setpoint, s; it is cut to
-    ``[0, dt_max]``. The setpoint integrates from ``reference`` (the previous setpoint, for a
-    vehicle under a velocity controller, which lags) held within ``reference_tolerance`` of
-    the measured velocity; without it, from the measured velocity (exact for the double
-    integrator). Never raises on bad numbers: a non-finite own state or target gives a
+    ``[0, dt_max]``. Never raises on bad numbers: a non-finite own state or target gives a
     HOLD setpoint (zero velocity); a non-finite neighbour is dropped and counted.
     """
     p, v, t = own.position, own.velocity, target
@@ -249,13 +259,8 @@ def control_step(
         ay += sy
         az += sz
 
-    bx, by, bz = v
-    if reference is not None and _finite(reference):
-        dx, dy, dz = reference[0] - bx, reference[1] - by, reference[2] - bz
-        dn = math.sqrt(dx * dx + dy * dy + dz * dz)
-        c = 1.0 if dn <= params.ref_tol else params.ref_tol / dn
-        bx, by, bz = bx + c * dx, by + c * dy, bz + c * dz
-    vx, vy, vz = bx + ax * dt, by + ay * dt, bz + az * dt
+    h = setpoint_horizon(dt, params.lag)
+    vx, vy, vz = v[0] + ax * h, v[1] + ay * h, v[2] + az * h
     v_max = params.v_max
     vn2 = vx * vx + vy * vy + vz * vz
     if vn2 > v_max * v_max:

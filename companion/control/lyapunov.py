@@ -38,8 +38,8 @@ def lyapunov(
     if params.law is Law.APF:
         raise ValueError("the Lyapunov function here is for the log and quadratic laws")
     q = p - formation.offsets
-    i, j = np.nonzero(np.triu(formation.adjacency))
-    e = q[i] - q[j]
+    once = formation.src < formation.dst
+    e = q[formation.src[once]] - q[formation.dst[once]]
     e2 = np.einsum("ij,ij->i", e, e)
     if params.law is Law.LOG:
         l2 = 1.0 / params.inv_l2

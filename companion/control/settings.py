@@ -65,19 +65,19 @@ class ControlSettings(BaseModel):
     separation_gain: float = Field(
         default=6.0, gt=0, description="push per metre of zone depth, s^-2"
     )
-
-    reference_tolerance_mps: float = Field(
-        default=1.0,
-        gt=0,
-        le=50,
-        description="how far the integrated velocity reference may lead the measured velocity",
-    )
     separation_sidestep: float = Field(
         default=1.0,
         ge=0,
         le=5,
         description="sideways part of the push (z x n), per unit of push: pass on the right",
     )
+    vehicle_lag_s: float = Field(
+        default=0.0,
+        ge=0,
+        le=5,
+        description="time constant of the autopilot's velocity loop, s; 0: double integrator",
+    )
+
     rate_hz: float = Field(default=50.0, ge=1, le=1000, description="control rate, Hz (spec)")
     mass_kg: float = Field(default=1.0, gt=0, description="UAV mass m, kg (spec: 1 unless set)")
     dt_max_s: float = Field(

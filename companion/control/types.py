@@ -114,7 +114,7 @@ class ControlParams:
     sidestep: float
     inv_mass: float
     period: float
-    ref_tol: float
+    lag: float  # s, the vehicle's velocity time constant (0: double integrator)
     dt_max: float
     orphan_tracks_slot: bool
 
@@ -140,7 +140,7 @@ class ControlParams:
             sidestep=s.separation_sidestep,
             inv_mass=1.0 / s.mass_kg,
             period=s.period_s,
-            ref_tol=s.reference_tolerance_mps,
+            lag=s.vehicle_lag_s,
             dt_max=s.dt_max_s,
             orphan_tracks_slot=s.orphan_tracks_slot,
         )

@@ -53,6 +53,10 @@ def simulate(
 ) -> SimResult:
     """Fly ``plan`` about the scenario's target from ``start`` (default: the start line)."""
     scenario = scenario or ScenarioSettings()
+    lagged = scenario.vehicle is VehicleModel.LAGGED_VELOCITY
+    if lagged and control.vehicle_lag_s == 0.0:
+        # the controller is told its vehicle's lag, as a companion is told its autopilot's
+        control = control.model_copy(update={"vehicle_lag_s": scenario.lag_tau_s})
     params = ControlParams.from_settings(control)
     formation = FormationArrays.from_plan(plan)
     m = plan.size
@@ -71,15 +75,13 @@ def simulate(
     ua = np.empty((n, m, 3))
     uc = np.empty((n, m, 3))
     ps[0], vs[0] = p, v
-    reference: Array | None = None
     yaw = np.zeros(m)
     for k in range(n):
         seen = p + rng.normal(scale=noise, size=p.shape) if noise > 0 else p
-        sp = control_step_batched(seen, v, formation, tp[k], tv[k], dt, params, yaw, reference)
+        sp = control_step_batched(seen, v, formation, tp[k], tv[k], dt, params, yaw)
         yaw = sp.yaw
         if lagged:
             p, v, a = lagged_velocity_step(p, v, sp.velocity, dt, scenario.lag_tau_s, limits)
-            reference = sp.velocity
         else:
             p, v, a = double_integrator_step(p, v, sp.accel, dt, limits)
         ps[k + 1], vs[k + 1], ua[k], uc[k] = p, v, a, sp.accel
