@@ -181,6 +181,8 @@ def control_step(
     usable: list[NeighbourKinematics] = []
     for nb in others:
         pj, vj = nb.position, nb.velocity
+        if nb.slot == i:
+            continue  # our own state passed back to us: not a neighbour
         if not (_finite(pj) and _finite(vj)):
             dropped += 1
             continue

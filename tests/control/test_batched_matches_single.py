@@ -94,3 +94,45 @@ def test_agreement_covers_active_separation_and_limits(fixture_plan: Plan) -> No
     b = control_step_batched(p, v, f, np.zeros(3), np.zeros(3), 0.02, params)
     assert np.abs(b.accel - plain.accel).max() > 0.1  # the separation push acted
     assert np.linalg.norm(b.accel, axis=1).max() == pytest.approx(3.0)  # a_max reached
+
+
+def _ring_plan(m: int) -> Plan:
+    from protocol.plan import PlanFigures, Sensor, Slot
+
+    slots = tuple(
+        Slot(
+            index=k,
+            sensor=Sensor.CAMERA,
+            offset=(12.0 * np.cos(2 * np.pi * k / m), 12.0 * np.sin(2 * np.pi * k / m), 0.0),
+        )
+        for k in range(m)
+    )
+    zero = PlanFigures(
+        logdet_f=0, objective_j=0, gamma=0, sinr_mean_db=0, sinr_min_db=0, sinr_floor_met=False
+    )
+    edges = tuple((k, k + 1) for k in range(m - 1))
+    return Plan(
+        plan_id="ring", created_unix=0, variant="test", target=(0, 0, 0), slots=slots,
+        edges=edges, leader=m // 2, figures=zero,
+    )  # fmt: skip
+
+
+@pytest.mark.parametrize("law", ["log", "apf"])
+def test_large_swarm_path_with_distance_screen_agrees(law: str) -> None:
+    """Above SMALL_SWARM UAVs the batched separation screens pairs by distance first."""
+    from companion.control.batched import SMALL_SWARM
+
+    plan = _ring_plan(SMALL_SWARM + 6)
+    params = ControlParams.from_settings(preset("default", law=law))
+    f = FormationArrays.from_plan(plan)
+    assert f.pair_i is None  # the screened path
+    rng = np.random.default_rng(11)
+    for _ in range(5):
+        p = plan.offsets() + rng.normal(scale=1.5, size=(plan.size, 3))
+        v = rng.normal(scale=3.0, size=(plan.size, 3))
+        tp, tv = rng.normal(size=3), rng.normal(scale=0.5, size=3)
+        b = control_step_batched(p, v, f, tp, tv, 0.02, params)
+        sv, sa, sy = _per_uav(plan, p, v, tp, tv, 0.02, params)
+        np.testing.assert_allclose(b.velocity, sv, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(b.accel, sa, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(b.yaw, sy, rtol=0, atol=1e-12)
