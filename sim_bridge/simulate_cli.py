@@ -15,10 +15,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
-
-from companion.control.settings import PRESETS, ControlSettings, Law
-from sim_bridge.simulator.scenario import ScenarioSettings
+LAWS = ("log", "quadratic", "apf")  # companion.control.Law, spelled out: keeps --help fast
+PRESET_NAMES = ("default", "paper")  # companion.control.PRESETS
 
 PAPER_TABLE: dict[str, dict[str, float]] = {
     # paper Tab. "Performance of different flight control"
@@ -40,27 +38,25 @@ COLUMNS = [  # header, key in PAPER_TABLE ("" if the paper has none), key in Fli
 LAW_TITLE = {"log": "Logarithmic", "quadratic": "Quadratic", "apf": "Classical APF"}
 
 
-class SimulateSettings(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    control: ControlSettings = Field(default_factory=ControlSettings)
-    scenario: ScenarioSettings = Field(default_factory=ScenarioSettings)
-
-
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plan", type=Path, help="plan JSON (default: the planner's Alg. 2)")
-    parser.add_argument("--controller", choices=[*[law.value for law in Law], "all"], default="all")
-    parser.add_argument("--preset", choices=[*PRESETS, "both"], default="both")
+    parser.add_argument("--controller", choices=[*LAWS, "all"], default="all")
+    parser.add_argument("--preset", choices=[*PRESET_NAMES, "both"], default="both")
     parser.add_argument("--config", type=Path, help="TOML with [control] and [scenario]")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--out", type=Path, default=Path("out/simulate"))
     parser.add_argument("--no-figures", action="store_true", help="skip the PNGs")
 
 
-def load(preset_name: str, config: Path | None, overrides: list[str]) -> SimulateSettings:
-    """The preset, then the file, then ``--set``; errors name the field and range."""
+def load(preset_name: str, config: Path | None, overrides: list[str]) -> Any:
+    """The preset, then the file, then ``--set``: a ``SimulateSettings``. Errors name the
+    field and its allowed range."""
+    from pydantic import ValidationError
+
+    from companion.control.settings import PRESETS
     from infoswarm.config import apply_overrides, problems_from, read_toml
     from infoswarm.errors import SettingsError
+    from sim_bridge.simulator.scenario import SimulateSettings
 
     data: dict[str, Any] = {"control": dict(PRESETS[preset_name])}
     if config is not None:
@@ -77,6 +73,8 @@ def load(preset_name: str, config: Path | None, overrides: list[str]) -> Simulat
 
 
 def _plan(path: Path | None) -> Any:
+    from pydantic import ValidationError
+
     from protocol.plan import Plan
 
     if path is not None:
@@ -120,13 +118,14 @@ def _table(preset_name: str, results: dict[str, dict[str, float]]) -> Any:
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
+    from companion.control.settings import Law
     from sim_bridge.simulator import flight_metrics, simulate
 
     console = Console()
     console.width = max(console.width, 100)  # the table's width, also when piped
     plan = _plan(args.plan)
-    laws = [law.value for law in Law] if args.controller == "all" else [args.controller]
-    presets = list(PRESETS) if args.preset == "both" else [args.preset]
+    laws = list(LAWS) if args.controller == "all" else [args.controller]
+    presets = list(PRESET_NAMES) if args.preset == "both" else [args.preset]
     out: Path = args.out
     out.mkdir(parents=True, exist_ok=True)
     report: dict[str, Any] = {"plan_id": plan.plan_id, "variant": plan.variant, "runs": {}}

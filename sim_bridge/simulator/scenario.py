@@ -14,6 +14,8 @@ import numpy as np
 import numpy.typing as npt
 from pydantic import BaseModel, ConfigDict, Field
 
+from companion.control.settings import ControlSettings
+
 Array = npt.NDArray[np.float64]
 
 
@@ -90,3 +92,12 @@ def start_line(s: ScenarioSettings, m: int, target0: Array) -> Array:
     along = np.array([-math.sin(b), math.cos(b), 0.0])
     k = np.arange(m) - (m - 1) / 2
     return np.asarray(centre + k[:, None] * s.start_spacing_m * along, dtype=np.float64)
+
+
+class SimulateSettings(BaseModel):
+    """All one ``infoswarm simulate`` run reads: the ``[control]`` and ``[scenario]`` tables."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    control: ControlSettings = Field(default_factory=ControlSettings)
+    scenario: ScenarioSettings = Field(default_factory=ScenarioSettings)

@@ -57,3 +57,11 @@ def test_config_file_and_overrides_layer_on_the_preset(tmp_path: Path) -> None:
     assert s.control.k2 == 2.0  # from the file
     assert s.control.v_max_mps == 3.5  # --set wins
     assert s.scenario.duration_s == 10
+
+
+def test_cli_choices_match_the_controller() -> None:
+    from companion.control import PRESETS, Law
+    from sim_bridge.simulate_cli import LAWS, PRESET_NAMES
+
+    assert set(LAWS) == {law.value for law in Law}
+    assert set(PRESET_NAMES) == set(PRESETS)
