@@ -31,9 +31,13 @@ NEAREST = 2  # spec: each UAV joined to its 2 nearest
 
 
 def squared_distances(pos: Array) -> Array:
-    """Pairwise squared distances, ``(..., M, M)``."""
-    diff = pos[..., :, None, :] - pos[..., None, :, :]
-    out: Array = np.einsum("...k,...k->...", diff, diff)
+    """Pairwise squared distances, ``(..., M, M)``, from the Gram matrix (a batched matmul,
+    several times faster than differences for large batches); exact zeros on the diagonal."""
+    gram = pos @ np.swapaxes(pos, -1, -2)
+    norm = np.einsum("...ii->...i", gram)
+    out: Array = np.maximum(norm[..., :, None] + norm[..., None, :] - 2 * gram, 0.0)
+    m = pos.shape[-2]
+    out[..., np.arange(m), np.arange(m)] = 0.0
     return out
 
 
@@ -75,10 +79,12 @@ def _spanning_tree(d2: Array) -> Bools:
     return tree
 
 
-def adjacency(pos: Array) -> Bools:
-    """The communication graph of each formation in a batch ``(B, M, 3)`` -> ``(B, M, M)``."""
+def adjacency(pos: Array, d2: Array | None = None) -> Bools:
+    """The communication graph of each formation in a batch ``(B, M, 3)`` -> ``(B, M, M)``;
+    ``d2`` is their squared distances when the caller has them already."""
     b, m, _ = pos.shape
-    d2 = squared_distances(pos)
+    if d2 is None:
+        d2 = squared_distances(pos)
     adj = np.zeros((b, m, m), dtype=bool)
     if m < 2:
         return adj
@@ -112,7 +118,8 @@ def received_power(d2: Array, comms: CommsSettings) -> Array:
     """p = P_tx rho0 d^-alpha, watts; zero on the diagonal."""
     m = d2.shape[-1]
     safe = np.where(np.eye(m, dtype=bool), 1.0, np.maximum(d2, 1e-12))  # coincident: huge
-    p = reference_gain(comms) * safe ** (-comms.path_loss_exponent / 2)
+    alpha = comms.path_loss_exponent
+    p = reference_gain(comms) * (1.0 / safe if alpha == 2.0 else safe ** (-alpha / 2))
     return np.where(np.eye(m, dtype=bool), 0.0, p)
 
 

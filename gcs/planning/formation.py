@@ -79,7 +79,7 @@ def check_batch(p: Problem, pos: Array) -> tuple[Array, Bools]:
     sep_ok = np.all(np.where(off, d2, np.inf) >= p.d_sep_m**2 * (1 - 1e-12), axis=(-1, -2))
     if m < 2:
         return np.full(pos.shape[0], np.inf), sep_ok
-    sinr = uav_sinr_db(received_power(d2, p.comms), adjacency(pos), p.comms)
+    sinr = uav_sinr_db(received_power(d2, p.comms), adjacency(pos, d2), p.comms)
     return sinr.min(axis=-1), sep_ok
 
 

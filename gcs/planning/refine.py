@@ -63,7 +63,7 @@ def _sinr_min(pos: Array, s: PlanSettings, soft_db: float = 0.0) -> Array:
     """Minimum UAV SINR (dB) of each formation; with ``soft_db`` > 0 a soft minimum
     (``-t log sum exp(-x / t)``), which rewards raising the second-worst UAV too."""
     d2 = squared_distances(pos)
-    per = uav_sinr_db(received_power(d2, s.comms), adjacency(pos), s.comms)
+    per = uav_sinr_db(received_power(d2, s.comms), adjacency(pos, d2), s.comms)
     lo: Array = per.min(-1)
     if soft_db <= 0:
         return lo
