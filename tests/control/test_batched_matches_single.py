@@ -41,6 +41,14 @@ def _per_uav(plan: Plan, p, v, tp, tv, dt, params):  # type: ignore[no-untyped-d
     return np.array(out_v), np.array(out_a), np.array(out_y)
 
 
+def _assert_agree(plan, f, p, v, tp, tv, params) -> None:  # type: ignore[no-untyped-def]
+    b = control_step_batched(p, v, f, tp, tv, 0.02, params)
+    sv, sa, sy = _per_uav(plan, p, v, tp, tv, 0.02, params)
+    np.testing.assert_allclose(b.velocity, sv, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.accel, sa, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(b.yaw, sy, rtol=0, atol=1e-12)
+
+
 CASES = [
     {"law": law, "separation": sep, "limits": lim}
     for law in ("log", "quadratic", "apf")
@@ -67,11 +75,7 @@ def test_batched_and_per_uav_agree(fixture_plan: Plan, changes: dict[str, object
         if trial % 5 == 0:
             p[2] = p[1]  # a coincident pair
         tp, tv = rng.normal(size=3), rng.normal(scale=0.5, size=3)
-        b = control_step_batched(p, v, f, tp, tv, 0.02, params)
-        sv, sa, sy = _per_uav(fixture_plan, p, v, tp, tv, 0.02, params)
-        np.testing.assert_allclose(b.velocity, sv, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(b.accel, sa, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(b.yaw, sy, rtol=0, atol=1e-12)
+        _assert_agree(fixture_plan, f, p, v, tp, tv, params)
 
 
 def test_agreement_covers_active_separation_and_limits(fixture_plan: Plan) -> None:
@@ -131,8 +135,4 @@ def test_large_swarm_path_with_distance_screen_agrees(law: str) -> None:
         p = plan.offsets() + rng.normal(scale=1.5, size=(plan.size, 3))
         v = rng.normal(scale=3.0, size=(plan.size, 3))
         tp, tv = rng.normal(size=3), rng.normal(scale=0.5, size=3)
-        b = control_step_batched(p, v, f, tp, tv, 0.02, params)
-        sv, sa, sy = _per_uav(plan, p, v, tp, tv, 0.02, params)
-        np.testing.assert_allclose(b.velocity, sv, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(b.accel, sa, rtol=0, atol=1e-12)
-        np.testing.assert_allclose(b.yaw, sy, rtol=0, atol=1e-12)
+        _assert_agree(plan, f, p, v, tp, tv, params)
