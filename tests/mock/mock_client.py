@@ -12,7 +12,7 @@ from pymavlink import mavutil
 
 NAN = math.nan
 # type_mask of a velocity-only setpoint with yaw: ignore position, acceleration, yaw rate
-VELOCITY_MASK = 0b0000_1101_1100_0111
+VELOCITY_MASK = 0b0000_1001_1100_0111
 
 
 class Client:
