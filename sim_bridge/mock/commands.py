@@ -22,6 +22,7 @@ from sim_bridge.mock.messages import (
     Message,
     build_command_ack,
     build_message_interval,
+    build_ping_reply,
 )
 from sim_bridge.mock.modes import Flavour, ModeRequestProblem, px4_split_custom_mode
 from sim_bridge.mock.telemetry import Schedule
@@ -67,6 +68,8 @@ class CommandHandler:
             return self._setpoint(msg)
         if msgid == MsgId.SET_MODE:
             return self._set_mode_message(msg)
+        if msgid == MsgId.PING and msg.target_system == 0 and msg.target_component == 0:
+            return Outcome(replies=[build_ping_reply(msg)])  # a ping request: echo it back
         return Outcome()  # heartbeats and everything else: nothing to do
 
     # ------------------------------------------------------------ addressing

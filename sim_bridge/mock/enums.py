@@ -108,6 +108,7 @@ class MsgId(IntEnum):
 
     HEARTBEAT = 0
     SYS_STATUS = 1
+    PING = 4
     SET_MODE = 11
     GPS_RAW_INT = 24
     ATTITUDE = 30

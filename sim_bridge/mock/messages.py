@@ -388,3 +388,13 @@ def build_command_ack(
 
 def build_message_interval(message_id: int, interval_us: int) -> Message:
     return mavlink.MAVLink_message_interval_message(message_id=message_id, interval_us=interval_us)
+
+
+def build_ping_reply(request: Message) -> Message:
+    """PING's answer: the request's time and sequence, addressed to whoever asked."""
+    return mavlink.MAVLink_ping_message(
+        time_usec=request.time_usec,
+        seq=request.seq,
+        target_system=request.get_srcSystem(),
+        target_component=request.get_srcComponent(),
+    )
