@@ -1,0 +1,86 @@
+"""The one place where the companion converts between MAVLink's frames and the mission's.
+
+Inside the project every position, velocity and yaw is in the mission's shared ENU frame
+(x east, y north, z up, metres, radians; spec "Frames and units"). MAVLink speaks two other
+frames, and this module is the only code that knows them:
+
+- **Geodetic** (GLOBAL_POSITION_INT: latitude, longitude in degrees, altitude in metres).
+  Each autopilot keeps its own local origin, so positions are built from geodetic
+  coordinates about the *mission* origin, with pymap3d (WGS-84). The origin's altitude and
+  the vehicle's must be on the same datum (both AMSL as the autopilots report them); the
+  datum's offset then cancels, and the geoid's slope over a mission area is negligible.
+- **LOCAL_NED** vectors (velocities, setpoints): north = y, east = x, down = -z. A velocity
+  needs no origin, so setpoints go out in LOCAL_NED whatever the autopilot's origin is.
+- **Yaw**: ENU yaw is counter-clockwise from east, NED yaw clockwise from north, so
+  ``yaw_ned = pi/2 - yaw_enu`` (and back the same way), wrapped to ``[-pi, pi)``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+import pymap3d
+
+Vector = npt.NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class GeodeticOrigin:
+    """The mission origin: the ENU frame's (0, 0, 0)."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_m: float  # AMSL, the same datum as the vehicles' GLOBAL_POSITION_INT.alt
+
+    def __post_init__(self) -> None:
+        if not (-90.0 <= self.lat_deg <= 90.0 and -180.0 <= self.lon_deg <= 180.0):
+            raise ValueError(f"origin out of range: {self}")
+        if not math.isfinite(self.alt_m):
+            raise ValueError(f"origin altitude must be finite: {self}")
+
+
+def geodetic_to_enu(lat_deg: float, lon_deg: float, alt_m: float, origin: GeodeticOrigin) -> Vector:
+    """A geodetic point as ENU metres about ``origin``, shape (3,)."""
+    e, n, u = pymap3d.geodetic2enu(
+        lat_deg, lon_deg, alt_m, origin.lat_deg, origin.lon_deg, origin.alt_m
+    )
+    return np.array([e, n, u], dtype=np.float64)
+
+
+def enu_to_geodetic(
+    p_enu: Vector, origin: GeodeticOrigin
+) -> tuple[float, float, float]:
+    """The inverse of :func:`geodetic_to_enu`: ``(lat_deg, lon_deg, alt_m)``."""
+    lat, lon, alt = pymap3d.enu2geodetic(
+        float(p_enu[0]), float(p_enu[1]), float(p_enu[2]),
+        origin.lat_deg, origin.lon_deg, origin.alt_m,
+    )
+    return float(lat), float(lon), float(alt)
+
+
+def enu_to_ned(v: Vector) -> Vector:
+    """An ENU vector in NED: ``(north, east, down) = (y, x, -z)``."""
+    return np.array([v[1], v[0], -v[2]], dtype=np.float64)
+
+
+def ned_to_enu(v: Vector) -> Vector:
+    """A NED vector in ENU: ``(east, north, up) = (e, n, -d)``."""
+    return np.array([v[1], v[0], -v[2]], dtype=np.float64)
+
+
+def wrap_pi(angle: float) -> float:
+    """``angle`` wrapped to ``[-pi, pi)``."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def yaw_enu_to_ned(yaw_enu: float) -> float:
+    """ENU yaw (CCW from east) as NED yaw (CW from north), wrapped."""
+    return wrap_pi(math.pi / 2.0 - yaw_enu)
+
+
+def yaw_ned_to_enu(yaw_ned: float) -> float:
+    """NED yaw (CW from north) as ENU yaw (CCW from east), wrapped."""
+    return wrap_pi(math.pi / 2.0 - yaw_ned)

@@ -1,0 +1,140 @@
+"""The companion's settings: one pydantic model, loaded by ``infoswarm.config.load_settings``.
+
+Units are in the field names (``_s``, ``_m``, ``_hz``, ``_m_s``, ``_deg``); each default
+says where it came from. The file's ``[companion]`` table (``deploy/companion.example.toml``)
+and ``--set key=value`` overrides fill it.
+"""
+
+from __future__ import annotations
+
+from enum import StrEnum
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from protocol.plan import Sensor
+
+
+class _Settings(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Flavour(StrEnum):
+    PX4 = "px4"  # offboard mode
+    ARDUPILOT = "ardupilot"  # Copter, GUIDED mode
+
+
+class GroundLostAction(StrEnum):
+    LAND = "land"
+    RETURN = "return"
+
+
+class LinkRegainedAction(StrEnum):
+    HOLD = "hold"  # hand the vehicle to the autopilot's hold; the operator restarts
+    LAND = "land"
+    RESUME = "resume"  # re-enter the formation if that is what the link loss interrupted
+
+
+class MavlinkSettings(_Settings):
+    url: str = Field(
+        default="udpin:0.0.0.0:14540",  # PX4 SITL's offboard API port for vehicle 0
+        min_length=1,
+        description="pymavlink connection string: udpin:HOST:PORT, udpout:, tcp:, /dev/tty..",
+    )
+    flavour: Flavour = Flavour.PX4
+    baud: int = Field(default=921600, gt=0, description="serial links only")
+    source_system: int = Field(default=255, ge=1, le=255, description="our MAVLink system id")
+    source_component: int = Field(
+        default=191, ge=1, le=255, description="MAV_COMP_ID_ONBOARD_COMPUTER"
+    )
+    target_system: int | None = Field(
+        default=None, ge=1, le=255, description="the autopilot's id (None: the first heard)"
+    )
+    command_timeout_s: float = Field(
+        default=0.5, gt=0.0, le=10.0, description="wait for one COMMAND_ACK (MAVSDK: 0.5 s)"
+    )
+    command_attempts: int = Field(default=3, ge=1, le=10, description="sends per command")
+    heartbeat_period_s: float = Field(
+        default=1.0, gt=0.0, le=5.0, description="our HEARTBEAT (MAVLink: 1 Hz)"
+    )
+    offboard_prestream_s: float = Field(
+        default=0.5,
+        ge=0.0,
+        le=5.0,
+        description="setpoints streamed before asking for offboard (PX4 needs > 2 Hz first)",
+    )
+
+
+class OriginSettings(_Settings):
+    """The mission origin, (0, 0, 0) of the shared ENU frame; defaults: PX4 SITL's home."""
+
+    lat_deg: float = Field(default=47.397742, ge=-90.0, le=90.0)
+    lon_deg: float = Field(default=8.545594, ge=-180.0, le=180.0)
+    alt_m: float = Field(default=488.0, ge=-500.0, le=9000.0, description="AMSL")
+
+
+class RateSettings(_Settings):
+    control_hz: float = Field(
+        default=50.0, ge=5.0, le=200.0, description="control loop and setpoint stream (spec)"
+    )
+    status_hz: float = Field(default=2.0, ge=0.2, le=10.0, description="status (issue: 1-2 Hz)")
+
+
+class LimitSettings(_Settings):
+    max_speed_m_s: float = Field(default=5.0, gt=0.0, le=30.0, description="spec: 5 m/s")
+    max_climb_m_s: float = Field(default=3.0, gt=0.0, le=10.0, description="PX4 MPC_Z_VEL_MAX_UP")
+    max_descent_m_s: float = Field(
+        default=1.5, gt=0.0, le=10.0, description="PX4 MPC_Z_VEL_MAX_DN"
+    )
+    takeoff_altitude_m: float = Field(
+        default=5.0, ge=1.0, le=100.0, description="above home, when a command gives none"
+    )
+    station_gain_per_s: float = Field(
+        default=1.0, gt=0.0, le=10.0, description="keep-station velocity per metre of drift"
+    )
+
+
+class GeofenceSettings(_Settings):
+    """A cylinder about the mission origin that setpoints may not leave."""
+
+    enabled: bool = True
+    radius_m: float = Field(default=300.0, gt=0.0, description="horizontal, about the origin")
+    floor_m: float = Field(default=1.0, description="lowest z (ENU, above the origin)")
+    ceiling_m: float = Field(default=120.0, description="highest z; 120 m: a common legal cap")
+    lookahead_s: float = Field(
+        default=1.0, gt=0.0, le=10.0,
+        description="speed toward a boundary is at most (distance to it) / lookahead",
+    )
+
+
+class FailsafeSettings(_Settings):
+    target_fresh_s: float = Field(
+        default=0.5, gt=0.0, le=10.0, description="older estimates are extrapolated"
+    )
+    target_extrapolate_s: float = Field(
+        default=3.0, ge=0.0, le=60.0, description="how long to fly on an extrapolation, then hold"
+    )
+    ground_keep_station_s: float = Field(default=5.0, ge=0.0, le=600.0)
+    ground_hold_s: float = Field(default=30.0, ge=0.0, le=3600.0)
+    ground_final_action: GroundLostAction = GroundLostAction.LAND
+    neighbour_stale_s: float = Field(
+        default=0.5, gt=0.0, le=10.0, description="25 periods at 50 Hz"
+    )
+    link_lost_s: float = Field(
+        default=1.5, gt=0.0, le=30.0, description="autopilot unheard; heartbeats come at 1 Hz"
+    )
+    link_regained_action: LinkRegainedAction = LinkRegainedAction.HOLD
+    mode_change_grace_s: float = Field(
+        default=1.5, gt=0.0, le=10.0,
+        description="after our own mode request, a different reported mode is not a takeover",
+    )
+
+
+class CompanionSettings(_Settings):
+    uav_id: int = Field(ge=0, le=65535, description="this UAV's id in the plan")
+    sensor: Sensor
+    mavlink: MavlinkSettings = MavlinkSettings()
+    origin: OriginSettings = OriginSettings()
+    rates: RateSettings = RateSettings()
+    limits: LimitSettings = LimitSettings()
+    geofence: GeofenceSettings = GeofenceSettings()
+    failsafe: FailsafeSettings = FailsafeSettings()
