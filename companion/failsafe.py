@@ -22,16 +22,19 @@ from enum import StrEnum
 from typing import TypeVar
 
 from companion.settings import FailsafeSettings, GroundLostAction
+from protocol.messages import Failsafe
 
-
-class Failsafe(StrEnum):
-    """The failsafes that can be active, as the status reports them."""
-
-    TARGET_LOST = "target_lost"
-    GROUND_LOST = "ground_lost"
-    NEIGHBOUR_STALE = "neighbour_stale"
-    LINK_LOST = "link_lost"
-    PILOT_TOOK_OVER = "pilot_took_over"
+__all__ = [
+    "Failsafe",
+    "GroundVerdict",
+    "GroundWatch",
+    "LinkVerdict",
+    "LinkWatch",
+    "TargetVerdict",
+    "TargetWatch",
+    "fresh_neighbours",
+    "pilot_took_over",
+]
 
 
 # ---- target estimate --------------------------------------------------------------------

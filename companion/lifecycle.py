@@ -11,6 +11,9 @@
 ground service gone) and left by the rules in :mod:`companion.failsafe`. A phase on the
 ground (ready, armed, landed) goes back to ``waiting_for_link`` when the link is lost.
 Every transition is logged and kept, so the daemon can publish it in the UAV's status.
+
+The phases are the protocol's :class:`protocol.messages.Lifecycle` (one schema source: the
+status message carries them), named ``Phase`` here; this module owns their transitions.
 """
 
 from __future__ import annotations
@@ -19,37 +22,30 @@ import logging
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
-from enum import StrEnum
 
 from companion.errors import LifecycleError
+from protocol.messages import Lifecycle as Phase
+
+__all__ = ["AIRBORNE", "ALLOWED", "Lifecycle", "Phase", "Transition"]
 
 log = logging.getLogger(__name__)
 
 
-class Phase(StrEnum):
-    WAITING_FOR_LINK = "waiting_for_link"  # no autopilot heard yet, or heard no more
-    READY = "ready"  # link up, disarmed on the ground
-    ARMED = "armed"  # armed on the ground
-    TAKING_OFF = "taking_off"  # the autopilot's takeoff is climbing
-    IN_FORMATION = "in_formation"  # streaming the controller's setpoints (offboard/GUIDED)
-    HOLDING = "holding"  # the autopilot holds position (Hold / LOITER)
-    LANDING = "landing"  # the autopilot lands or returns
-    LANDED = "landed"  # on the ground after a flight, possibly still armed
-    FAILSAFE = "failsafe"  # a failsafe has the vehicle; see the status for which
-
-
 ALLOWED: dict[Phase, frozenset[Phase]] = {
     Phase.WAITING_FOR_LINK: frozenset({Phase.READY, Phase.ARMED, Phase.HOLDING, Phase.FAILSAFE}),
-    Phase.READY: frozenset({Phase.ARMED, Phase.WAITING_FOR_LINK}),
+    Phase.READY: frozenset({Phase.ARMED, Phase.TAKING_OFF, Phase.WAITING_FOR_LINK}),
     Phase.ARMED: frozenset(
         {Phase.READY, Phase.TAKING_OFF, Phase.IN_FORMATION, Phase.FAILSAFE,
          Phase.WAITING_FOR_LINK}
     ),
     Phase.TAKING_OFF: frozenset(
-        {Phase.HOLDING, Phase.IN_FORMATION, Phase.LANDING, Phase.FAILSAFE}
+        {Phase.HOLDING, Phase.IN_FORMATION, Phase.LANDING, Phase.LANDED, Phase.FAILSAFE}
     ),
-    Phase.IN_FORMATION: frozenset({Phase.HOLDING, Phase.LANDING, Phase.FAILSAFE}),
-    Phase.HOLDING: frozenset({Phase.IN_FORMATION, Phase.LANDING, Phase.FAILSAFE}),
+    # -> landed: the vehicle is on the ground and disarmed (a refused start on the ground)
+    Phase.IN_FORMATION: frozenset(
+        {Phase.HOLDING, Phase.LANDING, Phase.LANDED, Phase.FAILSAFE}
+    ),
+    Phase.HOLDING: frozenset({Phase.IN_FORMATION, Phase.LANDING, Phase.LANDED, Phase.FAILSAFE}),
     Phase.LANDING: frozenset({Phase.LANDED, Phase.READY, Phase.HOLDING, Phase.FAILSAFE}),
     Phase.LANDED: frozenset(
         {Phase.READY, Phase.TAKING_OFF, Phase.IN_FORMATION, Phase.WAITING_FOR_LINK}

@@ -8,10 +8,15 @@ and ``--set key=value`` overrides fill it.
 from __future__ import annotations
 
 from enum import StrEnum
+from typing import Annotated
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
+from companion.control import ControlSettings
+from protocol.keys import check_name
 from protocol.plan import Sensor
+from protocol.receive import ReceiveSettings
+from protocol.transport import ZenohMode, ZenohSettings
 
 
 class _Settings(BaseModel):
@@ -73,9 +78,8 @@ class OriginSettings(_Settings):
 
 
 class RateSettings(_Settings):
-    control_hz: float = Field(
-        default=50.0, ge=5.0, le=200.0, description="control loop and setpoint stream (spec)"
-    )
+    """The control rate is the controller's own ``control.rate_hz`` (spec: 50 Hz)."""
+
     status_hz: float = Field(default=2.0, ge=0.2, le=10.0, description="status (issue: 1-2 Hz)")
 
 
@@ -129,9 +133,20 @@ class FailsafeSettings(_Settings):
     )
 
 
+MissionName = Annotated[str, AfterValidator(check_name)]
+
+DEFAULT_ZENOH = ZenohSettings(mode=ZenohMode.CLIENT, connect=("tcp/127.0.0.1:7447",))
+"""A client of a router on this machine (``infoswarm router``); a fleet sets its address."""
+
+
 class CompanionSettings(_Settings):
-    uav_id: int = Field(ge=0, le=65535, description="this UAV's id in the plan")
+    uav_id: int = Field(ge=0, le=255, description="this UAV's id in the plan (protocol: 0..255)")
     sensor: Sensor
+    mission: MissionName = Field(default="default", description="keys live under root/mission")
+    key_root: MissionName = "swarm"
+    zenoh: ZenohSettings = DEFAULT_ZENOH
+    receive: ReceiveSettings = ReceiveSettings()
+    control: ControlSettings = ControlSettings()
     mavlink: MavlinkSettings = MavlinkSettings()
     origin: OriginSettings = OriginSettings()
     rates: RateSettings = RateSettings()

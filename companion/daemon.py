@@ -1,0 +1,625 @@
+"""The companion daemon: one UAV's control loop between Zenoh and its autopilot.
+
+Each tick (:meth:`Companion.step`), woken by a new position from the autopilot or at the
+latest one control period after the last tick:
+
+1. take in the newest plan and target estimate, and the results of finished commands;
+2. follow the autopilot link (lost: stop and report; back: the operator's rule) and the
+   vehicle (armed, landed, the mode: a mode nobody here asked for means a pilot took over,
+   and the companion stops commanding at once and never asks again on its own);
+3. answer the mission commands that arrived, each with an acknowledgement;
+4. run the failsafe monitors (target estimate, ground service, neighbours);
+5. in ``in_formation``, compute the setpoint (the controller, or braking, or keeping
+   station) and send it through the guard; the offboard (GUIDED) switch is asked for only
+   after ``offboard_prestream_s`` of streaming, as PX4 requires;
+6. publish the UAV's state (every tick) and its status (``status_hz``, and on every
+   lifecycle transition).
+
+Mode changes are declarative: the daemon keeps the mode it wants the autopilot in
+(``_want``) and a worker thread asks for it (:mod:`companion.commands`) while the loop keeps
+streaming, so a slow COMMAND_ACK never stops the setpoints.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import Counter, OrderedDict, deque
+from collections.abc import Callable
+
+import numpy as np
+
+from companion.commands import CommandWorker, Job, JobDone, JobKind
+from companion.control import ControlParams, SlotGeometry, control_step
+from companion.failsafe import (
+    Failsafe,
+    GroundVerdict,
+    GroundWatch,
+    LinkVerdict,
+    LinkWatch,
+    TargetVerdict,
+    TargetWatch,
+    fresh_neighbours,
+    pilot_took_over,
+)
+from companion.frames import GeodeticOrigin, enu_to_ned, yaw_enu_to_ned
+from companion.guard import guard_setpoint
+from companion.inputs import (
+    OwnState,
+    neighbour_kinematics,
+    own_state,
+    planned_uavs,
+    predict_target,
+    slot_geometry,
+    station_velocity,
+)
+from companion.lifecycle import AIRBORNE, Lifecycle, Phase, Transition
+from companion.link.base import FlightMode, LandedState, Telemetry, VehicleLink
+from companion.settings import CompanionSettings, Flavour, LinkRegainedAction
+from companion.wire import MissionWire
+from protocol.messages import (
+    Ack,
+    AckResult,
+    Command,
+    CommandKind,
+    TargetEstimate,
+    UavState,
+    UavStatus,
+)
+from protocol.messages import GeodeticOrigin as WireOrigin
+from protocol.plan import Plan
+
+log = logging.getLogger(__name__)
+
+Vec3 = tuple[float, float, float]
+_STOP_MODES = frozenset({FlightMode.HOLD, FlightMode.LAND, FlightMode.RETURN})
+_PHASE_OF_MODE = {
+    FlightMode.HOLD: Phase.HOLDING,
+    FlightMode.LAND: Phase.LANDING,
+    FlightMode.RETURN: Phase.LANDING,
+}
+_FAILSAFE_ORDER = (
+    Failsafe.PILOT_OVERRIDE, Failsafe.LINK_LOST, Failsafe.GCS_LOST, Failsafe.TARGET_LOST,
+    Failsafe.NEIGHBOUR_STALE,
+)
+MODE_RETRY_S = 1.0  # a refused or unanswered mode request is asked again after this
+AIRBORNE_ALT_M = 1.0  # above home: airborne, when the autopilot does not say
+TAKEOFF_REACHED_M = 0.5  # the takeoff is done within this of its altitude
+ACKS_KEPT = 128  # answered command ids remembered (a repeated command gets the same ack)
+
+
+class Companion:
+    """One UAV's daemon. ``step`` is one tick; ``run`` loops until ``stop`` is set."""
+
+    def __init__(
+        self,
+        settings: CompanionSettings,
+        link: VehicleLink,
+        wire: MissionWire,
+        *,
+        wall: Callable[[], float] = time.time,
+        mono: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.settings = settings
+        self.link = link
+        self.wire = wire
+        self._wall = wall
+        self._mono = mono
+        fs = settings.failsafe
+        o = settings.origin
+        self.origin = GeodeticOrigin(o.lat_deg, o.lon_deg, o.alt_m)
+        self.params = ControlParams.from_settings(settings.control)
+        self.period = 1.0 / settings.control.rate_hz
+        self.lifecycle = Lifecycle(mono())
+        self.lifecycle.on_transition(self._on_transition)
+        self.worker = CommandWorker(link, settings.mavlink.flavour, mono)
+        self.counters: Counter[str] = Counter()
+        self.latency_s: deque[float] = deque(maxlen=10_000)  # fix received -> setpoint sent
+        self._target_watch = TargetWatch(fs)
+        self._ground_watch = GroundWatch(fs)
+        self._link_watch = LinkWatch(fs)
+        self._link = LinkVerdict.NEVER
+        self._active: set[Failsafe] = set()
+        self._plan: Plan | None = None
+        self._plan_version = 0
+        self._geometry: SlotGeometry | None = None
+        self._target: TargetEstimate | None = None
+        self._want: FlightMode | None = None
+        self._want_reason = ""
+        self._want_acks: list[str] = []
+        self._want_asked_at: float | None = None
+        self._mode_request_at: float | None = None
+        self._stream_since: float | None = None
+        self._offboard_engaged = False
+        self._station: Vec3 | None = None
+        self._reference: Vec3 | None = None
+        self._takeoff_alt_m: float | None = None
+        self._interrupted: Phase | None = None  # the phase a link loss interrupted
+        self._acked: OrderedDict[str, Ack] = OrderedDict()
+        self._status_due = 0.0
+        self._last_fix_at = -1.0
+        self._published_fix = -1.0
+
+    # ---- the loop -----------------------------------------------------------------------
+
+    def run(self, stop: threading.Event) -> None:
+        """Tick on every new position (at most once per half period) or every period."""
+        last_tick = self._mono()
+        while not stop.is_set():
+            deadline = last_tick + self.period
+            fix = self.link.telemetry().fix
+            after = fix.received_at if fix is not None else -1.0
+            self.link.wait_for_position(after, max(0.0, deadline - self._mono()))
+            now = self._mono()
+            early = last_tick + 0.5 * self.period - now
+            if early > 0:
+                time.sleep(early)
+            last_tick = self._mono()
+            self.step()
+        self.shutdown()
+
+    def shutdown(self, timeout_s: float = 3.0) -> None:
+        """Hand an airborne vehicle to its hold (streaming until it is), then close."""
+        if self.lifecycle.phase is Phase.IN_FORMATION and self._link is LinkVerdict.UP:
+            self._request(FlightMode.HOLD, "companion stopping")
+            deadline = self._mono() + timeout_s
+            while self.lifecycle.phase is Phase.IN_FORMATION and self._mono() < deadline:
+                self.link.wait_for_position(self._last_fix_at, self.period)
+                self.step()
+        self.worker.close()
+        self.wire.close()
+        self.link.close()
+
+    def step(self) -> None:
+        now, wall = self._mono(), self._wall()
+        tel = self.link.telemetry()
+        self._take_inputs()
+        for done in self.worker.finished():
+            self._job_done(done, tel)
+        self._follow_link(now, tel)
+        if self._link is LinkVerdict.UP:
+            self._follow_vehicle(now, tel)
+        own = own_state(tel, self.origin)
+        for received in self.wire.commands.drain():
+            self._answer(received.body, now, wall, own)
+        self._watch_failsafes(now, wall, own)
+        self._ask_for_mode(now)
+        if own is not None:
+            self._stream(now, wall, own)
+            self._publish_state(now, wall, own)
+        if now >= self._status_due:
+            self._publish_status(now, tel)
+
+    # ---- inputs -------------------------------------------------------------------------
+
+    def _take_inputs(self) -> None:
+        version = self.wire.plan.version
+        if version != self._plan_version:
+            self._plan_version = version
+            received = self.wire.plan.get()
+            if received is not None:
+                self._adopt_plan(received.body.plan, received.body.origin)
+        target = self.wire.target.get()
+        self._target = target.body if target is not None else None
+
+    def _adopt_plan(self, plan: Plan, origin: WireOrigin | None) -> None:
+        if origin is not None:
+            new = GeodeticOrigin(origin.lat_deg, origin.lon_deg, origin.alt_m)
+            if new != self.origin:
+                log.warning("mission origin set by the plan: %s (was %s)", new, self.origin)
+                self.origin = new
+        self._plan = plan
+        self._geometry = slot_geometry(plan, self.settings.uav_id)
+        log.info("plan %s adopted: slot %s", plan.plan_id,
+                 None if self._geometry is None else self._geometry.slot)
+        if self._geometry is None and self.lifecycle.phase is Phase.IN_FORMATION:
+            self._request(FlightMode.HOLD, f"plan {plan.plan_id} has no slot for this UAV")
+
+    # ---- lifecycle helpers --------------------------------------------------------------
+
+    def _to(self, phase: Phase, reason: str) -> bool:
+        life = self.lifecycle
+        if life.phase is phase or not life.can(phase):
+            return False
+        life.to(phase, self._mono(), reason)
+        return True
+
+    def _on_transition(self, change: Transition) -> None:
+        self._status_due = 0.0  # publish the new phase on this tick
+        if change.previous is Phase.IN_FORMATION:
+            self._stream_since = None
+            self._offboard_engaged = False
+            self._station = None
+            self._reference = None
+            if self._want is FlightMode.OFFBOARD:
+                self._clear_want("formation left")
+
+    def _request(self, mode: FlightMode, reason: str, command_id: str | None = None) -> None:
+        """Want the autopilot in ``mode`` (asked by the worker, retried until it is)."""
+        if self._want is not mode:
+            self._clear_want(f"superseded by {mode}")
+            self._want, self._want_reason, self._want_asked_at = mode, reason, None
+            log.info("want %s: %s", mode, reason)
+        if command_id is not None:
+            self._want_acks.append(command_id)
+
+    def _clear_want(self, why: str, result: AckResult = AckResult.FAILED) -> None:
+        for command_id in self._want_acks:
+            self._ack(command_id, result, "" if result is AckResult.ACCEPTED else why)
+        self._want, self._want_acks = None, []
+
+    def _start_formation(self, now: float, reason: str, command_id: str | None) -> None:
+        self._to(Phase.IN_FORMATION, reason)
+        self._stream_since = now
+        self._offboard_engaged = False
+        self._reference = None
+        self._request(FlightMode.OFFBOARD, reason, command_id)
+
+    # ---- commands to the autopilot ------------------------------------------------------
+
+    def _ask_for_mode(self, now: float) -> None:
+        want = self._want
+        if want is not None and self._pilot_has_it():
+            self._clear_want("a pilot has the vehicle")  # never fight: ask for nothing
+            return
+        if want is None or self._link is not LinkVerdict.UP or self.worker.busy:
+            return
+        if want is FlightMode.OFFBOARD:
+            since = self._stream_since
+            if since is None or now - since < self.settings.mavlink.offboard_prestream_s:
+                return
+        if self._want_asked_at is not None and now - self._want_asked_at < MODE_RETRY_S:
+            return
+        self._want_asked_at = self._mode_request_at = now
+        self.worker.submit(Job(JobKind.MODE, mode=want))
+
+    def _job_done(self, done: JobDone, tel: Telemetry) -> None:
+        job, result = done.job, done.result
+        if job.kind in (JobKind.MODE, JobKind.TAKEOFF):
+            self._mode_request_at = done.finished_at
+        if not result.ok:
+            self.counters["autopilot_refusals"] += 1
+            log.warning("autopilot: %s %s (%s)", result.command, result.outcome, result.detail)
+        if job.kind is JobKind.MODE:
+            self._mode_done(job, result.ok, f"{result.outcome}: {result.detail}")
+            return
+        if job.kind is JobKind.TAKEOFF and result.ok:
+            self._takeoff_alt_m = job.altitude_m
+            self._to(Phase.TAKING_OFF, f"takeoff to {job.altitude_m} m accepted")
+        if job.command_id is not None:
+            ok = AckResult.ACCEPTED if result.ok else AckResult.FAILED
+            self._ack(job.command_id, ok, "" if result.ok else f"autopilot: {result.detail}")
+
+    def _mode_done(self, job: Job, ok: bool, detail: str) -> None:
+        mode = job.mode
+        if mode is None or mode is not self._want or self._pilot_has_it():
+            return  # superseded, or no longer ours to ask
+        if not ok:
+            if mode is FlightMode.OFFBOARD:
+                self._clear_want(f"autopilot refused offboard ({detail})")
+                self._request(FlightMode.HOLD, "offboard refused")
+            return  # a stop mode is asked again after MODE_RETRY_S
+        if mode is FlightMode.OFFBOARD:
+            self._offboard_engaged = True
+            self._clear_want("", AckResult.ACCEPTED)
+            return
+        self._clear_want("", AckResult.ACCEPTED)
+        self._to(_PHASE_OF_MODE[mode], f"{mode} accepted ({self._want_reason})")
+
+    # ---- following the link and the vehicle ---------------------------------------------
+
+    def _pilot_has_it(self) -> bool:
+        return Failsafe.PILOT_OVERRIDE in self._active
+
+    def _follow_link(self, now: float, tel: Telemetry) -> None:
+        verdict = self._link_watch.verdict(now, tel.heard_at)
+        was, self._link = self._link, verdict
+        if verdict is LinkVerdict.LOST and was is LinkVerdict.UP:
+            self.counters["link_losses"] += 1
+            self._active.add(Failsafe.LINK_LOST)
+            phase = self.lifecycle.phase
+            self._interrupted = phase
+            self._clear_want("autopilot link lost")
+            if phase in AIRBORNE or phase is Phase.FAILSAFE:
+                self._to(Phase.FAILSAFE, "autopilot link lost")
+            else:
+                self._to(Phase.WAITING_FOR_LINK, "autopilot link lost")
+        elif verdict is LinkVerdict.UP and was is LinkVerdict.LOST:
+            self._active.discard(Failsafe.LINK_LOST)
+            if self.lifecycle.phase is Phase.FAILSAFE and not self._pilot_has_it():
+                self._link_regained(now, tel)
+
+    def _link_regained(self, now: float, tel: Telemetry) -> None:
+        action = self.settings.failsafe.link_regained_action
+        if not tel.armed:
+            return  # _follow_vehicle takes it to landed / ready
+        log.warning("autopilot link back; rule: %s", action)
+        if action is LinkRegainedAction.RESUME and self._interrupted is Phase.IN_FORMATION:
+            self._start_formation(now, "link back: resuming the formation", None)
+        elif action is LinkRegainedAction.LAND:
+            self._request(FlightMode.LAND, "link back: landing (operator's rule)")
+        else:
+            self._request(FlightMode.HOLD, "link back: holding (operator's rule)")
+
+    def _airborne(self, tel: Telemetry) -> bool:
+        if tel.landed is not LandedState.UNDEFINED:
+            return tel.landed is not LandedState.ON_GROUND
+        return tel.fix is not None and tel.fix.relative_alt_m > AIRBORNE_ALT_M
+
+    def _expected_modes(self) -> frozenset[FlightMode]:
+        phase = self.lifecycle.phase
+        if phase is Phase.IN_FORMATION:
+            return frozenset({FlightMode.OFFBOARD}) if self._offboard_engaged else frozenset()
+        if phase is Phase.HOLDING:
+            return frozenset({FlightMode.HOLD})
+        if phase is Phase.LANDING:
+            return frozenset({FlightMode.LAND, FlightMode.RETURN})
+        if phase is Phase.TAKING_OFF:
+            if self.settings.mavlink.flavour is Flavour.ARDUPILOT:
+                return frozenset({FlightMode.OFFBOARD})
+            return frozenset({FlightMode.TAKEOFF, FlightMode.HOLD})
+        return frozenset()
+
+    def _follow_vehicle(self, now: float, tel: Telemetry) -> None:
+        phase = self.lifecycle.phase
+        airborne = self._airborne(tel)
+        if phase is Phase.WAITING_FOR_LINK:
+            if not tel.armed:
+                self._to(Phase.READY, "autopilot heard, disarmed")
+            elif not airborne:
+                self._to(Phase.ARMED, "autopilot heard, armed on the ground")
+            elif tel.mode is FlightMode.HOLD:
+                self._to(Phase.HOLDING, "autopilot heard, holding in the air")
+            else:
+                self._took_over(f"found flying in {tel.mode}")
+            return
+        if not tel.armed:
+            if phase in (Phase.ARMED, Phase.LANDED) or (phase in AIRBORNE and not airborne):
+                self._to(Phase.LANDED if phase in AIRBORNE else Phase.READY, "disarmed")
+                self._to(Phase.READY, "disarmed")
+            elif phase is Phase.FAILSAFE and not airborne:
+                self._to(Phase.LANDED, "disarmed on the ground")
+                self._to(Phase.READY, "disarmed")
+            return
+        if phase is Phase.READY:
+            self._to(Phase.ARMED, "armed")
+        elif phase is Phase.LANDING and not airborne:
+            self._to(Phase.LANDED, "on the ground")
+        elif phase is Phase.TAKING_OFF and self._takeoff_reached(tel):
+            if tel.mode is not FlightMode.HOLD:
+                self._request(FlightMode.HOLD, "takeoff altitude reached")
+            self._to(Phase.HOLDING, "takeoff altitude reached")
+        elif phase is Phase.FAILSAFE and self._pilot_has_it():
+            if tel.mode in _PHASE_OF_MODE:  # the pilot hands back by selecting a stop mode
+                self._active.discard(Failsafe.PILOT_OVERRIDE)
+                self._to(_PHASE_OF_MODE[tel.mode], f"pilot selected {tel.mode}")
+            return
+        if tel.mode is FlightMode.UNKNOWN:
+            return
+        if pilot_took_over(now, tel.mode, self._expected_modes(), self._mode_request_at,
+                           self.settings.failsafe.mode_change_grace_s):
+            self._took_over(f"mode changed to {tel.mode} by another hand")
+
+    def _takeoff_reached(self, tel: Telemetry) -> bool:
+        alt = self._takeoff_alt_m
+        fix = tel.fix
+        return alt is not None and fix is not None and fix.relative_alt_m >= alt - TAKEOFF_REACHED_M
+
+    def _took_over(self, why: str) -> None:
+        self.counters["pilot_takeovers"] += 1
+        self._active.add(Failsafe.PILOT_OVERRIDE)
+        self._clear_want(f"a pilot took over: {why}")
+        log.warning("pilot took over: %s; the companion stops commanding", why)
+        self._to(Phase.FAILSAFE, f"pilot took over: {why}")
+
+    # ---- mission commands ---------------------------------------------------------------
+
+    def _ack(self, command_id: str, result: AckResult, reason: str = "") -> None:
+        ack = Ack(command_id=command_id, uav_id=self.settings.uav_id, result=result,
+                  reason=reason[:200])
+        self._acked[command_id] = ack
+        while len(self._acked) > ACKS_KEPT:
+            self._acked.popitem(last=False)
+        self.counters[f"acks_{result.value}"] += 1
+        self.wire.publish_ack(ack)
+
+    def _answer(self, cmd: Command, now: float, wall: float, own: OwnState | None) -> None:
+        self.counters["commands"] += 1
+        repeat = self._acked.get(cmd.command_id)
+        if repeat is not None:
+            self.wire.publish_ack(repeat)  # the same answer; the command is not run twice
+            return
+        refusal = self._refusal(cmd, wall, own)
+        if refusal:
+            log.warning("command %s %s refused: %s", cmd.kind, cmd.command_id, refusal)
+            self._ack(cmd.command_id, AckResult.REFUSED, refusal)
+            return
+        self._run_command(cmd, now)
+
+    def _refusal(self, cmd: Command, wall: float, own: OwnState | None) -> str:
+        """Why ``cmd`` cannot be done now ('' if it can)."""
+        if self._pilot_has_it():
+            return "a pilot has the vehicle"
+        if self._link is not LinkVerdict.UP:
+            return "the autopilot link is down"
+        phase = self.lifecycle.phase
+        kind = cmd.kind
+        if kind is CommandKind.ARM and phase not in (Phase.READY, Phase.ARMED):
+            return f"cannot arm in {phase}"
+        if kind is CommandKind.TAKEOFF and phase not in (Phase.READY, Phase.ARMED, Phase.LANDED):
+            return f"cannot take off in {phase}"
+        if kind is CommandKind.START_FORMATION:
+            if phase not in (Phase.ARMED, Phase.LANDED, Phase.TAKING_OFF, Phase.HOLDING,
+                             Phase.IN_FORMATION):
+                return f"cannot start the formation in {phase}"
+            if self._plan is None:
+                return "no plan received"
+            if cmd.plan_id is not None and cmd.plan_id != self._plan.plan_id:
+                return f"flying plan {self._plan.plan_id}, not {cmd.plan_id}"
+            if self._geometry is None:
+                return f"plan {self._plan.plan_id} has no slot for UAV {self.settings.uav_id}"
+            stamp = self._target.stamp if self._target is not None else None
+            if self._target_watch.verdict(wall, stamp) is not TargetVerdict.FRESH:
+                return "no fresh target estimate"
+            if own is None:
+                return "no position from the autopilot"
+        if kind in (CommandKind.HOLD, CommandKind.RETURN) and phase not in AIRBORNE:
+            return f"not flying ({phase})"
+        return ""
+
+    def _run_command(self, cmd: Command, now: float) -> None:
+        kind, phase, cid = cmd.kind, self.lifecycle.phase, cmd.command_id
+        if kind is CommandKind.ARM:
+            if phase is Phase.ARMED:
+                self._ack(cid, AckResult.ACCEPTED)
+            else:
+                self.worker.submit(Job(JobKind.ARM, command_id=cid))
+        elif kind is CommandKind.TAKEOFF:
+            assert cmd.altitude_m is not None
+            self._mode_request_at = now
+            self.worker.submit(Job(JobKind.TAKEOFF, altitude_m=cmd.altitude_m, command_id=cid))
+        elif kind is CommandKind.START_FORMATION:
+            if phase is Phase.IN_FORMATION:
+                self._ack(cid, AckResult.ACCEPTED)
+            else:
+                self._start_formation(now, f"command {cid}", cid)
+        elif kind is CommandKind.HOLD:
+            self._stop_with(FlightMode.HOLD, f"command {cid}", cid)
+        elif kind is CommandKind.RETURN:
+            self._stop_with(FlightMode.RETURN, f"command {cid}", cid)
+        elif phase in AIRBORNE:  # land, abort: brake (in formation), then land
+            self._stop_with(FlightMode.LAND, f"command {cid} ({kind})", cid)
+        elif phase in (Phase.ARMED, Phase.LANDED):
+            self.worker.submit(Job(JobKind.DISARM, command_id=cid))
+        else:
+            self._ack(cid, AckResult.ACCEPTED)  # already on the ground and disarmed
+
+    def _stop_with(self, mode: FlightMode, reason: str, command_id: str) -> None:
+        if self.lifecycle.phase is _PHASE_OF_MODE[mode] and self._want is None:
+            self._ack(command_id, AckResult.ACCEPTED)
+            return
+        self._request(mode, reason, command_id)
+
+    # ---- failsafes ----------------------------------------------------------------------
+
+    def _watch_failsafes(self, now: float, wall: float, own: OwnState | None) -> None:
+        phase = self.lifecycle.phase
+        ours = not self._pilot_has_it() and self._link is LinkVerdict.UP
+        ground = self._ground_watch.update(now, self.wire.ground_alive)
+        if ground is GroundVerdict.PRESENT:
+            self._active.discard(Failsafe.GCS_LOST)
+            self._station = None
+        elif ours and phase in (Phase.IN_FORMATION, Phase.HOLDING):
+            if Failsafe.GCS_LOST not in self._active:
+                log.warning("ground service gone: %s", ground)
+            self._active.add(Failsafe.GCS_LOST)
+            if ground is GroundVerdict.KEEP_STATION and own is not None and self._station is None:
+                self._station = own.position
+            elif ground is GroundVerdict.HOLD and phase is Phase.IN_FORMATION:
+                self._request(FlightMode.HOLD, "ground service gone")
+            elif ground is GroundVerdict.LAND:
+                self._request(FlightMode.LAND, "ground service gone")
+            elif ground is GroundVerdict.RETURN:
+                self._request(FlightMode.RETURN, "ground service gone")
+        stamp = self._target.stamp if self._target is not None else None
+        target = self._target_watch.verdict(wall, stamp)
+        if target is TargetVerdict.FRESH:
+            self._active.discard(Failsafe.TARGET_LOST)
+        elif phase is Phase.IN_FORMATION:
+            self._active.add(Failsafe.TARGET_LOST)
+            lost = target in (TargetVerdict.LOST, TargetVerdict.NONE)
+            if lost and ours and self._want not in _STOP_MODES:
+                self._request(FlightMode.HOLD, f"target estimate {target}")
+
+    # ---- setpoints ----------------------------------------------------------------------
+
+    def _stream(self, now: float, wall: float, own: OwnState) -> None:
+        if (self.lifecycle.phase is not Phase.IN_FORMATION or self._link is not LinkVerdict.UP
+                or self._pilot_has_it()):
+            return
+        velocity, yaw = self._setpoint(wall, own)
+        guarded = guard_setpoint(
+            np.array(velocity), yaw, np.array(own.position), self.settings.limits,
+            self.settings.geofence,
+        )
+        if guarded is None:
+            self.counters["setpoints_refused"] += 1
+            return
+        if guarded.clamped:
+            self.counters["setpoints_clamped"] += 1
+        self.link.send_velocity_ned(enu_to_ned(guarded.velocity_enu),
+                                    yaw_enu_to_ned(guarded.yaw_enu))
+        sent = self._mono()
+        self.counters["setpoints_sent"] += 1
+        v = guarded.velocity_enu
+        self._reference = (float(v[0]), float(v[1]), float(v[2]))
+        if own.fix_at > self._last_fix_at:
+            self._last_fix_at = own.fix_at
+            self.latency_s.append(sent - own.fix_at)
+
+    def _setpoint(self, wall: float, own: OwnState) -> tuple[Vec3, float]:
+        """The velocity (ENU) and yaw to send: braking, keeping station, or the formation."""
+        zero: Vec3 = (0.0, 0.0, 0.0)
+        if self._want in _STOP_MODES or self._geometry is None or self._plan is None:
+            return zero, own.yaw
+        if self._station is not None:
+            gain = self.settings.limits.station_gain_per_s
+            return station_velocity(own.position, self._station, gain), own.yaw
+        if self._target is None:
+            return zero, own.yaw
+        target = predict_target(self._target, wall)
+        others = planned_uavs(self._plan, self.settings.uav_id)
+        stamped = {
+            int(key): (rec.body.stamp, rec.body) for key, rec in self.wire.states.snapshot().items()
+        }
+        fresh, missing = fresh_neighbours(
+            wall, stamped, others.keys(), self.settings.failsafe.neighbour_stale_s
+        )
+        graph = self._geometry.neighbours
+        if any(others[uav] in graph for uav in missing):
+            self._active.add(Failsafe.NEIGHBOUR_STALE)
+            self.counters["neighbour_stale_ticks"] += 1
+        else:
+            self._active.discard(Failsafe.NEIGHBOUR_STALE)
+        sp = control_step(
+            own.kinematics(), neighbour_kinematics(fresh, self._plan, wall), self._geometry,
+            target, self.period, self.params, self._reference,
+        )
+        return sp.velocity, sp.yaw
+
+    # ---- publishing ---------------------------------------------------------------------
+
+    def _publish_state(self, now: float, wall: float, own: OwnState) -> None:
+        if own.fix_at <= self._published_fix:
+            return
+        self._published_fix = own.fix_at
+        self.wire.publish_state(UavState(
+            uav_id=self.settings.uav_id, position=own.position, velocity=own.velocity,
+            yaw=own.yaw, stamp=wall - (now - own.fix_at),
+        ))
+
+    def failsafe(self) -> Failsafe:
+        """The most severe failsafe active now."""
+        for fs in _FAILSAFE_ORDER:
+            if fs in self._active:
+                return fs
+        return Failsafe.NONE
+
+    def _publish_status(self, now: float, tel: Telemetry) -> None:
+        self._status_due = now + 1.0 / self.settings.rates.status_hz
+        counters = dict(self.counters)
+        counters["transitions"] = self.lifecycle.transitions
+        counters["mavlink_messages"] = tel.messages
+        counters["mavlink_bad_data"] = tel.bad_data
+        counters.update(self.wire.dropped())
+        self.wire.publish_status(UavStatus(
+            uav_id=self.settings.uav_id,
+            lifecycle=self.lifecycle.phase,
+            mode=tel.mode.value,
+            armed=tel.armed,
+            link_age_s=None if tel.heard_at is None else max(0.0, now - tel.heard_at),
+            failsafe=self.failsafe(),
+            plan_id=self._plan.plan_id if self._plan is not None else None,
+            counters=dict(sorted(counters.items())[:64]),
+        ))

@@ -1,0 +1,115 @@
+"""The companion's side of the mission's Zenoh keys, on :mod:`protocol.transport`.
+
+What it hears (each message has passed the protocol's receive rules before it lands here,
+so a malformed, stale, replayed or foreign message never reaches the daemon):
+
+- ``<p>/plan`` (and the plan queryable, asked once at start): the newest plan;
+- ``<p>/target``: the newest target estimate;
+- ``<p>/uav/*/state``: the newest state of every other UAV;
+- ``<p>/cmd/<uav>`` and ``<p>/cmd/all``: every command, in order (a bounded queue);
+- the ground service's liveliness token ``<p>/alive/gcs``.
+
+What it says: its state (control rate, drop under congestion), its status and its acks
+(block rather than drop), and its own liveliness token ``<p>/alive/uav/<uav>``.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from typing import Any
+
+from protocol.channels import BoundedQueue, LatestByKey, LatestValue
+from protocol.keys import KeyKind, uav_sender
+from protocol.messages import Ack, Command, PlanMessage, TargetEstimate, UavState, UavStatus
+from protocol.receive import Received
+from protocol.transport import AliveChange, Qos, Subscription, Transport
+
+log = logging.getLogger(__name__)
+
+COMMAND_QUEUE = 64
+"""Commands waiting for the control loop; more than this in 20 ms is a flood."""
+
+
+class MissionWire:
+    """Subscriptions, publishers and the liveliness token of one companion."""
+
+    def __init__(self, transport: Transport, uav_id: int) -> None:
+        if transport.sender != uav_sender(uav_id):
+            raise ValueError(f"the transport speaks as {transport.sender}, not UAV {uav_id}")
+        self.transport = transport
+        self.uav_id = uav_id
+        keys = transport.keys
+        self.plan: LatestValue[Received[PlanMessage]] = LatestValue()
+        self.target: LatestValue[Received[TargetEstimate]] = LatestValue()
+        self.states: LatestByKey[Received[UavState]] = LatestByKey()
+        self.commands: BoundedQueue[Received[Command]] = BoundedQueue(COMMAND_QUEUE)
+        self._ground_alive = threading.Event()
+        own_state = keys.state(uav_id)
+
+        def on_state(msg: Received[UavState]) -> None:
+            if msg.key != own_state:
+                self.states.put(str(msg.body.uav_id), msg)
+
+        self._subs: dict[str, Subscription[Any]] = {
+            "plan": transport.subscribe(keys.plan, PlanMessage, self.plan.put),
+            "target": transport.subscribe(keys.target, TargetEstimate, self.target.put),
+            "state": transport.subscribe(keys.all_states, UavState, on_state),
+            "cmd": transport.subscribe(keys.command(uav_id), Command, self.commands.put),
+            "cmd_all": transport.subscribe(keys.command_all, Command, self.commands.put),
+        }
+        self._state_pub = transport.publisher(own_state, UavState, Qos.STREAM)
+        self._status_pub = transport.publisher(keys.status(uav_id), UavStatus, Qos.CONTROL)
+        self._ack_pub = transport.publisher(keys.ack(uav_id), Ack, Qos.CONTROL)
+        self._watch = transport.watch_alive(keys.alive_gcs, self._on_alive)
+        self._token = transport.declare_alive(keys.alive_uav(uav_id))
+
+    def _on_alive(self, change: AliveChange) -> None:
+        if change.where is None or change.where.kind is not KeyKind.ALIVE_GCS:
+            return
+        if change.alive:
+            self._ground_alive.set()
+        else:
+            self._ground_alive.clear()
+        log.info("ground service %s", "up" if change.alive else "gone")
+
+    # ---- what the daemon reads ----------------------------------------------------------
+
+    @property
+    def ground_alive(self) -> bool:
+        return self._ground_alive.is_set()
+
+    def fetch_plan(self, timeout_s: float) -> bool:
+        """Ask the plan queryable (a restarted companion gets the plan at once)."""
+        got = self.transport.fetch(self.transport.keys.plan, PlanMessage, timeout_s)
+        if got is None:
+            return False
+        if self.plan.get() is None:
+            self.plan.put(got)
+        return True
+
+    def dropped(self) -> dict[str, int]:
+        """Messages refused by the receive rules, per key kind and cause (non-zero only)."""
+        out: dict[str, int] = {}
+        for name, sub in self._subs.items():
+            for cause, n in sub.rules.dropped.items():
+                if n:
+                    out[f"dropped.{name}.{cause.value}"] = n
+        return out
+
+    # ---- what the daemon says -----------------------------------------------------------
+
+    def publish_state(self, state: UavState) -> None:
+        self._state_pub.put(state)
+
+    def publish_status(self, status: UavStatus) -> None:
+        self._status_pub.put(status)
+
+    def publish_ack(self, ack: Ack) -> None:
+        self._ack_pub.put(ack)
+
+    def close(self) -> None:
+        """Undeclare everything (the transport itself is closed by its owner)."""
+        for entity in (self._token, self._watch, self._state_pub, self._status_pub,
+                       self._ack_pub, *self._subs.values()):
+            entity.close()
