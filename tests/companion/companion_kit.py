@@ -1,0 +1,243 @@
+"""The companion tests' kit: real Zenoh on loopback, real UDP to mock vehicles.
+
+The Zenoh network is the fleet's: a router (as ``infoswarm router`` runs it) with the
+ground side and every companion as clients, all on 127.0.0.1 with free ports. The test
+plays the ground service with the protocol's own transport (:class:`Ground`). Everything
+opened here is closed at the end of the test, failed or not.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from companion.daemon import Companion
+from companion.link.mavlink import MavlinkLink
+from companion.settings import CompanionSettings
+from companion.wire import MissionWire
+from protocol.channels import LatestByKey
+from protocol.keys import GCS, MissionKeys, uav_sender
+from protocol.messages import (
+    Ack,
+    Command,
+    CommandKind,
+    GeodeticOrigin,
+    PlanMessage,
+    TargetEstimate,
+    UavState,
+    UavStatus,
+    new_command_id,
+)
+from protocol.plan import Plan, PlanFigures, Sensor, Slot
+from protocol.receive import Received
+from protocol.testing import LoopbackNet, wait_for
+from protocol.transport import Qos, Transport, ZenohMode, ZenohSettings
+
+KEYS = MissionKeys("ctest")
+ORIGIN = GeodeticOrigin(lat_deg=47.397742, lon_deg=8.545594, alt_m=488.0)  # = mock's home
+Vec3 = tuple[float, float, float]
+FIGURES = PlanFigures(
+    logdet_f=0.0, objective_j=0.0, gamma=0.0, sinr_mean_db=0.0, sinr_min_db=0.0,
+    sinr_floor_met=True,
+)
+
+
+def make_plan(offsets: list[Vec3], uav_ids: list[int], plan_id: str = "p1") -> Plan:
+    """Slots at ``offsets`` from the target, slot i flown by ``uav_ids[i]``; a chain graph."""
+    m = len(offsets)
+    return Plan(
+        plan_id=plan_id, created_unix=time.time(), variant="test", target=(0.0, 0.0, 0.0),
+        slots=tuple(
+            Slot(index=i, sensor=Sensor.CAMERA, offset=o, uav_id=u)
+            for i, (o, u) in enumerate(zip(offsets, uav_ids, strict=True))
+        ),
+        edges=tuple((i, i + 1) for i in range(m - 1)), leader=0, figures=FIGURES,
+    )
+
+
+TargetPath = Callable[[float], tuple[Vec3, Vec3]]
+"""Seconds since the feed started -> (position, velocity) of the target."""
+
+
+def still(p: Vec3) -> TargetPath:
+    return lambda t: (p, (0.0, 0.0, 0.0))
+
+
+def moving(p0: Vec3, v: Vec3) -> TargetPath:
+    return lambda t: ((p0[0] + v[0] * t, p0[1] + v[1] * t, p0[2] + v[2] * t), v)
+
+
+@dataclass
+class Ground:
+    """The test's ground service: plan (and its queryable), target, commands, liveliness."""
+
+    transport: Transport
+    acks: dict[str, Ack] = field(default_factory=dict)
+    statuses: LatestByKey[Received[UavStatus]] = field(default_factory=LatestByKey)
+    states: LatestByKey[Received[UavState]] = field(default_factory=LatestByKey)
+    _closers: list[Any] = field(default_factory=list)
+    _feed_stop: threading.Event = field(default_factory=threading.Event)
+    _feed: threading.Thread | None = None
+    _lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def __post_init__(self) -> None:
+        t, k = self.transport, self.transport.keys
+        self.plans = t.serve_plan()
+        self.target_pub = t.publisher(k.target, TargetEstimate, Qos.CONTROL)
+        self.cmd_all = t.publisher(k.command_all, Command, Qos.CONTROL)
+        self._cmd: dict[int, Any] = {}
+        self.token = t.declare_alive(k.alive_gcs)
+        self._closers += [
+            self.plans, self.target_pub, self.cmd_all, self.token,
+            t.subscribe(k.all_acks, Ack, self._on_ack),
+            t.subscribe(k.all_statuses, UavStatus,
+                        lambda r: self.statuses.put(str(r.body.uav_id), r)),
+            t.subscribe(k.all_states, UavState,
+                        lambda r: self.states.put(str(r.body.uav_id), r)),
+        ]
+
+    def _on_ack(self, received: Received[Ack]) -> None:
+        with self._lock:
+            self.acks[received.body.command_id] = received.body
+
+    # ---- what the ground says -----------------------------------------------------------
+
+    def set_plan(self, plan: Plan) -> None:
+        self.plans.set(PlanMessage(plan=plan, origin=ORIGIN))
+
+    def feed_target(self, path: TargetPath, rate_hz: float = 20.0) -> None:
+        """Publish the target from ``path`` at ``rate_hz`` until :meth:`stop_target`."""
+        self.stop_target()
+        self._feed_stop = threading.Event()
+        t0 = time.time()
+
+        def loop(stop: threading.Event) -> None:
+            while not stop.wait(1.0 / rate_hz):
+                now = time.time()
+                p, v = path(now - t0)
+                self.target_pub.put(TargetEstimate(position=p, velocity=v, stamp=now))
+
+        self._feed = threading.Thread(target=loop, args=(self._feed_stop,), daemon=True)
+        self._feed.start()
+
+    def stop_target(self) -> None:
+        self._feed_stop.set()
+        if self._feed is not None:
+            self._feed.join(timeout=2.0)
+            self._feed = None
+
+    def send(self, kind: CommandKind, uav_id: int | None = None, **kw: Any) -> str:
+        cmd = Command(command_id=new_command_id(), kind=kind, uav_id=uav_id, **kw)
+        if uav_id is None:
+            self.cmd_all.put(cmd)
+        else:
+            if uav_id not in self._cmd:
+                pub = self.transport.publisher(self.transport.keys.command(uav_id), Command)
+                self._cmd[uav_id] = pub
+                self._closers.append(pub)
+            self._cmd[uav_id].put(cmd)
+        return cmd.command_id
+
+    def command(self, kind: CommandKind, uav_id: int, timeout: float = 5.0, **kw: Any) -> Ack:
+        """Send a command and wait for its acknowledgement."""
+        cid = self.send(kind, uav_id, **kw)
+        return wait_for(lambda: self.acks.get(cid), timeout)
+
+    # ---- what the ground sees -----------------------------------------------------------
+
+    def status(self, uav_id: int) -> UavStatus | None:
+        r = self.statuses.get(str(uav_id))
+        return r.body if r is not None else None
+
+    def close(self) -> None:
+        self.stop_target()
+        for c in reversed(self._closers):
+            c.close()
+
+
+class Network:
+    """A router and its clients on loopback."""
+
+    def __init__(self) -> None:
+        self.net = LoopbackNet(KEYS)
+        self.router = self.net.listener(None, mode=ZenohMode.ROUTER)
+        self.grounds: list[Ground] = []
+
+    @property
+    def client_settings(self) -> ZenohSettings:
+        return ZenohSettings(mode=ZenohMode.CLIENT, connect=(self.net.endpoint,))
+
+    def ground(self) -> Ground:
+        g = Ground(self.net.open(self.client_settings, GCS))
+        self.grounds.append(g)
+        return g
+
+    def client(self, sender: str | None) -> Transport:
+        return self.net.open(self.client_settings, sender)
+
+    def close(self) -> None:
+        for g in self.grounds:
+            g.close()
+        self.net.close_all()
+
+
+def companion_settings(
+    uav_id: int, port: int, network: Network, **sections: Any
+) -> CompanionSettings:
+    """Settings of a test companion; ``sections`` override whole tables or fields."""
+    data: dict[str, Any] = {
+        "uav_id": uav_id,
+        "sensor": "camera",
+        "mission": KEYS.mission,
+        "zenoh": network.client_settings.model_dump(mode="json"),
+        "mavlink": {"url": f"udpin:127.0.0.1:{port}"},
+        "origin": ORIGIN.model_dump(),
+    }
+    for name, value in sections.items():
+        if isinstance(value, dict) and isinstance(data.get(name), dict):
+            data[name] = {**data[name], **value}
+        else:
+            data[name] = value
+    return CompanionSettings.model_validate(data)
+
+
+class RunningCompanion:
+    """A companion daemon on its own thread (the real loop), in this process."""
+
+    def __init__(self, settings: CompanionSettings, network: Network) -> None:
+        self.settings = settings
+        self.transport = network.client(uav_sender(settings.uav_id))
+        self.wire = MissionWire(self.transport, settings.uav_id)
+        self.link = MavlinkLink(settings.mavlink, telemetry_hz=settings.control.rate_hz)
+        self.link.connect()
+        self.daemon = Companion(settings, self.link, self.wire)
+        self.errors: list[BaseException] = []
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name=f"uav {settings.uav_id}")
+        self._thread.start()
+
+    def _run(self) -> None:
+        try:
+            self.daemon.run(self._stop)
+        except BaseException as exc:  # surfaced by the test through .errors
+            self.errors.append(exc)
+            raise
+
+    @property
+    def alive(self) -> bool:
+        return self._thread.is_alive()
+
+    def stop(self) -> None:
+        """SIGTERM's path: hold if flying, close link and wire; then close the session."""
+        self._stop.set()
+        self._thread.join(timeout=10.0)
+        self.link.close()
+        self.transport.close()
+
+
+def distance(a: Vec3, b: Vec3) -> float:
+    return math.dist(a, b)

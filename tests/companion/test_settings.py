@@ -1,0 +1,39 @@
+"""The companion's settings: the example file loads, a bad value names its field and range."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from companion.settings import CompanionSettings, Flavour
+from infoswarm.config import load_settings
+from infoswarm.errors import SettingsError
+
+EXAMPLE = Path(__file__).parents[2] / "deploy" / "companion.example.toml"
+
+
+def test_example_file_loads_with_overrides() -> None:
+    s = load_settings(
+        CompanionSettings, EXAMPLE, ["uav_id=9", "mavlink.flavour=ardupilot"], section="companion"
+    )
+    assert s.uav_id == 9 and s.mavlink.flavour is Flavour.ARDUPILOT
+    assert s.control.rate_hz == 50.0 and s.limits.max_speed_m_s == 5.0
+
+
+@pytest.mark.parametrize(
+    ("override", "field", "allowed"),
+    [
+        ("uav_id=300", "uav_id", "<= 255"),
+        ("rates.status_hz=0", "rates.status_hz", ">= 0.2"),
+        ("failsafe.link_regained_action=fight", "failsafe.link_regained_action", "hold"),
+        ("limits.max_speed_m_s=-1", "limits.max_speed_m_s", "> 0"),
+        ("geofence.radius=5", "geofence.radius", "unknown setting"),
+    ],
+)
+def test_bad_values_name_field_and_range(override: str, field: str, allowed: str) -> None:
+    with pytest.raises(SettingsError) as info:
+        load_settings(CompanionSettings, EXAMPLE, [override], section="companion")
+    problem = info.value.problems[0]
+    assert problem.field == field
+    assert allowed in problem.allowed
