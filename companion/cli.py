@@ -18,10 +18,6 @@ import signal
 import threading
 from pathlib import Path
 from types import FrameType
-from typing import TYPE_CHECKING
-
-if TYPE_CHECKING:
-    from companion.wire import MissionWire
 
 log = logging.getLogger(__name__)
 
@@ -46,16 +42,6 @@ def _overrides(args: argparse.Namespace) -> list[str]:
     if args.mavlink is not None:
         out.append(f'mavlink.url="{args.mavlink}"')
     return out
-
-
-def _fetch_plan_until(wire: MissionWire, stop: threading.Event) -> None:
-    """Ask the plan queryable until a plan is known (a restart gets it at once)."""
-    while not stop.is_set() and wire.plan.get() is None:
-        try:
-            wire.fetch_plan(timeout_s=1.0)
-        except Exception as exc:  # the session closing under us ends the fetch
-            log.debug("plan fetch stopped: %s", exc)
-            return
 
 
 def run(args: argparse.Namespace) -> int:
@@ -88,10 +74,6 @@ def run(args: argparse.Namespace) -> int:
         except Exception:
             wire.close()
             raise
-        fetcher = threading.Thread(
-            target=_fetch_plan_until, args=(wire, stop), name="plan fetch", daemon=True
-        )
-        fetcher.start()
         companion = Companion(settings, link, wire)
         print(
             f"companion of UAV {settings.uav_id} ({settings.sensor}) on {settings.mavlink.url}, "
@@ -99,6 +81,5 @@ def run(args: argparse.Namespace) -> int:
             flush=True,
         )
         companion.run(stop)
-        fetcher.join(timeout=2.0)
     print(f"companion of UAV {settings.uav_id} stopped", flush=True)
     return 0

@@ -47,6 +47,7 @@ from companion.frames import GeodeticOrigin, enu_to_ned, yaw_enu_to_ned
 from companion.guard import guard_setpoint
 from companion.inputs import (
     OwnState,
+    lag_compensated,
     neighbour_kinematics,
     own_state,
     planned_uavs,
@@ -586,7 +587,10 @@ class Companion:
             own.kinematics(), neighbour_kinematics(fresh, self._plan, wall), self._geometry,
             target, self.period, self.params, self._reference,
         )
-        return sp.velocity, sp.yaw
+        lag = self.settings.vehicle.velocity_lag_s
+        if lag <= self.period:
+            return sp.velocity, sp.yaw
+        return lag_compensated(own.velocity, sp.accel, lag, self.params.v_max), sp.yaw
 
     # ---- publishing ---------------------------------------------------------------------
 

@@ -97,6 +97,16 @@ class LimitSettings(_Settings):
     )
 
 
+class VehicleSettings(_Settings):
+    """How the autopilot follows a velocity setpoint (see docs/companion.md, "Setpoints")."""
+
+    velocity_lag_s: float = Field(
+        default=0.3, ge=0.0, le=5.0,
+        description="time constant of its velocity loop; the setpoint v + a * lag makes it "
+        "accelerate by a (0: integrate one control period, the spec's plain rule)",
+    )  # 0.3 s: the mock vehicle's tau_s; PX4 multicopters are of that order
+
+
 class GeofenceSettings(_Settings):
     """A cylinder about the mission origin that setpoints may not leave."""
 
@@ -152,4 +162,5 @@ class CompanionSettings(_Settings):
     rates: RateSettings = RateSettings()
     limits: LimitSettings = LimitSettings()
     geofence: GeofenceSettings = GeofenceSettings()
+    vehicle: VehicleSettings = VehicleSettings()
     failsafe: FailsafeSettings = FailsafeSettings()

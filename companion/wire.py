@@ -19,6 +19,7 @@ import logging
 import threading
 from typing import Any
 
+from infoswarm.errors import ProtocolError
 from protocol.channels import BoundedQueue, LatestByKey, LatestValue
 from protocol.keys import KeyKind, uav_sender
 from protocol.messages import Ack, Command, PlanMessage, TargetEstimate, UavState, UavStatus
@@ -63,6 +64,9 @@ class MissionWire:
         self._ack_pub = transport.publisher(keys.ack(uav_id), Ack, Qos.CONTROL)
         self._watch = transport.watch_alive(keys.alive_gcs, self._on_alive)
         self._token = transport.declare_alive(keys.alive_uav(uav_id))
+        self._closing = threading.Event()
+        self._fetcher = threading.Thread(target=self._fetch_plan, name="plan fetch", daemon=True)
+        self._fetcher.start()
 
     def _on_alive(self, change: AliveChange) -> None:
         if change.where is None or change.where.kind is not KeyKind.ALIVE_GCS:
@@ -80,13 +84,20 @@ class MissionWire:
         return self._ground_alive.is_set()
 
     def fetch_plan(self, timeout_s: float) -> bool:
-        """Ask the plan queryable (a restarted companion gets the plan at once)."""
+        """Ask the plan queryable once; True if a plan is known now."""
         got = self.transport.fetch(self.transport.keys.plan, PlanMessage, timeout_s)
-        if got is None:
-            return False
-        if self.plan.get() is None:
+        if got is not None and self.plan.get() is None:
             self.plan.put(got)
-        return True
+        return self.plan.get() is not None
+
+    def _fetch_plan(self) -> None:
+        """Ask the queryable until a plan is known (a restarted companion gets it at once)."""
+        while not self._closing.is_set() and self.plan.get() is None:
+            try:
+                self.fetch_plan(timeout_s=1.0)
+            except ProtocolError as exc:  # the session closed under us
+                log.debug("plan fetch ended: %s", exc)
+                return
 
     def dropped(self) -> dict[str, int]:
         """Messages refused by the receive rules, per key kind and cause (non-zero only)."""
@@ -110,6 +121,8 @@ class MissionWire:
 
     def close(self) -> None:
         """Undeclare everything (the transport itself is closed by its owner)."""
+        self._closing.set()
+        self._fetcher.join(timeout=3.0)
         for entity in (self._token, self._watch, self._state_pub, self._status_pub,
                        self._ack_pub, *self._subs.values()):
             entity.close()

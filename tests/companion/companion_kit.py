@@ -8,7 +8,6 @@ opened here is closed at the end of the test, failed or not.
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 from collections.abc import Callable
@@ -46,16 +45,21 @@ FIGURES = PlanFigures(
 )
 
 
-def make_plan(offsets: list[Vec3], uav_ids: list[int], plan_id: str = "p1") -> Plan:
-    """Slots at ``offsets`` from the target, slot i flown by ``uav_ids[i]``; a chain graph."""
+def make_plan(
+    offsets: list[Vec3], uav_ids: list[int], plan_id: str = "p1", complete: bool = True
+) -> Plan:
+    """Slots at ``offsets`` from the target, slot i flown by ``uav_ids[i]``, slot 0 leading;
+    the graph complete, or a chain."""
     m = len(offsets)
+    edges = [(i, j) for i in range(m) for j in range(i + 1, m)] if complete else [
+        (i, i + 1) for i in range(m - 1)]
     return Plan(
         plan_id=plan_id, created_unix=time.time(), variant="test", target=(0.0, 0.0, 0.0),
         slots=tuple(
             Slot(index=i, sensor=Sensor.CAMERA, offset=o, uav_id=u)
             for i, (o, u) in enumerate(zip(offsets, uav_ids, strict=True))
         ),
-        edges=tuple((i, i + 1) for i in range(m - 1)), leader=0, figures=FIGURES,
+        edges=tuple(edges), leader=0, figures=FIGURES,
     )
 
 
@@ -85,6 +89,7 @@ class Ground:
     _lock: threading.Lock = field(default_factory=threading.Lock)
 
     def __post_init__(self) -> None:
+        self.target_now: Callable[[], Vec3] = lambda: (0.0, 0.0, 0.0)
         t, k = self.transport, self.transport.keys
         self.plans = t.serve_plan()
         self.target_pub = t.publisher(k.target, TargetEstimate, Qos.CONTROL)
@@ -114,6 +119,7 @@ class Ground:
         self.stop_target()
         self._feed_stop = threading.Event()
         t0 = time.time()
+        self.target_now = lambda: path(time.time() - t0)[0]
 
         def loop(stop: threading.Event) -> None:
             while not stop.wait(1.0 / rate_hz):
@@ -239,5 +245,25 @@ class RunningCompanion:
         self.transport.close()
 
 
-def distance(a: Vec3, b: Vec3) -> float:
-    return math.dist(a, b)
+def settle(
+    error: Callable[[], float], tol: float, hold_s: float, timeout_s: float
+) -> list[float]:
+    """Wait until ``error()`` stays below ``tol`` for ``hold_s`` (wall) seconds; the errors
+    sampled over that hold. TimeoutError (with the last error) if it does not within
+    ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    held: list[float] = []
+    since: float | None = None
+    while True:
+        now = time.monotonic()
+        e = error()
+        if e < tol:
+            since = now if since is None else since
+            held.append(e)
+            if now - since >= hold_s:
+                return held
+        else:
+            since, held = None, []
+        if now > deadline:
+            raise TimeoutError(f"error {e:.3f} not below {tol} for {hold_s} s in {timeout_s} s")
+        time.sleep(0.02)

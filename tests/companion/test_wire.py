@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from companion_kit import Network, make_plan, still
+
 from companion.wire import MissionWire
 from protocol.keys import uav_sender
 from protocol.messages import CommandKind, UavState
@@ -15,7 +16,7 @@ def test_plan_target_commands_and_liveliness_arrive(network: Network) -> None:
     ground.set_plan(plan)  # before the companion exists: it must ask the queryable
     wire = MissionWire(network.client(uav_sender(7)), 7)
     try:
-        assert wire_fetch(wire)
+        assert wait_for(lambda: wire.plan.get(), 5.0)
         got = wire.plan.get()
         assert got is not None and got.body.plan == plan
         wait_for(lambda: wire.ground_alive, 5.0)
@@ -27,7 +28,7 @@ def test_plan_target_commands_and_liveliness_arrive(network: Network) -> None:
         ground.send(CommandKind.LAND, None)  # cmd/all
         wait_for(lambda: len(wire.commands) >= 2, 5.0)
         cmds = [r.body for r in wire.commands.drain()]
-        assert [c.command_id for c in cmds][0] == first
+        assert cmds[0].command_id == first
         assert {c.kind for c in cmds} == {CommandKind.HOLD, CommandKind.LAND}
         wire.publish_state(UavState(uav_id=7, position=(1, 2, 3), velocity=(0, 0, 0), yaw=0.0,
                                     stamp=target.received_at))
@@ -38,6 +39,3 @@ def test_plan_target_commands_and_liveliness_arrive(network: Network) -> None:
     finally:
         wire.close()
 
-
-def wire_fetch(wire: MissionWire) -> bool:
-    return any(wire.fetch_plan(timeout_s=1.0) for _ in range(5))
