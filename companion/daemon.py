@@ -126,6 +126,7 @@ class Companion:
         self._plan_version = 0
         self._geometry: SlotGeometry | None = None
         self._target: TargetEstimate | None = None
+        self._mode = FlightMode.UNKNOWN  # the autopilot's, as of this tick
         self._want: FlightMode | None = None
         self._want_reason = ""
         self._want_acks: list[str] = []
@@ -175,6 +176,7 @@ class Companion:
     def step(self) -> None:
         now, wall = self._mono(), self._wall()
         tel = self.link.telemetry()
+        self._mode = tel.mode
         self._take_inputs()
         for done in self.worker.finished():
             self._job_done(done, tel)
@@ -380,6 +382,7 @@ class Companion:
                 self._to(Phase.LANDED if phase in AIRBORNE else Phase.READY, "disarmed")
                 self._to(Phase.READY, "disarmed")
             elif phase is Phase.FAILSAFE and not airborne:
+                self._active.discard(Failsafe.PILOT_OVERRIDE)  # a flight ends a takeover
                 self._to(Phase.LANDED, "disarmed on the ground")
                 self._to(Phase.READY, "disarmed")
             return
@@ -392,10 +395,7 @@ class Companion:
                 self._request(FlightMode.HOLD, "takeoff altitude reached")
             self._to(Phase.HOLDING, "takeoff altitude reached")
         elif phase is Phase.FAILSAFE and self._pilot_has_it():
-            if tel.mode in _PHASE_OF_MODE:  # the pilot hands back by selecting a stop mode
-                self._active.discard(Failsafe.PILOT_OVERRIDE)
-                self._to(_PHASE_OF_MODE[tel.mode], f"pilot selected {tel.mode}")
-            return
+            return  # the pilot flies; hand-back: Hold selected, then a hold command
         if tel.mode is FlightMode.UNKNOWN:
             return
         if pilot_took_over(now, tel.mode, self._expected_modes(), self._mode_request_at,
@@ -441,7 +441,9 @@ class Companion:
     def _refusal(self, cmd: Command, wall: float, own: OwnState | None) -> str:
         """Why ``cmd`` cannot be done now ('' if it can)."""
         if self._pilot_has_it():
-            return "a pilot has the vehicle"
+            if cmd.kind is CommandKind.HOLD and self._mode is FlightMode.HOLD:
+                return ""  # the hand-back: the pilot selected Hold, the operator takes it
+            return f"a pilot has the vehicle ({self._mode}); hand back: select Hold, send hold"
         if self._link is not LinkVerdict.UP:
             return "the autopilot link is down"
         phase = self.lifecycle.phase
@@ -465,7 +467,8 @@ class Companion:
                 return "no fresh target estimate"
             if own is None:
                 return "no position from the autopilot"
-        if kind in (CommandKind.HOLD, CommandKind.RETURN) and phase not in AIRBORNE:
+        if kind in (CommandKind.HOLD, CommandKind.RETURN) and not (
+                phase in AIRBORNE or phase is Phase.FAILSAFE):
             return f"not flying ({phase})"
         return ""
 
@@ -485,6 +488,10 @@ class Companion:
                 self._ack(cid, AckResult.ACCEPTED)
             else:
                 self._start_formation(now, f"command {cid}", cid)
+        elif kind is CommandKind.HOLD and self._pilot_has_it():
+            self._active.discard(Failsafe.PILOT_OVERRIDE)
+            self._to(Phase.HOLDING, f"handed back by the pilot (command {cid})")
+            self._ack(cid, AckResult.ACCEPTED)
         elif kind is CommandKind.HOLD:
             self._stop_with(FlightMode.HOLD, f"command {cid}", cid)
         elif kind is CommandKind.RETURN:
