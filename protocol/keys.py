@@ -35,6 +35,10 @@ _UAV_CHUNK = re.compile(r"0|[1-9][0-9]{0,2}")
 GCS = "gcs"
 OPERATOR = "operator"
 
+SENDER_PATTERN = r"^(gcs|operator|uav/(0|[1-9][0-9]?|1[0-9]{2}|2[0-4][0-9]|25[0-5]))$"
+"""Every valid sender id, as one regular expression (for the message schemas)."""
+_SENDER = re.compile(SENDER_PATTERN)
+
 
 class KeyKind(StrEnum):
     PLAN = "plan"
@@ -78,11 +82,7 @@ def uav_sender(uav_id: int) -> str:
 
 def check_sender(sender: str) -> str:
     """``gcs``, ``operator`` or ``uav/<id>``; anything else raises :class:`InvalidKeyError`."""
-    if sender in (GCS, OPERATOR):
-        return sender
-    head, sep, tail = sender.partition("/") if isinstance(sender, str) else ("", "", "")
-    if head == "uav" and sep:
-        _parse_uav_chunk(tail)
+    if isinstance(sender, str) and _SENDER.fullmatch(sender) is not None:
         return sender
     raise InvalidKeyError(f"sender {sender!r} must be 'gcs', 'operator' or 'uav/<0..255>'")
 

@@ -17,9 +17,9 @@ import uuid
 from enum import StrEnum
 from typing import Annotated, Generic, Literal, Self, TypeVar
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from protocol.keys import MAX_UAV_ID, KeyKind, check_sender
+from protocol.keys import MAX_UAV_ID, SENDER_PATTERN, KeyKind
 from protocol.plan import Plan
 
 SCHEMA_VERSION: Literal[1] = 1
@@ -30,11 +30,6 @@ MAX_SEQ = 2**63 - 1
 
 class _Message(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-
-
-def _sender(value: str) -> str:
-    check_sender(value)
-    return value
 
 
 # ---- quantities -----------------------------------------------------------------------
@@ -51,10 +46,9 @@ PositionEnu = tuple[Metres, Metres, Metres]
 VelocityEnu = tuple[MetresPerSecond, MetresPerSecond, MetresPerSecond]
 """(east, north, up), metres per second."""
 
-SenderId = Annotated[
-    str, Field(max_length=16), AfterValidator(_sender),
-]
-"""``gcs``, ``operator`` or ``uav/<id>`` (:func:`protocol.keys.check_sender`)."""
+SenderId = Annotated[str, Field(pattern=SENDER_PATTERN)]
+"""``gcs``, ``operator`` or ``uav/<id>``, as :func:`protocol.keys.check_sender` says (the same
+rule as a pattern, so that pydantic-core checks it without calling back into Python)."""
 
 BootId = Annotated[str, Field(pattern=r"^[0-9a-f]{16}$")]
 """64 random bits in hex, drawn when a sender opens its session."""
@@ -103,6 +97,16 @@ class PlanMessage(_Message):
     origin: GeodeticOrigin | None = Field(
         default=None, description="mission origin of the ENU frame, if the ground sets it"
     )
+
+    @model_validator(mode="after")
+    def _figures_finite(self) -> Self:
+        # Plan allows non-finite figures (e.g. log det F = -inf of a singular F), but JSON
+        # writes them as null, which no receiver would accept: refuse at the sender, loudly.
+        figures = self.plan.figures
+        for name in ("logdet_f", "objective_j", "gamma", "sinr_mean_db", "sinr_min_db"):
+            if not math.isfinite(getattr(figures, name)):
+                raise ValueError(f"plan figure {name} = {getattr(figures, name)} is not finite")
+        return self
 
 
 class TargetEstimate(_Message):

@@ -55,6 +55,8 @@ Clock = Callable[[], float]
 
 _log = logging.getLogger(__name__)
 
+_MAX_PARSED_KEYS = 4096  # a mission has ~5 keys per UAV; beyond this, parse every time
+
 
 class DropCause(StrEnum):
     TOO_LARGE = "too_large"
@@ -137,6 +139,7 @@ class ReceiveRules(Generic[B]):
         self._lock = threading.Lock()
         self._streams: OrderedDict[tuple[str, str, str], _Stream] = OrderedDict()
         self._dropped: dict[DropCause, int] = dict.fromkeys(DropCause, 0)
+        self._parsed: dict[str, ParsedKey] = {}  # keys seen (a handful), parsed once
         self._accepted = 0
 
     # ---- counters ----------------------------------------------------------------------
@@ -178,10 +181,14 @@ class ReceiveRules(Generic[B]):
         settings = self.settings
         if len(payload) > settings.max_payload_bytes:
             return DropCause.TOO_LARGE, f"{len(payload)} bytes"
-        try:
-            where = self.keys.parse(key)
-        except InvalidKeyError as exc:
-            return DropCause.INVALID, str(exc)
+        where = self._parsed.get(key)
+        if where is None:
+            try:
+                where = self.keys.parse(key)
+            except InvalidKeyError as exc:
+                return DropCause.INVALID, str(exc)
+            if len(self._parsed) < _MAX_PARSED_KEYS:
+                self._parsed[key] = where
         try:
             envelope = self._envelope.model_validate_json(payload)
         except ValidationError as exc:

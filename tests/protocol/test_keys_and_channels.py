@@ -135,3 +135,15 @@ def test_latest_by_key_and_bounded_queue() -> None:
     assert queue.get(timeout=0.01) is None
     with pytest.raises(ValueError, match="capacity"):
         BoundedQueue(0)
+
+
+@given(st.integers(-5, 2000))
+def test_the_sender_pattern_agrees_with_the_uav_id_rule(n: int) -> None:
+    sender = f"uav/{n}"
+    if 0 <= n <= 255:
+        assert check_sender(sender) == sender == uav_sender(n)
+    else:
+        with pytest.raises(InvalidKeyError):
+            check_sender(sender)
+    with pytest.raises(InvalidKeyError):
+        check_sender(f"uav/0{n}" if n >= 0 else "uav/")
