@@ -142,7 +142,7 @@ def loopback(samples: int, rate_hz: float) -> tuple[float, float, int]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=1000, help="loopback messages")
-    parser.add_argument("--rate", type=float, default=100.0, help="loopback rate, Hz")
+    parser.add_argument("--rate", type=float, default=50.0, help="loopback rate, Hz (control rate)")
     parser.add_argument("--calls", type=int, default=5000, help="encode/decode calls")
     parser.add_argument("--uavs", type=int, default=10, help="slots in the sample plan")
     args = parser.parse_args()

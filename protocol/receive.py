@@ -83,7 +83,7 @@ class ReceiveSettings(BaseModel):
     )
     max_payload_bytes: int = Field(
         default=256 * 1024, ge=1024, le=64 * 1024 * 1024,
-        description="larger payloads are refused unparsed, bytes (a 64-UAV plan is ~20 KiB)",
+        description="larger payloads are refused unparsed, bytes (a 64-slot plan is ~10 kB)",
     )
     max_streams: int = Field(
         default=1024, ge=1, le=1_000_000,

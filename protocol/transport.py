@@ -170,13 +170,16 @@ class _Guard:
     def __init__(self, name: str) -> None:
         self.name = name
         self.errors = 0
+        self._lock = threading.Lock()
 
     def run(self, fn: Callable[[], None]) -> None:
         try:
             fn()
         except Exception:
-            self.errors += 1
-            if self.errors == 1:
+            with self._lock:
+                self.errors += 1
+                first = self.errors == 1
+            if first:
                 _log.exception(
                     "%s: a message handler failed; further failures are counted", self.name
                 )
