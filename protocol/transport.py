@@ -75,6 +75,11 @@ class ZenohSettings(BaseModel):
     config_file: Path | None = Field(
         default=None, description="a Zenoh JSON5 config to start from (TLS, ACLs, ...)"
     )
+    connect_timeout_s: float | None = Field(
+        default=None, ge=0.0, le=3600.0,
+        description="how long opening waits for a 'connect' endpoint to answer, s (a client "
+        "started before its router); None: Zenoh's default (a client fails at once)",
+    )
     lease_ms: int | None = Field(
         default=None, ge=500, le=600_000,
         description="a silent session is declared gone after this, ms (None: Zenoh's 10 s)",
@@ -149,6 +154,10 @@ def zenoh_config(settings: ZenohSettings) -> zenoh.Config:
         config.insert_json5(
             "scouting/multicast/enabled", json.dumps(settings.multicast_scouting)
         )
+        if settings.connect_timeout_s is not None:
+            config.insert_json5(
+                "connect/timeout_ms", json.dumps(round(settings.connect_timeout_s * 1000))
+            )
         if settings.lease_ms is not None:
             config.insert_json5("transport/link/tx/lease", json.dumps(settings.lease_ms))
     return config
@@ -495,17 +504,22 @@ class Publisher(_Declared, Generic[B]):
         self.key = key
         self._envelope: type[Envelope[B]] = Envelope[body_type]  # type: ignore[valid-type]
         self._headers = headers
+        self._lock = threading.Lock()
 
     def envelope(self, body: B) -> bytes:
         """The encoded envelope of ``body`` with the next header (for a put or a reply)."""
         return encode(self._envelope(header=self._headers.next(), body=body))
 
     def put(self, body: B) -> None:
-        if self._entity is None:
-            raise TransportError("put", f"the publisher of {self.key} is closed")
-        payload = self.envelope(body)
-        with _zenoh_errors("put"):
-            self._entity.put(payload)
+        """Send ``body``. Thread-safe; sequence numbers leave in order (a later seq never
+        overtakes an earlier one here, which the receivers would refuse as replayed)."""
+        with self._lock:
+            entity = self._entity
+            if entity is None:
+                raise TransportError("put", f"the publisher of {self.key} is closed")
+            payload = self.envelope(body)
+            with _zenoh_errors("put"):
+                entity.put(payload)
 
 
 class Subscription(_Declared, Generic[B]):

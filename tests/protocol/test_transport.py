@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import random
+import threading
 import time
 
 import pytest
@@ -268,3 +269,61 @@ def test_open_failure_is_a_transport_error() -> None:
                              connect=(f"tcp/127.0.0.1:{free_port()}",))
     with pytest.raises(TransportError, match="open failed"):
         Transport.open(settings, KEYS, GCS)
+
+
+def test_a_client_waits_for_a_late_router_and_survives_its_restart(net: Net) -> None:
+    router_settings = ZenohSettings(mode=ZenohMode.ROUTER, listen=(net.endpoint,))
+    routers: list[Transport] = []
+    timer = threading.Timer(0.3, lambda: routers.append(net.open(router_settings, None)))
+    timer.start()
+    try:
+        late = ZenohSettings(mode=ZenohMode.CLIENT, connect=(net.endpoint,),
+                             connect_timeout_s=10.0)
+        uav = net.open(late, uav_sender(1))  # blocks until the router is up
+    finally:
+        timer.join()
+    assert uav.routers()
+    latest: LatestValue[Received[TargetEstimate]] = LatestValue()
+    uav.subscribe(KEYS.target, TargetEstimate, latest.put)
+
+    def target_flows_from_a_new_ground_client() -> None:
+        gcs = net.connector(GCS, mode=ZenohMode.CLIENT)
+        pub = gcs.publisher(KEYS.target, TargetEstimate)
+        version = latest.version
+        estimate = TargetEstimate(position=(0.0, 0.0, 1.0), velocity=(0.0, 0.0, 0.0),
+                                  stamp=time.time())
+        wait_for(lambda: latest.version > version, timeout=10.0,
+                 every=lambda: pub.put(estimate.model_copy(update={"stamp": time.time()})))
+        gcs.close()
+
+    target_flows_from_a_new_ground_client()
+    routers[0].close()  # the ground station's router restarts ...
+    net.open(router_settings, None)
+    target_flows_from_a_new_ground_client()  # ... and the client's subscription still works
+
+
+def test_a_publisher_shared_by_threads_sends_its_sequence_in_order(net: Net) -> None:
+    gcs = net.listener(GCS)
+    uav = net.connector(uav_sender(6))
+    queue: BoundedQueue[Received[UavState]] = BoundedQueue(10_000)
+    sub = gcs.subscribe(KEYS.state(6), UavState, queue.put)
+    pub = uav.publisher(KEYS.state(6), UavState, Qos.CONTROL)
+    wait_for(lambda: len(queue), every=lambda: pub.put(state(6)))
+
+    def burst() -> None:
+        for _ in range(200):
+            pub.put(state(6, x=7.0))
+
+    threads = [threading.Thread(target=burst) for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    got: list[Received[UavState]] = []  # burst messages are told apart by x = 7
+    try:
+        wait_for(lambda: got.extend(queue.drain()) or
+                 sum(r.body.position[0] == 7.0 for r in got) >= 800, timeout=10.0)
+    finally:
+        assert sub.rules.dropped_total == 0, sub.rules.dropped
+    seqs = [r.header.seq for r in got]
+    assert seqs == sorted(seqs)
