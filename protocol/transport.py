@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import logging
+import re
 import secrets
 import threading
 import time
@@ -48,7 +49,8 @@ B = TypeVar("B", bound=BaseModel)
 
 _log = logging.getLogger(__name__)
 
-_ENDPOINT = r"^[a-z][a-z0-9-]*/\S+$"
+_ENDPOINT = re.compile(r"[a-z][a-z0-9-]*/\S+")
+"""A Zenoh locator: ``<protocol>/<address>``, e.g. ``tcp/127.0.0.1:7447``."""
 
 
 class ZenohMode(StrEnum):
@@ -91,10 +93,8 @@ class ZenohSettings(BaseModel):
     @field_validator("connect", "listen")
     @classmethod
     def _endpoints(cls, value: tuple[str, ...]) -> tuple[str, ...]:
-        import re
-
         for endpoint in value:
-            if re.fullmatch(_ENDPOINT, endpoint) is None:
+            if _ENDPOINT.fullmatch(endpoint) is None:
                 raise ValueError(
                     f"endpoint {endpoint!r} must look like 'tcp/<host>:<port>'"
                 )
@@ -216,6 +216,7 @@ class Transport:
         self._clock = clock
         self._state = SessionState.OPEN
         self._tokens: list[AliveToken] = []  # a dropped zenoh token is undeclared: keep them
+        self._headers: dict[str, _HeaderMaker] = {}  # per key, shared by its publishers
 
     @classmethod
     def open(
@@ -308,7 +309,10 @@ class Transport:
                 priority=zenoh.Priority.DATA if stream else zenoh.Priority.INTERACTIVE_HIGH,
                 express=stream,
             )
-        return Publisher(zpub, key, body_type, _HeaderMaker(self.sender, self.boot, self._clock))
+        headers = self._headers.setdefault(
+            key, _HeaderMaker(self.sender, self.boot, self._clock)
+        )
+        return Publisher(zpub, key, body_type, headers)
 
     def put_raw(self, key: str, payload: bytes) -> None:
         """Put bytes as they are on ``key``: for fault injection (fuzz tests, drills) only."""
@@ -333,7 +337,7 @@ class Transport:
         """Call ``sink`` (on Zenoh's thread: keep it short) with every message on
         ``key_expr`` that passes the receive rules."""
         rules = rules or self.rules(body_type, name=f"{self.sender or 'listener'} {key_expr}")
-        guard = _Guard(rules_name(rules))
+        guard = _Guard(f"subscriber {key_expr}")
 
         def on_sample(sample: zenoh.Sample) -> None:
             if sample.kind != zenoh.SampleKind.PUT:
@@ -400,7 +404,7 @@ class Transport:
         """Declare this process alive on ``key`` until the token or the session is closed.
 
         The transport keeps the token: dropping the returned object does not end it."""
-        where = self._parse(key)
+        where = self.keys.parse(key)
         if where.kind not in (KeyKind.ALIVE_GCS, KeyKind.ALIVE_UAV):
             raise InvalidKeyError(f"{key!r} is not a liveliness key")
         session = self._require_open("declare token")
@@ -432,11 +436,8 @@ class Transport:
 
     # ---- helpers -----------------------------------------------------------------------
 
-    def _parse(self, key: str) -> ParsedKey:
-        return self.keys.parse(key)
-
     def _check_key(self, key: str, body_type: type[BaseModel]) -> ParsedKey:
-        where = self._parse(key)
+        where = self.keys.parse(key)
         expected = BODY_OF_KIND.get(where.kind)
         if expected is not body_type:
             wanted = expected.__name__ if expected else "no message"
@@ -444,24 +445,25 @@ class Transport:
         return where
 
 
-def rules_name(rules: ReceiveRules[Any]) -> str:
-    return f"{rules.body_type.__name__} subscriber"
-
-
 class _HeaderMaker:
-    """Sequence numbers and stamps of one publisher (thread-safe)."""
+    """The headers of one key's stream: sequence numbers and stamps.
+
+    One per key and transport, shared by every publisher on that key (and the plan
+    queryable's answers), so that two publishers on one key never repeat a seq. Hold
+    ``lock`` from :meth:`next` until the message has left, so that seqs leave in order.
+    """
 
     def __init__(self, sender: str, boot: str, clock: Clock) -> None:
         self._sender = sender
         self._boot = boot
         self._clock = clock
-        self._lock = threading.Lock()
+        self.lock = threading.Lock()
         self._seq = 0
 
     def next(self) -> Header:
-        with self._lock:
-            seq = self._seq
-            self._seq += 1
+        """The next header (``lock`` held by the caller)."""
+        seq = self._seq
+        self._seq += 1
         return Header(
             schema_version=SCHEMA_VERSION,
             sender=self._sender,
@@ -504,20 +506,23 @@ class Publisher(_Declared, Generic[B]):
         self.key = key
         self._envelope: type[Envelope[B]] = Envelope[body_type]  # type: ignore[valid-type]
         self._headers = headers
-        self._lock = threading.Lock()
 
     def envelope(self, body: B) -> bytes:
-        """The encoded envelope of ``body`` with the next header (for a put or a reply)."""
+        """The encoded envelope of ``body`` with the next header (for a query's answer)."""
+        with self._headers.lock:
+            return self._encode(body)
+
+    def _encode(self, body: B) -> bytes:
         return encode(self._envelope(header=self._headers.next(), body=body))
 
     def put(self, body: B) -> None:
         """Send ``body``. Thread-safe; sequence numbers leave in order (a later seq never
         overtakes an earlier one here, which the receivers would refuse as replayed)."""
-        with self._lock:
+        with self._headers.lock:
             entity = self._entity
             if entity is None:
                 raise TransportError("put", f"the publisher of {self.key} is closed")
-            payload = self.envelope(body)
+            payload = self._encode(body)
             with _zenoh_errors("put"):
                 entity.put(payload)
 

@@ -327,3 +327,20 @@ def test_a_publisher_shared_by_threads_sends_its_sequence_in_order(net: Net) -> 
         assert sub.rules.dropped_total == 0, sub.rules.dropped
     seqs = [r.header.seq for r in got]
     assert seqs == sorted(seqs)
+
+
+def test_two_publishers_on_one_key_share_its_sequence(net: Net) -> None:
+    gcs = net.listener(GCS)
+    uav = net.connector(uav_sender(8))
+    queue: BoundedQueue[Received[UavState]] = BoundedQueue(1000)
+    sub = gcs.subscribe(KEYS.state(8), UavState, queue.put)
+    first = uav.publisher(KEYS.state(8), UavState)
+    second = uav.publisher(KEYS.state(8), UavState)
+    wait_for(lambda: len(queue), every=lambda: first.put(state(8)))
+    for i in range(10):
+        (first if i % 2 else second).put(state(8, x=100.0 + i))
+    got: list[Received[UavState]] = []
+    wait_for(lambda: got.extend(queue.drain()) or (got and got[-1].body.position[0] == 109.0))
+    assert [r.body.position[0] for r in got if r.body.position[0] >= 100.0] == [
+        100.0 + i for i in range(10)]
+    assert sub.rules.dropped_total == 0
