@@ -157,6 +157,7 @@ class GroundService:
         self.notices: list[Event] = []  # the machine's and the service's, in order
         self._last_target_pub = -math.inf
         self._closers: list[Callable[[], None]] = []
+        self.phase_listeners: list[Callable[[Phase], None]] = []
 
     # ---- wiring ------------------------------------------------------------------------
 
@@ -257,6 +258,8 @@ class GroundService:
         for ev in self.machine.events[self._events_logged:]:
             self.log.write(ev.t, LogKind.EVENT, {"phase": ev.phase.value, "reason": ev.reason})
             log.info("phase %s: %s", ev.phase.value, ev.reason)
+            for listener in self.phase_listeners:
+                listener(ev.phase)
         self._events_logged = len(self.machine.events)
         for ev in self.machine.notices[self._notices_logged:]:
             self._notice(ev)
