@@ -108,11 +108,7 @@ def close_out(service: GroundService, log: MissionLog, out: Path) -> MissionSumm
     return summary
 
 
-def summary_table(s: MissionSummary) -> Table:
-    t = Table(title="Mission summary", show_header=False)
-    t.add_column("what")
-    t.add_column("value", justify="right")
-
+def summary_rows(s: MissionSummary) -> list[tuple[str, str]]:
     def fmt(x: float | None, unit: str) -> str:
         return "-" if x is None else f"{x:.2f} {unit}"
 
@@ -129,6 +125,13 @@ def summary_table(s: MissionSummary) -> Table:
         ("landed and disarmed", ", ".join(f"{u}: {'yes' if ok else 'NO'}"
                                            for u, ok in s.landed_disarmed.items()) or "-"),
     ]
-    for k, v in rows:
+    return rows
+
+
+def summary_table(s: MissionSummary) -> Table:
+    t = Table(title="Mission summary", show_header=False)
+    t.add_column("what")
+    t.add_column("value", justify="right")
+    for k, v in summary_rows(s):
         t.add_row(k, v)
     return t

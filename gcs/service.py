@@ -35,7 +35,7 @@ from gcs.mission import (
     SendCommand,
 )
 from gcs.missionlog import LogKind, MissionLog
-from gcs.planning import plan_formation
+from gcs.planning import PlanningResult, PlanSettings, plan_formation
 from gcs.settings import GroundSettings, TargetSource
 from gcs.tracker import ConstantVelocityKF, ExternalTrack, TrackEstimate
 from infoswarm.errors import InfoswarmError
@@ -148,6 +148,7 @@ class GroundService:
         self.target = TargetFeed(settings)
         self.machine = MissionMachine(settings.phases, started=clock())
         self.plan: Plan | None = None
+        self.planning: tuple[PlanSettings, PlanningResult] | None = None  # the last planning
         self.estimate: TrackEstimate | None = None
         self.pending: list[PendingCommand] = []
         self._acks: BoundedQueue[Received[Ack]] = BoundedQueue(1024)
@@ -308,6 +309,7 @@ class GroundService:
             "prior": s.prior.model_copy(update={"sigma_m": max(0.05, est.position_sigma_m)}),
         })
         result = plan_formation(capped, created_unix=now)
+        self.planning = (capped, result)
         assignment = assign_slots(result.plan, online, est.position)
         if assignment.unassigned:
             self._notice(Event(now, self.phase, f"UAVs {list(assignment.unassigned)} have no "

@@ -1,0 +1,207 @@
+"""The whole mission on one machine: router, mock vehicles, companions, ground service.
+
+:class:`DemoStack` starts each part as its own process (the ground service may run in
+this one), with its output in ``<out>/logs/``; ``infoswarm demo`` and the end-to-end tests
+use it. Everything is on loopback with ports chosen free at start.
+
+Layout: the mission origin is the mock vehicles' first home (PX4 SITL's default); vehicle
+``i``'s home lies ``5 i`` m east of it (``sim_bridge.mock`` settings), so every companion
+must use the shared frame. The target starts ``target_start`` (ENU, m) from the origin,
+holds still until the formation phase begins, then moves as in the paper's scenario.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from protocol.keys import SIM, MissionKeys
+from protocol.plan import Sensor
+from protocol.testing import free_port
+from protocol.transport import Transport, ZenohMode, ZenohSettings
+
+
+class DemoSettings(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    uavs: int = Field(default=6, ge=1, le=64, description="mock vehicles and companions")
+    lidars: int | None = Field(
+        default=None, ge=0, description="how many carry a LiDAR (None: one in six, at least 1; "
+        "the planner, capped by the fleet, picks how many of each to fly)"
+    )
+    duration_s: float = Field(default=60.0, gt=0.0, le=3600.0, description="tracking time")
+    mission: str = Field(default="demo", description="mission name (key prefix swarm/<name>)")
+    target_start: tuple[float, float, float] = Field(
+        default=(12.5, 24.0, 8.0),
+        description="target's start, ENU m from the origin: about 20 m from the line of homes",
+    )
+    seed: int = Field(default=0, ge=0)
+    timeout_s: float = Field(default=600.0, gt=0.0, description="give up after this long")
+
+    def sensor_of(self, i: int) -> Sensor:
+        n_lidar = self.lidars if self.lidars is not None else max(1, self.uavs // 6)
+        return Sensor.LIDAR if i < n_lidar else Sensor.CAMERA
+
+
+def free_udp_block(count: int, tries: int = 50) -> int:
+    """A base port such that UDP ports base .. base + count - 1 on 127.0.0.1 are free."""
+    for _ in range(tries):
+        base = free_port()
+        if base + count > 65000:
+            continue
+        socks = []
+        try:
+            for k in range(count):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                socks.append(s)
+                s.bind(("127.0.0.1", base + k))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in socks:
+                s.close()
+    raise RuntimeError(f"no block of {count} free UDP ports found")
+
+
+@dataclass
+class Child:
+    name: str
+    proc: subprocess.Popen[bytes]
+    log: IO[bytes]
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+
+def _signal(child: Child, sig: int) -> None:
+    """Signal the child's process group (it and anything it started), if it still runs."""
+    if child.alive():
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(child.proc.pid, sig)
+
+
+def infoswarm_cmd(*args: str) -> list[str]:
+    return [sys.executable, "-m", "infoswarm.cli", *args]
+
+
+@dataclass
+class DemoStack:
+    settings: DemoSettings
+    out: Path
+    router_endpoint: str = field(init=False)
+    mav_base: int = field(init=False)
+    children: dict[str, Child] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        self.out.mkdir(parents=True, exist_ok=True)
+        (self.out / "logs").mkdir(exist_ok=True)
+        self.router_endpoint = f"tcp/127.0.0.1:{free_port()}"
+        self.mav_base = free_udp_block(self.settings.uavs)
+        self.keys = MissionKeys(self.settings.mission)
+
+    # ---- processes ---------------------------------------------------------------------
+
+    def spawn(self, name: str, argv: list[str]) -> Child:
+        log = (self.out / "logs" / f"{name}.log").open("ab")
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=env,
+                                stdin=subprocess.DEVNULL, start_new_session=True)
+        child = Child(name, proc, log)
+        self.children[name] = child
+        return child
+
+    def client_settings(self) -> ZenohSettings:
+        return ZenohSettings(mode=ZenohMode.CLIENT, connect=(self.router_endpoint,))
+
+    def start_router(self) -> None:
+        self.spawn("router", infoswarm_cmd("router", "--listen", self.router_endpoint))
+        self._wait_router()
+
+    def _wait_router(self, timeout: float = 20.0) -> None:
+        host, port = self.router_endpoint.removeprefix("tcp/").rsplit(":", 1)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            try:
+                with socket.create_connection((host, int(port)), timeout=0.5):
+                    return
+            except OSError:
+                if not self.children["router"].alive():
+                    raise RuntimeError("the Zenoh router exited; see logs/router.log") from None
+                time.sleep(0.05)
+        raise RuntimeError(f"the Zenoh router did not listen on {self.router_endpoint}")
+
+    def start_mock(self) -> None:
+        self.spawn("mock", infoswarm_cmd(
+            "mock", "--count", str(self.settings.uavs), "--base-port", str(self.mav_base),
+            "--seed", str(self.settings.seed),
+        ))
+
+    def companion_argv(self, i: int) -> list[str]:
+        s = self.settings
+        return infoswarm_cmd(
+            "--log-level", "INFO",
+            "companion", "--uav-id", str(i), "--sensor", s.sensor_of(i).value,
+            "--mavlink", f"udpin:127.0.0.1:{self.mav_base + i}",
+            "--set", f"mission={s.mission}",
+            "--set", "zenoh.mode=client",
+            "--set", f'zenoh.connect=["{self.router_endpoint}"]',
+        )
+
+    def start_companion(self, i: int) -> Child:
+        return self.spawn(f"companion-{i}", self.companion_argv(i))
+
+    def start_fleet(self) -> None:
+        self.start_router()
+        self.start_mock()
+        for i in range(self.settings.uavs):
+            self.start_companion(i)
+
+    def kill(self, name: str, sig: int = signal.SIGKILL) -> None:
+        child = self.children[name]
+        _signal(child, sig)
+        child.proc.wait(timeout=10)
+
+    def open_transport(self, sender: str | None) -> Transport:
+        return Transport.open(self.client_settings(), self.keys, sender)
+
+    def sim_transport(self) -> Transport:
+        return self.open_transport(SIM)
+
+    def stop_all(self, grace_s: float = 8.0) -> dict[str, int | None]:
+        """SIGTERM the companions (they hold and close their links) and wait for them, then
+        the mock vehicles and the router; SIGKILL whatever outlives ``grace_s``."""
+        companions = [n for n in self.children if n.startswith("companion")]
+        others = [n for n in ("mock", "router") if n in self.children]
+        codes: dict[str, int | None] = {}
+        for group in (companions, others):
+            for name in group:
+                child = self.children[name]
+                _signal(child, signal.SIGTERM)
+            deadline = time.monotonic() + grace_s
+            for name in group:
+                child = self.children[name]
+                try:
+                    child.proc.wait(timeout=max(0.1, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    _signal(child, signal.SIGKILL)
+                    child.proc.wait(timeout=5)
+                codes[name] = child.proc.returncode
+                child.log.close()
+        return codes
+
+    def __enter__(self) -> DemoStack:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop_all()

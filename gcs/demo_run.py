@@ -1,0 +1,136 @@
+"""Running the demo: the stack up, the mission flown, everything written, a verdict."""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from rich.console import Console
+
+from gcs.demo import DemoSettings, DemoStack
+from gcs.mission import Phase
+from gcs.mission_figures import draw_slot_errors, draw_trajectories
+from gcs.missionlog import MissionLog, read_log
+from gcs.runner import close_out, run_mission, summary_rows, summary_table
+from gcs.service import GroundService
+from gcs.settings import GroundSettings
+from gcs.summary import MissionSummary, collect
+from infoswarm.config import apply_overrides
+from protocol.keys import GCS
+from sim_bridge.simulator.scenario import ScenarioSettings
+from sim_bridge.target_truth import MovingTarget, TruthPublisher
+
+
+@dataclass
+class DemoResult:
+    ok: bool
+    reasons: list[str] = field(default_factory=list)
+    summary: MissionSummary | None = None
+    wall_s: float = 0.0
+    gcs_cpu_s: float = 0.0
+
+
+def ground_settings(demo: DemoSettings, stack: DemoStack, overrides: list[str]) -> GroundSettings:
+    base = {
+        "mission": demo.mission,
+        "zenoh": stack.client_settings().model_dump(mode="json"),
+        "phases": {"uavs_expected": demo.uavs, "uavs_min": demo.uavs,
+                   "track_duration_s": demo.duration_s},
+        "plan": {"allocation": {"n_max": max(2, demo.uavs)}},
+        "target": {"seed": demo.seed},
+    }
+    return GroundSettings.model_validate(apply_overrides(base, overrides))
+
+
+def verdict(s: MissionSummary, d_sep: float) -> list[str]:
+    reasons = []
+    if s.outcome != "success":
+        reasons.append(f"the mission ended in phase '{s.outcome}'")
+    if s.time_to_converge_s is None:
+        reasons.append(f"the formation was never within {s.tolerance_m} m of its slots")
+    if s.min_separation_m is not None and s.min_separation_m < d_sep:
+        reasons.append(f"two UAVs came {s.min_separation_m:.2f} m apart (d_sep {d_sep} m)")
+    down = [u for u, ok in s.landed_disarmed.items() if not ok]
+    if down:
+        reasons.append(f"UAVs {down} were not seen landed and disarmed")
+    if s.failsafes_seen:
+        reasons.append(f"failsafes: {', '.join(s.failsafes_seen)}")
+    return reasons
+
+
+def write_summary_md(s: MissionSummary, reasons: list[str], out: Path) -> None:
+    lines = ["# Mission summary", "", "| what | value |", "| --- | --- |"]
+    lines += [f"| {k} | {v} |" for k, v in summary_rows(s)]
+    lines += ["", "Phases:", ""]
+    lines += [f"- t+{t - s.phases[0][0]:.1f} s `{p}`: {r}" for t, p, r in s.phases]
+    if s.notices:
+        lines += ["", "Notices:", ""] + [f"- {n}" for n in s.notices]
+    lines += ["", "Verdict: " + ("success" if not reasons else "; ".join(reasons)), ""]
+    lines += ["![trajectories](trajectories.png)", "", "![slot error](slot_errors.png)", "",
+              "![coverage](plan/coverage_rose.png)", ""]
+    (out / "summary.md").write_text("\n".join(lines))
+
+
+def write_plan_report(service: GroundService, out: Path) -> None:
+    if service.planning is None:
+        return
+    from gcs.plan_report import write_report
+    from gcs.planning.compare import compare_allocations
+
+    settings, result = service.planning
+    write_report(result, compare_allocations(settings, time.perf_counter), out / "plan")
+
+
+def run_demo(demo: DemoSettings, out: Path, overrides: list[str] | None = None,
+             live: bool = True, console: Console | None = None) -> DemoResult:
+    console = console or Console()
+    wall0, cpu0 = time.monotonic(), time.process_time()
+    out.mkdir(parents=True, exist_ok=True)
+    with DemoStack(demo, out) as stack:
+        with console.status(f"starting a router, {demo.uavs} mock vehicles and "
+                            f"{demo.uavs} companions"):
+            stack.start_fleet()
+        settings = ground_settings(demo, stack, overrides or [])
+        (out / "ground_settings.json").write_text(settings.model_dump_json(indent=2))
+        mlog = MissionLog(out / "mission.jsonl")
+        gcs_net = stack.open_transport(GCS)
+        sim_net = stack.sim_transport()
+        truth = TruthPublisher(sim_net, MovingTarget(ScenarioSettings(),
+                                                     np.asarray(demo.target_start))).start()
+        service = GroundService(settings, gcs_net, mlog)
+        service.phase_listeners.append(lambda p: truth.release() if p is Phase.FORMATION
+                                       else None)
+        try:
+            service.start()
+            run_mission(service, live=live and console.is_terminal, timeout_s=demo.timeout_s,
+                        console=console)
+        finally:
+            service.close()
+            truth.close()
+            gcs_net.close()
+            sim_net.close()
+    summary = close_out(service, mlog, out)
+    flight = collect(read_log(mlog.path))
+    draw_trajectories(flight, out / "trajectories.png")
+    draw_slot_errors(flight, out / "slot_errors.png", summary.tolerance_m)
+    with console.status("writing the plan report"):
+        write_plan_report(service, out)
+    reasons = verdict(summary, settings.plan.allocation.d_sep_m)
+    write_summary_md(summary, reasons, out)
+    result = DemoResult(ok=not reasons, reasons=reasons, summary=summary,
+                        wall_s=time.monotonic() - wall0, gcs_cpu_s=time.process_time() - cpu0)
+    (out / "demo.json").write_text(json.dumps({
+        "ok": result.ok, "reasons": reasons, "wall_s": result.wall_s,
+        "gcs_cpu_s": result.gcs_cpu_s, "uavs": demo.uavs,
+    }, indent=2) + "\n")
+    console.print(summary_table(summary))
+    console.print(f"wrote {out}/: summary.md, mission.jsonl, trajectories.png, "
+                  "slot_errors.png, plan/")
+    if reasons:
+        console.print("[bold red]demo failed:[/] " + "; ".join(reasons))
+    else:
+        console.print("[bold green]demo succeeded[/]")
+    return result
