@@ -34,17 +34,21 @@ from gcs.planning.coverage import gamma as coverage_gamma
 from gcs.planning.coverage import gamma_of, intensity
 from gcs.planning.sensors import Array, facing_yaw
 from gcs.planning.settings import CommsSettings, CoverageSettings
+from infoswarm.errors import PlanningError
 
 Bools = npt.NDArray[np.bool_]
 CHUNK = 4096
 
 
 def flip(r: Array, pattern: Bools, ground: bool = False) -> Array:
-    """Apply a flip pattern ``(..., M)`` to offsets ``(M, 3)`` -> ``(..., M, 3)``."""
-    sign = np.where(pattern[..., None], -1.0, 1.0)
-    if ground:
-        sign = np.concatenate([sign, np.ones_like(sign)], axis=-1)[..., [0, 0, 1]]
-    return r * sign
+    """Apply a flip pattern ``(..., M)`` to offsets ``(M, 3)`` -> ``(..., M, 3)``.
+
+    Air: ``r -> -r``. Ground: ``(x, y, z) -> (-x, -y, z)``.
+    """
+    side = np.where(pattern, -1.0, 1.0)[..., None]
+    up = np.ones_like(side) if ground else side
+    out: Array = r * np.concatenate([side, side, up], axis=-1)
+    return out
 
 
 @dataclass(frozen=True)
@@ -147,7 +151,8 @@ def exact_search(p: Problem, max_uavs: int = 20) -> FlipResult:
     """P2 over every flip pattern, pruned by Gamma level; see the module docstring."""
     m = p.r.shape[0]
     if m > max_uavs:
-        raise ValueError(f"exact flip search is capped at {max_uavs} UAVs, got {m}")
+        raise PlanningError(f"the exact flip search is capped at formation.exact_max_uavs = "
+                            f"{max_uavs} UAVs; Alg. 1 chose {m}")
     gammas = np.round(all_gammas(p), 10)  # equal Gammas compare equal (tie-breaks)
     index = np.arange(gammas.size, dtype=np.int64)
     if p.coverage.directions % 2 == 0 and m > 1:

@@ -119,7 +119,6 @@ def to_plan(name: str, f: Formation, figs: FormationFigures, s: PlanSettings,
 def plan_formation(settings: PlanSettings, created_unix: float = 0.0) -> PlanningResult:
     """Plan every variant; see the module docstring."""
     s = settings
-    rng = np.random.default_rng(s.comms.seed)
     air_v = default_candidates(s)
     ground_v = default_candidates(s, above_only=True)
     alloc = allocate(air_v, s)
@@ -154,14 +153,19 @@ def plan_formation(settings: PlanSettings, created_unix: float = 0.0) -> Plannin
     notes.append(f"refined: best climb started from the {refined.start}, "
                  f"{refined.moves} move(s)")
 
-    figures = {name: formation_figures(f.r, f.sensor, s, rng) for name, f in formations.items()}
+    def fading_rng(name: str) -> np.random.Generator:  # one stream per row, order-free
+        return np.random.default_rng([s.comms.seed, *name.encode()])
+
+    figures = {name: formation_figures(f.r, f.sensor, s, fading_rng(name))
+               for name, f in formations.items()}
     notes.append(f"ground: the ground flips changed log det F from {g_alloc.logdet_f:.4f} "
                  f"(Alg. 1 on el >= 0) to {figures['ground'].logdet_f:.4f}")
     draws = hemispherical_draws(ground_v, alg1.sensor, s.allocation.d_sep_m,
                                 fm.hemispherical_draws, np.random.default_rng(fm.seed))
     if draws:
         figures["hemispherical"] = mean_figures(
-            [formation_figures(r, alg1.sensor, s, rng) for r in draws])
+            [formation_figures(r, alg1.sensor, s, fading_rng(f"hemispherical{i}"))
+             for i, r in enumerate(draws)])
     if len(draws) < fm.hemispherical_draws:
         notes.append(f"hemispherical: only {len(draws)} of {fm.hemispherical_draws} random "
                      "formations fit the grid with d_sep")
