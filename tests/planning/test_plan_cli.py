@@ -53,3 +53,10 @@ def test_plan_refuses_a_bad_setting(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert code == 2
     assert "grid.el_min_deg = 30" in err and "must be <= grid.el_max_deg" in err
     assert not (tmp_path / "plan.json").exists()
+
+
+def test_plan_says_why_it_cannot_plan(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code = main(["plan", "--out", str(tmp_path), "--set", "allocation.threshold=100"])
+    assert code == 2
+    assert "a formation needs at least 2" in capsys.readouterr().err
+    assert not (tmp_path / "plan.json").exists()
