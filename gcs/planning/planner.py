@@ -139,6 +139,8 @@ def plan_formation(settings: PlanSettings, created_unix: float = 0.0) -> Plannin
     for name, res in flips.items():
         formations[name] = Formation(res.r, formations["alg1"].sensor if name != "ground"
                                      else ground_start.sensor, ground=name == "ground")
+        flipped = [i for i, b in enumerate(res.pattern) if b]
+        notes.append(f"{name}: flipped slots {flipped} ({res.evaluated} patterns checked)")
         if not res.floor_met:
             notes.append(f"{name}: no flip pattern meets the SINR floor "
                          f"({s.comms.sinr_min_db} dB); fell back to the largest minimum SINR")
@@ -158,8 +160,8 @@ def plan_formation(settings: PlanSettings, created_unix: float = 0.0) -> Plannin
 
     figures = {name: formation_figures(f.r, f.sensor, s, fading_rng(name))
                for name, f in formations.items()}
-    notes.append(f"ground: the ground flips changed log det F from {g_alloc.logdet_f:.4f} "
-                 f"(Alg. 1 on el >= 0) to {figures['ground'].logdet_f:.4f}")
+    notes.append(f"ground: log det F {g_alloc.logdet_f:.4f} for Alg. 1 on el >= 0, "
+                 f"{figures['ground'].logdet_f:.4f} after the ground flips")
     draws = hemispherical_draws(ground_v, alg1.sensor, s.allocation.d_sep_m,
                                 fm.hemispherical_draws, np.random.default_rng(fm.seed))
     if draws:
