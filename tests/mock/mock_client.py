@@ -18,9 +18,9 @@ VELOCITY_MASK = 0b0000_1001_1100_0111
 class Client:
     """A pymavlink ground station listening where the mock sends (udpin on P+i)."""
 
-    def __init__(self, port: int, target_system: int = 1) -> None:
+    def __init__(self, port: int, target_system: int = 1, url: str | None = None) -> None:
         self.conn: Any = mavutil.mavlink_connection(
-            f"udpin:127.0.0.1:{port}", source_system=245, source_component=190
+            url or f"udpin:127.0.0.1:{port}", source_system=245, source_component=190
         )
         self.target = target_system
         self._lock = threading.Lock()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 
+import pytest
 from mock_client import Client, Streamer
 
 from sim_bridge.mock import MockFleet
@@ -18,6 +19,7 @@ def _airborne(fleet: MockFleet, client: Client) -> None:
     assert fleet.wait_until(lambda f: f.truth(0).mode_name == "AUTO.LOITER", timeout=10.0)
 
 
+@pytest.mark.slow
 def test_offboard_refused_without_a_stream(fleet_and_client: tuple[MockFleet, Client]) -> None:
     fleet, client = fleet_and_client
     _airborne(fleet, client)
@@ -25,6 +27,7 @@ def test_offboard_refused_without_a_stream(fleet_and_client: tuple[MockFleet, Cl
     assert fleet.truth(0).mode_name == "AUTO.LOITER"
 
 
+@pytest.mark.slow
 def test_offboard_flies_the_stream_and_holds_when_it_stops(
     fleet_and_client: tuple[MockFleet, Client],
 ) -> None:

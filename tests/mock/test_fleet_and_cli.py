@@ -1,0 +1,166 @@
+"""The fleet harness and ``infoswarm mock`` as an operator runs it."""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pymap3d
+import pytest
+from mock_client import Client
+
+from infoswarm.cli import main
+from sim_bridge.mock import (
+    Flavour,
+    FleetStateError,
+    Home,
+    MockFleet,
+    MockSettings,
+    free_port_block,
+)
+from sim_bridge.mock.enums import MavCmd, MavResult, MsgId
+
+
+@pytest.mark.slow
+def test_homes_differ_and_ports_follow_px4_sitl() -> None:
+    base = free_port_block(3)
+    with MockFleet.start(count=3, base_port=base) as fleet:
+        homes = fleet.homes
+        assert len({(h.lat, h.lon, h.alt) for h in homes}) == 3
+        east = pymap3d.geodetic2ned(
+            homes[2].lat, homes[2].lon, homes[0].alt, homes[0].lat, homes[0].lon, homes[0].alt
+        )[1]
+        assert east == pytest.approx(2 * fleet.settings.home_spacing_m, abs=1e-6)
+        for i in range(3):
+            assert fleet.client_address(i) == ("127.0.0.1", base + i)
+            assert fleet.sysid(i) == 1 + i
+            with Client(base + i, target_system=1 + i) as c:
+                hb = c.wait("HEARTBEAT")
+                assert c.conn.target_system == 1 + i and hb.autopilot == 12
+                t = fleet.truth(i)
+                assert (t.lat, t.lon, t.alt) == pytest.approx(
+                    (homes[i].lat, homes[i].lon, homes[i].alt)
+                )
+
+
+def test_vehicle_answers_whoever_talks_to_it() -> None:
+    homes = [Home(lat=-35.363261, lon=149.165230, alt=584.0)]
+    with MockFleet.start(count=1, base_port=0, homes=homes) as fleet:
+        assert fleet.client_address(0) is None  # base port 0: it waits to be spoken to
+        host, port = fleet.address(0)
+        with Client(0, url=f"udpout:{host}:{port}") as c:  # a client that speaks first
+            assert c.command(MavCmd.REQUEST_MESSAGE, MsgId.HOME_POSITION) == MavResult.ACCEPTED
+            home = c.wait("HOME_POSITION")
+            assert home.latitude == round(homes[0].lat * 1e7)
+            assert fleet.client_address(0) == ("127.0.0.1", c.conn.port.getsockname()[1])
+
+
+def test_set_message_interval_changes_the_stream_rate() -> None:
+    port = free_port_block(1)
+    with MockFleet.start(count=1, base_port=port) as fleet, Client(port) as c:
+        c.wait("HEARTBEAT")
+        assert c.command(MavCmd.SET_MESSAGE_INTERVAL, MsgId.ATTITUDE, 200_000) == MavResult.ACCEPTED
+        c.wait("ATTITUDE")
+        t0 = time.monotonic()
+        n = 0
+        while time.monotonic() - t0 < 1.0:
+            if c.conn.recv_match(type="ATTITUDE", blocking=True, timeout=0.1) is not None:
+                n += 1
+        assert 3 <= n <= 7  # 5 Hz
+        assert fleet.alive
+
+
+def test_lifecycle_is_explicit() -> None:
+    fleet = MockFleet.start(count=1, base_port=0)
+    with pytest.raises(FleetStateError):
+        fleet.start_thread()
+    fleet.close()
+    assert not fleet.alive
+    with pytest.raises(FleetStateError):
+        fleet.start_thread()
+    with pytest.raises(ValueError, match="homes"):
+        MockFleet(count=2, base_port=0, homes=[MockSettings().home])
+
+
+@pytest.mark.slow
+def test_ardupilot_flavour_over_udp() -> None:
+    port = free_port_block(1)
+    settings = MockSettings(flavour=Flavour.ARDUPILOT)
+    with (
+        MockFleet.start(count=1, base_port=port, settings=settings, speed=2.0) as fleet,
+        Client(port) as c,
+    ):
+        hb = c.wait("HEARTBEAT")
+        assert hb.autopilot == 3 and hb.custom_mode == 0  # ARDUPILOTMEGA, STABILIZE
+        assert c.command(MavCmd.NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 3.0) == MavResult.FAILED
+        assert c.command(MavCmd.DO_SET_MODE, 1, 4) == MavResult.ACCEPTED  # GUIDED
+        assert c.command(MavCmd.COMPONENT_ARM_DISARM, 1) == MavResult.ACCEPTED
+        assert c.command(MavCmd.NAV_TAKEOFF, 0, 0, 0, 0, 0, 0, 3.0) == MavResult.ACCEPTED
+        assert fleet.wait_until(lambda f: f.truth(0).position_ned[2] < -2.8, 10.0)
+        c.velocity(1.0, 0.0, 0.0)  # one velocity setpoint, then silence
+        assert fleet.wait_until(lambda f: f.truth(0).velocity_ned[0] > 0.9, 3.0)
+        assert fleet.wait_until(lambda f: abs(f.truth(0).velocity_ned[0]) < 0.05, 6.0)
+        assert fleet.truth(0).mode_name == "GUIDED"  # stopped after 3 s, still GUIDED
+
+
+def test_cli_refuses_bad_settings_naming_the_field(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["mock", "--set", "flight.offboard_loss_timeout_s=0"]) == 2
+    err = capsys.readouterr().err
+    assert "flight.offboard_loss_timeout_s = 0: must be > 0.0" in err
+    assert main(["mock", "--count", "0"]) == 2
+    assert "--count" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_cli_serves_vehicles_and_stops_cleanly(sig: signal.Signals) -> None:
+    base = free_port_block(2)
+    cmd = [
+        sys.executable,
+        "-m",
+        "infoswarm.cli",
+        "mock",
+        "--count",
+        "2",
+        "--base-port",
+        str(base),
+        "--seed",
+        "3",
+    ]
+    proc = subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
+    try:
+        assert proc.stdout is not None
+        header = [proc.stdout.readline() for _ in range(5)]
+        assert "2 px4 vehicle(s)" in header[0]
+        assert f"127.0.0.1:{base + 1}" in header[3]
+        with Client(base + 1, target_system=2) as c:
+            c.wait("HEARTBEAT", timeout=5.0)
+            assert c.command(MavCmd.COMPONENT_ARM_DISARM, 1) == MavResult.ACCEPTED
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=10.0)
+        assert proc.returncode == 0, err
+        assert "stopped after" in out
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.communicate()
+
+
+def test_px4_takeoff_before_arming_waits_for_arming() -> None:
+    # NaN in param7 means "the default altitude"; PX4 takes the mode even when disarmed
+    port = free_port_block(1)
+    with MockFleet.start(count=1, base_port=port) as fleet, Client(port) as c:
+        c.wait("HEARTBEAT")
+        assert c.command(MavCmd.NAV_TAKEOFF, *([math.nan] * 7)) == MavResult.ACCEPTED
+        assert fleet.truth(0).mode_name == "AUTO.TAKEOFF"
+        assert not fleet.truth(0).armed  # PX4: the climb starts once armed
