@@ -185,3 +185,56 @@ def test_a_plan_with_non_finite_figures_is_refused_at_the_sender() -> None:
     })
     with pytest.raises(ValidationError, match="logdet_f = -inf is not finite"):
         PlanMessage(plan=plan)
+
+
+def _key_and_sender(body: BaseModel) -> tuple[str, str]:
+    from protocol.keys import MissionKeys
+
+    keys = MissionKeys("test")
+    uav = getattr(body, "uav_id", None)
+    match body:
+        case PlanMessage():
+            return keys.plan, "gcs"
+        case TargetEstimate():
+            return keys.target, "gcs"
+        case Command():
+            return (keys.command_all if uav is None else keys.command(uav)), "operator"
+        case Ack():
+            return keys.ack(uav), f"uav/{uav}"
+        case UavState():
+            return keys.state(uav), f"uav/{uav}"
+        case _:
+            return keys.status(uav), f"uav/{uav}"
+
+
+@settings(max_examples=300, deadline=None)
+@given(bodies, st.integers(0, 2**40), st.lists(st.tuples(st.integers(0, 10**6),
+                                                         st.integers(0, 255)), max_size=4))
+def test_every_body_on_its_key_passes_the_rules_and_mutants_never_break_them(
+    body: BaseModel, seq: int, edits: list[tuple[int, int]]
+) -> None:
+    from protocol.keys import MissionKeys
+    from protocol.messages import BODY_OF_KIND
+    from protocol.receive import ReceiveRules
+
+    keys = MissionKeys("test")
+    key, sender = _key_and_sender(body)
+    body_type = BODY_OF_KIND[keys.parse(key).kind]
+    assert type(body) is body_type
+    envelope = Envelope[body_type](  # type: ignore[valid-type]
+        header=Header(schema_version=1, sender=sender, boot="0" * 16, seq=seq, stamp=NOW),
+        body=body)
+    rules = ReceiveRules(keys, body_type, clock=lambda: NOW)
+    got = rules.accept(key, encode(envelope))
+    assert got is not None and got.body == body and got.header == envelope.header
+    data = bytearray(encode(envelope.model_copy(
+        update={"header": envelope.header.model_copy(update={"seq": seq + 1})})))
+    for pos, byte in edits:
+        data[pos % len(data)] = byte
+    mutant = rules.accept(key, bytes(data))
+    assert rules.accepted + rules.dropped_total == 2
+    if mutant is not None:  # still a valid message from the key's sender, never a replay
+        assert mutant.header.seq > seq
+        assert mutant.header.sender == sender or (key.split("/")[2] == "cmd"
+                                                  and mutant.header.sender == "gcs")
+        assert body_type.model_validate(mutant.body.model_dump()) == mutant.body
