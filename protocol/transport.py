@@ -173,6 +173,24 @@ class AliveChange:
     """What the key is, or None if it is not one of the mission's liveliness keys."""
 
 
+class _ClosedOnExit:
+    """``with x:`` closes ``x`` at the end, even on an exception."""
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
 class _Guard:
     """Runs a sink on Zenoh's thread; logs its first exception, counts them all."""
 
@@ -194,7 +212,7 @@ class _Guard:
                 )
 
 
-class Transport:
+class Transport(_ClosedOnExit):
     """One Zenoh session; a context manager (closing it undeclares everything on it)."""
 
     def __init__(
@@ -254,17 +272,6 @@ class Transport:
         self._tokens.clear()
         with _zenoh_errors("close"):
             self._session.close()  # type: ignore[no-untyped-call]
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def _require_open(self, operation: str) -> zenoh.Session:
         if self._state is SessionState.CLOSED:
@@ -336,6 +343,7 @@ class Transport:
     ) -> Subscription[B]:
         """Call ``sink`` (on Zenoh's thread: keep it short) with every message on
         ``key_expr`` that passes the receive rules."""
+        self._check_key_expr(key_expr, body_type)
         rules = rules or self.rules(body_type, name=f"{self.sender or 'listener'} {key_expr}")
         guard = _Guard(f"subscriber {key_expr}")
 
@@ -414,11 +422,16 @@ class Transport:
         return token
 
     def watch_alive(
-        self, key_expr: str, sink: Callable[[AliveChange], None], *, history: bool = True
+        self,
+        key_expr: str,
+        sink: Callable[[AliveChange], None] | None = None,
+        *,
+        history: bool = True,
     ) -> AliveWatch:
-        """Call ``sink`` (on Zenoh's thread) when a token under ``key_expr`` appears or goes;
-        with ``history`` the tokens already there are reported first."""
-        guard = _Guard(f"liveliness {key_expr}")
+        """Follow the liveliness tokens under ``key_expr``: ``watch.alive()`` is the set
+        there now, and ``sink`` (on Zenoh's thread) hears each one appear or go. With
+        ``history`` the tokens already there count (and are reported) first."""
+        watch = AliveWatch(key_expr)
 
         def on_sample(sample: zenoh.Sample) -> None:
             key = str(sample.key_expr)
@@ -427,14 +440,28 @@ class Transport:
             except InvalidKeyError:
                 where = None
             change = AliveChange(key, sample.kind == zenoh.SampleKind.PUT, where)
-            guard.run(lambda: sink(change))
+            watch._apply(change)
+            if sink is not None:
+                watch._guard.run(lambda: sink(change))
 
         session = self._require_open("declare liveliness subscriber")
         with _zenoh_errors("declare liveliness subscriber"):
-            zsub = session.liveliness().declare_subscriber(key_expr, on_sample, history=history)
-        return AliveWatch(zsub, key_expr, guard)
+            watch._entity = session.liveliness().declare_subscriber(
+                key_expr, on_sample, history=history
+            )
+        return watch
 
     # ---- helpers -----------------------------------------------------------------------
+
+    def _check_key_expr(self, key_expr: str, body_type: type[BaseModel]) -> None:
+        """Refuse a subscription whose keys carry another body (every message would be
+        dropped as invalid). Single-chunk wildcards are checked as if they were a UAV id;
+        expressions this cannot read (``**``, foreign keys) are left to the receive rules."""
+        concrete = "/".join("0" if chunk == "*" else chunk for chunk in key_expr.split("/"))
+        try:
+            self._check_key(concrete, body_type)
+        except InvalidKeyError:
+            return
 
     def _check_key(self, key: str, body_type: type[BaseModel]) -> ParsedKey:
         where = self.keys.parse(key)
@@ -473,7 +500,7 @@ class _HeaderMaker:
         )
 
 
-class _Declared:
+class _Declared(_ClosedOnExit):
     """A Zenoh entity that is undeclared by ``close`` or at the end of a ``with``."""
 
     _entity: Any
@@ -483,17 +510,6 @@ class _Declared:
             entity, self._entity = self._entity, None
             with _zenoh_errors("undeclare"):
                 entity.undeclare()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
 
 class Publisher(_Declared, Generic[B]):
@@ -551,10 +567,35 @@ class AliveToken(_Declared):
 
 
 class AliveWatch(_Declared):
-    def __init__(self, subscriber: Any, key_expr: str, guard: _Guard) -> None:
-        self._entity = subscriber
+    """The liveliness tokens under one key expression, kept up to date (thread-safe)."""
+
+    def __init__(self, key_expr: str) -> None:
+        self._entity = None  # the liveliness subscriber, set by Transport.watch_alive
         self.key_expr = key_expr
-        self._guard = guard
+        self._guard = _Guard(f"liveliness {key_expr}")
+        self._lock = threading.Lock()
+        self._alive: dict[str, AliveChange] = {}
+
+    def _apply(self, change: AliveChange) -> None:
+        with self._lock:
+            if change.alive:
+                self._alive[change.key] = change
+            else:
+                self._alive.pop(change.key, None)
+
+    def alive(self) -> frozenset[str]:
+        """The keys whose tokens are up now."""
+        with self._lock:
+            return frozenset(self._alive)
+
+    def alive_uavs(self) -> frozenset[int]:
+        """The UAV ids whose ``<p>/alive/uav/<id>`` tokens are up now."""
+        with self._lock:
+            return frozenset(
+                c.where.uav_id for c in self._alive.values()
+                if c.where is not None and c.where.kind is KeyKind.ALIVE_UAV
+                and c.where.uav_id is not None
+            )
 
 
 class PlanServer(_Declared):

@@ -20,6 +20,7 @@ from protocol.messages import (
     PlanMessage,
     TargetEstimate,
     UavState,
+    UavStatus,
     new_command_id,
 )
 from protocol.plan import Plan
@@ -141,16 +142,20 @@ def test_plan_server_without_a_plan_times_out(net: Net) -> None:
 def test_liveliness_join_and_leave_when_a_session_closes(net: Net) -> None:
     gcs = net.listener(GCS)
     events: BoundedQueue[AliveChange] = BoundedQueue()
-    gcs.watch_alive(KEYS.all_alive_uavs, events.put)
+    watch = gcs.watch_alive(KEYS.all_alive_uavs, events.put)
     uav = net.connector(uav_sender(7))
     uav.declare_alive(KEYS.alive_uav(7))
-    joined = events.get(timeout=5.0)
-    assert joined is not None and joined.alive
-    assert joined.where is not None
-    assert (joined.where.kind, joined.where.uav_id) == (KeyKind.ALIVE_UAV, 7)
+    other = net.connector(uav_sender(8))
+    other.declare_alive(KEYS.alive_uav(8))
+    wait_for(lambda: watch.alive_uavs() == {7, 8})
+    joined = [events.get(timeout=5.0) for _ in range(2)]
+    assert all(j is not None and j.alive for j in joined)
+    assert {(j.where.kind, j.where.uav_id) for j in joined if j and j.where} == {
+        (KeyKind.ALIVE_UAV, 7), (KeyKind.ALIVE_UAV, 8)}
     uav.close()
     left = events.get(timeout=5.0)
     assert left is not None and not left.alive and left.key == KEYS.alive_uav(7)
+    assert watch.alive() == {KEYS.alive_uav(8)} and watch.alive_uavs() == {8}
 
 
 def test_liveliness_history_reports_tokens_already_there(net: Net) -> None:
@@ -247,6 +252,11 @@ def test_publishers_refuse_what_the_key_table_forbids(net: Net) -> None:
         uav.publisher(KEYS.state(1), TargetEstimate)
     with pytest.raises(InvalidKeyError):
         uav.publisher("swarm/other/uav/1/state", UavState)
+    with pytest.raises(ProtocolError, match="carries UavState, not UavStatus"):
+        uav.subscribe(KEYS.all_states, UavStatus, lambda r: None)
+    with pytest.raises(ProtocolError, match="carries no message"):
+        uav.subscribe(KEYS.all_alive_uavs, UavState, lambda r: None)
+    uav.subscribe(KEYS.prefix + "/**", UavState, lambda r: None)  # unreadable: left to rules
     listener = net.connector(None)
     with pytest.raises(ProtocolError, match="without a sender"):
         listener.publisher(KEYS.state(1), UavState)
