@@ -15,6 +15,8 @@ import threading
 from pathlib import Path
 from types import FrameType
 
+_ZENOH_SUFFIXES = (".json5", ".json")
+
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
@@ -31,7 +33,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--config", type=Path, default=None, metavar="FILE",
-        help="infoswarm TOML settings; the [zenoh] table is read",
+        help="a Zenoh JSON5 config (*.json5, *.json: as --zenoh-config) or infoswarm TOML "
+        "settings (their [zenoh] table)",
     )
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", dest="overrides",
@@ -48,14 +51,23 @@ def run(args: argparse.Namespace) -> int:
     from protocol.keys import MissionKeys
     from protocol.transport import AliveChange, Transport, ZenohMode, ZenohSettings
 
+    toml_path: Path | None = args.config
+    zenoh_path: Path | None = args.zenoh_config
+    if toml_path is not None and toml_path.suffix in _ZENOH_SUFFIXES:
+        if zenoh_path is not None:
+            print("infoswarm router: give the Zenoh config once (--config FILE.json5 or "
+                  "--zenoh-config FILE)", file=sys.stderr)
+            return 2
+        toml_path, zenoh_path = None, toml_path
+
     overrides = [*args.overrides, "mode=router"]
     if args.listen:
         overrides.append(f"listen={_toml_list(args.listen)}")
     if args.connect:
         overrides.append(f"connect={_toml_list(args.connect)}")
-    if args.zenoh_config is not None:
-        overrides.append(f"config_file={_toml_str(str(args.zenoh_config))}")
-    settings = load_settings(ZenohSettings, args.config, overrides, section="zenoh")
+    if zenoh_path is not None:
+        overrides.append(f"config_file={_toml_str(str(zenoh_path))}")
+    settings = load_settings(ZenohSettings, toml_path, overrides, section="zenoh")
     assert settings.mode is ZenohMode.ROUTER
 
     keys = MissionKeys(args.mission or "all")

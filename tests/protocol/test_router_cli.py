@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 
+from infoswarm.cli import main
 from protocol.channels import BoundedQueue, LatestValue
 from protocol.keys import GCS, MissionKeys, uav_sender
 from protocol.messages import UavState
@@ -52,7 +53,7 @@ def router_process() -> Iterator[tuple[subprocess.Popen[str], Lines, str]]:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     proc = subprocess.Popen(
         [sys.executable, "-m", "infoswarm.cli", "router", "--listen", endpoint,
-         "--zenoh-config", str(ROUTER_CONFIG), "--mission", KEYS.mission],
+         "--config", str(ROUTER_CONFIG), "--mission", KEYS.mission],  # as deploy/systemd
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
@@ -92,13 +93,21 @@ def test_router_process_relays_clients_reports_tokens_and_stops_on_sigterm(
     assert lines.seen[-1] == "router stopping"
 
 
-def test_router_refuses_settings_it_cannot_use() -> None:
-    out = subprocess.run(
-        [sys.executable, "-m", "infoswarm.cli", "router", "--listen", "not-an-endpoint"],
-        capture_output=True, text=True, timeout=30,
-    )
-    assert out.returncode == 2
-    assert "listen" in out.stderr and "tcp/<host>:<port>" in out.stderr
+@pytest.mark.parametrize(
+    ("argv", "words"),
+    [
+        (["--listen", "not-an-endpoint"], "tcp/<host>:<port>"),
+        ([], "a router needs at least one 'listen' endpoint"),
+        (["--config", "missing.json5"], "zenoh config failed"),
+        (["--config", "missing.toml"], "file not found"),
+        (["--config", "a.json5", "--zenoh-config", "b.json5"], "give the Zenoh config once"),
+    ],
+)
+def test_router_refuses_settings_it_cannot_use(
+    argv: list[str], words: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["router", *argv]) == 2
+    assert words in capsys.readouterr().err
 
 
 def test_deploy_router_config_loads_and_our_endpoints_replace_its_own() -> None:
