@@ -626,6 +626,7 @@ class Companion:
         counters.update(self.wire.dropped())
         self.wire.publish_status(UavStatus(
             uav_id=self.settings.uav_id,
+            sensor=self.settings.sensor,
             lifecycle=self.lifecycle.phase,
             mode=tel.mode.value,
             armed=tel.armed,
