@@ -4,9 +4,10 @@ Objective (paper eq. P1): ``J(U) = log det F(U) - sum_{v in U} cost_v`` with
 ``F(U) = F0 + sum_{v in U} F_v`` and ``cost_v = w1 E_comm + w2 C_sensor``.
 
 One greedy step is one batched array operation over all of V: by the matrix determinant
-lemma the gain of candidate v is ``log det(I + A_v F^-1 A_v^T)`` with ``A_v = Q^-1/2 O_v``
-(padded to 3x3, so cameras and LiDARs go through the same closed-form 3x3 determinant).
-With ``F^-1 = L L^T`` (Cholesky), ``C_v = A_v L`` and the gain is ``log det(I + C_v C_v^T)``.
+lemma the gain of candidate v is ``log det(I + A_v F^-1 A_v^T) = log det(I + L^T F_v L)``
+with ``A_v = Q^-1/2 O_v``, ``F_v = A_v^T A_v`` and ``F^-1 = L L^T`` (Cholesky): one matrix
+product gives the symmetric 3x3 ``L^T F_v L`` of every candidate (cameras and LiDARs
+alike), then a closed-form determinant.
 
 Constraints beyond the paper (spec): two chosen UAVs are at least ``d_sep`` apart, a grid
 point holds at most one UAV, and at most ``fleet_max`` UAVs of each sensor are chosen.
@@ -68,15 +69,22 @@ def _det3_sym(m00: Array, m11: Array, m22: Array, m01: Array, m02: Array,
             + m02 * (m01 * m12 - m11 * m02))
 
 
-def information_gains(a: Array, f: Array) -> Array:
-    """``log det(F + A_v^T A_v) - log det F`` for every candidate v, shape (n,)."""
+_PAIRS = ((0, 0), (1, 1), (2, 2), (0, 1), (0, 2), (1, 2))
+
+
+def information_gains(f_cand: Array, f: Array) -> Array:
+    """``log det(F + F_v) - log det F`` for every candidate FIM ``F_v`` in ``(n, 3, 3)``.
+
+    Matrix determinant lemma: with ``F^-1 = L L^T`` the gain is ``log det(I + L^T F_v L)``;
+    the six entries of ``L^T F_v L`` for all candidates are one matrix product of
+    ``(6, 9)`` (the Kronecker products of L's columns) with the flattened ``F_v`` ``(9, n)``.
+    """
     lower = np.linalg.cholesky(np.linalg.inv(f))
-    cm = a @ lower  # (n, 3, 3)
-    c0, c1, c2 = cm[:, 0, :], cm[:, 1, :], cm[:, 2, :]
-    det = _det3_sym(1.0 + np.einsum("ij,ij->i", c0, c0), 1.0 + np.einsum("ij,ij->i", c1, c1),
-                    1.0 + np.einsum("ij,ij->i", c2, c2), np.einsum("ij,ij->i", c0, c1),
-                    np.einsum("ij,ij->i", c0, c2), np.einsum("ij,ij->i", c1, c2))
-    return np.log(det)
+    weights = np.stack([np.outer(lower[:, a], lower[:, b]).ravel() for a, b in _PAIRS], 1)
+    s = weights.T @ f_cand.reshape(-1, 9).T  # (6, n): each row contiguous
+    det = _det3_sym(1.0 + s[0], 1.0 + s[1], 1.0 + s[2], s[3], s[4], s[5])
+    out: Array = np.log(det)
+    return out
 
 
 def exclude_after_pick(c: CandidateSet, available: npt.NDArray[np.bool_], v: int,
@@ -112,7 +120,7 @@ def greedy(
     gains: list[float] = []
     n_goal = size if size is not None else limits.n_max
     while len(chosen) < n_goal and available.any():
-        gain = information_gains(c.a, f)
+        gain = information_gains(c.f, f)
         if with_costs:
             gain = gain - c.cost
         gain = np.where(available, gain, -np.inf)
@@ -150,8 +158,9 @@ def local_search(c: CandidateSet, f0: Array, limits: Limits, start: Allocation,
 
     J is not monotone (the costs), and Alg. 1 cannot take back a pick: with the defaults
     its first pick, the one LiDAR, is worth less than its cost once cameras are in. Each
-    round evaluates every move in batch (a swap of chosen i for candidate v costs one 3x3
-    determinant of ``F - F_i + F_v``) and takes the best; it stops when none raises J.
+    round evaluates every move in batch (the swaps of chosen i for every v are one
+    :func:`information_gains` call about ``F - F_i``) and takes the best; it stops when
+    none raises J.
     """
     chosen = list(start.chosen)
     current = evaluate(c, chosen, f0).objective_j
@@ -159,7 +168,7 @@ def local_search(c: CandidateSet, f0: Array, limits: Limits, start: Allocation,
         f = swarm_fim(c, chosen, f0)
         best_j, best_set = current, None
         if len(chosen) < limits.n_max:  # add
-            j_add = logdet(f[None] + c.f) - c.cost - c.cost[chosen].sum()
+            j_add = float(logdet(f)) + information_gains(c.f, f) - c.cost - c.cost[chosen].sum()
             j_add = np.where(_free_of(c, chosen, limits), j_add, -np.inf)
             v = int(np.argmax(j_add))
             if j_add[v] > best_j:
@@ -171,7 +180,8 @@ def local_search(c: CandidateSet, f0: Array, limits: Limits, start: Allocation,
                 j_rm = float(logdet(f - c.f[u])) - base_cost
                 if j_rm > best_j:
                     best_j, best_set = j_rm, rest
-            j_sw = logdet((f - c.f[u])[None] + c.f) - c.cost - base_cost  # swap u -> v
+            f_rest = f - c.f[u]  # swap u -> v
+            j_sw = float(logdet(f_rest)) + information_gains(c.f, f_rest) - c.cost - base_cost
             j_sw = np.where(_free_of(c, rest, limits), j_sw, -np.inf)
             v = int(np.argmax(j_sw))
             if j_sw[v] > best_j:

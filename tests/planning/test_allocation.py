@@ -35,7 +35,10 @@ def test_batched_gain_is_the_log_det_difference() -> None:
     chosen = list(rng.choice(V.size, 4, replace=False))
     f = F0 + V.f[np.array(chosen)].sum(axis=0)
     direct = logdet(f[None] + V.f) - logdet(f)
-    np.testing.assert_allclose(information_gains(V.a, f), direct, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(information_gains(V.f, f), direct, rtol=1e-9, atol=1e-9)
+    # and the lemma's other side: log det(I_m + A F^-1 A^T), m = 2 (camera) or 3 (LiDAR)
+    inner = np.eye(3) + V.a @ np.linalg.inv(f) @ np.swapaxes(V.a, 1, 2)
+    np.testing.assert_allclose(information_gains(V.f, f), logdet(inner), rtol=1e-9, atol=1e-9)
 
 
 subsets = st.lists(st.integers(0, V.size - 1), min_size=0, max_size=12, unique=True)
@@ -137,7 +140,7 @@ def test_greedy_stops_at_the_threshold_and_n_max() -> None:
     available = np.ones(V.size, dtype=bool)
     for v in a.chosen:
         exclude_after_pick(V, available, v, 2.0)
-    nxt = information_gains(V.a, F0 + V.f[np.array(a.chosen)].sum(0)) - V.cost
+    nxt = information_gains(V.f, F0 + V.f[np.array(a.chosen)].sum(0)) - V.cost
     assert nxt[available].max() <= 0.17  # no remaining candidate is worth its cost
     assert len(greedy(V, F0, Limits(3, 2.0), threshold=-np.inf).chosen) == 3
 
