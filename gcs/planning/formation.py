@@ -75,16 +75,24 @@ class FlipResult:
     """how many patterns had their SINR and separation evaluated"""
 
 
-def check_batch(p: Problem, pos: Array) -> tuple[Array, Bools]:
-    """Minimum UAV SINR (dB) and separation held, for formations ``(B, M, 3)``."""
+def check_batch(p: Problem, pos: Array, separated_only: bool = False) -> tuple[Array, Bools]:
+    """Minimum UAV SINR (dB) and separation held, for formations ``(B, M, 3)``.
+
+    ``separated_only`` skips the SINR of formations that break d_sep (reported -inf).
+    """
     d2 = squared_distances(pos)
     m = pos.shape[-2]
     off = ~np.eye(m, dtype=bool)
     sep_ok = np.all(np.where(off, d2, np.inf) >= p.d_sep_m**2 * (1 - 1e-12), axis=(-1, -2))
     if m < 2:
         return np.full(pos.shape[0], np.inf), sep_ok
-    sinr = uav_sinr_db(received_power(d2, p.comms), adjacency(pos, d2), p.comms)
-    return sinr.min(axis=-1), sep_ok
+    rows = np.flatnonzero(sep_ok) if separated_only else np.arange(pos.shape[0])
+    sinr = np.full(pos.shape[0], -np.inf)
+    if rows.size:
+        per = uav_sinr_db(received_power(d2[rows], p.comms), adjacency(pos[rows], d2[rows]),
+                          p.comms)
+        sinr[rows] = per.min(axis=-1)
+    return sinr, sep_ok
 
 
 def _result(p: Problem, pattern: Bools, evaluated: int) -> FlipResult:
@@ -167,7 +175,7 @@ def exact_search(p: Problem, max_uavs: int = 20) -> FlipResult:
         if best is not None and gammas[chunk[0]] < best[0] - 1e-12:
             break
         pats = _patterns(chunk, m)
-        sinr_min, sep_ok = check_batch(p, flip(p.r, pats, p.ground))
+        sinr_min, sep_ok = check_batch(p, flip(p.r, pats, p.ground), separated_only=True)
         evaluated += chunk.size
         flips = pats.sum(axis=1)
         g = gammas[chunk]
