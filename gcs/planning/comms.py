@@ -42,20 +42,13 @@ def squared_distances(pos: Array) -> Array:
 
 
 def _connected(adj: Bools) -> Bools:
-    """Which graphs of a batch ``(B, M, M)`` are connected (bitmask breadth-first search)."""
+    """Which graphs of a batch ``(B, M, M)`` are connected: reachability by repeated
+    squaring of ``A + I`` (ceil(log2 M) batched products)."""
     m = adj.shape[-1]
-    weights = (1 << np.arange(m, dtype=np.int64)).astype(np.int64)
-    rows = (adj.astype(np.int64) * weights).sum(axis=-1)  # (B, M) neighbour bitmasks
-    reach = np.ones(adj.shape[0], dtype=np.int64)  # node 0
-    full = (1 << m) - 1
-    for _ in range(m):
-        grown = reach.copy()
-        for i in range(m):
-            grown |= np.where((reach >> i) & 1 == 1, rows[:, i], 0)
-        if np.array_equal(grown, reach):
-            break
-        reach = grown
-    out: Bools = reach == full
+    reach = (adj | np.eye(m, dtype=bool)).astype(np.float32)
+    for _ in range(max(1, math.ceil(math.log2(m)))):
+        reach = np.minimum(reach @ reach, 1.0)
+    out: Bools = np.all(reach[:, 0, :] > 0, axis=-1)
     return out
 
 

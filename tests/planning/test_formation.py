@@ -145,3 +145,21 @@ def test_graph_adds_spanning_tree_edges_between_clusters() -> None:
     # the two triangles alone are disconnected; one tree edge joins their closest UAVs
     assert adj[1, 3] and adj[3, 1]
     assert adj.sum() == 2 * (2 * 3 + 1)
+
+
+def test_graphs_are_connected_and_contain_the_two_nearest() -> None:
+    """Against scipy's connected components on random formations (2 to 12 UAVs)."""
+    from scipy.sparse.csgraph import connected_components
+
+    rng = np.random.default_rng(12)
+    for m in range(2, 13):
+        pos = rng.normal(0.0, 10.0, (40, m, 3))
+        pos[:, : m // 2] += 60.0  # two clusters, often apart in the 2-nearest graph
+        adj = adjacency(pos)
+        for b in range(40):
+            assert connected_components(adj[b], directed=False)[0] == 1
+            assert np.array_equal(adj[b], adj[b].T) and not adj[b].diagonal().any()
+            d = np.linalg.norm(pos[b][:, None] - pos[b][None], axis=-1)
+            np.fill_diagonal(d, np.inf)
+            near = np.argsort(d, axis=1)[:, : min(2, m - 1)]
+            assert all(adj[b, i, j] for i in range(m) for j in near[i])
