@@ -87,6 +87,19 @@ def information_gains(f_cand: Array, f: Array) -> Array:
     return out
 
 
+TIE = 1e-9  # relative: gains this close are ties (the flips make exact ties in theory)
+
+
+def _first_of_best(score: Array) -> int:
+    """The first (lowest-index) candidate whose score ties the best within ``TIE``.
+
+    Exact ties are common (a candidate and its antipode carry the same information), and
+    rounding must not decide them: the lowest index, i.e. grid order, does.
+    """
+    best = float(score.max())
+    return int(np.flatnonzero(score >= best - TIE * max(1.0, abs(best)))[0])
+
+
 def exclude_after_pick(c: CandidateSet, available: npt.NDArray[np.bool_], v: int,
                        d_sep_m: float) -> None:
     """Mark, in place, what picking ``v`` rules out: its grid point and all within d_sep."""
@@ -124,7 +137,7 @@ def greedy(
         if with_costs:
             gain = gain - c.cost
         gain = np.where(available, gain, -np.inf)
-        v = int(np.argmax(gain))
+        v = _first_of_best(gain)
         if size is None and threshold is not None and gain[v] <= threshold:
             break
         chosen.append(v)

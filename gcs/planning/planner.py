@@ -34,7 +34,6 @@ import numpy.typing as npt
 
 from gcs.planning.allocation import Allocation, Limits, greedy
 from gcs.planning.comms import adjacency, edges_of
-from gcs.planning.coverage import gamma as coverage_gamma
 from gcs.planning.coverage import sensor_fov
 from gcs.planning.enclosure import hemispherical_draws, uniform_enclosure
 from gcs.planning.figures import FormationFigures, formation_figures, mean_figures
@@ -146,14 +145,11 @@ def plan_formation(settings: PlanSettings, created_unix: float = 0.0) -> Plannin
                          f"({s.comms.sinr_min_db} dB); fell back to the largest minimum SINR")
     formations["uniform"] = Formation(uniform_enclosure(alg1.r), alg1.sensor)
     base = formations["ground"] if s.ground else formations["alg2_exact"]
-    hfov, reach = sensor_fov(base.sensor, s)
-    uniform_gamma = float(coverage_gamma(formations["uniform"].r, hfov, reach, s.coverage))
     refined = refine(base.r, base.sensor, refine_pool(s, above_only=s.ground), s,
                      target_logdet=g_alloc.logdet_f if s.ground else alloc.logdet_f,
-                     gamma_goal=round(uniform_gamma, 10) + 1e-9)
+                     uniform=formations["uniform"].r)
     formations["refined"] = Formation(refined.r, base.sensor, ground=s.ground)
-    notes.append(f"refined: best climb started from the {refined.start}, "
-                 f"{refined.moves} move(s)")
+    notes.append(f"refined: {refined.start} ({refined.moves} move(s))")
 
     def fading_rng(name: str) -> np.random.Generator:  # one stream per row, order-free
         return np.random.default_rng([s.comms.seed, *name.encode()])

@@ -8,7 +8,9 @@ directions, so a UAV can sit midway between two directions).
 
 Starts: the exact flip formation, and the best ``refine_starts`` of the uniform enclosure
 turned by every multiple of the pool's azimuth step over one spacing, each snapped to the
-pool (every UAV to the nearest free candidate of its sensor). From each start, each round
+pool (every UAV to the nearest free candidate of its sensor). The turned rings themselves
+(off the pool) are candidates for the answer too (see :func:`refine`). From each start, each
+round
 evaluates, in one batch, every move of one UAV to another pool candidate with the same
 sensor and takes the best by
 
@@ -172,34 +174,52 @@ class _Climber:
 
 
 def refine(start: Array, sensor: npt.NDArray[np.int8], pool: CandidateSet, s: PlanSettings,
-           target_logdet: float, gamma_goal: float) -> Refined:
+           target_logdet: float, uniform: Array) -> Refined:
     """The refined formation (same sensors and slot order as ``start``).
 
-    Phase A climbs from every start; the best result (key, then log det F) then goes
-    through phase B with the goal ``min(gamma_goal, its Gamma)`` (the planner passes a
-    hair above the uniform enclosure's Gamma).
+    ``uniform`` is the uniform enclosure the result is measured against. Phase A climbs
+    from every start; the best result (key, then log det F) goes through phase B with the
+    goal of keeping Gamma above the uniform enclosure's. The answer is the formation, among
+    the climbs' results and the starts, that dominates the uniform enclosure (larger Gamma,
+    minimum SINR at least as large, floor met) with the largest Gamma, then minimum SINR;
+    if none does, phase B's result.
     """
     climber = _Climber(sensor, pool, s, target_logdet)
     m = start.shape[0]
     step = math.radians(s.formation.refine_az_step_deg)
     turns = max(1, math.ceil((2 * math.pi / m) / step - 1e-9))
     seeds: list[tuple[Key, int, str, Array]] = []
-    uniform = uniform_enclosure(start)
+    rings: list[tuple[str, Array]] = []
     for k in range(turns):
-        snapped = snap(_turn(uniform, k * step), sensor, pool, s.allocation.d_sep_m)
+        turned = _turn(uniform_enclosure(start), k * step)
+        rings.append((f"uniform enclosure turned {math.degrees(k * step):g} deg", turned))
+        snapped = snap(turned, sensor, pool, s.allocation.d_sep_m)
         if snapped is not None:
-            name = f"uniform enclosure turned {math.degrees(k * step):g} deg"
-            seeds.append((climber.key(snapped), -k, name, snapped))
+            seeds.append((climber.key(snapped), -k, rings[-1][0] + ", snapped", snapped))
     seeds.sort(key=lambda t: (t[0], t[1]), reverse=True)
     chosen = [(climber.key(start), 0, "flip formation", start)]
     chosen += [t for t in seeds if t[0] != WORST][: s.formation.refine_starts]
+    results: list[tuple[str, Array, int]] = []
     best: tuple[Key, float, Array, str, int] | None = None
     for _, _, name, r0 in chosen:
         r, key, moves = climber.climb(r0)
-        if best is None or (key, climber.logdet_of(r)) > best[:2]:
+        results.append((f"climb from the {name}", r, moves))
+        if key != WORST and (best is None or (key, climber.logdet_of(r)) > best[:2]):
             best = (key, climber.logdet_of(r), r, name, moves)
-    if best is None or best[0] == WORST:
+    if best is None:
         return Refined(start, "flip formation (no start keeps log det F)", 0)
     _, _, r_a, name, moves_a = best
-    r_b, _, moves_b = climber.climb(r_a, goal=min(gamma_goal, climber.gamma_of(r_a)))
-    return Refined(r_b, name, moves_a + moves_b)
+    g_u = climber.gamma_of(uniform)
+    r_b, _, moves_b = climber.climb(r_a, goal=min(g_u + 1e-9, climber.gamma_of(r_a)))
+    results.insert(0, (f"climb from the {name}, then phase B", r_b, moves_a + moves_b))
+    results += [(n, r, 0) for n, r in rings]
+    s_u = float(_sinr_min(uniform[None], s)[0])
+    winners = []
+    for n, r, moves in results:
+        key = climber.key(r)
+        if key != WORST and key[0] and key[1] > g_u + 1e-9 and key[2] >= s_u - 1e-9:
+            winners.append(((key[1], key[2], climber.logdet_of(r)), n, r, moves))
+    if winners:
+        _, n, r, moves = max(winners, key=lambda t: t[0])
+        return Refined(r, n, moves)
+    return Refined(r_b, f"climb from the {name}, then phase B", moves_a + moves_b)

@@ -27,8 +27,11 @@ def test_flips_keep_log_det_and_refinement_stays_within_tolerance(
         assert f[name].logdet_f == pytest.approx(f["alg1"].logdet_f, rel=1e-9)
     tol = settings.formation.refine_logdet_tolerance
     assert f["refined"].logdet_f >= f["alg1"].logdet_f * (1 - tol)
-    # the refinement keeps Gamma above the uniform enclosure's (phase B's goal)
+    # with the defaults the refinement dominates the uniform enclosure (the goal):
+    # more coverage, a minimum SINR at least as high, no loss of log det F against it
     assert f["refined"].gamma > f["uniform"].gamma
+    assert f["refined"].sinr_min_db >= f["uniform"].sinr_min_db - 1e-9
+    assert f["refined"].logdet_f >= f["uniform"].logdet_f - 1e-9
     # and never loses to its own start on (Gamma, min SINR)
     assert (f["refined"].gamma, f["refined"].sinr_min_db) >= (
         f["alg2_exact"].gamma, f["alg2_exact"].sinr_min_db)
