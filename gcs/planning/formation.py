@@ -71,6 +71,8 @@ class FlipResult:
     gamma: float
     sinr_min_db: float
     floor_met: bool
+    separated: bool
+    """every pair at least d_sep apart"""
     evaluated: int
     """how many patterns had their SINR and separation evaluated"""
 
@@ -97,10 +99,11 @@ def check_batch(p: Problem, pos: Array, separated_only: bool = False) -> tuple[A
 
 def _result(p: Problem, pattern: Bools, evaluated: int) -> FlipResult:
     pos = flip(p.r, pattern, p.ground)
-    sinr_min, _ = check_batch(p, pos[None])
+    sinr_min, sep_ok = check_batch(p, pos[None])
     g = float(coverage_gamma(pos, p.hfov, p.reach, p.coverage))
     return FlipResult(tuple(bool(b) for b in pattern), pos, g, float(sinr_min[0]),
-                      bool(sinr_min[0] >= p.comms.sinr_min_db - 1e-9), evaluated)
+                      bool(sinr_min[0] >= p.comms.sinr_min_db - 1e-9), bool(sep_ok[0]),
+                      evaluated)
 
 
 def sector_of(r: Array, sectors: int) -> npt.NDArray[np.int64]:

@@ -140,6 +140,8 @@ def plan_formation(settings: PlanSettings, created_unix: float = 0.0) -> Plannin
                                      else ground_start.sensor, ground=name == "ground")
         flipped = [i for i, b in enumerate(res.pattern) if b]
         notes.append(f"{name}: flipped slots {flipped} ({res.evaluated} patterns checked)")
+        if not res.separated:
+            notes.append(f"{name}: no flip pattern keeps d_sep = {s.allocation.d_sep_m} m")
         if not res.floor_met:
             notes.append(f"{name}: no flip pattern meets the SINR floor "
                          f"({s.comms.sinr_min_db} dB); fell back to the largest minimum SINR")

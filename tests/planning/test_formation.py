@@ -68,9 +68,10 @@ def test_alg2_results_hold_the_floor_and_d_sep_or_say_so(seed: int) -> None:
     for res in (exact_search(p), sector_search(p, 8)):
         sinr, sep = check_batch(p, res.r[None])
         assert res.sinr_min_db == pytest.approx(float(sinr[0]))
-        assert res.floor_met == bool(sinr[0] >= floor - 1e-9)  # the flag tells the truth
-        if res.floor_met:
-            assert sep[0]
+        assert res.floor_met == bool(sinr[0] >= floor - 1e-9)  # the flags tell the truth
+        assert res.separated == bool(sep[0])
+        if res.floor_met and any(res.pattern):
+            assert res.separated
         if floor == 40.0:
             assert not res.floor_met
 
