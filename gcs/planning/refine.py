@@ -8,19 +8,19 @@ directions, so a UAV can sit midway between two directions).
 
 Starts: the exact flip formation, and the best ``refine_starts`` of the uniform enclosure
 turned by every multiple of the pool's azimuth step over one spacing, each snapped to the
-pool (every UAV to the nearest free candidate of its sensor). The turned rings themselves
-(off the pool) are candidates for the answer too (see :func:`refine`). From each start, each
-round
-evaluates, in one batch, every move of one UAV to another pool candidate with the same
-sensor and takes the best by
+pool (every UAV to the nearest free candidate of its sensor).
 
-    (SINR floor met, Gamma, minimum SINR)     (lexicographic, larger is better)
+Climbing: each round evaluates, in one batch, every move of one UAV to another pool
+candidate with the same sensor and takes the best by a lexicographic key (larger is
+better): phase A ``(SINR floor met, Gamma, minimum SINR)``, from every start; phase B,
+from phase A's best, ``(SINR floor met, Gamma above the uniform enclosure's, soft minimum
+SINR, Gamma)``. Only moves that keep log det F within ``refine_logdet_tolerance``
+(relative) of the reference (Alg. 1's), every pair ``d_sep`` apart and one UAV per point
+are considered; a climb stops when no move improves its key or after
+``refine_max_moves``. log det F of a move is a rank update of the current F, Gamma a
+difference of per-direction intensities, the SINR that of each moved formation's graph.
 
-among the moves that keep log det F within ``refine_logdet_tolerance`` (relative) of the
-reference (Alg. 1's), every pair ``d_sep`` apart and one UAV per point; it stops when no
-move improves the key or after ``refine_max_moves`` moves. log det F of a move is a rank
-update of the current F; Gamma a difference of per-direction intensities; the SINR is
-evaluated with the communication graph of each moved formation.
+Answer: see :func:`refine` (the best formation that dominates the uniform enclosure).
 """
 
 from __future__ import annotations
@@ -48,7 +48,7 @@ WORST: Key = (-math.inf, -math.inf, -math.inf, -math.inf)
 class Refined:
     r: Array
     start: str
-    """which start the winning climb began from"""
+    """how the answer was found (which start, which phase), for the report"""
     moves: int
 
 
