@@ -173,7 +173,7 @@ def draw_coverage_rose(result: PlanningResult, path: Path,
         ax.bar(theta[~blind], phi[~blind], width=2 * np.pi / n * 0.9, color="tab:blue")
         ax.bar(theta[blind], np.full(blind.sum(), 0.08 * max(phi.max(), 1e-9)),
                width=2 * np.pi / n * 0.9, color="tab:red", label="blind spot")
-        ax.set_title(f"{FORMATION_LABELS[key]}\nGamma = {result.figures[key].gamma:.3f}",
+        ax.set_title(f"{FORMATION_LABELS[key]}\nGamma = {result.figures[key].gamma:.3f}", pad=14,
                      fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

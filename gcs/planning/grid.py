@@ -44,10 +44,6 @@ class CandidateSet:
     def size(self) -> int:
         return int(self.sensor.shape[0])
 
-    def subset(self, mask: npt.NDArray[np.bool_]) -> CandidateSet:
-        return CandidateSet(self.r[mask], self.sensor[mask], self.point[mask],
-                            self.cost[mask], self.a[mask], self.f[mask])
-
 
 def grid_points(g: GridSettings) -> Array:
     """The grid of offsets (without sensors), shape (p, 3)."""

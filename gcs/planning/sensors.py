@@ -40,7 +40,8 @@ def facing_yaw(r: Array) -> Array:
     return np.arctan2(-r[..., 1], -r[..., 0])
 
 
-def _camera_frame(target: Array, uav: Array, yaw: Array) -> tuple[Array, Array, Array]:
+def _camera_axes(yaw: Array) -> tuple[Array, Array, Array]:
+    """Image right, image down and optical axis of cameras with these yaws (pitch 0)."""
     c, s = np.cos(yaw), np.sin(yaw)
     zero = np.zeros_like(c)
     right = np.stack([s, -c, zero], axis=-1)
@@ -52,7 +53,7 @@ def _camera_frame(target: Array, uav: Array, yaw: Array) -> tuple[Array, Array, 
 def camera_measurement(target: Array, uav: Array, yaw: Array, cam: CameraSettings) -> Array:
     """Pixel ``(u, v)`` of the target, shape ``(n, 2)``."""
     rel = target - uav
-    right, down, axis = _camera_frame(target, uav, yaw)
+    right, down, axis = _camera_axes(yaw)
     x, y, z = (np.sum(rel * e, axis=-1) for e in (right, down, axis))
     return np.stack([cam.fx * x / z + cam.width_px / 2, cam.fy * y / z + cam.height_px / 2], -1)
 
@@ -60,7 +61,7 @@ def camera_measurement(target: Array, uav: Array, yaw: Array, cam: CameraSetting
 def camera_jacobian(target: Array, uav: Array, yaw: Array, cam: CameraSettings) -> Array:
     """d(u, v) / d p_target, shape ``(n, 2, 3)``."""
     rel = target - uav
-    right, down, axis = _camera_frame(target, uav, yaw)
+    right, down, axis = _camera_axes(yaw)
     x, y, z = (np.sum(rel * e, axis=-1)[..., None] for e in (right, down, axis))
     du = cam.fx * (right * z - axis * x) / z**2
     dv = cam.fy * (down * z - axis * y) / z**2
