@@ -37,6 +37,7 @@ def test_defaults_are_the_specs() -> None:
         (["grid.el_min_deg=30", "grid.el_max_deg=40"], "grid.el_min_deg..el_max_deg",
          "grid is empty"),
         (["allocation.n_max=1"], "allocation.n_max", "must be >= 2"),
+        (["allocation.n_max=30"], "allocation.n_max", "must be <= formation.exact_max_uavs"),
         (["comms.activity=2"], "comms.activity", "must be <= 1"),
         (["grid.bogus=1"], "grid.bogus", "unknown setting"),
         (["recommended=best"], "recommended", "'alg1'"),
