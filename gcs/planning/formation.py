@@ -24,20 +24,20 @@ d_sep (ties: larger Gamma), flagged ``floor_met=False``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 import numpy.typing as npt
 
 from gcs.planning.comms import adjacency, received_power, squared_distances, uav_sinr_db
 from gcs.planning.coverage import gamma as coverage_gamma
-from gcs.planning.coverage import gamma_of, intensity
+from gcs.planning.coverage import intensity
 from gcs.planning.sensors import Array, facing_yaw
 from gcs.planning.settings import CommsSettings, CoverageSettings
 from infoswarm.errors import PlanningError
 
 Bools = npt.NDArray[np.bool_]
 CHUNK = 4096
+TIE = 1e-9  # relative: Gammas (or SINRs) this close are equal for the tie-breaks
 
 
 def flip(r: Array, pattern: Bools, ground: bool = False) -> Array:
@@ -140,22 +140,50 @@ def _patterns(indices: npt.NDArray[np.int64], m: int) -> Bools:
     return ((indices[:, None] >> np.arange(m)) & 1).astype(bool)
 
 
+def _coverage_bits(q: Array) -> npt.NDArray[np.uint64]:
+    """Which directions each UAV covers, as bitmasks ``(M, W)`` of W 64-bit words."""
+    m, n = q.shape
+    words = -(-n // 64)
+    bits = np.zeros((m, words), dtype=np.uint64)
+    for k in range(n):
+        bits[:, k // 64] |= np.where(q[:, k] > 0, np.uint64(1 << (k % 64)), np.uint64(0))
+    return bits
+
+
 def all_gammas(p: Problem) -> Array:
-    """Gamma of every flip pattern, index bit i = UAV i flipped, shape (2^M,)."""
+    """Gamma of every flip pattern, index bit i = UAV i flipped, shape (2^M,).
+
+    Gamma = (covered directions / N) * (sum of every UAV's intensity / N): the covered set
+    is an OR of per-UAV bitmasks and the intensity a sum, both built by doubling over the
+    UAVs in O(2^M W) memory (W = N / 64 words), not O(2^M N).
+    """
     q0 = intensity(p.r, p.hfov, p.reach, p.coverage)
     q1 = intensity(flip(p.r, np.ones(p.r.shape[0], bool), p.ground), p.hfov, p.reach,
                    p.coverage)
-    phi = np.zeros((1, q0.shape[1]))
+    n = q0.shape[1]
+    b0, b1 = _coverage_bits(q0), _coverage_bits(q1)
+    t0, t1 = q0.sum(axis=1), q1.sum(axis=1)
+    covered = np.zeros((1, b0.shape[1]), dtype=np.uint64)
+    total = np.zeros(1)
     for i in range(p.r.shape[0]):
-        phi = np.concatenate([phi + q0[i], phi + q1[i]])
-    return gamma_of(phi)
+        covered = np.concatenate([covered | b0[i], covered | b1[i]])
+        total = np.concatenate([total + t0[i], total + t1[i]])
+    count = np.bitwise_count(covered).sum(axis=1)
+    out: Array = (count / n) * (total / n)
+    return out
 
 
-def _top(mask: Bools, keys: tuple[npt.NDArray[Any], ...]) -> tuple[float, float, int, int]:
-    """The lexicographically largest (primary key first) of the masked entries."""
+def _pick(mask: Bools, first: Array, second: Array, flips: npt.NDArray[np.int64],
+          index: npt.NDArray[np.int64]) -> int:
+    """Among ``mask``: the largest ``first`` (relative tolerance TIE), then the largest
+    ``second`` (same tolerance), then fewer flips, then the lower index; -1 if none."""
     idx = np.flatnonzero(mask)
-    j = idx[np.lexsort(tuple(k[idx] for k in reversed(keys)))[-1]]
-    return (float(keys[0][j]), float(keys[1][j]), int(keys[2][j]), int(keys[3][j]))
+    if idx.size == 0:
+        return -1
+    for key in (first, second):
+        top = key[idx].max()
+        idx = idx[key[idx] >= top - TIE * max(1.0, abs(top))]
+    return int(idx[np.lexsort((index[idx], flips[idx]))[0]])
 
 
 def exact_search(p: Problem, max_uavs: int = 20) -> FlipResult:
@@ -164,35 +192,32 @@ def exact_search(p: Problem, max_uavs: int = 20) -> FlipResult:
     if m > max_uavs:
         raise PlanningError(f"the exact flip search is capped at formation.exact_max_uavs = "
                             f"{max_uavs} UAVs; Alg. 1 chose {m}")
-    gammas = np.round(all_gammas(p), 10)  # equal Gammas compare equal (tie-breaks)
+    gammas = all_gammas(p)
     index = np.arange(gammas.size, dtype=np.int64)
     if p.coverage.directions % 2 == 0 and m > 1:
         index = index[index < (1 << (m - 1))]  # the complement is congruent
     order = index[np.argsort(-gammas[index], kind="stable")]
     floor = p.comms.sinr_min_db - 1e-9
-    best: tuple[float, float, int, int] | None = None  # (gamma, sinr, -flips, -index)
-    fallback: tuple[float, float, int, int] | None = None  # (sinr, gamma, -flips, -index)
-    evaluated = 0
+    seen: list[tuple[npt.NDArray[np.int64], Array, Bools]] = []  # (patterns, SINR, d_sep)
+    best_gamma = -np.inf  # largest Gamma of a feasible pattern so far
     for start in range(0, order.size, CHUNK):
         chunk = order[start:start + CHUNK]
-        if best is not None and gammas[chunk[0]] < best[0] - 1e-12:
-            break
-        pats = _patterns(chunk, m)
-        sinr_min, sep_ok = check_batch(p, flip(p.r, pats, p.ground), separated_only=True)
-        evaluated += chunk.size
-        flips = pats.sum(axis=1)
-        g = gammas[chunk]
+        if gammas[chunk[0]] < best_gamma - TIE * max(1.0, abs(best_gamma)):
+            break  # every later pattern has less coverage than a feasible one
+        sinr_min, sep_ok = check_batch(p, flip(p.r, _patterns(chunk, m), p.ground),
+                                       separated_only=True)
+        seen.append((chunk, sinr_min, sep_ok))
         feasible = sep_ok & (sinr_min >= floor)
         if feasible.any():
-            top = _top(feasible, (g, sinr_min, -flips, -chunk))
-            best = top if best is None else max(best, top)
-        if sep_ok.any():
-            top = _top(sep_ok, (sinr_min, g, -flips, -chunk))
-            fallback = top if fallback is None else max(fallback, top)
-    if best is not None:
-        chosen = -best[3]
-    elif fallback is not None:
-        chosen = -fallback[3]
-    else:
-        chosen = 0  # no pattern keeps d_sep: report Alg. 1's own formation, flagged
-    return _result(p, _patterns(np.array([chosen]), m)[0], evaluated)
+            best_gamma = max(best_gamma, float(gammas[chunk][feasible].max()))
+    done = np.concatenate([c for c, _, _ in seen])
+    sinr = np.concatenate([x for _, x, _ in seen])
+    sep = np.concatenate([x for _, _, x in seen])
+    flips = np.bitwise_count(done.astype(np.uint64)).astype(np.int64)
+    g = gammas[done]
+    chosen = _pick(sep & (sinr >= floor), g, sinr, flips, done)
+    if chosen < 0:  # the floor cannot be met: the best minimum SINR that keeps d_sep
+        chosen = _pick(sep, sinr, g, flips, done)
+    pattern = done[chosen] if chosen >= 0 else 0  # nothing keeps d_sep: Alg. 1's, flagged
+    return _result(p, _patterns(np.array([pattern]), m)[0], int(done.size))
+

@@ -35,13 +35,13 @@ def brute_force(p: Problem) -> tuple[float, float, bool]:
     pats = ((np.arange(2**m)[:, None] >> np.arange(m)) & 1).astype(bool)
     pos = flip(p.r, pats, p.ground)
     sinr, sep = check_batch(p, pos)
-    g = np.round(gamma(pos, p.hfov, p.reach, p.coverage), 10)
+    g = gamma(pos, p.hfov, p.reach, p.coverage)
     ok = sep & (sinr >= p.comms.sinr_min_db - 1e-9)
     if ok.any():
         best_g = g[ok].max()
-        return float(best_g), float(sinr[ok & (g == best_g)].max()), True
+        return float(best_g), float(sinr[ok & (g >= best_g - 1e-9 * best_g)].max()), True
     best_s = sinr[sep].max()
-    return float(g[sep & (sinr == best_s)].max()), float(best_s), False
+    return float(g[sep & (sinr >= best_s - 1e-9 * abs(best_s))].max()), float(best_s), False
 
 
 @pytest.mark.parametrize("seed", range(8))
@@ -52,6 +52,20 @@ def test_exact_search_matches_brute_force(seed: int, ground: bool) -> None:
     if ground:
         r[:, 2] = np.abs(r[:, 2])
     p = problem(r, ground=ground)
+    res = exact_search(p)
+    g, sinr, met = brute_force(p)
+    assert res.floor_met == met
+    assert res.gamma == pytest.approx(g, abs=1e-9)
+    assert res.sinr_min_db == pytest.approx(sinr, abs=1e-9)
+
+
+def test_exact_search_matches_brute_force_across_chunks() -> None:
+    """M = 14: 8,192 distinct patterns, two chunks, so pruning and chunk bounds are used."""
+    rng = np.random.default_rng(21)
+    az = rng.choice(18, 14, replace=False) * 20.0  # 20 deg apart at least: d_sep can hold
+    r = spherical_to_enu(np.full(14, 8.0), np.radians(az),
+                         np.radians(rng.choice([-20.0, 20.0], 14)))
+    p = problem(r)
     res = exact_search(p)
     g, sinr, met = brute_force(p)
     assert res.floor_met == met
