@@ -144,10 +144,12 @@ def _coverage_bits(q: Array) -> npt.NDArray[np.uint64]:
     """Which directions each UAV covers, as bitmasks ``(M, W)`` of W 64-bit words."""
     m, n = q.shape
     words = -(-n // 64)
-    bits = np.zeros((m, words), dtype=np.uint64)
-    for k in range(n):
-        bits[:, k // 64] |= np.where(q[:, k] > 0, np.uint64(1 << (k % 64)), np.uint64(0))
-    return bits
+    lit = np.zeros((m, 64 * words), dtype=np.uint64)
+    lit[:, :n] = q > 0
+    weights = np.uint64(1) << np.arange(64, dtype=np.uint64)
+    out: npt.NDArray[np.uint64] = (lit.reshape(m, words, 64) * weights).sum(
+        axis=2, dtype=np.uint64)
+    return out
 
 
 def all_gammas(p: Problem) -> Array:
