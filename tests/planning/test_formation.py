@@ -35,13 +35,13 @@ def brute_force(p: Problem) -> tuple[float, float, bool]:
     pats = ((np.arange(2**m)[:, None] >> np.arange(m)) & 1).astype(bool)
     pos = flip(p.r, pats, p.ground)
     sinr, sep = check_batch(p, pos)
-    g = np.round(gamma(pos, p.hfov, p.reach, p.coverage), 10)
+    g = gamma(pos, p.hfov, p.reach, p.coverage)
     ok = sep & (sinr >= p.comms.sinr_min_db - 1e-9)
     if ok.any():
         best_g = g[ok].max()
-        return float(best_g), float(sinr[ok & (g == best_g)].max()), True
+        return float(best_g), float(sinr[ok & (g >= best_g - 1e-9 * best_g)].max()), True
     best_s = sinr[sep].max()
-    return float(g[sep & (sinr == best_s)].max()), float(best_s), False
+    return float(g[sep & (sinr >= best_s - 1e-9 * abs(best_s))].max()), float(best_s), False
 
 
 @pytest.mark.parametrize("seed", range(8))
@@ -59,6 +59,20 @@ def test_exact_search_matches_brute_force(seed: int, ground: bool) -> None:
     assert res.sinr_min_db == pytest.approx(sinr, abs=1e-9)
 
 
+def test_exact_search_matches_brute_force_across_chunks() -> None:
+    """M = 14: 8,192 distinct patterns, two chunks, so pruning and chunk bounds are used."""
+    rng = np.random.default_rng(21)
+    az = rng.choice(18, 14, replace=False) * 20.0  # 20 deg apart at least: d_sep can hold
+    r = spherical_to_enu(np.full(14, 8.0), np.radians(az),
+                         np.radians(rng.choice([-20.0, 20.0], 14)))
+    p = problem(r)
+    res = exact_search(p)
+    g, sinr, met = brute_force(p)
+    assert res.floor_met == met
+    assert res.gamma == pytest.approx(g, abs=1e-9)
+    assert res.sinr_min_db == pytest.approx(sinr, abs=1e-9)
+
+
 @pytest.mark.parametrize("seed", range(6))
 def test_alg2_results_hold_the_floor_and_d_sep_or_say_so(seed: int) -> None:
     rng = np.random.default_rng(100 + seed)
@@ -68,9 +82,10 @@ def test_alg2_results_hold_the_floor_and_d_sep_or_say_so(seed: int) -> None:
     for res in (exact_search(p), sector_search(p, 8)):
         sinr, sep = check_batch(p, res.r[None])
         assert res.sinr_min_db == pytest.approx(float(sinr[0]))
-        assert res.floor_met == bool(sinr[0] >= floor - 1e-9)  # the flag tells the truth
-        if res.floor_met:
-            assert sep[0]
+        assert res.floor_met == bool(sinr[0] >= floor - 1e-9)  # the flags tell the truth
+        assert res.separated == bool(sep[0])
+        if res.floor_met and any(res.pattern):
+            assert res.separated
         if floor == 40.0:
             assert not res.floor_met
 
@@ -145,3 +160,21 @@ def test_graph_adds_spanning_tree_edges_between_clusters() -> None:
     # the two triangles alone are disconnected; one tree edge joins their closest UAVs
     assert adj[1, 3] and adj[3, 1]
     assert adj.sum() == 2 * (2 * 3 + 1)
+
+
+def test_graphs_are_connected_and_contain_the_two_nearest() -> None:
+    """Against scipy's connected components on random formations (2 to 12 UAVs)."""
+    from scipy.sparse.csgraph import connected_components
+
+    rng = np.random.default_rng(12)
+    for m in range(2, 13):
+        pos = rng.normal(0.0, 10.0, (40, m, 3))
+        pos[:, : m // 2] += 60.0  # two clusters, often apart in the 2-nearest graph
+        adj = adjacency(pos)
+        for b in range(40):
+            assert connected_components(adj[b], directed=False)[0] == 1
+            assert np.array_equal(adj[b], adj[b].T) and not adj[b].diagonal().any()
+            d = np.linalg.norm(pos[b][:, None] - pos[b][None], axis=-1)
+            np.fill_diagonal(d, np.inf)
+            near = np.argsort(d, axis=1)[:, : min(2, m - 1)]
+            assert all(adj[b, i, j] for i in range(m) for j in near[i])
