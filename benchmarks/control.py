@@ -56,17 +56,21 @@ def ring_plan(m: int, radius: float = 40.0) -> Plan:
     )  # fmt: skip
 
 
+def _floats(x: np.ndarray) -> tuple[float, float, float]:  # type: ignore[type-arg]
+    return (float(x[0]), float(x[1]), float(x[2]))
+
+
 def per_uav(plan: Plan, calls: int) -> tuple[float, float]:
     params = ControlParams.from_settings(preset("default"))
     geo = SlotGeometry.from_plan(plan, 1)
     rng = np.random.default_rng(0)
     p = plan.offsets() + rng.normal(scale=1.5, size=(plan.size, 3))
     v = rng.normal(scale=1.0, size=(plan.size, 3))
-    own = UavKinematics(tuple(p[1]), tuple(v[1]))  # type: ignore[arg-type]
+    # plain Python floats, as a companion has them (numpy scalars are slower to add)
+    own = UavKinematics(_floats(p[1]), _floats(v[1]))
     others = [
-        NeighbourKinematics(j, tuple(p[j]), tuple(v[j]))  # type: ignore[arg-type]
-        for j in range(plan.size) if j != 1
-    ]  # fmt: skip
+        NeighbourKinematics(j, _floats(p[j]), _floats(v[j])) for j in range(plan.size) if j != 1
+    ]
     target = TargetPrediction((0.0, 0.0, 0.0), (0.5, 0.3, 0.0))
     ns = time.perf_counter_ns
     samples = []

@@ -50,7 +50,9 @@ _ZERO: Vec3 = (0.0, 0.0, 0.0)
 
 
 def _finite(v: Vec3) -> bool:
-    return math.isfinite(v[0]) and math.isfinite(v[1]) and math.isfinite(v[2])
+    # one call: NaN and infinities propagate through the sum (a sum that overflows,
+    # ~1e308, is refused too, which is what such a value deserves)
+    return math.isfinite(v[0] + v[1] + v[2])
 
 
 def fallback_direction(offsets: Sequence[Vec3], i: int, j: int) -> Vec3:
@@ -99,40 +101,23 @@ def _hold(own: UavKinematics) -> Setpoint:
 
 
 def _separation_push(
-    p: Vec3,
-    v: Vec3,
-    a_nom: Vec3,
-    others: Sequence[NeighbourKinematics],
-    offsets: Sequence[Vec3],
-    i: int,
-    params: ControlParams,
+    a_nom: Vec3, inside: list[tuple[float, float, float, float]], params: ControlParams
 ) -> Vec3:
     """The push away from every UAV whose zone this one is in, m/s^2.
 
-    Inside the zone of ``j`` (unit ``n`` from ``j`` to this UAV): ``gain * depth`` along
-    ``n``, plus whatever part of the law's acceleration ``a_nom`` points at ``j`` (so the
-    law cannot press two UAVs together).
+    ``inside`` holds, per such UAV ``j``, the unit vector ``n`` from ``j`` to this UAV and
+    the zone's depth. The push is ``gain * depth`` along ``n``, plus whatever part of the
+    law's acceleration ``a_nom`` points at ``j`` (so the law cannot press two UAVs
+    together), plus ``sidestep`` times that along ``z x n`` (both turn the same way).
     """
     sx = sy = sz = 0.0
-    d_sep, react, two_a = params.d_sep, params.reaction_s, 2.0 * params.a_brake
-    for nb in others:
-        pj, vj = nb.position, nb.velocity
-        rx, ry, rz = p[0] - pj[0], p[1] - pj[1], p[2] - pj[2]
-        r = math.sqrt(rx * rx + ry * ry + rz * rz)
-        if r < COINCIDENT_M:
-            nx, ny, nz = fallback_direction(offsets, i, nb.slot)
-        else:
-            nx, ny, nz = rx / r, ry / r, rz / r
-        vc = (vj[0] - v[0]) * nx + (vj[1] - v[1]) * ny + (vj[2] - v[2]) * nz
-        vc = max(vc, 0.0)
-        zone = d_sep + vc * react + vc * vc / two_a
-        if r < zone:
-            toward = a_nom[0] * nx + a_nom[1] * ny + a_nom[2] * nz
-            push = params.sep_gain * (zone - r) + max(-toward, 0.0)
-            side = params.sidestep * push
-            sx += push * nx - side * ny
-            sy += push * ny + side * nx
-            sz += push * nz
+    for nx, ny, nz, depth in inside:
+        toward = a_nom[0] * nx + a_nom[1] * ny + a_nom[2] * nz
+        push = params.sep_gain * depth + max(-toward, 0.0)
+        side = params.sidestep * push
+        sx += push * nx - side * ny
+        sy += push * ny + side * nx
+        sz += push * nz
     return (sx, sy, sz)
 
 
@@ -178,21 +163,34 @@ def control_step(
     fx = fy = fz = 0.0  # formation sum (e_ij terms for log/quadratic, repulsion for apf)
     n_formation = 0
     dropped = 0
-    usable: list[NeighbourKinematics] = []
+    separation = params.separation
+    d_sep, react, two_a = params.d_sep, params.reaction_s, 2.0 * params.a_brake
+    inside: list[tuple[float, float, float, float]] = []  # (n, depth) of zones we are in
+    neighbours = geometry.neighbours
     for nb in others:
-        pj, vj = nb.position, nb.velocity
-        if nb.slot == i:
+        j = nb.slot
+        if j == i:
             continue  # our own state passed back to us: not a neighbour
+        pj, vj = nb.position, nb.velocity
         if not (_finite(pj) and _finite(vj)):
             dropped += 1
             continue
-        usable.append(nb)
-        j = nb.slot
-        if j not in geometry.neighbours or not 0 <= j < m:
+        rx, ry, rz = p[0] - pj[0], p[1] - pj[1], p[2] - pj[2]
+        if separation:  # the zone: d_sep + reaction and braking distance at closing speed
+            r = math.sqrt(rx * rx + ry * ry + rz * rz)
+            if r < COINCIDENT_M:
+                nx, ny, nz = fallback_direction(offsets, i, j)
+            else:
+                nx, ny, nz = rx / r, ry / r, rz / r
+            vc = (vj[0] - v[0]) * nx + (vj[1] - v[1]) * ny + (vj[2] - v[2]) * nz
+            vc = max(vc, 0.0)
+            zone = d_sep + vc * react + vc * vc / two_a
+            if r < zone:
+                inside.append((nx, ny, nz, zone - r))
+        if j not in neighbours or not 0 <= j < m:
             continue
         n_formation += 1
         if law is Law.APF:
-            rx, ry, rz = p[0] - pj[0], p[1] - pj[1], p[2] - pj[2]
             r = math.sqrt(rx * rx + ry * ry + rz * rz)
             if r < params.apf_d0:
                 if r < COINCIDENT_M:
@@ -246,8 +244,8 @@ def control_step(
         c = a_max / an
         ax, ay, az, an = ax * c, ay * c, az * c, a_max
 
-    if params.separation:
-        sx, sy, sz = _separation_push(p, v, (ax, ay, az), usable, offsets, i, params)
+    if inside:
+        sx, sy, sz = _separation_push((ax, ay, az), inside, params)
         if a_max < math.inf:
             sn = math.sqrt(sx * sx + sy * sy + sz * sz)
             if sn > a_max:
