@@ -173,7 +173,7 @@ def _separation(
         i, j = f.pair_i, f.pair_j
         n, r, _ = _directions(p, i, j, f.fallback)
         vc = np.maximum(np.einsum("ij,ij->i", v[j] - v[i], n), 0.0)
-        zone = params.d_sep + vc * params.reaction_s + vc * vc / (2.0 * params.a_brake)
+        zone = params.zone_base + vc * params.reaction_s + vc * vc / (2.0 * params.a_brake)
         toward = np.einsum("ij,ij->i", a[i], n)
         inside = r < zone
         if not np.count_nonzero(inside):
@@ -181,7 +181,7 @@ def _separation(
         push = (params.sep_gain * (zone - r) + np.maximum(-toward, 0.0)) * inside
         return f.pair_sum @ _push_vectors(push, n, params)
     vrel = 2.0 * float(_norms(v).max())
-    reach = params.d_sep + vrel * params.reaction_s + vrel * vrel / (2.0 * params.a_brake)
+    reach = params.zone_base + vrel * params.reaction_s + vrel * vrel / (2.0 * params.a_brake)
     sq = np.einsum("ij,ij->i", p, p)
     d2 = sq[:, None] + sq[None, :] - 2.0 * (p @ p.T)  # screen only: exact values below
     np.fill_diagonal(d2, np.inf)
@@ -190,7 +190,7 @@ def _separation(
         return None
     n, r, _ = _directions(p, i, j, f.fallback)
     vc = np.maximum(np.einsum("ij,ij->i", v[j] - v[i], n), 0.0)
-    zone = params.d_sep + vc * params.reaction_s + vc * vc / (2.0 * params.a_brake)
+    zone = params.zone_base + vc * params.reaction_s + vc * vc / (2.0 * params.a_brake)
     inside = r < zone
     if not np.count_nonzero(inside):
         return None

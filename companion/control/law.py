@@ -12,12 +12,12 @@ The law, for UAV ``i`` with fresh formation neighbours ``M_i`` (spec "Flight con
 The bracketed term is the leader's (and, with ``orphan_tracks_slot``, that of a follower
 with no fresh neighbour). Then, in this order: ``a = u / m``; the separation push (below)
 with priority over the law within ``a_max``; the velocity setpoint one period ahead,
-``v + a h`` clamped to ``v_max`` (``h = dt`` for the
-double integrator, see :func:`setpoint_horizon`); the yaw that faces the target.
+``v + a h`` clamped to ``v_max`` (``h = dt`` for the double integrator, see
+:func:`setpoint_horizon`); the yaw that faces the target.
 
 Separation keeping: for every other UAV at distance ``r`` closing at ``v_c`` (m/s), the
-zone is ``d_sep + v_c t_react + v_c^2 / (2 a_brake)`` (reaction plus braking distance);
-inside it the UAV is pushed away along the line between them by ``gain * depth``.
+zone is ``d_sep + buffer + v_c t_react + v_c^2 / (2 a_max)`` (reaction plus braking
+distance); inside it the UAV is pushed away (see :func:`_separation_push`).
 
 :func:`companion.control.batched.control_step_batched` is the same law on arrays for every
 UAV at once (the simulator's path); a test holds the two to 1e-12.
@@ -164,7 +164,7 @@ def control_step(
     n_formation = 0
     dropped = 0
     separation = params.separation
-    d_sep, react, two_a = params.d_sep, params.reaction_s, 2.0 * params.a_brake
+    base, react, two_a = params.zone_base, params.reaction_s, 2.0 * params.a_brake
     inside: list[tuple[float, float, float, float]] = []  # (n, depth) of zones we are in
     neighbours = geometry.neighbours
     for nb in others:
@@ -184,7 +184,7 @@ def control_step(
                 nx, ny, nz = rx / r, ry / r, rz / r
             vc = (vj[0] - v[0]) * nx + (vj[1] - v[1]) * ny + (vj[2] - v[2]) * nz
             vc = max(vc, 0.0)
-            zone = d_sep + vc * react + vc * vc / two_a
+            zone = base + vc * react + vc * vc / two_a
             if r < zone:
                 inside.append((nx, ny, nz, zone - r))
         if j not in neighbours or not 0 <= j < m:

@@ -108,7 +108,7 @@ class ControlParams:
     a_max: float  # math.inf without limits
     a_brake: float  # braking deceleration assumed by the separation zone (a_max, finite)
     separation: bool
-    d_sep: float  # where the separation zone starts at zero closing speed (d_sep + buffer)
+    zone_base: float  # m, where the separation zone starts at zero closing speed: d_sep + buffer
     reaction_s: float
     sep_gain: float
     sidestep: float
@@ -134,7 +134,7 @@ class ControlParams:
             a_max=s.a_max_mps2 if s.limits else math.inf,
             a_brake=s.a_max_mps2,
             separation=s.separation,
-            d_sep=s.d_sep_m + s.separation_buffer_m,
+            zone_base=s.d_sep_m + s.separation_buffer_m,
             reaction_s=s.separation_reaction_s,
             sep_gain=s.separation_gain,
             sidestep=s.separation_sidestep,
