@@ -9,6 +9,10 @@ graph's edges for the formation term (``e_ij = q_i - q_j`` with ``q = p - o``), 
 separation keeping only the pairs that can be inside a zone this step (a cheap ``(M, M)``
 distance screen with the largest zone the current speeds allow). That keeps a step linear
 in the number of UAVs near each other, not quadratic in M times 3.
+
+Every state here counts as fresh (the simulator's are), so a follower tracks its own slot
+(``orphan_tracks_slot``) only when the graph gives it no neighbour at all; the per-UAV
+function also does so when its neighbours' states are stale.
 """
 
 from __future__ import annotations
