@@ -5,14 +5,14 @@ Every default comes from the spec (``shared/spec/model.md``, "Flight control") o
 spec leaves open are fields too, explained in ``docs/control.md``.
 
 :class:`ControlSettings` is what an operator writes (pydantic, ranges checked, unknown keys
-refused); :class:`companion.control.params.ControlParams` is the same thing as plain floats,
+refused); :class:`companion.control.types.ControlParams` is the same thing as plain floats,
 which the control loop reads.
 """
 
 from __future__ import annotations
 
 from enum import StrEnum
-from typing import Any, Literal
+from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -38,14 +38,25 @@ class ControlSettings(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     law: Law = Field(default=Law.LOG, description="formation law")
-    k1: float = Field(default=4.0, gt=0, description="formation gain, s^-2 (paper Tab. 2)")
-    k2: float = Field(default=1.5, gt=0, description="velocity damping gain, s^-1 (paper Tab. 2)")
-    kp: float = Field(default=10.0, gt=0, description="leader tracking gain, s^-2 (paper Tab. 2)")
+    k1: float = Field(
+        default=4.0, gt=0, description="formation gain, s^-2 (paper Tab. Simulation_parameters)"
+    )
+    k2: float = Field(
+        default=1.5,
+        gt=0,
+        description="velocity damping gain, s^-1 (paper Tab. Simulation_parameters)",
+    )
+    kp: float = Field(
+        default=10.0,
+        gt=0,
+        description="leader tracking gain, s^-2 (paper Tab. Simulation_parameters)",
+    )
     length_scale_m: float = Field(
         default=3.0, gt=0, le=100, description="l of the log potential, m (spec; paper: 1)"
     )
     damping: Damping = Field(default=Damping.TARGET, description="spec: damp relative to target")
-    # APF (paper eq. apf_control): the paper gives no values; chosen, see docs/control.md.
+    # APF (paper eq. apf_control): the paper gives no values; chosen, see docs/control.md,
+    # as are the separation zone's constants and the dt guard below.
     apf_ka: float = Field(default=2.0, gt=0, description="APF attraction gain, s^-2")
     apf_kr: float = Field(default=4.0, ge=0, description="APF repulsion gain, m^3 s^-2")
     apf_d0_m: float = Field(default=2.0, gt=0, description="APF repulsion radius d0, m (= d_sep)")
@@ -57,13 +68,13 @@ class ControlSettings(BaseModel):
     separation: bool = Field(default=True, description="keep d_sep between UAVs in flight")
     d_sep_m: float = Field(default=2.0, gt=0, le=50, description="minimum separation, m (spec)")
     separation_buffer_m: float = Field(
-        default=0.1, ge=0, le=5, description="the zone starts this far outside d_sep, m"
+        default=0.1, ge=0, le=5, description="the zone starts this far outside d_sep, m (chosen)"
     )
     separation_reaction_s: float = Field(
-        default=0.3, ge=0, le=5, description="reaction time of the separation zone, s"
+        default=0.3, ge=0, le=5, description="reaction time of the separation zone, s (chosen)"
     )
     separation_gain: float = Field(
-        default=6.0, gt=0, description="push per metre of zone depth, s^-2"
+        default=6.0, gt=0, description="push per metre of zone depth, s^-2 (chosen)"
     )
     separation_sidestep: float = Field(
         default=1.0,
@@ -92,8 +103,6 @@ class ControlSettings(BaseModel):
     def period_s(self) -> float:
         return 1.0 / self.rate_hz
 
-
-PresetName = Literal["default", "paper"]
 
 PRESETS: dict[str, dict[str, Any]] = {
     "default": {},
