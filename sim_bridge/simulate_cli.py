@@ -13,7 +13,11 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from protocol.plan import Plan
+    from sim_bridge.simulator.scenario import SimulateSettings
 
 LAWS = ("log", "quadratic", "apf")  # companion.control.Law, spelled out: keeps --help fast
 PRESET_NAMES = ("default", "paper")  # companion.control.PRESETS
@@ -40,17 +44,23 @@ LAW_TITLE = {"log": "Logarithmic", "quadratic": "Quadratic", "apf": "Classical A
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--plan", type=Path, help="plan JSON (default: the planner's Alg. 2)")
-    parser.add_argument("--controller", choices=[*LAWS, "all"], default="all")
-    parser.add_argument("--preset", choices=[*PRESET_NAMES, "both"], default="both")
+    parser.add_argument(
+        "--controller",
+        choices=[*LAWS, "all"],
+        default="all",
+        help="law(s) to fly (sets control.law)",
+    )
+    parser.add_argument(
+        "--preset", choices=[*PRESET_NAMES, "both"], default="both", help="base control settings"
+    )
     parser.add_argument("--config", type=Path, help="TOML with [control] and [scenario]")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--out", type=Path, default=Path("out/simulate"))
     parser.add_argument("--no-figures", action="store_true", help="skip the PNGs")
 
 
-def load(preset_name: str, config: Path | None, overrides: list[str]) -> Any:
-    """The preset, then the file, then ``--set``: a ``SimulateSettings``. Errors name the
-    field and its allowed range."""
+def load(preset_name: str, config: Path | None, overrides: list[str]) -> SimulateSettings:
+    """The preset, then the file, then ``--set``. Errors name the field and its range."""
     from pydantic import ValidationError
 
     from companion.control.settings import PRESETS
@@ -72,7 +82,7 @@ def load(preset_name: str, config: Path | None, overrides: list[str]) -> Any:
         raise SettingsError(problems_from(exc), str(config) if config else None) from exc
 
 
-def _plan(path: Path | None) -> Any:
+def _plan(path: Path | None) -> Plan:
     from pydantic import ValidationError
 
     from protocol.plan import Plan

@@ -65,3 +65,11 @@ def test_cli_choices_match_the_controller() -> None:
 
     assert set(LAWS) == {law.value for law in Law}
     assert set(PRESET_NAMES) == set(PRESETS)
+
+
+def test_unusable_plan_file_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "plan.json"
+    bad.write_text('{"slots": []}')
+    assert main(["simulate", "--plan", str(bad), "--out", str(tmp_path)]) == 2
+    assert "--plan" in capsys.readouterr().err
+    assert main(["simulate", "--plan", str(tmp_path / "missing.json")]) == 2
