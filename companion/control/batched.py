@@ -178,10 +178,10 @@ def _separation(
         n, r, _ = _directions(p, i, j, f.fallback)
         vc = np.maximum(np.einsum("ij,ij->i", v[j] - v[i], n), 0.0)
         zone = params.zone_base + vc * params.reaction_s + vc * vc / (2.0 * params.a_brake)
-        toward = np.einsum("ij,ij->i", a[i], n)
         inside = r < zone
         if not np.count_nonzero(inside):
             return None
+        toward = np.einsum("ij,ij->i", a[i], n)
         push = (params.sep_gain * (zone - r) + np.maximum(-toward, 0.0)) * inside
         return f.pair_sum @ _push_vectors(push, n, params)
     vrel = 2.0 * float(_norms(v).max())
