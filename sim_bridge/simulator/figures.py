@@ -15,6 +15,7 @@ matplotlib.use("Agg")
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 
 from protocol.plan import Sensor
 from sim_bridge.simulator.metrics import position_errors
@@ -25,6 +26,18 @@ STYLE = {Sensor.LIDAR: "-", Sensor.CAMERA: "--"}
 
 
 def trajectories_png(r: SimResult, title: str, path: Path) -> None:
+    fig = trajectories_figure(r, title)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def errors_png(r: SimResult, title: str, path: Path) -> None:
+    fig = errors_figure(r, title)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def trajectories_figure(r: SimResult, title: str) -> Figure:
     fig = plt.figure(figsize=(7, 6))
     ax = fig.add_subplot(projection="3d")
     ax.plot(*r.target_p.T, ":", color="purple", label="target")
@@ -46,11 +59,11 @@ def trajectories_png(r: SimResult, title: str, path: Path) -> None:
     ax.set_zlabel("z up (m)")
     ax.set_title(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
 
 
-def errors_png(r: SimResult, title: str, path: Path) -> None:
+def errors_figure(r: SimResult, title: str) -> Figure:
+    """X, Y, Z error of every UAV over time: LiDARs solid, cameras dashed."""
     err = position_errors(r)
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     for axis, ax in enumerate(axes):
@@ -63,5 +76,4 @@ def errors_png(r: SimResult, title: str, path: Path) -> None:
     axes[0].set_title(title)
     axes[-1].set_xlabel("time (s)")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    return fig
