@@ -34,7 +34,6 @@ import numpy.typing as npt
 
 from gcs.planning.allocation import Allocation, Limits, greedy
 from gcs.planning.comms import adjacency, edges_of
-from gcs.planning.coverage import gamma as coverage_gamma
 from gcs.planning.coverage import sensor_fov
 from gcs.planning.enclosure import hemispherical_draws, uniform_enclosure
 from gcs.planning.figures import FormationFigures, formation_figures, mean_figures
@@ -119,7 +118,6 @@ def to_plan(name: str, f: Formation, figs: FormationFigures, s: PlanSettings,
 def plan_formation(settings: PlanSettings, created_unix: float = 0.0) -> PlanningResult:
     """Plan every variant; see the module docstring."""
     s = settings
-    rng = np.random.default_rng(s.comms.seed)
     air_v = default_candidates(s)
     ground_v = default_candidates(s, above_only=True)
     alloc = allocate(air_v, s)
@@ -140,28 +138,32 @@ def plan_formation(settings: PlanSettings, created_unix: float = 0.0) -> Plannin
     for name, res in flips.items():
         formations[name] = Formation(res.r, formations["alg1"].sensor if name != "ground"
                                      else ground_start.sensor, ground=name == "ground")
+        flipped = [i for i, b in enumerate(res.pattern) if b]
+        notes.append(f"{name}: flipped slots {flipped} ({res.evaluated} patterns checked)")
         if not res.floor_met:
             notes.append(f"{name}: no flip pattern meets the SINR floor "
                          f"({s.comms.sinr_min_db} dB); fell back to the largest minimum SINR")
     formations["uniform"] = Formation(uniform_enclosure(alg1.r), alg1.sensor)
     base = formations["ground"] if s.ground else formations["alg2_exact"]
-    hfov, reach = sensor_fov(base.sensor, s)
-    uniform_gamma = float(coverage_gamma(formations["uniform"].r, hfov, reach, s.coverage))
     refined = refine(base.r, base.sensor, refine_pool(s, above_only=s.ground), s,
                      target_logdet=g_alloc.logdet_f if s.ground else alloc.logdet_f,
-                     gamma_goal=round(uniform_gamma, 10) + 1e-9)
+                     uniform=formations["uniform"].r)
     formations["refined"] = Formation(refined.r, base.sensor, ground=s.ground)
-    notes.append(f"refined: best climb started from the {refined.start}, "
-                 f"{refined.moves} move(s)")
+    notes.append(f"refined: {refined.start} ({refined.moves} move(s))")
 
-    figures = {name: formation_figures(f.r, f.sensor, s, rng) for name, f in formations.items()}
-    notes.append(f"ground: the ground flips changed log det F from {g_alloc.logdet_f:.4f} "
-                 f"(Alg. 1 on el >= 0) to {figures['ground'].logdet_f:.4f}")
+    def fading_rng(name: str) -> np.random.Generator:  # one stream per row, order-free
+        return np.random.default_rng([s.comms.seed, *name.encode()])
+
+    figures = {name: formation_figures(f.r, f.sensor, s, fading_rng(name))
+               for name, f in formations.items()}
+    notes.append(f"ground: log det F {g_alloc.logdet_f:.4f} for Alg. 1 on el >= 0, "
+                 f"{figures['ground'].logdet_f:.4f} after the ground flips")
     draws = hemispherical_draws(ground_v, alg1.sensor, s.allocation.d_sep_m,
                                 fm.hemispherical_draws, np.random.default_rng(fm.seed))
     if draws:
         figures["hemispherical"] = mean_figures(
-            [formation_figures(r, alg1.sensor, s, rng) for r in draws])
+            [formation_figures(r, alg1.sensor, s, fading_rng(f"hemispherical{i}"))
+             for i, r in enumerate(draws)])
     if len(draws) < fm.hemispherical_draws:
         notes.append(f"hemispherical: only {len(draws)} of {fm.hemispherical_draws} random "
                      "formations fit the grid with d_sep")
