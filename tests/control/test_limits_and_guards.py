@@ -166,3 +166,21 @@ def test_yaw_faces_the_target(fixture_plan: Plan) -> None:
         assert math.cos(sp.yaw - yaw) == pytest.approx(1.0)
     above = control_step(_own(p=(0.0, 0.0, 5.0)), [], geo, TARGET, 0.02, PARAMS)
     assert above.yaw == 0.7  # straight above: keep the yaw
+
+
+def test_own_state_among_the_others_is_ignored(fixture_plan: Plan) -> None:
+    geo = SlotGeometry.from_plan(fixture_plan, 1)
+    nb = NeighbourKinematics(0, (5.0, 0.0, 2.0), (0.0, 0.0, 0.0))
+    me = NeighbourKinematics(1, _own().position, _own().velocity)
+    assert control_step(_own(), [nb, me], geo, TARGET, 0.02, PARAMS) == control_step(
+        _own(), [nb], geo, TARGET, 0.02, PARAMS
+    )
+
+
+def test_overflow_without_limits_holds_instead_of_sending_infinity(fixture_plan: Plan) -> None:
+    params = ControlParams.from_settings(preset("paper", law="quadratic"))
+    geo = SlotGeometry.from_plan(fixture_plan, 0)  # the leader: kp term too
+    far = UavKinematics((1e308, 0.0, 0.0), (0.0, 0.0, 0.0))  # kp * 1e308 overflows
+    sp = control_step(far, [], geo, TARGET, 0.02, params)
+    assert sp.status is SetpointStatus.HOLD
+    assert sp.velocity == (0.0, 0.0, 0.0)
