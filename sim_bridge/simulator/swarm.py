@@ -1,9 +1,10 @@
 """Fly a planned formation with the batched controller, offline and faster than real time.
 
-Fixed step ``dt = 1 / rate``; the vehicle model from :mod:`sim_bridge.physics` (the
-double integrator, or the mock vehicle's lagged velocity model, both semi-implicit Euler).
-At each step the controller sees the states (with seeded noise if set) and the target
-at that time; the vehicle then integrates one step.
+Fixed step ``dt = 1 / scenario.rate_hz``; the vehicle model from :mod:`sim_bridge.physics`
+(the double integrator, or the mock vehicle's lagged velocity model, both semi-implicit
+Euler). At each control time (every step, or every few when the controller runs slower)
+the controller sees the states (with seeded noise if set) and the target at that time;
+its setpoint is held until the next one.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import numpy.typing as npt
 
 from companion.control import ControlParams, ControlSettings, FormationArrays
 from companion.control.batched import control_step_batched
+from infoswarm.errors import FieldProblem, SettingsError
 from protocol.plan import Plan, Sensor
 from sim_bridge.physics import Limits, double_integrator_step, lagged_velocity_step
 from sim_bridge.simulator.scenario import ScenarioSettings, VehicleModel, start_line, target_track
@@ -51,8 +53,25 @@ def simulate(
     scenario: ScenarioSettings | None = None,
     start: Array | None = None,
 ) -> SimResult:
-    """Fly ``plan`` about the scenario's target from ``start`` (default: the start line)."""
+    """Fly ``plan`` about the scenario's target from ``start`` (default: the start line).
+
+    The vehicles step at ``scenario.rate_hz``; the controller runs at ``control.rate_hz``,
+    which must divide it, and its setpoint is held in between (as an autopilot holds the
+    last setpoint it got).
+    """
     scenario = scenario or ScenarioSettings()
+    ratio = scenario.rate_hz / control.rate_hz
+    hold = round(ratio)
+    if hold < 1 or abs(ratio - hold) > 1e-9:
+        raise SettingsError(
+            [
+                FieldProblem(
+                    field="control.rate_hz",
+                    value=control.rate_hz,
+                    allowed=f"must divide scenario.rate_hz = {scenario.rate_hz:g}",
+                )
+            ]
+        )
     lagged = scenario.vehicle is VehicleModel.LAGGED_VELOCITY
     if lagged and control.vehicle_lag_s == 0.0:
         # the controller is told its vehicle's lag, as a companion is told its autopilot's
@@ -68,7 +87,6 @@ def simulate(
     limits = Limits(control.v_max_mps, control.a_max_mps2) if control.limits else Limits()
     rng = np.random.default_rng(scenario.seed)
     noise = scenario.state_noise_m
-    lagged = scenario.vehicle is VehicleModel.LAGGED_VELOCITY
 
     ps = np.empty((n + 1, m, 3))
     vs = np.empty((n + 1, m, 3))
@@ -76,10 +94,12 @@ def simulate(
     uc = np.empty((n, m, 3))
     ps[0], vs[0] = p, v
     yaw = np.zeros(m)
+    period = hold * dt
     for k in range(n):
-        seen = p + rng.normal(scale=noise, size=p.shape) if noise > 0 else p
-        sp = control_step_batched(seen, v, formation, tp[k], tv[k], dt, params, yaw)
-        yaw = sp.yaw
+        if k % hold == 0:
+            seen = p + rng.normal(scale=noise, size=p.shape) if noise > 0 else p
+            sp = control_step_batched(seen, v, formation, tp[k], tv[k], period, params, yaw)
+            yaw = sp.yaw
         if lagged:
             p, v, a = lagged_velocity_step(p, v, sp.velocity, dt, scenario.lag_tau_s, limits)
         else:

@@ -5,10 +5,12 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from companion.control import preset
+from infoswarm.errors import SettingsError
 from protocol.plan import Plan
-from sim_bridge.simulator import ScenarioSettings, simulate
+from sim_bridge.simulator import ScenarioSettings, flight_metrics, simulate
 from sim_bridge.simulator.scenario import start_line, target_track
 
 
@@ -45,3 +47,19 @@ def test_noise_is_seeded(fixture_plan: Plan) -> None:
     np.testing.assert_array_equal(a.p, b.p)
     assert np.abs(a.p - c.p).max() > 1e-4
     assert np.abs(a.p - clean.p).max() > 1e-4
+
+
+def test_vehicles_can_step_faster_than_the_controller(fixture_plan: Plan) -> None:
+    """Physics at 200 Hz, control at 50 Hz (setpoint held): the same flight, closely."""
+    base = ScenarioSettings(duration_s=40.0)
+    fine = base.model_copy(update={"rate_hz": 200.0})
+    a = flight_metrics(simulate(fixture_plan, preset("default"), base))
+    b = flight_metrics(simulate(fixture_plan, preset("default"), fine))
+    assert b.final_position_error_m < 0.05
+    assert abs(a.e_total - b.e_total) < 0.05 * a.e_total
+    assert abs(a.path_length_m - b.path_length_m) < 0.02 * a.path_length_m
+
+
+def test_control_rate_must_divide_the_step_rate(fixture_plan: Plan) -> None:
+    with pytest.raises(SettingsError, match=r"control\.rate_hz"):
+        simulate(fixture_plan, preset("default", rate_hz=30.0), ScenarioSettings())
