@@ -4,13 +4,13 @@ For the log law (``phi(e) = e / (1 + |e|^2 / l^2)``, potential ``l^2 ln(1 + |e|^
 whose gradient is ``2 phi(e)``), each undirected edge of the graph counted once::
 
     V = (k1 / 2) sum_edges l^2 ln(1 + |e_ij|^2 / l^2)
-      + (1 / 2) sum_i |w_i|^2
+      + (m / 2) sum_i |w_i|^2
       + (kp / 2) |p_L - p_L_des|^2,        w_i = v_i - v_ref
 
 and, for a target at constant velocity (stationary included) with ``v_ref`` its velocity
-(or 0 for a stationary target), no limits and no separation keeping, unit mass,
-``dV/dt = -k2 sum_i |w_i|^2 <= 0``. The quadratic law uses ``|e|^2`` as the potential.
-The derivation, and why the paper's ``k1 = 4, k3 = kp`` does not close, is in
+(or 0 for a stationary target), no limits and no separation keeping,
+``dV/dt = -k2 sum_i |w_i|^2 <= 0`` (``m w' = u``). The quadratic law uses ``|e|^2`` as
+the potential. The derivation, and why the paper's ``k1 = 4, k3 = kp`` does not close, is in
 ``docs/control.md``.
 """
 
@@ -50,6 +50,6 @@ def lyapunov(
     lead = q[formation.leader] - target_p
     return (
         0.5 * params.k1 * potential
-        + 0.5 * float(np.einsum("ij,ij->", w, w))
+        + 0.5 / params.inv_mass * float(np.einsum("ij,ij->", w, w))
         + 0.5 * params.kp * float(lead @ lead)
     )

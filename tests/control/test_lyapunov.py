@@ -25,9 +25,12 @@ STILL = ScenarioSettings(target_velocity_mps=(0.0, 0.0, 0.0))
 
 @pytest.mark.parametrize("law", ["log", "quadratic"])
 @pytest.mark.parametrize("damping", ["target", "absolute"])
-def test_dv_dt_equals_minus_k2_w_squared(fixture_plan: Plan, law: str, damping: str) -> None:
+@pytest.mark.parametrize("mass", [1.0, 2.5])
+def test_dv_dt_equals_minus_k2_w_squared(
+    fixture_plan: Plan, law: str, damping: str, mass: float
+) -> None:
     """For a target at constant velocity (damping 'target') or at rest (either damping)."""
-    s = preset("default", law=law, damping=damping, limits=False, separation=False)
+    s = preset("default", law=law, damping=damping, limits=False, separation=False, mass_kg=mass)
     params = ControlParams.from_settings(s)
     f = FormationArrays.from_plan(fixture_plan)
     rng = np.random.default_rng(3)
