@@ -54,8 +54,17 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--preset", choices=[*PRESET_NAMES, "both"], default="both", help="base control settings"
     )
     parser.add_argument("--config", type=Path, help="TOML with [control] and [scenario]")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
-    parser.add_argument("--out", type=Path, default=Path("out/simulate"))
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="change one setting, e.g. control.k1=3 or scenario.duration_s=30 (repeatable)",
+    )
+    parser.add_argument(
+        "--out", type=Path, default=Path("out/simulate"), help="directory for PNGs and JSON"
+    )
     parser.add_argument("--no-figures", action="store_true", help="skip the PNGs")
 
 

@@ -174,16 +174,8 @@ def _separation(
     if m < 2:
         return None
     if f.pair_i is not None and f.pair_j is not None and f.pair_sum is not None:
-        i, j = f.pair_i, f.pair_j
-        n, r, _ = _directions(p, i, j, f.fallback)
-        vc = np.maximum(np.einsum("ij,ij->i", v[j] - v[i], n), 0.0)
-        zone = params.zone_base + vc * params.reaction_s + vc * vc / (2.0 * params.a_brake)
-        inside = r < zone
-        if not np.count_nonzero(inside):
-            return None
-        toward = np.einsum("ij,ij->i", a[i], n)
-        push = (params.sep_gain * (zone - r) + np.maximum(-toward, 0.0)) * inside
-        return f.pair_sum @ _push_vectors(push, n, params)
+        pushes = _pair_pushes(p, v, a, f.pair_i, f.pair_j, f, params)
+        return None if pushes is None else f.pair_sum @ pushes
     vrel = 2.0 * float(_norms(v).max())
     reach = params.zone_base + vrel * params.reaction_s + vrel * vrel / (2.0 * params.a_brake)
     sq = np.einsum("ij,ij->i", p, p)
@@ -192,16 +184,24 @@ def _separation(
     i, j = np.nonzero(d2 < (reach + 1.0) ** 2)
     if i.size == 0:
         return None
+    pushes = _pair_pushes(p, v, a, i, j, f, params)
+    return None if pushes is None else _sum_rows(i, pushes, m)
+
+
+def _pair_pushes(
+    p: Array, v: Array, a: Array, i: Index, j: Index, f: FormationArrays, params: ControlParams
+) -> Array | None:
+    """The push on ``i`` from ``j`` for each listed pair, ``(K, 3)``, zero outside the
+    zones; None when no pair is inside one."""
     n, r, _ = _directions(p, i, j, f.fallback)
     vc = np.maximum(np.einsum("ij,ij->i", v[j] - v[i], n), 0.0)
     zone = params.zone_base + vc * params.reaction_s + vc * vc / (2.0 * params.a_brake)
     inside = r < zone
     if not np.count_nonzero(inside):
         return None
-    i, n, r, zone = i[inside], n[inside], r[inside], zone[inside]
     toward = np.einsum("ij,ij->i", a[i], n)
-    push = params.sep_gain * (zone - r) + np.maximum(-toward, 0.0)
-    return _sum_rows(i, _push_vectors(push, n, params), m)
+    push = (params.sep_gain * (zone - r) + np.maximum(-toward, 0.0)) * inside
+    return _push_vectors(push, n, params)
 
 
 def _push_vectors(push: Array, n: Array, params: ControlParams) -> Array:
