@@ -9,6 +9,10 @@ graph's edges for the formation term (``e_ij = q_i - q_j`` with ``q = p - o``), 
 separation keeping only the pairs that can be inside a zone this step (a cheap ``(M, M)``
 distance screen with the largest zone the current speeds allow). That keeps a step linear
 in the number of UAVs near each other, not quadratic in M times 3.
+
+Every state here counts as fresh (the simulator's are), so a follower tracks its own slot
+(``orphan_tracks_slot``) only when the graph gives it no neighbour at all; the per-UAV
+function also does so when its neighbours' states are stale.
 """
 
 from __future__ import annotations
@@ -170,34 +174,34 @@ def _separation(
     if m < 2:
         return None
     if f.pair_i is not None and f.pair_j is not None and f.pair_sum is not None:
-        i, j = f.pair_i, f.pair_j
-        n, r, _ = _directions(p, i, j, f.fallback)
-        vc = np.maximum(np.einsum("ij,ij->i", v[j] - v[i], n), 0.0)
-        zone = params.d_sep + vc * params.reaction_s + vc * vc / (2.0 * params.a_brake)
-        toward = np.einsum("ij,ij->i", a[i], n)
-        inside = r < zone
-        if not np.count_nonzero(inside):
-            return None
-        push = (params.sep_gain * (zone - r) + np.maximum(-toward, 0.0)) * inside
-        return f.pair_sum @ _push_vectors(push, n, params)
+        pushes = _pair_pushes(p, v, a, f.pair_i, f.pair_j, f, params)
+        return None if pushes is None else f.pair_sum @ pushes
     vrel = 2.0 * float(_norms(v).max())
-    reach = params.d_sep + vrel * params.reaction_s + vrel * vrel / (2.0 * params.a_brake)
+    reach = params.zone_base + vrel * params.reaction_s + vrel * vrel / (2.0 * params.a_brake)
     sq = np.einsum("ij,ij->i", p, p)
     d2 = sq[:, None] + sq[None, :] - 2.0 * (p @ p.T)  # screen only: exact values below
     np.fill_diagonal(d2, np.inf)
     i, j = np.nonzero(d2 < (reach + 1.0) ** 2)
     if i.size == 0:
         return None
+    pushes = _pair_pushes(p, v, a, i, j, f, params)
+    return None if pushes is None else _sum_rows(i, pushes, m)
+
+
+def _pair_pushes(
+    p: Array, v: Array, a: Array, i: Index, j: Index, f: FormationArrays, params: ControlParams
+) -> Array | None:
+    """The push on ``i`` from ``j`` for each listed pair, ``(K, 3)``, zero outside the
+    zones; None when no pair is inside one."""
     n, r, _ = _directions(p, i, j, f.fallback)
     vc = np.maximum(np.einsum("ij,ij->i", v[j] - v[i], n), 0.0)
-    zone = params.d_sep + vc * params.reaction_s + vc * vc / (2.0 * params.a_brake)
+    zone = params.zone_base + vc * params.reaction_s + vc * vc / (2.0 * params.a_brake)
     inside = r < zone
     if not np.count_nonzero(inside):
         return None
-    i, n, r, zone = i[inside], n[inside], r[inside], zone[inside]
     toward = np.einsum("ij,ij->i", a[i], n)
-    push = params.sep_gain * (zone - r) + np.maximum(-toward, 0.0)
-    return _sum_rows(i, _push_vectors(push, n, params), m)
+    push = (params.sep_gain * (zone - r) + np.maximum(-toward, 0.0)) * inside
+    return _push_vectors(push, n, params)
 
 
 def _push_vectors(push: Array, n: Array, params: ControlParams) -> Array:
