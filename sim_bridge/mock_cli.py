@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import signal
 import threading
+import time
 from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING
@@ -70,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
         stop.set()
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    started = time.monotonic()
     try:
         _print_table(fleet, settings.flavour.value, args.speed)
         fleet.run(stop)
@@ -78,7 +80,19 @@ def run(args: argparse.Namespace) -> int:
             signal.signal(s, handler)
         fleet.close()
     dropped = sum(sum(e.drops.values()) for e in fleet.endpoints)
-    print(f"stopped after {fleet.time:.1f} s simulated; {dropped} malformed or refused inputs")
+    wall = time.monotonic() - started
+    print(
+        f"stopped after {fleet.time:.1f} s simulated in {wall:.1f} s "
+        f"({fleet.overruns} times behind schedule); {dropped} malformed or refused inputs"
+    )
+    if fleet.tick_lateness:
+        late = sorted(fleet.tick_lateness)
+        took = sorted(fleet.tick_duration)
+        p99 = int(0.99 * (len(late) - 1))
+        print(
+            f"step lateness p50 {1e3 * late[len(late) // 2]:.2f} ms, p99 {1e3 * late[p99]:.2f} ms;"
+            f" step duration p50 {1e3 * took[len(took) // 2]:.2f} ms, p99 {1e3 * took[p99]:.2f} ms"
+        )
     return 0
 
 

@@ -32,9 +32,11 @@ MAX_POSITION_M = 100_000.0  # a setpoint further than this from home is garbage
 MAX_SPEED_M_S = 100.0
 MAX_YAW_RATE = 100.0  # rad/s
 
-_POS_BITS = (TypeMask.X_IGNORE, TypeMask.Y_IGNORE, TypeMask.Z_IGNORE)
-_VEL_BITS = (TypeMask.VX_IGNORE, TypeMask.VY_IGNORE, TypeMask.VZ_IGNORE)
-_ACC_BITS = TypeMask.AX_IGNORE | TypeMask.AY_IGNORE | TypeMask.AZ_IGNORE
+# plain ints: IntFlag arithmetic costs microseconds, and this runs for every setpoint
+_POS_BITS = tuple(int(b) for b in (TypeMask.X_IGNORE, TypeMask.Y_IGNORE, TypeMask.Z_IGNORE))
+_VEL_BITS = tuple(int(b) for b in (TypeMask.VX_IGNORE, TypeMask.VY_IGNORE, TypeMask.VZ_IGNORE))
+_YAW_IGNORE = int(TypeMask.YAW_IGNORE)
+_YAW_RATE_IGNORE = int(TypeMask.YAW_RATE_IGNORE)
 
 
 @dataclass
@@ -209,8 +211,8 @@ def setpoint_from_message(msg: Message) -> Setpoint | Drop:
             for bit, x in zip(_VEL_BITS, (msg.vx, msg.vy, msg.vz), strict=True)
         ]
     )
-    yaw = None if mask & TypeMask.YAW_IGNORE else float(msg.yaw)
-    yaw_rate = None if mask & TypeMask.YAW_RATE_IGNORE else float(msg.yaw_rate)
+    yaw = None if mask & _YAW_IGNORE else float(msg.yaw)
+    yaw_rate = None if mask & _YAW_RATE_IGNORE else float(msg.yaw_rate)
     used_p = [not mask & b for b in _POS_BITS]
     used_v = [not mask & b for b in _VEL_BITS]
     if not any(used_p) and not any(used_v):

@@ -28,9 +28,10 @@ class GaussMarkov:
         self.tau = tau
         self._rng = rng
         self.value: Array = self.sigma * rng.standard_normal(self.sigma.shape)
+        self._active = bool(np.any(self.sigma))
 
     def step(self, dt: float) -> Array:
-        if not np.any(self.sigma):
+        if not self._active:  # no noise: nothing to draw (and no time to spend)
             return self.value
         decay = math.exp(-dt / self.tau)
         drive = self.sigma * math.sqrt(-math.expm1(-2.0 * dt / self.tau))

@@ -22,6 +22,7 @@ import selectors
 import socket
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from enum import Enum
@@ -38,7 +39,7 @@ from sim_bridge.mock.geodesy import default_homes, ned_to_geodetic
 from sim_bridge.mock.modes import Mode
 from sim_bridge.mock.settings import Home, MockSettings
 from sim_bridge.mock.signing import signing_timestamp
-from sim_bridge.mock.vehicle import Event, LandedState, Vehicle
+from sim_bridge.mock.vehicle import Event, LandedState, Vehicle, step_all
 
 T = TypeVar("T")
 MAX_LAG_S = 0.25  # wall seconds behind schedule after which the loop stops catching up
@@ -185,6 +186,9 @@ class MockFleet:
         self.time = 0.0
         self.steps = 0
         self.overruns = 0
+        # wall seconds each step started after its schedule, and how long it took
+        self.tick_lateness: deque[float] = deque(maxlen=1 << 16)
+        self.tick_duration: deque[float] = deque(maxlen=1 << 16)
         self.state = FleetState.NEW
         self._dt = 1.0 / self.settings.physics_rate_hz
         self._clock = signing_clock or (lambda: signing_timestamp(time.time()))
@@ -308,6 +312,8 @@ class MockFleet:
                     if now >= next_wall:
                         k += 1
                         self._tick()
+                        self.tick_lateness.append(now - next_wall)
+                        self.tick_duration.append(time.monotonic() - now)
                         if now - next_wall > MAX_LAG_S:
                             self.overruns += 1
                             t0 += now - next_wall  # give up catching up: simulated time slows
@@ -315,11 +321,9 @@ class MockFleet:
             selector.close()
 
     def _tick(self) -> None:
-        dt = self._dt
-        for v in self.vehicles:
-            v.step(dt)
+        step_all(self.vehicles, self._dt)
         self.steps += 1
-        self.time = self.steps * dt
+        self.time = self.steps * self._dt
         self._update_geodetic()
         for e in self.endpoints:
             e.pump(self.time)

@@ -13,6 +13,7 @@ Pure functions and small stateful codecs, no sockets:
 from __future__ import annotations
 
 import math
+import struct
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -77,9 +78,19 @@ class Frame:
         return self.version == 2 and bool(self.raw[2] & IFLAG_SIGNED)
 
 
+_MCRF4XX = mavlink.mcrf4xx  # fastcrc's CRC-16/MCRF4XX when installed, else None
+
+
 def _crc(data: bytes) -> int:
+    """MAVLink's X.25 checksum (CRC-16/MCRF4XX)."""
+    if _MCRF4XX is not None:
+        fast: int = _MCRF4XX(data, 0xFFFF)
+        return fast
     crc: int = mavlink.x25crc(data).crc
     return crc
+
+
+_HEADER_V2 = struct.Struct("<BBBBBBBHB")
 
 
 def parse_frames(data: bytes) -> tuple[list[Frame], Counter[Drop]]:
@@ -149,6 +160,7 @@ class Codec:
     def __init__(self, sysid: int, compid: int = 1, signer: Signer | None = None) -> None:
         self._mav = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
         self._mav.robust_parsing = True
+        self.sysid, self.compid = sysid, compid
         self.signer = signer
 
     def decode(self, frame: Frame) -> Message | None:
@@ -160,11 +172,27 @@ class Codec:
 
     def pack(self, msg: Message, now: int = 0) -> bytes:
         """One frame for ``msg``; ``now`` is the signing timestamp (used when signing)."""
-        raw: bytes = msg.pack(self._mav)
+        cls = type(msg)
+        if any(cls.array_lengths):
+            raw: bytes = msg.pack(self._mav)
+        else:  # the same bytes as pymavlink's pack, without its per-call objects
+            payload = cls.unpacker.pack(*[getattr(msg, name) for name in cls.ordered_fieldnames])
+            raw = self._frame(cls.id, cls.crc_extra, payload)
         self._mav.seq = (self._mav.seq + 1) % 256
         if self.signer is not None:
             raw = self.signer.sign(raw, int(msg.crc_extra), now)
         return raw
+
+    def _frame(self, msgid: int, crc_extra: int, payload: bytes) -> bytes:
+        """An unsigned MAVLink 2 frame (trailing zero bytes of the payload trimmed)."""
+        n = len(payload)
+        while n > 1 and payload[n - 1] == 0:
+            n -= 1
+        head = _HEADER_V2.pack(
+            MAGIC_V2, n, 0, 0, self._mav.seq, self.sysid, self.compid, msgid & 0xFFFF, msgid >> 16
+        )
+        body = head + payload[:n]
+        return body + struct.pack("<H", _crc(body[1:] + bytes((crc_extra,))))
 
 
 # ---------------------------------------------------------------- telemetry builders

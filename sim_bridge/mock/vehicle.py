@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from enum import Enum, IntEnum
 
@@ -30,7 +31,6 @@ from sim_bridge.mock.modes import Flavour, Mode, rules_for
 from sim_bridge.mock.settings import Home, MockSettings
 from sim_bridge.physics import (
     Limits,
-    clip_norm,
     double_integrator_step,
     lagged_velocity_step,
     yaw_step,
@@ -267,17 +267,8 @@ class Vehicle:
     # ---------------------------------------------------------------- time
 
     def step(self, dt: float) -> None:
-        """Advance the vehicle by ``dt`` seconds."""
-        if not dt > 0:
-            raise ValueError(f"dt must be > 0, got {dt}")
-        self.time += dt
-        self._supervise()
-        v_cmd, yaw_target, yaw_rate = self._command()
-        self._fly(dt, v_cmd, yaw_target, yaw_rate)
-        self._after_move()
-        self.battery.step(dt, self.armed, not self.landed and self.armed)
-        self._gust.step(dt)
-        self._gps_error.step(dt)
+        """Advance the vehicle by ``dt`` seconds (:func:`step_all` steps many at once)."""
+        step_all([self], dt)
 
     # ---------------------------------------------------------------- internals
 
@@ -343,10 +334,12 @@ class Vehicle:
 
     def _toward(self, target: Array, speed_xy: float, up: float, down: float) -> Array:
         """Saturated proportional guidance toward a NED point."""
-        v = self.flight.position_gain * (target - self.position)
-        v[:2] = clip_norm(v[None, :2], speed_xy)[0]
-        v[2] = min(max(v[2], -up), down)
-        return v
+        k = self.flight.position_gain
+        p = self.position
+        vn, ve = k * (target[0] - p[0]), k * (target[1] - p[1])
+        scale = min(1.0, speed_xy / max(math.hypot(vn, ve), 1e-300))
+        vd = min(max(k * (target[2] - p[2]), -up), down)
+        return np.array([vn * scale, ve * scale, vd])
 
     def _descent_speed(self) -> float:
         """PX4's landing profile: fast high up, MPC_LAND_SPEED near the ground."""
@@ -403,42 +396,25 @@ class Vehicle:
     def _follow(self, sp: Setpoint) -> tuple[Array, float | None, float | None]:
         """Per axis: position (with the velocity as feed-forward), else velocity, else stop."""
         f = self.flight
-        pos, vel = sp.position, sp.velocity
-        has_p, has_v = np.isfinite(pos), np.isfinite(vel)
-        v = np.where(has_v, vel, 0.0)
-        v = np.where(has_p, v + f.position_gain * (np.where(has_p, pos, 0.0) - self.position), v)
-        v[:2] = clip_norm(v[None, :2], f.v_xy_max)[0]
-        v[2] = min(max(v[2], -f.v_up_max), f.v_down_max)
+        v = [0.0, 0.0, 0.0]
+        for axis in range(3):
+            target, feed = float(sp.position[axis]), float(sp.velocity[axis])
+            value = feed if math.isfinite(feed) else 0.0
+            if math.isfinite(target):
+                value += f.position_gain * (target - float(self.position[axis]))
+            v[axis] = value
+        scale = min(1.0, f.v_xy_max / max(math.hypot(v[0], v[1]), 1e-300))
+        v_cmd = np.array([v[0] * scale, v[1] * scale, min(max(v[2], -f.v_up_max), f.v_down_max)])
         if sp.yaw_rate is not None and sp.yaw is None:
-            return v, None, sp.yaw_rate
-        return v, sp.yaw if sp.yaw is not None else self.yaw, None
+            return v_cmd, None, sp.yaw_rate
+        return v_cmd, sp.yaw if sp.yaw is not None else self.yaw, None
 
-    def _fly(
-        self, dt: float, v_cmd: Array, yaw_target: float | None, yaw_rate: float | None
-    ) -> None:
-        f = self.flight
-        p, v = self.position[None, :], self.velocity[None, :]
-        if self.landed and (not self.armed or v_cmd[2] >= 0.0):
-            # on the ground, disarmed or not asked to climb: it stays put
-            self.velocity = np.zeros(3)
-            self.acceleration = np.zeros(3)
-        elif not self.armed:  # motors off in the air: it falls
-            p, v, a = double_integrator_step(p, v, np.array([[0.0, 0.0, GRAVITY]]), dt)
-            self.position, self.velocity, self.acceleration = p[0], v[0], a[0]
-        else:
-            target = v_cmd + self._wind + self._gust.value
-            p, v, a = lagged_velocity_step(p, v, target[None, :], dt, f.tau_s, self._limits)
-            self.position, self.velocity, self.acceleration = p[0], v[0], a[0]
-        old_yaw = self.yaw
-        if self.armed and not self.landed:
-            rate_max = math.radians(f.yaw_rate_max_deg_s)
-            if yaw_rate is not None:
-                rate = min(max(yaw_rate, -rate_max), rate_max)
-                self.yaw = _wrap(self.yaw + rate * dt)
-            elif yaw_target is not None:
-                yaws = yaw_step(np.array([self.yaw]), np.array([yaw_target]), dt, rate_max)
-                self.yaw = float(yaws[0])
+    def _finish_step(self, dt: float, old_yaw: float) -> None:
         self.yaw_rate = _wrap(self.yaw - old_yaw) / dt
+        self._after_move()
+        self.battery.step(dt, self.armed, not self.landed and self.armed)
+        self._gust.step(dt)
+        self._gps_error.step(dt)
 
     def _after_move(self) -> None:
         """The ground, the landed flag and the mode transitions that follow from moving."""
@@ -475,3 +451,80 @@ class Vehicle:
 def _wrap(angle: float) -> float:
     """An angle in [-pi, pi)."""
     return (angle + math.pi) % (2 * math.pi) - math.pi
+
+
+def step_all(vehicles: Sequence[Vehicle], dt: float) -> None:
+    """Advance every vehicle by ``dt`` seconds, the physics of all in one array call.
+
+    Modes and timeouts run per vehicle; then the vehicles that fly under their velocity
+    loop go through one :func:`~sim_bridge.physics.lagged_velocity_step`, those falling with
+    the motors off through one :func:`~sim_bridge.physics.double_integrator_step`, those
+    turning through one :func:`~sim_bridge.physics.yaw_step` (grouped by their settings).
+    The result is the same as stepping each alone (tests/mock/test_vehicle.py checks it).
+    """
+    if not dt > 0:
+        raise ValueError(f"dt must be > 0, got {dt}")
+    commands = []
+    for v in vehicles:
+        v.time += dt
+        v._supervise()
+        commands.append(v._command())
+    lagged: dict[tuple[float, Limits], list[int]] = {}
+    falling: list[int] = []
+    targets: dict[int, Array] = {}
+    for i, (v, (v_cmd, _, _)) in enumerate(zip(vehicles, commands, strict=True)):
+        if v.landed and (not v.armed or v_cmd[2] >= 0.0):
+            # on the ground, disarmed or not asked to climb: it stays put
+            v.velocity = np.zeros(3)
+            v.acceleration = np.zeros(3)
+        elif not v.armed:  # motors off in the air: it falls
+            falling.append(i)
+        else:
+            targets[i] = v_cmd + v._wind + v._gust.value
+            lagged.setdefault((v.flight.tau_s, v._limits), []).append(i)
+    for (tau, limits), idx in lagged.items():
+        p, vel, a = lagged_velocity_step(
+            np.array([vehicles[i].position for i in idx]),
+            np.array([vehicles[i].velocity for i in idx]),
+            np.array([targets[i] for i in idx]),
+            dt,
+            tau,
+            limits,
+        )
+        _scatter(vehicles, idx, p, vel, a)
+    if falling:
+        p, vel, a = double_integrator_step(
+            np.array([vehicles[i].position for i in falling]),
+            np.array([vehicles[i].velocity for i in falling]),
+            np.tile([0.0, 0.0, GRAVITY], (len(falling), 1)),
+            dt,
+        )
+        _scatter(vehicles, falling, p, vel, a)
+    old_yaws = [v.yaw for v in vehicles]
+    turning: dict[float, list[int]] = {}
+    for i, (v, (_, yaw_target, yaw_rate)) in enumerate(zip(vehicles, commands, strict=True)):
+        if not v.armed or v.landed:
+            continue
+        rate_max = math.radians(v.flight.yaw_rate_max_deg_s)
+        if yaw_rate is not None:
+            v.yaw = _wrap(v.yaw + min(max(yaw_rate, -rate_max), rate_max) * dt)
+        elif yaw_target is not None and yaw_target != v.yaw:
+            turning.setdefault(rate_max, []).append(i)
+    for rate_max, idx in turning.items():
+        yaws = yaw_step(
+            np.array([vehicles[i].yaw for i in idx]),
+            np.array([commands[i][1] for i in idx], dtype=np.float64),
+            dt,
+            rate_max,
+        )
+        for row, i in enumerate(idx):
+            vehicles[i].yaw = float(yaws[row])
+    for v, old_yaw in zip(vehicles, old_yaws, strict=True):
+        v._finish_step(dt, old_yaw)
+
+
+def _scatter(vehicles: Sequence[Vehicle], idx: list[int], p: Array, v: Array, a: Array) -> None:
+    for row, i in enumerate(idx):
+        vehicles[i].position = p[row].copy()
+        vehicles[i].velocity = v[row].copy()
+        vehicles[i].acceleration = a[row].copy()

@@ -115,3 +115,20 @@ def test_every_builder_packs_and_parses_back(msgid: int) -> None:
     (frame,), drops = parse_frames(Codec(1).pack(msg))
     assert frame.msgid == msgid and not drops
     assert Codec(1).decode(frame).get_msgId() == msgid
+
+
+@pytest.mark.parametrize("msgid", sorted(BUILDERS))
+def test_codec_packs_the_same_bytes_as_pymavlink(msgid: int) -> None:
+    s = MockSettings()
+    v = Vehicle(s, s.home, np.random.default_rng(0))
+    v.position = np.array([12.5, -3.25, -7.0])
+    v.velocity = np.array([1.5, 0.0, -0.25])
+    v.yaw = 0.7
+    geo = (47.1, 8.2, 495.0)
+    codec = Codec(5)
+    mav = mavlink.MAVLink(None, srcSystem=5, srcComponent=1)
+    for seq in range(3):  # also checks that both number their frames alike
+        ours = codec.pack(BUILDERS[msgid](v, geo))
+        theirs = BUILDERS[msgid](v, geo).pack(mav)
+        mav.seq += 1
+        assert ours == theirs, seq

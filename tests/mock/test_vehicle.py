@@ -275,3 +275,53 @@ def test_gauss_markov_has_its_stated_deviation() -> None:
     for _ in range(50):
         gm.step(0.1)
     assert np.std(gm.value) == pytest.approx(0.7, rel=0.06)  # 2000 samples: ~1.6 % s.e.
+
+
+def test_stepping_the_fleet_at_once_equals_stepping_each_alone() -> None:
+    """step_all batches the physics; on 30 seeded random vehicles in every kind of state
+    (offboard with random setpoints, taking off, falling, on the ground, turning) it must
+    agree with Vehicle.step to 1e-12."""
+    from sim_bridge.mock.vehicle import step_all
+
+    def fleet() -> list[Vehicle]:
+        rng = np.random.default_rng(11)
+        s = MockSettings(environment=EnvironmentSettings(gust_std=0.3, gps_std_h=0.5))
+        out = []
+        for k in range(30):
+            v = Vehicle(s, s.home, np.random.default_rng(100 + k))
+            kind = k % 5
+            if kind != 4:
+                v.arm()
+                v.takeoff(float(rng.uniform(2.0, 8.0)))
+            out.append(v)
+        return out
+
+    def drive(vs: list[Vehicle], t: int, rng: np.random.Generator) -> None:
+        for k, v in enumerate(vs):
+            if k % 5 in (0, 1) and t >= 200:
+                sp = Setpoint(
+                    position=NAN3 if k % 5 == 0 else rng.normal(scale=5.0, size=3),
+                    velocity=rng.normal(scale=3.0, size=3),
+                    yaw=float(rng.uniform(-3.0, 3.0)) if k % 2 else None,
+                    yaw_rate=None if k % 2 else float(rng.normal()),
+                )
+                v.setpoint(sp)
+                if t == 200:
+                    v.set_mode(Mode.OFFBOARD)
+            if k % 5 == 2 and t == 250:
+                v.disarm(force=True)
+
+    alone, together = fleet(), fleet()
+    rng_a, rng_b = np.random.default_rng(5), np.random.default_rng(5)
+    for t in range(400):
+        drive(alone, t, rng_a)
+        drive(together, t, rng_b)
+        for v in alone:
+            v.step(DT)
+        step_all(together, DT)
+    for a, b in zip(alone, together, strict=True):
+        np.testing.assert_allclose(b.position, a.position, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(b.velocity, a.velocity, rtol=0, atol=1e-12)
+        assert (a.yaw, a.mode, a.armed, a.landed) == (b.yaw, b.mode, b.armed, b.landed)
+    kinds = {(v.mode, v.armed, v.landed) for v in together}
+    assert len(kinds) >= 3  # the states really differ

@@ -1,0 +1,225 @@
+"""Benchmark: one ``infoswarm mock`` process hosting many vehicles under a companion-like load.
+
+The mock runs as its own process (``python -m infoswarm.cli mock --count N``); this script
+is the load generator: one UDP socket per vehicle on port P+i (where vehicle i sends), it
+arms every vehicle, takes it off, enters offboard and streams 50 Hz velocity setpoints,
+while it timestamps every LOCAL_POSITION_NED (50 Hz telemetry) that arrives.
+
+It prints, per run and as medians over the runs:
+- the mock's CPU use (user + system, from /proc) as a share of one core, and per vehicle;
+- the telemetry jitter: |inter-arrival - 20 ms| of LOCAL_POSITION_NED per vehicle, p50/p99;
+- how many vehicles were still in OFFBOARD at the end (all should be).
+
+Usage: ``.venv/bin/python benchmarks/mock.py [--count 50] [--seconds 20] [--runs 3]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import selectors
+import socket
+import statistics
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink
+
+from sim_bridge.mock.fleet import free_port_block
+
+LOCAL_POSITION_NED = 32
+HEARTBEAT = 0
+OFFBOARD_CUSTOM_MODE = 0x00060000
+VELOCITY_MASK = 0b0000_1001_1100_0111
+
+
+def _msgids(datagram: bytes) -> list[tuple[int, int, int]]:
+    """(msgid, start, end) of each MAVLink 2 frame in a datagram: a header walk, no CRC."""
+    out = []
+    i = 0
+    while i + 10 <= len(datagram) and datagram[i] == 0xFD:
+        plen, flags = datagram[i + 1], datagram[i + 2]
+        msgid = datagram[i + 7] | datagram[i + 8] << 8 | datagram[i + 9] << 16
+        end = i + 12 + plen + (13 if flags & 1 else 0)
+        out.append((msgid, i, end))
+        i = end
+    return out
+
+
+def _cpu_seconds(pid: int) -> float:
+    with open(f"/proc/{pid}/stat") as fh:
+        fields = fh.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+@dataclass
+class RunResult:
+    cpu_core_share: float
+    jitter_p50_ms: float
+    jitter_p99_ms: float
+    jitter_max_ms: float
+    samples: int
+    in_offboard: int
+    setpoints_sent: int
+    mock_report: str
+
+
+def run_once(count: int, seconds: float, rate: float) -> RunResult:
+    base = free_port_block(count)
+    socks = []
+    for i in range(count):
+        s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
+        s.bind(("127.0.0.1", base + i))
+        s.setblocking(False)
+        socks.append(s)
+    cmd = [sys.executable, "-m", "infoswarm.cli", "mock", "--count", str(count)]
+    cmd += ["--base-port", str(base)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    sel = selectors.DefaultSelector()
+    for i, s in enumerate(socks):
+        sel.register(s, selectors.EVENT_READ, i)
+    vehicle_addr: list[tuple[str, int] | None] = [None] * count
+    mavs = [mavlink.MAVLink(None, srcSystem=245, srcComponent=190) for _ in range(count)]
+    setpoint = [
+        mavlink.MAVLink_set_position_target_local_ned_message(
+            0, i + 1, 1, 1, VELOCITY_MASK, 0, 0, 0, 0.5, 0.0, 0.0, 0, 0, 0, 0.0, 0
+        ).pack(mavs[i])
+        for i in range(count)
+    ]
+
+    def command(i: int, cmd_id: int, *params: float) -> bytes:
+        p = [*params, *([0.0] * (7 - len(params)))]
+        raw: bytes = mavlink.MAVLink_command_long_message(i + 1, 1, cmd_id, 0, *p).pack(mavs[i])
+        return raw
+
+    arrivals: list[list[float]] = [[] for _ in range(count)]
+    modes = [0] * count
+    sent = 0
+    try:
+        t_start = time.monotonic()
+        phase_times = {"arm": 1.0, "takeoff": 1.5, "stream": 6.0, "offboard": 6.5}
+        done: set[str] = set()
+        measure_from = phase_times["offboard"] + 2.0
+        t_end = measure_from + seconds
+        next_sp = t_start
+        cpu0 = None
+        period = 1.0 / rate
+        while True:
+            now = time.monotonic()
+            el = now - t_start
+            if el >= t_end:
+                break
+            if cpu0 is None and el >= measure_from:
+                cpu0, wall0 = _cpu_seconds(proc.pid), now
+            for phase, at in phase_times.items():
+                if phase not in done and el >= at:
+                    done.add(phase)
+                    for i in range(count):
+                        addr = vehicle_addr[i]
+                        if addr is None:
+                            continue
+                        if phase == "arm":
+                            socks[i].sendto(command(i, 400, 1), addr)
+                        elif phase == "takeoff":
+                            socks[i].sendto(command(i, 22, *([math.nan] * 7)), addr)
+                        elif phase == "offboard":
+                            socks[i].sendto(command(i, 176, 1, 6, 0), addr)
+            if el >= phase_times["stream"] and now >= next_sp:
+                for i in range(count):
+                    addr = vehicle_addr[i]
+                    if addr is not None:
+                        socks[i].sendto(setpoint[i], addr)
+                        sent += 1
+                next_sp += period
+                if next_sp < now:
+                    next_sp = now + period
+            timeout = max(0.0, min(next_sp, t_start + t_end) - time.monotonic())
+            for key, _ in sel.select(timeout):
+                i = key.data
+                while True:
+                    try:
+                        data, addr = socks[i].recvfrom(65535)
+                    except BlockingIOError:
+                        break
+                    stamp = time.monotonic()
+                    vehicle_addr[i] = addr
+                    for msgid, a, _ in _msgids(data):
+                        if msgid == LOCAL_POSITION_NED and stamp - t_start >= measure_from:
+                            arrivals[i].append(stamp)
+                        elif msgid == HEARTBEAT:
+                            modes[i] = int.from_bytes(data[a + 10 : a + 14], "little")
+        cpu1, wall1 = _cpu_seconds(proc.pid), time.monotonic()
+    finally:
+        proc.terminate()
+        try:
+            out, _ = proc.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            out, _ = proc.communicate()
+        sel.close()
+        for s in socks:
+            s.close()
+    assert cpu0 is not None
+    mock_report = "\n     mock: ".join(out.strip().splitlines()[-2:]) or "(no report)"
+    jitter = np.concatenate(
+        [np.abs(np.diff(np.array(a)) - 1.0 / 50.0) for a in arrivals if len(a) > 1]
+    )
+    return RunResult(
+        cpu_core_share=(cpu1 - cpu0) / (wall1 - wall0),
+        jitter_p50_ms=float(np.percentile(jitter, 50) * 1e3),
+        jitter_p99_ms=float(np.percentile(jitter, 99) * 1e3),
+        jitter_max_ms=float(jitter.max() * 1e3),
+        samples=int(jitter.size),
+        in_offboard=sum(m == OFFBOARD_CUSTOM_MODE for m in modes),
+        setpoints_sent=sent,
+        mock_report=mock_report,
+    )
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--count", type=int, default=50)
+    parser.add_argument("--seconds", type=float, default=20.0)
+    parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--rate", type=float, default=50.0, help="setpoint rate, Hz")
+    args = parser.parse_args()
+    print(
+        f"mock benchmark: {args.count} vehicles, 50 Hz telemetry, {args.rate:g} Hz setpoints, "
+        f"{args.seconds:g} s measured, {args.runs} run(s), {os.cpu_count()} cores"
+    )
+    head = f"{'run':>4} {'CPU % core':>10} {'% / vehicle':>11} {'jitter p50':>10} "
+    head += f"{'p99 ms':>7} {'max ms':>7} {'samples':>8} {'offboard':>9}"
+    print(head)
+    results = []
+    for r in range(args.runs):
+        res = run_once(args.count, args.seconds, args.rate)
+        results.append(res)
+        print(
+            f"{r + 1:>4} {100 * res.cpu_core_share:>10.1f} "
+            f"{100 * res.cpu_core_share / args.count:>11.2f} {res.jitter_p50_ms:>10.2f} "
+            f"{res.jitter_p99_ms:>7.2f} {res.jitter_max_ms:>7.1f} {res.samples:>8} "
+            f"{res.in_offboard:>4}/{args.count}"
+        )
+        print(f"     mock: {res.mock_report}")
+    med = statistics.median
+    cpu = med(r.cpu_core_share for r in results)
+    print(
+        f"{'med':>4} {100 * cpu:>10.1f} {100 * cpu / args.count:>11.2f} "
+        f"{med(r.jitter_p50_ms for r in results):>10.2f} "
+        f"{med(r.jitter_p99_ms for r in results):>7.2f} "
+        f"{med(r.jitter_max_ms for r in results):>7.1f}"
+    )
+    print(
+        f"target: at most one core busy -> {'met' if cpu < 1.0 else 'NOT met'} "
+        f"({100 * cpu:.0f} % of one core for {args.count} vehicles)"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
