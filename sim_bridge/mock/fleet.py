@@ -227,9 +227,18 @@ class MockFleet:
     # ------------------------------------------------------------ lifecycle
 
     @classmethod
-    def start(cls, **kwargs: object) -> MockFleet:
-        """Build a fleet (keyword arguments as :class:`MockFleet`) and run it in a thread."""
-        fleet = cls(**kwargs)  # type: ignore[arg-type]
+    def start(
+        cls,
+        count: int = 1,
+        settings: MockSettings | None = None,
+        base_port: int = 14540,
+        homes: Sequence[Home] | None = None,
+        speed: float = 1.0,
+        seed: int = 0,
+        signing_clock: Callable[[], int] | None = None,
+    ) -> MockFleet:
+        """Build a fleet (arguments as :class:`MockFleet`) and run it in a background thread."""
+        fleet = cls(count, settings, base_port, homes, speed, seed, signing_clock)
         try:
             fleet.start_thread()
         except BaseException:

@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pymap3d
 import pytest
@@ -164,3 +165,12 @@ def test_px4_takeoff_before_arming_waits_for_arming() -> None:
         assert c.command(MavCmd.NAV_TAKEOFF, *([math.nan] * 7)) == MavResult.ACCEPTED
         assert fleet.truth(0).mode_name == "AUTO.TAKEOFF"
         assert not fleet.truth(0).armed  # PX4: the climb starts once armed
+
+
+def test_cli_config_file_errors_name_the_section_field(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "mock.toml"
+    path.write_text('[mock]\nflavour = "ardupilot"\n[mock.flight]\ntau_s = -1.0\n')
+    assert main(["mock", "--config", str(path)]) == 2
+    assert "flight.tau_s = -1.0: must be > 0.0" in capsys.readouterr().err
