@@ -123,9 +123,10 @@ class Endpoint:
             if msg is None:
                 self.drops[Drop.UNDECODABLE] += 1
                 continue
-            self.peer = address
             self.received[msg.get_type()] += 1
             outcome = self.handler.handle(msg)
+            if outcome.dropped is not Drop.NOT_FOR_US:
+                self.peer = address  # a valid frame meant for us: answer its sender
             if outcome.dropped is not None:
                 self.drops[outcome.dropped] += 1
             if outcome.replies:
