@@ -6,6 +6,8 @@ when the caller falls behind, the stream skips ahead instead of bursting to catc
 
 from __future__ import annotations
 
+import math
+
 from sim_bridge.mock.enums import MavResult, MsgId
 from sim_bridge.mock.messages import BUILDERS
 from sim_bridge.mock.settings import TelemetrySettings
@@ -55,7 +57,7 @@ class Schedule:
 
         As PX4: HEARTBEAT cannot be changed and an unknown message is DENIED.
         """
-        if msgid == MsgId.HEARTBEAT or msgid not in BUILDERS or interval_us != interval_us:
+        if msgid == MsgId.HEARTBEAT or msgid not in BUILDERS or not math.isfinite(interval_us):
             return MavResult.DENIED
         if interval_us < 0:
             self.intervals[msgid] = None

@@ -138,7 +138,6 @@ class Vehicle:
         self._setpoint_time = -math.inf
         self._guided_target: Setpoint | None = None  # ArduPilot GUIDED: what it follows
         self._guided_target_time = -math.inf
-        self._armed_time = 0.0
         self._flew_since_arming = False
         self._landed_time = 0.0
 
@@ -182,7 +181,6 @@ class Vehicle:
         if self.rules.flavour is Flavour.ARDUPILOT and self.mode in (Mode.RTL, Mode.LAND):
             return self._refuse("arm", f"mode {self.mode_name} is not armable")
         self.armed = True
-        self._armed_time = self.time
         self._flew_since_arming = not self.landed
         self._landed_time = self.time
         self._hold_here()
@@ -202,8 +200,8 @@ class Vehicle:
         """A mode change (MAV_CMD_DO_SET_MODE, SET_MODE, or a mode's own command)."""
         if mode not in self.rules.modes or (mode is Mode.TAKEOFF and self._is_ardupilot):
             return DENIED
-        if mode is self.mode:
-            return ACCEPTED
+        if mode is self.mode or (mode is Mode.GUIDED and self.mode is Mode.TAKEOFF):
+            return ACCEPTED  # ArduPilot's takeoff runs inside GUIDED: nothing changes
         if mode is Mode.OFFBOARD and not self._stream_fresh():
             return self._refuse("offboard", "no setpoint stream")
         if mode is Mode.TAKEOFF:
@@ -293,11 +291,9 @@ class Vehicle:
     def _enter(self, mode: Mode, why: str) -> None:
         previous = self.mode
         self.mode = mode
-        if mode in (Mode.HOLD, Mode.MANUAL, Mode.LAND) or (
-            mode is Mode.GUIDED and previous is not Mode.TAKEOFF
-        ):
+        if mode in (Mode.HOLD, Mode.MANUAL, Mode.LAND, Mode.GUIDED):
             self._hold_here()
-        if mode is Mode.GUIDED and previous is not Mode.TAKEOFF:
+        if mode is Mode.GUIDED:
             self._guided_target = None
         if mode is Mode.RTL:
             self._hold_here()

@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink
 
 from sim_bridge.mock import Flavour, MockSettings, Mode, Vehicle
@@ -143,3 +145,49 @@ def test_bad_setpoints_are_dropped(msg: object, drop: Drop) -> None:
     out = h.handle(msg)
     assert out.dropped is drop
     assert h.vehicle.setpoint_age() == math.inf  # nothing reached the vehicle
+
+
+_ANY_FLOAT = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True, width=32),
+    st.sampled_from([0.0, 1.0, 21196.0, 2.0**32, -1.0, 4.0, 6.0]),
+)
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    cmd=st.sampled_from([*list(MavCmd), 0, 65535]),
+    params=st.lists(_ANY_FLOAT, min_size=7, max_size=7),
+    flavour=st.sampled_from(list(Flavour)),
+)
+def test_any_command_parameters_get_an_answer_and_never_raise(
+    cmd: int, params: list[float], flavour: Flavour
+) -> None:
+    h = handler(flavour)
+    out = h.handle(long(cmd, *params))
+    assert int(out.replies[-1].result) in {int(r) for r in MavResult}
+    h.vehicle.step(0.02)
+    assert np.all(np.isfinite(h.vehicle.position))
+
+
+@settings(max_examples=300, deadline=None)
+@given(
+    mask=st.integers(0, 0xFFFF),
+    frame=st.integers(0, 25),
+    values=st.lists(_ANY_FLOAT, min_size=11, max_size=11),
+)
+def test_any_setpoint_is_either_refused_or_flyable(
+    mask: int, frame: int, values: list[float]
+) -> None:
+    msg = mavlink.MAVLink_set_position_target_local_ned_message(0, 1, 1, frame, mask, *values)
+    sp = setpoint_from_message(msg)
+    if isinstance(sp, Drop):
+        return
+    h = handler()
+    h.vehicle.setpoint(sp)
+    h.vehicle.arm()
+    assert h.vehicle.set_mode(Mode.OFFBOARD) == MavResult.ACCEPTED
+    for _ in range(50):
+        h.vehicle.step(0.02)
+    v = h.vehicle
+    assert np.all(np.isfinite(v.position)) and math.isfinite(v.yaw)
+    assert np.linalg.norm(v.velocity) <= v._limits.v_max + 1e-9

@@ -325,3 +325,15 @@ def test_stepping_the_fleet_at_once_equals_stepping_each_alone() -> None:
         assert (a.yaw, a.mode, a.armed, a.landed) == (b.yaw, b.mode, b.armed, b.landed)
     kinds = {(v.mode, v.armed, v.landed) for v in together}
     assert len(kinds) >= 3  # the states really differ
+
+
+def test_ardupilot_guided_request_during_takeoff_changes_nothing() -> None:
+    v = make(Flavour.ARDUPILOT)
+    v.set_mode(Mode.GUIDED)
+    v.arm()
+    v.takeoff(6.0)
+    run(v, 1.0)
+    assert v.set_mode(Mode.GUIDED) == MavResult.ACCEPTED  # it already shows GUIDED
+    run(v, 8.0)
+    assert v.mode is Mode.GUIDED
+    assert v.position[2] == pytest.approx(-6.0, abs=0.05)
