@@ -15,12 +15,21 @@ import errno
 import socket
 from collections import Counter
 from collections.abc import Callable
+from itertools import islice
 
 import numpy as np
 
 from sim_bridge.mock.commands import CommandHandler
 from sim_bridge.mock.faults import LinkFaults
-from sim_bridge.mock.messages import BUILDERS, Codec, Drop, Geodetic, parse_frames
+from sim_bridge.mock.messages import (
+    BUILDERS,
+    Codec,
+    Drop,
+    Geodetic,
+    Message,
+    build_statustext,
+    parse_frames,
+)
 from sim_bridge.mock.settings import MockSettings
 from sim_bridge.mock.signing import Check, Signer, Verifier
 from sim_bridge.mock.telemetry import Schedule
@@ -71,6 +80,7 @@ class Endpoint:
         self.send_errors = 0
         self._signing_clock = signing_clock
         self.peer: Address | None = (settings.host, base_port + index) if base_port else None
+        self._events_sent = vehicle.event_count
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self.sock.setblocking(False)
@@ -135,12 +145,17 @@ class Endpoint:
     # ------------------------------------------------------------ sending
 
     def send_telemetry(self, now: float) -> None:
-        """Send every stream due at ``now``, in one datagram."""
+        """Send every stream due at ``now`` and the vehicle's new events, in one datagram."""
+        v = self.vehicle
         due = self.schedule.due(now)
-        if not due or self.peer is None:
+        fresh = min(v.event_count - self._events_sent, len(v.events))
+        new_events = list(islice(reversed(v.events), fresh))[::-1] if fresh else []
+        self._events_sent = v.event_count
+        if self.peer is None or not (due or new_events):
             return
-        v, geo = self.vehicle, self.geodetic
-        self._send(b"".join(self.codec.pack(BUILDERS[m](v, geo), self._stamp()) for m in due))
+        msgs: list[Message] = [BUILDERS[m](v, self.geodetic) for m in due]
+        msgs += [build_statustext(e) for e in new_events]
+        self._send(b"".join(self.codec.pack(m, self._stamp()) for m in msgs))
 
     def send_raw(self, data: bytes) -> None:
         """Put bytes on the wire to the client as they are (the harness's bad-bytes fault)."""

@@ -103,6 +103,12 @@ class MavBatteryType(IntEnum):
     LIPO = 1
 
 
+class MavSeverity(IntEnum):
+    CRITICAL = 2
+    WARNING = 4
+    INFO = 6
+
+
 class MsgId(IntEnum):
     """Message ids the mock sends, receives or answers requests for."""
 
@@ -118,6 +124,7 @@ class MsgId(IntEnum):
     COMMAND_LONG = 76
     COMMAND_ACK = 77
     SET_POSITION_TARGET_LOCAL_NED = 84
+    STATUSTEXT = 253
     BATTERY_STATUS = 147
     AUTOPILOT_VERSION = 148
     MESSAGE_INTERVAL = 244

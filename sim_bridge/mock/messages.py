@@ -33,7 +33,7 @@ from sim_bridge.mock.enums import (
     SysStatusSensor,
 )
 from sim_bridge.mock.signing import IFLAG_SIGNED, SIGNATURE_BLOCK_LEN, Signer
-from sim_bridge.mock.vehicle import Vehicle
+from sim_bridge.mock.vehicle import Event, Vehicle
 
 Message = Any  # a pymavlink MAVLink_message (pymavlink has no type information)
 
@@ -426,3 +426,9 @@ def build_ping_reply(request: Message) -> Message:
         target_system=request.get_srcSystem(),
         target_component=request.get_srcComponent(),
     )
+
+
+def build_statustext(event: Event) -> Message:
+    """A vehicle event as STATUSTEXT (ASCII, at most 50 bytes), as PX4 reports refusals."""
+    text = event.text.encode("ascii", errors="replace")[:50]
+    return mavlink.MAVLink_statustext_message(severity=int(event.severity), text=text)

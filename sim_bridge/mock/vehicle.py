@@ -25,7 +25,7 @@ from enum import Enum, IntEnum
 import numpy as np
 import numpy.typing as npt
 
-from sim_bridge.mock.enums import MavResult
+from sim_bridge.mock.enums import MavResult, MavSeverity
 from sim_bridge.mock.environment import Battery, GaussMarkov
 from sim_bridge.mock.modes import Flavour, Mode, rules_for
 from sim_bridge.mock.settings import Home, MockSettings
@@ -85,11 +85,19 @@ class Setpoint:
 
 @dataclass(frozen=True)
 class Event:
-    """Something an operator would want to see in the vehicle's log."""
+    """Something an operator would want to see in the vehicle's log (and as STATUSTEXT)."""
 
     time: float
     what: str
     detail: str = ""
+    severity: MavSeverity = MavSeverity.INFO
+
+    @property
+    def text(self) -> str:
+        """One line for STATUSTEXT: a mode change is its detail ("A -> B (why)")."""
+        if self.what == "mode" or not self.detail:
+            return self.detail or self.what
+        return f"{self.what}: {self.detail}"
 
 
 @dataclass
@@ -124,6 +132,7 @@ class Vehicle:
         self.landed = True
         self.mode = self.rules.initial_mode
         self.events: deque[Event] = deque(maxlen=512)
+        self.event_count = 0  # events ever logged (the deque keeps the newest 512)
         self.battery = Battery(settings.battery)
         env = settings.environment
         self._gust = GaussMarkov(np.full(3, env.gust_std), env.gust_tau_s, rng)
@@ -274,11 +283,12 @@ class Vehicle:
     def _is_ardupilot(self) -> bool:
         return self.rules.flavour is Flavour.ARDUPILOT
 
-    def _log(self, what: str, detail: str = "") -> None:
-        self.events.append(Event(self.time, what, detail))
+    def _log(self, what: str, detail: str = "", severity: MavSeverity = MavSeverity.INFO) -> None:
+        self.events.append(Event(self.time, what, detail, severity))
+        self.event_count += 1
 
     def _refuse(self, what: str, why: str) -> MavResult:
-        self._log(f"{what} refused", why)
+        self._log(f"{what} refused", why, MavSeverity.WARNING)
         return self.rules.refused
 
     def _stream_fresh(self) -> bool:
@@ -288,7 +298,7 @@ class Vehicle:
         self._guide.hold = self.position.copy()
         self._guide.hold_yaw = self.yaw
 
-    def _enter(self, mode: Mode, why: str) -> None:
+    def _enter(self, mode: Mode, why: str, severity: MavSeverity = MavSeverity.INFO) -> None:
         previous = self.mode
         self.mode = mode
         if mode in (Mode.HOLD, Mode.MANUAL, Mode.LAND, Mode.GUIDED):
@@ -301,7 +311,8 @@ class Vehicle:
             self._guide.rtl_down = min(self.position[2], -self.flight.rtl_altitude_m)
             if self.landed:
                 self._guide.rtl_phase = RtlPhase.DESCEND
-        self._log("mode", f"{self.rules.mode_name(previous)} -> {self.mode_name} ({why})")
+        detail = f"{self.rules.mode_name(previous)} -> {self.mode_name} ({why})"
+        self._log("mode", detail, severity)
 
     def _disarm(self, why: str) -> None:
         self.armed = False
@@ -312,7 +323,9 @@ class Vehicle:
         f = self.flight
         if self.mode is Mode.OFFBOARD and self.setpoint_age() > f.offboard_loss_timeout_s:
             action = {"hold": Mode.HOLD, "land": Mode.LAND, "rtl": Mode.RTL}
-            self._enter(action[f.offboard_loss_action], "offboard setpoints lost")
+            self._enter(
+                action[f.offboard_loss_action], "offboard setpoints lost", MavSeverity.CRITICAL
+            )
         target = self._guided_target
         if (
             self.mode is Mode.GUIDED
@@ -322,7 +335,7 @@ class Vehicle:
         ):
             self._guided_target = None
             self._hold_here()
-            self._log("guided velocity timeout", "stopping")
+            self._log("guided velocity timeout", "stopping", MavSeverity.WARNING)
         if self.armed and self.landed:
             wait = f.disarm_after_land_s if self._flew_since_arming else f.disarm_preflight_s
             if wait > 0 and self.time - self._landed_time >= wait:

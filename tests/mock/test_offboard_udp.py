@@ -25,6 +25,8 @@ def test_offboard_refused_without_a_stream(fleet_and_client: tuple[MockFleet, Cl
     _airborne(fleet, client)
     assert client.command(MavCmd.DO_SET_MODE, *OFFBOARD) == MavResult.TEMPORARILY_REJECTED
     assert fleet.truth(0).mode_name == "AUTO.LOITER"
+    text = client.wait("STATUSTEXT", 2.0, severity=4)  # WARNING, as PX4 says why
+    assert text.text == "offboard refused: no setpoint stream"
 
 
 @pytest.mark.slow
@@ -48,3 +50,5 @@ def test_offboard_flies_the_stream_and_holds_when_it_stops(
     assert timeout <= held_after + 0.02 < timeout + 0.3, held_after
     reasons = [e.detail for e in fleet.events(0) if e.what == "mode"]
     assert reasons[-1].endswith("(offboard setpoints lost)")
+    text = client.wait("STATUSTEXT", 2.0, severity=2)  # CRITICAL: a failsafe
+    assert "offboard setpoints lost" in text.text
