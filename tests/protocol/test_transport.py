@@ -354,3 +354,21 @@ def test_two_publishers_on_one_key_share_its_sequence(net: Net) -> None:
     assert [r.body.position[0] for r in got if r.body.position[0] >= 100.0] == [
         100.0 + i for i in range(10)]
     assert sub.rules.dropped_total == 0
+
+
+@pytest.mark.parametrize(
+    ("overrides", "words"),
+    [
+        (["mode=client"], "a client needs at least one router endpoint in 'connect'"),
+        (["listen=['127.0.0.1:7447']"], "must look like 'tcp/<host>:<port>'"),
+        (["listen=['tcp/127.0.0.1:1']", "lease_ms=10"], "lease_ms = 10: must be >= 500"),
+        (["listen=['tcp/127.0.0.1:1']", "mode=bridge"], "mode = 'bridge'"),
+        (["listen=['tcp/127.0.0.1:1']", "scouting=true"], "unknown setting"),
+    ],
+)
+def test_zenoh_settings_errors_name_the_field(overrides: list[str], words: str) -> None:
+    from infoswarm.config import load_settings
+    from infoswarm.errors import SettingsError
+
+    with pytest.raises(SettingsError, match=words):
+        load_settings(ZenohSettings, None, overrides)
