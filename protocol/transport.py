@@ -116,13 +116,19 @@ class ZenohSettings(BaseModel):
 
 
 class Qos(StrEnum):
-    """How a publisher's messages travel."""
+    """How a publisher's messages travel (both over Zenoh's reliable links).
+
+    Neither ever blocks the sender on the network: under congestion Zenoh drops a message
+    after waiting at most ``wait_before_drop`` (1 ms by default) for room in its queue,
+    where ``BLOCK`` could stall a 50 Hz loop for up to ``wait_before_close`` (5 s). What
+    is lost is recovered above: a state is replaced 20 ms later, a command is
+    acknowledged (the ground service sees no ack and says so), the plan is fetched again.
+    """
 
     STREAM = "stream"
-    """States at the control rate: never block the sender (drop under congestion), no
-    batching delay. A lost state is replaced by the next one 20 ms later."""
+    """States, status, the target: priority DATA, express (no batching delay)."""
     CONTROL = "control"
-    """Plan, target, commands, acks, status: block rather than drop, higher priority."""
+    """Plan, commands, acks: priority INTERACTIVE_HIGH, its own queue ahead of the states."""
 
 
 class SessionState(StrEnum):
@@ -310,9 +316,7 @@ class Transport(_ClosedOnExit):
             zpub = session.declare_publisher(
                 key,
                 encoding=ENCODING,
-                congestion_control=(
-                    zenoh.CongestionControl.DROP if stream else zenoh.CongestionControl.BLOCK
-                ),
+                congestion_control=zenoh.CongestionControl.DROP,
                 priority=zenoh.Priority.DATA if stream else zenoh.Priority.INTERACTIVE_HIGH,
                 express=stream,
             )
