@@ -5,8 +5,6 @@ from __future__ import annotations
 import threading
 
 import pytest
-from hypothesis import given
-from hypothesis import strategies as st
 
 from protocol.channels import BoundedQueue, LatestByKey, LatestValue
 from protocol.errors import InvalidKeyError
@@ -24,22 +22,22 @@ from protocol.keys import (
 KEYS = MissionKeys("m-1")
 
 
-@given(st.integers(0, 255))
-def test_every_key_parses_back_to_its_kind_and_uav(uav: int) -> None:
-    table = {
-        KEYS.command(uav): ParsedKey(KeyKind.COMMAND, uav),
-        KEYS.ack(uav): ParsedKey(KeyKind.ACK, uav),
-        KEYS.state(uav): ParsedKey(KeyKind.STATE, uav),
-        KEYS.status(uav): ParsedKey(KeyKind.STATUS, uav),
-        KEYS.alive_uav(uav): ParsedKey(KeyKind.ALIVE_UAV, uav),
-        KEYS.plan: ParsedKey(KeyKind.PLAN),
-        KEYS.target: ParsedKey(KeyKind.TARGET),
-        KEYS.command_all: ParsedKey(KeyKind.COMMAND_ALL),
-        KEYS.alive_gcs: ParsedKey(KeyKind.ALIVE_GCS),
-    }
-    for key, parsed in table.items():
-        assert key.startswith("swarm/m-1/")
-        assert KEYS.parse(key) == parsed
+def test_every_key_parses_back_to_its_kind_and_uav() -> None:
+    for uav in range(256):  # every id: exhaustive beats sampled
+        table = {
+            KEYS.command(uav): ParsedKey(KeyKind.COMMAND, uav),
+            KEYS.ack(uav): ParsedKey(KeyKind.ACK, uav),
+            KEYS.state(uav): ParsedKey(KeyKind.STATE, uav),
+            KEYS.status(uav): ParsedKey(KeyKind.STATUS, uav),
+            KEYS.alive_uav(uav): ParsedKey(KeyKind.ALIVE_UAV, uav),
+            KEYS.plan: ParsedKey(KeyKind.PLAN),
+            KEYS.target: ParsedKey(KeyKind.TARGET),
+            KEYS.command_all: ParsedKey(KeyKind.COMMAND_ALL),
+            KEYS.alive_gcs: ParsedKey(KeyKind.ALIVE_GCS),
+        }
+        for key, parsed in table.items():
+            assert key.startswith("swarm/m-1/")
+            assert KEYS.parse(key) == parsed
 
 
 def test_the_key_table_is_as_documented() -> None:
@@ -137,13 +135,13 @@ def test_latest_by_key_and_bounded_queue() -> None:
         BoundedQueue(0)
 
 
-@given(st.integers(-5, 2000))
-def test_the_sender_pattern_agrees_with_the_uav_id_rule(n: int) -> None:
-    sender = f"uav/{n}"
-    if 0 <= n <= 255:
-        assert check_sender(sender) == sender == uav_sender(n)
-    else:
+def test_the_sender_pattern_agrees_with_the_uav_id_rule() -> None:
+    for n in range(-5, 2000):  # exhaustive over every width the pattern distinguishes
+        sender = f"uav/{n}"
+        if 0 <= n <= 255:
+            assert check_sender(sender) == sender == uav_sender(n)
+        else:
+            with pytest.raises(InvalidKeyError):
+                check_sender(sender)
         with pytest.raises(InvalidKeyError):
-            check_sender(sender)
-    with pytest.raises(InvalidKeyError):
-        check_sender(f"uav/0{n}" if n >= 0 else "uav/")
+            check_sender(f"uav/0{n}" if n >= 0 else "uav/")

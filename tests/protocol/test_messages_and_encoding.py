@@ -95,7 +95,7 @@ def plans(draw: st.DrawFn) -> PlanMessage:
 bodies = st.one_of(states, targets, statuses, commands, acks, plans())
 
 
-@settings(max_examples=400, deadline=None)
+@settings(max_examples=400, deadline=None, derandomize=True)
 @given(headers, bodies)
 def test_every_envelope_survives_the_round_trip_exactly(header: Header, body: BaseModel) -> None:
     model = Envelope[type(body)]  # type: ignore[misc]
@@ -207,7 +207,7 @@ def _key_and_sender(body: BaseModel) -> tuple[str, str]:
             return keys.status(uav), f"uav/{uav}"
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True)
 @given(bodies, st.integers(0, 2**40), st.lists(st.tuples(st.integers(0, 10**6),
                                                          st.integers(0, 255)), max_size=4))
 def test_every_body_on_its_key_passes_the_rules_and_mutants_never_break_them(

@@ -149,7 +149,7 @@ def test_each_cause_is_logged_once(caplog: pytest.LogCaptureFixture) -> None:
 # ---- hypothesis -------------------------------------------------------------------------
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True)
 @given(st.binary(max_size=400))
 def test_random_bytes_are_never_accepted(payload: bytes) -> None:
     r = rules()
@@ -157,7 +157,7 @@ def test_random_bytes_are_never_accepted(payload: bytes) -> None:
     assert r.dropped_total == 1
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True)
 @given(st.lists(st.tuples(st.integers(0, 400), st.integers(0, 255)), min_size=1, max_size=6))
 def test_mutated_messages_are_dropped_or_still_valid(edits: list[tuple[int, int]]) -> None:
     data = bytearray(message(seq=1))
@@ -172,7 +172,7 @@ def test_mutated_messages_are_dropped_or_still_valid(edits: list[tuple[int, int]
         assert UavState.model_validate(got.body.model_dump()) == got.body
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200, deadline=None, derandomize=True)
 @given(st.lists(st.tuples(st.sampled_from(["a" * 16, "b" * 16, "c" * 16]),
                           st.integers(0, 20)), max_size=60))
 def test_accepted_sequences_increase_per_boot(deliveries: list[tuple[str, int]]) -> None:
@@ -187,7 +187,7 @@ def test_accepted_sequences_increase_per_boot(deliveries: list[tuple[str, int]])
     assert r.dropped[DropCause.REPLAYED] == r.dropped_total
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200, deadline=None, derandomize=True)
 @given(st.floats(-5.0, 5.0), st.floats(0.05, 3.0), st.floats(0.0, 2.0))
 def test_time_rules_match_their_definition(offset: float, max_age: float,
                                            max_future: float) -> None:
