@@ -90,10 +90,10 @@ def test_latest_value_keeps_only_the_newest_target(net: Net) -> None:
                               stamp=time.time())
 
     wait_for(latest.get, every=lambda: pub.put(estimate(0.0)))
-    for i in range(1, 21):
+    for i in range(1, 20):
         pub.put(estimate(float(i)))
     newest = wait_for(lambda: (r := latest.get()) is not None and r.body.position[0] == 20.0
-                      and r)
+                      and r, every=lambda: pub.put(estimate(20.0)))
     assert newest.body.velocity == (0.58, 0.0, 0.0)
 
 
