@@ -527,6 +527,30 @@ class Publisher(_Declared, Generic[B]):
         self._envelope: type[Envelope[B]] = Envelope[body_type]  # type: ignore[valid-type]
         self._headers = headers
 
+    @property
+    def matched(self) -> bool:
+        """Whether a subscriber of this key is known now (anywhere on the network)."""
+        entity = self._entity
+        if entity is None:
+            return False
+        with _zenoh_errors("matching status"):
+            status = entity.matching_status
+        # zenoh 1.10 returns a MatchingStatus (always truthy; its stub says bool)
+        return bool(getattr(status, "matching", status))
+
+    def wait_matched(self, timeout_s: float) -> bool:
+        """Wait up to ``timeout_s`` for a subscriber of this key to be known.
+
+        A session that has just opened does not know the others' subscriptions yet: a
+        one-shot sender (an operator's command) waits for this before its put, or the
+        put may reach nobody."""
+        deadline = time.monotonic() + timeout_s
+        while not self.matched:
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.005)
+        return True
+
     def envelope(self, body: B) -> bytes:
         """The encoded envelope of ``body`` with the next header (for a query's answer)."""
         with self._headers.lock:

@@ -11,7 +11,7 @@ import pytest
 from protocol.channels import BoundedQueue, LatestByKey, LatestValue
 from protocol.encoding import encode
 from protocol.errors import InvalidKeyError, ProtocolError, TransportError
-from protocol.keys import GCS, KeyKind, MissionKeys, uav_sender
+from protocol.keys import GCS, OPERATOR, KeyKind, MissionKeys, uav_sender
 from protocol.messages import (
     Command,
     CommandKind,
@@ -377,3 +377,19 @@ def test_zenoh_settings_errors_name_the_field(overrides: list[str], words: str) 
 
     with pytest.raises(SettingsError, match=words):
         load_settings(ZenohSettings, None, overrides)
+
+
+def test_a_one_shot_sender_waits_until_its_key_is_matched(net: Net) -> None:
+    uav = net.listener(uav_sender(4))
+    operator = net.connector(OPERATOR)
+    pub = operator.publisher(KEYS.command(4), Command)
+    assert not pub.wait_matched(0.2)  # nobody listens to cmd/4 yet
+    commands: BoundedQueue[Received[Command]] = BoundedQueue()
+    uav.subscribe(KEYS.command(4), Command, commands.put)
+    assert pub.wait_matched(5.0)
+    pub.put(Command(command_id=new_command_id(), kind=CommandKind.LAND, uav_id=4))
+    got = commands.get(timeout=5.0)  # one put, no retries: it was matched
+    assert got is not None and got.body.kind is CommandKind.LAND
+    assert got.header.sender == OPERATOR
+    pub.close()
+    assert not pub.matched
