@@ -84,7 +84,8 @@ class ZenohSettings(BaseModel):
     )
     lease_ms: int | None = Field(
         default=None, ge=500, le=600_000,
-        description="a silent session is declared gone after this, ms (None: Zenoh's 10 s)",
+        description="the lease this process announces: silent this long, the others declare "
+        "it gone, ms (None: Zenoh's 10 s)",
     )
     query_timeout_s: float = Field(
         default=2.0, gt=0.0, le=60.0, description="default deadline of a fetch (plan), s"
