@@ -642,10 +642,11 @@ class PlanServer(_Declared):
             return self._plan
 
     def set(self, plan: PlanMessage) -> None:
-        """Make ``plan`` current and publish it."""
+        """Make ``plan`` current and publish it (under one lock: the last plan set is both
+        the last published and the one queries get)."""
         with self._lock:
             self._plan = plan
-        self._publisher.put(plan)
+            self._publisher.put(plan)
 
     def _answer(self, query: zenoh.Query) -> None:
         plan = self.plan
