@@ -31,12 +31,11 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from enum import StrEnum
-from pathlib import Path
 from types import TracebackType
 from typing import Any, Generic, Self, TypeVar
 
 import zenoh
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, FilePath, field_validator, model_validator
 
 from infoswarm.errors import ProtocolError
 from protocol.encoding import ENCODING, encode
@@ -74,7 +73,7 @@ class ZenohSettings(BaseModel):
     multicast_scouting: bool = Field(
         default=False, description="find peers by UDP multicast (off: explicit endpoints only)"
     )
-    config_file: Path | None = Field(
+    config_file: FilePath | None = Field(
         default=None, description="a Zenoh JSON5 config to start from (TLS, ACLs, ...)"
     )
     connect_timeout_s: float | None = Field(

@@ -98,7 +98,7 @@ def test_router_process_relays_clients_reports_tokens_and_stops_on_sigterm(
     [
         (["--listen", "not-an-endpoint"], "tcp/<host>:<port>"),
         ([], "a router needs at least one 'listen' endpoint"),
-        (["--config", "missing.json5"], "zenoh config failed"),
+        (["--config", "missing.json5"], "config_file = 'missing.json5': Path does not point"),
         (["--config", "missing.toml"], "file not found"),
         (["--config", "a.json5", "--zenoh-config", "b.json5"], "give the Zenoh config once"),
     ],
@@ -125,3 +125,12 @@ def test_deploy_router_config_loads_and_our_endpoints_replace_its_own() -> None:
         assert uav.routers()
     finally:
         net.close_all()
+
+
+def test_router_refuses_a_zenoh_config_zenoh_cannot_read(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    bad = tmp_path / "router.json5"
+    bad.write_text("{ mode: 'router', listen: { endpoints: 7447 } }", encoding="utf-8")
+    assert main(["router", "--config", str(bad)]) == 2
+    assert "zenoh config failed" in capsys.readouterr().err
