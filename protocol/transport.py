@@ -31,12 +31,11 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from enum import StrEnum
-from pathlib import Path
 from types import TracebackType
 from typing import Any, Generic, Self, TypeVar
 
 import zenoh
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, FilePath, field_validator, model_validator
 
 from infoswarm.errors import ProtocolError
 from protocol.encoding import ENCODING, encode
@@ -74,7 +73,7 @@ class ZenohSettings(BaseModel):
     multicast_scouting: bool = Field(
         default=False, description="find peers by UDP multicast (off: explicit endpoints only)"
     )
-    config_file: Path | None = Field(
+    config_file: FilePath | None = Field(
         default=None, description="a Zenoh JSON5 config to start from (TLS, ACLs, ...)"
     )
     connect_timeout_s: float | None = Field(
@@ -84,7 +83,8 @@ class ZenohSettings(BaseModel):
     )
     lease_ms: int | None = Field(
         default=None, ge=500, le=600_000,
-        description="a silent session is declared gone after this, ms (None: Zenoh's 10 s)",
+        description="the lease this process announces: silent this long, the others declare "
+        "it gone, ms (None: Zenoh's 10 s)",
     )
     query_timeout_s: float = Field(
         default=2.0, gt=0.0, le=60.0, description="default deadline of a fetch (plan), s"
@@ -116,13 +116,19 @@ class ZenohSettings(BaseModel):
 
 
 class Qos(StrEnum):
-    """How a publisher's messages travel."""
+    """How a publisher's messages travel (both over Zenoh's reliable links).
+
+    Neither ever blocks the sender on the network: under congestion Zenoh drops a message
+    after waiting at most ``wait_before_drop`` (1 ms by default) for room in its queue,
+    where ``BLOCK`` could stall a 50 Hz loop for up to ``wait_before_close`` (5 s). What
+    is lost is recovered above: a state is replaced 20 ms later, a command is
+    acknowledged (the ground service sees no ack and says so), the plan is fetched again.
+    """
 
     STREAM = "stream"
-    """States at the control rate: never block the sender (drop under congestion), no
-    batching delay. A lost state is replaced by the next one 20 ms later."""
+    """States, status, the target: priority DATA, express (no batching delay)."""
     CONTROL = "control"
-    """Plan, target, commands, acks, status: block rather than drop, higher priority."""
+    """Plan, commands, acks: priority INTERACTIVE_HIGH, its own queue ahead of the states."""
 
 
 class SessionState(StrEnum):
@@ -310,9 +316,7 @@ class Transport(_ClosedOnExit):
             zpub = session.declare_publisher(
                 key,
                 encoding=ENCODING,
-                congestion_control=(
-                    zenoh.CongestionControl.DROP if stream else zenoh.CongestionControl.BLOCK
-                ),
+                congestion_control=zenoh.CongestionControl.DROP,
                 priority=zenoh.Priority.DATA if stream else zenoh.Priority.INTERACTIVE_HIGH,
                 express=stream,
             )
@@ -523,6 +527,30 @@ class Publisher(_Declared, Generic[B]):
         self._envelope: type[Envelope[B]] = Envelope[body_type]  # type: ignore[valid-type]
         self._headers = headers
 
+    @property
+    def matched(self) -> bool:
+        """Whether a subscriber of this key is known now (anywhere on the network)."""
+        entity = self._entity
+        if entity is None:
+            return False
+        with _zenoh_errors("matching status"):
+            status = entity.matching_status
+        # zenoh 1.10 returns a MatchingStatus (always truthy; its stub says bool)
+        return bool(getattr(status, "matching", status))
+
+    def wait_matched(self, timeout_s: float) -> bool:
+        """Wait up to ``timeout_s`` for a subscriber of this key to be known.
+
+        A session that has just opened does not know the others' subscriptions yet: a
+        one-shot sender (an operator's command) waits for this before its put, or the
+        put may reach nobody."""
+        deadline = time.monotonic() + timeout_s
+        while not self.matched:
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.005)
+        return True
+
     def envelope(self, body: B) -> bytes:
         """The encoded envelope of ``body`` with the next header (for a query's answer)."""
         with self._headers.lock:
@@ -613,10 +641,11 @@ class PlanServer(_Declared):
             return self._plan
 
     def set(self, plan: PlanMessage) -> None:
-        """Make ``plan`` current and publish it."""
+        """Make ``plan`` current and publish it (under one lock: the last plan set is both
+        the last published and the one queries get)."""
         with self._lock:
             self._plan = plan
-        self._publisher.put(plan)
+            self._publisher.put(plan)
 
     def _answer(self, query: zenoh.Query) -> None:
         plan = self.plan
