@@ -88,6 +88,7 @@ MODE_RETRY_S = 1.0  # a refused or unanswered mode request is asked again after 
 AIRBORNE_ALT_M = 1.0  # above home: airborne, when the autopilot does not say
 TAKEOFF_REACHED_M = 0.5  # the takeoff is done within this of its altitude
 ACKS_KEPT = 128  # answered command ids remembered (a repeated command gets the same ack)
+LATENCY_WINDOW = 500  # 10 s at 50 Hz
 
 
 class Companion:
@@ -116,7 +117,8 @@ class Companion:
         self.lifecycle.on_transition(self._on_transition)
         self.worker = CommandWorker(link, settings.mavlink.flavour, mono)
         self.counters: Counter[str] = Counter()
-        self.latency_s: deque[float] = deque(maxlen=10_000)  # fix received -> setpoint sent
+        # position received -> setpoint sent, the last LATENCY_WINDOW setpoints (status: p50/p99)
+        self.latency_s: deque[float] = deque(maxlen=LATENCY_WINDOW)
         self._target_watch = TargetWatch(fs)
         self._ground_watch = GroundWatch(fs)
         self._link_watch = LinkWatch(fs)
@@ -142,19 +144,21 @@ class Companion:
         self._status_due = 0.0
         self._last_fix_at = -1.0
         self._published_fix = -1.0
+        self._tick_fix_at = -1.0  # the fix the last tick used
 
     # ---- the loop -----------------------------------------------------------------------
 
     def run(self, stop: threading.Event) -> None:
-        """Tick on every new position (at most once per half period) or every period."""
+        """Tick on every new position, or 1.5 periods after the last tick without one.
+
+        Positions come at the control rate (the link asks for them so), and a tick right on
+        a position keeps the latency from it to its setpoint small; ticks are never closer
+        than a quarter period, so a burst of positions cannot speed the stream up.
+        """
         last_tick = self._mono()
         while not stop.is_set():
-            deadline = last_tick + self.period
-            fix = self.link.telemetry().fix
-            after = fix.received_at if fix is not None else -1.0
-            self.link.wait_for_position(after, max(0.0, deadline - self._mono()))
-            now = self._mono()
-            early = last_tick + 0.5 * self.period - now
+            self.link.wait_for_position(self._tick_fix_at, 1.5 * self.period)
+            early = last_tick + 0.25 * self.period - self._mono()
             if early > 0:
                 time.sleep(early)
             last_tick = self._mono()
@@ -177,6 +181,7 @@ class Companion:
         now, wall = self._mono(), self._wall()
         tel = self.link.telemetry()
         self._mode = tel.mode
+        self._tick_fix_at = tel.fix.received_at if tel.fix is not None else -1.0
         self._take_inputs()
         for done in self.worker.finished():
             self._job_done(done, tel)
@@ -548,8 +553,7 @@ class Companion:
             return
         velocity, yaw = self._setpoint(wall, own)
         guarded = guard_setpoint(
-            np.array(velocity), yaw, np.array(own.position), self.settings.limits,
-            self.settings.geofence,
+            velocity, yaw, own.position, self.settings.limits, self.settings.geofence
         )
         if guarded is None:
             self.counters["setpoints_refused"] += 1
@@ -560,8 +564,7 @@ class Companion:
                                     yaw_enu_to_ned(guarded.yaw_enu))
         sent = self._mono()
         self.counters["setpoints_sent"] += 1
-        v = guarded.velocity_enu
-        self._reference = (float(v[0]), float(v[1]), float(v[2]))
+        self._reference = guarded.velocity_enu
         if own.fix_at > self._last_fix_at:
             self._last_fix_at = own.fix_at
             self.latency_s.append(sent - own.fix_at)
@@ -624,6 +627,10 @@ class Companion:
         counters["mavlink_messages"] = tel.messages
         counters["mavlink_bad_data"] = tel.bad_data
         counters.update(self.wire.dropped())
+        if self.latency_s:
+            p50, p99 = np.percentile(np.fromiter(self.latency_s, float), [50, 99])
+            counters["latency_p50_us"] = max(0, round(p50 * 1e6))
+            counters["latency_p99_us"] = max(0, round(p99 * 1e6))
         self.wire.publish_status(UavStatus(
             uav_id=self.settings.uav_id,
             lifecycle=self.lifecycle.phase,

@@ -18,13 +18,14 @@ frames, and this module is the only code that knows them:
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numpy as np
-import numpy.typing as npt
 import pymap3d
 
-Vector = npt.NDArray[np.float64]
+Vec3 = tuple[float, float, float]
+"""Plain floats: this runs on every control tick, where small numpy arrays cost more than
+the arithmetic. Any sequence of three numbers (a numpy array too) is accepted."""
 
 
 @dataclass(frozen=True)
@@ -42,17 +43,15 @@ class GeodeticOrigin:
             raise ValueError(f"origin altitude must be finite: {self}")
 
 
-def geodetic_to_enu(lat_deg: float, lon_deg: float, alt_m: float, origin: GeodeticOrigin) -> Vector:
-    """A geodetic point as ENU metres about ``origin``, shape (3,)."""
+def geodetic_to_enu(lat_deg: float, lon_deg: float, alt_m: float, origin: GeodeticOrigin) -> Vec3:
+    """A geodetic point as ENU metres about ``origin``."""
     e, n, u = pymap3d.geodetic2enu(
         lat_deg, lon_deg, alt_m, origin.lat_deg, origin.lon_deg, origin.alt_m
     )
-    return np.array([e, n, u], dtype=np.float64)
+    return float(e), float(n), float(u)
 
 
-def enu_to_geodetic(
-    p_enu: Vector, origin: GeodeticOrigin
-) -> tuple[float, float, float]:
+def enu_to_geodetic(p_enu: Sequence[float], origin: GeodeticOrigin) -> Vec3:
     """The inverse of :func:`geodetic_to_enu`: ``(lat_deg, lon_deg, alt_m)``."""
     lat, lon, alt = pymap3d.enu2geodetic(
         float(p_enu[0]), float(p_enu[1]), float(p_enu[2]),
@@ -61,14 +60,14 @@ def enu_to_geodetic(
     return float(lat), float(lon), float(alt)
 
 
-def enu_to_ned(v: Vector) -> Vector:
+def enu_to_ned(v: Sequence[float]) -> Vec3:
     """An ENU vector in NED: ``(north, east, down) = (y, x, -z)``."""
-    return np.array([v[1], v[0], -v[2]], dtype=np.float64)
+    return float(v[1]), float(v[0]), -float(v[2])
 
 
-def ned_to_enu(v: Vector) -> Vector:
+def ned_to_enu(v: Sequence[float]) -> Vec3:
     """A NED vector in ENU: ``(east, north, up) = (e, n, -d)``."""
-    return np.array([v[1], v[0], -v[2]], dtype=np.float64)
+    return float(v[1]), float(v[0]), -float(v[2])
 
 
 def wrap_pi(angle: float) -> float:

@@ -15,69 +15,67 @@ The lifecycle's part (only a streaming phase sends) is the daemon's ``SetpointGa
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-
-import numpy as np
-import numpy.typing as npt
 
 from companion.settings import GeofenceSettings, LimitSettings
 
-Vector = npt.NDArray[np.float64]
+Vec3 = tuple[float, float, float]
 
 
 @dataclass(frozen=True)
 class GuardedSetpoint:
-    velocity_enu: Vector  # m/s, shape (3,)
+    velocity_enu: Vec3  # m/s
     yaw_enu: float  # rad
     clamped: bool  # the guard changed the velocity
 
 
-def _all_finite(*values: Vector | float) -> bool:
-    return all(bool(np.all(np.isfinite(v))) for v in values)
-
-
-def limit_velocity(v: Vector, limits: LimitSettings) -> Vector:
+def limit_velocity(v: Vec3, limits: LimitSettings) -> Vec3:
     """Climb/descent rate and speed limits; the direction is kept."""
-    out = np.array(v, dtype=np.float64)
-    if out[2] > limits.max_climb_m_s:
-        out *= limits.max_climb_m_s / out[2]
-    elif out[2] < -limits.max_descent_m_s:
-        out *= -limits.max_descent_m_s / out[2]
-    speed = float(np.linalg.norm(out))
+    x, y, z = v
+    scale = 1.0
+    if z > limits.max_climb_m_s:
+        scale = limits.max_climb_m_s / z
+    elif z < -limits.max_descent_m_s:
+        scale = -limits.max_descent_m_s / z
+    speed = math.sqrt(x * x + y * y + z * z) * scale
     if speed > limits.max_speed_m_s:
-        out *= limits.max_speed_m_s / speed
-    return out
+        scale *= limits.max_speed_m_s / speed
+    return (x * scale, y * scale, z * scale) if scale != 1.0 else v
 
 
-def fence_velocity(v: Vector, p: Vector, fence: GeofenceSettings) -> Vector:
+def fence_velocity(v: Vec3, p: Sequence[float], fence: GeofenceSettings) -> Vec3:
     """Remove the part of ``v`` that would carry ``p`` over a fence boundary."""
     if not fence.enabled:
         return v
-    out = np.array(v, dtype=np.float64)
+    x, y, z = v
     t = fence.lookahead_s
-    up_room = max(0.0, fence.ceiling_m - float(p[2]))
-    down_room = max(0.0, float(p[2]) - fence.floor_m)
-    out[2] = min(out[2], up_room / t) if out[2] > 0 else max(out[2], -down_room / t)
-    r = math.hypot(float(p[0]), float(p[1]))
+    if z > 0:
+        z = min(z, max(0.0, fence.ceiling_m - p[2]) / t)
+    else:
+        z = max(z, -max(0.0, p[2] - fence.floor_m) / t)
+    r = math.hypot(p[0], p[1])
     if r > 1e-9:
-        radial = np.array([p[0] / r, p[1] / r, 0.0])
-        outward = float(out @ radial)
+        ux, uy = p[0] / r, p[1] / r
+        outward = x * ux + y * uy
         allowed = max(0.0, fence.radius_m - r) / t
         if outward > allowed:
-            out -= (outward - allowed) * radial
-    return out
+            x -= (outward - allowed) * ux
+            y -= (outward - allowed) * uy
+    return (x, y, z)
 
 
 def guard_setpoint(
-    velocity_enu: Vector,
+    velocity_enu: Sequence[float],
     yaw_enu: float,
-    position_enu: Vector,
+    position_enu: Sequence[float],
     limits: LimitSettings,
     fence: GeofenceSettings,
 ) -> GuardedSetpoint | None:
     """The setpoint that may be sent, or None when nothing may (a non-finite input)."""
-    if not _all_finite(velocity_enu, yaw_enu, position_enu):
+    v = (float(velocity_enu[0]), float(velocity_enu[1]), float(velocity_enu[2]))
+    p = (float(position_enu[0]), float(position_enu[1]), float(position_enu[2]))
+    if not all(math.isfinite(c) for c in (*v, *p, yaw_enu)):
         return None
-    v = fence_velocity(limit_velocity(velocity_enu, limits), position_enu, fence)
-    clamped = not np.array_equal(v, velocity_enu)
-    return GuardedSetpoint(velocity_enu=v, yaw_enu=float(yaw_enu), clamped=clamped)
+    out = fence_velocity(limit_velocity(v, limits), p, fence)
+    return GuardedSetpoint(velocity_enu=out, yaw_enu=float(yaw_enu), clamped=out != v)

@@ -38,14 +38,11 @@ def own_state(tel: Telemetry, origin: GeodeticOrigin) -> OwnState | None:
     fix = tel.fix
     if fix is None:
         return None
-    p = geodetic_to_enu(fix.lat_deg, fix.lon_deg, fix.alt_m, origin)
-    v = ned_to_enu(fix.velocity_ned)
     yaw_ned = tel.yaw_ned if tel.yaw_ned is not None else fix.heading_ned
-    yaw = yaw_ned_to_enu(yaw_ned) if yaw_ned is not None else 0.0
     return OwnState(
-        position=(float(p[0]), float(p[1]), float(p[2])),
-        velocity=(float(v[0]), float(v[1]), float(v[2])),
-        yaw=yaw,
+        position=geodetic_to_enu(fix.lat_deg, fix.lon_deg, fix.alt_m, origin),
+        velocity=ned_to_enu(fix.velocity_ned),
+        yaw=yaw_ned_to_enu(yaw_ned) if yaw_ned is not None else 0.0,
         fix_at=fix.received_at,
     )
 

@@ -12,14 +12,12 @@ autopilot acknowledges or the deadline passes, so the daemon calls them off its 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import IntEnum, StrEnum
 from typing import Protocol
 
-import numpy as np
-import numpy.typing as npt
-
-Vector = npt.NDArray[np.float64]
+Vec3 = tuple[float, float, float]
 
 
 class FlightMode(StrEnum):
@@ -54,7 +52,7 @@ class GeodeticFix:
     lon_deg: float
     alt_m: float  # AMSL
     relative_alt_m: float  # above home
-    velocity_ned: Vector  # m/s
+    velocity_ned: Vec3  # m/s
     heading_ned: float | None  # rad, None when the autopilot does not know it
     received_at: float  # monotonic seconds, on the link's receive thread
 
@@ -121,7 +119,7 @@ class VehicleLink(Protocol):
     def set_mode(self, mode: FlightMode) -> CommandResult:
         """OFFBOARD, HOLD, LAND or RETURN."""
 
-    def send_velocity_ned(self, velocity_ned: Vector, yaw_ned: float) -> None:
+    def send_velocity_ned(self, velocity_ned: Sequence[float], yaw_ned: float) -> None:
         """One setpoint: velocity (m/s, NED) and yaw (rad, NED); raises on non-finite."""
 
     def close(self) -> None: ...

@@ -22,12 +22,10 @@ import math
 import os
 import threading
 import time
-from collections.abc import Callable
-from dataclasses import replace
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from enum import StrEnum
 from typing import Any
-
-import numpy as np
 
 from companion.errors import LinkClosedError
 from companion.link.base import (
@@ -37,7 +35,6 @@ from companion.link.base import (
     GeodeticFix,
     LandedState,
     Telemetry,
-    Vector,
 )
 from companion.link.modes import decode_mode, is_armed, set_mode_params
 from companion.settings import Flavour, MavlinkSettings
@@ -65,10 +62,6 @@ _ACK_RESULTS = {
     mav.MAV_RESULT_ACCEPTED: CommandOutcome.ACCEPTED,
     mav.MAV_RESULT_IN_PROGRESS: CommandOutcome.ACCEPTED,
 }
-_STREAMS = (  # message id -> wanted at the telemetry rate
-    mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
-    mav.MAVLINK_MSG_ID_ATTITUDE,
-)
 
 
 class LinkState(StrEnum):
@@ -77,8 +70,27 @@ class LinkState(StrEnum):
     CLOSED = "closed"
 
 
-def _noop_position_hook(fix: GeodeticFix) -> None:
-    del fix
+ATTITUDE_HZ = 10.0  # the yaw is needed only as a fallback (the law faces the target)
+
+
+@dataclass
+class _Live:
+    """What the receive thread keeps (under the link's lock); frozen into Telemetry."""
+
+    system_id: int | None = None
+    heartbeat_at: float | None = None
+    heard_at: float | None = None
+    fix: GeodeticFix | None = None
+    yaw_ned: float | None = None
+    mode: FlightMode = FlightMode.UNKNOWN
+    custom_mode: int = 0
+    armed: bool = False
+    landed: LandedState = LandedState.UNDEFINED
+    messages: int = 0
+    bad_data: int = 0
+
+    def freeze(self) -> Telemetry:
+        return Telemetry(**vars(self))
 
 
 class MavlinkLink:
@@ -99,17 +111,19 @@ class MavlinkLink:
         self._stop = threading.Event()
         self._send_lock = threading.Lock()
         self._command_lock = threading.Lock()
-        self._changed = threading.Condition()  # guards the fields below
-        self._tel = Telemetry(
-            system_id=settings.target_system, heartbeat_at=None, heard_at=None, fix=None,
-            yaw_ned=None, mode=FlightMode.UNKNOWN, custom_mode=0, armed=False,
-            landed=LandedState.UNDEFINED, messages=0, bad_data=0,
-        )
+        # The receive thread writes _live under _lock; telemetry() copies it into an immutable
+        # Telemetry (cached until the next change). Waiters sleep on one of two conditions, so
+        # that the control loop wakes on positions only, not on every message.
+        self._lock = threading.Lock()
+        self._position_cv = threading.Condition(self._lock)
+        self._event_cv = threading.Condition(self._lock)  # heartbeats, acks, closing
+        self._live = _Live(system_id=settings.target_system)
+        self._version = 0
+        self._snapshot: tuple[int, Telemetry] | None = None
         self._acks: dict[int, tuple[int, int]] = {}  # command -> (result, serial)
         self._ack_serial = 0
         self._streams_requested = False
         self._started = clock()
-        self.position_hook: Callable[[GeodeticFix], None] = _noop_position_hook
         self.setpoints_sent = 0
         self.handler_errors = 0
 
@@ -141,8 +155,9 @@ class MavlinkLink:
             with contextlib.suppress(OSError):
                 self._conn.close()
         self._state = LinkState.CLOSED
-        with self._changed:
-            self._changed.notify_all()
+        with self._lock:
+            self._position_cv.notify_all()
+            self._event_cv.notify_all()
 
     def _open(self) -> Any:
         s = self._settings
@@ -165,7 +180,7 @@ class MavlinkLink:
                 self._send_heartbeat()
                 next_heartbeat = now + self._settings.heartbeat_period_s
             try:
-                msg = self._conn.recv_match(blocking=True, timeout=0.05)
+                self._receive(timeout_s=0.05)
             except OSError as exc:
                 log.warning("MAVLink receive failed (%s); reopening in %.1f s", exc, backoff)
                 if self._stop.wait(backoff):
@@ -174,14 +189,29 @@ class MavlinkLink:
                 self._reopen()
                 continue
             backoff = 0.1
-            if msg is None:
-                continue
+
+    def _receive(self, timeout_s: float) -> None:
+        """Wait for bytes (any pymavlink transport), then handle every message in them.
+
+        Reads with the connection's own ``recv`` (which also learns a UDP client's address)
+        and parses with its MAVLink object, without pymavlink's per-message bookkeeping
+        (``recv_match``), which costs more than the parsing on a 50 Hz link.
+        """
+        conn = self._conn
+        data = conn.recv()
+        if not data:
+            conn.select(timeout_s)
+            return
+        now = self._clock()
+        msg = conn.mav.parse_char(data)
+        while msg is not None:
             try:
-                self._handle(msg, self._clock())
+                self._handle(msg, now)
             except Exception:  # a malformed message must not end the receive thread
                 self.handler_errors += 1
                 if self.handler_errors == 1:
                     log.exception("MAVLink message handler failed (logged once)")
+            msg = conn.mav.parse_char(b"")
 
     def _reopen(self) -> None:
         with contextlib.suppress(OSError):
@@ -193,94 +223,105 @@ class MavlinkLink:
 
     def _handle(self, msg: Any, now: float) -> None:
         kind = msg.get_type()
+        live = self._live
         if kind == "BAD_DATA":
-            with self._changed:
-                self._tel = replace(self._tel, bad_data=self._tel.bad_data + 1)
+            with self._lock:
+                live.bad_data += 1
+                self._version += 1
             return
         src = msg.get_srcSystem()
-        if kind == "HEARTBEAT" and self._tel.system_id is None:
-            if msg.autopilot == mav.MAV_AUTOPILOT_INVALID or msg.type == mav.MAV_TYPE_GCS:
+        if live.system_id is None:
+            if kind != "HEARTBEAT" or msg.autopilot == mav.MAV_AUTOPILOT_INVALID or (
+                    msg.type == mav.MAV_TYPE_GCS):
                 return
-            with self._changed:
-                self._tel = replace(self._tel, system_id=src)
+            live.system_id = src
             log.info("autopilot found: system %d on %s", src, self._settings.url)
-        if src != self._tel.system_id:
+        if src != live.system_id:
             return
-        tel = replace(self._tel, heard_at=now, messages=self._tel.messages + 1)
-        fix: GeodeticFix | None = None
-        if kind == "HEARTBEAT":
-            if msg.get_srcComponent() != mav.MAV_COMP_ID_AUTOPILOT1:
-                return
-            tel = replace(
-                tel, heartbeat_at=now, custom_mode=msg.custom_mode, armed=is_armed(msg.base_mode),
-                mode=decode_mode(self._settings.flavour, msg.base_mode, msg.custom_mode),
-            )
-        elif kind == "GLOBAL_POSITION_INT":
-            fix = GeodeticFix(
-                lat_deg=msg.lat * 1e-7, lon_deg=msg.lon * 1e-7, alt_m=msg.alt * 1e-3,
-                relative_alt_m=msg.relative_alt * 1e-3,
-                velocity_ned=np.array([msg.vx, msg.vy, msg.vz], dtype=np.float64) * 1e-2,
-                heading_ned=None if msg.hdg == 65535 else math.radians(msg.hdg * 1e-2),
-                received_at=now,
-            )
-            tel = replace(tel, fix=fix)
-        elif kind == "ATTITUDE":
-            tel = replace(tel, yaw_ned=float(msg.yaw))
-        elif kind == "EXTENDED_SYS_STATE":
-            try:
-                landed = LandedState(msg.landed_state)
-            except ValueError:
-                landed = LandedState.UNDEFINED
-            tel = replace(tel, landed=landed)
-        ack_for_us = kind == "COMMAND_ACK" and getattr(msg, "target_system", 0) in (
-            0, self._settings.source_system)
-        with self._changed:
-            if ack_for_us:
+        with self._lock:
+            self._version += 1
+            live.heard_at = now
+            live.messages += 1
+            if kind == "GLOBAL_POSITION_INT":
+                live.fix = GeodeticFix(
+                    lat_deg=msg.lat * 1e-7, lon_deg=msg.lon * 1e-7, alt_m=msg.alt * 1e-3,
+                    relative_alt_m=msg.relative_alt * 1e-3,
+                    velocity_ned=(msg.vx * 1e-2, msg.vy * 1e-2, msg.vz * 1e-2),
+                    heading_ned=None if msg.hdg == 65535 else math.radians(msg.hdg * 1e-2),
+                    received_at=now,
+                )
+                self._position_cv.notify_all()
+            elif kind == "ATTITUDE":
+                live.yaw_ned = float(msg.yaw)
+            elif kind == "HEARTBEAT":
+                if msg.get_srcComponent() != mav.MAV_COMP_ID_AUTOPILOT1:
+                    return
+                live.heartbeat_at = now
+                live.custom_mode = msg.custom_mode
+                live.armed = is_armed(msg.base_mode)
+                live.mode = decode_mode(self._settings.flavour, msg.base_mode, msg.custom_mode)
+                self._event_cv.notify_all()
+            elif kind == "EXTENDED_SYS_STATE":
+                try:
+                    live.landed = LandedState(msg.landed_state)
+                except ValueError:
+                    live.landed = LandedState.UNDEFINED
+            elif kind == "COMMAND_ACK" and getattr(msg, "target_system", 0) in (
+                    0, self._settings.source_system):
                 self._ack_serial += 1
                 self._acks[msg.command] = (msg.result, self._ack_serial)
-            self._tel = tel
-            self._changed.notify_all()
+                self._event_cv.notify_all()
         if kind == "HEARTBEAT" and not self._streams_requested:
             self._request_streams()
-        if fix is not None:
-            self.position_hook(fix)
 
     def _request_streams(self) -> None:
-        """Ask for position and attitude at the control rate (fire and forget)."""
+        """Position at the control rate, attitude slower, no local position (unused here):
+        fewer messages to parse on a small computer. Fire and forget."""
         self._streams_requested = True
-        interval_us = 1e6 / self._telemetry_hz
-        for msg_id in _STREAMS:
-            self._send_command_long(mav.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_us)
+        for msg_id, hz in (
+            (mav.MAVLINK_MSG_ID_GLOBAL_POSITION_INT, self._telemetry_hz),
+            (mav.MAVLINK_MSG_ID_ATTITUDE, ATTITUDE_HZ),
+        ):
+            self._send_command_long(mav.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / hz)
+        self._send_command_long(
+            mav.MAV_CMD_SET_MESSAGE_INTERVAL, mav.MAVLINK_MSG_ID_LOCAL_POSITION_NED, -1.0
+        )
 
     # ---- reading ------------------------------------------------------------------------
 
     def telemetry(self) -> Telemetry:
-        return self._tel  # immutable; replaced whole under the lock
+        with self._lock:
+            cached = self._snapshot
+            if cached is not None and cached[0] == self._version:
+                return cached[1]
+            tel = self._live.freeze()
+            self._snapshot = (self._version, tel)
+            return tel
+
+    def _wait(self, cv: threading.Condition, done: Callable[[], bool], timeout_s: float) -> bool:
+        deadline = self._clock() + timeout_s
+        with self._lock:
+            while not done():
+                left = deadline - self._clock()
+                if left <= 0 or self._state is not LinkState.OPEN:
+                    return False
+                cv.wait(left)
+        return True
 
     def wait_for_heartbeat(self, timeout_s: float) -> bool:
-        deadline = self._clock() + timeout_s
-        with self._changed:
-            while self._tel.heartbeat_at is None:
-                left = deadline - self._clock()
-                if left <= 0 or self._state is not LinkState.OPEN:
-                    return False
-                self._changed.wait(left)
-        return True
+        return self._wait(self._event_cv, lambda: self._live.heartbeat_at is not None, timeout_s)
 
     def wait_for_position(self, after: float, timeout_s: float) -> bool:
-        deadline = self._clock() + timeout_s
-        with self._changed:
-            while self._tel.fix is None or self._tel.fix.received_at <= after:
-                left = deadline - self._clock()
-                if left <= 0 or self._state is not LinkState.OPEN:
-                    return False
-                self._changed.wait(left)
-        return True
+        def newer() -> bool:
+            fix = self._live.fix
+            return fix is not None and fix.received_at > after
+
+        return self._wait(self._position_cv, newer, timeout_s)
 
     # ---- sending ------------------------------------------------------------------------
 
     def _target(self) -> tuple[int, int]:
-        return (self._tel.system_id or 1), mav.MAV_COMP_ID_AUTOPILOT1
+        return (self._live.system_id or 1), mav.MAV_COMP_ID_AUTOPILOT1
 
     def _send_heartbeat(self) -> None:
         with self._send_lock:
@@ -295,7 +336,7 @@ class MavlinkLink:
         with self._send_lock:
             self._conn.mav.command_long_send(system, component, command, confirmation, *p)
 
-    def send_velocity_ned(self, velocity_ned: Vector, yaw_ned: float) -> None:
+    def send_velocity_ned(self, velocity_ned: Sequence[float], yaw_ned: float) -> None:
         if self._state is not LinkState.OPEN:
             raise LinkClosedError(f"link {self._settings.url} is {self._state}")
         vn, ve, vd = (float(c) for c in velocity_ned)
@@ -313,16 +354,16 @@ class MavlinkLink:
     # ---- commands -----------------------------------------------------------------------
 
     def _command(self, name: str, command: int, *params: float) -> CommandResult:
-        if self._state is not LinkState.OPEN or self._tel.heartbeat_at is None:
+        if self._state is not LinkState.OPEN or self._live.heartbeat_at is None:
             return CommandResult(name, CommandOutcome.NOT_CONNECTED, "no autopilot heard")
         s = self._settings
         with self._command_lock:
             for attempt in range(s.command_attempts):
-                with self._changed:
+                with self._lock:
                     serial_before = self._ack_serial
                 self._send_command_long(command, *params, confirmation=attempt)
                 deadline = self._clock() + s.command_timeout_s
-                with self._changed:
+                with self._lock:
                     while True:
                         ack = self._acks.get(command)
                         if ack is not None and ack[1] > serial_before:
@@ -334,7 +375,7 @@ class MavlinkLink:
                         left = deadline - self._clock()
                         if left <= 0 or self._stop.is_set():
                             break
-                        self._changed.wait(left)
+                        self._event_cv.wait(left)
         return CommandResult(
             name, CommandOutcome.TIMEOUT,
             f"no COMMAND_ACK in {s.command_attempts} x {s.command_timeout_s} s",
@@ -351,7 +392,7 @@ class MavlinkLink:
         if not (math.isfinite(altitude_m) and altitude_m > 0):
             return CommandResult("takeoff", CommandOutcome.REJECTED, f"altitude {altitude_m}")
         if self._settings.flavour is Flavour.PX4:
-            fix = self._tel.fix
+            fix = self._live.fix
             if fix is None:
                 return CommandResult("takeoff", CommandOutcome.REJECTED, "no position yet")
             amsl = fix.alt_m - fix.relative_alt_m + altitude_m  # PX4: param7 is AMSL

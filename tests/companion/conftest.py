@@ -1,4 +1,4 @@
-"""Fixtures of the companion tests (the helpers are in ``companion_kit``).
+"""Fixtures of the companion tests (the helpers are in :mod:`companion.testing`).
 
 Everything a fixture opens (Zenoh sessions, companions, their links) is closed at the end
 of the test, failed or not.
@@ -14,7 +14,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))  # the tests import companion_kit
 
-from companion_kit import Network, RunningCompanion
+from companion.testing import Network, RunningCompanion
 
 
 @pytest.fixture

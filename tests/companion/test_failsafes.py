@@ -14,7 +14,10 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
-from companion_kit import (
+from pymavlink import mavutil
+
+from companion.lifecycle import Phase
+from companion.testing import (
     Ground,
     Network,
     RunningCompanion,
@@ -22,9 +25,6 @@ from companion_kit import (
     make_plan,
     still,
 )
-from pymavlink import mavutil
-
-from companion.lifecycle import Phase
 from protocol.messages import AckResult, CommandKind, Failsafe, Lifecycle
 from protocol.testing import wait_for
 from sim_bridge.mock import MockFleet, free_port_block

@@ -16,7 +16,11 @@ from typing import Any
 
 import numpy as np
 import pytest
-from companion_kit import (
+from pydantic import BaseModel, ValidationError
+
+from companion.frames import GeodeticOrigin, geodetic_to_enu
+from companion.lifecycle import Phase
+from companion.testing import (
     ORIGIN,
     Network,
     RunningCompanion,
@@ -25,10 +29,6 @@ from companion_kit import (
     settle,
     still,
 )
-from pydantic import BaseModel, ValidationError
-
-from companion.frames import GeodeticOrigin, geodetic_to_enu
-from companion.lifecycle import Phase
 from protocol.keys import GCS, uav_sender
 from protocol.messages import (
     AckResult,
@@ -214,7 +214,8 @@ def test_fuzz_in_flight_leaves_the_formation_alone(
 
     def error() -> float:
         t = fleet.truth(0)
-        return float(np.linalg.norm(geodetic_to_enu(t.lat, t.lon, t.alt, frame) - [0, 0, 3]))
+        p = geodetic_to_enu(t.lat, t.lon, t.alt, frame)
+        return float(np.linalg.norm(np.subtract(p, [0.0, 0.0, 3.0])))
 
     settle(error, 0.1, 1.0, 20.0)
     rng = random.Random(SEED + 1)

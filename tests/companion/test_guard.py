@@ -45,7 +45,7 @@ def test_speed_limit_keeps_direction() -> None:
 def test_limits_and_fence_hold(v: np.ndarray, p: np.ndarray, yaw: float) -> None:
     out = guard_setpoint(v, yaw, p, LIMITS, FENCE)
     assert out is not None
-    w = out.velocity_enu
+    w = np.array(out.velocity_enu)
     assert np.all(np.isfinite(w))
     assert np.linalg.norm(w) <= LIMITS.max_speed_m_s + 1e-9
     assert -LIMITS.max_descent_m_s - 1e-9 <= w[2] <= LIMITS.max_climb_m_s + 1e-9

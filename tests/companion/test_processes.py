@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from companion_kit import ORIGIN, Network, make_plan, settle, still
 
 from companion.frames import GeodeticOrigin, geodetic_to_enu
+from companion.testing import ORIGIN, Network, make_plan, settle, still
 from protocol.messages import AckResult, CommandKind, Failsafe, Lifecycle
 from protocol.testing import wait_for
 from sim_bridge.mock import MockFleet, free_port_block

@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from companion_kit import Network, make_plan, still
-
+from companion.testing import Network, make_plan, still
 from companion.wire import MissionWire
 from protocol.keys import uav_sender
 from protocol.messages import CommandKind, UavState

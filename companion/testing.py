@@ -1,9 +1,12 @@
-"""The companion tests' kit: real Zenoh on loopback, real UDP to mock vehicles.
+"""A ground side and companions on one machine, for tests, drills and benchmarks.
 
 The Zenoh network is the fleet's: a router (as ``infoswarm router`` runs it) with the
-ground side and every companion as clients, all on 127.0.0.1 with free ports. The test
-plays the ground service with the protocol's own transport (:class:`Ground`). Everything
-opened here is closed at the end of the test, failed or not.
+ground side and every companion as clients, all on 127.0.0.1 with free ports
+(:class:`Network`). :class:`Ground` plays the ground service with the protocol's own
+transport: the plan (and its queryable), the target estimate, commands and their acks,
+the UAVs' states and statuses, the ground's liveliness. :class:`RunningCompanion` runs the
+real daemon loop on a thread of this process. Whoever opens one closes it (``close``,
+``stop``), failed test or not.
 """
 
 from __future__ import annotations

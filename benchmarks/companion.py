@@ -1,0 +1,166 @@
+"""Benchmarks of the companion daemon (issue 5, "Speed"): prints medians and p99.
+
+One ``infoswarm companion`` process flies a mock vehicle in formation at 50 Hz, with five
+neighbours publishing their states at 50 Hz (from this process, over a Zenoh router on
+loopback), the target at 20 Hz. Per run of ``--seconds`` it measures:
+
+- latency, from a position message (GLOBAL_POSITION_INT) received by the link's thread
+  to the setpoint it produced sent (the daemon's own clock; p50 and p99 over the last 500
+  setpoints, read from its status);
+- CPU of the companion process, user + system time over the run, in % of one core
+  (``/proc/<pid>/stat``).
+
+Targets: latency p99 <= 5 ms; CPU <= 5 % of one core. Run::
+
+    .venv/bin/python benchmarks/companion.py [--runs 3] [--seconds 10]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+# this file is named like the package it measures: keep its folder off the import path
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).parent.resolve()]
+
+from companion.testing import ORIGIN, Network, make_plan, still  # noqa: E402
+from protocol.keys import uav_sender  # noqa: E402
+from protocol.messages import AckResult, CommandKind, Lifecycle, UavState  # noqa: E402
+from protocol.testing import wait_for  # noqa: E402
+from protocol.transport import Qos  # noqa: E402
+from sim_bridge.mock import MockFleet, free_port_block  # noqa: E402
+
+PREFIX = os.environ.get("COMPANION_PREFIX", "").split()  # e.g. a profiler
+NEIGHBOURS = 5
+OFFSETS = [(0.0, 0.0, 4.0), *[(6.0 * k, 8.0, 4.0) for k in range(1, NEIGHBOURS + 1)]]
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process so far (Linux)."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
+def thread_cpu(pid: int) -> dict[str, float]:
+    """CPU seconds per OS thread of a process (name from comm, tid appended)."""
+    out: dict[str, float] = {}
+    tick = os.sysconf("SC_CLK_TCK")
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            name = (task / "comm").read_text().strip()
+            fields = (task / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        out[f"{name}/{task.name}"] = (int(fields[11]) + int(fields[12])) / tick
+    return out
+
+
+def neighbours(network: Network, stop: threading.Event) -> threading.Thread:
+    """UAVs 1..5 hold their slots about the target and publish their states at 50 Hz."""
+    pubs = []
+    for uav in range(1, NEIGHBOURS + 1):
+        t = network.client(uav_sender(uav))
+        pubs.append((uav, t.publisher(t.keys.state(uav), UavState, Qos.STREAM)))
+
+    def loop() -> None:
+        next_at = time.monotonic()
+        while not stop.is_set():
+            now = time.time()
+            for uav, pub in pubs:
+                o = OFFSETS[uav]
+                pub.put(UavState(uav_id=uav, position=o, velocity=(0.0, 0.0, 0.0), yaw=0.0,
+                                 stamp=now))
+            next_at += 0.02
+            stop.wait(max(0.0, next_at - time.monotonic()))
+
+    thread = threading.Thread(target=loop, name="neighbours", daemon=True)
+    thread.start()
+    return thread
+
+
+def one_run(seconds: float) -> tuple[float, float, float]:
+    """(latency p50 ms, latency p99 ms, CPU %) of one companion flying with 5 neighbours."""
+    network = Network()
+    fleet = MockFleet.start(count=1, base_port=free_port_block(1))
+    stop = threading.Event()
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = Path(tmp) / "companion.toml"
+        cfg.write_text(
+            "[companion]\nmission = \"ctest\"\n[companion.zenoh]\nmode = \"client\"\n"
+            f"connect = [\"{network.net.endpoint}\"]\n[companion.origin]\n"
+            f"lat_deg = {ORIGIN.lat_deg}\nlon_deg = {ORIGIN.lon_deg}\nalt_m = {ORIGIN.alt_m}\n"
+        )
+        log = (Path(tmp) / "companion.log").open("wb")
+        proc = subprocess.Popen(
+            [*PREFIX, sys.executable, "-m", "infoswarm.cli", "companion", "--config", str(cfg),
+             "--uav-id", "0", "--sensor", "camera", "--mavlink",
+             f"udpin:127.0.0.1:{fleet.base_port}"],
+            stdout=log, stderr=subprocess.STDOUT,
+        )
+        try:
+            ground = network.ground()
+            ground.set_plan(make_plan(OFFSETS, list(range(NEIGHBOURS + 1))))
+            ground.feed_target(still((0.0, 0.0, 0.0)))
+            neighbours(network, stop)
+            wait_for(lambda: (s := ground.status(0)) is not None
+                     and s.lifecycle is Lifecycle.READY, 30.0)
+            assert ground.command(CommandKind.ARM, 0).result is AckResult.ACCEPTED
+            wait_for(lambda: (s := ground.status(0)) is not None
+                     and s.lifecycle is Lifecycle.ARMED, 5.0)
+            ack = ground.command(CommandKind.START_FORMATION, 0)
+            assert ack.result is AckResult.ACCEPTED, ack
+            time.sleep(2.0)  # the formation under way, the latency window refilled
+            cpu0, t0 = cpu_seconds(proc.pid), time.monotonic()
+            threads0 = thread_cpu(proc.pid)
+            time.sleep(seconds)
+            cpu = (cpu_seconds(proc.pid) - cpu0) / (time.monotonic() - t0) * 100.0
+            if os.environ.get("COMPANION_THREADS"):
+                threads1 = thread_cpu(proc.pid)
+                for name, c in sorted(threads1.items(), key=lambda kv: -kv[1]):
+                    used = (c - threads0.get(name, 0.0)) / seconds * 100
+                    if used > 0:
+                        print(f"  thread {name}: {used:.2f} %")
+            status = ground.status(0)
+            assert status is not None and status.lifecycle is Lifecycle.IN_FORMATION
+            assert status.failsafe.value == "none", status.failsafe
+            p50 = status.counters["latency_p50_us"] / 1000.0
+            p99 = status.counters["latency_p99_us"] / 1000.0
+            return p50, p99, cpu
+        finally:
+            stop.set()
+            proc.terminate()
+            proc.wait(timeout=10)
+            log.close()
+            network.close()
+            fleet.close()
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--runs", type=int, default=3)
+    parser.add_argument("--seconds", type=float, default=10.0)
+    args = parser.parse_args()
+    runs = [one_run(args.seconds) for _ in range(args.runs)]
+    for k, (p50, p99, cpu) in enumerate(runs, 1):
+        print(f"run {k}: latency p50 {p50:.3f} ms, p99 {p99:.3f} ms; CPU {cpu:.2f} % of a core")
+    p50 = statistics.median(r[0] for r in runs)
+    p99 = statistics.median(r[1] for r in runs)
+    cpu = statistics.median(r[2] for r in runs)
+    print(f"\ncompanion at 50 Hz with {NEIGHBOURS} neighbours, median of {args.runs} runs "
+          f"of {args.seconds:.0f} s")
+    print(f"  position received -> setpoint sent: p50 {p50:.3f} ms, p99 {p99:.3f} ms "
+          f"(target p99 <= 5 ms: {'met' if p99 <= 5.0 else 'NOT met'})")
+    print(f"  CPU of the companion process: {cpu:.2f} % of one core "
+          f"(target <= 5 %: {'met' if cpu <= 5.0 else 'NOT met'})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
