@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import logging
+import re
 import secrets
 import threading
 import time
@@ -30,25 +31,25 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from enum import StrEnum
-from pathlib import Path
 from types import TracebackType
 from typing import Any, Generic, Self, TypeVar
 
 import zenoh
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, FilePath, field_validator, model_validator
 
 from infoswarm.errors import ProtocolError
 from protocol.encoding import ENCODING, encode
 from protocol.errors import InvalidKeyError, TransportError
 from protocol.keys import KeyKind, MissionKeys, ParsedKey, check_sender, sender_allowed
-from protocol.messages import BODY_OF_KIND, Envelope, Header, PlanMessage
+from protocol.messages import BODY_OF_KIND, SCHEMA_VERSION, Envelope, Header, PlanMessage
 from protocol.receive import Clock, Received, ReceiveRules, ReceiveSettings
 
 B = TypeVar("B", bound=BaseModel)
 
 _log = logging.getLogger(__name__)
 
-_ENDPOINT = r"^[a-z][a-z0-9-]*/\S+$"
+_ENDPOINT = re.compile(r"[a-z][a-z0-9-]*/\S+")
+"""A Zenoh locator: ``<protocol>/<address>``, e.g. ``tcp/127.0.0.1:7447``."""
 
 
 class ZenohMode(StrEnum):
@@ -72,8 +73,18 @@ class ZenohSettings(BaseModel):
     multicast_scouting: bool = Field(
         default=False, description="find peers by UDP multicast (off: explicit endpoints only)"
     )
-    config_file: Path | None = Field(
+    config_file: FilePath | None = Field(
         default=None, description="a Zenoh JSON5 config to start from (TLS, ACLs, ...)"
+    )
+    connect_timeout_s: float | None = Field(
+        default=None, ge=0.0, le=3600.0,
+        description="how long opening waits for a 'connect' endpoint to answer, s (a client "
+        "started before its router); None: Zenoh's default (a client fails at once)",
+    )
+    lease_ms: int | None = Field(
+        default=None, ge=500, le=600_000,
+        description="the lease this process announces: silent this long, the others declare "
+        "it gone, ms (None: Zenoh's 10 s)",
     )
     query_timeout_s: float = Field(
         default=2.0, gt=0.0, le=60.0, description="default deadline of a fetch (plan), s"
@@ -82,10 +93,8 @@ class ZenohSettings(BaseModel):
     @field_validator("connect", "listen")
     @classmethod
     def _endpoints(cls, value: tuple[str, ...]) -> tuple[str, ...]:
-        import re
-
         for endpoint in value:
-            if re.fullmatch(_ENDPOINT, endpoint) is None:
+            if _ENDPOINT.fullmatch(endpoint) is None:
                 raise ValueError(
                     f"endpoint {endpoint!r} must look like 'tcp/<host>:<port>'"
                 )
@@ -107,13 +116,19 @@ class ZenohSettings(BaseModel):
 
 
 class Qos(StrEnum):
-    """How a publisher's messages travel."""
+    """How a publisher's messages travel (both over Zenoh's reliable links).
+
+    Neither ever blocks the sender on the network: under congestion Zenoh drops a message
+    after waiting at most ``wait_before_drop`` (1 ms by default) for room in its queue,
+    where ``BLOCK`` could stall a 50 Hz loop for up to ``wait_before_close`` (5 s). What
+    is lost is recovered above: a state is replaced 20 ms later, a command is
+    acknowledged (the ground service sees no ack and says so), the plan is fetched again.
+    """
 
     STREAM = "stream"
-    """States at the control rate: never block the sender (drop under congestion), no
-    batching delay. A lost state is replaced by the next one 20 ms later."""
+    """States, status, the target: priority DATA, express (no batching delay)."""
     CONTROL = "control"
-    """Plan, target, commands, acks, status: block rather than drop, higher priority."""
+    """Plan, commands, acks: priority INTERACTIVE_HIGH, its own queue ahead of the states."""
 
 
 class SessionState(StrEnum):
@@ -145,6 +160,12 @@ def zenoh_config(settings: ZenohSettings) -> zenoh.Config:
         config.insert_json5(
             "scouting/multicast/enabled", json.dumps(settings.multicast_scouting)
         )
+        if settings.connect_timeout_s is not None:
+            config.insert_json5(
+                "connect/timeout_ms", json.dumps(round(settings.connect_timeout_s * 1000))
+            )
+        if settings.lease_ms is not None:
+            config.insert_json5("transport/link/tx/lease", json.dumps(settings.lease_ms))
     return config
 
 
@@ -158,36 +179,59 @@ class AliveChange:
     """What the key is, or None if it is not one of the mission's liveliness keys."""
 
 
+class _ClosedOnExit:
+    """``with x:`` closes ``x`` at the end, even on an exception."""
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
 class _Guard:
     """Runs a sink on Zenoh's thread; logs its first exception, counts them all."""
 
     def __init__(self, name: str) -> None:
         self.name = name
         self.errors = 0
+        self._lock = threading.Lock()
 
     def run(self, fn: Callable[[], None]) -> None:
         try:
             fn()
         except Exception:
-            self.errors += 1
-            if self.errors == 1:
+            with self._lock:
+                self.errors += 1
+                first = self.errors == 1
+            if first:
                 _log.exception(
                     "%s: a message handler failed; further failures are counted", self.name
                 )
 
 
-class Transport:
+class Transport(_ClosedOnExit):
     """One Zenoh session; a context manager (closing it undeclares everything on it)."""
 
     def __init__(
         self,
         session: zenoh.Session,
+        settings: ZenohSettings,
         keys: MissionKeys,
         sender: str | None,
         receive: ReceiveSettings,
         clock: Clock,
     ) -> None:
         self._session = session
+        self.settings = settings
         self.keys = keys
         self.sender = sender
         self.receive = receive
@@ -196,6 +240,7 @@ class Transport:
         self._clock = clock
         self._state = SessionState.OPEN
         self._tokens: list[AliveToken] = []  # a dropped zenoh token is undeclared: keep them
+        self._headers: dict[str, _HeaderMaker] = {}  # per key, shared by its publishers
 
     @classmethod
     def open(
@@ -217,7 +262,7 @@ class Transport:
             "zenoh %s session %s open (listen %s, connect %s)",
             settings.mode.value, session.zid(), list(settings.listen), list(settings.connect),
         )
-        return cls(session, keys, sender, receive or ReceiveSettings(), clock)
+        return cls(session, settings, keys, sender, receive or ReceiveSettings(), clock)
 
     # ---- lifecycle ---------------------------------------------------------------------
 
@@ -233,17 +278,6 @@ class Transport:
         self._tokens.clear()
         with _zenoh_errors("close"):
             self._session.close()  # type: ignore[no-untyped-call]
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
     def _require_open(self, operation: str) -> zenoh.Session:
         if self._state is SessionState.CLOSED:
@@ -282,13 +316,14 @@ class Transport:
             zpub = session.declare_publisher(
                 key,
                 encoding=ENCODING,
-                congestion_control=(
-                    zenoh.CongestionControl.DROP if stream else zenoh.CongestionControl.BLOCK
-                ),
+                congestion_control=zenoh.CongestionControl.DROP,
                 priority=zenoh.Priority.DATA if stream else zenoh.Priority.INTERACTIVE_HIGH,
                 express=stream,
             )
-        return Publisher(zpub, key, body_type, _HeaderMaker(self.sender, self.boot, self._clock))
+        headers = self._headers.setdefault(
+            key, _HeaderMaker(self.sender, self.boot, self._clock)
+        )
+        return Publisher(zpub, key, body_type, headers)
 
     def put_raw(self, key: str, payload: bytes) -> None:
         """Put bytes as they are on ``key``: for fault injection (fuzz tests, drills) only."""
@@ -312,8 +347,9 @@ class Transport:
     ) -> Subscription[B]:
         """Call ``sink`` (on Zenoh's thread: keep it short) with every message on
         ``key_expr`` that passes the receive rules."""
+        self._check_key_expr(key_expr, body_type)
         rules = rules or self.rules(body_type, name=f"{self.sender or 'listener'} {key_expr}")
-        guard = _Guard(rules_name(rules))
+        guard = _Guard(f"subscriber {key_expr}")
 
         def on_sample(sample: zenoh.Sample) -> None:
             if sample.kind != zenoh.SampleKind.PUT:
@@ -335,12 +371,14 @@ class Transport:
         *,
         rules: ReceiveRules[B] | None = None,
     ) -> Received[B] | None:
-        """Query ``key`` (e.g. the plan) until a reply passes the receive rules or the
-        deadline passes (``None``). Queries again while nobody answers: a queryable that was
-        just declared takes a moment to be known."""
+        """Query ``key`` (e.g. the plan) until a reply passes the receive rules or
+        ``timeout_s`` (default ``query_timeout_s``) passes (``None``). Queries again while
+        nobody answers: a queryable that was just declared takes a moment to be known."""
         session = self._require_open("get")
         rules = rules or self.rules(body_type, name=f"fetch {key}")
-        deadline = time.monotonic() + (timeout_s if timeout_s is not None else 2.0)
+        if timeout_s is None:
+            timeout_s = self.settings.query_timeout_s
+        deadline = time.monotonic() + timeout_s
         while True:
             left = deadline - time.monotonic()
             if left <= 0:
@@ -378,7 +416,7 @@ class Transport:
         """Declare this process alive on ``key`` until the token or the session is closed.
 
         The transport keeps the token: dropping the returned object does not end it."""
-        where = self._parse(key)
+        where = self.keys.parse(key)
         if where.kind not in (KeyKind.ALIVE_GCS, KeyKind.ALIVE_UAV):
             raise InvalidKeyError(f"{key!r} is not a liveliness key")
         session = self._require_open("declare token")
@@ -388,11 +426,16 @@ class Transport:
         return token
 
     def watch_alive(
-        self, key_expr: str, sink: Callable[[AliveChange], None], *, history: bool = True
+        self,
+        key_expr: str,
+        sink: Callable[[AliveChange], None] | None = None,
+        *,
+        history: bool = True,
     ) -> AliveWatch:
-        """Call ``sink`` (on Zenoh's thread) when a token under ``key_expr`` appears or goes;
-        with ``history`` the tokens already there are reported first."""
-        guard = _Guard(f"liveliness {key_expr}")
+        """Follow the liveliness tokens under ``key_expr``: ``watch.alive()`` is the set
+        there now, and ``sink`` (on Zenoh's thread) hears each one appear or go. With
+        ``history`` the tokens already there count (and are reported) first."""
+        watch = AliveWatch(key_expr)
 
         def on_sample(sample: zenoh.Sample) -> None:
             key = str(sample.key_expr)
@@ -401,20 +444,31 @@ class Transport:
             except InvalidKeyError:
                 where = None
             change = AliveChange(key, sample.kind == zenoh.SampleKind.PUT, where)
-            guard.run(lambda: sink(change))
+            watch._apply(change)
+            if sink is not None:
+                watch._guard.run(lambda: sink(change))
 
         session = self._require_open("declare liveliness subscriber")
         with _zenoh_errors("declare liveliness subscriber"):
-            zsub = session.liveliness().declare_subscriber(key_expr, on_sample, history=history)
-        return AliveWatch(zsub, key_expr, guard)
+            watch._entity = session.liveliness().declare_subscriber(
+                key_expr, on_sample, history=history
+            )
+        return watch
 
     # ---- helpers -----------------------------------------------------------------------
 
-    def _parse(self, key: str) -> ParsedKey:
-        return self.keys.parse(key)
+    def _check_key_expr(self, key_expr: str, body_type: type[BaseModel]) -> None:
+        """Refuse a subscription whose keys carry another body (every message would be
+        dropped as invalid). Single-chunk wildcards are checked as if they were a UAV id;
+        expressions this cannot read (``**``, foreign keys) are left to the receive rules."""
+        concrete = "/".join("0" if chunk == "*" else chunk for chunk in key_expr.split("/"))
+        try:
+            self._check_key(concrete, body_type)
+        except InvalidKeyError:
+            return
 
     def _check_key(self, key: str, body_type: type[BaseModel]) -> ParsedKey:
-        where = self._parse(key)
+        where = self.keys.parse(key)
         expected = BODY_OF_KIND.get(where.kind)
         if expected is not body_type:
             wanted = expected.__name__ if expected else "no message"
@@ -422,28 +476,35 @@ class Transport:
         return where
 
 
-def rules_name(rules: ReceiveRules[Any]) -> str:
-    return f"{rules.body_type.__name__} subscriber"
-
-
 class _HeaderMaker:
-    """Sequence numbers and stamps of one publisher (thread-safe)."""
+    """The headers of one key's stream: sequence numbers and stamps.
+
+    One per key and transport, shared by every publisher on that key (and the plan
+    queryable's answers), so that two publishers on one key never repeat a seq. Hold
+    ``lock`` from :meth:`next` until the message has left, so that seqs leave in order.
+    """
 
     def __init__(self, sender: str, boot: str, clock: Clock) -> None:
         self._sender = sender
         self._boot = boot
         self._clock = clock
-        self._lock = threading.Lock()
+        self.lock = threading.Lock()
         self._seq = 0
 
     def next(self) -> Header:
-        with self._lock:
-            seq = self._seq
-            self._seq += 1
-        return Header(sender=self._sender, boot=self._boot, seq=seq, stamp=self._clock())
+        """The next header (``lock`` held by the caller)."""
+        seq = self._seq
+        self._seq += 1
+        return Header(
+            schema_version=SCHEMA_VERSION,
+            sender=self._sender,
+            boot=self._boot,
+            seq=seq,
+            stamp=self._clock(),
+        )
 
 
-class _Declared:
+class _Declared(_ClosedOnExit):
     """A Zenoh entity that is undeclared by ``close`` or at the end of a ``with``."""
 
     _entity: Any
@@ -453,17 +514,6 @@ class _Declared:
             entity, self._entity = self._entity, None
             with _zenoh_errors("undeclare"):
                 entity.undeclare()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        self.close()
 
 
 class Publisher(_Declared, Generic[B]):
@@ -477,16 +527,48 @@ class Publisher(_Declared, Generic[B]):
         self._envelope: type[Envelope[B]] = Envelope[body_type]  # type: ignore[valid-type]
         self._headers = headers
 
+    @property
+    def matched(self) -> bool:
+        """Whether a subscriber of this key is known now (anywhere on the network)."""
+        entity = self._entity
+        if entity is None:
+            return False
+        with _zenoh_errors("matching status"):
+            status = entity.matching_status
+        # zenoh 1.10 returns a MatchingStatus (always truthy; its stub says bool)
+        return bool(getattr(status, "matching", status))
+
+    def wait_matched(self, timeout_s: float) -> bool:
+        """Wait up to ``timeout_s`` for a subscriber of this key to be known.
+
+        A session that has just opened does not know the others' subscriptions yet: a
+        one-shot sender (an operator's command) waits for this before its put, or the
+        put may reach nobody."""
+        deadline = time.monotonic() + timeout_s
+        while not self.matched:
+            if time.monotonic() >= deadline:
+                return False
+            time.sleep(0.005)
+        return True
+
     def envelope(self, body: B) -> bytes:
-        """The encoded envelope of ``body`` with the next header (for a put or a reply)."""
+        """The encoded envelope of ``body`` with the next header (for a query's answer)."""
+        with self._headers.lock:
+            return self._encode(body)
+
+    def _encode(self, body: B) -> bytes:
         return encode(self._envelope(header=self._headers.next(), body=body))
 
     def put(self, body: B) -> None:
-        if self._entity is None:
-            raise TransportError("put", f"the publisher of {self.key} is closed")
-        payload = self.envelope(body)
-        with _zenoh_errors("put"):
-            self._entity.put(payload)
+        """Send ``body``. Thread-safe; sequence numbers leave in order (a later seq never
+        overtakes an earlier one here, which the receivers would refuse as replayed)."""
+        with self._headers.lock:
+            entity = self._entity
+            if entity is None:
+                raise TransportError("put", f"the publisher of {self.key} is closed")
+            payload = self._encode(body)
+            with _zenoh_errors("put"):
+                entity.put(payload)
 
 
 class Subscription(_Declared, Generic[B]):
@@ -513,10 +595,35 @@ class AliveToken(_Declared):
 
 
 class AliveWatch(_Declared):
-    def __init__(self, subscriber: Any, key_expr: str, guard: _Guard) -> None:
-        self._entity = subscriber
+    """The liveliness tokens under one key expression, kept up to date (thread-safe)."""
+
+    def __init__(self, key_expr: str) -> None:
+        self._entity = None  # the liveliness subscriber, set by Transport.watch_alive
         self.key_expr = key_expr
-        self._guard = guard
+        self._guard = _Guard(f"liveliness {key_expr}")
+        self._lock = threading.Lock()
+        self._alive: dict[str, AliveChange] = {}
+
+    def _apply(self, change: AliveChange) -> None:
+        with self._lock:
+            if change.alive:
+                self._alive[change.key] = change
+            else:
+                self._alive.pop(change.key, None)
+
+    def alive(self) -> frozenset[str]:
+        """The keys whose tokens are up now."""
+        with self._lock:
+            return frozenset(self._alive)
+
+    def alive_uavs(self) -> frozenset[int]:
+        """The UAV ids whose ``<p>/alive/uav/<id>`` tokens are up now."""
+        with self._lock:
+            return frozenset(
+                c.where.uav_id for c in self._alive.values()
+                if c.where is not None and c.where.kind is KeyKind.ALIVE_UAV
+                and c.where.uav_id is not None
+            )
 
 
 class PlanServer(_Declared):
@@ -534,10 +641,11 @@ class PlanServer(_Declared):
             return self._plan
 
     def set(self, plan: PlanMessage) -> None:
-        """Make ``plan`` current and publish it."""
+        """Make ``plan`` current and publish it (under one lock: the last plan set is both
+        the last published and the one queries get)."""
         with self._lock:
             self._plan = plan
-        self._publisher.put(plan)
+            self._publisher.put(plan)
 
     def _answer(self, query: zenoh.Query) -> None:
         plan = self.plan

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import random
+import threading
 import time
 
 import pytest
@@ -10,7 +11,7 @@ import pytest
 from protocol.channels import BoundedQueue, LatestByKey, LatestValue
 from protocol.encoding import encode
 from protocol.errors import InvalidKeyError, ProtocolError, TransportError
-from protocol.keys import GCS, KeyKind, MissionKeys, uav_sender
+from protocol.keys import GCS, OPERATOR, KeyKind, MissionKeys, uav_sender
 from protocol.messages import (
     Command,
     CommandKind,
@@ -19,6 +20,7 @@ from protocol.messages import (
     PlanMessage,
     TargetEstimate,
     UavState,
+    UavStatus,
     new_command_id,
 )
 from protocol.plan import Plan
@@ -63,12 +65,13 @@ def test_published_states_reach_a_subscriber_in_order(net: Net) -> None:
     pub = uav.publisher(KEYS.state(4), UavState, Qos.STREAM)
     wait_for(lambda: len(queue), every=lambda: pub.put(state(4, x=-1.0)))
     queue.drain()
-    for i in range(50):
+    for i in range(49):
         pub.put(state(4, x=float(i)))
-    got = wait_for(lambda: (items := queue.drain()) and items[-1].body.position[0] == 49.0
-                   and items)
+    got: list[Received[UavState]] = []
+    wait_for(lambda: got.extend(queue.drain()) or (got and got[-1].body.position[0] == 49.0),
+             every=lambda: pub.put(state(4, x=49.0)))  # the last, put until it arrives
     xs = [r.body.position[0] for r in got]
-    assert xs == sorted(xs)
+    assert xs == sorted(xs) and len(xs) >= 40
     assert got[-1].key == KEYS.state(4)
     assert got[-1].header.sender == "uav/4"
     assert got[-1].header.boot == uav.boot
@@ -87,10 +90,10 @@ def test_latest_value_keeps_only_the_newest_target(net: Net) -> None:
                               stamp=time.time())
 
     wait_for(latest.get, every=lambda: pub.put(estimate(0.0)))
-    for i in range(1, 21):
+    for i in range(1, 20):
         pub.put(estimate(float(i)))
     newest = wait_for(lambda: (r := latest.get()) is not None and r.body.position[0] == 20.0
-                      and r)
+                      and r, every=lambda: pub.put(estimate(20.0)))
     assert newest.body.velocity == (0.58, 0.0, 0.0)
 
 
@@ -140,16 +143,20 @@ def test_plan_server_without_a_plan_times_out(net: Net) -> None:
 def test_liveliness_join_and_leave_when_a_session_closes(net: Net) -> None:
     gcs = net.listener(GCS)
     events: BoundedQueue[AliveChange] = BoundedQueue()
-    gcs.watch_alive(KEYS.all_alive_uavs, events.put)
+    watch = gcs.watch_alive(KEYS.all_alive_uavs, events.put)
     uav = net.connector(uav_sender(7))
     uav.declare_alive(KEYS.alive_uav(7))
-    joined = events.get(timeout=5.0)
-    assert joined is not None and joined.alive
-    assert joined.where is not None
-    assert (joined.where.kind, joined.where.uav_id) == (KeyKind.ALIVE_UAV, 7)
+    other = net.connector(uav_sender(8))
+    other.declare_alive(KEYS.alive_uav(8))
+    wait_for(lambda: watch.alive_uavs() == {7, 8})
+    joined = [events.get(timeout=5.0) for _ in range(2)]
+    assert all(j is not None and j.alive for j in joined)
+    assert {(j.where.kind, j.where.uav_id) for j in joined if j and j.where} == {
+        (KeyKind.ALIVE_UAV, 7), (KeyKind.ALIVE_UAV, 8)}
     uav.close()
     left = events.get(timeout=5.0)
     assert left is not None and not left.alive and left.key == KEYS.alive_uav(7)
+    assert watch.alive() == {KEYS.alive_uav(8)} and watch.alive_uavs() == {8}
 
 
 def test_liveliness_history_reports_tokens_already_there(net: Net) -> None:
@@ -185,7 +192,8 @@ def test_fuzzed_payloads_are_dropped_counted_and_never_delivered(net: Net) -> No
     sub = uav.subscribe(KEYS.all_states, UavState, delivered.put)
     rng = random.Random(5)
     valid = encode(Envelope[UavState](
-        header=Header(sender="uav/2", boot="0123456789abcdef", seq=1, stamp=time.time()),
+        header=Header(schema_version=1, sender="uav/2", boot="0123456789abcdef", seq=1,
+                      stamp=time.time()),
         body=state(2)))
     bad: list[bytes] = [b"", b"{}", b"null", b"\xff\xfe", valid[:-1],
                         valid.replace(b'"uav/2"', b'"uav/3"'),  # wrong sender for the key
@@ -199,20 +207,21 @@ def test_fuzzed_payloads_are_dropped_counted_and_never_delivered(net: Net) -> No
         bad.append(bytes(mutated))
     # a probe after the fuzz: once it arrives, everything before it has been judged
     probe = Envelope[UavState](
-        header=Header(sender="uav/2", boot="fedcba9876543210", seq=0, stamp=time.time()),
+        header=Header(schema_version=1, sender="uav/2", boot="fedcba9876543210", seq=0,
+                      stamp=time.time()),
         body=state(2, x=42.0))
     wait_for(lambda: sub.rules.dropped_total,
              every=lambda: attacker.put_raw(KEYS.state(2), b"not json"))
     for payload in bad:
         attacker.put_raw(KEYS.state(2), payload)
-    attacker.put_raw(KEYS.state(2), encode(probe))
     accepted: list[Received[UavState]] = []
 
     def probe_arrived() -> bool:
         accepted.extend(delivered.drain())
         return any(r.header.boot == probe.header.boot for r in accepted)
 
-    wait_for(probe_arrived)
+    # the probe is put again until it arrives (a copy is refused as replayed, not delivered)
+    wait_for(probe_arrived, every=lambda: attacker.put_raw(KEYS.state(2), encode(probe)))
     # nothing but intact messages from uav/2 on its own key gets through
     for r in accepted:
         assert r.header.sender == "uav/2" and r.body.uav_id == 2
@@ -244,6 +253,11 @@ def test_publishers_refuse_what_the_key_table_forbids(net: Net) -> None:
         uav.publisher(KEYS.state(1), TargetEstimate)
     with pytest.raises(InvalidKeyError):
         uav.publisher("swarm/other/uav/1/state", UavState)
+    with pytest.raises(ProtocolError, match="carries UavState, not UavStatus"):
+        uav.subscribe(KEYS.all_states, UavStatus, lambda r: None)
+    with pytest.raises(ProtocolError, match="carries no message"):
+        uav.subscribe(KEYS.all_alive_uavs, UavState, lambda r: None)
+    uav.subscribe(KEYS.prefix + "/**", UavState, lambda r: None)  # unreadable: left to rules
     listener = net.connector(None)
     with pytest.raises(ProtocolError, match="without a sender"):
         listener.publisher(KEYS.state(1), UavState)
@@ -266,3 +280,116 @@ def test_open_failure_is_a_transport_error() -> None:
                              connect=(f"tcp/127.0.0.1:{free_port()}",))
     with pytest.raises(TransportError, match="open failed"):
         Transport.open(settings, KEYS, GCS)
+
+
+def test_a_client_waits_for_a_late_router_and_survives_its_restart(net: Net) -> None:
+    router_settings = ZenohSettings(mode=ZenohMode.ROUTER, listen=(net.endpoint,))
+    routers: list[Transport] = []
+    timer = threading.Timer(0.3, lambda: routers.append(net.open(router_settings, None)))
+    timer.start()
+    try:
+        late = ZenohSettings(mode=ZenohMode.CLIENT, connect=(net.endpoint,),
+                             connect_timeout_s=10.0)
+        uav = net.open(late, uav_sender(1))  # blocks until the router is up
+    finally:
+        timer.join()
+    assert uav.routers()
+    latest: LatestValue[Received[TargetEstimate]] = LatestValue()
+    uav.subscribe(KEYS.target, TargetEstimate, latest.put)
+
+    def target_flows_from_a_new_ground_client() -> None:
+        gcs = net.connector(GCS, mode=ZenohMode.CLIENT)
+        pub = gcs.publisher(KEYS.target, TargetEstimate)
+        version = latest.version
+        estimate = TargetEstimate(position=(0.0, 0.0, 1.0), velocity=(0.0, 0.0, 0.0),
+                                  stamp=time.time())
+        wait_for(lambda: latest.version > version, timeout=10.0,
+                 every=lambda: pub.put(estimate.model_copy(update={"stamp": time.time()})))
+        gcs.close()
+
+    target_flows_from_a_new_ground_client()
+    routers[0].close()  # the ground station's router restarts ...
+    net.open(router_settings, None)
+    target_flows_from_a_new_ground_client()  # ... and the client's subscription still works
+
+
+def test_a_publisher_shared_by_threads_sends_its_sequence_in_order(net: Net) -> None:
+    gcs = net.listener(GCS)
+    uav = net.connector(uav_sender(6))
+    queue: BoundedQueue[Received[UavState]] = BoundedQueue(10_000)
+    sub = gcs.subscribe(KEYS.state(6), UavState, queue.put)
+    pub = uav.publisher(KEYS.state(6), UavState, Qos.CONTROL)
+    wait_for(lambda: len(queue), every=lambda: pub.put(state(6)))
+
+    def burst() -> None:
+        for _ in range(200):
+            pub.put(state(6, x=7.0))
+
+    threads = [threading.Thread(target=burst) for _ in range(4)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    got: list[Received[UavState]] = []  # burst messages are told apart by x = 7
+
+    def final_arrived() -> bool:
+        got.extend(queue.drain())
+        return any(r.body.position[0] == 8.0 for r in got)
+
+    # a final message, put until it arrives, marks the end (Zenoh may drop under congestion)
+    wait_for(final_arrived, timeout=10.0, every=lambda: pub.put(state(6, x=8.0)))
+    assert sub.rules.dropped[DropCause.REPLAYED] == 0  # no seq ever overtook an earlier one
+    seqs = [r.header.seq for r in got]
+    assert seqs == sorted(set(seqs))
+    assert sum(r.body.position[0] == 7.0 for r in got) > 400  # most of the burst arrived
+
+
+def test_two_publishers_on_one_key_share_its_sequence(net: Net) -> None:
+    gcs = net.listener(GCS)
+    uav = net.connector(uav_sender(8))
+    queue: BoundedQueue[Received[UavState]] = BoundedQueue(1000)
+    sub = gcs.subscribe(KEYS.state(8), UavState, queue.put)
+    first = uav.publisher(KEYS.state(8), UavState)
+    second = uav.publisher(KEYS.state(8), UavState)
+    wait_for(lambda: len(queue), every=lambda: first.put(state(8)))
+    for i in range(10):
+        (first if i % 2 else second).put(state(8, x=100.0 + i))
+    got: list[Received[UavState]] = []
+    wait_for(lambda: got.extend(queue.drain()) or (got and got[-1].body.position[0] == 109.0))
+    assert [r.body.position[0] for r in got if r.body.position[0] >= 100.0] == [
+        100.0 + i for i in range(10)]
+    assert sub.rules.dropped_total == 0
+
+
+@pytest.mark.parametrize(
+    ("overrides", "words"),
+    [
+        (["mode=client"], "a client needs at least one router endpoint in 'connect'"),
+        (["listen=['127.0.0.1:7447']"], "must look like 'tcp/<host>:<port>'"),
+        (["listen=['tcp/127.0.0.1:1']", "lease_ms=10"], "lease_ms = 10: must be >= 500"),
+        (["listen=['tcp/127.0.0.1:1']", "mode=bridge"], "mode = 'bridge'"),
+        (["listen=['tcp/127.0.0.1:1']", "scouting=true"], "unknown setting"),
+    ],
+)
+def test_zenoh_settings_errors_name_the_field(overrides: list[str], words: str) -> None:
+    from infoswarm.config import load_settings
+    from infoswarm.errors import SettingsError
+
+    with pytest.raises(SettingsError, match=words):
+        load_settings(ZenohSettings, None, overrides)
+
+
+def test_a_one_shot_sender_waits_until_its_key_is_matched(net: Net) -> None:
+    uav = net.listener(uav_sender(4))
+    operator = net.connector(OPERATOR)
+    pub = operator.publisher(KEYS.command(4), Command)
+    assert not pub.wait_matched(0.2)  # nobody listens to cmd/4 yet
+    commands: BoundedQueue[Received[Command]] = BoundedQueue()
+    uav.subscribe(KEYS.command(4), Command, commands.put)
+    assert pub.wait_matched(5.0)
+    pub.put(Command(command_id=new_command_id(), kind=CommandKind.LAND, uav_id=4))
+    got = commands.get(timeout=5.0)  # one put, no retries: it was matched
+    assert got is not None and got.body.kind is CommandKind.LAND
+    assert got.header.sender == OPERATOR
+    pub.close()
+    assert not pub.matched
