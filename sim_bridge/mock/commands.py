@@ -22,6 +22,7 @@ from sim_bridge.mock.messages import (
     Message,
     build_command_ack,
     build_message_interval,
+    build_ping_reply,
 )
 from sim_bridge.mock.modes import Flavour, ModeRequestProblem, px4_split_custom_mode
 from sim_bridge.mock.telemetry import Schedule
@@ -31,9 +32,11 @@ MAX_POSITION_M = 100_000.0  # a setpoint further than this from home is garbage
 MAX_SPEED_M_S = 100.0
 MAX_YAW_RATE = 100.0  # rad/s
 
-_POS_BITS = (TypeMask.X_IGNORE, TypeMask.Y_IGNORE, TypeMask.Z_IGNORE)
-_VEL_BITS = (TypeMask.VX_IGNORE, TypeMask.VY_IGNORE, TypeMask.VZ_IGNORE)
-_ACC_BITS = TypeMask.AX_IGNORE | TypeMask.AY_IGNORE | TypeMask.AZ_IGNORE
+# plain ints: IntFlag arithmetic costs microseconds, and this runs for every setpoint
+_POS_BITS = tuple(int(b) for b in (TypeMask.X_IGNORE, TypeMask.Y_IGNORE, TypeMask.Z_IGNORE))
+_VEL_BITS = tuple(int(b) for b in (TypeMask.VX_IGNORE, TypeMask.VY_IGNORE, TypeMask.VZ_IGNORE))
+_YAW_IGNORE = int(TypeMask.YAW_IGNORE)
+_YAW_RATE_IGNORE = int(TypeMask.YAW_RATE_IGNORE)
 
 
 @dataclass
@@ -67,6 +70,8 @@ class CommandHandler:
             return self._setpoint(msg)
         if msgid == MsgId.SET_MODE:
             return self._set_mode_message(msg)
+        if msgid == MsgId.PING and msg.target_system == 0 and msg.target_component == 0:
+            return Outcome(replies=[build_ping_reply(msg)])  # a ping request: echo it back
         return Outcome()  # heartbeats and everything else: nothing to do
 
     # ------------------------------------------------------------ addressing
@@ -206,8 +211,8 @@ def setpoint_from_message(msg: Message) -> Setpoint | Drop:
             for bit, x in zip(_VEL_BITS, (msg.vx, msg.vy, msg.vz), strict=True)
         ]
     )
-    yaw = None if mask & TypeMask.YAW_IGNORE else float(msg.yaw)
-    yaw_rate = None if mask & TypeMask.YAW_RATE_IGNORE else float(msg.yaw_rate)
+    yaw = None if mask & _YAW_IGNORE else float(msg.yaw)
+    yaw_rate = None if mask & _YAW_RATE_IGNORE else float(msg.yaw_rate)
     used_p = [not mask & b for b in _POS_BITS]
     used_v = [not mask & b for b in _VEL_BITS]
     if not any(used_p) and not any(used_v):
