@@ -12,11 +12,12 @@ The law, for UAV ``i`` with fresh formation neighbours ``M_i`` (spec "Flight con
 The bracketed term is the leader's (and, with ``orphan_tracks_slot``, that of a follower
 with no fresh neighbour). Then, in this order: ``a = u / m``; the separation push (below)
 with priority over the law within ``a_max``; the velocity setpoint one period ahead,
-``v + a dt`` clamped to ``v_max``; the yaw that faces the target.
+``v + a h`` clamped to ``v_max`` (``h = dt`` for the double integrator, see
+:func:`setpoint_horizon`); the yaw that faces the target.
 
 Separation keeping: for every other UAV at distance ``r`` closing at ``v_c`` (m/s), the
-zone is ``d_sep + v_c t_react + v_c^2 / (2 a_brake)`` (reaction plus braking distance);
-inside it the UAV is pushed away along the line between them by ``gain * depth``.
+zone is ``d_sep + buffer + v_c t_react + v_c^2 / (2 a_max)`` (reaction plus braking
+distance); inside it the UAV is pushed away (see :func:`_separation_push`).
 
 :func:`companion.control.batched.control_step_batched` is the same law on arrays for every
 UAV at once (the simulator's path); a test holds the two to 1e-12.
@@ -49,7 +50,9 @@ _ZERO: Vec3 = (0.0, 0.0, 0.0)
 
 
 def _finite(v: Vec3) -> bool:
-    return math.isfinite(v[0]) and math.isfinite(v[1]) and math.isfinite(v[2])
+    # one call: NaN and infinities propagate through the sum (a sum that overflows,
+    # ~1e308, is refused too, which is what such a value deserves)
+    return math.isfinite(v[0] + v[1] + v[2])
 
 
 def fallback_direction(offsets: Sequence[Vec3], i: int, j: int) -> Vec3:
@@ -75,6 +78,19 @@ def face_target_yaw(rx: float, ry: float, fallback: float) -> float:
     return math.atan2(-ry, -rx)
 
 
+def setpoint_horizon(dt: float, lag: float) -> float:
+    """How far ahead the velocity setpoint integrates the acceleration, s.
+
+    ``dt`` for the double integrator (``lag = 0``). For a vehicle whose velocity follows
+    its setpoint with time constant ``lag`` (exactly, over a step: ``v' = v + (v_sp - v)
+    (1 - exp(-dt / lag))``), ``dt / (1 - exp(-dt / lag))``: the setpoint that makes the
+    velocity change by ``a dt`` in one step, i.e. the lag inverted.
+    """
+    if lag <= 0.0 or dt <= 0.0:
+        return dt
+    return dt / -math.expm1(-dt / lag)
+
+
 def _hold(own: UavKinematics) -> Setpoint:
     return Setpoint(
         velocity=_ZERO,
@@ -85,40 +101,23 @@ def _hold(own: UavKinematics) -> Setpoint:
 
 
 def _separation_push(
-    p: Vec3,
-    v: Vec3,
-    a_nom: Vec3,
-    others: Sequence[NeighbourKinematics],
-    offsets: Sequence[Vec3],
-    i: int,
-    params: ControlParams,
+    a_nom: Vec3, inside: list[tuple[float, float, float, float]], params: ControlParams
 ) -> Vec3:
     """The push away from every UAV whose zone this one is in, m/s^2.
 
-    Inside the zone of ``j`` (unit ``n`` from ``j`` to this UAV): ``gain * depth`` along
-    ``n``, plus whatever part of the law's acceleration ``a_nom`` points at ``j`` (so the
-    law cannot press two UAVs together).
+    ``inside`` holds, per such UAV ``j``, the unit vector ``n`` from ``j`` to this UAV and
+    the zone's depth. The push is ``gain * depth`` along ``n``, plus whatever part of the
+    law's acceleration ``a_nom`` points at ``j`` (so the law cannot press two UAVs
+    together), plus ``sidestep`` times that along ``z x n`` (both turn the same way).
     """
     sx = sy = sz = 0.0
-    d_sep, react, two_a = params.d_sep, params.reaction_s, 2.0 * params.a_brake
-    for nb in others:
-        pj, vj = nb.position, nb.velocity
-        rx, ry, rz = p[0] - pj[0], p[1] - pj[1], p[2] - pj[2]
-        r = math.sqrt(rx * rx + ry * ry + rz * rz)
-        if r < COINCIDENT_M:
-            nx, ny, nz = fallback_direction(offsets, i, nb.slot)
-        else:
-            nx, ny, nz = rx / r, ry / r, rz / r
-        vc = (vj[0] - v[0]) * nx + (vj[1] - v[1]) * ny + (vj[2] - v[2]) * nz
-        vc = max(vc, 0.0)
-        zone = d_sep + vc * react + vc * vc / two_a
-        if r < zone:
-            toward = a_nom[0] * nx + a_nom[1] * ny + a_nom[2] * nz
-            push = params.sep_gain * (zone - r) + max(-toward, 0.0)
-            side = params.sidestep * push
-            sx += push * nx - side * ny
-            sy += push * ny + side * nx
-            sz += push * nz
+    for nx, ny, nz, depth in inside:
+        toward = a_nom[0] * nx + a_nom[1] * ny + a_nom[2] * nz
+        push = params.sep_gain * depth + max(-toward, 0.0)
+        side = params.sidestep * push
+        sx += push * nx - side * ny
+        sy += push * ny + side * nx
+        sz += push * nz
     return (sx, sy, sz)
 
 
@@ -129,17 +128,13 @@ def control_step(
     target: TargetPrediction,
     dt: float,
     params: ControlParams,
-    reference: Vec3 | None = None,
 ) -> Setpoint:
     """One control update of the UAV in slot ``geometry.slot``.
 
     ``others`` are the fresh states of the other UAVs (any order; stale ones left out by
     the caller): those in ``geometry.neighbours`` enter the formation sum, all of them the
     separation keeping. ``dt`` is the time to the next setpoint, s; it is cut to
-    ``[0, dt_max]``. The setpoint integrates from ``reference`` (the previous setpoint, for a
-    vehicle under a velocity controller, which lags) held within ``reference_tolerance`` of
-    the measured velocity; without it, from the measured velocity (exact for the double
-    integrator). Never raises on bad numbers: a non-finite own state or target gives a
+    ``[0, dt_max]``. Never raises on bad numbers: a non-finite own state or target gives a
     HOLD setpoint (zero velocity); a non-finite neighbour is dropped and counted.
     """
     p, v, t = own.position, own.velocity, target
@@ -168,19 +163,34 @@ def control_step(
     fx = fy = fz = 0.0  # formation sum (e_ij terms for log/quadratic, repulsion for apf)
     n_formation = 0
     dropped = 0
-    usable: list[NeighbourKinematics] = []
+    separation = params.separation
+    base, react, two_a = params.zone_base, params.reaction_s, 2.0 * params.a_brake
+    inside: list[tuple[float, float, float, float]] = []  # (n, depth) of zones we are in
+    neighbours = geometry.neighbours
     for nb in others:
+        j = nb.slot
+        if j == i:
+            continue  # our own state passed back to us: not a neighbour
         pj, vj = nb.position, nb.velocity
         if not (_finite(pj) and _finite(vj)):
             dropped += 1
             continue
-        usable.append(nb)
-        j = nb.slot
-        if j not in geometry.neighbours or not 0 <= j < m:
+        rx, ry, rz = p[0] - pj[0], p[1] - pj[1], p[2] - pj[2]
+        if separation:  # the zone: d_sep + reaction and braking distance at closing speed
+            r = math.sqrt(rx * rx + ry * ry + rz * rz)
+            if r < COINCIDENT_M:
+                nx, ny, nz = fallback_direction(offsets, i, j)
+            else:
+                nx, ny, nz = rx / r, ry / r, rz / r
+            vc = (vj[0] - v[0]) * nx + (vj[1] - v[1]) * ny + (vj[2] - v[2]) * nz
+            vc = max(vc, 0.0)
+            zone = base + vc * react + vc * vc / two_a
+            if r < zone:
+                inside.append((nx, ny, nz, zone - r))
+        if j not in neighbours or not 0 <= j < m:
             continue
         n_formation += 1
         if law is Law.APF:
-            rx, ry, rz = p[0] - pj[0], p[1] - pj[1], p[2] - pj[2]
             r = math.sqrt(rx * rx + ry * ry + rz * rz)
             if r < params.apf_d0:
                 if r < COINCIDENT_M:
@@ -234,8 +244,8 @@ def control_step(
         c = a_max / an
         ax, ay, az, an = ax * c, ay * c, az * c, a_max
 
-    if params.separation:
-        sx, sy, sz = _separation_push(p, v, (ax, ay, az), usable, offsets, i, params)
+    if inside:
+        sx, sy, sz = _separation_push((ax, ay, az), inside, params)
         if a_max < math.inf:
             sn = math.sqrt(sx * sx + sy * sy + sz * sz)
             if sn > a_max:
@@ -249,13 +259,8 @@ def control_step(
         ay += sy
         az += sz
 
-    bx, by, bz = v
-    if reference is not None and _finite(reference):
-        dx, dy, dz = reference[0] - bx, reference[1] - by, reference[2] - bz
-        dn = math.sqrt(dx * dx + dy * dy + dz * dz)
-        c = 1.0 if dn <= params.ref_tol else params.ref_tol / dn
-        bx, by, bz = bx + c * dx, by + c * dy, bz + c * dz
-    vx, vy, vz = bx + ax * dt, by + ay * dt, bz + az * dt
+    h = setpoint_horizon(dt, params.lag)
+    vx, vy, vz = v[0] + ax * h, v[1] + ay * h, v[2] + az * h
     v_max = params.v_max
     vn2 = vx * vx + vy * vy + vz * vz
     if vn2 > v_max * v_max:

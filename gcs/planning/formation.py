@@ -34,17 +34,21 @@ from gcs.planning.coverage import gamma as coverage_gamma
 from gcs.planning.coverage import gamma_of, intensity
 from gcs.planning.sensors import Array, facing_yaw
 from gcs.planning.settings import CommsSettings, CoverageSettings
+from infoswarm.errors import PlanningError
 
 Bools = npt.NDArray[np.bool_]
 CHUNK = 4096
 
 
 def flip(r: Array, pattern: Bools, ground: bool = False) -> Array:
-    """Apply a flip pattern ``(..., M)`` to offsets ``(M, 3)`` -> ``(..., M, 3)``."""
-    sign = np.where(pattern[..., None], -1.0, 1.0)
-    if ground:
-        sign = np.concatenate([sign, np.ones_like(sign)], axis=-1)[..., [0, 0, 1]]
-    return r * sign
+    """Apply a flip pattern ``(..., M)`` to offsets ``(M, 3)`` -> ``(..., M, 3)``.
+
+    Air: ``r -> -r``. Ground: ``(x, y, z) -> (-x, -y, z)``.
+    """
+    side = np.where(pattern, -1.0, 1.0)[..., None]
+    up = np.ones_like(side) if ground else side
+    out: Array = r * np.concatenate([side, side, up], axis=-1)
+    return out
 
 
 @dataclass(frozen=True)
@@ -71,16 +75,24 @@ class FlipResult:
     """how many patterns had their SINR and separation evaluated"""
 
 
-def check_batch(p: Problem, pos: Array) -> tuple[Array, Bools]:
-    """Minimum UAV SINR (dB) and separation held, for formations ``(B, M, 3)``."""
+def check_batch(p: Problem, pos: Array, separated_only: bool = False) -> tuple[Array, Bools]:
+    """Minimum UAV SINR (dB) and separation held, for formations ``(B, M, 3)``.
+
+    ``separated_only`` skips the SINR of formations that break d_sep (reported -inf).
+    """
     d2 = squared_distances(pos)
     m = pos.shape[-2]
     off = ~np.eye(m, dtype=bool)
     sep_ok = np.all(np.where(off, d2, np.inf) >= p.d_sep_m**2 * (1 - 1e-12), axis=(-1, -2))
     if m < 2:
         return np.full(pos.shape[0], np.inf), sep_ok
-    sinr = uav_sinr_db(received_power(d2, p.comms), adjacency(pos), p.comms)
-    return sinr.min(axis=-1), sep_ok
+    rows = np.flatnonzero(sep_ok) if separated_only else np.arange(pos.shape[0])
+    sinr = np.full(pos.shape[0], -np.inf)
+    if rows.size:
+        per = uav_sinr_db(received_power(d2[rows], p.comms), adjacency(pos[rows], d2[rows]),
+                          p.comms)
+        sinr[rows] = per.min(axis=-1)
+    return sinr, sep_ok
 
 
 def _result(p: Problem, pattern: Bools, evaluated: int) -> FlipResult:
@@ -147,7 +159,8 @@ def exact_search(p: Problem, max_uavs: int = 20) -> FlipResult:
     """P2 over every flip pattern, pruned by Gamma level; see the module docstring."""
     m = p.r.shape[0]
     if m > max_uavs:
-        raise ValueError(f"exact flip search is capped at {max_uavs} UAVs, got {m}")
+        raise PlanningError(f"the exact flip search is capped at formation.exact_max_uavs = "
+                            f"{max_uavs} UAVs; Alg. 1 chose {m}")
     gammas = np.round(all_gammas(p), 10)  # equal Gammas compare equal (tie-breaks)
     index = np.arange(gammas.size, dtype=np.int64)
     if p.coverage.directions % 2 == 0 and m > 1:
@@ -162,7 +175,7 @@ def exact_search(p: Problem, max_uavs: int = 20) -> FlipResult:
         if best is not None and gammas[chunk[0]] < best[0] - 1e-12:
             break
         pats = _patterns(chunk, m)
-        sinr_min, sep_ok = check_batch(p, flip(p.r, pats, p.ground))
+        sinr_min, sep_ok = check_batch(p, flip(p.r, pats, p.ground), separated_only=True)
         evaluated += chunk.size
         flips = pats.sum(axis=1)
         g = gammas[chunk]
