@@ -94,16 +94,21 @@ class TargetFeed:
         self._lock = threading.Lock()
         self._last_obs = -math.inf
 
+    def on_track(self, est: TargetEstimate) -> None:
+        """An external tracker's estimate on ``<p>/track`` (Zenoh's thread)."""
+        if self._s.source is not TargetSource.EXTERNAL:
+            return
+        var = np.maximum(np.concatenate([est.position_sigma, est.velocity_sigma]), 1e-3) ** 2
+        with self._lock:
+            self._ext.set(TrackEstimate(est.stamp, np.asarray(est.position),
+                                        np.asarray(est.velocity), np.diag(var)))
+
     def on_truth(self, truth: TargetEstimate, now: float) -> None:
-        """A message on ``<p>/sim/truth`` (Zenoh's thread)."""
+        """The simulated target's truth on ``<p>/sim/truth`` (Zenoh's thread)."""
+        if self._s.source is not TargetSource.SIMULATED:
+            return
         pos = np.asarray(truth.position)
         with self._lock:
-            if self._s.source is TargetSource.EXTERNAL:
-                sig = np.asarray(truth.position_sigma) ** 2
-                vsig = np.asarray(truth.velocity_sigma) ** 2
-                cov = np.diag(np.concatenate([np.maximum(sig, 1e-6), np.maximum(vsig, 1e-6)]))
-                self._ext.set(TrackEstimate(truth.stamp, pos, np.asarray(truth.velocity), cov))
-                return
             if truth.stamp - self._last_obs < 1.0 / self._s.observation_hz - 1e-6:
                 return
             self._last_obs = truth.stamp
@@ -174,6 +179,7 @@ class GroundService:
             t.subscribe(keys.all_acks, Ack, self._on_ack),
             t.subscribe(keys.command_all, Command, self._on_command),
             t.subscribe(keys.sim_truth, TargetEstimate, self._on_truth),
+            t.subscribe(keys.track, TargetEstimate, self._on_track),
             t.watch_alive(keys.all_alive_uavs, self._on_alive),
         ]
         self.subscriptions = subs
@@ -209,6 +215,9 @@ class GroundService:
     def _on_truth(self, msg: Received[TargetEstimate]) -> None:
         self.target.on_truth(msg.body, msg.received_at)
         self.log.write(msg.received_at, LogKind.TRUTH, msg.body)
+
+    def _on_track(self, msg: Received[TargetEstimate]) -> None:
+        self.target.on_track(msg.body)
 
     def _on_alive(self, change: AliveChange) -> None:
         if change.where is not None and change.where.uav_id is not None:

@@ -28,7 +28,7 @@ class _Settings(BaseModel):
 
 class TargetSource(StrEnum):
     SIMULATED = "simulated"  # a Kalman filter of noisy observations of <p>/sim/truth
-    EXTERNAL = "external"  # another tracker's estimates on <p>/sim/truth, used as they are
+    EXTERNAL = "external"  # another tracker's estimates on <p>/track (sender "tracker")
 
 
 class TargetSettings(_Settings):

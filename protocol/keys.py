@@ -13,6 +13,7 @@ default), so two missions on one Zenoh network never hear each other::
     <p>/alive/gcs            liveliness token of the ground service
     <p>/alive/uav/<uav>      liveliness token of a companion
     <p>/sim/truth            TargetEstimate   simulator -> ground (the simulated target's truth)
+    <p>/track                TargetEstimate   an external tracker -> ground (its estimates)
 
 A UAV id is an integer 0..255 (the range of a MAVLink system id), written in decimal
 without leading zeros. A sender id is ``gcs``, ``operator`` or ``uav/<id>``; each key says
@@ -36,8 +37,9 @@ _UAV_CHUNK = re.compile(r"0|[1-9][0-9]{0,2}")
 GCS = "gcs"
 OPERATOR = "operator"
 SIM = "sim"
+TRACKER = "tracker"
 
-SENDER_PATTERN = r"^(gcs|operator|sim|uav/(0|[1-9][0-9]?|1[0-9]{2}|2[0-4][0-9]|25[0-5]))$"
+SENDER_PATTERN = r"^(gcs|operator|sim|tracker|uav/(0|[1-9][0-9]?|1[0-9]{2}|2[0-4][0-9]|25[0-5]))$"
 """Every valid sender id, as one regular expression (for the message schemas)."""
 _SENDER = re.compile(SENDER_PATTERN)
 
@@ -53,6 +55,7 @@ class KeyKind(StrEnum):
     ALIVE_GCS = "alive_gcs"
     ALIVE_UAV = "alive_uav"
     SIM_TRUTH = "sim_truth"
+    TRACK = "track"
 
 
 def check_name(name: str, what: str = "mission name") -> str:
@@ -84,11 +87,11 @@ def uav_sender(uav_id: int) -> str:
 
 
 def check_sender(sender: str) -> str:
-    """``gcs``, ``operator``, ``sim`` or ``uav/<id>``; else :class:`InvalidKeyError`."""
+    """``gcs``, ``operator``, ``sim``, ``tracker`` or ``uav/<id>``; else an error."""
     if isinstance(sender, str) and _SENDER.fullmatch(sender) is not None:
         return sender
     raise InvalidKeyError(
-        f"sender {sender!r} must be 'gcs', 'operator', 'sim' or 'uav/<0..255>'"
+        f"sender {sender!r} must be 'gcs', 'operator', 'sim', 'tracker' or 'uav/<0..255>'"
     )
 
 
@@ -153,6 +156,10 @@ class MissionKeys:
     def sim_truth(self) -> str:
         return f"{self.prefix}/sim/truth"
 
+    @property
+    def track(self) -> str:
+        return f"{self.prefix}/track"
+
     # ---- wildcards (for subscribers) ---------------------------------------------------
 
     @property
@@ -205,6 +212,8 @@ class MissionKeys:
                 return ParsedKey(KeyKind.ALIVE_UAV, _parse_uav_chunk(uav))
             case ["sim", "truth"]:
                 return ParsedKey(KeyKind.SIM_TRUTH)
+            case ["track"]:
+                return ParsedKey(KeyKind.TRACK)
         raise InvalidKeyError(f"key {key!r} is not a key of mission {self.mission!r}")
 
 
@@ -221,5 +230,7 @@ def sender_allowed(key: ParsedKey, sender: str) -> bool:
             return sender == GCS
         case KeyKind.SIM_TRUTH:
             return sender == SIM
+        case KeyKind.TRACK:
+            return sender == TRACKER
         case _:  # ack, state, status, alive_uav: the UAV's own keys
             return key.uav_id is not None and sender == f"uav/{key.uav_id}"

@@ -246,5 +246,6 @@ BODY_OF_KIND: dict[KeyKind, type[BaseModel]] = {
     KeyKind.STATE: UavState,
     KeyKind.STATUS: UavStatus,
     KeyKind.SIM_TRUTH: TargetEstimate,
+    KeyKind.TRACK: TargetEstimate,
 }
 """The body type published on each kind of key (liveliness keys carry no message)."""
