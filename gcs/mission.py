@@ -136,6 +136,7 @@ class MissionMachine:
     notices: list[Event] = field(default_factory=list)
     _lost: set[int] = field(default_factory=set)
     _rejoin_sent: dict[int, float] = field(default_factory=dict)
+    _armed_reported: bool = False
 
     def __post_init__(self) -> None:
         self.since = self.started
@@ -220,6 +221,14 @@ class MissionMachine:
         s = self.settings
         self._watch_losses(now, fleet)
         if self.phase is Phase.CONNECT:
+            armed = sorted(u.uav_id for u in fleet.values() if u.online and u.armed)
+            if armed:
+                # A restarted ground service never re-commands a fleet that is flying.
+                if not self._armed_reported:
+                    self._armed_reported = True
+                    self._notice(now, f"UAVs {armed} are already armed: no new mission "
+                                 "starts until they have landed (infoswarm land)")
+                return []
             online = tuple(sorted(u.uav_id for u in fleet.values() if u.online))
             if len(online) >= s.uavs_expected:
                 self._go(now, Phase.PLAN, f"{len(online)} UAVs online")

@@ -139,3 +139,13 @@ def test_a_lost_uav_is_reported_and_told_to_rejoin_when_back() -> None:
 def test_settings_refuse_min_above_expected() -> None:
     with pytest.raises(SettingsError, match="uavs_min = 7 must be <= uavs_expected = 6"):
         load_settings(MissionSettings, None, ["uavs_min=7"])
+
+
+def test_a_restarted_service_does_not_recommand_a_flying_fleet() -> None:
+    m = MissionMachine(MissionSettings(uavs_expected=2), started=0.0)
+    flying = fleet(2, armed=True, landed=False, lifecycle=Lifecycle.HOLDING)
+    assert m.step(0, flying) == []
+    assert m.step(100, flying) == []
+    assert m.phase is Phase.CONNECT
+    assert "already armed" in m.notices[-1].reason and len(m.notices) == 1
+    assert m.step(101, fleet(2)) == [MakePlan((0, 1))]
