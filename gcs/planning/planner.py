@@ -115,36 +115,54 @@ def to_plan(name: str, f: Formation, figs: FormationFigures, s: PlanSettings,
                             sinr_min_db=figs.sinr_min_db, sinr_floor_met=figs.floor_met))
 
 
+def _chosen(c: CandidateSet, alloc: Allocation, ground: bool = False) -> Formation:
+    idx = np.array(alloc.chosen)
+    return Formation(c.r[idx], c.sensor[idx], ground)
+
+
+def _flip_notes(name: str, res: FlipResult, s: PlanSettings) -> list[str]:
+    flipped = [i for i, b in enumerate(res.pattern) if b]
+    out = [f"{name}: flipped slots {flipped} ({res.evaluated} patterns checked)"]
+    if not res.separated:
+        out.append(f"{name}: no flip pattern keeps d_sep = {s.allocation.d_sep_m} m")
+    if not res.floor_met:
+        out.append(f"{name}: no flip pattern meets the SINR floor ({s.comms.sinr_min_db} dB);"
+                   " fell back to the largest minimum SINR")
+    return out
+
+
+def _all_figures(formations: dict[str, Formation], draws: list[Array],
+                 sensor: npt.NDArray[np.int8], s: PlanSettings) -> dict[str, FormationFigures]:
+    """Figures of every formation and the hemispherical mean; one fading stream per row."""
+    def rng(name: str) -> np.random.Generator:
+        return np.random.default_rng([s.comms.seed, *name.encode()])
+
+    out = {name: formation_figures(f.r, f.sensor, s, rng(name))
+           for name, f in formations.items()}
+    if draws:
+        out["hemispherical"] = mean_figures(
+            [formation_figures(r, sensor, s, rng(f"hemispherical{i}"))
+             for i, r in enumerate(draws)])
+    return out
+
+
 def plan_formation(settings: PlanSettings, created_unix: float = 0.0) -> PlanningResult:
     """Plan every variant; see the module docstring."""
-    s = settings
-    air_v = default_candidates(s)
-    ground_v = default_candidates(s, above_only=True)
-    alloc = allocate(air_v, s)
-    idx = np.array(alloc.chosen)
-    alg1 = Formation(air_v.r[idx], air_v.sensor[idx])
-    g_alloc = allocate(ground_v, s)
-    g_idx = np.array(g_alloc.chosen)
-    ground_start = Formation(ground_v.r[g_idx], ground_v.sensor[g_idx], ground=True)
+    s, fm = settings, settings.formation
+    air_v, ground_v = default_candidates(s), default_candidates(s, above_only=True)
+    alloc, g_alloc = allocate(air_v, s), allocate(ground_v, s)
+    alg1, ground_start = _chosen(air_v, alloc), _chosen(ground_v, g_alloc, ground=True)
 
-    notes: list[str] = []
-    fm = s.formation
     flips = {
         "alg2_sector": sector_search(flip_problem(alg1, s), fm.sectors),
         "alg2_exact": exact_search(flip_problem(alg1, s), fm.exact_max_uavs),
         "ground": exact_search(flip_problem(ground_start, s), fm.exact_max_uavs),
     }
-    formations: dict[str, Formation] = {"alg1": alg1}
+    notes = [n for name, res in flips.items() for n in _flip_notes(name, res, s)]
+    formations = {"alg1": alg1}
     for name, res in flips.items():
-        formations[name] = Formation(res.r, formations["alg1"].sensor if name != "ground"
-                                     else ground_start.sensor, ground=name == "ground")
-        flipped = [i for i, b in enumerate(res.pattern) if b]
-        notes.append(f"{name}: flipped slots {flipped} ({res.evaluated} patterns checked)")
-        if not res.separated:
-            notes.append(f"{name}: no flip pattern keeps d_sep = {s.allocation.d_sep_m} m")
-        if not res.floor_met:
-            notes.append(f"{name}: no flip pattern meets the SINR floor "
-                         f"({s.comms.sinr_min_db} dB); fell back to the largest minimum SINR")
+        start = ground_start if name == "ground" else alg1
+        formations[name] = Formation(res.r, start.sensor, start.ground)
     formations["uniform"] = Formation(uniform_enclosure(alg1.r), alg1.sensor)
     base = formations["ground"] if s.ground else formations["alg2_exact"]
     refined = refine(base.r, base.sensor, refine_pool(s, above_only=s.ground), s,
@@ -153,19 +171,11 @@ def plan_formation(settings: PlanSettings, created_unix: float = 0.0) -> Plannin
     formations["refined"] = Formation(refined.r, base.sensor, ground=s.ground)
     notes.append(f"refined: {refined.start} ({refined.moves} move(s))")
 
-    def fading_rng(name: str) -> np.random.Generator:  # one stream per row, order-free
-        return np.random.default_rng([s.comms.seed, *name.encode()])
-
-    figures = {name: formation_figures(f.r, f.sensor, s, fading_rng(name))
-               for name, f in formations.items()}
-    notes.append(f"ground: log det F {g_alloc.logdet_f:.4f} for Alg. 1 on el >= 0, "
-                 f"{figures['ground'].logdet_f:.4f} after the ground flips")
     draws = hemispherical_draws(ground_v, alg1.sensor, s.allocation.d_sep_m,
                                 fm.hemispherical_draws, np.random.default_rng(fm.seed))
-    if draws:
-        figures["hemispherical"] = mean_figures(
-            [formation_figures(r, alg1.sensor, s, fading_rng(f"hemispherical{i}"))
-             for i, r in enumerate(draws)])
+    figures = _all_figures(formations, draws, alg1.sensor, s)
+    notes.append(f"ground: log det F {g_alloc.logdet_f:.4f} for Alg. 1 on el >= 0, "
+                 f"{figures['ground'].logdet_f:.4f} after the ground flips")
     if len(draws) < fm.hemispherical_draws:
         notes.append(f"hemispherical: only {len(draws)} of {fm.hemispherical_draws} random "
                      "formations fit the grid with d_sep")
