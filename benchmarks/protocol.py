@@ -8,8 +8,9 @@
    half is skipped unless it is installed (``pip install msgpack``).
 2. The receive rules on top of decoding (what every subscriber pays).
 3. Encode + publish + decode of a UavState between two Zenoh peer sessions on
-   tcp/127.0.0.1 (one process, so one clock): from before the envelope is built to after
-   the subscriber's receive rules accepted it, at the given rate.
+   tcp/127.0.0.1: from before the envelope is built to after the subscriber's receive
+   rules accepted it, at the given rate; in one process (one monotonic clock), then with
+   the publisher in a child process (the wall clock, shared on one machine).
 
 Prints medians and p99 in microseconds. Times on a shared machine are noisy: run it a
 few times and compare medians.
@@ -18,7 +19,9 @@ few times and compare medians.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import statistics
+import subprocess
 import sys
 import time
 from collections.abc import Callable
@@ -38,7 +41,7 @@ from protocol.messages import Envelope, Header, PlanMessage, UavState
 from protocol.plan import Plan
 from protocol.receive import Received, ReceiveRules
 from protocol.testing import LoopbackNet, wait_for
-from protocol.transport import Qos
+from protocol.transport import Qos, Transport, ZenohSettings
 
 KEYS = MissionKeys("bench")
 
@@ -139,13 +142,54 @@ def loopback(samples: int, rate_hz: float) -> tuple[float, float, int]:
     return statistics.median(lat), percentile(lat, 0.99), samples - len(lat)
 
 
+def publish_states(endpoint: str, samples: int, rate_hz: float) -> None:
+    """The publishing half of the two-process run (a child process): UavStates stamped
+    with the wall clock just before each put."""
+    settings = ZenohSettings(connect=(endpoint,))
+    with Transport.open(settings, KEYS, uav_sender(3)) as uav:
+        pub = uav.publisher(KEYS.state(3), UavState, Qos.STREAM)
+        if not pub.wait_matched(10.0):
+            raise SystemExit("no subscriber")
+        period = 1.0 / rate_hz
+        next_at = time.perf_counter()
+        for _ in range(samples):
+            pub.put(sample_state(time.time()))
+            next_at += period
+            time.sleep(max(0.0, next_at - time.perf_counter()))
+
+
+def two_processes(samples: int, rate_hz: float) -> tuple[float, float, int]:
+    """As :func:`loopback`, the publisher in a child process (wall clock on both sides)."""
+    net = LoopbackNet(KEYS)
+    lat: list[float] = []
+    try:
+        gcs = net.listener(GCS)
+        gcs.subscribe(KEYS.state(3), UavState,
+                      lambda r: lat.append((time.time() - r.body.stamp) * 1e6))
+        subprocess.run(
+            [sys.executable, __file__, "--publish-to", net.endpoint,
+             "--samples", str(samples), "--rate", str(rate_hz)],
+            check=True, timeout=60 + 2 * samples / rate_hz,
+        )
+        with contextlib.suppress(TimeoutError):
+            wait_for(lambda: len(lat) >= samples, timeout=2.0)
+    finally:
+        net.close_all()
+    lat.sort()
+    return statistics.median(lat), percentile(lat, 0.99), samples - len(lat)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=1000, help="loopback messages")
     parser.add_argument("--rate", type=float, default=50.0, help="loopback rate, Hz (control rate)")
     parser.add_argument("--calls", type=int, default=5000, help="encode/decode calls")
     parser.add_argument("--uavs", type=int, default=10, help="slots in the sample plan")
+    parser.add_argument("--publish-to", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.publish_to:
+        publish_states(args.publish_to, args.samples, args.rate)
+        return
 
     print("1. encode / decode alone (microseconds per message)")
     print(f"{'message':<22}{'encoding':<28}{'enc med':>9}{'enc p99':>9}"
@@ -169,7 +213,9 @@ def main() -> None:
     print(f"\n3. encode + publish + decode over loopback Zenoh, {args.samples} UavStates "
           f"at {args.rate:g} Hz (issue 5: report the median and p99)")
     med, p99, lost = loopback(args.samples, args.rate)
-    print(f"latency median {med:.0f} us, p99 {p99:.0f} us, lost {lost} of {args.samples}")
+    print(f"one process:   median {med:.0f} us, p99 {p99:.0f} us, lost {lost} of {args.samples}")
+    med, p99, lost = two_processes(args.samples, args.rate)
+    print(f"two processes: median {med:.0f} us, p99 {p99:.0f} us, lost {lost} of {args.samples}")
 
 
 if __name__ == "__main__":
