@@ -1,10 +1,13 @@
 """One vehicle's UDP link: the socket, its faults, framing, signing and the command handler.
 
 Ports as PX4 SITL has them: vehicle ``i`` sends to ``host:(base_port + i)`` until somebody
-talks to it, and from then on answers whoever last sent it a valid MAVLink frame (garbage
-and refused frames never redirect it). A client listening on ``udpin://0.0.0.0:P+i``
-(MAVSDK, pymavlink, MAVProxy, QGroundControl) so finds vehicle ``i`` with no other setting.
-With ``base_port = 0`` the vehicle waits for a client to speak first.
+talks to it, and from then on answers whoever sends it valid MAVLink frames (garbage and
+refused frames never redirect it). A client listening on ``udpin://0.0.0.0:P+i`` (MAVSDK,
+pymavlink, MAVProxy, QGroundControl) so finds vehicle ``i`` with no other setting. With
+``base_port = 0`` the vehicle waits for a client to speak first. Beyond PX4 (whose UDP link
+has one partner), telemetry goes to ``host:(base_port + i)`` and to every client heard in
+the last ``PEER_TIMEOUT_S``, so that a test can watch next to the companion; replies go to
+the client that asked.
 
 As PX4 does, the messages due in one cycle leave in one datagram.
 """
@@ -38,6 +41,8 @@ from sim_bridge.mock.vehicle import Vehicle
 Address = tuple[str, int]
 MAX_DATAGRAM = 65535
 MAX_READS_PER_WAKE = 256  # datagrams drained per readable event, so one link cannot starve others
+PEER_TIMEOUT_S = 5.0  # a client silent this long gets no telemetry, unless it is the only one
+MAX_PEERS = 8
 
 _SIGNING_DROPS = {
     Check.UNSIGNED: Drop.UNSIGNED,
@@ -79,7 +84,10 @@ class Endpoint:
         self.sent_datagrams = 0
         self.send_errors = 0
         self._signing_clock = signing_clock
-        self.peer: Address | None = (settings.host, base_port + index) if base_port else None
+        self._default_peer: Address | None = (
+            (settings.host, base_port + index) if base_port else None
+        )
+        self.peers: dict[Address, float] = {}  # client -> vehicle time it was last heard
         self._events_sent = vehicle.event_count
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
@@ -93,6 +101,30 @@ class Endpoint:
 
     def close(self) -> None:
         self.sock.close()
+
+    @property
+    def peer(self) -> Address | None:
+        """The client heard from last (before any: ``host:(base_port + i)``, if set)."""
+        if self.peers:
+            return max(self.peers, key=self.peers.__getitem__)
+        return self._default_peer
+
+    def destinations(self) -> list[Address]:
+        """Where telemetry goes: ``host:(base_port + i)`` (if set) and every client heard in
+        the last PEER_TIMEOUT_S, else the newest client (so a lone client that pauses keeps
+        its telemetry)."""
+        now = self.vehicle.time
+        out = [a for a, t in self.peers.items() if now - t <= PEER_TIMEOUT_S]
+        if not out and self.peers:
+            out = [max(self.peers, key=self.peers.__getitem__)]
+        if self._default_peer is not None and self._default_peer not in out:
+            out.append(self._default_peer)
+        return out
+
+    def _heard(self, address: Address) -> None:
+        self.peers[address] = self.vehicle.time
+        if len(self.peers) > MAX_PEERS:
+            del self.peers[min(self.peers, key=self.peers.__getitem__)]
 
     def fileno(self) -> int:
         return self.sock.fileno()
@@ -136,11 +168,12 @@ class Endpoint:
             self.received[msg.get_type()] += 1
             outcome = self.handler.handle(msg)
             if outcome.dropped is not Drop.NOT_FOR_US:
-                self.peer = address  # a valid frame meant for us: answer its sender
+                self._heard(address)  # a valid frame meant for us: its sender is a client
             if outcome.dropped is not None:
                 self.drops[outcome.dropped] += 1
             if outcome.replies:
-                self._send(b"".join(self.codec.pack(m, self._stamp()) for m in outcome.replies))
+                replies = b"".join(self.codec.pack(m, self._stamp()) for m in outcome.replies)
+                self._send(replies, [address])  # answers go to who asked
 
     # ------------------------------------------------------------ sending
 
@@ -151,23 +184,24 @@ class Endpoint:
         fresh = min(v.event_count - self._events_sent, len(v.events))
         new_events = list(islice(reversed(v.events), fresh))[::-1] if fresh else []
         self._events_sent = v.event_count
-        if self.peer is None or not (due or new_events):
+        to = self.destinations()
+        if not to or not (due or new_events):
             return
         msgs: list[Message] = [BUILDERS[m](v, self.geodetic) for m in due]
         msgs += [build_statustext(e) for e in new_events]
-        self._send(b"".join(self.codec.pack(m, self._stamp()) for m in msgs))
+        self._send(b"".join(self.codec.pack(m, self._stamp()) for m in msgs), to)
 
     def send_raw(self, data: bytes) -> None:
-        """Put bytes on the wire to the client as they are (the harness's bad-bytes fault)."""
-        self._send(data)
+        """Put bytes on the wire to the clients as they are (the harness's bad-bytes fault)."""
+        self._send(data, self.destinations())
 
     def _stamp(self) -> int:
         return self._signing_clock() if self.codec.signer is not None else 0
 
-    def _send(self, data: bytes) -> None:
-        if self.peer is not None:
-            self.outbound.offer(self.vehicle.time, data, self.peer)
-            self._flush(self.vehicle.time)
+    def _send(self, data: bytes, to: list[Address]) -> None:
+        for address in to:
+            self.outbound.offer(self.vehicle.time, data, address)
+        self._flush(self.vehicle.time)
 
     def _flush(self, now: float) -> None:
         for data, address in self.outbound.release(now):

@@ -174,3 +174,19 @@ def test_cli_config_file_errors_name_the_section_field(
     path.write_text('[mock]\nflavour = "ardupilot"\n[mock.flight]\ntau_s = -1.0\n')
     assert main(["mock", "--config", str(path)]) == 2
     assert "flight.tau_s = -1.0: must be > 0.0" in capsys.readouterr().err
+
+
+def test_two_clients_both_get_telemetry_and_only_the_asker_gets_the_ack() -> None:
+    port = free_port_block(1)
+    with MockFleet.start(count=1, base_port=port) as fleet, Client(port) as companion:
+        companion.wait("HEARTBEAT")
+        host, vehicle_port = fleet.address(0)
+        with Client(0, url=f"udpout:{host}:{vehicle_port}") as observer:
+            assert observer.command(MavCmd.GET_MESSAGE_INTERVAL, MsgId.ATTITUDE) == 0
+            seen = observer.wait("LOCAL_POSITION_NED").time_boot_ms
+            # the listening companion keeps getting fresh telemetry too
+            while companion.wait("LOCAL_POSITION_NED").time_boot_ms <= seen:
+                pass
+            assert companion.conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.3) is None
+            assert fleet.client_address(0) == ("127.0.0.1", observer.conn.port.getsockname()[1])
+        assert fleet.link(0).counters().dropped == {}
