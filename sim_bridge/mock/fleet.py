@@ -158,14 +158,20 @@ def free_port_block(count: int, host: str = "127.0.0.1", attempts: int = 50) -> 
 
 
 class MockFleet:
-    """``count`` mock vehicles, vehicle ``i`` with system id ``first_sysid + i``."""
+    """``count`` mock vehicles, vehicle ``i`` with system id ``first_sysid + i``.
+
+    ``base_port``: vehicle ``i`` sends to ``host:(base_port + i)``; the default 0 sends
+    nowhere until a client speaks (tests never use fixed ports; the CLI's default is 14540).
+    ``homes``: one (lat, lon, alt) per vehicle, as :class:`Home` or tuples; by default
+    ``home_spacing_m`` apart (see :func:`~sim_bridge.mock.geodesy.default_homes`).
+    """
 
     def __init__(
         self,
         count: int = 1,
         settings: MockSettings | None = None,
-        base_port: int = 14540,
-        homes: Sequence[Home] | None = None,
+        base_port: int = 0,
+        homes: Sequence[Home | tuple[float, float, float]] | None = None,
         speed: float = 1.0,
         seed: int = 0,
         signing_clock: Callable[[], int] | None = None,
@@ -179,7 +185,11 @@ class MockFleet:
         self.settings = settings or MockSettings()
         self.speed = speed
         self.base_port = base_port
-        self.homes = list(homes) if homes is not None else default_homes(self.settings, count)
+        self.homes = (
+            [h if isinstance(h, Home) else Home(lat=h[0], lon=h[1], alt=h[2]) for h in homes]
+            if homes is not None
+            else default_homes(self.settings, count)
+        )
         if len(self.homes) != count:
             raise ValueError(f"{len(self.homes)} homes for {count} vehicles")
         self.lock = threading.RLock()
@@ -231,8 +241,8 @@ class MockFleet:
         cls,
         count: int = 1,
         settings: MockSettings | None = None,
-        base_port: int = 14540,
-        homes: Sequence[Home] | None = None,
+        base_port: int = 0,
+        homes: Sequence[Home | tuple[float, float, float]] | None = None,
         speed: float = 1.0,
         seed: int = 0,
         signing_clock: Callable[[], int] | None = None,

@@ -18,7 +18,6 @@ from infoswarm.cli import main
 from sim_bridge.mock import (
     Flavour,
     FleetStateError,
-    Home,
     MockFleet,
     MockSettings,
     free_port_block,
@@ -49,14 +48,14 @@ def test_homes_differ_and_ports_follow_px4_sitl() -> None:
 
 
 def test_vehicle_answers_whoever_talks_to_it() -> None:
-    homes = [Home(lat=-35.363261, lon=149.165230, alt=584.0)]
+    homes = [(-35.363261, 149.165230, 584.0)]  # ArduPilot SITL's CMAC, as a tuple
     with MockFleet.start(count=1, base_port=0, homes=homes) as fleet:
         assert fleet.client_address(0) is None  # base port 0: it waits to be spoken to
         host, port = fleet.address(0)
         with Client(0, url=f"udpout:{host}:{port}") as c:  # a client that speaks first
             assert c.command(MavCmd.REQUEST_MESSAGE, MsgId.HOME_POSITION) == MavResult.ACCEPTED
             home = c.wait("HOME_POSITION")
-            assert home.latitude == round(homes[0].lat * 1e7)
+            assert home.latitude == round(homes[0][0] * 1e7)
             assert fleet.client_address(0) == ("127.0.0.1", c.conn.port.getsockname()[1])
 
 
