@@ -18,7 +18,6 @@ from infoswarm.cli import main
 from sim_bridge.mock import (
     Flavour,
     FleetStateError,
-    Home,
     MockFleet,
     MockSettings,
     free_port_block,
@@ -49,14 +48,14 @@ def test_homes_differ_and_ports_follow_px4_sitl() -> None:
 
 
 def test_vehicle_answers_whoever_talks_to_it() -> None:
-    homes = [Home(lat=-35.363261, lon=149.165230, alt=584.0)]
+    homes = [(-35.363261, 149.165230, 584.0)]  # ArduPilot SITL's CMAC, as a tuple
     with MockFleet.start(count=1, base_port=0, homes=homes) as fleet:
         assert fleet.client_address(0) is None  # base port 0: it waits to be spoken to
         host, port = fleet.address(0)
         with Client(0, url=f"udpout:{host}:{port}") as c:  # a client that speaks first
             assert c.command(MavCmd.REQUEST_MESSAGE, MsgId.HOME_POSITION) == MavResult.ACCEPTED
             home = c.wait("HOME_POSITION")
-            assert home.latitude == round(homes[0].lat * 1e7)
+            assert home.latitude == round(homes[0][0] * 1e7)
             assert fleet.client_address(0) == ("127.0.0.1", c.conn.port.getsockname()[1])
 
 
@@ -174,3 +173,19 @@ def test_cli_config_file_errors_name_the_section_field(
     path.write_text('[mock]\nflavour = "ardupilot"\n[mock.flight]\ntau_s = -1.0\n')
     assert main(["mock", "--config", str(path)]) == 2
     assert "flight.tau_s = -1.0: must be > 0.0" in capsys.readouterr().err
+
+
+def test_two_clients_both_get_telemetry_and_only_the_asker_gets_the_ack() -> None:
+    port = free_port_block(1)
+    with MockFleet.start(count=1, base_port=port) as fleet, Client(port) as companion:
+        companion.wait("HEARTBEAT")
+        host, vehicle_port = fleet.address(0)
+        with Client(0, url=f"udpout:{host}:{vehicle_port}") as observer:
+            assert observer.command(MavCmd.GET_MESSAGE_INTERVAL, MsgId.ATTITUDE) == 0
+            seen = observer.wait("LOCAL_POSITION_NED").time_boot_ms
+            # the listening companion keeps getting fresh telemetry too
+            while companion.wait("LOCAL_POSITION_NED").time_boot_ms <= seen:
+                pass
+            assert companion.conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.3) is None
+            assert fleet.client_address(0) == ("127.0.0.1", observer.conn.port.getsockname()[1])
+        assert fleet.link(0).counters().dropped == {}
