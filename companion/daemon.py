@@ -47,7 +47,6 @@ from companion.frames import GeodeticOrigin, enu_to_ned, yaw_enu_to_ned
 from companion.guard import guard_setpoint
 from companion.inputs import (
     OwnState,
-    lag_compensated,
     neighbour_kinematics,
     own_state,
     planned_uavs,
@@ -137,7 +136,6 @@ class Companion:
         self._stream_since: float | None = None
         self._offboard_engaged = False
         self._station: Vec3 | None = None
-        self._reference: Vec3 | None = None
         self._takeoff_alt_m: float | None = None
         self._interrupted: Phase | None = None  # the phase a link loss interrupted
         self._acked: OrderedDict[str, Ack] = OrderedDict()
@@ -239,7 +237,6 @@ class Companion:
             self._stream_since = None
             self._offboard_engaged = False
             self._station = None
-            self._reference = None
             if self._want is FlightMode.OFFBOARD:
                 self._clear_want("formation left")
 
@@ -261,7 +258,6 @@ class Companion:
         self._to(Phase.IN_FORMATION, reason)
         self._stream_since = now
         self._offboard_engaged = False
-        self._reference = None
         self._request(FlightMode.OFFBOARD, reason, command_id)
 
     # ---- commands to the autopilot ------------------------------------------------------
@@ -564,7 +560,6 @@ class Companion:
                                     yaw_enu_to_ned(guarded.yaw_enu))
         sent = self._mono()
         self.counters["setpoints_sent"] += 1
-        self._reference = guarded.velocity_enu
         if own.fix_at > self._last_fix_at:
             self._last_fix_at = own.fix_at
             self.latency_s.append(sent - own.fix_at)
@@ -595,12 +590,9 @@ class Companion:
             self._active.discard(Failsafe.NEIGHBOUR_STALE)
         sp = control_step(
             own.kinematics(), neighbour_kinematics(fresh, self._plan, wall), self._geometry,
-            target, self.period, self.params, self._reference,
+            target, self.period, self.params,
         )
-        lag = self.settings.vehicle.velocity_lag_s
-        if lag <= self.period:
-            return sp.velocity, sp.yaw
-        return lag_compensated(own.velocity, sp.accel, lag, self.params.v_max), sp.yaw
+        return sp.velocity, sp.yaw
 
     # ---- publishing ---------------------------------------------------------------------
 

@@ -7,7 +7,6 @@ and the plan as the slot geometry of this UAV.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -97,19 +96,3 @@ def station_velocity(position: Vec3, hold: Vec3, gain: float) -> Vec3:
         -gain * (position[1] - hold[1]),
         -gain * (position[2] - hold[2]),
     )
-
-
-def lag_compensated(velocity: Vec3, accel: Vec3, lag_s: float, v_max: float) -> Vec3:
-    """The setpoint ``v + a * lag`` (clamped to ``v_max``): a vehicle whose velocity follows
-    its setpoint with a first-order lag of time constant ``lag_s`` then accelerates by
-    exactly ``a``, so the law flies the double integrator it was designed for."""
-    vx, vy, vz = (velocity[k] + accel[k] * lag_s for k in range(3))
-    n2 = vx * vx + vy * vy + vz * vz
-    if n2 > v_max * v_max:
-        c = v_max / math.sqrt(n2)
-        vx, vy, vz = vx * c, vy * c, vz * c
-    return (vx, vy, vz)
-
-
-def finite3(v: Vec3) -> bool:
-    return math.isfinite(v[0]) and math.isfinite(v[1]) and math.isfinite(v[2])

@@ -97,16 +97,6 @@ class LimitSettings(_Settings):
     )
 
 
-class VehicleSettings(_Settings):
-    """How the autopilot follows a velocity setpoint (see docs/companion.md, "Setpoints")."""
-
-    velocity_lag_s: float = Field(
-        default=0.3, ge=0.0, le=5.0,
-        description="time constant of its velocity loop; the setpoint v + a * lag makes it "
-        "accelerate by a (0: integrate one control period, the spec's plain rule)",
-    )  # 0.3 s: the mock vehicle's tau_s; PX4 multicopters are of that order
-
-
 class GeofenceSettings(_Settings):
     """A cylinder about the mission origin that setpoints may not leave."""
 
@@ -149,6 +139,14 @@ DEFAULT_ZENOH = ZenohSettings(mode=ZenohMode.CLIENT, connect=("tcp/127.0.0.1:744
 """A client of a router on this machine (``infoswarm router``); a fleet sets its address."""
 
 
+COMPANION_CONTROL = ControlSettings(vehicle_lag_s=0.3)
+"""The controller as a companion runs it: its setpoints go to an autopilot whose velocity
+follows them with a lag (0.3 s: the mock vehicle's tau_s; PX4 multicopters are of that
+order), which the law inverts. The law's own default, 0, is the paper's double integrator:
+on a lagged vehicle it is sluggish, and integrating from the previous setpoint instead is
+unstable when k2 < lag * kp (Routh: lag s^3 + s^2 + k2 s + kp)."""
+
+
 class CompanionSettings(_Settings):
     uav_id: int = Field(ge=0, le=255, description="this UAV's id in the plan (protocol: 0..255)")
     sensor: Sensor
@@ -156,11 +154,10 @@ class CompanionSettings(_Settings):
     key_root: MissionName = "swarm"
     zenoh: ZenohSettings = DEFAULT_ZENOH
     receive: ReceiveSettings = ReceiveSettings()
-    control: ControlSettings = ControlSettings()
+    control: ControlSettings = COMPANION_CONTROL
     mavlink: MavlinkSettings = MavlinkSettings()
     origin: OriginSettings = OriginSettings()
     rates: RateSettings = RateSettings()
     limits: LimitSettings = LimitSettings()
     geofence: GeofenceSettings = GeofenceSettings()
-    vehicle: VehicleSettings = VehicleSettings()
     failsafe: FailsafeSettings = FailsafeSettings()
