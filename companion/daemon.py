@@ -457,6 +457,9 @@ class Companion:
             if phase not in (Phase.ARMED, Phase.LANDED, Phase.TAKING_OFF, Phase.HOLDING,
                              Phase.IN_FORMATION):
                 return f"cannot start the formation in {phase}"
+            ardupilot = self.settings.mavlink.flavour is Flavour.ARDUPILOT
+            if ardupilot and phase in (Phase.ARMED, Phase.LANDED):
+                return "ArduPilot flies GUIDED velocities in the air only: take off first"
             if self._plan is None:
                 return "no plan received"
             if cmd.plan_id is not None and cmd.plan_id != self._plan.plan_id:

@@ -11,9 +11,10 @@ import pytest
 from companion.frames import GeodeticOrigin, geodetic_to_enu, ned_to_enu
 from companion.link.base import CommandOutcome, FlightMode, LandedState
 from companion.link.mavlink import TYPE_MASK_VELOCITY_YAW, MavlinkLink
-from companion.settings import MavlinkSettings
+from companion.settings import Flavour, MavlinkSettings
 from protocol.testing import wait_for
-from sim_bridge.mock import MockFleet, free_port_block
+from sim_bridge.mock import Flavour as MockFlavour
+from sim_bridge.mock import MockFleet, MockSettings, free_port_block
 
 
 @pytest.fixture
@@ -108,3 +109,33 @@ def test_cut_link_times_out_then_comes_back(fleet_link: tuple[MockFleet, Mavlink
     # back: messages arrive again on the same socket, commands are answered again
     assert link.wait_for_position(heard, 5.0)
     assert link.arm().ok
+
+
+def test_ardupilot_guided_takeoff_and_velocity() -> None:
+    base = free_port_block(1)
+    fleet = MockFleet.start(count=1, base_port=base,
+                            settings=MockSettings(flavour=MockFlavour.ARDUPILOT))
+    link = MavlinkLink(MavlinkSettings(url=f"udpin:127.0.0.1:{base}", flavour=Flavour.ARDUPILOT))
+    try:
+        link.connect()
+        assert link.wait_for_heartbeat(5.0) and link.wait_for_position(-1.0, 5.0)
+        assert link.telemetry().mode is FlightMode.MANUAL  # Copter boots in STABILIZE
+        assert link.set_mode(FlightMode.TAKEOFF).ok  # GUIDED: Copter takes off inside it
+        assert wait_for(lambda: link.telemetry().mode is FlightMode.OFFBOARD, 3.0)
+        assert link.arm().ok
+        assert link.takeoff(3.0).ok  # param7: metres above home
+        assert fleet.wait_until(lambda f: -f.truth(0).position_ned[2] > 2.8, timeout=10.0)
+
+        def flying_north() -> bool:
+            link.send_velocity_ned((1.0, 0.0, 0.0), 0.0)
+            link.wait_for_position(link.telemetry().fix.received_at, 0.1)  # type: ignore[union-attr]
+            fix = link.telemetry().fix
+            return fix is not None and abs(fix.velocity_ned[0] - 1.0) < 0.05
+
+        wait_for(flying_north, 5.0, poll_s=0.0)
+        assert fleet.truth(0).mode_name == "GUIDED"
+        assert link.set_mode(FlightMode.HOLD).ok
+        assert fleet.wait_until(lambda f: f.truth(0).mode_name == "LOITER", timeout=2.0)
+    finally:
+        link.close()
+        fleet.close()
