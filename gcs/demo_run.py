@@ -36,7 +36,7 @@ class DemoResult:
 def ground_settings(demo: DemoSettings, stack: DemoStack, overrides: list[str]) -> GroundSettings:
     base = {
         "mission": demo.mission,
-        "zenoh": stack.client_settings().model_dump(mode="json"),
+        "zenoh": {**stack.client_settings().model_dump(mode="json"), "lease_ms": 3000},
         "phases": {"uavs_expected": demo.uavs, "uavs_min": demo.uavs,
                    "track_duration_s": demo.duration_s},
         "plan": {"allocation": {"n_max": max(2, demo.uavs)}},

@@ -145,9 +145,15 @@ def _run_command(kind_name: str, args: argparse.Namespace) -> int:
         expected = {args.uav} if args.uav is not None else set(alive.alive_uavs())
         key = t.keys.command(args.uav) if args.uav is not None else t.keys.command_all
         pub = t.publisher(key, Command)
-        pub.put(cmd)
+        pub.wait_matched(max(0.0, deadline - time.monotonic()))
+        # The same command id again until every UAV answered: a companion carries a
+        # command out once and answers a repeat with its first result.
+        next_put = 0.0
         while time.monotonic() < deadline and not expected <= set(acks):
-            time.sleep(0.05)
+            if time.monotonic() >= next_put:
+                pub.put(cmd)
+                next_put = time.monotonic() + 0.5
+            time.sleep(0.02)
         pub.close()
         sub.close()
         alive.close()

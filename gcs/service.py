@@ -74,11 +74,16 @@ OPERATOR_WORDS = {
 }
 
 
+RESEND_S = 0.5  # a command is put again (same id) this often until every UAV answered
+
+
 @dataclass
 class PendingCommand:
     command: Command
+    publisher: Publisher[Command]
     sent_at: float
     waiting_for: set[int]
+    last_put: float
     refused: dict[int, str] = field(default_factory=dict)
     reported: bool = False
 
@@ -360,18 +365,18 @@ class GroundService:
         cmd = Command(command_id=new_command_id(), kind=kind, uav_id=uav_id,
                       altitude_m=altitude_m, plan_id=plan_id)
         if uav_id is None:
-            self._cmd_all.put(cmd)
+            pub = self._cmd_all
             waiting = set(self.machine.uav_ids) or {
                 u.uav_id for u in self.fleet.online(now)
             }
         else:
-            pub = self._cmd_pubs.get(uav_id)
-            if pub is None:
-                pub = self.transport.publisher(self.transport.keys.command(uav_id), Command)
-                self._cmd_pubs[uav_id] = pub
-            pub.put(cmd)
+            pub = self._cmd_pubs.get(uav_id) or self.transport.publisher(
+                self.transport.keys.command(uav_id), Command
+            )
+            self._cmd_pubs[uav_id] = pub
             waiting = {uav_id}
-        self.pending.append(PendingCommand(cmd, now, waiting))
+        pub.put(cmd)
+        self.pending.append(PendingCommand(cmd, pub, now, waiting, last_put=now))
         self.log.write(now, LogKind.COMMAND, cmd)
         return cmd
 
@@ -396,6 +401,9 @@ class GroundService:
                                    f"by UAVs {sorted(p.waiting_for)} within "
                                    f"{self.settings.ack_timeout_s:.1f} s"))
             if p.waiting_for and not late:
+                if now - p.last_put >= RESEND_S:
+                    p.publisher.put(p.command)  # same id: the companion answers it once
+                    p.last_put = now
                 keep.append(p)
         self.pending = keep
 

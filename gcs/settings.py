@@ -46,8 +46,12 @@ class TargetSettings(_Settings):
     seed: int = Field(default=0, ge=0, description="seed of the observation noise")
 
 
-DEFAULT_ZENOH = ZenohSettings(mode=ZenohMode.CLIENT, connect=("tcp/127.0.0.1:7447",))
-"""A client of the router on the ground station (``infoswarm router``)."""
+DEFAULT_ZENOH = ZenohSettings(
+    mode=ZenohMode.CLIENT, connect=("tcp/127.0.0.1:7447",), lease_ms=3000
+)
+"""A client of the router on the ground station (``infoswarm router``). The 3 s lease:
+a ground service that freezes is declared gone after it, not Zenoh's 10 s, so the
+companions' ground-lost failsafe starts in time (docs/protocol.md, "Lease")."""
 
 
 class GroundSettings(_Settings):
@@ -65,7 +69,8 @@ class GroundSettings(_Settings):
     target: TargetSettings = TargetSettings()
     loop_hz: float = Field(default=10.0, gt=0.0, le=100.0, description="mission loop rate")
     ack_timeout_s: float = Field(
-        default=2.0, gt=0.0, le=60.0, description="a command unacknowledged this long is reported"
+        default=5.0, gt=0.0, le=60.0, description="a command unacknowledged this long is "
+        "reported (a companion's mode change may take 3 x 0.5 s of MAVLink retries)"
     )
     status_timeout_s: float = Field(
         default=3.0, gt=0.0, le=60.0, description="a UAV whose status is older is offline"
