@@ -399,6 +399,8 @@ class Companion:
             return  # the pilot flies; hand-back: Hold selected, then a hold command
         if tel.mode is FlightMode.UNKNOWN:
             return
+        if self._want is not None and self._want_asked_at is None:
+            return  # our own mode request is about to go out: the old mode is still ours
         if pilot_took_over(now, tel.mode, self._expected_modes(), self._mode_request_at,
                            self.settings.failsafe.mode_change_grace_s):
             self._took_over(f"mode changed to {tel.mode} by another hand")

@@ -108,5 +108,6 @@ class FleetRegistry:
                 landed=lifecycle in ON_GROUND if lifecycle is not None else True,
                 at_altitude=armed and lifecycle in AIRBORNE_STEADY,
                 slot_error_m=error,
+                plannable=rec.sensor is not None and rec.state is not None,
             )
         return out

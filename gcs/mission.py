@@ -95,6 +95,7 @@ class UavView:
     landed: bool = True
     at_altitude: bool = False
     slot_error_m: float | None = None
+    plannable: bool = True  # its sensor and position are known: it can be given a slot
 
 
 @dataclass(frozen=True)
@@ -161,6 +162,11 @@ class MissionMachine:
     def _online_ours(self, fleet: Mapping[int, UavView]) -> list[UavView]:
         return [u for u in self._ours(fleet) if u.online]
 
+    def _start_formation(self, now: float) -> list[Intent]:
+        """Each UAV of the plan is told to fly its slot (one without a slot would refuse)."""
+        self._rejoin_sent = dict.fromkeys(self.uav_ids, now)
+        return [SendCommand(CommandKind.START_FORMATION, u) for u in self.uav_ids]
+
     def _fail(self, now: float, reason: str) -> list[Intent]:
         self.failure = reason
         self._go(now, Phase.FAILED, reason)
@@ -192,8 +198,7 @@ class MissionMachine:
                 self._notice(now, "'resume' ignored: not holding")
                 return []
             self._go(now, Phase.FORMATION, "resumed by the operator")
-            self._rejoin_sent = dict.fromkeys(self.uav_ids, now)
-            return [SendCommand(CommandKind.START_FORMATION)]
+            return self._start_formation(now)
         if word is OperatorWord.LAND:
             self._go(now, Phase.LAND, "land at the operator's word")
             return [SendCommand(CommandKind.LAND)]
@@ -229,7 +234,8 @@ class MissionMachine:
                     self._notice(now, f"UAVs {armed} are already armed: no new mission "
                                  "starts until they have landed (infoswarm land)")
                 return []
-            online = tuple(sorted(u.uav_id for u in fleet.values() if u.online))
+            online = tuple(sorted(u.uav_id for u in fleet.values()
+                                  if u.online and u.plannable))
             if len(online) >= s.uavs_expected:
                 self._go(now, Phase.PLAN, f"{len(online)} UAVs online")
                 return [MakePlan(online)]
@@ -253,8 +259,7 @@ class MissionMachine:
         if self.phase is Phase.TAKEOFF:
             if ours and len(ours) == len(self.uav_ids) and all(u.at_altitude for u in ours):
                 self._go(now, Phase.FORMATION, "every UAV at take-off altitude")
-                self._rejoin_sent = dict.fromkeys(self.uav_ids, now)
-                return [SendCommand(CommandKind.START_FORMATION)]
+                return self._start_formation(now)
             if self._elapsed(now) >= s.takeoff_timeout_s:
                 return self._fail(now, "not every UAV reached take-off altitude in time")
             return []

@@ -51,14 +51,14 @@ def draw_slot_errors(f: Flight, path: Path, tolerance_m: float) -> None:
     t0 = f.t0 or 0.0
     for k, uid in enumerate(ids):
         line = STYLE.get(f.sensors.get(uid, "camera"), STYLE["camera"])[0]
-        ax.plot(times - t0, errors[:, k], line, lw=1.0, color=f"C{k % 10}",
+        ax.plot(times - t0, np.maximum(errors[:, k], 1e-2), line, lw=1.0, color=f"C{k % 10}",
                 label=f"UAV {uid} ({f.sensors[uid]})")
     ax.axhline(tolerance_m, color="grey", lw=0.8, ls=":", label=f"{tolerance_m} m")
     for t, phase, _ in f.phases:
         if phase in ("formation", "track", "land"):
             ax.axvline(t - t0, color="k", lw=0.5, alpha=0.4)
             ax.text(t - t0, ax.get_ylim()[1] * 0.95, f" {phase}", fontsize=7, va="top")
-    ax.set_yscale("symlog", linthresh=0.1)
+    ax.set_yscale("log")
     ax.set_xlabel("mission time (s)")
     ax.set_ylabel("slot error (m)")
     ax.set_title("Formation error over time")

@@ -34,8 +34,10 @@ class TargetSource(StrEnum):
 class TargetSettings(_Settings):
     source: TargetSource = TargetSource.SIMULATED
     observation_sigma_m: float = Field(
-        default=0.5, gt=0.0, le=100.0,
-        description="noise of the simulated observations of the truth, 1-sigma per axis",
+        default=0.1, gt=0.0, le=100.0,
+        description="noise of the simulated observations of the truth, 1-sigma per axis; "
+        "the formation's own Fisher information (log det F ~ 31) bounds it to millimetres, "
+        "0.1 m stands in for a real detector's errors",
     )
     observation_hz: float = Field(
         default=10.0, gt=0.0, le=100.0, description="observations fed to the filter per second"

@@ -54,8 +54,9 @@ class TrackerSettings(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     accel_psd: float = Field(
-        default=0.05, gt=0.0, description="white-acceleration spectral density q, m^2/s^3; "
-        "0.05 lets the paper's target turn its heading by 15 deg over 60 s without lag"
+        default=0.01, gt=0.0, description="white-acceleration spectral density q, m^2/s^3; "
+        "the paper's target (0.58 m/s, heading swinging 15 deg over 60 s) accelerates at "
+        "at most 0.016 m/s^2, which 0.01 follows without lag"
     )
     initial_velocity_sigma: float = Field(
         default=2.0, gt=0.0, description="m/s, before the first velocity is observed"

@@ -34,7 +34,7 @@ def fly_to_track(m: MissionMachine, n: int = 3) -> float:
     assert {c.kind for c in takeoff if isinstance(c, SendCommand)} == {CommandKind.TAKEOFF}
     t += 5
     go = m.step(t, fleet(n, armed=True, landed=False, at_altitude=True))
-    assert go == [SendCommand(CommandKind.START_FORMATION)]
+    assert go == [SendCommand(CommandKind.START_FORMATION, i) for i in range(n)]
     t += 10
     m.step(t, fleet(n, armed=True, landed=False, lifecycle=Lifecycle.IN_FORMATION,
                     slot_error_m=0.3))
@@ -99,7 +99,8 @@ def test_operator_hold_resume_abort() -> None:
     t = fly_to_track(m)
     assert m.operator(t, OperatorWord.HOLD) == [SendCommand(CommandKind.HOLD)]
     assert m.phase is Phase.HOLD
-    assert m.operator(t + 1, OperatorWord.RESUME) == [SendCommand(CommandKind.START_FORMATION)]
+    resume = [SendCommand(CommandKind.START_FORMATION, i) for i in range(3)]
+    assert m.operator(t + 1, OperatorWord.RESUME) == resume
     assert m.phase is Phase.FORMATION
     assert m.operator(t + 2, OperatorWord.ABORT) == [SendCommand(CommandKind.ABORT)]
     assert m.phase is Phase.LAND and m.aborted
@@ -149,3 +150,9 @@ def test_a_restarted_service_does_not_recommand_a_flying_fleet() -> None:
     assert m.phase is Phase.CONNECT
     assert "already armed" in m.notices[-1].reason and len(m.notices) == 1
     assert m.step(101, fleet(2)) == [MakePlan((0, 1))]
+
+
+def test_connect_waits_for_uavs_it_can_plan_for() -> None:
+    m = MissionMachine(MissionSettings(uavs_expected=2), started=0.0)
+    assert m.step(0, fleet(2, plannable=False)) == []
+    assert m.step(1, fleet(2)) == [MakePlan((0, 1))]
