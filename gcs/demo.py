@@ -47,6 +47,9 @@ class DemoSettings(BaseModel):
     )
     seed: int = Field(default=0, ge=0)
     timeout_s: float = Field(default=600.0, gt=0.0, description="give up after this long")
+    companion_overrides: tuple[str, ...] = Field(
+        default=(), description="extra --set KEY=VALUE for every companion"
+    )
 
     def sensor_of(self, i: int) -> Sensor:
         n_lidar = self.lidars if self.lidars is not None else max(1, self.uavs // 6)
@@ -113,6 +116,11 @@ class DemoStack:
     # ---- processes ---------------------------------------------------------------------
 
     def spawn(self, name: str, argv: list[str]) -> Child:
+        old = self.children.get(name)
+        if old is not None:
+            if old.alive():
+                raise RuntimeError(f"{name} is still running")
+            old.log.close()
         log = (self.out / "logs" / f"{name}.log").open("ab")
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=env,
@@ -156,6 +164,7 @@ class DemoStack:
             "--set", f"mission={s.mission}",
             "--set", "zenoh.mode=client",
             "--set", f'zenoh.connect=["{self.router_endpoint}"]',
+            *(a for o in s.companion_overrides for a in ("--set", o)),
         )
 
     def start_companion(self, i: int) -> Child:
@@ -180,11 +189,13 @@ class DemoStack:
 
     def stop_all(self, grace_s: float = 8.0) -> dict[str, int | None]:
         """SIGTERM the companions (they hold and close their links) and wait for them, then
-        the mock vehicles and the router; SIGKILL whatever outlives ``grace_s``."""
+        the others (mock vehicles, a ground service), then the router; SIGKILL whatever
+        outlives ``grace_s``."""
         companions = [n for n in self.children if n.startswith("companion")]
-        others = [n for n in ("mock", "router") if n in self.children]
+        router = [n for n in self.children if n == "router"]
+        others = [n for n in self.children if n not in companions and n not in router]
         codes: dict[str, int | None] = {}
-        for group in (companions, others):
+        for group in (companions, others, router):
             for name in group:
                 child = self.children[name]
                 _signal(child, signal.SIGTERM)

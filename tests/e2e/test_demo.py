@@ -1,0 +1,47 @@
+"""The six-UAV demo against mock vehicles, as an operator runs it, and its log replayed."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from rich.console import Console
+
+from gcs.demo import DemoSettings
+from gcs.demo_run import run_demo
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(420)
+def test_six_uav_demo_flies_converges_lands_and_replays(tmp_path: Path) -> None:
+    out = tmp_path / "demo"
+    with (tmp_path / "console.txt").open("w") as screen:
+        console = Console(file=screen, width=120)
+        result = run_demo(DemoSettings(uavs=6, duration_s=15.0), out, live=False,
+                          console=console)
+    s = result.summary
+    assert s is not None
+    assert result.ok, result.reasons
+    # every UAV of the plan within 0.5 m of its slot, at the time the report states
+    assert s.time_to_converge_s is not None and s.time_to_converge_s < 120.0
+    assert s.min_separation_m is not None and s.min_separation_m >= 2.0
+    assert s.landed_disarmed and all(s.landed_disarmed.values())
+    assert len(s.uavs) >= 4
+    for name in ("mission.jsonl", "summary.json", "summary.md", "trajectories.png",
+                 "slot_errors.png", "plan/plan.json", "plan/report.md",
+                 "plan/coverage_rose.png"):
+        assert (out / name).is_file(), name
+    # the log replays into the same summary
+    replay = subprocess.run(
+        [sys.executable, "-m", "infoswarm.cli", "report", str(out / "mission.jsonl"),
+         "--out", str(tmp_path / "replay")],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert replay.returncode == 0, replay.stderr
+    assert "Mission summary" in replay.stdout
+    flown = json.loads((out / "summary.json").read_text())
+    replayed = json.loads((tmp_path / "replay" / "report_summary.json").read_text())
+    assert replayed == flown
