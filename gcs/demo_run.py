@@ -39,7 +39,7 @@ def ground_settings(demo: DemoSettings, stack: DemoStack, overrides: list[str]) 
         "zenoh": {**stack.client_settings().model_dump(mode="json"), "lease_ms": 3000},
         "phases": {"uavs_expected": demo.uavs, "uavs_min": demo.uavs,
                    "track_duration_s": demo.duration_s},
-        "plan": {"allocation": {"n_max": max(2, demo.uavs)}},
+        "plan": {"allocation": {"n_max": max(2, demo.uavs)}},  # at most what flies
         "target": {"seed": demo.seed},
     }
     return GroundSettings.model_validate(apply_overrides(base, overrides))

@@ -121,6 +121,11 @@ def summary_rows(s: MissionSummary) -> list[tuple[str, str]]:
         ("mean slot error while tracking", fmt(s.mean_tracking_error_m, "m")),
         ("minimum separation", fmt(s.min_separation_m, "m")),
         ("E_total (sum of integral |a|^2 dt)", f"{s.e_total:.1f} m^2/s^3"),
+        ("state interval p50 / p99 (50 Hz loops)",
+         "-" if s.state_interval_p50_ms is None else
+         f"{s.state_interval_p50_ms:.1f} / {s.state_interval_p99_ms:.1f} ms"),
+        ("intervals over 1.5 periods", "-" if s.missed_ticks is None
+         else f"{100 * s.missed_ticks:.2f}%"),
         ("failsafes seen", ", ".join(s.failsafes_seen) or "none"),
         ("landed and disarmed", ", ".join(f"{u}: {'yes' if ok else 'NO'}"
                                            for u, ok in s.landed_disarmed.items()) or "-"),

@@ -139,6 +139,9 @@ class MissionSummary:
     failsafes_seen: list[str] = field(default_factory=list)
     notices: list[str] = field(default_factory=list)
     landed_disarmed: dict[int, bool] = field(default_factory=dict)
+    state_interval_p50_ms: float | None = None
+    state_interval_p99_ms: float | None = None
+    missed_ticks: float | None = None  # fraction of state intervals over 1.5 periods
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -162,6 +165,7 @@ def summarize_flight(f: Flight, tolerance_m: float = 0.5) -> MissionSummary:
             st is not None and not st["armed"] and st["lifecycle"] in ("landed", "ready")
         )
     s.e_total = _energy(f)
+    _loop_timing(s, f)
     s.min_separation_m = _min_separation(f)
     times, errors, _ = f.slot_errors()
     formation, track = f.phase_window("formation"), f.phase_window("track")
@@ -175,6 +179,25 @@ def summarize_flight(f: Flight, tolerance_m: float = 0.5) -> MissionSummary:
             s.worst_tracking_error_m = float(errors[inside].max())
             s.mean_tracking_error_m = float(errors[inside].mean())
     return s
+
+
+def _loop_timing(s: MissionSummary, f: Flight, period_s: float = 0.02) -> None:
+    """How regularly the companions' 50 Hz loops published, seen from the ground: the
+    intervals between consecutive state stamps of each UAV, from the formation phase on."""
+    start = f.phase_window("formation")
+    if start is None:
+        return
+    gaps = []
+    for seq in f.states.values():
+        stamps = np.array([st[0] for st in seq if st[0] >= start[0]])
+        if stamps.size > 1:
+            gaps.append(np.diff(stamps))
+    if not gaps:
+        return
+    d = np.concatenate(gaps)
+    s.state_interval_p50_ms = float(np.percentile(d, 50) * 1e3)
+    s.state_interval_p99_ms = float(np.percentile(d, 99) * 1e3)
+    s.missed_ticks = float(np.mean(d > 1.5 * period_s))
 
 
 def _energy(f: Flight) -> float:

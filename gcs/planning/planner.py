@@ -153,12 +153,24 @@ def plan_formation(settings: PlanSettings, created_unix: float = 0.0) -> Plannin
     alloc, g_alloc = allocate(air_v, s), allocate(ground_v, s)
     alg1, ground_start = _chosen(air_v, alloc), _chosen(ground_v, g_alloc, ground=True)
 
+    notes: list[str] = []
+
+    def best_flips(f: Formation, name: str) -> FlipResult:
+        """The exact search over 2^M patterns, or the sector heuristic past its cap."""
+        m = f.r.shape[0]
+        if m <= fm.exact_max_uavs:
+            return exact_search(flip_problem(f, s), fm.exact_max_uavs)
+        notes.append(f"{name}: {m} UAVs is past the exact search's cap "
+                     f"(formation.exact_max_uavs = {fm.exact_max_uavs}): the sector "
+                     "heuristic stands in")
+        return sector_search(flip_problem(f, s), fm.sectors)
+
     flips = {
         "alg2_sector": sector_search(flip_problem(alg1, s), fm.sectors),
-        "alg2_exact": exact_search(flip_problem(alg1, s), fm.exact_max_uavs),
-        "ground": exact_search(flip_problem(ground_start, s), fm.exact_max_uavs),
+        "alg2_exact": best_flips(alg1, "alg2_exact"),
+        "ground": best_flips(ground_start, "ground"),
     }
-    notes = [n for name, res in flips.items() for n in _flip_notes(name, res, s)]
+    notes += [n for name, res in flips.items() for n in _flip_notes(name, res, s)]
     formations = {"alg1": alg1}
     for name, res in flips.items():
         start = ground_start if name == "ground" else alg1

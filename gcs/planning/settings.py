@@ -214,11 +214,6 @@ def cross_field_problems(s: PlanSettings) -> list[FieldProblem]:
                                 (g.el_min_deg, g.el_max_deg),
                                 f"must meet [-{half_v}, {half_v}] deg (half the widest VFOV): "
                                 "otherwise the grid is empty"))
-    if s.allocation.n_max > s.formation.exact_max_uavs:
-        out.append(FieldProblem("allocation.n_max", s.allocation.n_max,
-                                f"must be <= formation.exact_max_uavs "
-                                f"({s.formation.exact_max_uavs}): every plan gets the exact "
-                                "flip search"))
     if cam.fleet_max == 0 and lid.fleet_max == 0:
         out.append(FieldProblem("sensors.camera.fleet_max", 0,
                                 "must be >= 1 when sensors.lidar.fleet_max is 0"))

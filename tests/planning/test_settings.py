@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from gcs.planning import PlanSettings
@@ -37,7 +38,6 @@ def test_defaults_are_the_specs() -> None:
         (["grid.el_min_deg=30", "grid.el_max_deg=40"], "grid.el_min_deg..el_max_deg",
          "grid is empty"),
         (["allocation.n_max=1"], "allocation.n_max", "must be >= 2"),
-        (["allocation.n_max=30"], "allocation.n_max", "must be <= formation.exact_max_uavs"),
         (["comms.activity=2"], "comms.activity", "must be <= 1"),
         (["grid.bogus=1"], "grid.bogus", "unknown setting"),
         (["recommended=best"], "recommended", "'alg1'"),
@@ -58,3 +58,17 @@ def test_example_file_loads_and_overrides_apply() -> None:
     s = load_settings(PlanSettings, EXAMPLE, ["grid.d_min_m=8"], section="plan")
     assert s.grid.d_min_m == 8.0
     assert load_settings(PlanSettings, EXAMPLE, [], section="plan") == PlanSettings()
+
+
+def test_past_the_exact_cap_the_sector_heuristic_stands_in() -> None:
+    from gcs.planning import plan_formation
+
+    s = load_settings(PlanSettings, None, [
+        "formation.exact_max_uavs=4", "allocation.n_max=8", "allocation.threshold=-100.0",
+        "formation.refine_starts=0", "formation.hemispherical_draws=5",
+    ])
+    result = plan_formation(s)
+    assert result.variants["alg2_exact"].size == 8
+    assert any("past the exact search's cap" in n for n in result.notes)
+    np.testing.assert_array_equal(result.variants["alg2_exact"].offsets(),
+                                  result.variants["alg2_sector"].offsets())
