@@ -129,6 +129,19 @@ class DemoStack:
         self.children[name] = child
         return child
 
+    def cpu_seconds(self) -> dict[str, float]:
+        """CPU time (user + system) each running child has used so far (Linux /proc)."""
+        tick = os.sysconf("SC_CLK_TCK")
+        out: dict[str, float] = {}
+        for name, child in self.children.items():
+            try:
+                fields = Path(f"/proc/{child.proc.pid}/stat").read_text().rsplit(")", 1)[1]
+            except OSError:
+                continue
+            parts = fields.split()
+            out[name] = (int(parts[11]) + int(parts[12])) / tick  # utime, stime
+        return out
+
     def client_settings(self) -> ZenohSettings:
         return ZenohSettings(mode=ZenohMode.CLIENT, connect=(self.router_endpoint,))
 

@@ -30,7 +30,9 @@ class DemoResult:
     reasons: list[str] = field(default_factory=list)
     summary: MissionSummary | None = None
     wall_s: float = 0.0
-    gcs_cpu_s: float = 0.0
+    gcs_cpu_s: float = 0.0  # the ground service's process during the mission
+    child_cpu_s: dict[str, float] = field(default_factory=dict)
+    mission_s: float = 0.0  # from the first phase change to the last
 
 
 def ground_settings(demo: DemoSettings, stack: DemoStack, overrides: list[str]) -> GroundSettings:
@@ -87,7 +89,7 @@ def write_plan_report(service: GroundService, out: Path) -> None:
 def run_demo(demo: DemoSettings, out: Path, overrides: list[str] | None = None,
              live: bool = True, console: Console | None = None) -> DemoResult:
     console = console or Console()
-    wall0, cpu0 = time.monotonic(), time.process_time()
+    wall0 = time.monotonic()
     out.mkdir(parents=True, exist_ok=True)
     with DemoStack(demo, out) as stack:
         with console.status(f"starting a router, {demo.uavs} mock vehicles and "
@@ -103,11 +105,14 @@ def run_demo(demo: DemoSettings, out: Path, overrides: list[str] | None = None,
         service = GroundService(settings, gcs_net, mlog)
         service.phase_listeners.append(lambda p: truth.release() if p is Phase.FORMATION
                                        else None)
+        cpu0 = time.process_time()
         try:
             service.start()
             run_mission(service, live=live and console.is_terminal, timeout_s=demo.timeout_s,
                         console=console)
         finally:
+            gcs_cpu = time.process_time() - cpu0
+            child_cpu = stack.cpu_seconds()
             service.close()
             truth.close()
             gcs_net.close()
@@ -121,10 +126,14 @@ def run_demo(demo: DemoSettings, out: Path, overrides: list[str] | None = None,
     reasons = verdict(summary, settings.plan.allocation.d_sep_m)
     write_summary_md(summary, reasons, out)
     result = DemoResult(ok=not reasons, reasons=reasons, summary=summary,
-                        wall_s=time.monotonic() - wall0, gcs_cpu_s=time.process_time() - cpu0)
+                        wall_s=time.monotonic() - wall0, gcs_cpu_s=gcs_cpu,
+                        child_cpu_s=child_cpu,
+                        mission_s=summary.phases[-1][0] - summary.phases[0][0]
+                        if summary.phases else 0.0)
     (out / "demo.json").write_text(json.dumps({
         "ok": result.ok, "reasons": reasons, "wall_s": result.wall_s,
-        "gcs_cpu_s": result.gcs_cpu_s, "uavs": demo.uavs,
+        "mission_s": result.mission_s, "gcs_cpu_s": result.gcs_cpu_s,
+        "child_cpu_s": child_cpu, "uavs": demo.uavs,
     }, indent=2) + "\n")
     console.print(summary_table(summary))
     console.print(f"wrote {out}/: summary.md, mission.jsonl, trajectories.png, "
