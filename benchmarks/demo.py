@@ -13,13 +13,19 @@ formation phase on: median, p99, and the share over 1.5 control periods).
 from __future__ import annotations
 
 import argparse
+import sys
 import tempfile
 from pathlib import Path
 
-from rich.console import Console
+# Run as a file, this folder comes first on sys.path, and benchmarks/protocol.py and
+# benchmarks/companion.py would shadow the packages of those names.
+if sys.path and Path(sys.path[0] or ".").resolve() == Path(__file__).resolve().parent:
+    sys.path.pop(0)
 
-from gcs.demo import DemoSettings
-from gcs.demo_run import run_demo
+from rich.console import Console  # noqa: E402
+
+from gcs.demo import DemoSettings  # noqa: E402
+from gcs.demo_run import run_demo  # noqa: E402
 
 
 def main() -> None:
