@@ -22,10 +22,10 @@ from pathlib import Path
 if sys.path and Path(sys.path[0] or ".").resolve() == Path(__file__).resolve().parent:
     sys.path.pop(0)
 
-from rich.console import Console  # noqa: E402
+from rich.console import Console
 
-from gcs.demo import DemoSettings  # noqa: E402
-from gcs.demo_run import run_demo  # noqa: E402
+from gcs.demo import DemoSettings
+from gcs.demo_run import run_demo
 
 
 def main() -> None:
