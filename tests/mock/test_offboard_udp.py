@@ -45,9 +45,10 @@ def test_offboard_flies_the_stream_and_holds_when_it_stops(
         last = stream.stop()
     assert fleet.wait_until(lambda f: f.truth(0).mode_name == "AUTO.LOITER", timeout=3.0)
     held_after = time.monotonic() - last
-    # the switch happens one loss timeout after the last setpoint, within one 20 ms period
-    # plus scheduling slack on a shared machine
-    assert timeout <= held_after + 0.02 < timeout + 0.3, held_after
+    # one loss timeout after the last setpoint (exactly within one step on the virtual clock:
+    # test_vehicle.py); here wall time, so allow for the loop catching up after a stall on a
+    # shared machine (it can run late, then briefly faster than the wall clock)
+    assert timeout - 0.15 <= held_after < timeout + 0.5, held_after
     reasons = [e.detail for e in fleet.events(0) if e.what == "mode"]
     assert reasons[-1].endswith("(offboard setpoints lost)")
     text = client.wait("STATUSTEXT", 2.0, severity=2)  # CRITICAL: a failsafe
