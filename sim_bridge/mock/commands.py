@@ -37,6 +37,12 @@ _POS_BITS = tuple(int(b) for b in (TypeMask.X_IGNORE, TypeMask.Y_IGNORE, TypeMas
 _VEL_BITS = tuple(int(b) for b in (TypeMask.VX_IGNORE, TypeMask.VY_IGNORE, TypeMask.VZ_IGNORE))
 _YAW_IGNORE = int(TypeMask.YAW_IGNORE)
 _YAW_RATE_IGNORE = int(TypeMask.YAW_RATE_IGNORE)
+_ARDUPILOT_FRAMES = (
+    MavFrame.LOCAL_NED,
+    MavFrame.LOCAL_OFFSET_NED,
+    MavFrame.BODY_NED,
+    MavFrame.BODY_OFFSET_NED,
+)
 
 
 @dataclass
@@ -183,19 +189,24 @@ class CommandHandler:
     def _setpoint(self, msg: Message) -> Outcome:
         if not self._for_us(msg.target_system, msg.target_component):
             return Outcome(dropped=Drop.NOT_FOR_US)
-        sp = setpoint_from_message(msg)
+        sp = setpoint_from_message(msg, self.vehicle.rules.flavour)
         if isinstance(sp, Drop):
             return Outcome(dropped=sp)
         self.vehicle.setpoint(sp)
         return Outcome()
 
 
-def setpoint_from_message(msg: Message) -> Setpoint | Drop:
+def setpoint_from_message(msg: Message, flavour: Flavour = Flavour.PX4) -> Setpoint | Drop:
     """A SET_POSITION_TARGET_LOCAL_NED as a :class:`Setpoint`, honouring its type_mask.
 
     Fields the mask ignores are not looked at (MAVSDK sends NaN there); a used field must
     be finite and within range. Acceleration is not flown: a setpoint that uses only
     acceleration is refused, and acceleration next to position or velocity is ignored.
+
+    Frames: PX4 takes MAV_FRAME_LOCAL_NED, and MAV_FRAME_BODY_NED for velocity. ArduPilot
+    also takes LOCAL_OFFSET_NED (position relative to the vehicle) and BODY_NED /
+    BODY_OFFSET_NED (position relative to the vehicle, both turned by its heading),
+    as its "Copter Commands in Guided Mode" page describes.
     """
     mask = int(msg.type_mask)
     frame = int(msg.coordinate_frame)
@@ -217,9 +228,11 @@ def setpoint_from_message(msg: Message) -> Setpoint | Drop:
     used_v = [not mask & b for b in _VEL_BITS]
     if not any(used_p) and not any(used_v):
         return Drop.UNSUPPORTED  # acceleration or yaw only: not flown by the mock
-    if frame not in (MavFrame.LOCAL_NED, MavFrame.BODY_NED) or (
-        frame == MavFrame.BODY_NED and any(used_p)
-    ):
+    body = frame in (MavFrame.BODY_NED, MavFrame.BODY_OFFSET_NED)
+    if flavour is Flavour.PX4:
+        if frame not in (MavFrame.LOCAL_NED, MavFrame.BODY_NED) or (body and any(used_p)):
+            return Drop.UNSUPPORTED
+    elif frame not in _ARDUPILOT_FRAMES:
         return Drop.UNSUPPORTED
     values = [*pos[used_p], *vel[used_v]]
     if yaw is not None:
@@ -232,6 +245,7 @@ def setpoint_from_message(msg: Message) -> Setpoint | Drop:
         return Drop.BAD_VALUE
     if yaw_rate is not None and abs(yaw_rate) > MAX_YAW_RATE:
         return Drop.BAD_VALUE
+    offset = frame != MavFrame.LOCAL_NED
     return Setpoint(
-        position=pos, velocity=vel, yaw=yaw, yaw_rate=yaw_rate, body=frame == MavFrame.BODY_NED
+        position=pos, velocity=vel, yaw=yaw, yaw_rate=yaw_rate, body=body, offset=offset
     )

@@ -68,8 +68,9 @@ class Setpoint:
     """An external setpoint in the local NED frame; NaN marks an axis that is not set.
 
     ``position`` and ``velocity`` are 3-vectors (m, m/s); ``yaw`` (rad, from north) and
-    ``yaw_rate`` (rad/s) are ``None`` when not set. ``body`` says the velocity is in the
-    vehicle's yaw-fixed body frame (MAV_FRAME_BODY_NED) and is rotated when received.
+    ``yaw_rate`` (rad/s) are ``None`` when not set. ``body``: the vectors are in the
+    vehicle's heading frame (forward, right, down) and are turned when received;
+    ``offset``: the position is relative to the vehicle's position when received.
     """
 
     position: Array
@@ -77,6 +78,7 @@ class Setpoint:
     yaw: float | None = None
     yaw_rate: float | None = None
     body: bool = False
+    offset: bool = False
 
     @property
     def has_position(self) -> bool:
@@ -256,15 +258,13 @@ class Vehicle:
         PX4 follows it only in OFFBOARD, but every setpoint keeps the stream alive, so
         that offboard can be entered. ArduPilot follows it only in GUIDED.
         """
-        if sp.body:
-            c, s = math.cos(self.yaw), math.sin(self.yaw)
-            vx, vy, vz = sp.velocity
-            sp = Setpoint(
-                position=sp.position,
-                velocity=np.array([c * vx - s * vy, s * vx + c * vy, vz]),
-                yaw=sp.yaw,
-                yaw_rate=sp.yaw_rate,
-            )
+        if sp.body or sp.offset:
+            position, velocity = sp.position, sp.velocity
+            if sp.body:
+                position, velocity = _turn(position, self.yaw), _turn(velocity, self.yaw)
+            if sp.offset:
+                position = position + self.position
+            sp = Setpoint(position=position, velocity=velocity, yaw=sp.yaw, yaw_rate=sp.yaw_rate)
         self._setpoint = sp
         self._setpoint_time = self.time
         if self._is_ardupilot and self.mode is Mode.GUIDED:
@@ -537,3 +537,16 @@ def _scatter(vehicles: Sequence[Vehicle], idx: list[int], p: Array, v: Array, a:
         vehicles[i].position = p[row].copy()
         vehicles[i].velocity = v[row].copy()
         vehicles[i].acceleration = a[row].copy()
+
+
+def _turn(vector: Array, yaw: float) -> Array:
+    """A (forward, right, down) vector in NED for heading ``yaw``; NaN marks unused axes
+    (the horizontal pair is used if either of its components is)."""
+    out = np.nan_to_num(vector, nan=0.0)
+    c, s = math.cos(yaw), math.sin(yaw)
+    out = np.array([c * out[0] - s * out[1], s * out[0] + c * out[1], out[2]])
+    if not (math.isfinite(vector[0]) or math.isfinite(vector[1])):
+        out[:2] = np.nan
+    if not math.isfinite(vector[2]):
+        out[2] = np.nan
+    return out
