@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim_bridge.mock.enums import MavCmd, MavFrame, MavResult, MsgId, TypeMask
+from sim_bridge.mock import params
+from sim_bridge.mock.enums import MavCmd, MavFrame, MavResult, MavSeverity, MsgId, TypeMask
 from sim_bridge.mock.messages import (
     BUILDERS,
     Drop,
@@ -76,6 +77,8 @@ class CommandHandler:
             return self._setpoint(msg)
         if msgid == MsgId.SET_MODE:
             return self._set_mode_message(msg)
+        if msgid in (MsgId.PARAM_REQUEST_LIST, MsgId.PARAM_REQUEST_READ, MsgId.PARAM_SET):
+            return self._param(msg, msgid)
         if msgid == MsgId.PING and msg.target_system == 0 and msg.target_component == 0:
             return Outcome(replies=[build_ping_reply(msg)])  # a ping request: echo it back
         return Outcome()  # heartbeats and everything else: nothing to do
@@ -184,6 +187,23 @@ class CommandHandler:
         self._set_mode(msg.base_mode, main, sub)
         return Outcome()
 
+    # ------------------------------------------------------------ parameters
+
+    def _param(self, msg: Message, msgid: int) -> Outcome:
+        if not self._for_us(msg.target_system, msg.target_component):
+            return Outcome(dropped=Drop.NOT_FOR_US)
+        v = self.vehicle
+        if msgid == MsgId.PARAM_REQUEST_LIST:
+            count = len(params.params_for(v.rules.flavour))
+            return Outcome(replies=[params.param_value(v, i) for i in range(count)])
+        name = _param_name(msg.param_id)
+        index = params.find(v, name, msg.param_index if msgid == MsgId.PARAM_REQUEST_READ else -1)
+        if index is None:
+            return Outcome()  # an unknown parameter gets no answer, as on PX4
+        if msgid == MsgId.PARAM_SET and not params.set_param(v, index, float(msg.param_value)):
+            v.note("param refused", name, MavSeverity.WARNING)
+        return Outcome(replies=[params.param_value(v, index)])
+
     # ------------------------------------------------------------ setpoints
 
     def _setpoint(self, msg: Message) -> Outcome:
@@ -249,3 +269,9 @@ def setpoint_from_message(msg: Message, flavour: Flavour = Flavour.PX4) -> Setpo
     return Setpoint(
         position=pos, velocity=vel, yaw=yaw, yaw_rate=yaw_rate, body=body, offset=offset
     )
+
+
+def _param_name(raw: bytes | str) -> str:
+    """PARAM_*.param_id: up to 16 chars, NUL-padded (pymavlink may give bytes or str)."""
+    text = raw.decode("ascii", errors="replace") if isinstance(raw, bytes) else str(raw)
+    return text.split("\x00", 1)[0]

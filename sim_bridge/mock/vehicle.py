@@ -28,7 +28,7 @@ import numpy.typing as npt
 from sim_bridge.mock.enums import MavResult, MavSeverity
 from sim_bridge.mock.environment import Battery, GaussMarkov
 from sim_bridge.mock.modes import Flavour, Mode, rules_for
-from sim_bridge.mock.settings import Home, MockSettings
+from sim_bridge.mock.settings import FlightSettings, Home, MockSettings
 from sim_bridge.physics import (
     Limits,
     double_integrator_step,
@@ -142,8 +142,7 @@ class Vehicle:
             np.array([env.gps_std_h, env.gps_std_h, env.gps_std_v]), env.gps_tau_s, rng
         )
         self._wind = np.asarray(env.wind_ned, dtype=np.float64)
-        v_max = math.hypot(self.flight.v_xy_max, max(self.flight.v_up_max, self.flight.v_down_max))
-        self._limits = Limits(v_max=v_max, a_max=self.flight.a_max)
+        self._limits = _limits(self.flight)
         self._guide = _Guidance()
         self._setpoint: Setpoint | None = None
         self._setpoint_time = -math.inf
@@ -174,6 +173,15 @@ class Vehicle:
     @property
     def mode_name(self) -> str:
         return self.rules.mode_name(self.mode)
+
+    def note(self, what: str, detail: str = "", severity: MavSeverity = MavSeverity.INFO) -> None:
+        """Log an event from outside the state machine (it also goes out as STATUSTEXT)."""
+        self._log(what, detail, severity)
+
+    def update_flight(self, flight: FlightSettings) -> None:
+        """New flight settings (a PARAM_SET), in force from the next step."""
+        self.flight = flight
+        self._limits = _limits(flight)
 
     def setpoint_age(self) -> float:
         """Seconds since the newest external setpoint (inf if none ever came)."""
@@ -550,3 +558,7 @@ def _turn(vector: Array, yaw: float) -> Array:
     if not math.isfinite(vector[2]):
         out[2] = np.nan
     return out
+
+
+def _limits(f: FlightSettings) -> Limits:
+    return Limits(v_max=math.hypot(f.v_xy_max, max(f.v_up_max, f.v_down_max)), a_max=f.a_max)
