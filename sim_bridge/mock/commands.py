@@ -24,6 +24,7 @@ from sim_bridge.mock.messages import (
     build_command_ack,
     build_message_interval,
     build_ping_reply,
+    build_timesync_reply,
 )
 from sim_bridge.mock.modes import Flavour, ModeRequestProblem, px4_split_custom_mode
 from sim_bridge.mock.telemetry import Schedule
@@ -79,6 +80,8 @@ class CommandHandler:
             return self._set_mode_message(msg)
         if msgid in (MsgId.PARAM_REQUEST_LIST, MsgId.PARAM_REQUEST_READ, MsgId.PARAM_SET):
             return self._param(msg, msgid)
+        if msgid == MsgId.TIMESYNC and msg.tc1 == 0:  # a request: answer with our clock
+            return Outcome(replies=[build_timesync_reply(msg, self.vehicle.time)])
         if msgid == MsgId.PING and msg.target_system == 0 and msg.target_component == 0:
             return Outcome(replies=[build_ping_reply(msg)])  # a ping request: echo it back
         return Outcome()  # heartbeats and everything else: nothing to do

@@ -432,3 +432,8 @@ def build_statustext(event: Event) -> Message:
     """A vehicle event as STATUSTEXT (ASCII, at most 50 bytes), as PX4 reports refusals."""
     text = event.text.encode("ascii", errors="replace")[:50]
     return mavlink.MAVLink_statustext_message(severity=int(event.severity), text=text)
+
+
+def build_timesync_reply(request: Message, boot_time_s: float) -> Message:
+    """TIMESYNC's answer: our time since boot (ns) in tc1, the request's ts1 echoed."""
+    return mavlink.MAVLink_timesync_message(tc1=int(boot_time_s * 1e9), ts1=request.ts1)

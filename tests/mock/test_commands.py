@@ -225,3 +225,21 @@ def test_ardupilot_offset_and_body_frames() -> None:
         handler().handle(_sp(pos_mask, MavFrame.LOCAL_OFFSET_NED, x=1, y=0, z=0)).dropped
         is Drop.UNSUPPORTED
     )
+
+
+def test_ping_and_timesync_requests_are_answered() -> None:
+    h = handler()
+    for _ in range(50):
+        h.vehicle.step(0.02)
+    ping = mavlink.MAVLink_ping_message(123, 7, 0, 0)
+    ping._header = mavlink.MAVLink_header(4, srcSystem=245, srcComponent=190)
+    (pong,) = h.handle(ping).replies
+    assert (pong.time_usec, pong.seq, pong.target_system, pong.target_component) == (
+        123,
+        7,
+        245,
+        190,
+    )
+    (sync,) = h.handle(mavlink.MAVLink_timesync_message(0, 555)).replies
+    assert sync.ts1 == 555 and sync.tc1 == pytest.approx(1e9, rel=1e-6)  # 1 s after boot
+    assert h.handle(mavlink.MAVLink_timesync_message(9, 555)).replies == []  # an answer

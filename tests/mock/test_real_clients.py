@@ -32,6 +32,7 @@ def test_mavsdk_flies_the_mock() -> None:
     from mavsdk import ComponentType, Configuration, Mavsdk
     from mavsdk.plugins.action import Action
     from mavsdk.plugins.offboard import Offboard, VelocityNedYaw
+    from mavsdk.plugins.param import Param
     from mavsdk.plugins.telemetry import FlightMode, Telemetry
 
     base = free_port_block(2)
@@ -50,6 +51,7 @@ def test_mavsdk_flies_the_mock() -> None:
             _wait(ready, 10.0, "MAVSDK health (position, home, armable)")
             home = tel.home()
             assert home.latitude_deg == pytest.approx(fleet.homes[1].lat, abs=1e-7)
+            assert Param(system).get_param_float("COM_OF_LOSS_T") == pytest.approx(1.0)
 
             action.arm()
             action.takeoff()  # PX4's default takeoff altitude
