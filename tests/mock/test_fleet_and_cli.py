@@ -189,3 +189,17 @@ def test_two_clients_both_get_telemetry_and_only_the_asker_gets_the_ack() -> Non
             assert companion.conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.3) is None
             assert fleet.client_address(0) == ("127.0.0.1", observer.conn.port.getsockname()[1])
         assert fleet.link(0).counters().dropped == {}
+
+
+def test_the_settings_example_in_the_docs_loads(tmp_path: Path) -> None:
+    import re
+
+    from infoswarm.config import load_settings
+
+    doc = (Path(__file__).parents[2] / "docs" / "mock.md").read_text()
+    match = re.search(r"```toml\n(.*?)```", doc, re.S)
+    assert match is not None
+    path = tmp_path / "example.toml"
+    path.write_text(match.group(1))
+    s = load_settings(MockSettings, path, [], section="mock")
+    assert s.flight.offboard_loss_action == "land" and s.faults.loss == 0.05
