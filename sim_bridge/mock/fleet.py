@@ -18,6 +18,7 @@ The CLI runs the same loop in its main thread with :meth:`MockFleet.run`.
 
 from __future__ import annotations
 
+import random
 import selectors
 import socket
 import threading
@@ -134,14 +135,28 @@ class LinkControl:
             )
 
 
-def free_port_block(count: int, host: str = "127.0.0.1", attempts: int = 50) -> int:
-    """A base port P such that P .. P+count-1 are free UDP ports on ``host`` right now."""
+def _ephemeral_range() -> tuple[int, int]:
+    """The kernel's range for ``bind(port 0)`` (Linux), or the IANA one elsewhere."""
+    try:
+        with open("/proc/sys/net/ipv4/ip_local_port_range") as fh:
+            low, high = (int(x) for x in fh.read().split())
+        return low, high
+    except (OSError, ValueError):
+        return 49152, 65535
+
+
+def free_port_block(count: int, host: str = "127.0.0.1", attempts: int = 200) -> int:
+    """A base port P such that P .. P+count-1 are free UDP ports on ``host`` right now.
+
+    The block is drawn below the kernel's ephemeral range, so that no socket bound to port
+    0 afterwards (a vehicle's own, a client's) can take one of its ports before the client
+    that wants it binds; each port is probed by binding it.
+    """
+    low, high = _ephemeral_range()
+    candidates = (1024, low) if low - 1024 > count + 1 else (high + 1, 65536)
+    rng = random.Random()
     for _ in range(attempts):
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
-            probe.bind((host, 0))
-            base = int(probe.getsockname()[1])
-        if base + count > 65535:
-            continue
+        base = rng.randrange(candidates[0], candidates[1] - count)
         socks: list[socket.socket] = []
         try:
             for port in range(base, base + count):
