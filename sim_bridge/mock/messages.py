@@ -93,6 +93,12 @@ def _crc(data: bytes) -> int:
 _HEADER_V2 = struct.Struct("<BBBBBBBHB")
 
 
+def _next_magic(data: bytes, start: int) -> int:
+    """Index of the next MAVLink start marker at or after ``start`` (``len(data)`` if none)."""
+    hits = [k for k in (data.find(MAGIC_V2, start), data.find(MAGIC_V1, start)) if k >= 0]
+    return min(hits) if hits else len(data)
+
+
 def parse_frames(data: bytes) -> tuple[list[Frame], Counter[Drop]]:
     """Split ``data`` into frames; count the bytes and frames that are not valid MAVLink.
 
@@ -106,9 +112,7 @@ def parse_frames(data: bytes) -> tuple[list[Frame], Counter[Drop]]:
     while i < n:
         magic = data[i]
         if magic not in (MAGIC_V1, MAGIC_V2):
-            j = i + 1
-            while j < n and data[j] not in (MAGIC_V1, MAGIC_V2):
-                j += 1
+            j = _next_magic(data, i + 1)
             drops[Drop.JUNK] += j - i
             i = j
             continue

@@ -159,3 +159,20 @@ def test_signed_vehicle_refuses_unsigned_and_forged_commands() -> None:
             assert msgs and all(m.get_signed() for m in msgs)
         finally:
             sock.close()
+
+
+def test_a_flood_of_garbage_slows_nothing_down_for_long() -> None:
+    with MockFleet.start(count=1, base_port=0) as fleet:
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            junk = [b"\xfd" * 1000, bytes(range(256)) * 4, ARM[:-1] * 20]
+            t_sim = fleet.time
+            for k in range(3000):
+                sock.sendto(junk[k % 3], fleet.address(0))
+            # the loop keeps stepping and the vehicle stays put
+            assert fleet.wait_until(lambda f: f.time > t_sim + 0.5, 5.0)
+            assert fleet.alive and not fleet.truth(0).armed
+            dropped = fleet.link(0).counters().dropped
+            assert dropped["unknown incompat flags"] > 0 and dropped["junk bytes"] > 0
+        finally:
+            sock.close()
