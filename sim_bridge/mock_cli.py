@@ -46,8 +46,11 @@ def run(args: argparse.Namespace) -> int:
         overrides.append(f"flavour={args.flavour}")
     settings = load_settings(MockSettings, args.config, overrides, section="mock")
     problems = []
-    if not 1 <= args.count <= 250:
-        problems.append(FieldProblem("--count", args.count, "must be within [1, 250]"))
+    last = 256 - settings.first_sysid
+    if not 1 <= args.count <= last:
+        problems.append(
+            FieldProblem("--count", args.count, f"must be within [1, {last}] (system ids <= 255)")
+        )
     if not 0 <= args.base_port <= 65535 - args.count + 1:
         problems.append(FieldProblem("--base-port", args.base_port, "port + count must fit"))
     if not 0 < args.speed <= 100:

@@ -195,9 +195,14 @@ class MockFleet:
             raise ValueError(f"count must be >= 1, got {count}")
         if not speed > 0:
             raise ValueError(f"speed must be > 0, got {speed}")
+        settings = settings or MockSettings()
+        if settings.first_sysid + count - 1 > 255:
+            raise ValueError(
+                f"{count} vehicles from first_sysid {settings.first_sysid} exceed system id 255"
+            )
         if not 0 <= base_port <= 65535 - count + 1:
             raise ValueError(f"base_port must leave room for {count} ports, got {base_port}")
-        self.settings = settings or MockSettings()
+        self.settings = settings
         self.speed = speed
         self.base_port = base_port
         self.homes = (

@@ -21,15 +21,20 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from sim_bridge.mock.messages import Message
 from sim_bridge.mock.modes import Flavour
-from sim_bridge.mock.settings import FlightSettings
+from sim_bridge.mock.settings import FlightSettings, LossAction
 from sim_bridge.mock.vehicle import Vehicle
 
 REAL32 = 9  # MAV_PARAM_TYPE_REAL32
 INT32 = 6  # MAV_PARAM_TYPE_INT32
 
 # COM_OBL_RC_ACT: 0 Position (falls back to Hold without RC), 3 Return, 4 Land, 5 Hold
-_LOSS_ACTION_TO_PX4 = {"hold": 0, "rtl": 3, "land": 4}
-_PX4_TO_LOSS_ACTION = {0: "hold", 3: "rtl", 4: "land", 5: "hold"}
+_LOSS_ACTION_TO_PX4 = {LossAction.HOLD: 0, LossAction.RTL: 3, LossAction.LAND: 4}
+_PX4_TO_LOSS_ACTION = {
+    0: LossAction.HOLD,
+    3: LossAction.RTL,
+    4: LossAction.LAND,
+    5: LossAction.HOLD,
+}
 
 
 @dataclass(frozen=True)

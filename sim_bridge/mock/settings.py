@@ -7,7 +7,8 @@ with ``infoswarm.config.load_settings(MockSettings, path, overrides, section="mo
 
 from __future__ import annotations
 
-from typing import Annotated
+import ipaddress
+from enum import StrEnum
 
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
@@ -26,6 +27,14 @@ class Home(_Model):
     alt: float = Field(
         ge=-500.0, le=9000.0, title="altitude", description="m, height of the ground there"
     )
+
+
+class LossAction(StrEnum):
+    """What PX4 does when the offboard setpoints stop (COM_OBL_RC_ACT, without RC)."""
+
+    HOLD = "hold"
+    LAND = "land"
+    RTL = "rtl"
 
 
 class FlightSettings(_Model):
@@ -52,8 +61,8 @@ class FlightSettings(_Model):
         60.0, ge=0.0, le=1000.0, description="m above home, PX4 RTL_RETURN_ALT"
     )
     offboard_loss_timeout_s: float = Field(1.0, gt=0.0, le=60.0, description="s, PX4 COM_OF_LOSS_T")
-    offboard_loss_action: Annotated[str, Field(pattern="^(hold|land|rtl)$")] = Field(
-        "hold",
+    offboard_loss_action: LossAction = Field(
+        LossAction.HOLD,
         description="what PX4 does when the setpoint stream stops: COM_OBL_RC_ACT's "
         "default (Position) falls back to Hold when there is no RC, as here",
     )
@@ -160,7 +169,7 @@ class MockSettings(_Model):
         50.0, ge=10.0, le=1000.0, description="Hz, vehicle step rate (= fastest stream)"
     )
     first_sysid: int = Field(1, ge=1, le=250, description="system id of vehicle 0, as PX4 SITL")
-    host: str = Field("127.0.0.1", description="address the vehicles bind and send to")
+    host: str = Field("127.0.0.1", description="IPv4 address the vehicles bind and send to")
     bind_base_port: int = Field(
         0, ge=0, le=65535, description="vehicle i binds this + i (0: any free port)"
     )
@@ -173,3 +182,12 @@ class MockSettings(_Model):
     home_alt_step_m: float = Field(
         0.5, ge=-100.0, le=100.0, description="m, ground height step from one home to the next"
     )
+
+    @field_validator("host")
+    @classmethod
+    def _ipv4(cls, v: str) -> str:
+        try:
+            ipaddress.IPv4Address(v)
+        except ValueError as exc:
+            raise ValueError("must be an IPv4 address such as 127.0.0.1") from exc
+        return v

@@ -28,7 +28,7 @@ import numpy.typing as npt
 from sim_bridge.mock.enums import MavResult, MavSeverity
 from sim_bridge.mock.environment import Battery, GaussMarkov
 from sim_bridge.mock.modes import Flavour, Mode, rules_for
-from sim_bridge.mock.settings import FlightSettings, Home, MockSettings
+from sim_bridge.mock.settings import FlightSettings, Home, LossAction, MockSettings
 from sim_bridge.physics import (
     Limits,
     double_integrator_step,
@@ -330,7 +330,11 @@ class Vehicle:
         """Timeouts: offboard loss, ArduPilot's velocity timeout, auto-disarm."""
         f = self.flight
         if self.mode is Mode.OFFBOARD and self.setpoint_age() > f.offboard_loss_timeout_s:
-            action = {"hold": Mode.HOLD, "land": Mode.LAND, "rtl": Mode.RTL}
+            action = {
+                LossAction.HOLD: Mode.HOLD,
+                LossAction.LAND: Mode.LAND,
+                LossAction.RTL: Mode.RTL,
+            }
             self._enter(
                 action[f.offboard_loss_action], "offboard setpoints lost", MavSeverity.CRITICAL
             )

@@ -113,6 +113,12 @@ def test_cli_refuses_bad_settings_naming_the_field(capsys: pytest.CaptureFixture
     assert "flight.offboard_loss_timeout_s = 0: must be > 0.0" in err
     assert main(["mock", "--count", "0"]) == 2
     assert "--count" in capsys.readouterr().err
+    assert main(["mock", "--count", "10", "--set", "first_sysid=250"]) == 2
+    assert "system ids <= 255" in capsys.readouterr().err
+    assert main(["mock", "--set", "host=localhost"]) == 2
+    assert "host = 'localhost': must be an IPv4 address" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="system id 255"):
+        MockFleet(count=10, settings=MockSettings(first_sysid=250))
 
 
 @pytest.mark.slow
