@@ -10,6 +10,7 @@ Layout (each module small, pure unless it says otherwise):
 - ``messages``   framing, decoding and the telemetry builders (pure, tested from bytes)
 - ``signing``    MAVLink 2 signing, verified in the safe order
 - ``commands``   what each received message does to the vehicle, and the replies
+- ``params``     the parameter protocol over a few flight settings
 - ``telemetry``  the stream schedule (SET_MESSAGE_INTERVAL)
 - ``faults``     loss, delay, cuts and corrupted bytes on a link
 - ``endpoint``   the UDP socket of one vehicle (I/O)
@@ -19,7 +20,7 @@ Layout (each module small, pure unless it says otherwise):
 from sim_bridge.mock.errors import FleetCrashed, FleetStateError, MockError
 from sim_bridge.mock.fleet import LinkControl, MockFleet, VehicleTruth, free_port_block
 from sim_bridge.mock.modes import Flavour, Mode
-from sim_bridge.mock.settings import Home, MockSettings
+from sim_bridge.mock.settings import Home, LossAction, MockSettings
 from sim_bridge.mock.vehicle import LandedState, Setpoint, Vehicle
 
 __all__ = [
@@ -29,6 +30,7 @@ __all__ = [
     "Home",
     "LandedState",
     "LinkControl",
+    "LossAction",
     "MockError",
     "MockFleet",
     "MockSettings",

@@ -133,3 +133,28 @@ def test_corruption_flips_exactly_one_bit() -> None:
     ((out, _),) = f.release(0.0)
     diff = [a ^ b for a, b in zip(data, out, strict=True) if a != b]
     assert len(diff) == 1 and bin(diff[0]).count("1") == 1
+
+
+def test_public_face() -> None:
+    import sim_bridge.mock as mock
+
+    assert sorted(mock.__all__) == [
+        "Flavour",
+        "FleetCrashed",
+        "FleetStateError",
+        "Home",
+        "LandedState",
+        "LinkControl",
+        "LossAction",
+        "MockError",
+        "MockFleet",
+        "MockSettings",
+        "Mode",
+        "Setpoint",
+        "Vehicle",
+        "VehicleTruth",
+        "free_port_block",
+    ]
+    for name in mock.__all__:
+        assert getattr(mock, name) is not None
+    assert issubclass(mock.MockError, __import__("infoswarm.errors").errors.InfoswarmError)
