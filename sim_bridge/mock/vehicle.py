@@ -48,6 +48,9 @@ LAND_SLOW_ALT1_M = 10.0  # PX4 MPC_LAND_ALT1: below this the descent slows down
 LAND_SLOW_ALT2_M = 5.0  # PX4 MPC_LAND_ALT2: below this it descends at MPC_LAND_SPEED
 
 
+_LOSS_MODES = {LossAction.HOLD: Mode.HOLD, LossAction.LAND: Mode.LAND, LossAction.RTL: Mode.RTL}
+
+
 class LandedState(IntEnum):
     """EXTENDED_SYS_STATE.landed_state (MAV_LANDED_STATE)."""
 
@@ -330,14 +333,8 @@ class Vehicle:
         """Timeouts: offboard loss, ArduPilot's velocity timeout, auto-disarm."""
         f = self.flight
         if self.mode is Mode.OFFBOARD and self.setpoint_age() > f.offboard_loss_timeout_s:
-            action = {
-                LossAction.HOLD: Mode.HOLD,
-                LossAction.LAND: Mode.LAND,
-                LossAction.RTL: Mode.RTL,
-            }
-            self._enter(
-                action[f.offboard_loss_action], "offboard setpoints lost", MavSeverity.CRITICAL
-            )
+            fallback = _LOSS_MODES[f.offboard_loss_action]
+            self._enter(fallback, "offboard setpoints lost", MavSeverity.CRITICAL)
         target = self._guided_target
         if (
             self.mode is Mode.GUIDED
