@@ -337,3 +337,24 @@ def test_ardupilot_guided_request_during_takeoff_changes_nothing() -> None:
     run(v, 8.0)
     assert v.mode is Mode.GUIDED
     assert v.position[2] == pytest.approx(-6.0, abs=0.05)
+
+
+def test_offboard_velocity_flies_exactly_the_shared_lagged_model() -> None:
+    """The mock and the offline simulator fly alike: in offboard, a velocity setpoint within
+    the limits gives exactly sim_bridge.physics.lagged_velocity_step's trajectory."""
+    from sim_bridge.physics import Limits, lagged_velocity_step
+
+    v = airborne()
+    cmd = np.array([2.0, -1.0, -0.5])
+    sp = Setpoint(position=NAN3, velocity=cmd)
+    v.setpoint(sp)
+    v.set_mode(Mode.OFFBOARD)
+    p, vel = v.position[None, :].copy(), v.velocity[None, :].copy()
+    f = v.flight
+    limits = Limits(v_max=math.hypot(f.v_xy_max, max(f.v_up_max, f.v_down_max)), a_max=f.a_max)
+    for _ in range(200):
+        v.setpoint(sp)
+        v.step(DT)
+        p, vel, _ = lagged_velocity_step(p, vel, cmd[None, :], DT, f.tau_s, limits)
+        np.testing.assert_allclose(v.position, p[0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(v.velocity, vel[0], rtol=0, atol=1e-12)
