@@ -28,7 +28,7 @@ import numpy.typing as npt
 from sim_bridge.mock.enums import MavResult, MavSeverity
 from sim_bridge.mock.environment import Battery, GaussMarkov
 from sim_bridge.mock.modes import Flavour, Mode, rules_for
-from sim_bridge.mock.settings import Home, MockSettings
+from sim_bridge.mock.settings import FlightSettings, Home, LossAction, MockSettings
 from sim_bridge.physics import (
     Limits,
     double_integrator_step,
@@ -46,6 +46,9 @@ TAKEOFF_ACCEPTANCE_M = 0.2  # altitude error at which a takeoff counts as done
 RTL_ACCEPTANCE_M = 0.5  # horizontal distance to home at which RTL starts descending
 LAND_SLOW_ALT1_M = 10.0  # PX4 MPC_LAND_ALT1: below this the descent slows down
 LAND_SLOW_ALT2_M = 5.0  # PX4 MPC_LAND_ALT2: below this it descends at MPC_LAND_SPEED
+
+
+_LOSS_MODES = {LossAction.HOLD: Mode.HOLD, LossAction.LAND: Mode.LAND, LossAction.RTL: Mode.RTL}
 
 
 class LandedState(IntEnum):
@@ -68,8 +71,9 @@ class Setpoint:
     """An external setpoint in the local NED frame; NaN marks an axis that is not set.
 
     ``position`` and ``velocity`` are 3-vectors (m, m/s); ``yaw`` (rad, from north) and
-    ``yaw_rate`` (rad/s) are ``None`` when not set. ``body`` says the velocity is in the
-    vehicle's yaw-fixed body frame (MAV_FRAME_BODY_NED) and is rotated when received.
+    ``yaw_rate`` (rad/s) are ``None`` when not set. ``body``: the vectors are in the
+    vehicle's heading frame (forward, right, down) and are turned when received;
+    ``offset``: the position is relative to the vehicle's position when received.
     """
 
     position: Array
@@ -77,6 +81,7 @@ class Setpoint:
     yaw: float | None = None
     yaw_rate: float | None = None
     body: bool = False
+    offset: bool = False
 
     @property
     def has_position(self) -> bool:
@@ -140,8 +145,7 @@ class Vehicle:
             np.array([env.gps_std_h, env.gps_std_h, env.gps_std_v]), env.gps_tau_s, rng
         )
         self._wind = np.asarray(env.wind_ned, dtype=np.float64)
-        v_max = math.hypot(self.flight.v_xy_max, max(self.flight.v_up_max, self.flight.v_down_max))
-        self._limits = Limits(v_max=v_max, a_max=self.flight.a_max)
+        self._limits = _limits(self.flight)
         self._guide = _Guidance()
         self._setpoint: Setpoint | None = None
         self._setpoint_time = -math.inf
@@ -172,6 +176,15 @@ class Vehicle:
     @property
     def mode_name(self) -> str:
         return self.rules.mode_name(self.mode)
+
+    def note(self, what: str, detail: str = "", severity: MavSeverity = MavSeverity.INFO) -> None:
+        """Log an event from outside the state machine (it also goes out as STATUSTEXT)."""
+        self._log(what, detail, severity)
+
+    def update_flight(self, flight: FlightSettings) -> None:
+        """New flight settings (a PARAM_SET), in force from the next step."""
+        self.flight = flight
+        self._limits = _limits(flight)
 
     def setpoint_age(self) -> float:
         """Seconds since the newest external setpoint (inf if none ever came)."""
@@ -256,15 +269,13 @@ class Vehicle:
         PX4 follows it only in OFFBOARD, but every setpoint keeps the stream alive, so
         that offboard can be entered. ArduPilot follows it only in GUIDED.
         """
-        if sp.body:
-            c, s = math.cos(self.yaw), math.sin(self.yaw)
-            vx, vy, vz = sp.velocity
-            sp = Setpoint(
-                position=sp.position,
-                velocity=np.array([c * vx - s * vy, s * vx + c * vy, vz]),
-                yaw=sp.yaw,
-                yaw_rate=sp.yaw_rate,
-            )
+        if sp.body or sp.offset:
+            position, velocity = sp.position, sp.velocity
+            if sp.body:
+                position, velocity = _turn(position, self.yaw), _turn(velocity, self.yaw)
+            if sp.offset:
+                position = position + self.position
+            sp = Setpoint(position=position, velocity=velocity, yaw=sp.yaw, yaw_rate=sp.yaw_rate)
         self._setpoint = sp
         self._setpoint_time = self.time
         if self._is_ardupilot and self.mode is Mode.GUIDED:
@@ -322,10 +333,8 @@ class Vehicle:
         """Timeouts: offboard loss, ArduPilot's velocity timeout, auto-disarm."""
         f = self.flight
         if self.mode is Mode.OFFBOARD and self.setpoint_age() > f.offboard_loss_timeout_s:
-            action = {"hold": Mode.HOLD, "land": Mode.LAND, "rtl": Mode.RTL}
-            self._enter(
-                action[f.offboard_loss_action], "offboard setpoints lost", MavSeverity.CRITICAL
-            )
+            fallback = _LOSS_MODES[f.offboard_loss_action]
+            self._enter(fallback, "offboard setpoints lost", MavSeverity.CRITICAL)
         target = self._guided_target
         if (
             self.mode is Mode.GUIDED
@@ -537,3 +546,20 @@ def _scatter(vehicles: Sequence[Vehicle], idx: list[int], p: Array, v: Array, a:
         vehicles[i].position = p[row].copy()
         vehicles[i].velocity = v[row].copy()
         vehicles[i].acceleration = a[row].copy()
+
+
+def _turn(vector: Array, yaw: float) -> Array:
+    """A (forward, right, down) vector in NED for heading ``yaw``; NaN marks unused axes
+    (the horizontal pair is used if either of its components is)."""
+    out = np.nan_to_num(vector, nan=0.0)
+    c, s = math.cos(yaw), math.sin(yaw)
+    out = np.array([c * out[0] - s * out[1], s * out[0] + c * out[1], out[2]])
+    if not (math.isfinite(vector[0]) or math.isfinite(vector[1])):
+        out[:2] = np.nan
+    if not math.isfinite(vector[2]):
+        out[2] = np.nan
+    return out
+
+
+def _limits(f: FlightSettings) -> Limits:
+    return Limits(v_max=math.hypot(f.v_xy_max, max(f.v_up_max, f.v_down_max)), a_max=f.a_max)
