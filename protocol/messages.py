@@ -98,16 +98,6 @@ class PlanMessage(_Message):
         default=None, description="mission origin of the ENU frame, if the ground sets it"
     )
 
-    @model_validator(mode="after")
-    def _figures_finite(self) -> Self:
-        # Plan allows non-finite figures (e.g. log det F = -inf of a singular F), but JSON
-        # writes them as null, which no receiver would accept: refuse at the sender, loudly.
-        figures = self.plan.figures
-        for name in ("logdet_f", "objective_j", "gamma", "sinr_mean_db", "sinr_min_db"):
-            if not math.isfinite(getattr(figures, name)):
-                raise ValueError(f"plan figure {name} = {getattr(figures, name)} is not finite")
-        return self
-
 
 class TargetEstimate(_Message):
     """The ground service's estimate of the target at ``stamp``; extrapolate with the velocity."""

@@ -58,13 +58,22 @@ class Slot(_Frozen):
 
 
 class PlanFigures(_Frozen):
-    """The plan's figures of merit (spec "UAV-sensor allocation", "FOV-oriented formation")."""
+    """The plan's figures of merit (spec "UAV-sensor allocation", "FOV-oriented formation").
+
+    Every figure is finite (JSON has no infinity); a formation of one UAV has no radio link,
+    and its SINR figures are ``None``."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     logdet_f: float = Field(description="log det F(U), F in m^-2 units")
     objective_j: float = Field(description="J(U) = log det F - w1 sum E_comm - w2 sum C_sensor")
     gamma: float = Field(ge=0.0, description="FOV coverage Gamma")
-    sinr_mean_db: float = Field(description="mean over UAVs of each UAV's minimum link SINR, dB")
-    sinr_min_db: float = Field(description="minimum link SINR over the graph, dB")
+    sinr_mean_db: float | None = Field(
+        description="mean over UAVs of each UAV's minimum link SINR, dB (None: no link)"
+    )
+    sinr_min_db: float | None = Field(
+        description="minimum link SINR over the graph, dB (None: no link)"
+    )
     sinr_floor_met: bool = Field(description="every UAV's SINR is at or above the floor")
 
 

@@ -27,6 +27,7 @@ argument, the plan id a hash of the settings and the variant).
 from __future__ import annotations
 
 import hashlib
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -111,8 +112,14 @@ def to_plan(name: str, f: Formation, figs: FormationFigures, s: PlanSettings,
         target=s.target_enu_m, slots=slots, edges=edges_of(adj),
         leader=choose_leader(f.r, adj),
         figures=PlanFigures(logdet_f=figs.logdet_f, objective_j=figs.objective_j,
-                            gamma=figs.gamma, sinr_mean_db=figs.sinr_mean_db,
-                            sinr_min_db=figs.sinr_min_db, sinr_floor_met=figs.floor_met))
+                            gamma=figs.gamma, sinr_mean_db=_finite_or_none(figs.sinr_mean_db),
+                            sinr_min_db=_finite_or_none(figs.sinr_min_db),
+                            sinr_floor_met=figs.floor_met))
+
+
+def _finite_or_none(x: float) -> float | None:
+    """SINR of a formation without links is +inf: the plan says None (no link)."""
+    return x if math.isfinite(x) else None
 
 
 def _chosen(c: CandidateSet, alloc: Allocation, ground: bool = False) -> Formation:

@@ -175,18 +175,6 @@ def test_messages_are_immutable() -> None:
         s.yaw = 1.0  # type: ignore[misc]
 
 
-def test_a_plan_with_non_finite_figures_is_refused_at_the_sender() -> None:
-    plan = Plan.model_validate({
-        "plan_id": "x", "created_unix": 1.0, "variant": "v", "target": (0.0, 0.0, 0.0),
-        "slots": [{"index": 0, "sensor": "camera", "offset": (1.0, 2.0, 3.0)}],
-        "edges": [], "leader": 0,
-        "figures": {"logdet_f": -math.inf, "objective_j": 1.0, "gamma": 0.5,
-                    "sinr_mean_db": 1.0, "sinr_min_db": 1.0, "sinr_floor_met": True},
-    })
-    with pytest.raises(ValidationError, match="logdet_f = -inf is not finite"):
-        PlanMessage(plan=plan)
-
-
 def _key_and_sender(body: BaseModel) -> tuple[str, str]:
     from protocol.keys import MissionKeys
 
