@@ -39,7 +39,7 @@ from sim_bridge.mock import MockFleet, free_port_block  # noqa: E402
 
 PREFIX = os.environ.get("COMPANION_PREFIX", "").split()  # e.g. a profiler
 NEIGHBOURS = 5
-OFFSETS = [(0.0, 0.0, 4.0), *[(6.0 * k, 8.0, 4.0) for k in range(1, NEIGHBOURS + 1)]]
+OFFSETS = [(0.0, 0.0, 4.0), *[(6.0 * k, 8.0, 4.0) for k in range(1, 6)]]
 
 
 def cpu_seconds(pid: int) -> float:
@@ -62,10 +62,10 @@ def thread_cpu(pid: int) -> dict[str, float]:
     return out
 
 
-def neighbours(network: Network, stop: threading.Event) -> threading.Thread:
-    """UAVs 1..5 hold their slots about the target and publish their states at 50 Hz."""
+def neighbours(network: Network, stop: threading.Event, count: int) -> threading.Thread:
+    """UAVs 1..count hold their slots about the target and publish their states at 50 Hz."""
     pubs = []
-    for uav in range(1, NEIGHBOURS + 1):
+    for uav in range(1, count + 1):
         t = network.client(uav_sender(uav))
         pubs.append((uav, t.publisher(t.keys.state(uav), UavState, Qos.STREAM)))
 
@@ -85,8 +85,9 @@ def neighbours(network: Network, stop: threading.Event) -> threading.Thread:
     return thread
 
 
-def one_run(seconds: float) -> tuple[float, float, float]:
-    """(latency p50 ms, latency p99 ms, CPU %) of one companion flying with 5 neighbours."""
+def one_run(seconds: float, count: int = NEIGHBOURS) -> tuple[float, float, float]:
+    """(latency p50 ms, latency p99 ms, CPU %) of one companion flying with ``count``
+    neighbours (the plan has 6 slots; with fewer neighbours the others are stale)."""
     network = Network()
     fleet = MockFleet.start(count=1, base_port=free_port_block(1))
     stop = threading.Event()
@@ -108,7 +109,7 @@ def one_run(seconds: float) -> tuple[float, float, float]:
             ground = network.ground()
             ground.set_plan(make_plan(OFFSETS, list(range(NEIGHBOURS + 1))))
             ground.feed_target(still((0.0, 0.0, 0.0)))
-            neighbours(network, stop)
+            neighbours(network, stop, count)
             wait_for(lambda: (s := ground.status(0)) is not None
                      and s.lifecycle is Lifecycle.READY, 30.0)
             assert ground.command(CommandKind.ARM, 0).result is AckResult.ACCEPTED
@@ -129,7 +130,8 @@ def one_run(seconds: float) -> tuple[float, float, float]:
                         print(f"  thread {name}: {used:.2f} %")
             status = ground.status(0)
             assert status is not None and status.lifecycle is Lifecycle.IN_FORMATION
-            assert status.failsafe.value == "none", status.failsafe
+            if count == NEIGHBOURS:
+                assert status.failsafe.value == "none", status.failsafe
             p50 = status.counters["latency_p50_us"] / 1000.0
             p99 = status.counters["latency_p99_us"] / 1000.0
             return p50, p99, cpu
@@ -146,14 +148,15 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--runs", type=int, default=3)
     parser.add_argument("--seconds", type=float, default=10.0)
+    parser.add_argument("--neighbours", type=int, default=NEIGHBOURS, choices=range(6))
     args = parser.parse_args()
-    runs = [one_run(args.seconds) for _ in range(args.runs)]
+    runs = [one_run(args.seconds, args.neighbours) for _ in range(args.runs)]
     for k, (p50, p99, cpu) in enumerate(runs, 1):
         print(f"run {k}: latency p50 {p50:.3f} ms, p99 {p99:.3f} ms; CPU {cpu:.2f} % of a core")
     p50 = statistics.median(r[0] for r in runs)
     p99 = statistics.median(r[1] for r in runs)
     cpu = statistics.median(r[2] for r in runs)
-    print(f"\ncompanion at 50 Hz with {NEIGHBOURS} neighbours, median of {args.runs} runs "
+    print(f"\ncompanion at 50 Hz with {args.neighbours} neighbours, median of {args.runs} runs "
           f"of {args.seconds:.0f} s")
     print(f"  position received -> setpoint sent: p50 {p50:.3f} ms, p99 {p99:.3f} ms "
           f"(target p99 <= 5 ms: {'met' if p99 <= 5.0 else 'NOT met'})")

@@ -169,7 +169,7 @@ class Companion:
             self._request(FlightMode.HOLD, "companion stopping")
             deadline = self._mono() + timeout_s
             while self.lifecycle.phase is Phase.IN_FORMATION and self._mono() < deadline:
-                self.link.wait_for_position(self._last_fix_at, self.period)
+                self.link.wait_for_position(self._tick_fix_at, self.period)
                 self.step()
         self.worker.close()
         self.wire.close()
@@ -182,7 +182,7 @@ class Companion:
         self._tick_fix_at = tel.fix.received_at if tel.fix is not None else -1.0
         self._take_inputs()
         for done in self.worker.finished():
-            self._job_done(done, tel)
+            self._job_done(done)
         self._follow_link(now, tel)
         if self._link is LinkVerdict.UP:
             self._follow_vehicle(now, tel)
@@ -225,8 +225,12 @@ class Companion:
     # ---- lifecycle helpers --------------------------------------------------------------
 
     def _to(self, phase: Phase, reason: str) -> bool:
+        """Enter ``phase`` if the table allows it from here; False (and nothing) if not."""
         life = self.lifecycle
-        if life.phase is phase or not life.can(phase):
+        if life.phase is phase:
+            return False
+        if not life.can(phase):
+            log.debug("lifecycle: %s -> %s not taken (%s)", life.phase, phase, reason)
             return False
         life.to(phase, self._mono(), reason)
         return True
@@ -278,7 +282,7 @@ class Companion:
         self._want_asked_at = self._mode_request_at = now
         self.worker.submit(Job(JobKind.MODE, mode=want))
 
-    def _job_done(self, done: JobDone, tel: Telemetry) -> None:
+    def _job_done(self, done: JobDone) -> None:
         job, result = done.job, done.result
         if job.kind in (JobKind.MODE, JobKind.TAKEOFF):
             self._mode_request_at = done.finished_at
