@@ -9,8 +9,9 @@ so a malformed, stale, replayed or foreign message never reaches the daemon):
 - ``<p>/cmd/<uav>`` and ``<p>/cmd/all``: every command, in order (a bounded queue);
 - the ground service's liveliness token ``<p>/alive/gcs``.
 
-What it says: its state (control rate, drop under congestion), its status and its acks
-(block rather than drop), and its own liveliness token ``<p>/alive/uav/<uav>``.
+What it says: its state (control rate) and status (1-2 Hz), both dropped rather than
+queued under congestion (the next one follows), its acks (blocking rather than dropped),
+and its own liveliness token ``<p>/alive/uav/<uav>`` (the protocol's key table).
 """
 
 from __future__ import annotations
@@ -60,7 +61,7 @@ class MissionWire:
             "cmd_all": transport.subscribe(keys.command_all, Command, self.commands.put),
         }
         self._state_pub = transport.publisher(own_state, UavState, Qos.STREAM)
-        self._status_pub = transport.publisher(keys.status(uav_id), UavStatus, Qos.CONTROL)
+        self._status_pub = transport.publisher(keys.status(uav_id), UavStatus, Qos.STREAM)
         self._ack_pub = transport.publisher(keys.ack(uav_id), Ack, Qos.CONTROL)
         self._watch = transport.watch_alive(keys.alive_gcs, self._on_alive)
         self._token = transport.declare_alive(keys.alive_uav(uav_id))
