@@ -15,7 +15,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from companion.daemon import Companion
 from companion.link.mavlink import MavlinkLink
@@ -38,6 +38,9 @@ from protocol.plan import Plan, PlanFigures, Sensor, Slot
 from protocol.receive import Received
 from protocol.testing import LoopbackNet, wait_for
 from protocol.transport import Qos, Transport, ZenohMode, ZenohSettings
+
+if TYPE_CHECKING:
+    from sim_bridge.mock import MockFleet
 
 KEYS = MissionKeys("ctest")
 ORIGIN = GeodeticOrigin(lat_deg=47.397742, lon_deg=8.545594, alt_m=488.0)  # = mock's home
@@ -65,6 +68,9 @@ def make_plan(
         edges=tuple(edges), leader=0, figures=FIGURES,
     )
 
+
+FleetFactory = Callable[..., "MockFleet"]
+"""The tests' ``fleets`` fixture: ``fleets(n, **kw)`` starts ``n`` mock vehicles."""
 
 TargetPath = Callable[[float], tuple[Vec3, Vec3]]
 """Seconds since the feed started -> (position, velocity) of the target."""

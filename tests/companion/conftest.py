@@ -1,20 +1,18 @@
 """Fixtures of the companion tests (the helpers are in :mod:`companion.testing`).
 
-Everything a fixture opens (Zenoh sessions, companions, their links) is closed at the end
-of the test, failed or not.
+Everything a fixture opens (mock vehicles, Zenoh sessions, companions, their links) is
+closed at the end of the test, failed or not.
 """
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Iterator
-from pathlib import Path
+from typing import Any
 
 import pytest
 
-sys.path.insert(0, str(Path(__file__).parent))  # the tests import companion_kit
-
-from companion.testing import Network, RunningCompanion
+from companion.testing import FleetFactory, Network, RunningCompanion
+from sim_bridge.mock import MockFleet, free_port_block
 
 
 @pytest.fixture
@@ -38,3 +36,20 @@ def companions() -> Iterator[list[RunningCompanion]]:
         errors = [e for c in started for e in c.errors]
         if errors:
             raise errors[0]
+
+
+@pytest.fixture
+def fleets() -> Iterator[FleetFactory]:
+    """``fleets(n, **kw)``: ``n`` mock vehicles on free ports (vehicle i sends to base + i)."""
+    started: list[MockFleet] = []
+
+    def start(count: int, **kw: Any) -> MockFleet:
+        fleet = MockFleet.start(count=count, base_port=free_port_block(count), **kw)
+        started.append(fleet)
+        return fleet
+
+    try:
+        yield start
+    finally:
+        for fleet in started:
+            fleet.close()

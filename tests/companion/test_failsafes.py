@@ -10,7 +10,6 @@ the mission origin, to a slot 3 m above the target at the origin.
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
 from typing import Any
 
 import pytest
@@ -18,6 +17,7 @@ from pymavlink import mavutil
 
 from companion.lifecycle import Phase
 from companion.testing import (
+    FleetFactory,
     Ground,
     Network,
     RunningCompanion,
@@ -27,17 +27,12 @@ from companion.testing import (
 )
 from protocol.messages import AckResult, CommandKind, Failsafe, Lifecycle
 from protocol.testing import wait_for
-from sim_bridge.mock import MockFleet, free_port_block
+from sim_bridge.mock import MockFleet
 
 
 @pytest.fixture
-def fleet() -> Iterator[MockFleet]:
-    base = free_port_block(1)
-    f = MockFleet.start(count=1, base_port=base)
-    try:
-        yield f
-    finally:
-        f.close()
+def fleet(fleets: FleetFactory) -> MockFleet:
+    return fleets(1)
 
 
 def fly(network: Network, fleet: MockFleet, companions: list[RunningCompanion],

@@ -5,7 +5,6 @@ in the mission frame; the tolerance 0.3 m is the issue's."""
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
 
 import numpy as np
 import numpy.typing as npt
@@ -14,6 +13,7 @@ import pytest
 from companion.frames import GeodeticOrigin, geodetic_to_enu
 from companion.testing import (
     ORIGIN,
+    FleetFactory,
     Ground,
     Network,
     RunningCompanion,
@@ -25,20 +25,15 @@ from companion.testing import (
 )
 from protocol.messages import AckResult, CommandKind, Lifecycle
 from protocol.testing import wait_for
-from sim_bridge.mock import MockFleet, free_port_block
+from sim_bridge.mock import MockFleet
 
 FRAME = GeodeticOrigin(ORIGIN.lat_deg, ORIGIN.lon_deg, ORIGIN.alt_m)
 TOL_M = 0.3
 
 
 @pytest.fixture
-def fleet3() -> Iterator[MockFleet]:
-    base = free_port_block(3)
-    fleet = MockFleet.start(count=3, base_port=base)
-    try:
-        yield fleet
-    finally:
-        fleet.close()
+def fleet3(fleets: FleetFactory) -> MockFleet:
+    return fleets(3)
 
 
 def enu(fleet: MockFleet, i: int) -> npt.NDArray[np.float64]:

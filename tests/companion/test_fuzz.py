@@ -22,6 +22,7 @@ from companion.frames import GeodeticOrigin, geodetic_to_enu
 from companion.lifecycle import Phase
 from companion.testing import (
     ORIGIN,
+    FleetFactory,
     Network,
     RunningCompanion,
     companion_settings,
@@ -43,19 +44,14 @@ from protocol.messages import (
 from protocol.plan import Plan
 from protocol.testing import wait_for
 from protocol.transport import Publisher, Transport
-from sim_bridge.mock import MockFleet, free_port_block
+from sim_bridge.mock import MockFleet
 
 SEED = 20261212
 
 
 @pytest.fixture
-def fleet() -> Iterator[MockFleet]:
-    base = free_port_block(2)
-    f = MockFleet.start(count=2, base_port=base)
-    try:
-        yield f
-    finally:
-        f.close()
+def fleet(fleets: FleetFactory) -> MockFleet:
+    return fleets(2)
 
 
 def _leaves(node: Any, path: tuple[Any, ...] = ()) -> Iterator[tuple[Any, ...]]:

@@ -12,23 +12,23 @@ from companion.frames import GeodeticOrigin, geodetic_to_enu, ned_to_enu
 from companion.link.base import CommandOutcome, FlightMode, LandedState
 from companion.link.mavlink import TYPE_MASK_VELOCITY_YAW, MavlinkLink
 from companion.settings import Flavour, MavlinkSettings
+from companion.testing import FleetFactory
 from protocol.testing import wait_for
 from sim_bridge.mock import Flavour as MockFlavour
-from sim_bridge.mock import MockFleet, MockSettings, free_port_block
+from sim_bridge.mock import MockFleet, MockSettings
 
 
 @pytest.fixture
-def fleet_link() -> Iterator[tuple[MockFleet, MavlinkLink]]:
-    base = free_port_block(1)
-    fleet = MockFleet.start(count=1, base_port=base)
-    link = MavlinkLink(MavlinkSettings(url=f"udpin:127.0.0.1:{base}", command_timeout_s=0.3))
+def fleet_link(fleets: FleetFactory) -> Iterator[tuple[MockFleet, MavlinkLink]]:
+    fleet = fleets(1)
+    url = f"udpin:127.0.0.1:{fleet.base_port}"
+    link = MavlinkLink(MavlinkSettings(url=url, command_timeout_s=0.3))
     try:
         link.connect()
         assert link.wait_for_heartbeat(5.0)
         yield fleet, link
     finally:
         link.close()
-        fleet.close()
 
 
 def test_type_mask_is_velocity_and_yaw() -> None:
@@ -111,11 +111,10 @@ def test_cut_link_times_out_then_comes_back(fleet_link: tuple[MockFleet, Mavlink
     assert link.arm().ok
 
 
-def test_ardupilot_guided_takeoff_and_velocity() -> None:
-    base = free_port_block(1)
-    fleet = MockFleet.start(count=1, base_port=base,
-                            settings=MockSettings(flavour=MockFlavour.ARDUPILOT))
-    link = MavlinkLink(MavlinkSettings(url=f"udpin:127.0.0.1:{base}", flavour=Flavour.ARDUPILOT))
+def test_ardupilot_guided_takeoff_and_velocity(fleets: FleetFactory) -> None:
+    fleet = fleets(1, settings=MockSettings(flavour=MockFlavour.ARDUPILOT))
+    url = f"udpin:127.0.0.1:{fleet.base_port}"
+    link = MavlinkLink(MavlinkSettings(url=url, flavour=Flavour.ARDUPILOT))
     try:
         link.connect()
         assert link.wait_for_heartbeat(5.0) and link.wait_for_position(-1.0, 5.0)
@@ -138,4 +137,3 @@ def test_ardupilot_guided_takeoff_and_velocity() -> None:
         assert fleet.wait_until(lambda f: f.truth(0).mode_name == "LOITER", timeout=2.0)
     finally:
         link.close()
-        fleet.close()

@@ -19,23 +19,18 @@ import numpy as np
 import pytest
 
 from companion.frames import GeodeticOrigin, geodetic_to_enu
-from companion.testing import ORIGIN, Network, make_plan, settle, still
+from companion.testing import ORIGIN, FleetFactory, Network, make_plan, settle, still
 from protocol.messages import AckResult, CommandKind, Failsafe, Lifecycle
 from protocol.testing import wait_for
-from sim_bridge.mock import MockFleet, free_port_block
+from sim_bridge.mock import MockFleet
 
 pytestmark = pytest.mark.slow
 FRAME = GeodeticOrigin(ORIGIN.lat_deg, ORIGIN.lon_deg, ORIGIN.alt_m)
 
 
 @pytest.fixture
-def fleet2() -> Iterator[MockFleet]:
-    base = free_port_block(2)
-    f = MockFleet.start(count=2, base_port=base)
-    try:
-        yield f
-    finally:
-        f.close()
+def fleet2(fleets: FleetFactory) -> MockFleet:
+    return fleets(2)
 
 
 def config(path: Path, network: Network) -> Path:
