@@ -132,7 +132,9 @@ class Companion:
         self._want_reason = ""
         self._want_acks: list[str] = []
         self._want_asked_at: float | None = None
-        self._mode_request_at: float | None = None
+        # when the companion last asked the autopilot to arm, take off or change its mode
+        # (submitted or answered): a heartbeat older than that says nothing new
+        self._asked_at: float | None = None
         self._stream_since: float | None = None
         self._offboard_engaged = False
         self._station: Vec3 | None = None
@@ -279,13 +281,12 @@ class Companion:
                 return
         if self._want_asked_at is not None and now - self._want_asked_at < MODE_RETRY_S:
             return
-        self._want_asked_at = self._mode_request_at = now
+        self._want_asked_at = self._asked_at = now
         self.worker.submit(Job(JobKind.MODE, mode=want))
 
     def _job_done(self, done: JobDone) -> None:
         job, result = done.job, done.result
-        if job.kind in (JobKind.MODE, JobKind.TAKEOFF):
-            self._mode_request_at = done.finished_at
+        self._asked_at = done.finished_at
         if not result.ok:
             self.counters["autopilot_refusals"] += 1
             log.warning("autopilot: %s %s (%s)", result.command, result.outcome, result.detail)
@@ -382,6 +383,9 @@ class Companion:
             else:
                 self._took_over(f"found flying in {tel.mode}")
             return
+        asked = self._asked_at
+        if tel.heartbeat_at is None or (asked is not None and tel.heartbeat_at < asked):
+            return  # the heartbeat predates our last request: its armed and mode are no news
         if not tel.armed:
             if phase in (Phase.ARMED, Phase.LANDED) or (phase in AIRBORNE and not airborne):
                 self._to(Phase.LANDED if phase in AIRBORNE else Phase.READY, "disarmed")
@@ -396,14 +400,15 @@ class Companion:
         elif phase is Phase.LANDING and not airborne:
             self._to(Phase.LANDED, "on the ground")
         elif phase is Phase.TAKING_OFF and self._takeoff_reached(tel):
-            if tel.mode is not FlightMode.HOLD:
+            if tel.mode is FlightMode.HOLD:  # PX4 holds when its takeoff is done
+                self._to(Phase.HOLDING, "takeoff done")
+            elif self._want is None:  # ArduPilot stays in GUIDED: hold once there
                 self._request(FlightMode.HOLD, "takeoff altitude reached")
-            self._to(Phase.HOLDING, "takeoff altitude reached")
         elif phase is Phase.FAILSAFE and self._pilot_has_it():
             return  # the pilot flies; hand-back: Hold selected, then a hold command
         if tel.mode is FlightMode.UNKNOWN:
             return
-        if pilot_took_over(now, tel.mode, self._expected_modes(), self._mode_request_at,
+        if pilot_took_over(now, tel.mode, self._expected_modes(), self._asked_at,
                            self.settings.failsafe.mode_change_grace_s):
             self._took_over(f"mode changed to {tel.mode} by another hand")
 
@@ -482,6 +487,8 @@ class Companion:
 
     def _run_command(self, cmd: Command, now: float) -> None:
         kind, phase, cid = cmd.kind, self.lifecycle.phase, cmd.command_id
+        if kind is not CommandKind.START_FORMATION:
+            self._asked_at = now
         if kind is CommandKind.ARM:
             if phase is Phase.ARMED:
                 self._ack(cid, AckResult.ACCEPTED)
@@ -489,7 +496,6 @@ class Companion:
                 self.worker.submit(Job(JobKind.ARM, command_id=cid))
         elif kind is CommandKind.TAKEOFF:
             assert cmd.altitude_m is not None
-            self._mode_request_at = now
             self.worker.submit(Job(JobKind.TAKEOFF, altitude_m=cmd.altitude_m, command_id=cid))
         elif kind is CommandKind.START_FORMATION:
             if phase is Phase.IN_FORMATION:
@@ -504,7 +510,7 @@ class Companion:
             self._stop_with(FlightMode.HOLD, f"command {cid}", cid)
         elif kind is CommandKind.RETURN:
             self._stop_with(FlightMode.RETURN, f"command {cid}", cid)
-        elif phase in AIRBORNE:  # land, abort: brake (in formation), then land
+        elif phase in AIRBORNE or phase is Phase.FAILSAFE:  # land, abort: brake, then land
             self._stop_with(FlightMode.LAND, f"command {cid} ({kind})", cid)
         elif phase in (Phase.ARMED, Phase.LANDED):
             self.worker.submit(Job(JobKind.DISARM, command_id=cid))
@@ -512,7 +518,8 @@ class Companion:
             self._ack(cid, AckResult.ACCEPTED)  # already on the ground and disarmed
 
     def _stop_with(self, mode: FlightMode, reason: str, command_id: str) -> None:
-        if self.lifecycle.phase is _PHASE_OF_MODE[mode] and self._want is None:
+        if self.lifecycle.phase is _PHASE_OF_MODE[mode] and self._mode is mode and (
+                self._want is None):
             self._ack(command_id, AckResult.ACCEPTED)
             return
         self._request(mode, reason, command_id)

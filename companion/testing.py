@@ -145,8 +145,13 @@ class Ground:
             self._feed.join(timeout=2.0)
             self._feed = None
 
-    def send(self, kind: CommandKind, uav_id: int | None = None, **kw: Any) -> str:
-        cmd = Command(command_id=new_command_id(), kind=kind, uav_id=uav_id, **kw)
+    def send(
+        self, kind: CommandKind, uav_id: int | None = None, command_id: str | None = None,
+        **kw: Any,
+    ) -> str:
+        """Send a command (a fresh id unless ``command_id`` repeats one); its id."""
+        cid = command_id or new_command_id()
+        cmd = Command(command_id=cid, kind=kind, uav_id=uav_id, **kw)
         if uav_id is None:
             self.cmd_all.put(cmd)
         else:
