@@ -135,6 +135,7 @@ class Companion:
         # when the companion last asked the autopilot to arm, take off or change its mode
         # (submitted or answered): a heartbeat older than that says nothing new
         self._asked_at: float | None = None
+        self._mode_changed_at: float | None = None  # our last accepted mode change
         self._stream_since: float | None = None
         self._offboard_engaged = False
         self._station: Vec3 | None = None
@@ -287,6 +288,8 @@ class Companion:
     def _job_done(self, done: JobDone) -> None:
         job, result = done.job, done.result
         self._asked_at = done.finished_at
+        if result.ok and job.kind in (JobKind.MODE, JobKind.TAKEOFF):
+            self._mode_changed_at = done.finished_at
         if not result.ok:
             self.counters["autopilot_refusals"] += 1
             log.warning("autopilot: %s %s (%s)", result.command, result.outcome, result.detail)
@@ -408,7 +411,10 @@ class Companion:
             return  # the pilot flies; hand-back: Hold selected, then a hold command
         if tel.mode is FlightMode.UNKNOWN:
             return
-        if pilot_took_over(now, tel.mode, self._expected_modes(), self._asked_at,
+        expected = self._expected_modes()
+        if expected and self._want is not None:
+            expected |= {self._want}  # on its way there at our request
+        if pilot_took_over(now, tel.mode, expected, self._mode_changed_at,
                            self.settings.failsafe.mode_change_grace_s):
             self._took_over(f"mode changed to {tel.mode} by another hand")
 

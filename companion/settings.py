@@ -129,7 +129,8 @@ class FailsafeSettings(_Settings):
     link_regained_action: LinkRegainedAction = LinkRegainedAction.HOLD
     mode_change_grace_s: float = Field(
         default=1.5, gt=0.0, le=10.0,
-        description="after our own mode request, a different reported mode is not a takeover",
+        description="after a mode change we asked for, a lagging heartbeat's old mode is not "
+        "a takeover",
     )
 
 
