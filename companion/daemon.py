@@ -218,6 +218,8 @@ class Companion:
             if new != self.origin:
                 log.warning("mission origin set by the plan: %s (was %s)", new, self.origin)
                 self.origin = new
+                if self.lifecycle.phase is Phase.IN_FORMATION:  # every position just jumped
+                    self._request(FlightMode.HOLD, "mission origin changed in flight")
         self._plan = plan
         self._geometry = slot_geometry(plan, self.settings.uav_id)
         log.info("plan %s adopted: slot %s", plan.plan_id,

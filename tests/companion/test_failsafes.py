@@ -17,6 +17,7 @@ from pymavlink import mavutil
 
 from companion.lifecycle import Phase
 from companion.testing import (
+    ORIGIN,
     FleetFactory,
     Ground,
     Network,
@@ -25,7 +26,7 @@ from companion.testing import (
     make_plan,
     still,
 )
-from protocol.messages import AckResult, CommandKind, Failsafe, Lifecycle
+from protocol.messages import AckResult, CommandKind, Failsafe, Lifecycle, PlanMessage
 from protocol.testing import wait_for
 from sim_bridge.mock import MockFleet
 
@@ -149,3 +150,14 @@ def test_pilot_takeover_is_never_fought(
         assert c.daemon.failsafe() is Failsafe.NONE
     finally:
         pilot.close()
+
+
+def test_origin_changed_in_flight_holds(
+    network: Network, fleet: MockFleet, companions: list[RunningCompanion]
+) -> None:
+    ground, c = fly(network, fleet, companions)
+    moved = ORIGIN.model_copy(update={"lat_deg": ORIGIN.lat_deg + 1e-4})  # 11 m north
+    ground.plans.set(PlanMessage(plan=make_plan([(0.0, 0.0, 3.0)], [0]), origin=moved))
+    assert fleet.wait_until(lambda f: mode(f) == "AUTO.LOITER", 3.0)
+    wait_for(lambda: c.daemon.lifecycle.phase is Phase.HOLDING, 2.0)
+    assert any("origin changed" in r for r in reasons(c))
