@@ -29,6 +29,7 @@ from collections import Counter, OrderedDict, deque
 from collections.abc import Callable
 
 import numpy as np
+from pydantic import ValidationError
 
 from companion.commands import CommandWorker, Job, JobDone, JobKind
 from companion.control import ControlParams, SlotGeometry, control_step
@@ -163,8 +164,18 @@ class Companion:
             if early > 0:
                 time.sleep(early)
             last_tick = self._mono()
-            self.step()
+            self._guarded_step()
         self.shutdown()
+
+    def _guarded_step(self) -> None:
+        """A tick whose failure is logged and counted, never the end of the daemon: a tick
+        that fails sends no setpoint, and the autopilot's own offboard timeout holds."""
+        try:
+            self.step()
+        except Exception:
+            self.counters["loop_errors"] += 1
+            if self.counters["loop_errors"] <= 3:
+                log.exception("control tick failed (the first 3 are logged, all counted)")
 
     def shutdown(self, timeout_s: float = 3.0) -> None:
         """Hand an airborne vehicle to its hold (streaming until it is), then close."""
@@ -173,7 +184,7 @@ class Companion:
             deadline = self._mono() + timeout_s
             while self.lifecycle.phase is Phase.IN_FORMATION and self._mono() < deadline:
                 self.link.wait_for_position(self._tick_fix_at, self.period)
-                self.step()
+                self._guarded_step()
         self.worker.close()
         self.wire.close()
         self.link.close()
@@ -553,6 +564,9 @@ class Companion:
                 self._request(FlightMode.LAND, "ground service gone")
             elif ground is GroundVerdict.RETURN:
                 self._request(FlightMode.RETURN, "ground service gone")
+        stale = phase is Phase.IN_FORMATION and self._position_stale(now, own)
+        if stale and ours and self._want not in _STOP_MODES:
+            self._request(FlightMode.HOLD, "own position stale")
         stamp = self._target.stamp if self._target is not None else None
         target = self._target_watch.verdict(wall, stamp)
         if target is TargetVerdict.FRESH:
@@ -569,7 +583,7 @@ class Companion:
         if (self.lifecycle.phase is not Phase.IN_FORMATION or self._link is not LinkVerdict.UP
                 or self._pilot_has_it()):
             return
-        velocity, yaw = self._setpoint(wall, own)
+        velocity, yaw = self._setpoint(now, wall, own)
         guarded = guard_setpoint(
             velocity, yaw, own.position, self.settings.limits, self.settings.geofence
         )
@@ -586,10 +600,14 @@ class Companion:
             self._last_fix_at = own.fix_at
             self.latency_s.append(sent - own.fix_at)
 
-    def _setpoint(self, wall: float, own: OwnState) -> tuple[Vec3, float]:
+    def _position_stale(self, now: float, own: OwnState | None) -> bool:
+        return own is None or now - own.fix_at > self.settings.failsafe.position_stale_s
+
+    def _setpoint(self, now: float, wall: float, own: OwnState) -> tuple[Vec3, float]:
         """The velocity (ENU) and yaw to send: braking, keeping station, or the formation."""
         zero: Vec3 = (0.0, 0.0, 0.0)
-        if self._want in _STOP_MODES or self._geometry is None or self._plan is None:
+        if (self._want in _STOP_MODES or self._geometry is None or self._plan is None
+                or self._position_stale(now, own)):
             return zero, own.yaw
         if self._station is not None:
             gain = self.settings.limits.station_gain_per_s
@@ -622,10 +640,17 @@ class Companion:
         if own.fix_at <= self._published_fix:
             return
         self._published_fix = own.fix_at
-        self.wire.publish_state(UavState(
-            uav_id=self.settings.uav_id, position=own.position, velocity=own.velocity,
-            yaw=own.yaw, stamp=wall - (now - own.fix_at),
-        ))
+        try:
+            state = UavState(
+                uav_id=self.settings.uav_id, position=own.position, velocity=own.velocity,
+                yaw=own.yaw, stamp=wall - (now - own.fix_at),
+            )
+        except ValidationError:  # e.g. 100 km from the origin: not a state to publish
+            self.counters["states_invalid"] += 1
+            if self.counters["states_invalid"] == 1:
+                log.exception("own state out of the protocol's ranges (logged once)")
+            return
+        self.wire.publish_state(state)
 
     def failsafe(self) -> Failsafe:
         """The most severe failsafe active now."""

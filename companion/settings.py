@@ -123,6 +123,10 @@ class FailsafeSettings(_Settings):
     neighbour_stale_s: float = Field(
         default=0.5, gt=0.0, le=10.0, description="25 periods at 50 Hz"
     )
+    position_stale_s: float = Field(
+        default=0.5, gt=0.0, le=10.0,
+        description="own position (GLOBAL_POSITION_INT) older than this: brake, then hold",
+    )
     link_lost_s: float = Field(
         default=1.5, gt=0.0, le=30.0, description="autopilot unheard; heartbeats come at 1 Hz"
     )

@@ -161,3 +161,18 @@ def test_origin_changed_in_flight_holds(
     assert fleet.wait_until(lambda f: mode(f) == "AUTO.LOITER", 3.0)
     wait_for(lambda: c.daemon.lifecycle.phase is Phase.HOLDING, 2.0)
     assert any("origin changed" in r for r in reasons(c))
+
+
+def test_own_position_stale_brakes_and_holds(
+    network: Network, fleet: MockFleet, companions: list[RunningCompanion]
+) -> None:
+    _, c = fly(network, fleet, companions)
+    host, port = fleet.address(0)
+    other: Any = mavutil.mavlink_connection(f"udpout:{host}:{port}", source_system=240)
+    try:  # someone turns GLOBAL_POSITION_INT off: heartbeats go on, positions stop
+        other.mav.command_long_send(1, 1, 511, 0, 33, -1, 0, 0, 0, 0, 0)
+        assert fleet.wait_until(lambda f: mode(f) == "AUTO.LOITER", 3.0)
+        wait_for(lambda: c.daemon.lifecycle.phase is Phase.HOLDING, 2.0)
+        assert any("own position stale" in r for r in reasons(c))
+    finally:
+        other.close()
