@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim_bridge.mock.enums import MavCmd, MavFrame, MavResult, MsgId, TypeMask
+from sim_bridge.mock import params
+from sim_bridge.mock.enums import MavCmd, MavFrame, MavResult, MavSeverity, MsgId, TypeMask
 from sim_bridge.mock.messages import (
     BUILDERS,
     Drop,
@@ -23,6 +24,7 @@ from sim_bridge.mock.messages import (
     build_command_ack,
     build_message_interval,
     build_ping_reply,
+    build_timesync_reply,
 )
 from sim_bridge.mock.modes import Flavour, ModeRequestProblem, px4_split_custom_mode
 from sim_bridge.mock.telemetry import Schedule
@@ -37,6 +39,12 @@ _POS_BITS = tuple(int(b) for b in (TypeMask.X_IGNORE, TypeMask.Y_IGNORE, TypeMas
 _VEL_BITS = tuple(int(b) for b in (TypeMask.VX_IGNORE, TypeMask.VY_IGNORE, TypeMask.VZ_IGNORE))
 _YAW_IGNORE = int(TypeMask.YAW_IGNORE)
 _YAW_RATE_IGNORE = int(TypeMask.YAW_RATE_IGNORE)
+_ARDUPILOT_FRAMES = (
+    MavFrame.LOCAL_NED,
+    MavFrame.LOCAL_OFFSET_NED,
+    MavFrame.BODY_NED,
+    MavFrame.BODY_OFFSET_NED,
+)
 
 
 @dataclass
@@ -70,6 +78,10 @@ class CommandHandler:
             return self._setpoint(msg)
         if msgid == MsgId.SET_MODE:
             return self._set_mode_message(msg)
+        if msgid in (MsgId.PARAM_REQUEST_LIST, MsgId.PARAM_REQUEST_READ, MsgId.PARAM_SET):
+            return self._param(msg, msgid)
+        if msgid == MsgId.TIMESYNC and msg.tc1 == 0:  # a request: answer with our clock
+            return Outcome(replies=[build_timesync_reply(msg, self.vehicle.time)])
         if msgid == MsgId.PING and msg.target_system == 0 and msg.target_component == 0:
             return Outcome(replies=[build_ping_reply(msg)])  # a ping request: echo it back
         return Outcome()  # heartbeats and everything else: nothing to do
@@ -178,24 +190,46 @@ class CommandHandler:
         self._set_mode(msg.base_mode, main, sub)
         return Outcome()
 
+    # ------------------------------------------------------------ parameters
+
+    def _param(self, msg: Message, msgid: int) -> Outcome:
+        if not self._for_us(msg.target_system, msg.target_component):
+            return Outcome(dropped=Drop.NOT_FOR_US)
+        v = self.vehicle
+        if msgid == MsgId.PARAM_REQUEST_LIST:
+            count = len(params.params_for(v.rules.flavour))
+            return Outcome(replies=[params.param_value(v, i) for i in range(count)])
+        name = _param_name(msg.param_id)
+        index = params.find(v, name, msg.param_index if msgid == MsgId.PARAM_REQUEST_READ else -1)
+        if index is None:
+            return Outcome()  # an unknown parameter gets no answer, as on PX4
+        if msgid == MsgId.PARAM_SET and not params.set_param(v, index, float(msg.param_value)):
+            v.note("param refused", name, MavSeverity.WARNING)
+        return Outcome(replies=[params.param_value(v, index)])
+
     # ------------------------------------------------------------ setpoints
 
     def _setpoint(self, msg: Message) -> Outcome:
         if not self._for_us(msg.target_system, msg.target_component):
             return Outcome(dropped=Drop.NOT_FOR_US)
-        sp = setpoint_from_message(msg)
+        sp = setpoint_from_message(msg, self.vehicle.rules.flavour)
         if isinstance(sp, Drop):
             return Outcome(dropped=sp)
         self.vehicle.setpoint(sp)
         return Outcome()
 
 
-def setpoint_from_message(msg: Message) -> Setpoint | Drop:
+def setpoint_from_message(msg: Message, flavour: Flavour = Flavour.PX4) -> Setpoint | Drop:
     """A SET_POSITION_TARGET_LOCAL_NED as a :class:`Setpoint`, honouring its type_mask.
 
     Fields the mask ignores are not looked at (MAVSDK sends NaN there); a used field must
     be finite and within range. Acceleration is not flown: a setpoint that uses only
     acceleration is refused, and acceleration next to position or velocity is ignored.
+
+    Frames: PX4 takes MAV_FRAME_LOCAL_NED, and MAV_FRAME_BODY_NED for velocity. ArduPilot
+    also takes LOCAL_OFFSET_NED (position relative to the vehicle) and BODY_NED /
+    BODY_OFFSET_NED (position relative to the vehicle, both turned by its heading),
+    as its "Copter Commands in Guided Mode" page describes.
     """
     mask = int(msg.type_mask)
     frame = int(msg.coordinate_frame)
@@ -217,9 +251,11 @@ def setpoint_from_message(msg: Message) -> Setpoint | Drop:
     used_v = [not mask & b for b in _VEL_BITS]
     if not any(used_p) and not any(used_v):
         return Drop.UNSUPPORTED  # acceleration or yaw only: not flown by the mock
-    if frame not in (MavFrame.LOCAL_NED, MavFrame.BODY_NED) or (
-        frame == MavFrame.BODY_NED and any(used_p)
-    ):
+    body = frame in (MavFrame.BODY_NED, MavFrame.BODY_OFFSET_NED)
+    if flavour is Flavour.PX4:
+        if frame not in (MavFrame.LOCAL_NED, MavFrame.BODY_NED) or (body and any(used_p)):
+            return Drop.UNSUPPORTED
+    elif frame not in _ARDUPILOT_FRAMES:
         return Drop.UNSUPPORTED
     values = [*pos[used_p], *vel[used_v]]
     if yaw is not None:
@@ -232,6 +268,13 @@ def setpoint_from_message(msg: Message) -> Setpoint | Drop:
         return Drop.BAD_VALUE
     if yaw_rate is not None and abs(yaw_rate) > MAX_YAW_RATE:
         return Drop.BAD_VALUE
+    offset = frame != MavFrame.LOCAL_NED
     return Setpoint(
-        position=pos, velocity=vel, yaw=yaw, yaw_rate=yaw_rate, body=frame == MavFrame.BODY_NED
+        position=pos, velocity=vel, yaw=yaw, yaw_rate=yaw_rate, body=body, offset=offset
     )
+
+
+def _param_name(raw: bytes | str) -> str:
+    """PARAM_*.param_id: up to 16 chars, NUL-padded (pymavlink may give bytes or str)."""
+    text = raw.decode("ascii", errors="replace") if isinstance(raw, bytes) else str(raw)
+    return text.split("\x00", 1)[0]
