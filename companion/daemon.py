@@ -494,6 +494,10 @@ class Companion:
                 return f"flying plan {self._plan.plan_id}, not {cmd.plan_id}"
             if self._geometry is None:
                 return f"plan {self._plan.plan_id} has no slot for UAV {self.settings.uav_id}"
+            wanted = self._plan.slots[self._geometry.slot].sensor
+            if wanted is not self.settings.sensor:
+                carried = self.settings.sensor
+                return f"slot {self._geometry.slot} wants a {wanted}, this UAV carries a {carried}"
             stamp = self._target.stamp if self._target is not None else None
             if self._target_watch.verdict(wall, stamp) is not TargetVerdict.FRESH:
                 return "no fresh target estimate"

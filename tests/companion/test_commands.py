@@ -1,5 +1,6 @@
 """Mission commands against a companion and its mock vehicle: each acknowledged with its
-result, refused with a reason when it cannot be done, run once when repeated."""
+result, refused with a reason when it cannot be done (the phase, the plan, the sensor),
+run once when repeated."""
 
 from __future__ import annotations
 
@@ -13,6 +14,7 @@ from companion.testing import (
     still,
 )
 from protocol.messages import AckResult, CommandKind, Lifecycle
+from protocol.plan import Sensor
 from protocol.testing import wait_for
 
 
@@ -47,8 +49,15 @@ def test_commands_take_off_return_and_abort(
     assert fleet.truth(0).mode_name == "AUTO.LOITER"
     assert abs(-fleet.truth(0).position_ned[2] - 2.5) < 0.5
 
+    lidar = make_plan([(0.0, 0.0, 3.0)], [0], plan_id="p3")
+    lidar = lidar.model_copy(update={"slots": (lidar.slots[0].model_copy(
+        update={"sensor": Sensor.LIDAR}),)})
+    ground.set_plan(lidar)
+    wait_for(lambda: c.daemon._plan is not None and c.daemon._plan.plan_id == "p3", 3.0)
+    sensor = ground.command(CommandKind.START_FORMATION, 0)
+    assert sensor.result is AckResult.REFUSED and "lidar" in sensor.reason
     wrong = ground.command(CommandKind.START_FORMATION, 0, plan_id="p2")
-    assert wrong.result is AckResult.REFUSED and "p1" in wrong.reason
+    assert wrong.result is AckResult.REFUSED and "p3, not p2" in wrong.reason
 
     rtl = ground.command(CommandKind.RETURN, 0)
     assert rtl.result is AckResult.ACCEPTED
@@ -60,4 +69,4 @@ def test_commands_take_off_return_and_abort(
     assert fleet.wait_until(lambda f: f.truth(0).mode_name == "AUTO.LAND", 2.0)
     # arm, takeoff, return, abort accepted; the repeated arm answered again, not counted
     wait_for(lambda: (s := ground.status(0)) is not None
-             and s.counters.get("acks_accepted") == 4 and s.counters["acks_refused"] == 3, 3.0)
+             and s.counters.get("acks_accepted") == 4 and s.counters["acks_refused"] == 4, 3.0)
