@@ -29,6 +29,7 @@ from collections import Counter, OrderedDict, deque
 from collections.abc import Callable
 
 import numpy as np
+from pydantic import ValidationError
 
 from companion.commands import CommandWorker, Job, JobDone, JobKind
 from companion.control import ControlParams, SlotGeometry, control_step
@@ -132,7 +133,10 @@ class Companion:
         self._want_reason = ""
         self._want_acks: list[str] = []
         self._want_asked_at: float | None = None
-        self._mode_request_at: float | None = None
+        # when the companion last asked the autopilot to arm, take off or change its mode
+        # (submitted or answered): a heartbeat older than that says nothing new
+        self._asked_at: float | None = None
+        self._mode_changed_at: float | None = None  # our last accepted mode change
         self._stream_since: float | None = None
         self._offboard_engaged = False
         self._station: Vec3 | None = None
@@ -160,8 +164,18 @@ class Companion:
             if early > 0:
                 time.sleep(early)
             last_tick = self._mono()
-            self.step()
+            self._guarded_step()
         self.shutdown()
+
+    def _guarded_step(self) -> None:
+        """A tick whose failure is logged and counted, never the end of the daemon: a tick
+        that fails sends no setpoint, and the autopilot's own offboard timeout holds."""
+        try:
+            self.step()
+        except Exception:
+            self.counters["loop_errors"] += 1
+            if self.counters["loop_errors"] <= 3:
+                log.exception("control tick failed (the first 3 are logged, all counted)")
 
     def shutdown(self, timeout_s: float = 3.0) -> None:
         """Hand an airborne vehicle to its hold (streaming until it is), then close."""
@@ -169,8 +183,8 @@ class Companion:
             self._request(FlightMode.HOLD, "companion stopping")
             deadline = self._mono() + timeout_s
             while self.lifecycle.phase is Phase.IN_FORMATION and self._mono() < deadline:
-                self.link.wait_for_position(self._last_fix_at, self.period)
-                self.step()
+                self.link.wait_for_position(self._tick_fix_at, self.period)
+                self._guarded_step()
         self.worker.close()
         self.wire.close()
         self.link.close()
@@ -182,7 +196,7 @@ class Companion:
         self._tick_fix_at = tel.fix.received_at if tel.fix is not None else -1.0
         self._take_inputs()
         for done in self.worker.finished():
-            self._job_done(done, tel)
+            self._job_done(done)
         self._follow_link(now, tel)
         if self._link is LinkVerdict.UP:
             self._follow_vehicle(now, tel)
@@ -215,6 +229,8 @@ class Companion:
             if new != self.origin:
                 log.warning("mission origin set by the plan: %s (was %s)", new, self.origin)
                 self.origin = new
+                if self.lifecycle.phase is Phase.IN_FORMATION:  # every position just jumped
+                    self._request(FlightMode.HOLD, "mission origin changed in flight")
         self._plan = plan
         self._geometry = slot_geometry(plan, self.settings.uav_id)
         log.info("plan %s adopted: slot %s", plan.plan_id,
@@ -225,8 +241,12 @@ class Companion:
     # ---- lifecycle helpers --------------------------------------------------------------
 
     def _to(self, phase: Phase, reason: str) -> bool:
+        """Enter ``phase`` if the table allows it from here; False (and nothing) if not."""
         life = self.lifecycle
-        if life.phase is phase or not life.can(phase):
+        if life.phase is phase:
+            return False
+        if not life.can(phase):
+            log.debug("lifecycle: %s -> %s not taken (%s)", life.phase, phase, reason)
             return False
         life.to(phase, self._mono(), reason)
         return True
@@ -275,13 +295,14 @@ class Companion:
                 return
         if self._want_asked_at is not None and now - self._want_asked_at < MODE_RETRY_S:
             return
-        self._want_asked_at = self._mode_request_at = now
+        self._want_asked_at = self._asked_at = now
         self.worker.submit(Job(JobKind.MODE, mode=want))
 
-    def _job_done(self, done: JobDone, tel: Telemetry) -> None:
+    def _job_done(self, done: JobDone) -> None:
         job, result = done.job, done.result
-        if job.kind in (JobKind.MODE, JobKind.TAKEOFF):
-            self._mode_request_at = done.finished_at
+        self._asked_at = done.finished_at
+        if result.ok and job.kind in (JobKind.MODE, JobKind.TAKEOFF):
+            self._mode_changed_at = done.finished_at
         if not result.ok:
             self.counters["autopilot_refusals"] += 1
             log.warning("autopilot: %s %s (%s)", result.command, result.outcome, result.detail)
@@ -378,6 +399,9 @@ class Companion:
             else:
                 self._took_over(f"found flying in {tel.mode}")
             return
+        asked = self._asked_at
+        if tel.heartbeat_at is None or (asked is not None and tel.heartbeat_at < asked):
+            return  # the heartbeat predates our last request: its armed and mode are no news
         if not tel.armed:
             if phase in (Phase.ARMED, Phase.LANDED) or (phase in AIRBORNE and not airborne):
                 self._to(Phase.LANDED if phase in AIRBORNE else Phase.READY, "disarmed")
@@ -392,16 +416,18 @@ class Companion:
         elif phase is Phase.LANDING and not airborne:
             self._to(Phase.LANDED, "on the ground")
         elif phase is Phase.TAKING_OFF and self._takeoff_reached(tel):
-            if tel.mode is not FlightMode.HOLD:
+            if tel.mode is FlightMode.HOLD:  # PX4 holds when its takeoff is done
+                self._to(Phase.HOLDING, "takeoff done")
+            elif self._want is None:  # ArduPilot stays in GUIDED: hold once there
                 self._request(FlightMode.HOLD, "takeoff altitude reached")
-            self._to(Phase.HOLDING, "takeoff altitude reached")
         elif phase is Phase.FAILSAFE and self._pilot_has_it():
             return  # the pilot flies; hand-back: Hold selected, then a hold command
         if tel.mode is FlightMode.UNKNOWN:
             return
-        if self._want is not None and self._want_asked_at is None:
-            return  # our own mode request is about to go out: the old mode is still ours
-        if pilot_took_over(now, tel.mode, self._expected_modes(), self._mode_request_at,
+        expected = self._expected_modes()
+        if expected and self._want is not None:
+            expected |= {self._want}  # on its way there at our request
+        if pilot_took_over(now, tel.mode, expected, self._mode_changed_at,
                            self.settings.failsafe.mode_change_grace_s):
             self._took_over(f"mode changed to {tel.mode} by another hand")
 
@@ -468,6 +494,10 @@ class Companion:
                 return f"flying plan {self._plan.plan_id}, not {cmd.plan_id}"
             if self._geometry is None:
                 return f"plan {self._plan.plan_id} has no slot for UAV {self.settings.uav_id}"
+            wanted = self._plan.slots[self._geometry.slot].sensor
+            if wanted is not self.settings.sensor:
+                carried = self.settings.sensor
+                return f"slot {self._geometry.slot} wants a {wanted}, this UAV carries a {carried}"
             stamp = self._target.stamp if self._target is not None else None
             if self._target_watch.verdict(wall, stamp) is not TargetVerdict.FRESH:
                 return "no fresh target estimate"
@@ -480,6 +510,8 @@ class Companion:
 
     def _run_command(self, cmd: Command, now: float) -> None:
         kind, phase, cid = cmd.kind, self.lifecycle.phase, cmd.command_id
+        if kind is not CommandKind.START_FORMATION:
+            self._asked_at = now
         if kind is CommandKind.ARM:
             if phase is Phase.ARMED:
                 self._ack(cid, AckResult.ACCEPTED)
@@ -487,7 +519,6 @@ class Companion:
                 self.worker.submit(Job(JobKind.ARM, command_id=cid))
         elif kind is CommandKind.TAKEOFF:
             assert cmd.altitude_m is not None
-            self._mode_request_at = now
             self.worker.submit(Job(JobKind.TAKEOFF, altitude_m=cmd.altitude_m, command_id=cid))
         elif kind is CommandKind.START_FORMATION:
             if phase is Phase.IN_FORMATION:
@@ -502,7 +533,7 @@ class Companion:
             self._stop_with(FlightMode.HOLD, f"command {cid}", cid)
         elif kind is CommandKind.RETURN:
             self._stop_with(FlightMode.RETURN, f"command {cid}", cid)
-        elif phase in AIRBORNE:  # land, abort: brake (in formation), then land
+        elif phase in AIRBORNE or phase is Phase.FAILSAFE:  # land, abort: brake, then land
             self._stop_with(FlightMode.LAND, f"command {cid} ({kind})", cid)
         elif phase in (Phase.ARMED, Phase.LANDED):
             self.worker.submit(Job(JobKind.DISARM, command_id=cid))
@@ -510,7 +541,8 @@ class Companion:
             self._ack(cid, AckResult.ACCEPTED)  # already on the ground and disarmed
 
     def _stop_with(self, mode: FlightMode, reason: str, command_id: str) -> None:
-        if self.lifecycle.phase is _PHASE_OF_MODE[mode] and self._want is None:
+        if self.lifecycle.phase is _PHASE_OF_MODE[mode] and self._mode is mode and (
+                self._want is None):
             self._ack(command_id, AckResult.ACCEPTED)
             return
         self._request(mode, reason, command_id)
@@ -536,6 +568,9 @@ class Companion:
                 self._request(FlightMode.LAND, "ground service gone")
             elif ground is GroundVerdict.RETURN:
                 self._request(FlightMode.RETURN, "ground service gone")
+        stale = phase is Phase.IN_FORMATION and self._position_stale(now, own)
+        if stale and ours and self._want not in _STOP_MODES:
+            self._request(FlightMode.HOLD, "own position stale")
         stamp = self._target.stamp if self._target is not None else None
         target = self._target_watch.verdict(wall, stamp)
         if target is TargetVerdict.FRESH:
@@ -552,7 +587,7 @@ class Companion:
         if (self.lifecycle.phase is not Phase.IN_FORMATION or self._link is not LinkVerdict.UP
                 or self._pilot_has_it()):
             return
-        velocity, yaw = self._setpoint(wall, own)
+        velocity, yaw = self._setpoint(now, wall, own)
         guarded = guard_setpoint(
             velocity, yaw, own.position, self.settings.limits, self.settings.geofence
         )
@@ -569,10 +604,14 @@ class Companion:
             self._last_fix_at = own.fix_at
             self.latency_s.append(sent - own.fix_at)
 
-    def _setpoint(self, wall: float, own: OwnState) -> tuple[Vec3, float]:
+    def _position_stale(self, now: float, own: OwnState | None) -> bool:
+        return own is None or now - own.fix_at > self.settings.failsafe.position_stale_s
+
+    def _setpoint(self, now: float, wall: float, own: OwnState) -> tuple[Vec3, float]:
         """The velocity (ENU) and yaw to send: braking, keeping station, or the formation."""
         zero: Vec3 = (0.0, 0.0, 0.0)
-        if self._want in _STOP_MODES or self._geometry is None or self._plan is None:
+        if (self._want in _STOP_MODES or self._geometry is None or self._plan is None
+                or self._position_stale(now, own)):
             return zero, own.yaw
         if self._station is not None:
             gain = self.settings.limits.station_gain_per_s
@@ -605,10 +644,17 @@ class Companion:
         if own.fix_at <= self._published_fix:
             return
         self._published_fix = own.fix_at
-        self.wire.publish_state(UavState(
-            uav_id=self.settings.uav_id, position=own.position, velocity=own.velocity,
-            yaw=own.yaw, stamp=wall - (now - own.fix_at),
-        ))
+        try:
+            state = UavState(
+                uav_id=self.settings.uav_id, position=own.position, velocity=own.velocity,
+                yaw=own.yaw, stamp=wall - (now - own.fix_at),
+            )
+        except ValidationError:  # e.g. 100 km from the origin: not a state to publish
+            self.counters["states_invalid"] += 1
+            if self.counters["states_invalid"] == 1:
+                log.exception("own state out of the protocol's ranges (logged once)")
+            return
+        self.wire.publish_state(state)
 
     def failsafe(self) -> Failsafe:
         """The most severe failsafe active now."""

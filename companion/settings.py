@@ -123,13 +123,18 @@ class FailsafeSettings(_Settings):
     neighbour_stale_s: float = Field(
         default=0.5, gt=0.0, le=10.0, description="25 periods at 50 Hz"
     )
+    position_stale_s: float = Field(
+        default=0.5, gt=0.0, le=10.0,
+        description="own position (GLOBAL_POSITION_INT) older than this: brake, then hold",
+    )
     link_lost_s: float = Field(
         default=1.5, gt=0.0, le=30.0, description="autopilot unheard; heartbeats come at 1 Hz"
     )
     link_regained_action: LinkRegainedAction = LinkRegainedAction.HOLD
     mode_change_grace_s: float = Field(
         default=1.5, gt=0.0, le=10.0,
-        description="after our own mode request, a different reported mode is not a takeover",
+        description="after a mode change we asked for, a lagging heartbeat's old mode is not "
+        "a takeover",
     )
 
 

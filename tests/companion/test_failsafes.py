@@ -10,7 +10,6 @@ the mission origin, to a slot 3 m above the target at the origin.
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
 from typing import Any
 
 import pytest
@@ -18,6 +17,8 @@ from pymavlink import mavutil
 
 from companion.lifecycle import Phase
 from companion.testing import (
+    ORIGIN,
+    FleetFactory,
     Ground,
     Network,
     RunningCompanion,
@@ -25,19 +26,14 @@ from companion.testing import (
     make_plan,
     still,
 )
-from protocol.messages import AckResult, CommandKind, Failsafe, Lifecycle
+from protocol.messages import AckResult, CommandKind, Failsafe, Lifecycle, PlanMessage
 from protocol.testing import wait_for
-from sim_bridge.mock import MockFleet, free_port_block
+from sim_bridge.mock import MockFleet
 
 
 @pytest.fixture
-def fleet() -> Iterator[MockFleet]:
-    base = free_port_block(1)
-    f = MockFleet.start(count=1, base_port=base)
-    try:
-        yield f
-    finally:
-        f.close()
+def fleet(fleets: FleetFactory) -> MockFleet:
+    return fleets(1)
 
 
 def fly(network: Network, fleet: MockFleet, companions: list[RunningCompanion],
@@ -154,3 +150,29 @@ def test_pilot_takeover_is_never_fought(
         assert c.daemon.failsafe() is Failsafe.NONE
     finally:
         pilot.close()
+
+
+def test_origin_changed_in_flight_holds(
+    network: Network, fleet: MockFleet, companions: list[RunningCompanion]
+) -> None:
+    ground, c = fly(network, fleet, companions)
+    moved = ORIGIN.model_copy(update={"lat_deg": ORIGIN.lat_deg + 1e-4})  # 11 m north
+    ground.plans.set(PlanMessage(plan=make_plan([(0.0, 0.0, 3.0)], [0]), origin=moved))
+    assert fleet.wait_until(lambda f: mode(f) == "AUTO.LOITER", 3.0)
+    wait_for(lambda: c.daemon.lifecycle.phase is Phase.HOLDING, 2.0)
+    assert any("origin changed" in r for r in reasons(c))
+
+
+def test_own_position_stale_brakes_and_holds(
+    network: Network, fleet: MockFleet, companions: list[RunningCompanion]
+) -> None:
+    _, c = fly(network, fleet, companions)
+    host, port = fleet.address(0)
+    other: Any = mavutil.mavlink_connection(f"udpout:{host}:{port}", source_system=240)
+    try:  # someone turns GLOBAL_POSITION_INT off: heartbeats go on, positions stop
+        other.mav.command_long_send(1, 1, 511, 0, 33, -1, 0, 0, 0, 0, 0)
+        assert fleet.wait_until(lambda f: mode(f) == "AUTO.LOITER", 3.0)
+        wait_for(lambda: c.daemon.lifecycle.phase is Phase.HOLDING, 2.0)
+        assert any("own position stale" in r for r in reasons(c))
+    finally:
+        other.close()
