@@ -6,6 +6,7 @@ Used by ``infoswarm launch`` (a real fleet) and ``infoswarm demo`` (mock vehicle
 from __future__ import annotations
 
 import json
+import logging
 import signal
 import threading
 import time
@@ -17,6 +18,7 @@ from types import FrameType
 
 from rich.console import Console
 from rich.live import Live
+from rich.logging import RichHandler
 from rich.table import Table
 
 from gcs.live_view import render
@@ -64,6 +66,21 @@ def interrupts_handled() -> Iterator[Interrupts]:
             signal.signal(s, h)
 
 
+@contextmanager
+def logs_above_live(console: Console, live: bool) -> Iterator[None]:
+    """While the live table is drawn, log lines go through rich, above the table."""
+    root = logging.getLogger()
+    if not live:
+        yield
+        return
+    saved = root.handlers[:]
+    root.handlers = [RichHandler(console=console, show_path=False, rich_tracebacks=False)]
+    try:
+        yield
+    finally:
+        root.handlers = saved
+
+
 def open_transport(settings: GroundSettings) -> Transport:
     keys = MissionKeys(settings.mission, settings.key_root)
     return Transport.open(settings.zenoh, keys, GCS, receive=settings.receive)
@@ -81,7 +98,7 @@ def run_mission(
     console = console or Console()
     period = 1.0 / service.settings.loop_hz
     deadline = time.monotonic() + timeout_s
-    with interrupts_handled() as intr:
+    with interrupts_handled() as intr, logs_above_live(console, live):
         view = Live(render(service.snapshot()), console=console, refresh_per_second=4,
                     transient=False) if live else nullcontext()
         with view:
