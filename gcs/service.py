@@ -311,6 +311,7 @@ class GroundService:
         if cams + lidars == 0:
             raise InfoswarmError("no UAV online to plan for")
         target = tuple(float(x) for x in est.position)
+        ahead = self.target.estimate(now + self.settings.prior_horizon_s) or est
         capped = s.model_copy(update={
             "target_enu_m": target,
             "sensors": s.sensors.model_copy(update={
@@ -320,7 +321,7 @@ class GroundService:
             "allocation": s.allocation.model_copy(
                 update={"n_max": max(2, min(s.allocation.n_max, cams + lidars))}
             ),
-            "prior": s.prior.model_copy(update={"sigma_m": max(0.05, est.position_sigma_m)}),
+            "prior": s.prior.model_copy(update={"sigma_m": max(0.05, ahead.position_sigma_m)}),
         })
         result = plan_formation(capped, created_unix=now)
         self.planning = (capped, result)

@@ -77,6 +77,12 @@ class GroundSettings(_Settings):
     status_timeout_s: float = Field(
         default=3.0, gt=0.0, le=60.0, description="a UAV whose status is older is offline"
     )
+    prior_horizon_s: float = Field(
+        default=30.0, ge=0.0, le=600.0,
+        description="the plan's prior F0 is the tracker's covariance predicted this far ahead: "
+        "the swarm measures from its slots only once it has flown there (the demo's "
+        "formation takes about 30 s to form); 0 plans with the covariance of now",
+    )
     replan_distance_m: float | None = Field(
         default=None, gt=0.0,
         description="re-plan when the estimate is this far from the plan's target (None: "
