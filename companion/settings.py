@@ -10,7 +10,7 @@ from __future__ import annotations
 from enum import StrEnum
 from typing import Annotated
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator
 
 from companion.control import ControlSettings
 from protocol.keys import check_name
@@ -144,12 +144,19 @@ DEFAULT_ZENOH = ZenohSettings(mode=ZenohMode.CLIENT, connect=("tcp/127.0.0.1:744
 """A client of a router on this machine (``infoswarm router``); a fleet sets its address."""
 
 
-COMPANION_CONTROL = ControlSettings(vehicle_lag_s=0.3)
+COMPANION_CONTROL = ControlSettings(
+    vehicle_lag_s=0.3, separation_reaction_s=0.6, separation_buffer_m=0.5
+)
 """The controller as a companion runs it: its setpoints go to an autopilot whose velocity
 follows them with a lag (0.3 s: the mock vehicle's tau_s; PX4 multicopters are of that
 order), which the law inverts. The law's own default, 0, is the paper's double integrator:
 on a lagged vehicle it is sluggish, and integrating from the previous setpoint instead is
-unstable when k2 < lag * kp (Routh: lag s^3 + s^2 + k2 s + kp)."""
+unstable when k2 < lag * kp (Routh: lag s^3 + s^2 + k2 s + kp). The separation zone's
+reaction time is the law's 0.3 s plus that lag (a neighbour's state is a network hop old
+and the vehicle answers a setpoint a lag late), and its buffer outside d_sep is 0.5 m
+rather than the simulator's 0.1 m: pairs settle at the zone's edge (2.09 m in the demo
+with 0.1 m), and a real GNSS fix is off by that much. A ``[companion.control]`` table
+changes only the keys it names."""
 
 
 class CompanionSettings(_Settings):
@@ -166,3 +173,12 @@ class CompanionSettings(_Settings):
     limits: LimitSettings = LimitSettings()
     geofence: GeofenceSettings = GeofenceSettings()
     failsafe: FailsafeSettings = FailsafeSettings()
+
+    @field_validator("control", mode="before")
+    @classmethod
+    def _control_over_companion_defaults(cls, value: object) -> object:
+        """A partial ``[companion.control]`` table keeps the companion's defaults (the
+        vehicle lag above all) for the keys it does not name."""
+        if isinstance(value, dict):
+            return {**COMPANION_CONTROL.model_dump(), **value}
+        return value

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from companion.settings import CompanionSettings, Flavour
+from companion.settings import COMPANION_CONTROL, CompanionSettings, Flavour
 from infoswarm.config import load_settings
 from infoswarm.errors import SettingsError
 
@@ -37,3 +37,13 @@ def test_bad_values_name_field_and_range(override: str, field: str, allowed: str
     problem = info.value.problems[0]
     assert problem.field == field
     assert allowed in problem.allowed
+
+
+def test_a_partial_control_table_keeps_the_companion_defaults(tmp_path: Path) -> None:
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[companion]\nuav_id = 1\nsensor = "camera"\n[companion.control]\n'
+                   "rate_hz = 40.0\n")
+    s = load_settings(CompanionSettings, cfg, section="companion")
+    assert s.control.rate_hz == 40.0
+    assert s.control.vehicle_lag_s == COMPANION_CONTROL.vehicle_lag_s == 0.3
+    assert s.control.separation_reaction_s == COMPANION_CONTROL.separation_reaction_s
