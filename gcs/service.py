@@ -163,6 +163,7 @@ class GroundService:
         self.pending: list[PendingCommand] = []
         self._acks: BoundedQueue[Received[Ack]] = BoundedQueue(1024)
         self._operator: BoundedQueue[Received[Command]] = BoundedQueue(64)
+        self._operator_seen: set[str] = set()
         self._events_logged = 0
         self._notices_logged = 0
         self.notices: list[Event] = []  # the machine's and the service's, in order
@@ -253,8 +254,10 @@ class GroundService:
             self._last_target_pub = now
         for op in self._operator.drain():
             word = OPERATOR_WORDS.get(op.body.kind)
-            if word is not None:
-                self.machine.operator(now, word)  # the operator's command already went out
+            if word is None or op.body.command_id in self._operator_seen:
+                continue  # the operator re-sends a command until answered: act on it once
+            self._operator_seen.add(op.body.command_id)
+            self.machine.operator(now, word)  # the operator's command already went out
         self._collect_acks(now)
         self._maybe_replan(now, est)
         views = self.fleet.views(now, self.plan, None if est is None else est.position)

@@ -42,6 +42,10 @@ def test_status_hold_and_land_from_another_terminal(mission: Mission) -> None:
         assert f"UAV {uid}: refused (not flying" in hold.stdout, hold.stdout
     assert hold.returncode == (1 if grounded else 0)
     mission.tick_until(lambda: svc.phase is Phase.HOLD, 10, "the ground service following")
+    for _ in range(10):
+        svc.tick()
+    holds = [e for e in svc.machine.events if e.phase is Phase.HOLD]
+    assert len(holds) == 1  # re-sent until answered, acted on once
 
     land = operator(mission, "land")
     for uid in flying:
