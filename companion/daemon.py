@@ -3,7 +3,8 @@
 Each tick (:meth:`Companion.step`), woken by a new position from the autopilot or at the
 latest one control period after the last tick:
 
-1. take in the newest plan and target estimate, and the results of finished commands;
+1. take in the newest plan and target estimate, the neighbours' states that arrived, and
+   the results of finished commands;
 2. follow the autopilot link (lost: stop and report; back: the operator's rule) and the
    vehicle (armed, landed, the mode: a mode nobody here asked for means a pilot took over,
    and the companion stops commanding at once and never asks again on its own);
@@ -26,7 +27,7 @@ import logging
 import threading
 import time
 from collections import Counter, OrderedDict, deque
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 
 import numpy as np
 from pydantic import ValidationError
@@ -70,6 +71,7 @@ from protocol.messages import (
 )
 from protocol.messages import GeodeticOrigin as WireOrigin
 from protocol.plan import Plan
+from protocol.receive import Received
 
 log = logging.getLogger(__name__)
 
@@ -128,6 +130,7 @@ class Companion:
         self._plan_version = 0
         self._geometry: SlotGeometry | None = None
         self._target: TargetEstimate | None = None
+        self._neighbours: Mapping[int, Received[UavState]] = {}
         self._mode = FlightMode.UNKNOWN  # the autopilot's, as of this tick
         self._want: FlightMode | None = None
         self._want_reason = ""
@@ -222,6 +225,7 @@ class Companion:
                 self._adopt_plan(received.body.plan, received.body.origin)
         target = self.wire.target.get()
         self._target = target.body if target is not None else None
+        self._neighbours = self.wire.neighbour_states()
 
     def _adopt_plan(self, plan: Plan, origin: WireOrigin | None) -> None:
         if origin is not None:
@@ -620,9 +624,7 @@ class Companion:
             return zero, own.yaw
         target = predict_target(self._target, wall)
         others = planned_uavs(self._plan, self.settings.uav_id)
-        stamped = {
-            int(key): (rec.body.stamp, rec.body) for key, rec in self.wire.states.snapshot().items()
-        }
+        stamped = {uav: (rec.body.stamp, rec.body) for uav, rec in self._neighbours.items()}
         fresh, missing = fresh_neighbours(
             wall, stamped, others.keys(), self.settings.failsafe.neighbour_stale_s
         )

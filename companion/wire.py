@@ -5,7 +5,9 @@ so a malformed, stale, replayed or foreign message never reaches the daemon):
 
 - ``<p>/plan`` (and the plan queryable, asked once at start): the newest plan;
 - ``<p>/target``: the newest target estimate;
-- ``<p>/uav/*/state``: the newest state of every other UAV;
+- ``<p>/uav/*/state``: the newest state of every other UAV, taken in by the control loop
+  (:meth:`MissionWire.neighbour_states`) from a ring inside Zenoh, so that the 50 states a
+  second of each neighbour cost no Python thread's wake-up on Zenoh's side;
 - ``<p>/cmd/<uav>`` and ``<p>/cmd/all``: every command, in order (a bounded queue);
 - the ground service's liveliness token ``<p>/alive/gcs``.
 
@@ -18,19 +20,25 @@ from __future__ import annotations
 
 import logging
 import threading
+from collections.abc import Mapping
+from types import MappingProxyType
 from typing import Any
 
 from infoswarm.errors import ProtocolError
-from protocol.channels import BoundedQueue, LatestByKey, LatestValue
+from protocol.channels import BoundedQueue, LatestValue
 from protocol.keys import KeyKind, uav_sender
 from protocol.messages import Ack, Command, PlanMessage, TargetEstimate, UavState, UavStatus
 from protocol.receive import Received
-from protocol.transport import AliveChange, Qos, Subscription, Transport
+from protocol.transport import AliveChange, DrainedSubscription, Qos, Subscription, Transport
 
 log = logging.getLogger(__name__)
 
 COMMAND_QUEUE = 64
 """Commands waiting for the control loop; more than this in 20 ms is a flood."""
+STATE_RING = 1024
+"""Neighbour states Zenoh keeps between two drains by the control loop: 64 UAVs at 50 Hz
+for 320 ms, i.e. a loop that stalls that long loses only the oldest states (which the
+newer ones replace anyway)."""
 
 
 class MissionWire:
@@ -44,19 +52,17 @@ class MissionWire:
         keys = transport.keys
         self.plan: LatestValue[Received[PlanMessage]] = LatestValue()
         self.target: LatestValue[Received[TargetEstimate]] = LatestValue()
-        self.states: LatestByKey[Received[UavState]] = LatestByKey()
+        self._states: dict[int, Received[UavState]] = {}
         self.commands: BoundedQueue[Received[Command]] = BoundedQueue(COMMAND_QUEUE)
         self._ground_alive = threading.Event()
-        own_state = keys.state(uav_id)
-
-        def on_state(msg: Received[UavState]) -> None:
-            if msg.key != own_state:
-                self.states.put(str(msg.body.uav_id), msg)
-
-        self._subs: dict[str, Subscription[Any]] = {
+        own_state = self._own_state = keys.state(uav_id)
+        self._state_sub = transport.subscribe_drained(
+            keys.all_states, UavState, capacity=STATE_RING, remote_only=True
+        )
+        self._subs: dict[str, Subscription[Any] | DrainedSubscription[Any]] = {
             "plan": transport.subscribe(keys.plan, PlanMessage, self.plan.put),
             "target": transport.subscribe(keys.target, TargetEstimate, self.target.put),
-            "state": transport.subscribe(keys.all_states, UavState, on_state),
+            "state": self._state_sub,
             "cmd": transport.subscribe(keys.command(uav_id), Command, self.commands.put),
             "cmd_all": transport.subscribe(keys.command_all, Command, self.commands.put),
         }
@@ -83,6 +89,17 @@ class MissionWire:
     @property
     def ground_alive(self) -> bool:
         return self._ground_alive.is_set()
+
+    def neighbour_states(self) -> Mapping[int, Received[UavState]]:
+        """The newest state heard from every other UAV (by id), after taking in what
+        arrived since the last call (each through the receive rules). One thread calls
+        this: the control loop."""
+        own = self._own_state
+        states = self._states
+        for msg in self._state_sub.drain():
+            if msg.key != own:  # the own key from another session: a UAV with our id
+                states[msg.body.uav_id] = msg
+        return MappingProxyType(states)
 
     def fetch_plan(self, timeout_s: float) -> bool:
         """Ask the plan queryable once; True if a plan is known now."""

@@ -11,8 +11,10 @@ an operator command, the router), opened from :class:`ZenohSettings`:
 On it, typed publishers put an :class:`~protocol.messages.Envelope` (header filled in
 here: sender, boot id, sequence, stamp) and subscribers hand only messages that passed the
 receive rules (:mod:`protocol.receive`) to a sink, usually a channel of
-:mod:`protocol.channels`. The plan is also served as a queryable (:class:`PlanServer`) and
-fetched with :meth:`Transport.fetch`. Liveliness tokens say who is up.
+:mod:`protocol.channels`; or, for a stream a periodic loop reads, keep the samples in a
+ring inside Zenoh that the loop drains, judging them on its own thread
+(:meth:`Transport.subscribe_drained`). The plan is also served as a queryable
+(:class:`PlanServer`) and fetched with :meth:`Transport.fetch`. Liveliness tokens say who is up.
 
 Zenoh's errors are translated once, here, into :class:`~protocol.errors.TransportError`.
 Callbacks run on Zenoh's threads: they validate, hand over and return; an exception in a
@@ -47,6 +49,9 @@ from protocol.receive import Clock, Received, ReceiveRules, ReceiveSettings
 B = TypeVar("B", bound=BaseModel)
 
 _log = logging.getLogger(__name__)
+
+DRAIN_CAPACITY_MAX = 65536
+"""The largest ring a drained subscription may ask Zenoh for, samples."""
 
 _ENDPOINT = re.compile(r"[a-z][a-z0-9-]*/\S+")
 """A Zenoh locator: ``<protocol>/<address>``, e.g. ``tcp/127.0.0.1:7447``."""
@@ -363,6 +368,38 @@ class Transport(_ClosedOnExit):
             zsub = session.declare_subscriber(key_expr, on_sample)
         return Subscription(zsub, key_expr, rules, guard)
 
+    def subscribe_drained(
+        self,
+        key_expr: str,
+        body_type: type[B],
+        *,
+        capacity: int = 256,
+        remote_only: bool = False,
+        rules: ReceiveRules[B] | None = None,
+    ) -> DrainedSubscription[B]:
+        """Keep what arrives on ``key_expr`` in a ring of ``capacity`` samples inside Zenoh,
+        for the consumer to take with :meth:`DrainedSubscription.drain`, which applies the
+        receive rules on the consumer's thread.
+
+        No Python runs per sample on Zenoh's side (a callback subscription wakes a Python
+        thread for every sample): for a stream a periodic loop reads anyway, such as the
+        neighbours' states at the control rate. A full ring drops its oldest samples
+        unjudged, so ``capacity`` must hold what arrives between two drains. With
+        ``remote_only`` this session's own puts are not delivered (a UAV hearing
+        ``uav/*/state`` without its own state)."""
+        if not 1 <= capacity <= DRAIN_CAPACITY_MAX:
+            raise ValueError(f"capacity {capacity} must be in 1..{DRAIN_CAPACITY_MAX}")
+        self._check_key_expr(key_expr, body_type)
+        rules = rules or self.rules(body_type, name=f"{self.sender or 'listener'} {key_expr}")
+        session = self._require_open("declare subscriber")
+        with _zenoh_errors("declare subscriber"):
+            zsub = session.declare_subscriber(
+                key_expr,
+                zenoh.handlers.RingChannel(capacity),
+                allowed_origin=zenoh.Locality.REMOTE if remote_only else None,
+            )
+        return DrainedSubscription(zsub, key_expr, rules, capacity)
+
     def fetch(
         self,
         key: str,
@@ -586,6 +623,46 @@ class Subscription(_Declared, Generic[B]):
     def sink_errors(self) -> int:
         """Exceptions raised by the sink (logged once, then counted)."""
         return self._guard.errors
+
+
+class DrainedSubscription(_Declared, Generic[B]):
+    """A subscriber whose samples wait in Zenoh's ring until :meth:`drain` takes them;
+    ``rules`` holds its counts. One consumer thread drains it."""
+
+    def __init__(
+        self, subscriber: Any, key_expr: str, rules: ReceiveRules[B], capacity: int
+    ) -> None:
+        self._entity = subscriber
+        self.key_expr = key_expr
+        self.rules = rules
+        self.capacity = capacity
+        self._ended = False
+
+    def drain(self) -> list[Received[B]]:
+        """The messages that arrived since the last drain and pass the receive rules, in
+        arrival order (the others are dropped and counted by ``rules``). Takes at most
+        ``capacity`` samples, so a flood cannot keep the caller here; never blocks nor
+        raises: once the session is closed, nothing more arrives (as with a callback)."""
+        subscriber = self._entity
+        if subscriber is None or self._ended:
+            return []
+        accept = self.rules.accept
+        out: list[Received[B]] = []
+        for _ in range(self.capacity):
+            try:
+                sample = subscriber.try_recv()
+            except zenoh.ZError as exc:  # the session closed: its ring is gone
+                self._ended = True
+                _log.info("subscriber %s ended: %s", self.key_expr, exc)
+                break
+            if sample is None:
+                break
+            if sample.kind != zenoh.SampleKind.PUT:
+                continue
+            received = accept(str(sample.key_expr), sample.payload.to_bytes())
+            if received is not None:
+                out.append(received)
+        return out
 
 
 class AliveToken(_Declared):

@@ -114,6 +114,58 @@ def test_neighbour_states_are_kept_per_key(net: Net) -> None:
     assert snap[KEYS.state(3)].body.position[0] == 30.0
 
 
+def test_a_drained_subscription_judges_on_drain_and_hears_only_the_others(net: Net) -> None:
+    hub = net.listener(uav_sender(1))
+    other = net.connector(uav_sender(2))
+    sub = hub.subscribe_drained(KEYS.all_states, UavState, capacity=64, remote_only=True)
+    own = hub.publisher(KEYS.state(1), UavState, Qos.STREAM)
+    pub = other.publisher(KEYS.state(2), UavState, Qos.STREAM)
+    got: list[Received[UavState]] = []
+
+    def put_both() -> None:
+        own.put(state(1))
+        pub.put(state(2, x=-1.0))
+
+    wait_for(lambda: got.extend(sub.drain()) or got, every=put_both)
+    assert sub.rules.dropped_total == 0
+    for i in range(10):
+        own.put(state(1))
+        other.put_raw(KEYS.state(2), b"not json")
+        pub.put(state(2, x=float(i)))
+    wait_for(lambda: got.extend(sub.drain()) or got[-1].body.position[0] == 9.0)
+    assert {r.header.sender for r in got} == {"uav/2"}  # its own states never came back
+    xs = [r.body.position[0] for r in got if r.body.position[0] >= 0.0]
+    assert xs == [float(i) for i in range(10)]  # 20 samples in a ring of 64: none lost
+    assert sub.rules.dropped[DropCause.INVALID] == 10  # judged and counted on drain
+    assert sub.rules.accepted == len(got)
+    hub.close()
+    assert sub.drain() == []  # a closed session: nothing more, and no error
+
+
+def test_a_full_ring_keeps_only_the_newest_samples(net: Net) -> None:
+    hub = net.listener(uav_sender(1))
+    other = net.connector(uav_sender(2))
+    capacity, count = 4, 12
+    sub = hub.subscribe_drained(KEYS.state(2), UavState, capacity=capacity)
+    seen: LatestValue[Received[UavState]] = LatestValue()
+    hub.subscribe(KEYS.state(2), UavState, seen.put)  # says when the last one has arrived
+    pub = other.publisher(KEYS.state(2), UavState, Qos.STREAM)
+    wait_for(lambda: seen.get() and sub.drain(), every=lambda: pub.put(state(2, x=-1.0)))
+    for i in range(count):
+        pub.put(state(2, x=float(i)))
+    wait_for(lambda: (r := seen.get()) is not None and r.body.position[0] == count - 1)
+    # the ring holds the newest `capacity` samples: those before the last (or up to it)
+    got = sub.drain()
+    assert 1 <= len(got) <= capacity
+    if got[-1].body.position[0] < count - 1:  # drained just before the last one landed
+        got += wait_for(sub.drain)
+    xs = [r.body.position[0] for r in got]
+    assert xs == [float(x) for x in range(count - len(xs), count)]  # in order, up to the last
+    assert len(xs) <= capacity + 1  # the oldest were dropped
+    with pytest.raises(ValueError, match="capacity"):
+        hub.subscribe_drained(KEYS.state(2), UavState, capacity=0)
+
+
 def test_plan_is_answered_as_a_queryable(net: Net) -> None:
     gcs = net.listener(GCS)
     uav = net.connector(uav_sender(1))
