@@ -20,6 +20,7 @@ import contextlib
 import logging
 import math
 import os
+import select
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -191,16 +192,26 @@ class MavlinkLink:
             backoff = 0.1
 
     def _receive(self, timeout_s: float) -> None:
-        """Wait for bytes (any pymavlink transport), then handle every message in them.
+        """Wait up to ``timeout_s`` for bytes (any pymavlink transport), then handle every
+        message in them.
 
-        Reads with the connection's own ``recv`` (which also learns a UDP client's address)
-        and parses with its MAVLink object, without pymavlink's per-message bookkeeping
-        (``recv_match``), which costs more than the parsing on a 50 Hz link.
+        Blocks in ``select`` until the connection's descriptor is readable, then reads with
+        the connection's own ``recv`` (which also learns a UDP client's address): one read
+        per datagram, not a second one that finds nothing (and raises inside pymavlink).
+        A descriptor that went bad raises ``OSError`` here, which reopens the connection.
+        Parses with the connection's MAVLink object, without pymavlink's per-message
+        bookkeeping (``recv_match``), which costs more than the parsing on a 50 Hz link.
         """
         conn = self._conn
+        fd = conn.fd
+        if fd is not None:
+            readable, _, _ = select.select([fd], [], [], timeout_s)
+            if not readable:
+                return
         data = conn.recv()
         if not data:
-            conn.select(timeout_s)
+            if fd is None:  # a transport without a descriptor: pymavlink's own wait
+                conn.select(timeout_s)
             return
         now = self._clock()
         msg = conn.mav.parse_char(data)
