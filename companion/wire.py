@@ -4,10 +4,12 @@ What it hears (each message has passed the protocol's receive rules before it la
 so a malformed, stale, replayed or foreign message never reaches the daemon):
 
 - ``<p>/plan`` (and the plan queryable, asked once at start): the newest plan;
-- ``<p>/target``: the newest target estimate;
-- ``<p>/uav/*/state``: the newest state of every other UAV, taken in by the control loop
-  (:meth:`MissionWire.neighbour_states`) from a ring inside Zenoh, so that the 50 states a
-  second of each neighbour cost no Python thread's wake-up on Zenoh's side;
+- ``<p>/target``: the newest target estimate (:class:`NewestOf`);
+- ``<p>/uav/*/state``: the newest state of every other UAV
+  (:meth:`MissionWire.neighbour_states`);
+  these two streams (20 estimates a second, 50 states of each neighbour) wait in rings
+  inside Zenoh until the control loop takes them in and judges them, on each tick: no
+  Python thread is woken per message on Zenoh's side;
 - ``<p>/cmd/<uav>`` and ``<p>/cmd/all``: every command, in order (a bounded queue);
 - the ground service's liveliness token ``<p>/alive/gcs``.
 
@@ -22,7 +24,9 @@ import logging
 import threading
 from collections.abc import Mapping
 from types import MappingProxyType
-from typing import Any
+from typing import Any, Generic, TypeVar
+
+from pydantic import BaseModel
 
 from infoswarm.errors import ProtocolError
 from protocol.channels import BoundedQueue, LatestValue
@@ -33,12 +37,33 @@ from protocol.transport import AliveChange, DrainedSubscription, Qos, Subscripti
 
 log = logging.getLogger(__name__)
 
+B = TypeVar("B", bound=BaseModel)
+
 COMMAND_QUEUE = 64
 """Commands waiting for the control loop; more than this in 20 ms is a flood."""
 STATE_RING = 1024
 """Neighbour states Zenoh keeps between two drains by the control loop: 64 UAVs at 50 Hz
 for 320 ms, i.e. a loop that stalls that long loses only the oldest states (which the
 newer ones replace anyway)."""
+
+
+TARGET_RING = 64
+"""Target estimates Zenoh keeps between two drains (3 s of a 20 Hz estimator)."""
+
+
+class NewestOf(Generic[B]):
+    """The newest message of a drained subscription; each :meth:`get` takes in (through
+    the receive rules) what arrived since the last. One thread reads it."""
+
+    def __init__(self, subscription: DrainedSubscription[B]) -> None:
+        self._subscription = subscription
+        self._newest: Received[B] | None = None
+
+    def get(self) -> Received[B] | None:
+        arrived = self._subscription.drain()
+        if arrived:
+            self._newest = arrived[-1]
+        return self._newest
 
 
 class MissionWire:
@@ -51,7 +76,6 @@ class MissionWire:
         self.uav_id = uav_id
         keys = transport.keys
         self.plan: LatestValue[Received[PlanMessage]] = LatestValue()
-        self.target: LatestValue[Received[TargetEstimate]] = LatestValue()
         self._states: dict[int, Received[UavState]] = {}
         self.commands: BoundedQueue[Received[Command]] = BoundedQueue(COMMAND_QUEUE)
         self._ground_alive = threading.Event()
@@ -59,9 +83,11 @@ class MissionWire:
         self._state_sub = transport.subscribe_drained(
             keys.all_states, UavState, capacity=STATE_RING, remote_only=True
         )
+        target = transport.subscribe_drained(keys.target, TargetEstimate, capacity=TARGET_RING)
+        self.target = NewestOf(target)
         self._subs: dict[str, Subscription[Any] | DrainedSubscription[Any]] = {
             "plan": transport.subscribe(keys.plan, PlanMessage, self.plan.put),
-            "target": transport.subscribe(keys.target, TargetEstimate, self.target.put),
+            "target": target,
             "state": self._state_sub,
             "cmd": transport.subscribe(keys.command(uav_id), Command, self.commands.put),
             "cmd_all": transport.subscribe(keys.command_all, Command, self.commands.put),

@@ -140,6 +140,7 @@ class ReceiveRules(Generic[B]):
         self._streams: OrderedDict[tuple[str, str, str], _Stream] = OrderedDict()
         self._dropped: dict[DropCause, int] = dict.fromkeys(DropCause, 0)
         self._parsed: dict[str, ParsedKey] = {}  # keys seen (a handful), parsed once
+        self._names_uav = "uav_id" in body_type.model_fields  # the body says whose it is
         self._accepted = 0
 
     # ---- counters ----------------------------------------------------------------------
@@ -198,7 +199,7 @@ class ReceiveRules(Generic[B]):
             first = exc.errors()[0]
             return DropCause.INVALID, f"{_loc(first['loc'])}: {first['msg']}"
         header = envelope.header
-        problem = _sender_problem(where, header.sender, envelope.body)
+        problem = _sender_problem(where, header.sender, envelope.body, self._names_uav)
         if problem:
             return DropCause.WRONG_SENDER, problem
         now = self._clock()
@@ -236,13 +237,15 @@ class ReceiveRules(Generic[B]):
         return True
 
 
-def _sender_problem(where: ParsedKey, sender: str, body: BaseModel) -> str:
-    """Why ``sender`` may not say ``body`` on this key ('' if it may)."""
+def _sender_problem(where: ParsedKey, sender: str, body: BaseModel, names_uav: bool) -> str:
+    """Why ``sender`` may not say ``body`` on this key ('' if it may); ``names_uav``: the
+    body's type has a ``uav_id``, which must be the key's."""
     if not sender_allowed(where, sender):
         return f"{sender!r} may not publish on a {where.kind.value} key"
-    body_uav = getattr(body, "uav_id", None)
-    if "uav_id" in type(body).model_fields and body_uav != where.uav_id:
-        return f"body uav_id {body_uav} on the key of UAV {where.uav_id}"
+    if names_uav:
+        body_uav = getattr(body, "uav_id", None)
+        if body_uav != where.uav_id:
+            return f"body uav_id {body_uav} on the key of UAV {where.uav_id}"
     return ""
 
 
