@@ -71,7 +71,10 @@ class CommandWorker:
         self._jobs.put(job)
 
     def finished(self) -> list[JobDone]:
+        """The jobs done since the last call (the control loop asks every tick)."""
         out: list[JobDone] = []
+        if self._done.empty():  # nearly always: no exception raised and caught per tick
+            return out
         while True:
             try:
                 out.append(self._done.get_nowait())

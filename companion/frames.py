@@ -19,13 +19,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import pymap3d
 
 Vec3 = tuple[float, float, float]
 """Plain floats: this runs on every control tick, where small numpy arrays cost more than
 the arithmetic. Any sequence of three numbers (a numpy array too) is accepted."""
+
+WGS84 = pymap3d.Ellipsoid.from_name("wgs84")
+"""pymap3d's default ellipsoid, made once (pymap3d makes it anew on every call otherwise)."""
 
 
 @dataclass(frozen=True)
@@ -35,19 +38,26 @@ class GeodeticOrigin:
     lat_deg: float
     lon_deg: float
     alt_m: float  # AMSL, the same datum as the vehicles' GLOBAL_POSITION_INT.alt
+    ecef: Vec3 = field(init=False, repr=False, compare=False)
+    """The origin in ECEF metres (computed once: every position is taken relative to it)."""
 
     def __post_init__(self) -> None:
         if not (-90.0 <= self.lat_deg <= 90.0 and -180.0 <= self.lon_deg <= 180.0):
             raise ValueError(f"origin out of range: {self}")
         if not math.isfinite(self.alt_m):
             raise ValueError(f"origin altitude must be finite: {self}")
+        x, y, z = pymap3d.geodetic2ecef(self.lat_deg, self.lon_deg, self.alt_m, WGS84)
+        object.__setattr__(self, "ecef", (float(x), float(y), float(z)))
 
 
 def geodetic_to_enu(lat_deg: float, lon_deg: float, alt_m: float, origin: GeodeticOrigin) -> Vec3:
-    """A geodetic point as ENU metres about ``origin``."""
-    e, n, u = pymap3d.geodetic2enu(
-        lat_deg, lon_deg, alt_m, origin.lat_deg, origin.lon_deg, origin.alt_m
-    )
+    """A geodetic point as ENU metres about ``origin``.
+
+    pymap3d's ``geodetic2enu`` step by step, with the origin's ECEF point kept rather than
+    computed again on every call (the same operations, so the same result)."""
+    x, y, z = pymap3d.geodetic2ecef(lat_deg, lon_deg, alt_m, WGS84)
+    x0, y0, z0 = origin.ecef
+    e, n, u = pymap3d.uvw2enu(x - x0, y - y0, z - z0, origin.lat_deg, origin.lon_deg)
     return float(e), float(n), float(u)
 
 
