@@ -45,10 +45,9 @@ STATE_RING = 1024
 """Neighbour states Zenoh keeps between two drains by the control loop: 64 UAVs at 50 Hz
 for 320 ms, i.e. a loop that stalls that long loses only the oldest states (which the
 newer ones replace anyway)."""
-
-
-TARGET_RING = 64
-"""Target estimates Zenoh keeps between two drains (3 s of a 20 Hz estimator)."""
+TARGET_RING = 256
+"""Target estimates Zenoh keeps between two drains (13 s of a 20 Hz estimator): garbage
+pushes a genuine estimate out unjudged only when more than this arrives in one tick."""
 
 
 class NewestOf(Generic[B]):
