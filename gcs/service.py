@@ -188,7 +188,6 @@ class GroundService:
             t.subscribe(keys.track, TargetEstimate, self._on_track),
             t.watch_alive(keys.all_alive_uavs, self._on_alive),
         ]
-        self.subscriptions = subs
         t.declare_alive(keys.alive_gcs)
         self._closers += [s.close for s in subs] + [self.plan_server.close]
 

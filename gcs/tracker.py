@@ -138,7 +138,7 @@ class ConstantVelocityKF:
 class ExternalTrack:
     """Another tracker's output, extrapolated at constant velocity."""
 
-    accel_psd: float = 0.05
+    accel_psd: float = TrackerSettings.model_fields["accel_psd"].default
     _last: TrackEstimate | None = None
 
     def set(self, estimate: TrackEstimate) -> None:
