@@ -29,7 +29,7 @@ from companion.control import (
     control_step_batched,
     preset,
 )
-from protocol.plan import Plan, PlanFigures, Sensor, Slot
+from infoswarm.domain.plan import Plan, PlanFigures, Sensor, Slot
 from sim_bridge.simulator import simulate
 
 

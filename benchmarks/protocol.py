@@ -35,10 +35,10 @@ if sys.path and Path(sys.path[0]).resolve() == Path(__file__).resolve().parent:
 
 from pydantic import BaseModel
 
+from infoswarm.domain.plan import Plan
 from protocol.encoding import decode, encode
 from protocol.keys import GCS, MissionKeys, uav_sender
 from protocol.messages import Envelope, Header, PlanMessage, UavState
-from protocol.plan import Plan
 from protocol.receive import Received, ReceiveRules
 from protocol.testing import LoopbackNet, wait_for
 from protocol.transport import Qos, Transport, ZenohSettings

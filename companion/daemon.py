@@ -60,6 +60,7 @@ from companion.lifecycle import AIRBORNE, Lifecycle, Phase, Transition
 from companion.link.base import FlightMode, LandedState, Telemetry, VehicleLink
 from companion.settings import CompanionSettings, Flavour, LinkRegainedAction
 from companion.wire import MissionWire
+from infoswarm.domain.plan import Plan
 from protocol.messages import (
     Ack,
     AckResult,
@@ -70,7 +71,6 @@ from protocol.messages import (
     UavStatus,
 )
 from protocol.messages import GeodeticOrigin as WireOrigin
-from protocol.plan import Plan
 from protocol.receive import Received
 
 log = logging.getLogger(__name__)

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 from companion.control import NeighbourKinematics, SlotGeometry, TargetPrediction, UavKinematics
 from companion.frames import GeodeticOrigin, geodetic_to_enu, ned_to_enu, yaw_ned_to_enu
 from companion.link.base import Telemetry
+from infoswarm.domain.plan import Plan
 from protocol.messages import TargetEstimate, UavState
-from protocol.plan import Plan
 
 Vec3 = tuple[float, float, float]
 

@@ -13,8 +13,8 @@ from typing import Annotated
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator
 
 from companion.control import ControlSettings
+from infoswarm.domain.plan import Sensor
 from protocol.keys import check_name
-from protocol.plan import Sensor
 from protocol.receive import ReceiveSettings
 from protocol.transport import ZenohMode, ZenohSettings
 

@@ -21,6 +21,7 @@ from companion.daemon import Companion
 from companion.link.mavlink import MavlinkLink
 from companion.settings import CompanionSettings
 from companion.wire import MissionWire
+from infoswarm.domain.plan import Plan, PlanFigures, Sensor, Slot
 from protocol.channels import LatestByKey
 from protocol.keys import GCS, MissionKeys, uav_sender
 from protocol.messages import (
@@ -34,7 +35,6 @@ from protocol.messages import (
     UavStatus,
     new_command_id,
 )
-from protocol.plan import Plan, PlanFigures, Sensor, Slot
 from protocol.receive import Received
 from protocol.testing import LoopbackNet, wait_for
 from protocol.transport import Qos, Transport, ZenohMode, ZenohSettings

@@ -16,8 +16,8 @@ import numpy as np
 import numpy.typing as npt
 from scipy.optimize import linear_sum_assignment
 
+from infoswarm.domain.plan import Plan, Sensor
 from infoswarm.errors import PlanningError
-from protocol.plan import Plan, Sensor
 
 Array = npt.NDArray[np.float64]
 

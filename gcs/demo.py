@@ -25,8 +25,8 @@ from typing import IO
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from infoswarm.domain.plan import Sensor
 from protocol.keys import SIM, MissionKeys
-from protocol.plan import Sensor
 from protocol.testing import free_port
 from protocol.transport import Transport, ZenohMode, ZenohSettings
 

@@ -17,8 +17,8 @@ import numpy.typing as npt
 
 from gcs.assignment import OnlineUav
 from gcs.mission import UavView
+from infoswarm.domain.plan import Plan, Sensor
 from protocol.messages import Lifecycle, UavState, UavStatus
-from protocol.plan import Plan, Sensor
 
 AIRBORNE_STEADY = frozenset({Lifecycle.HOLDING, Lifecycle.IN_FORMATION})
 ON_GROUND = frozenset({Lifecycle.READY, Lifecycle.LANDED, Lifecycle.WAITING_FOR_LINK})

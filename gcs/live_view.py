@@ -18,7 +18,7 @@ from gcs.fleet import UavRecord
 from gcs.mission import Event, Phase
 from gcs.planning.comms import plan_sinr
 from gcs.planning.settings import CommsSettings
-from protocol.plan import Plan
+from infoswarm.domain.plan import Plan
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ from gcs.planning.compare import AllocationRow
 from gcs.planning.coverage import directions
 from gcs.planning.figures import FormationFigures
 from gcs.planning.planner import PlanningResult
-from protocol.plan import Plan, Sensor
+from infoswarm.domain.plan import Plan, Sensor
 
 FORMATION_LABELS = {
     "alg1": "Alg. 1",

@@ -37,7 +37,9 @@ from gcs.mission import (
 from gcs.missionlog import LogKind, MissionLog
 from gcs.planning import PlanningResult, PlanSettings, plan_formation
 from gcs.settings import GroundSettings, TargetSource
-from gcs.tracker import ConstantVelocityKF, ExternalTrack, TrackEstimate
+from gcs.tracker import ConstantVelocityKF, ExternalTrack
+from infoswarm.domain.estimate import TrackEstimate
+from infoswarm.domain.plan import Plan, Sensor
 from infoswarm.errors import InfoswarmError
 from protocol.channels import BoundedQueue
 from protocol.keys import GCS, OPERATOR
@@ -52,7 +54,6 @@ from protocol.messages import (
     UavStatus,
     new_command_id,
 )
-from protocol.plan import Plan, Sensor
 from protocol.receive import Received
 from protocol.transport import (
     AliveChange,

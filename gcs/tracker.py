@@ -24,22 +24,9 @@ import numpy as np
 import numpy.typing as npt
 from pydantic import BaseModel, ConfigDict, Field
 
+from infoswarm.domain.estimate import TrackEstimate
+
 Array = npt.NDArray[np.float64]
-
-
-@dataclass(frozen=True)
-class TrackEstimate:
-    """The target's predicted state at ``stamp`` (UNIX s)."""
-
-    stamp: float
-    position: Array  # (3,) m, ENU
-    velocity: Array  # (3,) m/s, ENU
-    covariance: Array  # (6, 6) over [position, velocity]
-
-    @property
-    def position_sigma_m(self) -> float:
-        """RMS of the position standard deviations, metres."""
-        return float(math.sqrt(np.trace(self.covariance[:3, :3]) / 3.0))
 
 
 class TargetTracker(Protocol):

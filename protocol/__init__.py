@@ -2,7 +2,7 @@
 
 - :mod:`protocol.keys`: the key expressions under ``swarm/<mission>``, ids and senders.
 - :mod:`protocol.messages`: the envelope and the message bodies (pydantic v2, units and
-  ranges in their fields); :mod:`protocol.plan` is the plan the planner writes and the
+  ranges in their fields); :mod:`infoswarm.domain.plan` is the plan the planner writes and the
   companions fly.
 - :mod:`protocol.encoding`: the one encoding (JSON through pydantic-core).
 - :mod:`protocol.receive`: the rules every received message must pass (pure).

@@ -5,7 +5,7 @@ sender's boot id, a per-key sequence number, the send time) and a body. Bodies c
 their physical quantities with units and ranges in their fields; every float is finite
 (``allow_inf_nan=False``), unknown fields are refused (``extra="forbid"``) and messages
 are immutable. Frames are the mission's shared ENU frame (x east, y north, z up, metres,
-origin the mission origin), as in :mod:`protocol.plan`.
+origin the mission origin), as in :mod:`infoswarm.domain.plan`.
 
 Which body lives on which key is :data:`BODY_OF_KIND` (see :mod:`protocol.keys`).
 """
@@ -19,8 +19,8 @@ from typing import Annotated, Generic, Literal, Self, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from infoswarm.domain.plan import Plan, Sensor
 from protocol.keys import MAX_UAV_ID, SENDER_PATTERN, KeyKind
-from protocol.plan import Plan, Sensor
 
 SCHEMA_VERSION: Literal[1] = 1
 """Version of every message schema here; bumped on any incompatible change."""
@@ -91,7 +91,7 @@ class GeodeticOrigin(_Message):
 
 
 class PlanMessage(_Message):
-    """The formation to fly (:class:`protocol.plan.Plan`), and the frame it is in."""
+    """The formation to fly (:class:`infoswarm.domain.plan.Plan`), and the frame it is in."""
 
     plan: Plan
     origin: GeodeticOrigin | None = Field(

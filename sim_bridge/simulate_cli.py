@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from protocol.plan import Plan
+    from infoswarm.domain.plan import Plan
     from sim_bridge.simulator.scenario import SimulateSettings
 
 LAWS = ("log", "quadratic", "apf")  # companion.control.Law, spelled out: keeps --help fast
@@ -94,7 +94,7 @@ def load(preset_name: str, config: Path | None, overrides: list[str]) -> Simulat
 def _plan(path: Path | None) -> Plan:
     from pydantic import ValidationError
 
-    from protocol.plan import Plan
+    from infoswarm.domain.plan import Plan
 
     if path is not None:
         from infoswarm.errors import FieldProblem, SettingsError

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from protocol.plan import Plan, Sensor
+from infoswarm.domain.plan import Plan, Sensor
 
 
 def plan_dict(m: int = 3, **changes: Any) -> dict[str, Any]:

@@ -31,7 +31,7 @@ from companion.control.law import (
 )
 from companion.control.settings import Law
 from companion.control.types import ControlParams
-from protocol.plan import Plan
+from infoswarm.domain.plan import Plan
 
 Array = npt.NDArray[np.float64]
 Index = npt.NDArray[np.intp]

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 from enum import StrEnum
 
 from companion.control.settings import ControlSettings, Damping, Law
-from protocol.plan import Plan
+from infoswarm.domain.plan import Plan
 
 Vec3 = tuple[float, float, float]
 

@@ -4,7 +4,7 @@ Public face::
 
     from gcs.planning import PlanSettings, plan_formation
     result = plan_formation(PlanSettings())
-    result.variants["alg2_sector"]   # a protocol.plan.Plan
+    result.variants["alg2_sector"]   # a infoswarm.domain.plan.Plan
     result.plan                      # the recommended one (settings.recommended)
 
 Modules: ``settings`` (the pydantic settings), ``sensors`` (measurements, Jacobians, FIM),

@@ -1,4 +1,4 @@
-"""``plan_formation``: allocation, flip formations, baselines, as :class:`protocol.plan.Plan`.
+"""``plan_formation``: allocation, flip formations, baselines, each a ``domain.plan.Plan``.
 
 Variants (keys of ``PlanningResult.variants``), all computed on every call:
 
@@ -43,8 +43,8 @@ from gcs.planning.grid import CandidateSet, default_candidates
 from gcs.planning.refine import refine, refine_pool
 from gcs.planning.sensors import LIDAR, SENSOR_NAMES, Array, prior_information
 from gcs.planning.settings import PlanSettings
+from infoswarm.domain.plan import Plan, PlanFigures, Sensor, Slot
 from infoswarm.errors import PlanningError
-from protocol.plan import Plan, PlanFigures, Sensor, Slot
 
 VARIANTS = ("alg1", "alg2_sector", "alg2_exact", "ground", "uniform", "refined")
 

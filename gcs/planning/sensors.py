@@ -11,8 +11,12 @@ the camera frame is ``c = R (p_t - p_i)`` with rows ``right = (sin yaw, -cos yaw
 fy Y / Z + cy)``. This is the paper's ``h_cam`` with its depth sign made physical, and its
 Jacobian is the paper's ``O_cam`` (up to a global sign, which the FIM does not see).
 
-LiDAR: range, azimuth ``atan2(r_y, r_x)`` and elevation ``atan2(r_z, |r_xy|)`` of
-``r = p_i - p_t``; Jacobian as the paper's ``O_lidar``.
+LiDAR: range, azimuth and elevation of the target in the sensor's frame (azimuth from the
+yaw axis, counter-clockwise; elevation above the horizontal; spec "The perception loop");
+Jacobian as the paper's ``O_lidar`` up to the elevation row's sign.
+
+These are the one sensor model of the project: the planner's FIM, the tracker's EKF and
+the simulated sensors call the same functions.
 
 The planner stores each candidate's *whitened* Jacobian ``A = Q^-1/2 O``, padded to three
 rows (a camera's third row is zero), so that ``F_i = A^T A`` for both sensors and one
@@ -68,26 +72,41 @@ def camera_jacobian(target: Array, uav: Array, yaw: Array, cam: CameraSettings) 
     return np.stack([du, dv], axis=-2)
 
 
-def lidar_measurement(target: Array, uav: Array) -> Array:
-    """Range, azimuth, elevation of ``r = p_i - p_t``, shape ``(n, 3)`` (m, rad, rad)."""
-    r = uav - target
-    dxy = np.hypot(r[..., 0], r[..., 1])
-    return np.stack([np.linalg.norm(r, axis=-1), np.arctan2(r[..., 1], r[..., 0]),
-                     np.arctan2(r[..., 2], dxy)], axis=-1)
+def wrap_angle(a: Array) -> Array:
+    """Angles wrapped to [-pi, pi)."""
+    out: Array = np.mod(a + np.pi, 2 * np.pi) - np.pi
+    return out
+
+
+def lidar_measurement(target: Array, uav: Array, yaw: Array) -> Array:
+    """Range, azimuth, elevation of the target in the LiDAR's frame, shape ``(n, 3)``.
+
+    With ``rel = p_t - p_i``: range ``|rel|``; azimuth ``atan2(rel_y, rel_x) - yaw`` (from
+    the sensor's yaw axis, counter-clockwise, wrapped to [-pi, pi)); elevation
+    ``atan2(rel_z, |rel_xy|)`` above the horizontal (pitch 0). Metres and radians."""
+    rel = target - uav
+    dxy = np.hypot(rel[..., 0], rel[..., 1])
+    az = wrap_angle(np.arctan2(rel[..., 1], rel[..., 0]) - yaw)
+    return np.stack([np.linalg.norm(rel, axis=-1), az, np.arctan2(rel[..., 2], dxy)], axis=-1)
 
 
 def lidar_jacobian(target: Array, uav: Array) -> Array:
-    """d(range, az, el) / d p_target, shape ``(n, 3, 3)`` (paper's O_lidar)."""
-    r = uav - target
-    rx, ry, rz = r[..., 0], r[..., 1], r[..., 2]
+    """d(range, az, el) / d p_target of :func:`lidar_measurement`, shape ``(n, 3, 3)``.
+
+    The paper's ``O_lidar`` (its elevation row is of ``r = p_i - p_t``, so it has the
+    opposite sign; the FIM does not see it). The yaw only shifts the azimuth, so it does
+    not enter. With respect to the sensor's position the Jacobian is the negative of this
+    one (the measurement depends on ``p_t - p_i`` only), and likewise for the camera."""
+    rel = target - uav
+    rx, ry, rz = rel[..., 0], rel[..., 1], rel[..., 2]
     dxy2 = rx**2 + ry**2
     dxy = np.sqrt(dxy2)
     d2 = dxy2 + rz**2
     d = np.sqrt(d2)
     zero = np.zeros_like(rx)
-    row_d = np.stack([-rx / d, -ry / d, -rz / d], axis=-1)
-    row_az = np.stack([ry / dxy2, -rx / dxy2, zero], axis=-1)
-    row_el = np.stack([rz * rx / (dxy * d2), rz * ry / (dxy * d2), -dxy / d2], axis=-1)
+    row_d = np.stack([rx / d, ry / d, rz / d], axis=-1)
+    row_az = np.stack([-ry / dxy2, rx / dxy2, zero], axis=-1)
+    row_el = np.stack([-rz * rx / (dxy * d2), -rz * ry / (dxy * d2), dxy / d2], axis=-1)
     return np.stack([row_d, row_az, row_el], axis=-2)
 
 

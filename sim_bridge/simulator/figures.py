@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.figure import Figure
 
-from protocol.plan import Sensor
+from infoswarm.domain.plan import Sensor
 from sim_bridge.simulator.metrics import position_errors
 from sim_bridge.simulator.swarm import SimResult
 

@@ -16,8 +16,8 @@ import numpy.typing as npt
 
 from companion.control import ControlParams, ControlSettings, FormationArrays
 from companion.control.batched import control_step_batched
+from infoswarm.domain.plan import Plan, Sensor
 from infoswarm.errors import FieldProblem, SettingsError
-from protocol.plan import Plan, Sensor
 from sim_bridge.physics import Limits, double_integrator_step, lagged_velocity_step
 from sim_bridge.simulator.scenario import ScenarioSettings, VehicleModel, start_line, target_track
 

@@ -13,8 +13,8 @@ from companion.testing import (
     make_plan,
     still,
 )
+from infoswarm.domain.plan import Sensor
 from protocol.messages import AckResult, CommandKind, Lifecycle
-from protocol.plan import Sensor
 from protocol.testing import wait_for
 
 

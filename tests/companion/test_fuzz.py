@@ -30,6 +30,7 @@ from companion.testing import (
     settle,
     still,
 )
+from infoswarm.domain.plan import Plan
 from protocol.keys import GCS, uav_sender
 from protocol.messages import (
     AckResult,
@@ -41,7 +42,6 @@ from protocol.messages import (
     UavState,
     new_command_id,
 )
-from protocol.plan import Plan
 from protocol.testing import wait_for
 from protocol.transport import Publisher, Transport
 from sim_bridge.mock import MockFleet

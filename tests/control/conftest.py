@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from protocol.plan import Plan
+from infoswarm.domain.plan import Plan
 
 DATA = Path(__file__).parent / "data"
 

@@ -16,7 +16,7 @@ from companion.control import (
     control_step_batched,
     preset,
 )
-from protocol.plan import Plan
+from infoswarm.domain.plan import Plan
 
 
 def _t3(x: np.ndarray) -> tuple[float, float, float]:
@@ -101,7 +101,7 @@ def test_agreement_covers_active_separation_and_limits(fixture_plan: Plan) -> No
 
 
 def _ring_plan(m: int) -> Plan:
-    from protocol.plan import PlanFigures, Sensor, Slot
+    from infoswarm.domain.plan import PlanFigures, Sensor, Slot
 
     slots = tuple(
         Slot(

@@ -6,7 +6,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from companion.control import preset
-from protocol.plan import Plan, Sensor
+from infoswarm.domain.plan import Plan, Sensor
 from sim_bridge.simulator import ScenarioSettings, simulate
 from sim_bridge.simulator.figures import errors_figure, trajectories_figure
 from sim_bridge.simulator.metrics import position_errors

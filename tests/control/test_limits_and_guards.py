@@ -19,7 +19,7 @@ from companion.control import (
     control_step,
     preset,
 )
-from protocol.plan import Plan
+from infoswarm.domain.plan import Plan
 from sim_bridge.simulator import ScenarioSettings, VehicleModel, simulate
 
 PARAMS = ControlParams.from_settings(preset("default"))

@@ -17,7 +17,7 @@ from companion.control import (
     lyapunov,
     preset,
 )
-from protocol.plan import Plan
+from infoswarm.domain.plan import Plan
 from sim_bridge.simulator import ScenarioSettings, simulate
 
 STILL = ScenarioSettings(target_velocity_mps=(0.0, 0.0, 0.0))

@@ -12,7 +12,7 @@ import numpy as np
 from scipy.optimize import root
 
 from companion.control import preset
-from protocol.plan import Plan
+from infoswarm.domain.plan import Plan
 from sim_bridge.simulator import ScenarioSettings, flight_metrics, simulate
 from sim_bridge.simulator.metrics import position_errors
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from companion.control import preset
+from infoswarm.domain.plan import Plan
 from infoswarm.errors import SettingsError
-from protocol.plan import Plan
 from sim_bridge.simulator import ScenarioSettings, flight_metrics, simulate
 from sim_bridge.simulator.scenario import start_line, target_track
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from companion.control import preset
-from protocol.plan import Plan
+from infoswarm.domain.plan import Plan
 from sim_bridge.simulator import ScenarioSettings, flight_metrics, simulate
 
 LAWS = ("log", "quadratic", "apf")

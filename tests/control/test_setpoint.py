@@ -14,7 +14,7 @@ from companion.control import (
     preset,
 )
 from companion.control.law import setpoint_horizon
-from protocol.plan import Plan
+from infoswarm.domain.plan import Plan
 from sim_bridge.physics import double_integrator_step, lagged_velocity_step
 
 

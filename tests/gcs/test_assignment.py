@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from gcs.assignment import OnlineUav, assign_slots
+from infoswarm.domain.plan import Plan, Sensor
 from infoswarm.errors import PlanningError
-from protocol.plan import Plan, Sensor
 
 
 def make_plan(sensors: list[Sensor], rng: np.random.Generator) -> Plan:

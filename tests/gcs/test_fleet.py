@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from gcs.fleet import FleetRegistry
+from infoswarm.domain.plan import Plan, Sensor
 from protocol.messages import Lifecycle, UavState, UavStatus
-from protocol.plan import Plan, Sensor
 
 
 def status(uid: int, lifecycle: Lifecycle, armed: bool, sensor: Sensor = Sensor.CAMERA

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gcs.tracker import ConstantVelocityKF, ExternalTrack, TrackEstimate, cv_process_noise
+from gcs.tracker import ConstantVelocityKF, ExternalTrack, cv_process_noise
+from infoswarm.domain.estimate import TrackEstimate
 
 
 def test_process_noise_matches_the_integral_of_the_model() -> None:

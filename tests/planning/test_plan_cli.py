@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from infoswarm.cli import main
-from protocol.plan import Plan
+from infoswarm.domain.plan import Plan
 
 QUICK = ["--set", "allocation.monte_carlo_samples=5", "--set", "allocation.pso_iterations=3",
          "--set", "comms.fading_draws=50", "--set", "formation.hemispherical_draws=10"]

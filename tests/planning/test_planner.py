@@ -7,7 +7,7 @@ import pytest
 
 from gcs.planning import VARIANTS, PlanningResult, PlanSettings, plan_formation
 from gcs.planning.figures import formation_logdet
-from protocol.plan import Plan
+from infoswarm.domain.plan import Plan
 
 
 def test_every_variant_is_a_valid_plan(result: PlanningResult) -> None:

@@ -63,9 +63,21 @@ def test_lidar_jacobian_matches_finite_differences() -> None:
     rng = np.random.default_rng(2)
     uav = random_uavs(rng, 200)
     target = rng.normal(0.0, 0.5, (200, 3))
-    numeric = central_difference(lambda t: lidar_measurement(t, uav), target, wrap_row=1)
+    yaw = facing_yaw(uav) + rng.normal(0.0, 0.3, 200)  # the sensor need not face the target
+    numeric = central_difference(lambda t: lidar_measurement(t, uav, yaw), target, wrap_row=1)
     analytic = lidar_jacobian(target, uav)
     np.testing.assert_allclose(analytic, numeric, rtol=1e-6, atol=1e-9)
+
+
+def test_lidar_reads_in_its_own_frame() -> None:
+    """Facing the target: azimuth 0; a target to the left: positive azimuth; above: el > 0."""
+    uav = np.array([[10.0, 0.0, 0.0]])
+    yaw = np.array([np.pi])  # facing -x, at the target
+    ahead = lidar_measurement(np.array([[0.0, 0.0, 0.0]]), uav, yaw)[0]
+    np.testing.assert_allclose(ahead, [10.0, 0.0, 0.0], atol=1e-12)
+    left = lidar_measurement(np.array([[0.0, -1.0, 1.0]]), uav, yaw)[0]  # -y is left of -x
+    assert left[1] == pytest.approx(np.arctan2(1.0, 10.0))
+    assert left[2] == pytest.approx(np.arctan2(1.0, np.hypot(10.0, 1.0)))
 
 
 def test_camera_jacobian_is_the_papers_o_cam_on_axis() -> None:

@@ -10,6 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from pydantic import BaseModel, ValidationError
 
+from infoswarm.domain.plan import Plan
 from protocol.encoding import decode, encode, peek_schema_version
 from protocol.errors import DecodeError
 from protocol.messages import (
@@ -27,7 +28,6 @@ from protocol.messages import (
     UavState,
     UavStatus,
 )
-from protocol.plan import Plan
 
 NOW = 1_765_000_000.0
 

@@ -8,6 +8,7 @@ import time
 
 import pytest
 
+from infoswarm.domain.plan import Plan
 from protocol.channels import BoundedQueue, LatestByKey, LatestValue
 from protocol.encoding import encode
 from protocol.errors import InvalidKeyError, ProtocolError, TransportError
@@ -23,7 +24,6 @@ from protocol.messages import (
     UavStatus,
     new_command_id,
 )
-from protocol.plan import Plan
 from protocol.receive import DropCause, Received
 from protocol.testing import LoopbackNet, free_port, wait_for
 from protocol.transport import AliveChange, Qos, Transport, ZenohMode, ZenohSettings
