@@ -27,6 +27,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         metavar="KEY=VALUE", help="override a ground-service setting")
     parser.add_argument("--seed", type=int, default=0, help="seed of the simulation's noise")
     parser.add_argument("--no-live", action="store_true", help="no live table, log lines only")
+    parser.add_argument("--web", metavar="HOST:PORT", default=None,
+                        help="serve the operator's web console there (docs/console.md)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -38,5 +40,6 @@ def run(args: argparse.Namespace) -> int:
         f"uavs={args.uavs}", f"duration_s={args.duration}", f"seed={args.seed}",
         *([f"lidars={args.lidars}"] if args.lidars is not None else []),
     ])
-    result = run_demo(demo, args.out, overrides=args.overrides, live=not args.no_live)
+    result = run_demo(demo, args.out, overrides=args.overrides, live=not args.no_live,
+                      web=args.web)
     return 0 if result.ok else 1

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 from rich.console import Console
 
+from gcs.console.launch import live_console
 from gcs.demo import DemoSettings, DemoStack
 from gcs.mission import Phase
 from gcs.mission_figures import draw_slot_errors, draw_trajectories
@@ -19,7 +20,7 @@ from gcs.service import GroundService
 from gcs.settings import GroundSettings
 from gcs.summary import MissionSummary, collect
 from infoswarm.config import apply_overrides
-from protocol.keys import GCS
+from protocol.keys import GCS, OPERATOR
 from sim_bridge.simulator.scenario import ScenarioSettings
 from sim_bridge.target_truth import MovingTarget, TruthPublisher
 
@@ -87,7 +88,8 @@ def write_plan_report(service: GroundService, out: Path) -> None:
 
 
 def run_demo(demo: DemoSettings, out: Path, overrides: list[str] | None = None,
-             live: bool = True, console: Console | None = None) -> DemoResult:
+             live: bool = True, console: Console | None = None,
+             web: str | None = None) -> DemoResult:
     console = console or Console()
     wall0 = time.monotonic()
     out.mkdir(parents=True, exist_ok=True)
@@ -108,8 +110,10 @@ def run_demo(demo: DemoSettings, out: Path, overrides: list[str] | None = None,
         cpu0 = time.process_time()
         try:
             service.start()
-            run_mission(service, live=live and console.is_terminal, timeout_s=demo.timeout_s,
-                        console=console)
+            with live_console(web, lambda: stack.open_transport(OPERATOR), console) as observe:
+                run_mission(service, live=live and console.is_terminal,
+                            timeout_s=demo.timeout_s, console=console,
+                            observers=[observe] if observe else [])
         finally:
             gcs_cpu = time.process_time() - cpu0
             child_cpu = stack.cpu_seconds()

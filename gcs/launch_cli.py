@@ -24,16 +24,21 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-live", action="store_true", help="no live table, log lines only")
     parser.add_argument("--timeout", type=float, default=3600.0,
                         help="leave the loop after this many seconds (default 3600)")
+    parser.add_argument("--web", metavar="HOST:PORT", default=None,
+                        help="serve the operator's web console there (docs/console.md)")
 
 
 def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
+    from gcs.console.launch import live_console, operator_zenoh
     from gcs.missionlog import MissionLog
     from gcs.runner import close_out, open_transport, run_mission, summary_table
     from gcs.service import GroundService
     from gcs.settings import GroundSettings
     from infoswarm.config import load_settings
+    from protocol.keys import OPERATOR, MissionKeys
+    from protocol.transport import Transport
 
     settings = load_settings(GroundSettings, args.config, args.overrides, section="gcs")
     out = args.out or Path("out") / time.strftime("mission-%Y%m%dT%H%M%SZ", time.gmtime())
@@ -46,8 +51,14 @@ def run(args: argparse.Namespace) -> int:
             service.start()
             console.print(f"ground service up: mission '{settings.mission}', "
                           f"log {mlog.path}")
-            run_mission(service, live=not args.no_live and console.is_terminal,
-                        timeout_s=args.timeout, console=console)
+            def operator_net() -> Transport:
+                return Transport.open(operator_zenoh(settings.zenoh), MissionKeys(
+                    settings.mission, settings.key_root), OPERATOR, receive=settings.receive)
+
+            with live_console(args.web, operator_net, console) as observe:
+                run_mission(service, live=not args.no_live and console.is_terminal,
+                            timeout_s=args.timeout, console=console,
+                            observers=[observe] if observe else [])
         finally:
             service.close()
     summary = close_out(service, mlog, out)

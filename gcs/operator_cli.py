@@ -119,58 +119,25 @@ def run_status(args: argparse.Namespace) -> int:
 def _run_command(kind_name: str, args: argparse.Namespace) -> int:
     from rich.console import Console
 
+    from gcs.operator_commands import operator_command
     from protocol.keys import OPERATOR
-    from protocol.messages import Ack, AckResult, Command, CommandKind, new_command_id
-    from protocol.receive import Received
+    from protocol.messages import AckResult, CommandKind
 
     settings = _settings(args)
-    kind = CommandKind(kind_name)
-    acks: dict[int, Ack] = {}
-    lock = threading.Lock()
     console = Console()
     with _open(settings, OPERATOR) as t:
-        cmd = Command(command_id=new_command_id(), kind=kind, uav_id=args.uav)
-
-        def on_ack(m: Received[Ack]) -> None:
-            body = m.body
-            if body.command_id == cmd.command_id:
-                with lock:
-                    acks[body.uav_id] = body
-
-        sub = t.subscribe(t.keys.all_acks, Ack, on_ack)
-        alive = t.watch_alive(t.keys.all_alive_uavs, lambda c: None)
-        deadline = time.monotonic() + args.wait
-        while time.monotonic() < deadline and not alive.alive_uavs():
-            time.sleep(0.05)
-        expected = {args.uav} if args.uav is not None else set(alive.alive_uavs())
-        key = t.keys.command(args.uav) if args.uav is not None else t.keys.command_all
-        pub = t.publisher(key, Command)
-        pub.wait_matched(max(0.0, deadline - time.monotonic()))
-        # The same command id again until every UAV answered: a companion carries a
-        # command out once and answers a repeat with its first result.
-        next_put = 0.0
-        while time.monotonic() < deadline and not expected <= set(acks):
-            if time.monotonic() >= next_put:
-                pub.put(cmd)
-                next_put = time.monotonic() + 0.5
-            time.sleep(0.02)
-        pub.close()
-        sub.close()
-        alive.close()
-    ok = bool(expected) and all(
-        u in acks and acks[u].result is AckResult.ACCEPTED for u in expected
-    )
-    for uid in sorted(expected | set(acks)):
-        a = acks.get(uid)
+        out = operator_command(t, CommandKind(kind_name), args.uav, args.wait)
+    for uid in sorted(out.expected | set(out.acks)):
+        a = out.acks.get(uid)
         if a is None:
             console.print(f"UAV {uid}: [red]no acknowledgement[/] within {args.wait:.0f} s")
         else:
             colour = "green" if a.result is AckResult.ACCEPTED else "red"
             why = f" ({a.reason})" if a.reason else ""
             console.print(f"UAV {uid}: [{colour}]{a.result.value}[/]{why}")
-    if not expected:
+    if not out.expected:
         console.print("[red]no UAV is online in this mission[/]")
-    return 0 if ok else 1
+    return 0 if out.ok else 1
 
 
 def run_hold(args: argparse.Namespace) -> int:

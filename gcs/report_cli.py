@@ -1,6 +1,6 @@
 """``infoswarm report LOG``: a mission log back into its summary, tables and pictures.
 
-    infoswarm report out/demo/mission.jsonl [--out DIR] [--tolerance M]
+    infoswarm report out/demo/mission.jsonl [--out DIR] [--tolerance M] [--web HOST:PORT]
 
 Prints the same summary the ground service printed at the end of the flight (both come
 from :func:`gcs.summary.summarize` over the log) and draws the trajectories and the slot
@@ -19,6 +19,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=None, help="where the pictures go")
     parser.add_argument("--tolerance", type=float, default=0.5,
                         help="slot error counted as converged, m (default 0.5)")
+    parser.add_argument("--web", metavar="HOST:PORT", default=None,
+                        help="then play the log back in the web console there, with a time "
+                        "slider (until Ctrl-C; docs/console.md)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -46,4 +49,8 @@ def run(args: argparse.Namespace) -> int:
     draw_slot_errors(flight, out / "slot_errors.png", args.tolerance)
     console.print(f"read {stats.records} records; wrote report_summary.json, "
                   f"trajectories.png, slot_errors.png into {out}")
+    if args.web is not None:
+        from gcs.console.launch import serve_replay
+
+        serve_replay(args.log, args.web, console)
     return 0

@@ -10,7 +10,7 @@ import logging
 import signal
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
@@ -93,8 +93,10 @@ def run_mission(
     timeout_s: float,
     console: Console | None = None,
     stop: threading.Event | None = None,
+    observers: Sequence[Callable[[GroundService], None]] = (),
 ) -> Phase:
-    """Tick the service until the mission ends, ``timeout_s`` passes or ``stop`` is set."""
+    """Tick the service until the mission ends, ``timeout_s`` passes or ``stop`` is set.
+    ``observers`` see the service after each tick (read-only, e.g. the web console)."""
     console = console or Console()
     period = 1.0 / service.settings.loop_hz
     deadline = time.monotonic() + timeout_s
@@ -110,6 +112,8 @@ def run_mission(
                     service.operator(intr.pending)
                     intr.pending = None
                 service.tick()
+                for observe in observers:
+                    observe(service)
                 if isinstance(view, Live):
                     view.update(render(service.snapshot()))
                 next_tick += period

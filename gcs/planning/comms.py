@@ -116,13 +116,19 @@ def received_power(d2: Array, comms: CommsSettings) -> Array:
     return np.where(np.eye(m, dtype=bool), 0.0, p)
 
 
+def link_sinr(power: Array, comms: CommsSettings) -> Array:
+    """The SINR (linear) of every link j -> i, ``[..., j, i]``; ``power[..., j, i]`` is what
+    i receives from j, the others' power at i interferes with their activity factor."""
+    noise = 10 ** ((comms.noise_dbm - 30) / 10)
+    total = power.sum(axis=-2, keepdims=True)  # at each receiver i, over senders
+    out: Array = power / (comms.activity * (total - power) + noise)
+    return out
+
+
 def uav_sinr_db(power: Array, adj: Bools, comms: CommsSettings) -> Array:
     """Each UAV's SINR in dB, the minimum over its incoming links; ``power[..., j, i]`` is
     what i receives from j. Shapes ``(..., M, M)`` -> ``(..., M)``."""
-    noise = 10 ** ((comms.noise_dbm - 30) / 10)
-    total = power.sum(axis=-2, keepdims=True)  # at each receiver i, over senders
-    sinr = power / (comms.activity * (total - power) + noise)
-    sinr = np.where(adj, sinr, np.inf)
+    sinr = np.where(adj, link_sinr(power, comms), np.inf)
     out: Array = 10 * np.log10(sinr.min(axis=-2))
     return out
 
