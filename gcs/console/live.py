@@ -109,10 +109,10 @@ class LiveConsole:
         self._truth_sub: Subscription[Any] = operator_transport.subscribe(
             operator_transport.keys.sim_truth, TargetEstimate, self.feed.on_truth)
         self.controller = Controller(self.link, settings.command_wait_s)
-        self.server: ConsoleServer = ConsoleServer(
-            settings, LiveSource(self.feed, self.controller.book, settings),
-            auth=self.auth, controller=self.controller,
-        )
+        source = LiveSource(self.feed, self.controller.book, settings)
+        source.mission = operator_transport.keys.mission
+        self.server: ConsoleServer = ConsoleServer(settings, source, auth=self.auth,
+                                                   controller=self.controller)
 
     def observe(self, service: GroundService) -> None:
         self.feed.offer(service)

@@ -67,7 +67,7 @@ CSP = ("default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' 
        "connect-src 'self'; frame-ancestors 'none'; base-uri 'none'; form-action 'none'")
 
 
-@dataclass
+@dataclass(eq=False)
 class Client:
     """One browser: a slot for one frame and how many it lost."""
 
@@ -213,6 +213,7 @@ class ConsoleApp:
                 Route("/", self.index),
                 Route("/api/info", self.info),
                 Route("/api/command", self.command, methods=["POST"]),
+                Route("/favicon.ico", self.favicon),
                 WebSocketRoute("/ws", self.ws),
                 Mount("/static", StaticFiles(directory=str(STATIC)), name="static"),
             ],
@@ -252,6 +253,9 @@ class ConsoleApp:
 
     async def index(self, request: Request) -> Response:
         return FileResponse(str(STATIC / "index.html"), media_type="text/html")
+
+    async def favicon(self, request: Request) -> Response:
+        return Response(status_code=204)
 
     async def info(self, request: Request) -> Response:
         return JSONResponse({
@@ -294,13 +298,16 @@ class ConsoleApp:
             await ws.close(code=1013, reason="too many browsers")
             return
         await ws.accept()
+        try:
+            for msg in self.source.hello():  # in full, before any frame is dropped
+                await ws.send_text(json.dumps(msg, separators=(",", ":")))
+        except WebSocketDisconnect:
+            return
         client = Client()
         self.clients.add(client)
         self.source.set_clients(len(self.clients))
         sender = asyncio.create_task(self._send(ws, client))
         try:
-            for msg in self.source.hello():
-                client.give(json.dumps(msg, separators=(",", ":")))
             while True:
                 raw = await ws.receive_text()
                 self._on_message(client, raw)
@@ -356,7 +363,7 @@ class ConsoleServer:
 
         config = uvicorn.Config(
             self.console.asgi, host=self.settings.host, port=self.settings.port,
-            log_level="warning", ws="websockets", lifespan="on", access_log=False,
+            log_level="warning", ws="websockets-sansio", lifespan="on", access_log=False,
             ws_max_size=4096, ws_ping_interval=5.0, ws_ping_timeout=10.0,
         )
         server = uvicorn.Server(config)

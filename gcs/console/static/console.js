@@ -69,6 +69,7 @@
     } else if (msg.type === "frame") {
       perf.received++;
       if (msg.trails) {
+        st.snapView = true; // a seek: the view jumps with it
         st.trails = new Map(Object.entries(msg.trails).map(([k, v]) => [Number(k), v]));
       } else {
         for (const u of msg.uavs) {
@@ -111,6 +112,7 @@
 
   function text(el, s) { if (el.textContent !== s) el.textContent = s; }
   const fmt = (x, nd) => (x === null || x === undefined ? "-" : Number(x).toFixed(nd));
+  const since = (t, t0) => "t+" + Math.max(0, t - t0).toFixed(1) + " s";
 
   function drawHeader(f) {
     text($("mission"), f.mission ? "mission " + f.mission : "");
@@ -119,7 +121,7 @@
     mode.className = "badge " + f.mode;
     text($("phase"), f.phase);
     $("phase").dataset.phase = f.phase;
-    text($("clock"), "t+" + fmt(f.t - f.t0, 1) + " s");
+    text($("clock"), since(f.t, f.t0));
     if (f.origin) {
       const o = f.origin;
       text($("origin"), "origin " + o.lat_deg.toFixed(6) + "°, " + o.lon_deg.toFixed(6) + "°, "
@@ -165,7 +167,7 @@
     const span = Math.max(30, (x1 - x0) * 1.25 + 10, ((y1 - y0) * 1.25 + 10) * w / h);
     const want = { cx, cy, span };
     const v = st.view;
-    if (!v) { st.view = want; return st.view; }
+    if (!v || st.snapView) { st.view = want; st.snapView = false; return st.view; }
     const k = want.span > v.span ? 0.5 : 0.05;
     v.span += (want.span - v.span) * k;
     v.cx += (cx - v.cx) * 0.2;
@@ -443,7 +445,7 @@
       li.dataset.done = String(c.done);
       const who = c.uav === null ? "all" : "UAV " + c.uav;
       const head = document.createElement("div");
-      head.textContent = "t+" + fmt(c.t - f.t0, 1) + " s  " + c.action + " " + who
+      head.textContent = since(c.t, f.t0) + "  " + c.action + " " + who
         + (c.sender ? " (" + c.sender + ")" : "") + (c.done ? "" : " …");
       li.appendChild(head);
       const ids = new Set([...c.expected.map(String), ...Object.keys(c.results)]);
@@ -478,7 +480,7 @@
     for (const [t, cls, msg] of items) {
       const li = document.createElement("li");
       li.className = cls;
-      li.textContent = "t+" + fmt(t - f.t0, 1) + " s  " + msg;
+      li.textContent = since(t, f.t0) + "  " + msg;
       ol.appendChild(li);
     }
   }
@@ -500,6 +502,7 @@
     for (const b of document.querySelectorAll("button[data-action]")) {
       b.disabled = !controlsEnabled();
     }
+    document.body.classList.toggle("no-controls", !(info && info.controls));
   }
 
   let asked = null;
