@@ -85,8 +85,10 @@ class MissionReplay:
             b = rec.body
             try:
                 if rec.kind is LogKind.STATE:
-                    states.setdefault(int(b["uav_id"]), _Series()).t.append(rec.t)
-                    states[int(b["uav_id"])].bodies.append(b)
+                    _xyz(b["position"])  # the trails' arrays take only what is a position
+                    series = states.setdefault(int(b["uav_id"]), _Series())
+                    series.t.append(rec.t)
+                    series.bodies.append(b)
                 elif rec.kind is LogKind.STATUS:
                     statuses.setdefault(int(b["uav_id"]), _Series()).t.append(rec.t)
                     statuses[int(b["uav_id"])].bodies.append(b)
@@ -231,6 +233,15 @@ class _quiet:
 
     def __exit__(self, kind: type[BaseException] | None, *rest: object) -> bool:
         return kind is not None and issubclass(kind, ValidationError | KeyError | TypeError)
+
+
+def _xyz(v: Any) -> tuple[float, float, float]:
+    if not isinstance(v, list | tuple) or len(v) != 3:
+        raise ValueError("a position is three numbers")
+    x, y, z = (float(c) for c in v)
+    if not all(math.isfinite(c) for c in (x, y, z)):
+        raise ValueError("a position is finite")
+    return x, y, z
 
 
 def _sort(series: _Series) -> None:
