@@ -21,6 +21,7 @@ import asyncio
 import contextlib
 import json
 import logging
+import math
 import threading
 import time
 from collections import deque
@@ -62,6 +63,8 @@ Message = MutableMapping[str, Any]
 Receive = Callable[[], Awaitable[Message]]
 Send = Callable[[Message], Awaitable[None]]
 ASGIApp = Callable[[Scope, Receive, Send], Awaitable[None]]
+
+FIGURES_EVERY_S = 0.5  # the achieved log det F, Gamma, SINR: a readout, 2 Hz is plenty
 
 CSP = ("default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data:; "
        "connect-src 'self'; frame-ancestors 'none'; base-uri 'none'; form-action 'none'")
@@ -129,6 +132,7 @@ class LiveSource:
         self.last: dict[str, Any] | None = None
         self.built = 0
         self.build_s = 0.0
+        self._figures_at = -math.inf
 
     def set_clients(self, n: int) -> None:
         self.feed.clients = n
@@ -139,7 +143,14 @@ class LiveSource:
             return None
         t0 = time.perf_counter()
         self.mission = inp.mission
-        frame = build_frame(inp)
+        figures = inp.now - self._figures_at >= FIGURES_EVERY_S or self.last is None
+        frame = build_frame(inp, figures=figures)
+        if figures:
+            self._figures_at = inp.now
+        else:  # between evaluations, the last ones of the same plan
+            last = None if self.last is None else self.last["plan"]
+            if frame["plan"] is not None and last and last["id"] == frame["plan"]["id"]:
+                frame["plan"]["achieved"] = last["achieved"]
         frame["type"] = "frame"
         frame["commands"] = self.book.view()
         self.trails.add(frame)

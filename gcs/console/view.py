@@ -139,41 +139,48 @@ def _events(events: tuple[Event, ...]) -> list[list[Any]]:
     return [[round(e.t, 2), e.phase.value, e.reason] for e in events]
 
 
-def build_frame(inp: ConsoleInput) -> dict[str, Any]:
+def build_frame(inp: ConsoleInput, figures: bool = True) -> dict[str, Any]:
+    """The frame of ``inp``; ``figures=False`` leaves the achieved figures out (None), for
+    a caller that evaluates them at a lower rate than it sends frames."""
     plan = inp.plan
     s = inp.plan_settings
+    ids = sorted(inp.uavs)
     positions: dict[int, Array] = {
         u: np.asarray(r.state.position) for u, r in inp.uavs.items() if r.state is not None
     }
     tgt = None if inp.target is None else inp.target.position
     slots = {} if plan is None else {sl.uav_id: sl for sl in plan.slots if sl.uav_id is not None}
     links, per_sinr = ([], {}) if plan is None else _links(plan, s, positions)
+    # the numbers of all UAVs at once: one rounding, one tolist (a frame at 48 UAVs ~1 ms)
+    known = [u for u in ids if u in positions]
+    pos_r = dict(zip(known, np.round(np.array([positions[u] for u in known]), 2).tolist()
+                     if known else [], strict=True))
+    slotted = [u for u in ids if u in slots and tgt is not None]
+    slot_abs = {u: tgt + np.asarray(slots[u].offset) for u in slotted if tgt is not None}
+    slot_r = dict(zip(slotted, np.round(np.array([slot_abs[u] for u in slotted]), 2).tolist()
+                      if slotted else [], strict=True))
+    err = {u: round(float(np.linalg.norm(positions[u] - slot_abs[u])), 2)
+           for u in slotted if u in positions}
     uavs = []
-    for uid in sorted(inp.uavs):
+    for uid in ids:
         rec = inp.uavs[uid]
         st, status = rec.state, rec.status
         slot = slots.get(uid)
-        slot_p = err = None
-        if slot is not None and tgt is not None:
-            sp = tgt + np.asarray(slot.offset)
-            slot_p = _vec(sp)
-            if uid in positions:
-                err = _r(float(np.linalg.norm(positions[uid] - sp)))
         uavs.append({
             "id": uid,
             "sensor": None if rec.sensor is None else rec.sensor.value,
-            "p": None if st is None else _vec(st.position),
-            "yaw": None if st is None else _r(st.yaw, 3),
+            "p": pos_r.get(uid),
+            "yaw": None if st is None else round(st.yaw, 3),
             "online": bool(inp.online.get(uid, False)),
             "lifecycle": None if status is None else status.lifecycle.value,
             "mode": None if status is None else status.mode,
             "armed": None if status is None else status.armed,
             "link_age": None if status is None or status.link_age_s is None
-            else _r(status.link_age_s),
+            else round(status.link_age_s, 2),
             "failsafe": None if status is None else status.failsafe.value,
             "slot": None if slot is None else slot.index,
-            "slot_p": slot_p,
-            "err": err,
+            "slot_p": slot_r.get(uid),
+            "err": err.get(uid),
             "sinr": _r(per_sinr[uid], 1) if uid in per_sinr else None,
         })
     plan_out = None
@@ -186,7 +193,8 @@ def build_frame(inp: ConsoleInput) -> dict[str, Any]:
                         "sinr_min_db": None if f.sinr_min_db is None else _r(f.sinr_min_db, 1),
                         "sinr_mean_db": None if f.sinr_mean_db is None
                         else _r(f.sinr_mean_db, 1)},
-            "achieved": None if tgt is None else achieved_figures(plan, s, tgt, positions),
+            "achieved": None if tgt is None or not figures
+            else achieved_figures(plan, s, tgt, positions),
         }
     target = None
     if inp.target is not None:
