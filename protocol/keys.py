@@ -10,6 +10,7 @@ default), so two missions on one Zenoh network never hear each other::
     <p>/ack/<uav>            Ack              one UAV -> ground
     <p>/uav/<uav>/state      UavState         one UAV -> neighbours and ground (control rate)
     <p>/uav/<uav>/status     UavStatus        one UAV -> ground (1-2 Hz)
+    <p>/uav/<uav>/detection  Detection        one UAV -> ground (each measurement of the target)
     <p>/alive/gcs            liveliness token of the ground service
     <p>/alive/uav/<uav>      liveliness token of a companion
     <p>/sim/truth            TargetEstimate   simulator -> ground (the simulated target's truth)
@@ -52,6 +53,7 @@ class KeyKind(StrEnum):
     ACK = "ack"
     STATE = "state"
     STATUS = "status"
+    DETECTION = "detection"
     ALIVE_GCS = "alive_gcs"
     ALIVE_UAV = "alive_uav"
     SIM_TRUTH = "sim_truth"
@@ -145,6 +147,9 @@ class MissionKeys:
     def status(self, uav_id: int) -> str:
         return f"{self.prefix}/uav/{check_uav_id(uav_id)}/status"
 
+    def detection(self, uav_id: int) -> str:
+        return f"{self.prefix}/uav/{check_uav_id(uav_id)}/detection"
+
     @property
     def alive_gcs(self) -> str:
         return f"{self.prefix}/alive/gcs"
@@ -169,6 +174,10 @@ class MissionKeys:
     @property
     def all_statuses(self) -> str:
         return f"{self.prefix}/uav/*/status"
+
+    @property
+    def all_detections(self) -> str:
+        return f"{self.prefix}/uav/*/detection"
 
     @property
     def all_acks(self) -> str:
@@ -206,6 +215,8 @@ class MissionKeys:
                 return ParsedKey(KeyKind.STATE, _parse_uav_chunk(uav))
             case ["uav", uav, "status"]:
                 return ParsedKey(KeyKind.STATUS, _parse_uav_chunk(uav))
+            case ["uav", uav, "detection"]:
+                return ParsedKey(KeyKind.DETECTION, _parse_uav_chunk(uav))
             case ["alive", "gcs"]:
                 return ParsedKey(KeyKind.ALIVE_GCS)
             case ["alive", "uav", uav]:
@@ -232,5 +243,5 @@ def sender_allowed(key: ParsedKey, sender: str) -> bool:
             return sender == SIM
         case KeyKind.TRACK:
             return sender == TRACKER
-        case _:  # ack, state, status, alive_uav: the UAV's own keys
+        case _:  # ack, state, status, detection, alive_uav: the UAV's own keys
             return key.uav_id is not None and sender == f"uav/{key.uav_id}"

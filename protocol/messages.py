@@ -19,6 +19,7 @@ from typing import Annotated, Generic, Literal, Self, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from infoswarm.domain.detection import Detection
 from infoswarm.domain.plan import Plan, Sensor
 from protocol.keys import MAX_UAV_ID, SENDER_PATTERN, KeyKind
 
@@ -225,7 +226,7 @@ class Ack(_Message):
         return self
 
 
-Body = PlanMessage | TargetEstimate | UavState | UavStatus | Command | Ack
+Body = PlanMessage | TargetEstimate | UavState | UavStatus | Command | Ack | Detection
 
 BODY_OF_KIND: dict[KeyKind, type[BaseModel]] = {
     KeyKind.PLAN: PlanMessage,
@@ -235,6 +236,7 @@ BODY_OF_KIND: dict[KeyKind, type[BaseModel]] = {
     KeyKind.ACK: Ack,
     KeyKind.STATE: UavState,
     KeyKind.STATUS: UavStatus,
+    KeyKind.DETECTION: Detection,
     KeyKind.SIM_TRUTH: TargetEstimate,
     KeyKind.TRACK: TargetEstimate,
 }

@@ -13,6 +13,10 @@ dropped, in this order, when it is
                    whose ``uav_id`` is not the key's,
 ``future``         stamped more than ``max_future_s`` ahead of the receiver's clock,
 ``stale``          stamped more than ``max_age_s`` before it,
+``implausible``    refused by the body type's own check (a :data:`BodyCheck` given to the
+                   rules, e.g. :mod:`protocol.detection_rules`: a pixel outside the image);
+                   such a check may also say ``future`` or ``stale`` of a time the body
+                   carries (a detection's exposure time),
 ``replayed``       not newer (``seq`` not increasing) than the last message accepted on
                    the same key from the same sender and boot.
 
@@ -53,6 +57,7 @@ B = TypeVar("B", bound=BaseModel)
 Clock = Callable[[], float]
 """Returns the current UNIX time in seconds (``time.time`` outside tests)."""
 
+
 _log = logging.getLogger(__name__)
 
 _MAX_PARSED_KEYS = 4096  # a mission has ~5 keys per UAV; beyond this, parse every time
@@ -65,7 +70,17 @@ class DropCause(StrEnum):
     WRONG_SENDER = "wrong_sender"
     FUTURE = "future"
     STALE = "stale"
+    IMPLAUSIBLE = "implausible"
     REPLAYED = "replayed"
+
+
+Verdict = tuple[DropCause, str]
+"""Why a message is dropped: the cause it is counted under and a detail for the log."""
+
+BodyCheck = Callable[[B, Header, float], Verdict | None]
+"""A body type's own plausibility rule: given the body, its header and the receiver's
+clock (UNIX s), ``None`` to accept or the verdict to drop. Pure and quick: it runs on every
+message that passed the envelope, sender and time rules, before the replay check."""
 
 
 class ReceiveSettings(BaseModel):
@@ -116,7 +131,8 @@ class _Stream:
 class ReceiveRules(Generic[B]):
     """Decode, validate and filter the messages of one body type (thread-safe).
 
-    ``name`` prefixes the log lines (e.g. ``"companion 3 target"``).
+    ``name`` prefixes the log lines (e.g. ``"companion 3 target"``); ``check`` is the body
+    type's own plausibility rule, if it has one (:data:`BodyCheck`).
     """
 
     def __init__(
@@ -128,8 +144,10 @@ class ReceiveRules(Generic[B]):
         clock: Clock = time.time,
         name: str = "",
         logger: logging.Logger = _log,
+        check: BodyCheck[B] | None = None,
     ) -> None:
         self.keys = keys
+        self._check = check
         self.body_type = body_type
         self.settings = settings or ReceiveSettings()
         self._envelope: type[Envelope[B]] = Envelope[body_type]  # type: ignore[valid-type]
@@ -207,6 +225,10 @@ class ReceiveRules(Generic[B]):
             return DropCause.FUTURE, f"{header.stamp - now:.3f} s ahead"
         if now - header.stamp > settings.max_age_s:
             return DropCause.STALE, f"{now - header.stamp:.3f} s old"
+        if self._check is not None:
+            verdict = self._check(envelope.body, header, now)
+            if verdict is not None:
+                return verdict
         with self._lock:
             if not self._advance(key, header, now):
                 return DropCause.REPLAYED, f"seq {header.seq} from {header.sender}"

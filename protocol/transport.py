@@ -44,7 +44,7 @@ from protocol.encoding import ENCODING, encode
 from protocol.errors import InvalidKeyError, TransportError
 from protocol.keys import KeyKind, MissionKeys, ParsedKey, check_sender, sender_allowed
 from protocol.messages import BODY_OF_KIND, SCHEMA_VERSION, Envelope, Header, PlanMessage
-from protocol.receive import Clock, Received, ReceiveRules, ReceiveSettings
+from protocol.receive import BodyCheck, Clock, Received, ReceiveRules, ReceiveSettings
 
 B = TypeVar("B", bound=BaseModel)
 
@@ -338,9 +338,14 @@ class Transport(_ClosedOnExit):
 
     # ---- subscribing -------------------------------------------------------------------
 
-    def rules(self, body_type: type[B], name: str = "") -> ReceiveRules[B]:
-        """Receive rules for ``body_type`` with this transport's settings and clock."""
-        return ReceiveRules(self.keys, body_type, self.receive, clock=self._clock, name=name)
+    def rules(
+        self, body_type: type[B], name: str = "", check: BodyCheck[B] | None = None
+    ) -> ReceiveRules[B]:
+        """Receive rules for ``body_type`` with this transport's settings and clock, and the
+        body's own ``check`` if it has one (:func:`protocol.detection_rules.detection_check`)."""
+        return ReceiveRules(
+            self.keys, body_type, self.receive, clock=self._clock, name=name, check=check
+        )
 
     def subscribe(
         self,
