@@ -26,6 +26,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--uav-id", type=int, help="this UAV's id (0..255)")
     parser.add_argument("--sensor", choices=["camera", "lidar"], help="the sensor it carries")
     parser.add_argument("--mavlink", metavar="URL", help="e.g. udpin:0.0.0.0:14540, /dev/ttyS1")
+    parser.add_argument(
+        "--detection-port", type=int, metavar="PORT",
+        help="listen for the local detector's UDP JSON on 127.0.0.1:PORT (turns detections "
+        "on; docs/perception.md)",
+    )
     parser.add_argument("--config", type=Path, metavar="FILE", help="TOML settings file")
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE",
@@ -41,12 +46,15 @@ def _overrides(args: argparse.Namespace) -> list[str]:
         out.append(f'sensor="{args.sensor}"')
     if args.mavlink is not None:
         out.append(f'mavlink.url="{args.mavlink}"')
+    if getattr(args, "detection_port", None) is not None:
+        out += ["detections.enabled=true", f"detections.udp_port={args.detection_port}"]
     return out
 
 
 def run(args: argparse.Namespace) -> int:
     from companion.daemon import Companion
     from companion.link.mavlink import MavlinkLink
+    from companion.sensing.wiring import open_detections
     from companion.settings import CompanionSettings
     from companion.wire import MissionWire
     from infoswarm.config import load_settings
@@ -69,15 +77,21 @@ def run(args: argparse.Namespace) -> int:
     ) as transport:
         wire = MissionWire(transport, settings.uav_id)
         link = MavlinkLink(settings.mavlink, telemetry_hz=settings.control.rate_hz)
+        detections = None
         try:
+            if settings.detections.enabled:
+                detections = open_detections(settings, transport)
             link.connect()
         except Exception:
+            if detections is not None:
+                detections.close()
             wire.close()
             raise
-        companion = Companion(settings, link, wire)
+        companion = Companion(settings, link, wire, detections=detections)
         print(
             f"companion of UAV {settings.uav_id} ({settings.sensor}) on {settings.mavlink.url}, "
-            f"mission {keys.prefix}",
+            f"mission {keys.prefix}"
+            + (f", detector on 127.0.0.1:{settings.detections.udp_port}" if detections else ""),
             flush=True,
         )
         companion.run(stop)

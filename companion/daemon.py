@@ -58,6 +58,7 @@ from companion.inputs import (
 )
 from companion.lifecycle import AIRBORNE, Lifecycle, Phase, Transition
 from companion.link.base import FlightMode, LandedState, Telemetry, VehicleLink
+from companion.sensing.publisher import DetectionPublisher
 from companion.settings import CompanionSettings, Flavour, LinkRegainedAction
 from companion.wire import MissionWire
 from infoswarm.domain.plan import Plan
@@ -104,10 +105,12 @@ class Companion:
         *,
         wall: Callable[[], float] = time.time,
         mono: Callable[[], float] = time.monotonic,
+        detections: DetectionPublisher | None = None,
     ) -> None:
         self.settings = settings
         self.link = link
         self.wire = wire
+        self.detections = detections  # the sensor seam (companion.sensing), if a detector
         self._wall = wall
         self._mono = mono
         fs = settings.failsafe
@@ -189,6 +192,8 @@ class Companion:
                 self.link.wait_for_position(self._tick_fix_at, self.period)
                 self._guarded_step()
         self.worker.close()
+        if self.detections is not None:
+            self.detections.close()
         self.wire.close()
         self.link.close()
 
@@ -211,6 +216,9 @@ class Companion:
         if own is not None:
             self._stream(now, wall, own)
             self._publish_state(now, wall, own)
+        if self.detections is not None:
+            fix = None if own is None else (wall - (now - own.fix_at), own.position, own.yaw)
+            self.detections.tick(wall, fix)
         if now >= self._status_due:
             self._publish_status(now, tel)
 
@@ -672,6 +680,8 @@ class Companion:
         counters["mavlink_messages"] = tel.messages
         counters["mavlink_bad_data"] = tel.bad_data
         counters.update(self.wire.dropped())
+        if self.detections is not None:
+            counters.update(self.detections.counters())
         if self.latency_s:
             p50, p99 = np.percentile(np.fromiter(self.latency_s, float), [50, 99])
             counters["latency_p50_us"] = max(0, round(p50 * 1e6))

@@ -14,6 +14,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validat
 
 from companion.control import ControlSettings
 from infoswarm.domain.plan import Sensor
+from protocol.detection_rules import DetectionLimits
 from protocol.keys import check_name
 from protocol.receive import ReceiveSettings
 from protocol.transport import ZenohMode, ZenohSettings
@@ -138,6 +139,57 @@ class FailsafeSettings(_Settings):
     )
 
 
+class DetectionSettings(_Settings):
+    """The sensor seam (``[companion.detections]``, docs/perception.md): a local detector
+    sends its measurements as UDP JSON to ``127.0.0.1:udp_port``; the companion publishes
+    each with its pose at the exposure time. Off by default (a UAV without a detector)."""
+
+    enabled: bool = Field(default=False, description="listen for the local detector")
+    udp_port: int = Field(
+        default=15000, ge=0, le=65535,
+        description="local detector's UDP port on 127.0.0.1 (project choice; 0: any free "
+        "port, for tests; several companions on one machine: one port each)",
+    )
+    max_datagram_bytes: int = Field(
+        default=1024, ge=256, le=65507,
+        description="larger datagrams are dropped unparsed, bytes (one is ~200 bytes)",
+    )
+    max_per_tick: int = Field(
+        default=64, ge=1, le=4096,
+        description="datagrams read per control tick at most (3200/s at 50 Hz; the rest wait)",
+    )
+    position_sigma_m: float = Field(
+        default=0.0, ge=0.0, le=100.0,
+        description="1-sigma of the UAV's own position per axis, m, stated with each "
+        "detection (the autopilot's accuracy; 0: the mock's GPS error is off by default)",
+    )
+    pose_history_s: float = Field(
+        default=2.0, gt=0.0, le=60.0, description="own fixes kept for the exposure's pose, s"
+    )
+    max_pose_gap_s: float = Field(
+        default=0.2, gt=0.0, le=5.0,
+        description="no pose is interpolated across a telemetry gap longer than this, s "
+        "(10 fixes at 50 Hz)",
+    )
+    pose_wait_s: float = Field(
+        default=0.25, ge=0.0, le=5.0,
+        description="a measurement newer than the newest fix waits this long for the next, s",
+    )
+    max_age_s: float = Field(
+        default=0.5, gt=0.0, le=60.0,
+        description="older exposures are dropped, s (the ground refuses them after 1 s)",
+    )
+    max_ahead_s: float = Field(
+        default=0.05, ge=0.0, le=5.0,
+        description="an exposure this far after the companion's clock is dropped, s (the "
+        "detector shares the aircraft's clock)",
+    )
+    limits: DetectionLimits = Field(
+        default=DetectionLimits(),
+        description="plausibility: image size and LiDAR limits (the spec's sensors)",
+    )
+
+
 MissionName = Annotated[str, AfterValidator(check_name)]
 
 DEFAULT_ZENOH = ZenohSettings(mode=ZenohMode.CLIENT, connect=("tcp/127.0.0.1:7447",))
@@ -173,6 +225,7 @@ class CompanionSettings(_Settings):
     limits: LimitSettings = LimitSettings()
     geofence: GeofenceSettings = GeofenceSettings()
     failsafe: FailsafeSettings = FailsafeSettings()
+    detections: DetectionSettings = DetectionSettings()
 
     @field_validator("control", mode="before")
     @classmethod

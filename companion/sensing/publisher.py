@@ -1,0 +1,140 @@
+"""Each measurement with the UAV's pose at its exposure, published as a Detection.
+
+:class:`DetectionPublisher` runs on the control loop's thread (:meth:`tick`, once per
+tick, after the tick's own fix is known): it records the fix in the :class:`PoseHistory`,
+drains the :class:`DetectionSource`, and for each measurement, in arrival order:
+
+``wrong_sensor``  a measurement of the other sensor kind (a camera UAV publishes no LiDAR
+                  detection): dropped;
+``future``        an exposure more than ``max_ahead_s`` after the companion's clock: dropped;
+``stale``         an exposure more than ``max_age_s`` before it: dropped;
+``pose_*``        no pose at the exposure (:mod:`companion.sensing.pose`); a measurement
+                  newer than the newest fix waits (``pose_wait_s`` at most) for the next;
+``invalid``       a detection the domain type refuses (a pose out of its ranges);
+
+otherwise it is published on ``<p>/uav/<id>/detection``. Waiting measurements are bounded
+(``max_pending``; the oldest is dropped as ``overflow``). Counters, for the status:
+``detections.published`` and ``detections.dropped.<cause>`` (the source's causes too).
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import Counter, deque
+from collections.abc import Callable
+
+from pydantic import ValidationError
+
+from companion.sensing.pose import Pose, PoseHistory, PoseMiss
+from companion.sensing.source import DetectionSource, SensedMeasurement
+from infoswarm.domain.detection import Detection, SensorPose
+from infoswarm.domain.plan import Sensor
+
+log = logging.getLogger(__name__)
+
+Vec3 = tuple[float, float, float]
+
+
+class DetectionPublisher:
+    """The companion's side of the sensor seam (one thread: the control loop)."""
+
+    def __init__(
+        self,
+        uav_id: int,
+        sensor: Sensor,
+        source: DetectionSource,
+        publish: Callable[[Detection], None],
+        *,
+        position_sigma_m: float = 0.0,
+        pose_history_s: float = 2.0,
+        max_pose_gap_s: float = 0.2,
+        pose_wait_s: float = 0.25,
+        max_age_s: float = 0.5,
+        max_ahead_s: float = 0.05,
+        max_pending: int = 256,
+        close: Callable[[], None] | None = None,
+    ) -> None:
+        self.uav_id = uav_id
+        self.sensor = sensor
+        self.source = source
+        self._publish = publish
+        self._close = close
+        self.position_sigma_m = position_sigma_m
+        self.history = PoseHistory(pose_history_s, max_pose_gap_s)
+        self.pose_wait_s = pose_wait_s
+        self.max_age_s = max_age_s
+        self.max_ahead_s = max_ahead_s
+        self._pending: deque[SensedMeasurement] = deque(maxlen=max_pending)
+        self._counts: Counter[str] = Counter()
+
+    def tick(self, wall: float, fix: tuple[float, Vec3, float] | None) -> None:
+        """One control tick at wall time ``wall``; ``fix`` the newest own fix as (wall time
+        it was taken, ENU position, ENU yaw), or None before the first."""
+        if fix is not None:
+            self.history.add(*fix)
+        arrived = self.source.poll()
+        if arrived:
+            room = self._pending.maxlen or 0
+            overflow = len(self._pending) + len(arrived) - room
+            if overflow > 0:
+                self._drop("overflow", overflow)
+            self._pending.extend(arrived)
+        kept: deque[SensedMeasurement] = deque(maxlen=self._pending.maxlen)
+        while self._pending:
+            m = self._pending.popleft()
+            if not self._judge(m, wall):
+                kept.append(m)  # waits for a newer fix
+        self._pending = kept
+
+    def _judge(self, m: SensedMeasurement, wall: float) -> bool:
+        """Publish or drop ``m`` (True), or keep it waiting for its pose (False)."""
+        if m.measurement.kind != self.sensor.value:
+            return self._drop("wrong_sensor")
+        t = m.exposure_unix
+        if t - wall > self.max_ahead_s:
+            return self._drop("future")
+        if wall - t > self.max_age_s:
+            return self._drop("stale")
+        pose = self.history.at(t)
+        if pose is PoseMiss.NOT_YET:
+            if wall - t <= self.pose_wait_s:
+                return False
+            return self._drop(pose.value)
+        if isinstance(pose, PoseMiss):
+            return self._drop(pose.value)
+        return self._send(m, pose)
+
+    def _send(self, m: SensedMeasurement, pose: Pose) -> bool:
+        try:
+            detection = Detection(
+                uav_id=self.uav_id, sensor=self.sensor, exposure_unix=m.exposure_unix,
+                measurement=m.measurement,
+                pose=SensorPose(position=pose.position, yaw_rad=pose.yaw,
+                                position_sigma_m=self.position_sigma_m),
+            )
+        except ValidationError:
+            return self._drop("invalid")
+        self._publish(detection)
+        self._counts["published"] += 1
+        return True
+
+    def _drop(self, cause: str, n: int = 1) -> bool:
+        self._counts[f"dropped.{cause}"] += n
+        if self._counts[f"dropped.{cause}"] == n:
+            log.warning("detection dropped: %s; further ones are only counted", cause)
+        return True
+
+    @property
+    def pending(self) -> int:
+        return len(self._pending)
+
+    def counters(self) -> dict[str, int]:
+        """Non-zero counters, named for the status (``detections.<name>``)."""
+        out = {f"detections.{k}": v for k, v in self._counts.items() if v}
+        out.update({f"detections.dropped.{k}": v for k, v in self.source.dropped().items() if v})
+        return out
+
+    def close(self) -> None:
+        self.source.close()
+        if self._close is not None:
+            self._close()
