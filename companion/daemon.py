@@ -217,8 +217,7 @@ class Companion:
             self._stream(now, wall, own)
             self._publish_state(now, wall, own)
         if self.detections is not None:
-            fix = None if own is None else (wall - (now - own.fix_at), own.position, own.yaw)
-            self.detections.tick(wall, fix)
+            self.detections.on_tick(wall, now, tel, own)
         if now >= self._status_due:
             self._publish_status(now, tel)
 

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any
 
 from companion.daemon import Companion
 from companion.link.mavlink import MavlinkLink
+from companion.sensing.wiring import open_detections
 from companion.settings import CompanionSettings
 from companion.wire import MissionWire
 from infoswarm.domain.plan import Plan, PlanFigures, Sensor, Slot
@@ -234,7 +235,9 @@ class RunningCompanion:
         self.wire = MissionWire(self.transport, settings.uav_id)
         self.link = MavlinkLink(settings.mavlink, telemetry_hz=settings.control.rate_hz)
         self.link.connect()
-        self.daemon = Companion(settings, self.link, self.wire)
+        detections = (open_detections(settings, self.transport)
+                      if settings.detections.enabled else None)
+        self.daemon = Companion(settings, self.link, self.wire, detections=detections)
         self.errors: list[BaseException] = []
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"uav {settings.uav_id}")

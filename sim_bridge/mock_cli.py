@@ -15,8 +15,13 @@ from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING
 
+from infoswarm.domain.plan import Sensor
+
 if TYPE_CHECKING:
-    from sim_bridge.mock import MockFleet
+    from infoswarm.errors import FieldProblem
+    from protocol.transport import Transport
+    from sim_bridge.mock import MockFleet, MockSettings
+    from sim_bridge.sensing.driver import SensorDriver
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
@@ -34,6 +39,18 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--speed", type=float, default=1.0, help="simulated s per wall s")
     parser.add_argument("--seed", type=int, default=0, help="seed of wind, GPS error, faults")
+    sensing = parser.add_argument_group("simulated sensors (docs/perception.md)")
+    sensing.add_argument(
+        "--sensors", metavar="KINDS",
+        help="camera or lidar per vehicle, comma-separated (one name: every vehicle)",
+    )
+    sensing.add_argument(
+        "--detection-base-port", type=int, metavar="PORT",
+        help="vehicle i sends its detections to 127.0.0.1:PORT+i (its companion's)",
+    )
+    sensing.add_argument("--zenoh-connect", metavar="ENDPOINT",
+                         help="where the target's truth is, e.g. tcp/127.0.0.1:7447")
+    sensing.add_argument("--mission", default="default", help="mission name (keys' prefix)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -55,6 +72,7 @@ def run(args: argparse.Namespace) -> int:
         problems.append(FieldProblem("--base-port", args.base_port, "port + count must fit"))
     if not 0 < args.speed <= 100:
         problems.append(FieldProblem("--speed", args.speed, "must be within (0, 100]"))
+    sensors = _sensor_list(args, problems)
     if problems:
         raise SettingsError(problems)
 
@@ -75,13 +93,22 @@ def run(args: argparse.Namespace) -> int:
 
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     started = time.monotonic()
+    transport: Transport | None = None
+    driver: SensorDriver | None = None
     try:
+        if sensors:
+            transport, driver = _start_sensors(fleet, settings, sensors, args)
         _print_table(fleet, settings.flavour.value, args.speed)
         fleet.run(stop)
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
         fleet.close()
+        if driver is not None:
+            driver.close()
+            print(f"simulated sensors: {driver.counts()}")
+        if transport is not None:
+            transport.close()
     dropped = sum(sum(e.drops.values()) for e in fleet.endpoints)
     wall = time.monotonic() - started
     print(
@@ -97,6 +124,49 @@ def run(args: argparse.Namespace) -> int:
             f" step duration p50 {1e3 * took[len(took) // 2]:.2f} ms, p99 {1e3 * took[p99]:.2f} ms"
         )
     return 0
+
+
+def _sensor_list(args: argparse.Namespace, problems: list[FieldProblem]) -> list[Sensor]:
+    from infoswarm.errors import FieldProblem as Problem
+
+    if not args.sensors:
+        return []
+    names = [n.strip() for n in args.sensors.split(",")]
+    if len(names) == 1:
+        names *= args.count
+    bad = [n for n in names if n not in ("camera", "lidar")]
+    if bad or len(names) != args.count:
+        problems.append(Problem("--sensors", args.sensors,
+                                f"camera or lidar, one or {args.count} of them"))
+        return []
+    if args.detection_base_port is None or not 1 <= args.detection_base_port <= 65536 - args.count:
+        problems.append(Problem("--detection-base-port", args.detection_base_port,
+                                "required with --sensors; port + count must fit in 1..65535"))
+    if not args.zenoh_connect:
+        problems.append(Problem("--zenoh-connect", args.zenoh_connect,
+                                "required with --sensors (the target's truth comes from there)"))
+    return [Sensor(n) for n in names]
+
+
+def _start_sensors(
+    fleet: MockFleet, settings: MockSettings, sensors: list[Sensor], args: argparse.Namespace
+) -> tuple[Transport, SensorDriver]:
+    from protocol.keys import MissionKeys
+    from protocol.transport import Transport, ZenohMode, ZenohSettings
+    from sim_bridge.sensing.driver import Assignment, attach
+
+    zenoh = ZenohSettings(mode=ZenohMode.CLIENT, connect=(args.zenoh_connect,))
+    transport = Transport.open(zenoh, MissionKeys(args.mission), None)
+    try:
+        assignments = [Assignment(i, s, args.detection_base_port + i)
+                       for i, s in enumerate(sensors)]
+        driver, _ = attach(fleet, assignments, settings.sensing, transport)
+    except BaseException:
+        transport.close()
+        raise
+    print(f"simulated sensors: {', '.join(s.value for s in sensors)}; detections to "
+          f"127.0.0.1:{args.detection_base_port}+i; truth from {args.zenoh_connect}")
+    return transport, driver
 
 
 def _print_table(fleet: MockFleet, flavour: str, speed: float) -> None:

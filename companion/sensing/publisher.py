@@ -25,6 +25,9 @@ from collections.abc import Callable
 
 from pydantic import ValidationError
 
+from companion.frames import yaw_ned_to_enu
+from companion.inputs import OwnState
+from companion.link.base import Telemetry
 from companion.sensing.pose import Pose, PoseHistory, PoseMiss
 from companion.sensing.source import DetectionSource, SensedMeasurement
 from infoswarm.domain.detection import Detection, SensorPose
@@ -66,6 +69,20 @@ class DetectionPublisher:
         self.max_ahead_s = max_ahead_s
         self._pending: deque[SensedMeasurement] = deque(maxlen=max_pending)
         self._counts: Counter[str] = Counter()
+
+    def on_tick(self, wall: float, now: float, tel: Telemetry, own: OwnState | None) -> None:
+        """The daemon's hook: one control tick at wall time ``wall`` (monotonic ``now``).
+
+        The pose of a fix is its position and the heading of the same GLOBAL_POSITION_INT
+        (its ``hdg``, 0.01 deg): ATTITUDE comes at a lower rate (10 Hz, the control law
+        needs no more), so its yaw can be 100 ms older than the position, which at 0.5
+        rad/s is 70 px of a camera. Without a heading in the fix, ATTITUDE's yaw is used."""
+        if own is None or tel.fix is None:
+            self.tick(wall, None)
+            return
+        heading = tel.fix.heading_ned
+        yaw = yaw_ned_to_enu(heading) if heading is not None else own.yaw
+        self.tick(wall, (wall - (now - own.fix_at), own.position, yaw))
 
     def tick(self, wall: float, fix: tuple[float, Vec3, float] | None) -> None:
         """One control tick at wall time ``wall``; ``fix`` the newest own fix as (wall time

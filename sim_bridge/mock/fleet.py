@@ -224,6 +224,8 @@ class MockFleet:
         self._clock = signing_clock or (lambda: signing_timestamp(time.time()))
         self._homes = np.array([[h.lat, h.lon, h.alt] for h in self.homes])
         self._stop = threading.Event()
+        # called after every physics step, under the lock (e.g. the simulated sensors)
+        self.step_hooks: list[Callable[[], None]] = []
         self._thread: threading.Thread | None = None
         self._error: BaseException | None = None
         seeds = np.random.SeedSequence(seed).spawn(count)
@@ -367,6 +369,8 @@ class MockFleet:
         for e in self.endpoints:
             e.pump(self.time)
             e.send_telemetry(self.time)
+        for hook in self.step_hooks:
+            hook()
 
     def _update_geodetic(self) -> None:
         estimated = np.array([v.estimated_position for v in self.vehicles])

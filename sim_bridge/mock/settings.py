@@ -13,6 +13,7 @@ from enum import StrEnum
 from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from sim_bridge.mock.modes import Flavour
+from sim_bridge.sensing.settings import SensingSettings
 
 
 class _Model(BaseModel):
@@ -181,6 +182,10 @@ class MockSettings(_Model):
     )
     home_alt_step_m: float = Field(
         0.5, ge=-100.0, le=100.0, description="m, ground height step from one home to the next"
+    )
+    sensing: SensingSettings = Field(
+        SensingSettings(),
+        description="the simulated sensors, when vehicles carry them (infoswarm mock --sensors)",
     )
 
     @field_validator("host")

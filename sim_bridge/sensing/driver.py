@@ -1,0 +1,183 @@
+"""The simulated sensors in the mock vehicle process: truth in, UDP JSON detections out.
+
+Hosted by the mock fleet's loop (:meth:`SensorDriver.tick`, a hook the fleet calls on each
+physics step, under its lock): for every vehicle with a sensor whose exposure is due, it
+takes the vehicle's TRUE pose (the mock's truth, no GPS error) and the target's truth
+(``<p>/sim/truth`` from :mod:`sim_bridge.target_truth`, extrapolated with its velocity to
+the exposure time), measures with :class:`~sim_bridge.sensing.model.SimulatedSensor`, and
+sends each measurement as a :class:`~companion.sensing.datagram.DetectorDatagram` to that
+vehicle's companion on ``127.0.0.1:<port>``: the local detector interface a real detector
+uses, so a companion cannot tell the simulated sensor from a real one.
+
+The exposure is stamped with the wall clock at the step (the time the vehicle's telemetry
+of that step is sent, so the companion's pose history brackets it).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import socket
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+import pymap3d
+
+from companion.sensing.datagram import DetectorDatagram
+from infoswarm.domain.plan import Sensor
+from protocol.channels import LatestValue
+from protocol.messages import TargetEstimate
+from protocol.receive import Received
+from protocol.transport import Subscription, Transport
+from sim_bridge.mock.fleet import MockFleet
+from sim_bridge.mock.vehicle import Vehicle
+from sim_bridge.sensing.model import ExposureClock, SimulatedSensor
+from sim_bridge.sensing.settings import SensingSettings
+
+log = logging.getLogger(__name__)
+
+Array = npt.NDArray[np.float64]
+LOCALHOST = "127.0.0.1"
+
+
+@dataclass(frozen=True)
+class Assignment:
+    """Vehicle ``index`` carries ``sensor`` and sends its detections to ``port``."""
+
+    index: int
+    sensor: Sensor
+    port: int
+
+
+@dataclass
+class _Carried:
+    assignment: Assignment
+    sensor: SimulatedSensor
+    clock: ExposureClock | None = None
+
+
+class SensorDriver:
+    """Every vehicle's simulated sensor, stepped by the fleet (one thread: the fleet's loop)."""
+
+    def __init__(
+        self,
+        vehicles: Sequence[Vehicle],
+        assignments: Sequence[Assignment],
+        settings: SensingSettings,
+        truth: Callable[[], TargetEstimate | None],
+        *,
+        wall: Callable[[], float] = time.time,
+        host: str = LOCALHOST,
+    ) -> None:
+        self.vehicles = vehicles
+        self.settings = settings
+        self._truth = truth
+        self._wall = wall
+        self._host = host
+        seeds = np.random.SeedSequence(settings.model.seed).spawn(len(vehicles))
+        self._carried = [
+            _Carried(a, SimulatedSensor(a.sensor, settings.model, settings.camera,
+                                        settings.lidar, np.random.default_rng(seeds[a.index])))
+            for a in assignments
+        ]
+        o = settings.origin
+        self._origin = (o.lat_deg, o.lon_deg, o.alt_m)
+        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._sock.setblocking(False)
+        self.sent = 0
+        self.send_errors = 0
+        self.no_target_ticks = 0
+
+    def sensor(self, index: int) -> SimulatedSensor | None:
+        for c in self._carried:
+            if c.assignment.index == index:
+                return c.sensor
+        return None
+
+    def target_at(self, t: float) -> Array | None:
+        """The target's truth extrapolated to ``t``; None without a fresh one."""
+        truth = self._truth()
+        if truth is None or abs(t - truth.stamp) > self.settings.truth_max_age_s:
+            return None
+        dt = t - truth.stamp
+        return np.asarray(truth.position) + dt * np.asarray(truth.velocity)
+
+    def true_pose(self, vehicle: Vehicle) -> tuple[Array, float]:
+        """The vehicle's true position in the mission's ENU frame and its true ENU yaw."""
+        h = vehicle.home
+        n, e, d = (float(x) for x in vehicle.position)
+        lat, lon, alt = pymap3d.ned2geodetic(n, e, d, h.lat, h.lon, h.alt)
+        x, y, z = pymap3d.geodetic2enu(lat, lon, alt, *self._origin)
+        yaw = math.pi / 2 - vehicle.yaw
+        return np.array([x, y, z], dtype=np.float64), (yaw + math.pi) % (2 * math.pi) - math.pi
+
+    def tick(self) -> None:
+        now = self._wall()
+        target: Array | None = None
+        looked = False
+        for c in self._carried:
+            if c.clock is None:
+                c.clock = ExposureClock(self.settings.model.rate_hz(c.assignment.sensor), now)
+            if not c.clock.due(now):
+                continue
+            if not looked:
+                target, looked = self.target_at(now), True
+                if target is None:
+                    self.no_target_ticks += 1
+            position, yaw = self.true_pose(self.vehicles[c.assignment.index])
+            for m in c.sensor.expose(target, position, yaw):
+                self._send(DetectorDatagram(v=1, exposure_unix=now, measurement=m),
+                           c.assignment.port)
+
+    def _send(self, datagram: DetectorDatagram, port: int) -> None:
+        try:
+            self._sock.sendto(datagram.model_dump_json().encode(), (self._host, port))
+            self.sent += 1
+        except OSError as exc:  # a full buffer, a companion not listening (ECONNREFUSED)
+            self.send_errors += 1
+            if self.send_errors == 1:
+                log.warning("simulated detection not sent to port %d: %s (counted)", port, exc)
+
+    def counts(self) -> dict[str, int]:
+        out = {"sent": self.sent, "send_errors": self.send_errors,
+               "no_target_ticks": self.no_target_ticks}
+        for c in self._carried:
+            for k, v in c.sensor.counts.items():
+                out[f"{c.assignment.index}.{k}"] = v
+        return out
+
+    def close(self) -> None:
+        self._sock.close()
+
+
+class TruthFeed:
+    """The newest target truth on ``<p>/sim/truth``, as the driver's ``truth`` callable."""
+
+    def __init__(self, transport: Transport) -> None:
+        self._newest: LatestValue[Received[TargetEstimate]] = LatestValue()
+        self._sub: Subscription[TargetEstimate] = transport.subscribe(
+            transport.keys.sim_truth, TargetEstimate, self._newest.put
+        )
+
+    def __call__(self) -> TargetEstimate | None:
+        got = self._newest.get()
+        return None if got is None else got.body
+
+    def close(self) -> None:
+        self._sub.close()
+
+
+def attach(
+    fleet: MockFleet, assignments: Sequence[Assignment], settings: SensingSettings,
+    transport: Transport,
+) -> tuple[SensorDriver, TruthFeed]:
+    """Sensors on ``fleet``'s vehicles, stepped by its loop, the truth from ``transport``
+    (close both after the fleet)."""
+    feed = TruthFeed(transport)
+    driver = SensorDriver(fleet.vehicles, assignments, settings, feed)
+    with fleet.lock:
+        fleet.step_hooks.append(driver.tick)
+    return driver, feed
