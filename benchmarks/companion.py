@@ -13,12 +13,19 @@ loopback), the target at 20 Hz. Per run of ``--seconds`` it measures:
 Targets: latency p99 <= 5 ms; CPU <= 5 % of one core. Run::
 
     .venv/bin/python benchmarks/companion.py [--runs 3] [--seconds 10]
+
+With ``--detections`` every run is a pair, interleaved: the companion without a detector,
+then with detections on (``[companion.detections]``) and a local detector (this process)
+sending it 30 camera datagrams a second on its UDP port; it prints both and the
+difference (the cost of the sensor seam: receive, parse, judge, pose, publish).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import socket
 import statistics
 import subprocess
 import sys
@@ -85,18 +92,47 @@ def neighbours(network: Network, stop: threading.Event, count: int) -> threading
     return thread
 
 
-def one_run(seconds: float, count: int = NEIGHBOURS) -> tuple[float, float, float]:
-    """(latency p50 ms, latency p99 ms, CPU %) of one companion flying with ``count``
-    neighbours (the plan has 6 slots; with fewer neighbours the others are stale)."""
+def detector(port: int, stop: threading.Event, rate_hz: float = 30.0) -> threading.Thread:
+    """A local detector: camera datagrams at ``rate_hz`` to 127.0.0.1:``port``, each
+    exposed 5 ms before it is sent (as a detector's processing would)."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+
+    def loop() -> None:
+        next_at = time.monotonic()
+        k = 0
+        while not stop.is_set():
+            k += 1
+            datagram = {"v": 1, "exposure_unix": time.time() - 0.005, "measurement": {
+                "kind": "camera", "u_px": 600.0 + k % 50, "v_px": 350.0,
+                "covariance": [[6.0, 0.0], [0.0, 6.0]]}}
+            sock.sendto(json.dumps(datagram).encode(), ("127.0.0.1", port))
+            next_at += 1.0 / rate_hz
+            stop.wait(max(0.0, next_at - time.monotonic()))
+        sock.close()
+
+    thread = threading.Thread(target=loop, name="detector", daemon=True)
+    thread.start()
+    return thread
+
+
+def one_run(
+    seconds: float, count: int = NEIGHBOURS, detections: bool = False
+) -> tuple[float, float, float, int]:
+    """(latency p50 ms, latency p99 ms, CPU %, detections published) of one companion
+    flying with ``count`` neighbours (the plan has 6 slots; with fewer neighbours the
+    others are stale), with a local detector at 30 Hz if ``detections``."""
     network = Network()
     fleet = MockFleet.start(count=1, base_port=free_port_block(1))
     stop = threading.Event()
+    detection_port = free_port_block(1)
     with tempfile.TemporaryDirectory() as tmp:
         cfg = Path(tmp) / "companion.toml"
         cfg.write_text(
             "[companion]\nmission = \"ctest\"\n[companion.zenoh]\nmode = \"client\"\n"
             f"connect = [\"{network.net.endpoint}\"]\n[companion.origin]\n"
             f"lat_deg = {ORIGIN.lat_deg}\nlon_deg = {ORIGIN.lon_deg}\nalt_m = {ORIGIN.alt_m}\n"
+            + (f"[companion.detections]\nenabled = true\nudp_port = {detection_port}\n"
+               if detections else "")
         )
         log = (Path(tmp) / "companion.log").open("wb")
         proc = subprocess.Popen(
@@ -117,7 +153,10 @@ def one_run(seconds: float, count: int = NEIGHBOURS) -> tuple[float, float, floa
                      and s.lifecycle is Lifecycle.ARMED, 5.0)
             ack = ground.command(CommandKind.START_FORMATION, 0)
             assert ack.result is AckResult.ACCEPTED, ack
+            if detections:
+                detector(detection_port, stop)
             time.sleep(2.0)  # the formation under way, the latency window refilled
+            published0 = _published(ground.status(0))
             cpu0, t0 = cpu_seconds(proc.pid), time.monotonic()
             threads0 = thread_cpu(proc.pid)
             time.sleep(seconds)
@@ -134,7 +173,11 @@ def one_run(seconds: float, count: int = NEIGHBOURS) -> tuple[float, float, floa
                 assert status.failsafe.value == "none", status.failsafe
             p50 = status.counters["latency_p50_us"] / 1000.0
             p99 = status.counters["latency_p99_us"] / 1000.0
-            return p50, p99, cpu
+            if detections:
+                bad = {k: v for k, v in status.counters.items()
+                       if k.startswith("detections.dropped.")}
+                assert not bad, bad
+            return p50, p99, cpu, _published(status) - published0
         finally:
             stop.set()
             proc.terminate()
@@ -144,14 +187,42 @@ def one_run(seconds: float, count: int = NEIGHBOURS) -> tuple[float, float, floa
             fleet.close()
 
 
+def _published(status: object) -> int:
+    counters = getattr(status, "counters", {})
+    return int(counters.get("detections.published", 0))
+
+
+def compare_detections(runs: int, seconds: float, count: int) -> int:
+    """Pairs of runs, off then on, interleaved; medians and the median difference."""
+    pairs = []
+    for k in range(1, runs + 1):
+        off, on = one_run(seconds, count), one_run(seconds, count, detections=True)
+        pairs.append((off, on))
+        print(f"pair {k}: off CPU {off[2]:.2f} %, p99 {off[1]:.3f} ms | on CPU {on[2]:.2f} %, "
+              f"p99 {on[1]:.3f} ms, {on[3] / seconds:.1f} detections/s published")
+    med = statistics.median
+    print(f"\ncompanion at 50 Hz with {count} neighbours, detections off vs on (30 Hz camera), "
+          f"median of {runs} interleaved pairs of {seconds:.0f} s")
+    print(f"  CPU off {med(p[0][2] for p in pairs):.2f} %, on {med(p[1][2] for p in pairs):.2f} %"
+          f" of one core; difference (median of pairs) "
+          f"{med(p[1][2] - p[0][2] for p in pairs):+.2f} points")
+    print(f"  latency p99 off {med(p[0][1] for p in pairs):.3f} ms, "
+          f"on {med(p[1][1] for p in pairs):.3f} ms (target <= 5 ms)")
+    return 0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--runs", type=int, default=3)
     parser.add_argument("--seconds", type=float, default=10.0)
     parser.add_argument("--neighbours", type=int, default=NEIGHBOURS, choices=range(6))
+    parser.add_argument("--detections", action="store_true",
+                        help="compare detections off and on (interleaved pairs)")
     args = parser.parse_args()
+    if args.detections:
+        return compare_detections(args.runs, args.seconds, args.neighbours)
     runs = [one_run(args.seconds, args.neighbours) for _ in range(args.runs)]
-    for k, (p50, p99, cpu) in enumerate(runs, 1):
+    for k, (p50, p99, cpu, _) in enumerate(runs, 1):
         print(f"run {k}: latency p50 {p50:.3f} ms, p99 {p99:.3f} ms; CPU {cpu:.2f} % of a core")
     p50 = statistics.median(r[0] for r in runs)
     p99 = statistics.median(r[1] for r in runs)

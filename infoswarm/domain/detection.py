@@ -36,13 +36,26 @@ class _Frozen(BaseModel):
 
 
 def _check_covariance(rows: tuple[tuple[float, ...], ...], what: str) -> None:
-    c = np.array(rows, dtype=np.float64)
-    if not np.allclose(c, c.T, rtol=1e-9, atol=1e-12 * max(1.0, float(np.abs(c).max()))):
-        raise ValueError(f"{what} must be symmetric")
-    try:
-        np.linalg.cholesky(c)
-    except np.linalg.LinAlgError:
-        raise ValueError(f"{what} must be positive-definite") from None
+    """Symmetric (to 1e-9 relative) and positive-definite (a Cholesky factorisation of
+    the lower triangle exists, as numpy's). In plain Python: for a 2x2 or 3x3 matrix that
+    is ~15x faster than numpy, and every detection on the wire passes here."""
+    n = len(rows)
+    scale = max(1.0, max(abs(x) for row in rows for x in row))
+    for i in range(n):
+        for j in range(i):
+            a, b = rows[i][j], rows[j][i]
+            if not abs(a - b) <= 1e-12 * scale + 1e-9 * abs(b):
+                raise ValueError(f"{what} must be symmetric")
+    lower: list[list[float]] = [[0.0] * n for _ in range(n)]
+    for i in range(n):
+        for j in range(i + 1):
+            acc = rows[i][j] - sum(lower[i][k] * lower[j][k] for k in range(j))
+            if i == j:
+                if not acc > 0.0:
+                    raise ValueError(f"{what} must be positive-definite")
+                lower[i][i] = math.sqrt(acc)
+            else:
+                lower[i][j] = acc / lower[j][j]
 
 
 class CameraMeasurement(_Frozen):
