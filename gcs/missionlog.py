@@ -33,6 +33,8 @@ class LogKind(StrEnum):
     ACK = "ack"
     EVENT = "event"  # a mission phase change
     NOTICE = "notice"  # something the operator should know (a UAV lost, a late ack)
+    DETECTION = "detection"  # one UAV's measurement of the target, as the ground received it
+    TRACK = "track"  # the fused track: stamp, position, velocity, position covariance, status
     SUMMARY = "summary"
 
 

@@ -1,0 +1,169 @@
+"""How well the swarm's own sensors tracked the target, from the mission log alone (pure).
+
+The ground service logs every detection it fused (``detection``), its track at the publish
+rate with the position covariance (``track``) and, in simulation, the target's truth
+(``truth``). Over the ``track`` phase (spec "The perception loop", "Figures"):
+
+- position RMSE ``sqrt(mean |p_est - p_true|^2)`` (3D, m), the truth interpolated linearly to
+  each estimate's stamp;
+- NEES ``e^T P^-1 e`` on the position, averaged over time, with its 95% interval. The
+  estimates come at 20 Hz and their errors are correlated over the filter's memory, so the
+  interval is that of a chi-square mean over the *effective* number of independent samples,
+  ``n_eff = n / tau`` with ``tau`` the integrated autocorrelation time of the NEES series
+  (summed over lags until the autocorrelation first falls below zero); with independent
+  samples ``tau = 1`` and this is the textbook interval;
+- per UAV: the fraction of the phase in which it saw the target (the share of
+  ``SEEN_BIN_S`` bins holding at least one of its detections) and its detections per second;
+- the track's losses (a ``track`` record whose status is ``lost``).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import defaultdict
+from collections.abc import Iterable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from scipy.stats import chi2
+
+from gcs.missionlog import LogKind, LogRecord
+
+Array = npt.NDArray[np.float64]
+SEEN_BIN_S = 0.2
+"""A UAV saw the target in a bin of this length if one of its detections falls in it (the
+LiDAR's 10 Hz period twice: a UAV that sees at its rate fills every bin)."""
+
+
+@dataclass
+class UavPerception:
+    seen_fraction: float
+    detections_per_s: float
+    detections: int
+
+
+@dataclass
+class PerceptionFigures:
+    estimates: int = 0
+    rmse_m: float | None = None
+    predicted_sigma_m: float | None = None
+    rmse_over_predicted: float | None = None
+    nees_mean: float | None = None
+    nees_interval: tuple[float, float] | None = None
+    nees_n_eff: float | None = None
+    nees_consistent: bool | None = None
+    track_losses: int = 0
+    uavs: dict[int, UavPerception] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def nees_interval(n_eff: float, dim: int = 3, level: float = 0.95) -> tuple[float, float]:
+    """Interval of the mean of ``n_eff`` independent chi-square(dim) draws."""
+    dof = dim * n_eff
+    a = (1.0 - level) / 2.0
+    return float(chi2.ppf(a, dof) / n_eff), float(chi2.ppf(1.0 - a, dof) / n_eff)
+
+
+def integrated_autocorrelation(x: Array) -> float:
+    """``1 + 2 sum_k rho_k`` over lags until ``rho_k`` first drops below zero (>= 1)."""
+    n = x.size
+    if n < 4:
+        return 1.0
+    d = x - x.mean()
+    var = float(d @ d)
+    if var <= 0.0:
+        return 1.0
+    spec = np.fft.rfft(d, 2 * n)
+    acf = np.fft.irfft(spec * np.conj(spec))[:n] / var
+    tau = 1.0
+    for k in range(1, n):
+        if acf[k] < 0.0:
+            break
+        tau += 2.0 * float(acf[k])
+    return max(1.0, tau)
+
+
+def _interp_truth(truth: list[tuple[float, Array]], t: Array) -> tuple[Array, Array]:
+    """Truth at times ``t`` (linear), and a mask of the times inside the truth's span."""
+    ts = np.array([x[0] for x in truth])
+    ps = np.array([x[1] for x in truth])
+    inside = (t >= ts[0]) & (t <= ts[-1])
+    out = np.stack([np.interp(t, ts, ps[:, k]) for k in range(3)], axis=-1)
+    return out, inside
+
+
+def perception_figures(records: Iterable[LogRecord]) -> PerceptionFigures:
+    tracks: list[tuple[float, Array, Array, str]] = []
+    truth: list[tuple[float, Array]] = []
+    detections: dict[int, list[float]] = defaultdict(list)
+    phases: list[tuple[float, str]] = []
+    predicted: float | None = None
+    for rec in records:
+        b = rec.body
+        if rec.kind is LogKind.TRACK:
+            tracks.append((float(b["stamp"]), np.asarray(b["position"], dtype=float),
+                           np.asarray(b["position_covariance"], dtype=float), str(b["status"])))
+        elif rec.kind is LogKind.TRUTH:
+            truth.append((float(b["stamp"]), np.asarray(b["position"], dtype=float)))
+        elif rec.kind is LogKind.DETECTION:
+            detections[int(b["uav_id"])].append(float(b["exposure_unix"]))
+        elif rec.kind is LogKind.EVENT:
+            phases.append((rec.t, str(b["phase"])))
+        elif rec.kind is LogKind.PLAN:
+            figs = b.get("plan", b).get("figures", {})
+            predicted = figs.get("predicted_sigma_m", predicted)
+    out = PerceptionFigures(predicted_sigma_m=predicted)
+    window = _phase_window(phases, "track")
+    if window is None:
+        return out
+    t0, t1 = window
+    out.track_losses = sum(
+        1 for (t, _, _, s), prev in zip(tracks[1:], tracks, strict=False)
+        if t0 <= t < t1 and s == "lost" and prev[3] != "lost"
+    )
+    _per_uav(out, detections, t0, min(t1, max((x[0] for x in tracks), default=t0)))
+    est = [x for x in tracks if t0 <= x[0] < t1 and x[3] == "tracking"]
+    if not est or len(truth) < 2:
+        return out
+    truth.sort(key=lambda x: x[0])
+    stamps = np.array([x[0] for x in est])
+    p_true, inside = _interp_truth(truth, stamps)
+    if not inside.any():
+        return out
+    e = np.array([x[1] for x in est])[inside] - p_true[inside]
+    covs = np.array([x[2] for x in est])[inside]
+    out.estimates = int(inside.sum())
+    out.rmse_m = float(math.sqrt(np.mean(np.sum(e**2, axis=1))))
+    nees = np.einsum("ni,ni->n", e, np.linalg.solve(covs, e[..., None])[..., 0])
+    out.nees_mean = float(nees.mean())
+    out.nees_n_eff = float(nees.size / integrated_autocorrelation(nees))
+    out.nees_interval = nees_interval(out.nees_n_eff)
+    out.nees_consistent = out.nees_interval[0] <= out.nees_mean <= out.nees_interval[1]
+    if predicted:
+        out.rmse_over_predicted = out.rmse_m / predicted
+    return out
+
+
+def _phase_window(phases: list[tuple[float, str]], name: str) -> tuple[float, float] | None:
+    for k, (t, phase) in enumerate(phases):
+        if phase == name:
+            return t, phases[k + 1][0] if k + 1 < len(phases) else math.inf
+    return None
+
+
+def _per_uav(out: PerceptionFigures, detections: dict[int, list[float]], t0: float,
+             t1: float) -> None:
+    span = t1 - t0
+    if span <= 0:
+        return
+    bins = max(1, math.floor(span / SEEN_BIN_S))
+    for uid, stamps in sorted(detections.items()):
+        inside = [t for t in stamps if t0 <= t < t0 + bins * SEEN_BIN_S]
+        filled = {math.floor((t - t0) / SEEN_BIN_S) for t in inside}
+        out.uavs[uid] = UavPerception(seen_fraction=len(filled) / bins,
+                                      detections_per_s=len(inside) / span,
+                                      detections=len(inside))

@@ -1,0 +1,99 @@
+"""Tracking figures from a synthetic log with known errors: RMSE, NEES and its interval."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+
+from gcs.missionlog import LogKind, LogRecord
+from gcs.perception_summary import (
+    integrated_autocorrelation,
+    nees_interval,
+    perception_figures,
+)
+
+T0 = 1_765_000_000.0
+
+
+def flight(errors: np.ndarray, cov: np.ndarray, predicted: float | None = 0.01,
+           detections: dict[int, list[float]] | None = None) -> list[LogRecord]:
+    """A target moving at 0.5 m/s east; estimates at 20 Hz with the given errors."""
+    recs = [LogRecord(T0, LogKind.PLAN, {"plan": {"figures": {"predicted_sigma_m": predicted}}}),
+            LogRecord(T0, LogKind.EVENT, {"phase": "track", "reason": ""})]
+    n = len(errors)
+    for k in range(0, n + 20, 2):  # truth at 10 Hz, beyond the last estimate
+        t = T0 + 0.05 * k
+        recs.append(LogRecord(t, LogKind.TRUTH, {"stamp": t, "position": [0.5 * (t - T0), 0, 0]}))
+    for k in range(n):
+        t = T0 + 0.05 * k + 0.025  # between truth samples: interpolation is exercised
+        body: dict[str, Any] = {"stamp": t, "position": list(np.array([0.5 * (t - T0), 0, 0])
+                                                           + errors[k]),
+                                "position_covariance": cov.tolist(), "status": "tracking"}
+        recs.append(LogRecord(t, LogKind.TRACK, body))
+    for uid, stamps in (detections or {}).items():
+        recs += [LogRecord(t, LogKind.DETECTION, {"uav_id": uid, "exposure_unix": t})
+                 for t in stamps]
+    recs.append(LogRecord(T0 + 0.05 * n + 0.5, LogKind.EVENT, {"phase": "land", "reason": ""}))
+    recs.sort(key=lambda r: r.t)
+    return recs
+
+
+def test_independent_errors_are_consistent_and_give_their_rmse() -> None:
+    rng = np.random.default_rng(3)
+    cov = np.diag([1e-4, 4e-4, 9e-4])
+    e = rng.multivariate_normal(np.zeros(3), cov, 4000)
+    f = perception_figures(flight(e, cov))
+    assert f.rmse_m == pytest.approx(math.sqrt(np.trace(cov)), rel=0.03)
+    assert f.nees_mean == pytest.approx(3.0, rel=0.05)
+    assert f.nees_consistent is True
+    assert f.nees_n_eff == pytest.approx(4000, rel=0.1)
+    assert f.rmse_over_predicted == pytest.approx(f.rmse_m / 0.01)
+
+
+def test_an_overconfident_filter_is_not_consistent() -> None:
+    rng = np.random.default_rng(4)
+    cov = np.eye(3) * 1e-4
+    e = rng.multivariate_normal(np.zeros(3), 4 * cov, 2000)  # errors twice the claimed sigma
+    f = perception_figures(flight(e, cov))
+    assert f.nees_mean == pytest.approx(12.0, rel=0.1)
+    assert f.nees_consistent is False
+
+
+def test_correlated_errors_widen_the_interval() -> None:
+    rng = np.random.default_rng(5)
+    cov = np.eye(3) * 1e-4
+    a, n = 0.95, 4000
+    e = np.zeros((n, 3))
+    e[0] = rng.multivariate_normal(np.zeros(3), cov)
+    for k in range(1, n):  # AR(1) with the same stationary covariance
+        e[k] = a * e[k - 1] + math.sqrt(1 - a * a) * rng.multivariate_normal(np.zeros(3), cov)
+    f = perception_figures(flight(e, cov))
+    assert f.nees_n_eff is not None and f.nees_n_eff < n / 10
+    lo, hi = nees_interval(n)
+    assert f.nees_interval is not None
+    assert f.nees_interval[0] < lo and f.nees_interval[1] > hi
+
+
+def test_integrated_autocorrelation_of_white_noise_is_one() -> None:
+    x = np.random.default_rng(6).normal(size=5000)
+    assert integrated_autocorrelation(x) == pytest.approx(1.0, abs=0.15)
+
+
+def test_per_uav_seen_fraction_and_rate() -> None:
+    cov = np.eye(3) * 1e-4
+    e = np.zeros((200, 3))  # 10 s of estimates
+    steady = [T0 + k / 30 for k in range(300)]  # 30 Hz for the whole 10 s
+    half = [t for t in steady if t < T0 + 5.0]  # sees only the first half
+    f = perception_figures(flight(e, cov, detections={1: steady, 2: half}))
+    assert f.uavs[1].seen_fraction == pytest.approx(1.0, abs=0.03)
+    assert f.uavs[2].seen_fraction == pytest.approx(0.5, abs=0.03)
+    assert f.uavs[1].detections_per_s == pytest.approx(30.0, rel=0.03)
+    assert f.rmse_m == pytest.approx(0.0, abs=1e-12)
+
+
+def test_no_track_phase_gives_no_figures() -> None:
+    f = perception_figures([LogRecord(T0, LogKind.EVENT, {"phase": "plan", "reason": ""})])
+    assert f.rmse_m is None and f.nees_mean is None
