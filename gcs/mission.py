@@ -23,6 +23,7 @@ from enum import StrEnum
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from gcs.fleet_change import FleetChangeSettings, FleetChangeWatch, Presence
 from protocol.messages import CommandKind, Lifecycle
 
 
@@ -74,6 +75,7 @@ class MissionSettings(BaseModel):
     rejoin_interval_s: float = Field(
         default=2.0, gt=0.0, description="how often a UAV that came back is told to rejoin"
     )
+    replan: FleetChangeSettings = FleetChangeSettings()
 
     @model_validator(mode="after")
     def _min_le_expected(self) -> MissionSettings:
@@ -106,13 +108,22 @@ class MakePlan:
 
 
 @dataclass(frozen=True)
+class Replan:
+    """The fleet in flight changed: plan again for these UAVs, keep flying the old plan
+    until the new one is published; then call ``replan_ready`` (or ``replan_failed``)."""
+
+    uav_ids: tuple[int, ...]
+    reason: str
+
+
+@dataclass(frozen=True)
 class SendCommand:
     kind: CommandKind
     uav_id: int | None = None  # None: every UAV (cmd/all)
     altitude_m: float | None = None
 
 
-Intent = MakePlan | SendCommand
+Intent = MakePlan | Replan | SendCommand
 
 
 @dataclass(frozen=True)
@@ -138,8 +149,13 @@ class MissionMachine:
     _lost: set[int] = field(default_factory=set)
     _rejoin_sent: dict[int, float] = field(default_factory=dict)
     _armed_reported: bool = False
+    members: tuple[int, ...] = ()  # every UAV the mission took off with
+    _tracked_s: float = 0.0  # tracking time before a re-plan sent the swarm back to formation
+    _replanning: bool = False
+    _fleet_change: FleetChangeWatch = field(init=False)
 
     def __post_init__(self) -> None:
+        self._fleet_change = FleetChangeWatch(self.settings.replan)
         self.since = self.started
         self.events.append(Event(self.started, self.phase, "mission started"))
 
@@ -211,13 +227,30 @@ class MissionMachine:
         """The service planned and assigned slots to ``uav_ids``: arm them."""
         if self.phase is not Phase.PLAN:
             return []
-        self.uav_ids = tuple(sorted(uav_ids))
+        self.uav_ids = self.members = tuple(sorted(uav_ids))
         self._go(now, Phase.ARM, f"plan published for UAVs {list(self.uav_ids)}")
         return [SendCommand(CommandKind.ARM, u) for u in self.uav_ids]
 
     def plan_failed(self, now: float, reason: str) -> list[Intent]:
         self.failure = reason
         self._go(now, Phase.FAILED, f"planning failed: {reason}")
+        return []
+
+    def replan_ready(self, now: float, uav_ids: tuple[int, ...], reason: str) -> list[Intent]:
+        """The re-plan of a changed fleet is published: every UAV of it flies its new slot."""
+        self._replanning = False
+        if self.phase not in (Phase.FORMATION, Phase.TRACK):
+            return []  # the operator or the clock moved on meanwhile: the new plan waits
+        if self.phase is Phase.TRACK:
+            self._tracked_s += now - self.since
+        self.uav_ids = tuple(sorted(uav_ids))
+        self.converged = False
+        self._go(now, Phase.FORMATION, f"re-planned for UAVs {list(self.uav_ids)} ({reason})")
+        return self._start_formation(now)
+
+    def replan_failed(self, now: float, reason: str) -> list[Intent]:
+        self._replanning = False
+        self._notice(now, f"re-planning failed, the formation flies on: {reason}")
         return []
 
     # ---- time passes -------------------------------------------------------------------
@@ -264,6 +297,13 @@ class MissionMachine:
                 return self._fail(now, "not every UAV reached take-off altitude in time")
             return []
         if self.phase in (Phase.FORMATION, Phase.TRACK):
+            change = self._fleet_change.wanted(now, frozenset(self.uav_ids),
+                                               frozenset(self.members), {
+                u: Presence(v.online, v.armed and not v.landed) for u, v in fleet.items()
+            })
+            if change is not None and not self._replanning and change[0]:
+                self._replanning = True
+                return [Replan(*change)]
             intents = self._rejoin(now, fleet)
             if self.phase is Phase.FORMATION:
                 errors = [u.slot_error_m for u in ours]
@@ -273,7 +313,7 @@ class MissionMachine:
                              f"{s.formation_tolerance_m} m of its slot")
                 elif self._elapsed(now) >= s.formation_timeout_s:
                     self._go(now, Phase.TRACK, "formation not reached in time; tracking anyway")
-            elif self._elapsed(now) >= s.track_duration_s:
+            elif self._tracked_s + self._elapsed(now) >= s.track_duration_s:
                 self._go(now, Phase.LAND, f"tracked for {s.track_duration_s:.0f} s")
                 return [*intents, SendCommand(CommandKind.LAND)]
             return intents

@@ -32,6 +32,7 @@ from gcs.mission import (
     MissionMachine,
     OperatorWord,
     Phase,
+    Replan,
     SendCommand,
 )
 from gcs.missionlog import LogKind, MissionLog
@@ -264,10 +265,12 @@ class GroundService:
         self._run(self.machine.step(now, views))
         self._flush_events()
 
-    def _run(self, intents: list[MakePlan | SendCommand]) -> None:
+    def _run(self, intents: list[MakePlan | Replan | SendCommand]) -> None:
         for intent in intents:
             if isinstance(intent, MakePlan):
                 self._make_plan(intent.uav_ids)
+            elif isinstance(intent, Replan):
+                self._replan(intent)
             else:
                 self.send(intent.kind, intent.uav_id, intent.altitude_m)
         self._flush_events()
@@ -306,6 +309,24 @@ class GroundService:
         self._run(self.machine.plan_ready(now, tuple(
             s.uav_id for s in plan.slots if s.uav_id is not None
         )))
+
+    def _replan(self, intent: Replan) -> None:
+        """The fleet in flight changed: plan for the UAVs left (Alg. 1 capped by their
+        sensors, then Alg. 2), assign by minimum travel from where they are, publish."""
+        now = self.clock()
+        online = [u for u in self.fleet.online(now) if u.uav_id in intent.uav_ids]
+        est = self.target.estimate(now)
+        try:
+            if est is None:
+                raise InfoswarmError("no target estimate")
+            plan = self._plan_for(online, est, now)
+        except InfoswarmError as exc:
+            self._run(self.machine.replan_failed(now, str(exc)))
+            return
+        self._publish_plan(plan, now)
+        self._run(self.machine.replan_ready(now, tuple(
+            s.uav_id for s in plan.slots if s.uav_id is not None
+        ), intent.reason))
 
     def _plan_for(self, online: list[OnlineUav], est: TrackEstimate, now: float) -> Plan:
         s = self.settings.plan

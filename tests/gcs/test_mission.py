@@ -12,6 +12,7 @@ from gcs.mission import (
     MissionSettings,
     OperatorWord,
     Phase,
+    Replan,
     SendCommand,
     UavView,
 )
@@ -156,3 +157,79 @@ def test_connect_waits_for_uavs_it_can_plan_for() -> None:
     m = MissionMachine(MissionSettings(uavs_expected=2), started=0.0)
     assert m.step(0, fleet(2, plannable=False)) == []
     assert m.step(1, fleet(2)) == [MakePlan((0, 1))]
+
+
+def flying(n: int, **kw: object) -> dict[int, UavView]:
+    base: dict[str, object] = {"armed": True, "landed": False,
+                               "lifecycle": Lifecycle.IN_FORMATION, "slot_error_m": 0.2}
+    base.update(kw)
+    return fleet(n, **base)
+
+
+def test_a_uav_lost_in_flight_is_planned_out_and_back_in_with_hysteresis() -> None:
+    s = MissionSettings(uavs_expected=3, track_duration_s=60.0)
+    m = MissionMachine(s, started=0.0)
+    t = fly_to_track(m)
+    gone = flying(3)
+    gone[1] = replace(gone[1], online=False)
+    assert m.step(t + 0.5, gone) == []  # first seen gone
+    assert m.step(t + 1.0, gone) == []  # 0.5 s: a flapping link does not re-plan
+    assert m.step(t + 1.5, gone) == [Replan((0, 2), "UAV 1 lost")]
+    assert m.step(t + 1.6, gone) == []  # one re-plan at a time
+    go = m.replan_ready(t + 1.7, (0, 2), "UAV 1 lost")
+    assert go == [SendCommand(CommandKind.START_FORMATION, u) for u in (0, 2)]
+    assert m.phase is Phase.FORMATION and m.uav_ids == (0, 2)
+    m.step(t + 5, gone)
+    assert m.phase is Phase.TRACK  # the two left converge
+    back = flying(3)
+    back[1] = replace(back[1], lifecycle=Lifecycle.HOLDING)
+    assert m.step(t + 6, back) == []  # back, but not for long: and it is no longer ours
+    assert m.step(t + 10, back) == []  # 4 s back: not yet (5 s)
+    assert m.step(t + 11.7, back) == [Replan((0, 1, 2), "UAV 1 back")]
+    m.replan_ready(t + 12, (0, 1, 2), "UAV 1 back")
+    assert m.uav_ids == (0, 1, 2)
+
+
+def test_tracking_time_adds_up_across_a_replan() -> None:
+    s = MissionSettings(uavs_expected=2, track_duration_s=30.0)
+    m = MissionMachine(s, started=0.0)
+    t = fly_to_track(m, n=2)
+    gone = flying(2)
+    gone[1] = replace(gone[1], online=False)
+    m.step(t + 10, gone)
+    assert m.step(t + 11, gone) == [Replan((0,), "UAV 1 lost")]
+    m.replan_ready(t + 11, (0,), "UAV 1 lost")
+    m.step(t + 15, gone)  # back in TRACK after 4 s of formation
+    assert m.phase is Phase.TRACK
+    assert m.step(t + 33.9, gone) == []
+    assert m.step(t + 34.1, gone) == [SendCommand(CommandKind.LAND)]  # 11 + 19 s tracked
+
+
+def test_a_replan_that_fails_keeps_the_formation() -> None:
+    s = MissionSettings(uavs_expected=2)
+    m = MissionMachine(s, started=0.0)
+    t = fly_to_track(m, n=2)
+    assert m.replan_failed(t, "no target estimate") == []
+    assert m.phase is Phase.TRACK and "re-planning failed" in m.notices[-1].reason
+
+
+def test_replanning_can_be_turned_off() -> None:
+    s = MissionSettings(uavs_expected=2, replan={"enabled": False})  # type: ignore[arg-type]
+    m = MissionMachine(s, started=0.0)
+    t = fly_to_track(m, n=2)
+    gone = flying(2)
+    gone[1] = replace(gone[1], online=False)
+    m.step(t + 1, gone)
+    assert m.step(t + 30, gone) == []
+
+
+def test_a_flapping_link_never_churns_the_formation() -> None:
+    s = MissionSettings(uavs_expected=3)
+    m = MissionMachine(s, started=0.0)
+    t = fly_to_track(m)
+    up, down = flying(3), flying(3)
+    down[2] = replace(down[2], online=False)
+    for k in range(60):  # 0.4 s down, 0.4 s up, for 24 s
+        intents = m.step(t + 0.2 * k, down if (k // 2) % 2 else up)
+        assert not any(isinstance(i, Replan) for i in intents)
+    assert m.uav_ids == (0, 1, 2)
