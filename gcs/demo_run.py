@@ -14,6 +14,7 @@ from gcs.demo import DemoSettings, DemoStack
 from gcs.mission import Phase
 from gcs.mission_figures import draw_slot_errors, draw_trajectories
 from gcs.missionlog import MissionLog, read_log
+from gcs.perception_summary import perception_verdict
 from gcs.runner import close_out, run_mission, summary_rows, summary_table
 from gcs.service import GroundService
 from gcs.settings import GroundSettings
@@ -60,6 +61,7 @@ def verdict(s: MissionSummary, d_sep: float) -> list[str]:
         reasons.append(f"UAVs {down} were not seen landed and disarmed")
     if s.failsafes_seen:
         reasons.append(f"failsafes: {', '.join(s.failsafes_seen)}")
+    reasons += perception_verdict(s.perception)
     return reasons
 
 

@@ -46,7 +46,8 @@ class UavPerception:
 
 @dataclass
 class PerceptionFigures:
-    estimates: int = 0
+    track_records: int = 0  # the log's track records (0: the swarm's sensors did not track)
+    estimates: int = 0  # of them, those inside the track phase that were tracking
     rmse_m: float | None = None
     predicted_sigma_m: float | None = None
     rmse_over_predicted: float | None = None
@@ -116,7 +117,7 @@ def perception_figures(records: Iterable[LogRecord]) -> PerceptionFigures:
         elif rec.kind is LogKind.PLAN:
             figs = b.get("plan", b).get("figures", {})
             predicted = figs.get("predicted_sigma_m", predicted)
-    out = PerceptionFigures(predicted_sigma_m=predicted)
+    out = PerceptionFigures(predicted_sigma_m=predicted, track_records=len(tracks))
     window = _phase_window(phases, "track")
     if window is None:
         return out
@@ -167,3 +168,50 @@ def _per_uav(out: PerceptionFigures, detections: dict[int, list[float]], t0: flo
         out.uavs[uid] = UavPerception(seen_fraction=len(filled) / bins,
                                       detections_per_s=len(inside) / span,
                                       detections=len(inside))
+
+
+def perception_verdict(f: PerceptionFigures, rmse_factor: float = 1.5) -> list[str]:
+    """What an operator would call a failure of the perception loop (issue 9's targets):
+    no track, a track lost, an RMSE above ``rmse_factor`` times the plan's prediction, an
+    inconsistent filter. Nothing when the log holds no track (another target source)."""
+    if f.track_records == 0:
+        return []
+    if f.estimates == 0:
+        return ["the swarm's sensors never tracked the target during the track phase"]
+    out = []
+    if f.track_losses:
+        out.append(f"the track was lost {f.track_losses} time(s) while tracking")
+    predicted = f.predicted_sigma_m
+    if f.rmse_m is not None and predicted and f.rmse_m > rmse_factor * predicted:
+        out.append(f"target RMSE {f.rmse_m * 100:.1f} cm is over {rmse_factor}x the plan's "
+                   f"predicted {predicted * 100:.1f} cm")
+    if f.nees_consistent is False and f.nees_interval is not None and f.nees_mean is not None:
+        lo, hi = f.nees_interval
+        out.append(f"the filter is inconsistent: mean NEES {f.nees_mean:.2f} outside "
+                   f"[{lo:.2f}, {hi:.2f}]")
+    return out
+
+
+def perception_rows(f: PerceptionFigures) -> list[tuple[str, str]]:
+    """The summary table's rows for the perception loop (none without a track)."""
+    if f.track_records == 0:
+        return []
+
+    def cm(x: float | None) -> str:
+        return "-" if x is None else f"{x * 100:.2f} cm"
+
+    nees = "-"
+    if f.nees_mean is not None and f.nees_interval is not None:
+        lo, hi = f.nees_interval
+        nees = f"{f.nees_mean:.2f} in [{lo:.2f}, {hi:.2f}]" + ("" if f.nees_consistent
+                                                               else " (inconsistent)")
+    rows = [
+        ("target RMSE while tracking / predicted sigma",
+         f"{cm(f.rmse_m)} / {cm(f.predicted_sigma_m)}"
+         + ("" if f.rmse_over_predicted is None else f" ({f.rmse_over_predicted:.2f}x)")),
+        ("mean position NEES (95% interval)", nees),
+        ("track lost while tracking", str(f.track_losses)),
+    ]
+    rows += [(f"UAV {u} saw the target", f"{100 * p.seen_fraction:.0f}% of the time, "
+              f"{p.detections_per_s:.1f} detections/s") for u, p in f.uavs.items()]
+    return rows

@@ -24,6 +24,7 @@ from rich.table import Table
 from gcs.live_view import render
 from gcs.mission import OperatorWord, Phase
 from gcs.missionlog import MissionLog, read_log
+from gcs.perception_summary import perception_rows
 from gcs.service import GroundService
 from gcs.settings import GroundSettings
 from gcs.summary import MissionSummary, summarize
@@ -147,7 +148,7 @@ def summary_rows(s: MissionSummary) -> list[tuple[str, str]]:
         ("landed and disarmed", ", ".join(f"{u}: {'yes' if ok else 'NO'}"
                                            for u, ok in s.landed_disarmed.items()) or "-"),
     ]
-    return rows
+    return rows + perception_rows(s.perception)
 
 
 def summary_table(s: MissionSummary) -> Table:

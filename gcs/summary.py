@@ -30,6 +30,7 @@ import numpy as np
 import numpy.typing as npt
 
 from gcs.missionlog import LogKind, LogRecord
+from gcs.perception_summary import PerceptionFigures, perception_figures
 
 Array = npt.NDArray[np.float64]
 FRAME_S = 0.1  # states are gathered into frames of this length to compare UAVs in time
@@ -142,13 +143,17 @@ class MissionSummary:
     state_interval_p50_ms: float | None = None
     state_interval_p99_ms: float | None = None
     missed_ticks: float | None = None  # fraction of state intervals over 1.5 periods
+    perception: PerceptionFigures = field(default_factory=PerceptionFigures)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
 
 def summarize(records: Iterable[LogRecord], tolerance_m: float = 0.5) -> MissionSummary:
-    return summarize_flight(collect(records), tolerance_m)
+    recs = list(records)
+    s = summarize_flight(collect(recs), tolerance_m)
+    s.perception = perception_figures(recs)
+    return s
 
 
 def summarize_flight(f: Flight, tolerance_m: float = 0.5) -> MissionSummary:

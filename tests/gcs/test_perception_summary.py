@@ -97,3 +97,19 @@ def test_per_uav_seen_fraction_and_rate() -> None:
 def test_no_track_phase_gives_no_figures() -> None:
     f = perception_figures([LogRecord(T0, LogKind.EVENT, {"phase": "plan", "reason": ""})])
     assert f.rmse_m is None and f.nees_mean is None
+
+
+def test_the_verdict_fails_what_an_operator_would() -> None:
+    from gcs.perception_summary import PerceptionFigures, perception_verdict
+
+    assert perception_verdict(PerceptionFigures()) == []  # another target source: no say
+    assert "never tracked" in perception_verdict(PerceptionFigures(track_records=5))[0]
+    good = PerceptionFigures(track_records=10, estimates=10, rmse_m=0.014,
+                             predicted_sigma_m=0.01, nees_mean=3.1, nees_interval=(2.5, 3.5),
+                             nees_consistent=True)
+    assert perception_verdict(good) == []
+    from dataclasses import replace as dc_replace
+
+    assert "RMSE" in perception_verdict(dc_replace(good, rmse_m=0.016))[0]
+    assert "lost 1" in perception_verdict(dc_replace(good, track_losses=1))[0]
+    assert "inconsistent" in perception_verdict(dc_replace(good, nees_consistent=False))[0]
