@@ -75,6 +75,11 @@ class PlanFigures(_Frozen):
         description="minimum link SINR over the graph, dB (None: no link)"
     )
     sinr_floor_met: bool = Field(description="every UAV's SINR is at or above the floor")
+    predicted_sigma_m: float | None = Field(
+        default=None, ge=0.0, description="the tracker's steady-state position error "
+        "sqrt(trace P_pos) that this formation, its sensors' rates and the motion model "
+        "predict (discrete Riccati; None: not computed)",
+    )
 
 
 class Plan(_Frozen):
