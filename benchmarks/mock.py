@@ -11,6 +11,13 @@ It prints, per run and as medians over the runs:
 - how many vehicles were still in OFFBOARD at the end (all should be).
 
 Usage: ``.venv/bin/python benchmarks/mock.py [--count 50] [--seconds 20] [--runs 3]``
+
+With ``--sensors`` each run is a pair, interleaved: the mock without sensors, then with a
+simulated sensor on every vehicle (``infoswarm mock --sensors``; one LiDAR per six vehicles,
+the demo's mix), the target's truth published on a Zenoh router in this process (moving
+with the vehicles, 12 m ahead of them, so that every sensor sees it) and each vehicle's
+detections received here on its UDP port; it prints the CPU of both, the detections per
+second, and the jitter of both.
 """
 
 from __future__ import annotations
@@ -23,13 +30,18 @@ import socket
 import statistics
 import subprocess
 import sys
+import threading
 import time
 from dataclasses import dataclass
+from pathlib import Path
 
-import numpy as np
-from pymavlink.dialects.v20 import common as mavlink
+# benchmarks/protocol.py is named like the package: keep this folder off the import path
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).parent.resolve()]
 
-from sim_bridge.mock.fleet import free_port_block
+import numpy as np  # noqa: E402
+from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
+
+from sim_bridge.mock.fleet import free_port_block  # noqa: E402
 
 LOCAL_POSITION_NED = 32
 HEARTBEAT = 0
@@ -66,9 +78,47 @@ class RunResult:
     in_offboard: int
     setpoints_sent: int
     mock_report: str
+    detections_per_s: float = 0.0
 
 
-def run_once(count: int, seconds: float, rate: float) -> RunResult:
+class _Truth:
+    """A Zenoh router and the target's truth on it, 12 m north of the line of vehicles,
+    moving north at the vehicles' 0.5 m/s once they stream (``start``)."""
+
+    def __init__(self, count: int) -> None:
+        from protocol.keys import SIM, MissionKeys
+        from protocol.messages import TargetEstimate
+        from protocol.testing import LoopbackNet
+        from protocol.transport import Qos, ZenohMode, ZenohSettings
+
+        self.net = LoopbackNet(MissionKeys("bench"))
+        self.net.listener(None, mode=ZenohMode.ROUTER)
+        sim = self.net.open(ZenohSettings(mode=ZenohMode.CLIENT, connect=(self.net.endpoint,)),
+                            SIM)
+        self.endpoint = self.net.endpoint
+        pub = sim.publisher(sim.keys.sim_truth, TargetEstimate, Qos.CONTROL)
+        self.moving_since: float | None = None
+        self._stop = threading.Event()
+        x = (count - 1) / 2.0  # homes 1 m apart (the mock's home_spacing_m, set below)
+
+        def loop() -> None:
+            while not self._stop.wait(0.05):
+                now = time.time()
+                moved = 0.0 if self.moving_since is None else 0.5 * (now - self.moving_since)
+                v = 0.0 if self.moving_since is None else 0.5
+                pub.put(TargetEstimate(position=(x, 12.0 + moved, 3.5), velocity=(0.0, v, 0.0),
+                                       stamp=now))
+
+        self._thread = threading.Thread(target=loop, daemon=True)
+        self._thread.start()
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self.net.close_all()
+
+
+def run_once(count: int, seconds: float, rate: float, sensors: bool = False) -> RunResult:
     base = free_port_block(count)
     socks = []
     for i in range(count):
@@ -79,10 +129,26 @@ def run_once(count: int, seconds: float, rate: float) -> RunResult:
         socks.append(s)
     cmd = [sys.executable, "-m", "infoswarm.cli", "mock", "--count", str(count)]
     cmd += ["--base-port", str(base)]
+    truth = _Truth(count) if sensors else None
+    detections: list[socket.socket] = []
+    if truth is not None:
+        dbase = free_port_block(count)
+        for i in range(count):
+            d = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            d.bind(("127.0.0.1", dbase + i))
+            d.setblocking(False)
+            detections.append(d)
+        kinds = ["lidar" if i < max(1, count // 6) else "camera" for i in range(count)]
+        cmd += ["--sensors", ",".join(kinds), "--detection-base-port", str(dbase),
+                "--zenoh-connect", truth.endpoint, "--mission", "bench",
+                "--set", "home_spacing_m=1.0"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     sel = selectors.DefaultSelector()
     for i, s in enumerate(socks):
         sel.register(s, selectors.EVENT_READ, i)
+    for i, d in enumerate(detections):
+        sel.register(d, selectors.EVENT_READ, -1 - i)
+    detected = 0
     vehicle_addr: list[tuple[str, int] | None] = [None] * count
     mavs = [mavlink.MAVLink(None, srcSystem=245, srcComponent=190) for _ in range(count)]
     setpoint = [
@@ -116,6 +182,7 @@ def run_once(count: int, seconds: float, rate: float) -> RunResult:
                 break
             if cpu0 is None and el >= measure_from:
                 cpu0, wall0 = _cpu_seconds(proc.pid), now
+                detected = 0
             for phase, at in phase_times.items():
                 if phase not in done and el >= at:
                     done.add(phase)
@@ -129,6 +196,8 @@ def run_once(count: int, seconds: float, rate: float) -> RunResult:
                             socks[i].sendto(command(i, 22, *([math.nan] * 7)), addr)
                         elif phase == "offboard":
                             socks[i].sendto(command(i, 176, 1, 6, 0), addr)
+            if truth is not None and truth.moving_since is None and el >= phase_times["stream"]:
+                truth.moving_since = time.time()
             if el >= phase_times["stream"] and now >= next_sp:
                 for i in range(count):
                     addr = vehicle_addr[i]
@@ -141,6 +210,14 @@ def run_once(count: int, seconds: float, rate: float) -> RunResult:
             timeout = max(0.0, min(next_sp, t_start + t_end) - time.monotonic())
             for key, _ in sel.select(timeout):
                 i = key.data
+                if i < 0:  # a detection, as the vehicle's companion would receive it
+                    while True:
+                        try:
+                            detections[-1 - i].recv(2048)
+                        except BlockingIOError:
+                            break
+                        detected += 1
+                    continue
                 while True:
                     try:
                         data, addr = socks[i].recvfrom(65535)
@@ -162,10 +239,13 @@ def run_once(count: int, seconds: float, rate: float) -> RunResult:
             proc.kill()
             out, _ = proc.communicate()
         sel.close()
-        for s in socks:
+        for s in socks + detections:
             s.close()
+        if truth is not None:
+            truth.close()
     assert cpu0 is not None
-    mock_report = "\n     mock: ".join(out.strip().splitlines()[-2:]) or "(no report)"
+    lines = out.strip().splitlines()
+    mock_report = "\n     mock: ".join(lines[-3 if sensors else -2:]) or "(no report)"
     jitter = np.concatenate(
         [np.abs(np.diff(np.array(a)) - 1.0 / 50.0) for a in arrivals if len(a) > 1]
     )
@@ -178,6 +258,7 @@ def run_once(count: int, seconds: float, rate: float) -> RunResult:
         in_offboard=sum(m == OFFBOARD_CUSTOM_MODE for m in modes),
         setpoints_sent=sent,
         mock_report=mock_report,
+        detections_per_s=detected / (wall1 - wall0),
     )
 
 
@@ -187,7 +268,11 @@ def main() -> int:
     parser.add_argument("--seconds", type=float, default=20.0)
     parser.add_argument("--runs", type=int, default=3)
     parser.add_argument("--rate", type=float, default=50.0, help="setpoint rate, Hz")
+    parser.add_argument("--sensors", action="store_true",
+                        help="pairs of runs: without and with simulated sensors")
     args = parser.parse_args()
+    if args.sensors:
+        return compare_sensors(args.count, args.seconds, args.runs, args.rate)
     print(
         f"mock benchmark: {args.count} vehicles, 50 Hz telemetry, {args.rate:g} Hz setpoints, "
         f"{args.seconds:g} s measured, {args.runs} run(s), {os.cpu_count()} cores"
@@ -218,6 +303,30 @@ def main() -> int:
         f"target: at most one core busy -> {'met' if cpu < 1.0 else 'NOT met'} "
         f"({100 * cpu:.0f} % of one core for {args.count} vehicles)"
     )
+    return 0
+
+
+def compare_sensors(count: int, seconds: float, runs: int, rate: float) -> int:
+    print(f"mock benchmark: {count} vehicles without and with simulated sensors, "
+          f"{seconds:g} s measured, {runs} interleaved pair(s), {os.cpu_count()} cores")
+    pairs = []
+    for k in range(runs):
+        off, on = run_once(count, seconds, rate), run_once(count, seconds, rate, sensors=True)
+        pairs.append((off, on))
+        print(f"pair {k + 1}: off CPU {100 * off.cpu_core_share:.1f} %, jitter p99 "
+              f"{off.jitter_p99_ms:.2f} ms | on CPU {100 * on.cpu_core_share:.1f} %, jitter p99 "
+              f"{on.jitter_p99_ms:.2f} ms, {on.detections_per_s:.0f} detections/s, "
+              f"offboard {on.in_offboard}/{count}")
+        print(f"     mock: {on.mock_report}")
+    med = statistics.median
+    off_cpu = med(p[0].cpu_core_share for p in pairs)
+    on_cpu = med(p[1].cpu_core_share for p in pairs)
+    diff = med(p[1].cpu_core_share - p[0].cpu_core_share for p in pairs)
+    print(f"median: CPU off {100 * off_cpu:.1f} %, on {100 * on_cpu:.1f} % of one core "
+          f"(difference of pairs {100 * diff:+.1f}"
+          f" points); jitter p99 off {med(p[0].jitter_p99_ms for p in pairs):.2f} ms, "
+          f"on {med(p[1].jitter_p99_ms for p in pairs):.2f} ms; "
+          f"{med(p[1].detections_per_s for p in pairs):.0f} detections/s")
     return 0
 
 

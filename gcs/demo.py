@@ -50,6 +50,11 @@ class DemoSettings(BaseModel):
     companion_overrides: tuple[str, ...] = Field(
         default=(), description="extra --set KEY=VALUE for every companion"
     )
+    sensors: bool = Field(
+        default=True,
+        description="the mock vehicles carry simulated sensors (vehicle i: sensor_of(i)) and "
+        "send their detections to their companions' local detector ports (docs/perception.md)",
+    )
 
     def sensor_of(self, i: int) -> Sensor:
         n_lidar = self.lidars if self.lidars is not None else max(1, self.uavs // 6)
@@ -111,6 +116,7 @@ class DemoStack:
         (self.out / "logs").mkdir(exist_ok=True)
         self.router_endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.mav_base = free_udp_block(self.settings.uavs)
+        self.detection_base = free_udp_block(self.settings.uavs)  # companion i's detector port
         self.keys = MissionKeys(self.settings.mission)
 
     # ---- processes ---------------------------------------------------------------------
@@ -163,10 +169,20 @@ class DemoStack:
         raise RuntimeError(f"the Zenoh router did not listen on {self.router_endpoint}")
 
     def start_mock(self) -> None:
+        s = self.settings
         self.spawn("mock", infoswarm_cmd(
-            "mock", "--count", str(self.settings.uavs), "--base-port", str(self.mav_base),
-            "--seed", str(self.settings.seed),
+            "mock", "--count", str(s.uavs), "--base-port", str(self.mav_base),
+            "--seed", str(s.seed), *self.sensor_args(),
         ))
+
+    def sensor_args(self) -> list[str]:
+        """The mock's simulated sensors: vehicle i's detections to companion i's port."""
+        s = self.settings
+        if not s.sensors:
+            return []
+        return ["--sensors", ",".join(s.sensor_of(i).value for i in range(s.uavs)),
+                "--detection-base-port", str(self.detection_base),
+                "--zenoh-connect", self.router_endpoint, "--mission", s.mission]
 
     def companion_argv(self, i: int) -> list[str]:
         s = self.settings
@@ -174,6 +190,7 @@ class DemoStack:
             "--log-level", "INFO",
             "companion", "--uav-id", str(i), "--sensor", s.sensor_of(i).value,
             "--mavlink", f"udpin:127.0.0.1:{self.mav_base + i}",
+            *(["--detection-port", str(self.detection_base + i)] if s.sensors else []),
             "--set", f"mission={s.mission}",
             "--set", "zenoh.mode=client",
             "--set", f'zenoh.connect=["{self.router_endpoint}"]',
