@@ -85,6 +85,7 @@ class SensorDriver:
         ]
         o = settings.origin
         self._origin = (o.lat_deg, o.lon_deg, o.alt_m)
+        self._frames: dict[int, tuple[Array, Array]] = {}  # vehicle -> (R, t): ENU = R NED + t
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self._sock.setblocking(False)
         self.sent = 0
@@ -105,14 +106,33 @@ class SensorDriver:
         dt = t - truth.stamp
         return np.asarray(truth.position) + dt * np.asarray(truth.velocity)
 
+    def _frame(self, vehicle: Vehicle) -> tuple[Array, Array]:
+        """The rigid map from the vehicle's home NED frame to the mission's ENU frame: both
+        are rotations and translations of ECEF, so ``ENU = R NED + t`` exactly; made once
+        per vehicle with pymap3d (WGS84) instead of two geodetic conversions per exposure."""
+        key = id(vehicle)
+        frame = self._frames.get(key)
+        if frame is None:
+            h = vehicle.home
+
+            def enu(ned: tuple[float, float, float]) -> Array:
+                x, y, z = pymap3d.ned2ecef(*ned, h.lat, h.lon, h.alt)
+                return np.array(pymap3d.ecef2enu(x, y, z, *self._origin), dtype=np.float64)
+
+            t = enu((0.0, 0.0, 0.0))
+            r = np.column_stack([enu(axis) - t for axis in
+                                 ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))])
+            frame = self._frames[key] = (r, t)
+        return frame
+
     def true_pose(self, vehicle: Vehicle) -> tuple[Array, float]:
-        """The vehicle's true position in the mission's ENU frame and its true ENU yaw."""
-        h = vehicle.home
-        n, e, d = (float(x) for x in vehicle.position)
-        lat, lon, alt = pymap3d.ned2geodetic(n, e, d, h.lat, h.lon, h.alt)
-        x, y, z = pymap3d.geodetic2enu(lat, lon, alt, *self._origin)
+        """The vehicle's true position in the mission's ENU frame and its true ENU yaw
+        (the yaw from north of its NED frame; the two frames' north differ by the meridian
+        convergence over the mission area, ~1e-5 rad per km, neglected as the companion's
+        own ``yaw_ned_to_enu`` does)."""
+        r, t = self._frame(vehicle)
         yaw = math.pi / 2 - vehicle.yaw
-        return np.array([x, y, z], dtype=np.float64), (yaw + math.pi) % (2 * math.pi) - math.pi
+        return r @ vehicle.position + t, (yaw + math.pi) % (2 * math.pi) - math.pi
 
     def tick(self) -> None:
         now = self._wall()

@@ -176,3 +176,29 @@ def test_the_exposure_clock_keeps_its_rate_and_skips_a_stall() -> None:
     assert set(gaps) <= {0.02, 0.04}
     assert clock.due(120.0) and clock.skipped == 300  # 110.0 .. 119.97 skipped, 120.0 taken
     assert not clock.due(120.01) and clock.due(120.04)
+
+
+def test_the_drivers_true_pose_is_the_geodetic_chain() -> None:
+    """The precomputed rigid map equals NED -> geodetic -> ENU through pymap3d, as the
+    mock's telemetry and the companion's frames take it, to a millimetre 1 km away."""
+    import pymap3d
+
+    from sim_bridge.mock import MockFleet
+    from sim_bridge.sensing.driver import SensorDriver
+    from sim_bridge.sensing.settings import SensingSettings
+
+    fleet = MockFleet(count=3, base_port=0)
+    try:
+        settings = SensingSettings()
+        driver = SensorDriver(fleet.vehicles, [], settings, lambda: None)
+        o = settings.origin
+        for v, ned in zip(fleet.vehicles, [(0.0, 0.0, 0.0), (30.0, -12.0, -8.0),
+                                           (800.0, 600.0, -120.0)], strict=True):
+            v.position = np.array(ned)
+            got, _ = driver.true_pose(v)
+            lat, lon, alt = pymap3d.ned2geodetic(*ned, v.home.lat, v.home.lon, v.home.alt)
+            want = pymap3d.geodetic2enu(lat, lon, alt, o.lat_deg, o.lon_deg, o.alt_m)
+            np.testing.assert_allclose(got, want, atol=1e-3)
+        driver.close()
+    finally:
+        fleet.close()
