@@ -19,6 +19,7 @@ def test_example_file_loads_with_overrides() -> None:
     )
     assert s.uav_id == 9 and s.mavlink.flavour is Flavour.ARDUPILOT
     assert s.control.rate_hz == 50.0 and s.limits.max_speed_m_s == 5.0
+    assert not s.detections.enabled and s.detections.udp_port == 15000
 
 
 @pytest.mark.parametrize(
@@ -29,6 +30,8 @@ def test_example_file_loads_with_overrides() -> None:
         ("failsafe.link_regained_action=fight", "failsafe.link_regained_action", "hold"),
         ("limits.max_speed_m_s=-1", "limits.max_speed_m_s", "> 0"),
         ("geofence.radius=5", "geofence.radius", "unknown setting"),
+        ("detections.udp_port=70000", "detections.udp_port", "<= 65535"),
+        ("detections.limits.image_width_px=0", "detections.limits.image_width_px", "> 0"),
     ],
 )
 def test_bad_values_name_field_and_range(override: str, field: str, allowed: str) -> None:
