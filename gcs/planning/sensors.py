@@ -54,22 +54,37 @@ def _camera_axes(yaw: Array) -> tuple[Array, Array, Array]:
     return right, down, axis
 
 
+def _camera_frame(target: Array, uav: Array, yaw: Array) -> tuple[Array, Array, Array, Array, Array]:
+    """The target in the camera frame ``(X, Y, Z)`` = (right, down, axis) components of
+    ``p_t - p_i`` (the rows of :func:`_camera_axes`, written out), and ``cos, sin`` of yaw."""
+    rel = target - uav
+    c, s = np.cos(yaw), np.sin(yaw)
+    rx, ry = rel[..., 0], rel[..., 1]
+    return s * rx - c * ry, -rel[..., 2], c * rx + s * ry, c, s
+
+
 def camera_measurement(target: Array, uav: Array, yaw: Array, cam: CameraSettings) -> Array:
     """Pixel ``(u, v)`` of the target, shape ``(n, 2)``."""
-    rel = target - uav
-    right, down, axis = _camera_axes(yaw)
-    x, y, z = (np.sum(rel * e, axis=-1) for e in (right, down, axis))
-    return np.stack([cam.fx * x / z + cam.width_px / 2, cam.fy * y / z + cam.height_px / 2], -1)
+    x, y, z, _, _ = _camera_frame(target, uav, yaw)
+    out = np.empty((*z.shape, 2))
+    out[..., 0] = cam.fx * x / z + cam.width_px / 2
+    out[..., 1] = cam.fy * y / z + cam.height_px / 2
+    return out
 
 
 def camera_jacobian(target: Array, uav: Array, yaw: Array, cam: CameraSettings) -> Array:
-    """d(u, v) / d p_target, shape ``(n, 2, 3)``."""
-    rel = target - uav
-    right, down, axis = _camera_axes(yaw)
-    x, y, z = (np.sum(rel * e, axis=-1)[..., None] for e in (right, down, axis))
-    du = cam.fx * (right * z - axis * x) / z**2
-    dv = cam.fy * (down * z - axis * y) / z**2
-    return np.stack([du, dv], axis=-2)
+    """d(u, v) / d p_target, shape ``(n, 2, 3)``: ``du = fx (right Z - axis X) / Z^2``,
+    ``dv = fy (down Z - axis Y) / Z^2``."""
+    x, y, z, c, s = _camera_frame(target, uav, yaw)
+    fu, fv = cam.fx / z**2, cam.fy / z**2
+    out = np.empty((*z.shape, 2, 3))
+    out[..., 0, 0] = fu * (s * z - c * x)
+    out[..., 0, 1] = fu * (-c * z - s * x)
+    out[..., 0, 2] = 0.0
+    out[..., 1, 0] = -fv * c * y
+    out[..., 1, 1] = -fv * s * y
+    out[..., 1, 2] = -fv * z
+    return out
 
 
 def wrap_angle(a: Array) -> Array:
@@ -85,9 +100,13 @@ def lidar_measurement(target: Array, uav: Array, yaw: Array) -> Array:
     the sensor's yaw axis, counter-clockwise, wrapped to [-pi, pi)); elevation
     ``atan2(rel_z, |rel_xy|)`` above the horizontal (pitch 0). Metres and radians."""
     rel = target - uav
-    dxy = np.hypot(rel[..., 0], rel[..., 1])
-    az = wrap_angle(np.arctan2(rel[..., 1], rel[..., 0]) - yaw)
-    return np.stack([np.linalg.norm(rel, axis=-1), az, np.arctan2(rel[..., 2], dxy)], axis=-1)
+    rx, ry, rz = rel[..., 0], rel[..., 1], rel[..., 2]
+    dxy2 = rx * rx + ry * ry
+    out = np.empty((*rx.shape, 3))
+    out[..., 0] = np.sqrt(dxy2 + rz * rz)
+    out[..., 1] = wrap_angle(np.arctan2(ry, rx) - yaw)
+    out[..., 2] = np.arctan2(rz, np.sqrt(dxy2))
+    return out
 
 
 def lidar_jacobian(target: Array, uav: Array) -> Array:
@@ -103,11 +122,12 @@ def lidar_jacobian(target: Array, uav: Array) -> Array:
     dxy = np.sqrt(dxy2)
     d2 = dxy2 + rz**2
     d = np.sqrt(d2)
-    zero = np.zeros_like(rx)
-    row_d = np.stack([rx / d, ry / d, rz / d], axis=-1)
-    row_az = np.stack([-ry / dxy2, rx / dxy2, zero], axis=-1)
-    row_el = np.stack([-rz * rx / (dxy * d2), -rz * ry / (dxy * d2), dxy / d2], axis=-1)
-    return np.stack([row_d, row_az, row_el], axis=-2)
+    out = np.empty((*rx.shape, 3, 3))
+    out[..., 0, 0], out[..., 0, 1], out[..., 0, 2] = rx / d, ry / d, rz / d
+    out[..., 1, 0], out[..., 1, 1], out[..., 1, 2] = -ry / dxy2, rx / dxy2, 0.0
+    e = -rz / (dxy * d2)
+    out[..., 2, 0], out[..., 2, 1], out[..., 2, 2] = e * rx, e * ry, dxy / d2
+    return out
 
 
 def camera_noise(cam: CameraSettings) -> Array:
@@ -157,3 +177,27 @@ def logdet(f: Array) -> Array:
     """log det of symmetric positive-definite ``(..., 3, 3)`` matrices."""
     sign, value = np.linalg.slogdet(f)
     return np.where(sign > 0, value, -np.inf)
+
+
+# ---- inverses (a track's start): the same model read backwards ---------------------------
+
+
+def camera_ray(uv: Array, uav: Array, yaw: Array, cam: CameraSettings) -> Array:
+    """Unit direction, ENU, of the ray through pixel ``uv`` of cameras at ``uav`` with these
+    yaws, shape ``(n, 3)``: every target on it projects to ``uv`` by
+    :func:`camera_measurement` (the pinhole read backwards; ``uav`` only sets the shape)."""
+    right, down, axis = _camera_axes(yaw)
+    a = (uv[..., 0:1] - cam.width_px / 2) / cam.fx
+    b = (uv[..., 1:2] - cam.height_px / 2) / cam.fy
+    d = axis + a * right + b * down
+    out: Array = d / np.linalg.norm(d, axis=-1, keepdims=True) + 0.0 * uav
+    return out
+
+
+def lidar_position(z: Array, uav: Array, yaw: Array) -> Array:
+    """The target position, ENU, that :func:`lidar_measurement` maps to ``z = (range, az,
+    el)`` from a LiDAR at ``uav`` with these yaws, shape ``(n, 3)``."""
+    d, az, el = z[..., 0], z[..., 1] + yaw, z[..., 2]
+    rel = np.stack([d * np.cos(el) * np.cos(az), d * np.cos(el) * np.sin(az), d * np.sin(el)], -1)
+    out: Array = uav + rel
+    return out

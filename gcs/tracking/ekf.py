@@ -1,0 +1,125 @@
+"""The extended Kalman filter's steps on the constant-velocity state (pure functions).
+
+State ``x = [p, v]`` (ENU, m and m/s), covariance ``P`` (6x6). A detection is linearised
+about the predicted target by the planner's own measurement functions and Jacobians
+(:mod:`gcs.planning.sensors`: one model, planner, tracker and simulator); the sensor's own
+position error enters as ``R_eff = R + J_pose Sigma_pose J_pose^T`` with ``J_pose = -J``
+(the measurement depends on ``p_t - p_i`` only) and ``Sigma_pose = sigma^2 I``, i.e.
+``R_eff = R + sigma^2 J J^T``.
+
+The update uses the structure ``H = [J, 0]``: ``P H^T = P[:, :3] J^T`` and ``S = J P_pp J^T
++ R_eff``, and the covariance step ``P - K S K^T`` (equal to the Joseph form for the optimal
+gain; symmetrised). :func:`update_reference` is the textbook path (full ``H``, Joseph
+form) that the tests hold it against.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import numpy.typing as npt
+
+from gcs.planning.sensors import (
+    camera_jacobian,
+    camera_measurement,
+    lidar_jacobian,
+    lidar_measurement,
+    wrap_angle,
+)
+from gcs.planning.settings import CameraSettings
+from infoswarm.domain.detection import Detection, LidarMeasurement
+
+Array = npt.NDArray[np.float64]
+
+_I3 = np.eye(3)
+
+MIN_DEPTH_M = 0.1
+"""A camera detection whose predicted target is nearer the image plane than this (or
+behind it) cannot be linearised: the pinhole's 1/Z blows up."""
+
+
+@dataclass(frozen=True)
+class Linearised:
+    """A detection linearised about a target position."""
+
+    residual: Array  # (m,) z - h(p), the azimuth wrapped
+    jacobian: Array  # (m, 3) dh/dp_target
+    noise: Array  # (m, m) R_eff
+
+
+def linearise(det: Detection, target: Array, cam: CameraSettings) -> Linearised | None:
+    """Residual, Jacobian and effective noise of ``det`` about ``target`` (3,); ``None`` if
+    the geometry is degenerate there (camera: target not in front; LiDAR: straight above
+    or below, where the azimuth is undefined)."""
+    pose = det.pose
+    uav = np.array([pose.position])
+    tgt = target.reshape(1, 3)
+    rel = target - uav[0]
+    m = det.measurement
+    if isinstance(m, LidarMeasurement):
+        if rel[0] * rel[0] + rel[1] * rel[1] < 1e-12:
+            return None
+        yaw = np.array([pose.yaw_rad])
+        h = lidar_measurement(tgt, uav, yaw)[0]
+        j = lidar_jacobian(tgt, uav)[0]
+        nu = m.vector() - h
+        nu[1] = wrap_angle(nu[1])
+    else:
+        c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
+        if c * rel[0] + s * rel[1] < MIN_DEPTH_M:
+            return None
+        yaw = np.array([pose.yaw_rad])
+        h = camera_measurement(tgt, uav, yaw, cam)[0]
+        j = camera_jacobian(tgt, uav, yaw, cam)[0]
+        nu = m.vector() - h
+    r = m.noise()
+    s2 = pose.position_sigma_m**2
+    if s2 > 0.0:
+        r = r + s2 * (j @ j.T)
+    return Linearised(nu, j, r)
+
+
+def predict(x: Array, p: Array, dt: float, q: float) -> tuple[Array, Array]:
+    """Constant-velocity prediction by ``dt`` >= 0 with the exact white-acceleration noise
+    (as :func:`gcs.tracker.cv_transition` and :func:`gcs.tracker.cv_process_noise`, in
+    blocks: ``P_pp + dt (P_pv + P_vp) + dt^2 P_vv + q dt^3/3 I`` and so on)."""
+    if dt <= 0.0:
+        return x, p
+    xn = x.copy()
+    xn[:3] += dt * x[3:]
+    pp, pv, vv = p[:3, :3], p[:3, 3:], p[3:, 3:]
+    pn = np.empty((6, 6))
+    pv_n = pv + dt * vv + (q * dt * dt / 2.0) * _I3
+    pn[:3, :3] = pp + dt * (pv + pv.T) + (dt * dt) * vv + (q * dt**3 / 3.0) * _I3
+    pn[:3, 3:] = pv_n
+    pn[3:, :3] = pv_n.T
+    pn[3:, 3:] = vv + (q * dt) * _I3
+    return xn, pn
+
+
+def innovation(p: Array, obs: Linearised) -> tuple[Array, Array, float]:
+    """``P H^T`` (6, m), ``S`` (m, m) and the squared Mahalanobis distance of the residual."""
+    pht = p[:, :3] @ obs.jacobian.T
+    s = obs.jacobian @ pht[:3] + obs.noise
+    sinv_nu = np.linalg.solve(s, obs.residual)
+    return pht, s, float(obs.residual @ sinv_nu)
+
+
+def update(x: Array, p: Array, obs: Linearised, pht: Array, s: Array) -> tuple[Array, Array]:
+    """The Kalman update with an innovation from :func:`innovation`."""
+    k = np.linalg.solve(s, pht.T).T  # S symmetric: K = P H^T S^-1
+    xn = x + k @ obs.residual
+    pn = p - k @ pht.T
+    return xn, 0.5 * (pn + pn.T)
+
+
+def update_reference(x: Array, p: Array, obs: Linearised) -> tuple[Array, Array]:
+    """Textbook EKF update: full ``H = [J, 0]``, explicit inverse, Joseph form."""
+    m = obs.residual.shape[0]
+    h = np.hstack([obs.jacobian, np.zeros((m, 3))])
+    s = h @ p @ h.T + obs.noise
+    k = p @ h.T @ np.linalg.inv(s)
+    a = np.eye(6) - k @ h
+    return x + k @ obs.residual, a @ p @ a.T + k @ obs.noise @ k.T
