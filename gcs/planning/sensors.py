@@ -54,7 +54,9 @@ def _camera_axes(yaw: Array) -> tuple[Array, Array, Array]:
     return right, down, axis
 
 
-def _camera_frame(target: Array, uav: Array, yaw: Array) -> tuple[Array, Array, Array, Array, Array]:
+def _camera_frame(
+    target: Array, uav: Array, yaw: Array
+) -> tuple[Array, Array, Array, Array, Array]:
     """The target in the camera frame ``(X, Y, Z)`` = (right, down, axis) components of
     ``p_t - p_i`` (the rows of :func:`_camera_axes`, written out), and ``cos, sin`` of yaw."""
     rel = target - uav

@@ -147,8 +147,9 @@ class Fuser:
 
     def _ray(self, det: Detection) -> Array:
         pose = det.pose
-        return camera_ray(det.measurement.vector()[None], np.array([pose.position]),
-                          np.array([pose.yaw_rad]), self.camera)[0]
+        ray: Array = camera_ray(det.measurement.vector()[None], np.array([pose.position]),
+                                np.array([pose.yaw_rad]), self.camera)[0]
+        return ray
 
     def _triangulate(self, a: Detection, b: Detection) -> FilterState | None:
         """Start from two camera bearings: closest points of the rays, Gauss-Newton on both
@@ -190,7 +191,7 @@ class Fuser:
 
 @dataclass
 class _Pending:
-    key: tuple[float, int]  # (exposure, arrival sequence)
+    key: tuple[float, int, int]  # (exposure, UAV, arrival): a canonical order for equal stamps
     det: Detection
     after: FilterState
     outcome: Outcome
@@ -231,7 +232,7 @@ class DetectionTracker:
         if t < self._latest_exposure:
             self._counts["reordered"] += 1
         self._latest_exposure = max(self._latest_exposure, t)
-        key = (t, self._seq)
+        key = (t, det.uav_id, self._seq)
         self._seq += 1
         i = bisect.bisect_right(self._pending, key, key=lambda e: e.key)
         self._pending.insert(i, _Pending(key, det, NO_TRACK, Outcome.HELD))

@@ -172,7 +172,8 @@ def steady_state(
         h_i = t_end - t
         pp, pv, vv = pa[:3, :3], pa[:3, 3:], pa[3:, 3:]
         eye = np.eye(3)
-        blk_pp = pp * h_i + (pv + pv.T) * h_i**2 / 2 + vv * h_i**3 / 3 + accel_psd * h_i**4 / 12 * eye
+        blk_pp = (pp * h_i + (pv + pv.T) * h_i**2 / 2 + vv * h_i**3 / 3
+                  + accel_psd * h_i**4 / 12 * eye)
         blk_pv = pv * h_i + vv * h_i**2 / 2 + accel_psd * h_i**3 / 6 * eye
         blk_vv = vv * h_i + accel_psd * h_i**2 / 2 * eye
         mean += np.block([[blk_pp, blk_pv], [blk_pv.T, blk_vv]])

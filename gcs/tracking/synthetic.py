@@ -83,13 +83,13 @@ def simulate(
     truth: list[Array] = []
     q_cam, q_lid = camera_noise(ss.camera), lidar_noise(ss.lidar)
     l_cam, l_lid = np.linalg.cholesky(q_cam), np.linalg.cholesky(q_lid)
-    for t, kind, i in events:
+    for t, what, i in events:
         dt = t - t_prev
         if dt > 0:
             noise = np.linalg.cholesky(cv_process_noise(dt, accel_psd)) @ rng.standard_normal(6)
             x = cv_transition(dt) @ x + noise
             t_prev = t
-        if kind == 0:
+        if what == 0:
             samples.append(t)
             truth.append(x.copy())
             continue
