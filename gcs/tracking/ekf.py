@@ -8,9 +8,11 @@ position error enters as ``R_eff = R + J_pose Sigma_pose J_pose^T`` with ``J_pos
 ``R_eff = R + sigma^2 J J^T``.
 
 The update uses the structure ``H = [J, 0]``: ``P H^T = P[:, :3] J^T`` and ``S = J P_pp J^T
-+ R_eff``, and the covariance step ``P - K S K^T`` (equal to the Joseph form for the optimal
-gain; symmetrised). :func:`update_reference` is the textbook path (full ``H``, Joseph
-form) that the tests hold it against.
++ R_eff``, and the covariance step ``P - K (P H^T)^T`` (equal to the Joseph form for the
+optimal gain; symmetrised). Numpy's per-call overhead dominates on 6x6: every step is
+written in as few array operations as it takes (``benchmarks/fusion.py`` times them).
+:func:`update_reference` is the textbook path (full ``H``, Joseph form) that the tests hold
+it against.
 """
 
 from __future__ import annotations
@@ -33,7 +35,11 @@ from infoswarm.domain.detection import Detection, LidarMeasurement
 
 Array = npt.NDArray[np.float64]
 
-_I3 = np.eye(3)
+_I6 = np.eye(6)
+_U = np.eye(6, k=3)  # position += dt * velocity
+_B_PP = np.diag([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
+_B_VV = np.diag([0.0, 0.0, 0.0, 1.0, 1.0, 1.0])
+_B_PV = np.eye(6, k=3) + np.eye(6, k=-3)
 
 MIN_DEPTH_M = 0.1
 """A camera detection whose predicted target is nearer the image plane than this (or
@@ -82,37 +88,30 @@ def linearise(det: Detection, target: Array, cam: CameraSettings) -> Linearised 
 
 
 def predict(x: Array, p: Array, dt: float, q: float) -> tuple[Array, Array]:
-    """Constant-velocity prediction by ``dt`` >= 0 with the exact white-acceleration noise
-    (as :func:`gcs.tracker.cv_transition` and :func:`gcs.tracker.cv_process_noise`, in
-    blocks: ``P_pp + dt (P_pv + P_vp) + dt^2 P_vv + q dt^3/3 I`` and so on)."""
+    """Constant-velocity prediction by ``dt`` >= 0: ``F x`` and ``F P F^T + Q(dt)`` with the
+    exact white-acceleration noise of :func:`gcs.tracker.cv_process_noise`, assembled from
+    constant blocks (``F = I + dt U``; ``Q = q (dt^3/3 B_pp + dt^2/2 B_pv + dt B_vv)``)."""
     if dt <= 0.0:
         return x, p
-    xn = x.copy()
-    xn[:3] += dt * x[3:]
-    pp, pv, vv = p[:3, :3], p[:3, 3:], p[3:, 3:]
-    pn = np.empty((6, 6))
-    pv_n = pv + dt * vv + (q * dt * dt / 2.0) * _I3
-    pn[:3, :3] = pp + dt * (pv + pv.T) + (dt * dt) * vv + (q * dt**3 / 3.0) * _I3
-    pn[:3, 3:] = pv_n
-    pn[3:, :3] = pv_n.T
-    pn[3:, 3:] = vv + (q * dt) * _I3
-    return xn, pn
+    f = _I6 + dt * _U
+    return f @ x, f @ p @ f.T + (q * dt**3 / 3.0) * _B_PP + (q * dt * dt / 2.0) * _B_PV + (
+        q * dt) * _B_VV
 
 
 def innovation(p: Array, obs: Linearised) -> tuple[Array, Array, float]:
-    """``P H^T`` (6, m), ``S`` (m, m) and the squared Mahalanobis distance of the residual."""
+    """``P H^T`` (6, m), ``S^-1`` (m, m) and the squared Mahalanobis distance of the
+    residual ``nu^T S^-1 nu``."""
     pht = p[:, :3] @ obs.jacobian.T
-    s = obs.jacobian @ pht[:3] + obs.noise
-    sinv_nu = np.linalg.solve(s, obs.residual)
-    return pht, s, float(obs.residual @ sinv_nu)
+    sinv: Array = np.linalg.inv(obs.jacobian @ pht[:3] + obs.noise)
+    return pht, sinv, float(obs.residual @ sinv @ obs.residual)
 
 
-def update(x: Array, p: Array, obs: Linearised, pht: Array, s: Array) -> tuple[Array, Array]:
-    """The Kalman update with an innovation from :func:`innovation`."""
-    k = np.linalg.solve(s, pht.T).T  # S symmetric: K = P H^T S^-1
-    xn = x + k @ obs.residual
+def update(x: Array, p: Array, obs: Linearised, pht: Array, sinv: Array) -> tuple[Array, Array]:
+    """The Kalman update with an innovation from :func:`innovation`: ``K = P H^T S^-1``,
+    ``x + K nu``, ``P - K (P H^T)^T`` (symmetrised)."""
+    k = pht @ sinv
     pn = p - k @ pht.T
-    return xn, 0.5 * (pn + pn.T)
+    return x + k @ obs.residual, 0.5 * (pn + pn.T)
 
 
 def update_reference(x: Array, p: Array, obs: Linearised) -> tuple[Array, Array]:

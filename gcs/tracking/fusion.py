@@ -108,10 +108,10 @@ class Fuser:
         obs = ekf.linearise(det, x[:3], self.camera)
         if obs is None:
             return state, Outcome.UNUSABLE
-        pht, s, d2 = ekf.innovation(p, obs)
+        pht, sinv, d2 = ekf.innovation(p, obs)
         if not d2 <= self.gate[obs.residual.shape[0]]:
             return state, Outcome.GATED
-        xn, pn = ekf.update(x, p, obs, pht, s)
+        xn, pn = ekf.update(x, p, obs, pht, sinv)
         return FilterState(xn, pn, max(t, state.stamp), t), Outcome.ACCEPTED
 
     # ---- start -------------------------------------------------------------------------

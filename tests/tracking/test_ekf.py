@@ -61,8 +61,8 @@ def test_update_matches_the_textbook_joseph_form(m: int) -> None:
         x, p = rng.standard_normal(6), _random_spd(rng, 6)
         obs = ekf.Linearised(rng.standard_normal(m), rng.standard_normal((m, 3)),
                              _random_spd(rng, m))
-        pht, s, d2 = ekf.innovation(p, obs)
-        xa, pa = ekf.update(x, p, obs, pht, s)
+        pht, sinv, d2 = ekf.innovation(p, obs)
+        xa, pa = ekf.update(x, p, obs, pht, sinv)
         xb, pb = ekf.update_reference(x, p, obs)
         np.testing.assert_allclose(xa, xb, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(pa, pb, rtol=1e-9, atol=1e-9)
