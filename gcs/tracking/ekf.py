@@ -102,7 +102,7 @@ def innovation(p: Array, obs: Linearised) -> tuple[Array, Array, float]:
     """``P H^T`` (6, m), ``S^-1`` (m, m) and the squared Mahalanobis distance of the
     residual ``nu^T S^-1 nu``."""
     pht = p[:, :3] @ obs.jacobian.T
-    sinv: Array = np.linalg.inv(obs.jacobian @ pht[:3] + obs.noise)
+    sinv: Array = np.linalg.inv(obs.jacobian @ pht[:3] + obs.noise).astype(np.float64, copy=False)
     return pht, sinv, float(obs.residual @ sinv @ obs.residual)
 
 
