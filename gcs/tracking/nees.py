@@ -18,15 +18,16 @@ def position_nees(error: Array, covariance: Array) -> float:
     return float(e @ np.linalg.solve(p, e))
 
 
-def nees_interval(n: int, dim: int = 3, probability: float = 0.95) -> tuple[float, float]:
+def nees_interval(n: float, dim: int = 3, probability: float = 0.95) -> tuple[float, float]:
     """Two-sided ``probability`` interval of the mean of ``n`` independent NEES samples of
-    a consistent ``dim``-dimensional estimate: ``n * mean ~ chi2(n * dim)``.
+    a consistent ``dim``-dimensional estimate: ``n * mean ~ chi2(n * dim)`` (``n`` may be
+    an effective, fractional count).
 
     Samples taken close together in time are correlated (the filter's error decorrelates
     over its time constant), so ``n`` should count independent samples, e.g. the run's
     duration over the sampling interval that decorrelates them; with ``n`` too large the
     interval is too narrow and a consistent filter fails it."""
-    if n < 1:
+    if not n >= 1:
         raise ValueError(f"n must be at least 1 (got {n})")
     if not 0.0 < probability < 1.0:
         raise ValueError(f"probability must be in (0, 1) (got {probability})")
