@@ -7,10 +7,12 @@
    detections, each call timed alone; beside it its parts (prediction, linearisation on
    the planner's sensor model, innovation and update) and the textbook update (full H,
    explicit inverse, Joseph form) that the fast one is tested against.
-2. Through :class:`DetectionTracker` (the reorder window's buffer and snapshots on top).
+2. Through :class:`DetectionTracker`: ``add`` then ``estimate`` per detection (the reorder
+   window's buffer and snapshots on top; the estimate applies the held detection).
 3. The ground's load for 48 camera UAVs at 30 Hz (1440 detections/s; target < 25% of one
    core): S seconds of detections as wire JSON, each decoded by
-   ``Detection.model_validate_json`` and added (received 20 ms after exposure), with the
+   ``Detection.model_validate_json`` and added (received 20 ms after exposure plus a
+   uniform jitter, which reorders them: each re-applies the held ones stamped after it), with the
    estimate read at the mission loop's 10 Hz; CPU seconds (``time.process_time``) over
    simulated seconds, and the decode's share of it.
 
@@ -101,18 +103,21 @@ def part2(n: int) -> None:
     for d in scen.detections:
         t0 = time.perf_counter_ns()
         tr.add(d, d.exposure_unix + 0.02)
+        tr.estimate(d.exposure_unix + 0.02)  # applies it (held ones are applied lazily)
         times.append(time.perf_counter_ns() - t0)
-    print("2. DetectionTracker.add, in order, received 20 ms late (median, us): "
+    print("2. DetectionTracker.add + estimate, in order, received 20 ms late (median, us): "
           f"{statistics.median(times[200:]) / 1e3:.1f}   counters {tr.counters}")
 
 
-def part3(seconds: float, repeat: int) -> None:
+def part3(seconds: float, repeat: int, jitter_s: float) -> None:
     n_uav = 48
     rng = np.random.default_rng(2)
     phases = list(rng.uniform(0, 1 / 30, n_uav))
     scen = simulate(ring(n_uav, radius=8.0), [Sensor.CAMERA] * n_uav, duration_s=seconds + 2.0,
                     rng=rng, phases_s=phases)
-    wire = [(d.model_dump_json().encode(), d.exposure_unix + 0.02) for d in scen.detections]
+    delay = 0.02 + rng.uniform(0.0, jitter_s, len(scen.detections))
+    wire = sorted(((d.model_dump_json().encode(), d.exposure_unix + dl)
+                   for d, dl in zip(scen.detections, delay, strict=True)), key=lambda w: w[1])
     t_first = scen.detections[0].exposure_unix
     warm = [w for w in wire if w[1] - t_first < 2.0]
     timed = wire[len(warm):]
@@ -139,7 +144,9 @@ def part3(seconds: float, repeat: int) -> None:
         decode_shares.append(decode / cpu)
         assert tr.live
     rate = len(timed) / sim_s
-    print(f"3. 48 camera UAVs x 30 Hz, p_d 0.95: {rate:.0f} detections/s over {sim_s:.1f} s")
+    print(f"3. 48 camera UAVs x 30 Hz, p_d 0.95: {rate:.0f} detections/s over {sim_s:.1f} s, "
+          f"received 20 ms + U(0, {jitter_s * 1e3:.0f} ms) after exposure "
+          f"(reordered: {tr.counters.reordered / len(wire):.0%})")
     print(f"   CPU per simulated second (decode + fuse + 10 Hz estimate), fraction of a core: "
           f"median {statistics.median(fractions):.3f}, runs "
           + ", ".join(f"{f:.3f}" for f in fractions))
@@ -155,10 +162,13 @@ def main() -> None:
     ap.add_argument("--calls", type=int, default=3000, help="timed calls per figure of part 1")
     ap.add_argument("--seconds", type=float, default=5.0, help="simulated seconds of part 3")
     ap.add_argument("--repeat", type=int, default=3, help="repeats of part 3")
+    ap.add_argument("--jitter", type=float, nargs="*", default=[0.0, 0.01, 0.05],
+                    help="receive-delay jitters of part 3, s (each a run)")
     a = ap.parse_args()
     part1(a.calls)
     part2(a.calls)
-    part3(a.seconds, a.repeat)
+    for j in a.jitter:
+        part3(a.seconds, a.repeat, j)
 
 
 if __name__ == "__main__":

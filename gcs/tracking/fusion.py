@@ -6,15 +6,17 @@ time it was received, and offers the target estimate at any time (the
 
 - **Late and out of order.** A detection is held for ``reorder_window_s`` after the clock
   (the receive times and :meth:`DetectionTracker.advance`) and only then *committed*; held
-  ones are applied in stamp order, so that the same detections give the same estimate
-  whatever the order they arrived in within the window. The estimate is not delayed by
-  the window: every detection received so far is applied at once on top of the committed
-  state (a snapshot after each, so that one arriving out of order re-applies only the
-  ones stamped after it). A detection stamped before the last committed one (i.e. later
-  than the window) is **dropped and counted** (``late``): applying it properly would need
-  the filter re-run from a stored history beyond the window, and one that late says the
-  link is in trouble, which the counter shows; its information is at most one detection's
-  among 30 per second per UAV.
+  ones are applied in stamp order (equal stamps by UAV id), so that the same detections
+  give the same estimate whatever the order they arrived in within the window. The
+  estimate is not delayed by the window: it applies every detection received so far on
+  top of the committed state. Each held detection keeps a snapshot of the state after it;
+  one arriving out of order invalidates the snapshots stamped after it, and they are
+  re-applied lazily, once, when an estimate or a commit needs them (a burst of reordered
+  arrivals between two estimates costs one pass, not one per arrival). A detection stamped
+  before the last committed one (i.e. later than the window) is **dropped and counted**
+  (``late``): applying it properly would need the filter re-run from a stored history
+  beyond the window, and one that late says the link is in trouble, which the counter
+  shows; its information is at most one detection's among 30 per second per UAV.
 - **Outliers and clutter.** The innovation's squared Mahalanobis distance is gated at the
   chi-square quantile ``gate_probability`` for the measurement's dimension (2 for a
   camera, 3 for a LiDAR); a detection outside is not fused and is counted (``gated``).
@@ -212,7 +214,8 @@ class DetectionTracker:
         self._fuser = Fuser(self.settings, camera or CameraSettings())
         self._base = NO_TRACK  # after the committed detections
         self._committed_stamp = -math.inf  # exposure of the last committed detection
-        self._pending: list[_Pending] = []
+        self._pending: list[_Pending] = []  # held, in stamp order
+        self._valid = 0  # the first _valid held ones have current snapshots
         self._clock = -math.inf
         self._seq = 0
         self._latest_exposure = -math.inf
@@ -236,7 +239,7 @@ class DetectionTracker:
         self._seq += 1
         i = bisect.bisect_right(self._pending, key, key=lambda e: e.key)
         self._pending.insert(i, _Pending(key, det, NO_TRACK, Outcome.HELD))
-        self._reapply(i)
+        self._valid = min(self._valid, i)  # the snapshots from i on are re-applied lazily
         self.advance(received_unix)
         return True
 
@@ -247,11 +250,16 @@ class DetectionTracker:
         horizon = self._clock - self.settings.reorder_window_s
         n = 0
         while n < len(self._pending) and self._pending[n].key[0] <= horizon:
-            self._commit(self._pending[n])
             n += 1
         if n:
+            self._settle(n)
+            for e in self._pending[:n]:
+                self._commit(e)
             del self._pending[:n]
-        live = self._offered(self._head()) is not None
+            self._valid -= n
+        # a fresh committed track stays fresh through the held detections (they are later
+        # than its last accepted one, and a reset needs the silence): apply them only if not
+        live = self._offered(self._base) is not None or self._offered(self._head()) is not None
         if self._live and not live:
             self._counts["lost"] += 1
         self._live = live
@@ -279,6 +287,8 @@ class DetectionTracker:
     # ---- internals ---------------------------------------------------------------------
 
     def _head(self) -> FilterState:
+        """The state after every detection received (applying the held ones not yet)."""
+        self._settle(len(self._pending))
         return self._pending[-1].after if self._pending else self._base
 
     def _offered(self, s: FilterState) -> FilterState | None:
@@ -286,11 +296,17 @@ class DetectionTracker:
             return None
         return s
 
-    def _reapply(self, i: int) -> None:
+    def _settle(self, upto: int) -> None:
+        """Make the snapshots of the first ``upto`` held detections current: apply, in stamp
+        order, those after the earliest one inserted since they were last applied."""
+        if self._valid >= upto:
+            return
+        i = self._valid
         state = self._pending[i - 1].after if i > 0 else self._base
-        for e in self._pending[i:]:
+        for e in self._pending[i:upto]:
             state, e.outcome = self._fuser.apply(state, e.det)
             e.after = state
+        self._valid = upto
 
     def _commit(self, e: _Pending) -> None:
         self._base = e.after

@@ -73,20 +73,24 @@ def test_camera_only_equals_the_batch_solution() -> None:
     assert len(scen.detections) > 300
 
 
-def _feed(tracker: DetectionTracker, dets: list[Detection], delays: np.ndarray) -> None:
+def _feed(tracker: DetectionTracker, dets: list[Detection], delays: np.ndarray,
+          read: bool = False) -> None:
     order = np.argsort([d.exposure_unix + dl for d, dl in zip(dets, delays, strict=True)],
                        kind="stable")
     for i in order:
         tracker.add(dets[i], dets[i].exposure_unix + delays[i])
+        if read:  # an estimate between arrivals settles the snapshots that later ones undo
+            tracker.estimate(dets[i].exposure_unix + delays[i])
 
 
-def test_out_of_order_within_the_window_equals_in_order() -> None:
+@pytest.mark.parametrize("read", [False, True])
+def test_out_of_order_within_the_window_equals_in_order(read: bool) -> None:
     scen = simulate(SIX, SIX_KINDS, duration_s=4.0, rng=np.random.default_rng(5))
     dets = scen.detections
     rng = np.random.default_rng(6)
     in_order, shuffled = DetectionTracker(), DetectionTracker()
     _feed(in_order, dets, np.zeros(len(dets)))
-    _feed(shuffled, dets, rng.uniform(0.0, 0.19, len(dets)))  # within the 0.2 s window
+    _feed(shuffled, dets, rng.uniform(0.0, 0.19, len(dets)), read)  # within the 0.2 s window
     t = dets[-1].exposure_unix + 0.05
     for tr in (in_order, shuffled):
         tr.advance(t)
