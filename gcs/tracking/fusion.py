@@ -273,7 +273,8 @@ class DetectionTracker:
         if s is None or s.x is None or s.p is None:
             return None
         x, p = ekf.predict(s.x, s.p, t - s.stamp, self.settings.accel_psd)
-        return TrackEstimate(stamp=t, position=x[:3].copy(), velocity=x[3:].copy(), covariance=p)
+        return TrackEstimate(stamp=t, position=x[:3].copy(), velocity=x[3:].copy(),
+                             covariance=p.copy())
 
     @property
     def counters(self) -> FusionCounters:
