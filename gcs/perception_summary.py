@@ -27,9 +27,9 @@ from typing import Any
 
 import numpy as np
 import numpy.typing as npt
-from scipy.stats import chi2
 
 from gcs.missionlog import LogKind, LogRecord
+from gcs.tracking.nees import nees_interval
 
 Array = npt.NDArray[np.float64]
 SEEN_BIN_S = 0.2
@@ -60,13 +60,6 @@ class PerceptionFigures:
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
-
-
-def nees_interval(n_eff: float, dim: int = 3, level: float = 0.95) -> tuple[float, float]:
-    """Interval of the mean of ``n_eff`` independent chi-square(dim) draws."""
-    dof = dim * n_eff
-    a = (1.0 - level) / 2.0
-    return float(chi2.ppf(a, dof) / n_eff), float(chi2.ppf(1.0 - a, dof) / n_eff)
 
 
 def integrated_autocorrelation(x: Array) -> float:

@@ -9,11 +9,8 @@ import numpy as np
 import pytest
 
 from gcs.missionlog import LogKind, LogRecord
-from gcs.perception_summary import (
-    integrated_autocorrelation,
-    nees_interval,
-    perception_figures,
-)
+from gcs.perception_summary import integrated_autocorrelation, perception_figures
+from gcs.tracking.nees import nees_interval
 
 T0 = 1_765_000_000.0
 
