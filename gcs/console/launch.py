@@ -60,9 +60,12 @@ def serve_replay(log: Path, web: str, console: Console,
     from gcs.console.replay import MissionReplay
     from gcs.console.server import ConsoleServer
 
+    from gcs.console.controls import TokenAuth
+
     settings = console_settings(web)
     replay = MissionReplay(log, settings)
-    server = ConsoleServer(settings, replay)
+    auth = None if settings.loopback else TokenAuth()  # off loopback, viewing needs it
+    server = ConsoleServer(settings, replay, auth=auth)
     server.start()
     done = stop or threading.Event()
     old = None
@@ -70,7 +73,8 @@ def serve_replay(log: Path, web: str, console: Console,
         old = {s: signal.signal(s, lambda *_: done.set()) for s in (signal.SIGINT,
                                                                     signal.SIGTERM)}
     try:
-        console.print(f"replay console: {server.url}  ({replay.t_last - replay.t_first:.0f} s "
+        url = server.url + ("" if auth is None else f"#token={auth.token}")
+        console.print(f"replay console: {url}  ({replay.t_last - replay.t_first:.0f} s "
                       f"of mission, Ctrl-C to stop)", soft_wrap=True)
         done.wait()
     finally:

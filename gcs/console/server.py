@@ -234,7 +234,8 @@ class ConsoleApp:
 
     @property
     def view_needs_token(self) -> bool:
-        return not self.settings.loopback
+        need = self.settings.view_needs_token
+        return not self.settings.loopback if need is None else need
 
     @contextlib.asynccontextmanager
     async def lifespan(self, app: Starlette) -> AsyncIterator[None]:
@@ -281,7 +282,8 @@ class ConsoleApp:
             self.refused += 1
             return _refuse(Refusal(403, "cross-origin control request"))
         body = await request.body()
-        checked = check_request(self.auth, request.headers, body)
+        checked = check_request(self.auth if self.controller is not None else None,
+                                request.headers, body)
         if isinstance(checked, Refusal):
             self.refused += 1
             log.warning("console: control request refused (%d): %s", checked.status,

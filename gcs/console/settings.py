@@ -31,6 +31,10 @@ class ConsoleSettings(BaseModel):
         description="the operator's control token (None: a random one, printed at start)",
     )
     max_clients: int = Field(default=16, ge=1, le=256, description="browsers served at once")
+    view_needs_token: bool | None = Field(
+        default=None, description="the frames need the token too (None: when the console "
+        "listens beyond loopback; issue 13: read-only viewing may be open on 127.0.0.1)",
+    )
 
     @property
     def loopback(self) -> bool:

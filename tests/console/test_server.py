@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import time
+from pathlib import Path
 from typing import Any
 
 import httpx
@@ -84,7 +85,7 @@ def test_resume_all_is_start_formation_on_cmd_all(rig: Rig) -> None:
     assert cmd.kind is CommandKind.START_FORMATION and cmd.uav_id is None
 
 
-@pytest.mark.parametrize(("payload", "token", "headers", "status"), [
+BAD = [
     ({"action": "land", "uav": 1, "confirm": True}, None, {}, 401),
     ({"action": "land", "uav": 1, "confirm": True}, "guessed-token-000000", {}, 403),
     ({"action": "land", "uav": 1, "confirm": True}, TOKEN,
@@ -93,16 +94,17 @@ def test_resume_all_is_start_formation_on_cmd_all(rig: Rig) -> None:
     ({"action": "takeoff", "uav": 1, "confirm": True}, TOKEN, {}, 422),
     ({"action": "land", "uav": "1", "confirm": True}, TOKEN, {}, 422),
     (b"{\"action\": ", TOKEN, {}, 400),
-])
-def test_bad_requests_are_refused_and_nothing_reaches_a_companion(
-        rig: Rig, payload: object, token: str | None, headers: dict[str, str],
-        status: int) -> None:
-    r = post(rig, payload, token, **headers)
-    assert r.status_code == status
-    assert r.json()["error"]
-    time.sleep(1.0)  # what would have been sent would be here by now (loopback, 0.5 s resend)
+]
+
+
+def test_bad_requests_are_refused_and_nothing_reaches_a_companion(rig: Rig) -> None:
+    for payload, token, headers, status in BAD:
+        r = post(rig, payload, token, **headers)
+        assert r.status_code == status, (payload, token, headers, r.text)
+        assert r.json()["error"]
+    time.sleep(1.5)  # what would have been sent would be here by now (loopback, 0.5 s resend)
     assert rig.uav.seen() == []
-    assert rig.console.server.console.refused == 1
+    assert rig.console.server.console.refused == len(BAD)
     assert rig.console.controller.book.view() == []
 
 
@@ -123,3 +125,29 @@ def test_the_page_and_its_assets_come_from_the_package(rig: Rig) -> None:
     info = httpx.get(rig.base + "/api/info", timeout=10).json()
     assert info == {"mode": "live", "mission": "console", "controls": True,
                     "view_needs_token": False, "auth": "token"}
+
+
+def test_off_loopback_even_viewing_needs_the_token(tmp_path: Path) -> None:
+    from gcs.console.controls import TokenAuth
+    from gcs.console.replay import MissionReplay
+    from gcs.console.server import ConsoleApp, ConsoleServer
+    from gcs.console.settings import ConsoleSettings
+
+    from .test_replay import write_log
+
+    write_log(tmp_path / "mission.jsonl")
+    assert ConsoleApp(ConsoleSettings(host="192.0.2.1"), MissionReplay(
+        tmp_path / "mission.jsonl"), TokenAuth(TOKEN), None).view_needs_token
+    server = ConsoleServer(ConsoleSettings(port=0, view_needs_token=True),
+                           MissionReplay(tmp_path / "mission.jsonl"), TokenAuth(TOKEN))
+    server.start()
+    try:
+        url = server.url.replace("http://", "ws://") + "ws"
+        for query in ("", "?token=wrong-token-0000000"):
+            with pytest.raises(InvalidStatus):
+                connect(url + query, open_timeout=10)
+        with connect(f"{url}?token={TOKEN}", open_timeout=10) as ws:
+            assert json.loads(ws.recv(timeout=10))["type"] == "replay"
+        assert httpx.get(server.url + "api/info", timeout=10).json()["view_needs_token"]
+    finally:
+        server.stop()

@@ -491,8 +491,13 @@
   function refreshControls() {
     const info = st.info;
     const panel = $("controls-panel");
-    if (!info || !info.controls) {
+    if (info && info.view_needs_token && !st.token) {
+      panel.hidden = false;
+      $("token-form").hidden = false;
+      text($("controls-note"), "this console needs the operator's token, even to view");
+    } else if (!info || !info.controls) {
       panel.hidden = !!(info && info.mode === "replay");
+      $("token-form").hidden = true;
       text($("controls-note"), info && info.mode === "replay" ? "" : "read-only console");
     } else {
       $("token-form").hidden = !!st.token;
