@@ -275,6 +275,7 @@ class ConsoleApp:
             "controls": self.controller is not None,
             "view_needs_token": self.view_needs_token,
             "auth": None if self.auth is None else self.auth.scheme,
+            "refused": self.refused,
         })
 
     async def command(self, request: Request) -> Response:

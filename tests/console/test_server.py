@@ -124,7 +124,7 @@ def test_the_page_and_its_assets_come_from_the_package(rig: Rig) -> None:
     assert "http" not in page.text.replace("http-equiv", "")  # nothing from elsewhere
     info = httpx.get(rig.base + "/api/info", timeout=10).json()
     assert info == {"mode": "live", "mission": "console", "controls": True,
-                    "view_needs_token": False, "auth": "token"}
+                    "view_needs_token": False, "auth": "token", "refused": 0}
 
 
 def test_off_loopback_even_viewing_needs_the_token(tmp_path: Path) -> None:
