@@ -26,6 +26,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="leave the loop after this many seconds (default 3600)")
     parser.add_argument("--web", metavar="HOST:PORT", default=None,
                         help="serve the operator's web console there (docs/console.md)")
+    parser.add_argument("--web-zenoh-config", type=Path, default=None, metavar="FILE",
+                        help="the console's operator session: the operator's Zenoh config "
+                        "(its TLS identity; default: the ground service's)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -51,9 +54,11 @@ def run(args: argparse.Namespace) -> int:
             service.start()
             console.print(f"ground service up: mission '{settings.mission}', "
                           f"log {mlog.path}")
-            def operator_net() -> Transport:
-                return Transport.open(operator_zenoh(settings.zenoh), MissionKeys(
-                    settings.mission, settings.key_root), OPERATOR, receive=settings.receive)
+
+            def operator_net() -> Transport:  # the console's commands go out as the operator
+                keys = MissionKeys(settings.mission, settings.key_root)
+                zenoh = operator_zenoh(settings.zenoh, args.web_zenoh_config)
+                return Transport.open(zenoh, keys, OPERATOR, receive=settings.receive)
 
             with live_console(args.web, operator_net, console) as observe:
                 run_mission(service, live=not args.no_live and console.is_terminal,

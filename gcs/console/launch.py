@@ -22,10 +22,13 @@ def console_settings(web: str, **changes: object) -> ConsoleSettings:
     return ConsoleSettings.model_validate({"host": host, "port": port, **changes})
 
 
-def operator_zenoh(z: ZenohSettings) -> ZenohSettings:
+def operator_zenoh(z: ZenohSettings, config_file: Path | None = None) -> ZenohSettings:
     """How the console's operator session joins the network the ground service is on:
     the same client settings, or a client of the ground service's own listen endpoints.
-    The Zenoh config file (TLS identities, ACLs) carries over."""
+    ``config_file``: the operator's own Zenoh config (its TLS identity, where the fleet has
+    one: ``<fleet>/zenoh/operator.json5``); else the ground service's carries over."""
+    if config_file is not None:
+        z = z.model_copy(update={"config_file": config_file})
     if z.mode is ZenohMode.CLIENT or not z.listen:
         return z
     connect = tuple(e.replace("0.0.0.0", "127.0.0.1").replace("[::]", "[::1]")
@@ -57,10 +60,9 @@ def live_console(web: str | None, open_operator: Callable[[], Transport],
 def serve_replay(log: Path, web: str, console: Console,
                  stop: threading.Event | None = None) -> None:
     """``infoswarm report LOG --web``: the log in the console until Ctrl-C (or ``stop``)."""
+    from gcs.console.controls import TokenAuth
     from gcs.console.replay import MissionReplay
     from gcs.console.server import ConsoleServer
-
-    from gcs.console.controls import TokenAuth
 
     settings = console_settings(web)
     replay = MissionReplay(log, settings)
