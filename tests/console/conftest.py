@@ -77,6 +77,7 @@ class Rig:
     uav: StandIn
     stop: threading.Event
     ticks: list[float]
+    endpoint: str  # the router's
 
     @property
     def base(self) -> str:
@@ -115,7 +116,7 @@ def rig(tmp_path: Path) -> Iterator[Rig]:
 
         loop = threading.Thread(target=mission_loop, daemon=True)
         loop.start()
-        yield Rig(service, console, uav, stop, ticks)
+        yield Rig(service, console, uav, stop, ticks, net.endpoint)
     finally:
         stop.set()
         if loop is not None:

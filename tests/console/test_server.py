@@ -4,6 +4,8 @@ rate, controls through the operator's path, every bad request refused before the
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -16,7 +18,7 @@ from websockets.sync.client import connect
 from protocol.messages import CommandKind
 from protocol.testing import wait_for
 
-from .conftest import TOKEN, Rig
+from .conftest import KEYS, TOKEN, Rig
 
 
 def frames(rig: Rig, seconds: float) -> list[dict[str, Any]]:
@@ -77,6 +79,17 @@ def test_a_checked_hold_goes_out_as_the_operator_and_its_answer_is_shown(rig: Ri
         rec = wait_for(answered, 15.0)
     assert rec["action"] == "hold" and rec["uav"] == 1 and rec["id"] == cmd.command_id
     assert {c.command_id for c in rig.uav.seen()} == {cmd.command_id}  # re-sent, same id
+
+
+def test_infoswarm_hold_takes_the_same_path(rig: Rig) -> None:
+    done = subprocess.run(
+        [sys.executable, "-m", "infoswarm.cli", "hold", "--uav", "1", "--mission",
+         KEYS.mission, "--connect", rig.endpoint, "--wait", "10"],
+        capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "UAV 1: accepted" in done.stdout
+    (cmd,) = {c.command_id: c for c in rig.uav.seen()}.values()
+    assert cmd.kind is CommandKind.HOLD and cmd.uav_id == 1
 
 
 def test_resume_all_is_start_formation_on_cmd_all(rig: Rig) -> None:
