@@ -120,7 +120,7 @@
     text(mode, f.mode);
     mode.className = "badge " + f.mode;
     text($("phase"), f.phase);
-    $("phase").dataset.phase = f.phase;
+    if ($("phase").dataset.phase !== f.phase) $("phase").dataset.phase = f.phase;
     text($("clock"), since(f.t, f.t0));
     if (f.origin) {
       const o = f.origin;
@@ -380,7 +380,8 @@
       if (cells[9].classList.contains("bad") !== !!fsBad) cells[9].classList.toggle("bad", !!fsBad);
       const sinrBad = u.sinr !== null && u.sinr < f.sinr_floor_db;
       if (cells[8].classList.contains("bad") !== sinrBad) cells[8].classList.toggle("bad", sinrBad);
-      row.dataset.lifecycle = u.lifecycle || "";
+      const lc = u.lifecycle || "";
+      if (row.dataset.lifecycle !== lc) row.dataset.lifecycle = lc;
     }
     for (const [id, row] of st.rows) {
       if (!seen.has(id)) { row.remove(); st.rows.delete(id); }
