@@ -92,13 +92,16 @@ def _interp_truth(truth: list[tuple[float, Array]], t: Array) -> tuple[Array, Ar
 
 def perception_figures(records: Iterable[LogRecord]) -> PerceptionFigures:
     tracks: list[tuple[float, Array, Array, str]] = []
+    changes: list[tuple[float, str]] = []  # the track's status changes
     truth: list[tuple[float, Array]] = []
     detections: dict[int, list[float]] = defaultdict(list)
     phases: list[tuple[float, str]] = []
     predicted: float | None = None
     for rec in records:
         b = rec.body
-        if rec.kind is LogKind.TRACK:
+        if rec.kind is LogKind.TRACK and "position" not in b:
+            changes.append((float(b["stamp"]), str(b["status"])))
+        elif rec.kind is LogKind.TRACK:
             tracks.append((float(b["stamp"]), np.asarray(b["position"], dtype=float),
                            np.asarray(b["position_covariance"], dtype=float), str(b["status"])))
         elif rec.kind is LogKind.TRUTH:
@@ -110,17 +113,18 @@ def perception_figures(records: Iterable[LogRecord]) -> PerceptionFigures:
         elif rec.kind is LogKind.PLAN:
             figs = b.get("plan", b).get("figures", {})
             predicted = figs.get("predicted_sigma_m", predicted)
+    windows = _phase_windows(phases, "track")
     out = PerceptionFigures(predicted_sigma_m=predicted, track_records=len(tracks))
-    window = _phase_window(phases, "track")
-    if window is None:
+
+    def tracking(t: float) -> bool:
+        return any(a <= t < b for a, b in windows)
+
+    out.track_losses = sum(1 for t, status in changes if status == "lost" and tracking(t))
+    if not windows:
         return out
-    t0, t1 = window
-    out.track_losses = sum(
-        1 for (t, _, _, s), prev in zip(tracks[1:], tracks, strict=False)
-        if t0 <= t < t1 and s == "lost" and prev[3] != "lost"
-    )
-    _per_uav(out, detections, t0, min(t1, max((x[0] for x in tracks), default=t0)))
-    est = [x for x in tracks if t0 <= x[0] < t1 and x[3] == "tracking"]
+    last = max((x[0] for x in tracks), default=windows[0][0])
+    _per_uav(out, detections, [(a, min(b, last)) for a, b in windows if a < last])
+    est = [x for x in tracks if tracking(x[0]) and x[3] == "tracking"]
     if not est or len(truth) < 2:
         return out
     truth.sort(key=lambda x: x[0])
@@ -142,25 +146,28 @@ def perception_figures(records: Iterable[LogRecord]) -> PerceptionFigures:
     return out
 
 
-def _phase_window(phases: list[tuple[float, str]], name: str) -> tuple[float, float] | None:
-    for k, (t, phase) in enumerate(phases):
-        if phase == name:
-            return t, phases[k + 1][0] if k + 1 < len(phases) else math.inf
-    return None
+def _phase_windows(phases: list[tuple[float, str]], name: str) -> list[tuple[float, float]]:
+    """Every stretch of the phase ``name`` (a re-plan sends the swarm back to formation)."""
+    return [(t, phases[k + 1][0] if k + 1 < len(phases) else math.inf)
+            for k, (t, phase) in enumerate(phases) if phase == name]
 
 
-def _per_uav(out: PerceptionFigures, detections: dict[int, list[float]], t0: float,
-             t1: float) -> None:
-    span = t1 - t0
+def _per_uav(out: PerceptionFigures, detections: dict[int, list[float]],
+             windows: list[tuple[float, float]]) -> None:
+    span = sum(b - a for a, b in windows)
     if span <= 0:
         return
-    bins = max(1, math.floor(span / SEEN_BIN_S))
     for uid, stamps in sorted(detections.items()):
-        inside = [t for t in stamps if t0 <= t < t0 + bins * SEEN_BIN_S]
-        filled = {math.floor((t - t0) / SEEN_BIN_S) for t in inside}
+        filled: set[tuple[int, int]] = set()
+        count, bins = 0, 0
+        for w, (t0, t1) in enumerate(windows):
+            n = max(1, math.floor((t1 - t0) / SEEN_BIN_S))
+            bins += n
+            inside = [t for t in stamps if t0 <= t < t0 + n * SEEN_BIN_S]
+            count += len(inside)
+            filled |= {(w, math.floor((t - t0) / SEEN_BIN_S)) for t in inside}
         out.uavs[uid] = UavPerception(seen_fraction=len(filled) / bins,
-                                      detections_per_s=len(inside) / span,
-                                      detections=len(inside))
+                                      detections_per_s=count / span, detections=count)
 
 
 def perception_verdict(f: PerceptionFigures, rmse_factor: float = 1.5) -> list[str]:

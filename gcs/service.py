@@ -243,11 +243,11 @@ class GroundService:
         if status is self.track_status:
             return
         was, self.track_status = self.track_status, status
-        c = self.target.counters()
+        self.log.write(now, LogKind.TRACK, {"stamp": now, "status": status.value})
         if status is TrackStatus.TRACKING:
             again = "re" if was is TrackStatus.LOST else ""
             self._notice(Event(now, self.phase, f"target track {again}started from the "
-                               f"swarm's detections ({c.accepted} fused)"))
+                               "swarm's detections"))
         elif status is TrackStatus.LOST:
             self._notice(Event(now, self.phase, "target track lost: no accepted detection for "
                                f"{self.settings.fusion.lost_after_s:.1f} s"))

@@ -12,6 +12,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
 from gcs.mission import MissionSettings
 from gcs.planning import PlanSettings
+from gcs.planning.settings import GridSettings
 from gcs.target_feed import TargetSettings
 from gcs.tracker import TrackerSettings
 from gcs.tracking import FusionSettings, SensorSchedule
@@ -45,7 +46,13 @@ class GroundSettings(_Settings):
         description="mission origin of the shared ENU frame (default: PX4 SITL's home)",
     )
     phases: MissionSettings = MissionSettings()
-    plan: PlanSettings = PlanSettings()
+    plan: PlanSettings = Field(
+        default=PlanSettings(grid=GridSettings(fov_margin_deg=5.0)),
+        description="the planner's settings; unlike `infoswarm plan` (the paper's tables), a "
+        "flown plan keeps the target 5 deg inside every sensor's vertical field of view "
+        "(grid.fov_margin_deg): at pitch 0 a sensor on the edge loses the target with any "
+        "altitude error (measured: the six UAVs saw it 10-56% of the time on the edge)",
+    )
     tracker: TrackerSettings = TrackerSettings()
     target: TargetSettings = TargetSettings()
     fusion: FusionSettings = FusionSettings()

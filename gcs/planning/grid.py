@@ -83,7 +83,8 @@ def candidates(points: Array, s: PlanSettings) -> CandidateSet:
     ):
         if cap == 0:
             continue
-        ok = (np.abs(el) <= vfov / 2 + 1e-9) & (d <= reach + 1e-9) & (d > 0)
+        half = vfov / 2 - s.grid.fov_margin_deg
+        ok = (np.abs(el) <= half + 1e-9) & (d <= reach + 1e-9) & (d > 0)
         idx = np.flatnonzero(ok)
         rows_r.append(points[idx])
         rows_sensor.append(np.full(idx.size, code, dtype=np.int8))

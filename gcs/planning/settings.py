@@ -89,6 +89,13 @@ class GridSettings(_Settings):
     el_min_deg: float = Field(default=-20.0, gt=-90.0, lt=90.0, description="lowest el (spec)")
     el_max_deg: float = Field(default=20.0, gt=-90.0, lt=90.0, description="highest el (spec)")
     el_step_deg: float = Field(default=10.0, gt=0.0, description="elevation step (spec)")
+    fov_margin_deg: float = Field(
+        default=0.0, ge=0.0, lt=45.0,
+        description="a candidate keeps the target at least this far inside its sensor's "
+        "vertical field of view, deg (spec: 0, the edge counts; a flown formation needs a "
+        "margin, since at pitch 0 a UAV at |el| = VFOV/2 loses the target with any altitude "
+        "error: the ground service flies with 5)",
+    )
 
 
 class AllocationSettings(_Settings):
