@@ -45,6 +45,12 @@ class DemoSettings(BaseModel):
         default=(12.5, 24.0, 8.0),
         description="target's start, ENU m from the origin: about 20 m from the line of homes",
     )
+    cue_offset_m: tuple[float, float, float] = Field(
+        default=(1.5, -1.0, 0.0),
+        description="the operator's designation of the target is off its truth by this much "
+        "(ENU m): the estimate the swarm is planned and flown on until its sensors start a "
+        "track (with sensors on)",
+    )
     seed: int = Field(default=0, ge=0)
     timeout_s: float = Field(default=600.0, gt=0.0, description="give up after this long")
     companion_overrides: tuple[str, ...] = Field(

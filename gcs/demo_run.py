@@ -43,9 +43,25 @@ def ground_settings(demo: DemoSettings, stack: DemoStack, overrides: list[str]) 
         "phases": {"uavs_expected": demo.uavs, "uavs_min": demo.uavs,
                    "track_duration_s": demo.duration_s},
         "plan": {"allocation": {"n_max": max(2, demo.uavs)}},  # at most what flies
-        "target": {"seed": demo.seed},
+        "target": target_settings(demo),
     }
     return GroundSettings.model_validate(apply_overrides(base, overrides))
+
+
+def target_settings(demo: DemoSettings) -> dict[str, object]:
+    """With the simulated sensors, the swarm tracks on its own detections, cued by an
+    operator's designation; without them, on the simulator's truth plus noise (debug)."""
+    if not demo.sensors:
+        return {"source": "debug_truth", "seed": demo.seed}
+    cue = [a + b for a, b in zip(demo.target_start, demo.cue_offset_m, strict=True)]
+    return {"source": "detections", "cue": {"position_enu_m": cue}}
+
+
+def release_phase(demo: DemoSettings) -> Phase:
+    """When the simulated target starts to move. Tracking on its own sensors, the swarm forms
+    about the designated point (where its sensors will find the target) and the target moves
+    once the formation holds it; on the debug truth it moves from the formation phase on."""
+    return Phase.TRACK if demo.sensors else Phase.FORMATION
 
 
 def verdict(s: MissionSummary, d_sep: float) -> list[str]:
@@ -105,8 +121,8 @@ def run_demo(demo: DemoSettings, out: Path, overrides: list[str] | None = None,
         truth = TruthPublisher(sim_net, MovingTarget(ScenarioSettings(),
                                                      np.asarray(demo.target_start))).start()
         service = GroundService(settings, gcs_net, mlog)
-        service.phase_listeners.append(lambda p: truth.release() if p is Phase.FORMATION
-                                       else None)
+        release = release_phase(demo)
+        service.phase_listeners.append(lambda p: truth.release() if p is release else None)
         cpu0 = time.process_time()
         try:
             service.start()

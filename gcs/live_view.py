@@ -32,6 +32,9 @@ class LiveSnapshot:
     online: dict[int, bool]
     notices: tuple[Event, ...]
     comms: CommsSettings
+    track_status: str = "none"  # gcs.target_feed.TrackStatus: none, cued, tracking, lost
+    track_sigma_m: float | None = None  # the estimate's sqrt(trace P_pos), m
+    truth_error_m: float | None = None  # |estimate - truth| now (simulation only), m
 
 
 def sinr_by_uav(snap: LiveSnapshot) -> dict[int, float]:
@@ -51,6 +54,19 @@ def sinr_by_uav(snap: LiveSnapshot) -> dict[int, float]:
     return {int(uid): db for uid, db in zip(ids, fig.per_uav_db, strict=True) if uid is not None}
 
 
+def track_line(snap: LiveSnapshot) -> str:
+    """The track beside what the plan predicts: ``track tracking sigma 0.71 cm (plan 0.68
+    cm), error 0.80 cm``."""
+    def cm(x: float | None) -> str:
+        return "-" if x is None else f"{100 * x:.2f} cm"
+
+    predicted = None if snap.plan is None else snap.plan.figures.predicted_sigma_m
+    text = f"   track {snap.track_status} sigma {cm(snap.track_sigma_m)} (plan {cm(predicted)})"
+    if snap.truth_error_m is not None:
+        text += f", error {cm(snap.truth_error_m)}"
+    return text
+
+
 def render(snap: LiveSnapshot) -> RenderableType:
     elapsed = snap.now - snap.started
     head = Text.assemble(
@@ -59,6 +75,7 @@ def render(snap: LiveSnapshot) -> RenderableType:
     if snap.target is not None:
         x, y, z = snap.target
         head.append(f"   target ({x:6.1f}, {y:6.1f}, {z:5.1f}) m ENU")
+    head.append(track_line(snap))
     slots = {} if snap.plan is None else {
         s.uav_id: s for s in snap.plan.slots if s.uav_id is not None
     }

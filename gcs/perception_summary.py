@@ -134,7 +134,7 @@ def perception_figures(records: Iterable[LogRecord]) -> PerceptionFigures:
     out.rmse_m = float(math.sqrt(np.mean(np.sum(e**2, axis=1))))
     nees = np.einsum("ni,ni->n", e, np.linalg.solve(covs, e[..., None])[..., 0])
     out.nees_mean = float(nees.mean())
-    out.nees_n_eff = float(nees.size / integrated_autocorrelation(nees))
+    out.nees_n_eff = max(1.0, float(nees.size / integrated_autocorrelation(nees)))
     out.nees_interval = nees_interval(out.nees_n_eff)
     out.nees_consistent = out.nees_interval[0] <= out.nees_mean <= out.nees_interval[1]
     if predicted:

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import logging
 import math
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -37,12 +36,15 @@ from gcs.mission import (
 )
 from gcs.missionlog import LogKind, MissionLog
 from gcs.planning import PlanningResult, PlanSettings, plan_formation
-from gcs.settings import GroundSettings, TargetSource
-from gcs.tracker import ConstantVelocityKF, ExternalTrack
+from gcs.settings import GroundSettings
+from gcs.target_feed import TargetFeed, TrackStatus, estimate_message
+from gcs.tracking import DetectionTracker, plan_steady_state
+from infoswarm.domain.detection import Detection
 from infoswarm.domain.estimate import TrackEstimate
 from infoswarm.domain.plan import Plan, Sensor
 from infoswarm.errors import InfoswarmError
 from protocol.channels import BoundedQueue
+from protocol.detection_rules import DetectionLimits, detection_check
 from protocol.keys import GCS, OPERATOR
 from protocol.messages import (
     Ack,
@@ -90,56 +92,6 @@ class PendingCommand:
     reported: bool = False
 
 
-class TargetFeed:
-    """The target estimate, from the simulator's truth or from another tracker."""
-
-    def __init__(self, settings: GroundSettings) -> None:
-        self._s = settings.target
-        self._kf = ConstantVelocityKF(settings.tracker)
-        self._ext = ExternalTrack(settings.tracker.accel_psd)
-        self._rng = np.random.default_rng(self._s.seed)
-        self._lock = threading.Lock()
-        self._last_obs = -math.inf
-
-    def on_track(self, est: TargetEstimate) -> None:
-        """An external tracker's estimate on ``<p>/track`` (Zenoh's thread)."""
-        if self._s.source is not TargetSource.EXTERNAL:
-            return
-        var = np.maximum(np.concatenate([est.position_sigma, est.velocity_sigma]), 1e-3) ** 2
-        with self._lock:
-            self._ext.set(TrackEstimate(est.stamp, np.asarray(est.position),
-                                        np.asarray(est.velocity), np.diag(var)))
-
-    def on_truth(self, truth: TargetEstimate, now: float) -> None:
-        """The simulated target's truth on ``<p>/sim/truth`` (Zenoh's thread)."""
-        if self._s.source is not TargetSource.SIMULATED:
-            return
-        pos = np.asarray(truth.position)
-        with self._lock:
-            if truth.stamp - self._last_obs < 1.0 / self._s.observation_hz - 1e-6:
-                return
-            self._last_obs = truth.stamp
-            z = pos + self._rng.normal(scale=self._s.observation_sigma_m, size=3)
-            self._kf.update(truth.stamp, z, self._s.observation_sigma_m)
-
-    def estimate(self, t: float) -> TrackEstimate | None:
-        with self._lock:
-            if self._s.source is TargetSource.EXTERNAL:
-                return self._ext.estimate(t)
-            return self._kf.estimate(t)
-
-
-def estimate_message(est: TrackEstimate) -> TargetEstimate:
-    var = np.clip(np.diag(est.covariance), 0.0, None)
-    return TargetEstimate(
-        position=tuple(float(x) for x in est.position),
-        velocity=tuple(float(x) for x in est.velocity),
-        position_sigma=tuple(float(math.sqrt(v)) for v in var[:3]),
-        velocity_sigma=tuple(min(100.0, math.sqrt(v)) for v in var[3:]),
-        stamp=est.stamp,
-    )
-
-
 class GroundService:
     """The mission, on an open transport. Call :meth:`start`, then :meth:`tick` in a loop."""
 
@@ -157,7 +109,10 @@ class GroundService:
         self.log = mission_log
         self.clock = clock
         self.fleet = FleetRegistry(settings.status_timeout_s)
-        self.target = TargetFeed(settings)
+        self.target = TargetFeed(settings.target, settings.tracker, settings.fusion,
+                                 DetectionTracker(settings.fusion, settings.plan.sensors.camera))
+        self.track_status = TrackStatus.NONE
+        self.truth: TargetEstimate | None = None  # the simulator's, for the live error
         self.machine = MissionMachine(settings.phases, started=clock())
         self.plan: Plan | None = None
         self.planning: tuple[PlanSettings, PlanningResult] | None = None  # the last planning
@@ -181,11 +136,16 @@ class GroundService:
         self._cmd_all = t.publisher(keys.command_all, Command, Qos.CONTROL)
         self._cmd_pubs: dict[int, Publisher[Command]] = {}
         self.plan_server = t.serve_plan()
+        self.detection_rules = t.rules(Detection, "gcs detections", check=detection_check(
+            DetectionLimits.from_sensors(self.settings.plan.sensors.camera,
+                                         self.settings.plan.sensors.lidar)))
         subs: list[Subscription[Any] | AliveWatch] = [
             t.subscribe(keys.all_states, UavState, self._on_state),
             t.subscribe(keys.all_statuses, UavStatus, self._on_status),
             t.subscribe(keys.all_acks, Ack, self._on_ack),
             t.subscribe(keys.command_all, Command, self._on_command),
+            t.subscribe(keys.all_detections, Detection, self._on_detection,
+                        rules=self.detection_rules),
             t.subscribe(keys.sim_truth, TargetEstimate, self._on_truth),
             t.subscribe(keys.track, TargetEstimate, self._on_track),
             t.watch_alive(keys.all_alive_uavs, self._on_alive),
@@ -219,8 +179,13 @@ class GroundService:
             self.log.write(msg.received_at, LogKind.COMMAND,
                            {**msg.body.model_dump(mode="json"), "sender": OPERATOR})
 
+    def _on_detection(self, msg: Received[Detection]) -> None:
+        if self.target.on_detection(msg.body, msg.received_at):
+            self.log.write(msg.received_at, LogKind.DETECTION, msg.body)
+
     def _on_truth(self, msg: Received[TargetEstimate]) -> None:
-        self.target.on_truth(msg.body, msg.received_at)
+        self.target.on_truth(msg.body)
+        self.truth = msg.body
         self.log.write(msg.received_at, LogKind.TRUTH, msg.body)
 
     def _on_track(self, msg: Received[TargetEstimate]) -> None:
@@ -246,12 +211,20 @@ class GroundService:
 
     def tick(self) -> None:
         now = self.clock()
+        self.target.advance(now)
         est = self.target.estimate(now)
+        self._follow_track(now, self.target.status(now))
         self.estimate = est
         if est is not None and now - self._last_target_pub >= 1.0 / self.settings.target.publish_hz:
             msg = estimate_message(est)
             self._target_pub.put(msg)
             self.log.write(now, LogKind.TARGET, msg)
+            self.log.write(now, LogKind.TRACK, {
+                "stamp": est.stamp, "position": est.position.tolist(),
+                "velocity": est.velocity.tolist(),
+                "position_covariance": est.covariance[:3, :3].tolist(),
+                "status": self.track_status.value,
+            })
             self._last_target_pub = now
         for op in self._operator.drain():
             word = OPERATOR_WORDS.get(op.body.kind)
@@ -264,6 +237,20 @@ class GroundService:
         views = self.fleet.views(now, self.plan, None if est is None else est.position)
         self._run(self.machine.step(now, views))
         self._flush_events()
+
+    def _follow_track(self, now: float, status: TrackStatus) -> None:
+        """The track's changes are notices: started, lost (the companions then hold)."""
+        if status is self.track_status:
+            return
+        was, self.track_status = self.track_status, status
+        c = self.target.counters()
+        if status is TrackStatus.TRACKING:
+            again = "re" if was is TrackStatus.LOST else ""
+            self._notice(Event(now, self.phase, f"target track {again}started from the "
+                               f"swarm's detections ({c.accepted} fused)"))
+        elif status is TrackStatus.LOST:
+            self._notice(Event(now, self.phase, "target track lost: no accepted detection for "
+                               f"{self.settings.fusion.lost_after_s:.1f} s"))
 
     def _run(self, intents: list[MakePlan | Replan | SendCommand]) -> None:
         for intent in intents:
@@ -353,7 +340,16 @@ class GroundService:
         if assignment.unassigned:
             self._notice(Event(now, self.phase, f"UAVs {list(assignment.unassigned)} have no "
                                "slot in the plan and stay on the ground"))
-        return assignment.plan
+        return self._with_prediction(assignment.plan)
+
+    def _with_prediction(self, plan: Plan) -> Plan:
+        """The plan with the steady-state sigma its formation predicts for the tracker."""
+        g = self.settings
+        sigma = plan_steady_state(plan, schedule=g.sensing, sensor_settings=g.plan.sensors,
+                                  accel_psd=g.fusion.accel_psd,
+                                  position_sigma_m=g.uav_position_sigma_m).sigma_m
+        figures = plan.figures.model_copy(update={"predicted_sigma_m": sigma})
+        return plan.model_copy(update={"figures": figures})
 
     def _publish_plan(self, plan: Plan, now: float) -> None:
         self.plan = plan
@@ -447,4 +443,17 @@ class GroundService:
             online={u: self.fleet.is_online(r, now) for u, r in uavs.items()},
             notices=tuple(self.notices),
             comms=self.settings.plan.comms,
+            track_status=self.track_status.value,
+            track_sigma_m=None if self.estimate is None else
+            float(math.sqrt(np.trace(self.estimate.covariance[:3, :3]))),
+            truth_error_m=self._truth_error(now),
         )
+
+    def _truth_error(self, now: float) -> float | None:
+        """|estimate - truth| at ``now`` (the truth extrapolated from its stamp), simulation."""
+        if self.truth is None or self.estimate is None:
+            return None
+        truth = np.asarray(self.truth.position) + np.asarray(self.truth.velocity) * (
+            now - self.truth.stamp)
+        est = self.estimate.position + self.estimate.velocity * (now - self.estimate.stamp)
+        return float(np.linalg.norm(est - truth))

@@ -6,14 +6,15 @@ builds it for its loopback network. Each default says where it came from.
 
 from __future__ import annotations
 
-from enum import StrEnum
 from typing import Annotated
 
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
 from gcs.mission import MissionSettings
 from gcs.planning import PlanSettings
+from gcs.target_feed import TargetSettings
 from gcs.tracker import TrackerSettings
+from gcs.tracking import FusionSettings, SensorSchedule
 from protocol.keys import check_name
 from protocol.messages import GeodeticOrigin
 from protocol.receive import ReceiveSettings
@@ -24,28 +25,6 @@ MissionName = Annotated[str, AfterValidator(check_name)]
 
 class _Settings(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class TargetSource(StrEnum):
-    SIMULATED = "simulated"  # a Kalman filter of noisy observations of <p>/sim/truth
-    EXTERNAL = "external"  # another tracker's estimates on <p>/track (sender "tracker")
-
-
-class TargetSettings(_Settings):
-    source: TargetSource = TargetSource.SIMULATED
-    observation_sigma_m: float = Field(
-        default=0.1, gt=0.0, le=100.0,
-        description="noise of the simulated observations of the truth, 1-sigma per axis; "
-        "the formation's own Fisher information (log det F ~ 31) bounds it to millimetres, "
-        "0.1 m stands in for a real detector's errors",
-    )
-    observation_hz: float = Field(
-        default=10.0, gt=0.0, le=100.0, description="observations fed to the filter per second"
-    )
-    publish_hz: float = Field(
-        default=20.0, gt=0.0, le=100.0, description="target estimates sent to the companions"
-    )
-    seed: int = Field(default=0, ge=0, description="seed of the observation noise")
 
 
 DEFAULT_ZENOH = ZenohSettings(
@@ -69,6 +48,16 @@ class GroundSettings(_Settings):
     plan: PlanSettings = PlanSettings()
     tracker: TrackerSettings = TrackerSettings()
     target: TargetSettings = TargetSettings()
+    fusion: FusionSettings = FusionSettings()
+    sensing: SensorSchedule = Field(
+        default=SensorSchedule(), description="the fleet's sensor rates and detection "
+        "probability, for the plan's predicted steady-state sigma (as the UAVs' detectors: "
+        "the simulated ones default to the same)",
+    )
+    uav_position_sigma_m: float = Field(
+        default=0.0, ge=0.0, le=100.0, description="the UAVs' own position error (1-sigma "
+        "per axis) the prediction assumes; the fusion takes each detection's own",
+    )
     loop_hz: float = Field(default=10.0, gt=0.0, le=100.0, description="mission loop rate")
     ack_timeout_s: float = Field(
         default=5.0, gt=0.0, le=60.0, description="a command unacknowledged this long is "

@@ -11,8 +11,7 @@ import numpy as np
 import pytest
 
 from gcs.demo import DemoSettings, DemoStack
-from gcs.demo_run import ground_settings
-from gcs.mission import Phase
+from gcs.demo_run import ground_settings, release_phase
 from gcs.missionlog import MissionLog
 from gcs.service import GroundService
 from protocol.keys import GCS
@@ -62,8 +61,8 @@ def mission(tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[Mission]
                                                      np.asarray(demo.target_start))).start()
         log = MissionLog(tmp_path / "mission.jsonl")
         service = GroundService(settings, gcs_net, log)
-        service.phase_listeners.append(
-            lambda p: truth.release() if p is Phase.FORMATION else None)
+        release = release_phase(demo)
+        service.phase_listeners.append(lambda p: truth.release() if p is release else None)
         service.start()
         try:
             yield Mission(stack, service, truth, log)
