@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator
 
 from gcs.mission import MissionSettings
 from gcs.planning import PlanSettings
@@ -16,6 +16,7 @@ from gcs.planning.settings import GridSettings
 from gcs.target_feed import TargetSettings
 from gcs.tracker import TrackerSettings
 from gcs.tracking import FusionSettings, SensorSchedule
+from infoswarm.config import deep_merge
 from protocol.keys import check_name
 from protocol.messages import GeodeticOrigin
 from protocol.receive import ReceiveSettings
@@ -36,6 +37,10 @@ a ground service that freezes is declared gone after it, not Zenoh's 10 s, so th
 companions' ground-lost failsafe starts in time (docs/protocol.md, "Lease")."""
 
 
+FLOWN_PLAN = PlanSettings(grid=GridSettings(fov_margin_deg=5.0))
+"""The planner's settings as the ground service flies them (see ``GroundSettings.plan``)."""
+
+
 class GroundSettings(_Settings):
     mission: MissionName = Field(default="default", description="keys live under root/mission")
     key_root: MissionName = "swarm"
@@ -47,7 +52,7 @@ class GroundSettings(_Settings):
     )
     phases: MissionSettings = MissionSettings()
     plan: PlanSettings = Field(
-        default=PlanSettings(grid=GridSettings(fov_margin_deg=5.0)),
+        default=FLOWN_PLAN,
         description="the planner's settings; unlike `infoswarm plan` (the paper's tables), a "
         "flown plan keeps the target 5 deg inside every sensor's vertical field of view "
         "(grid.fov_margin_deg): at pitch 0 a sensor on the edge loses the target with any "
@@ -84,3 +89,12 @@ class GroundSettings(_Settings):
         description="re-plan when the estimate is this far from the plan's target (None: "
         "never; the plan's slots are relative to the target, so it follows without one)",
     )
+
+    @field_validator("plan", mode="before")
+    @classmethod
+    def _plan_over_flown_defaults(cls, value: object) -> object:
+        """A partial ``[gcs.plan]`` table keeps the flown defaults (the FOV margin) for the
+        keys it does not name, table by table."""
+        if isinstance(value, dict):
+            return deep_merge(FLOWN_PLAN.model_dump(), value)
+        return value

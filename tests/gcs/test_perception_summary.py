@@ -110,3 +110,24 @@ def test_the_verdict_fails_what_an_operator_would() -> None:
     assert "RMSE" in perception_verdict(dc_replace(good, rmse_m=0.016))[0]
     assert "lost 1" in perception_verdict(dc_replace(good, track_losses=1))[0]
     assert "inconsistent" in perception_verdict(dc_replace(good, nees_consistent=False))[0]
+
+
+def test_a_flown_plan_keeps_its_fov_margin_under_a_partial_table() -> None:
+    from gcs.settings import GroundSettings
+
+    g = GroundSettings.model_validate({"plan": {"grid": {"d_min_m": 6.0},
+                                                "allocation": {"n_max": 6}}})
+    assert g.plan.grid.fov_margin_deg == 5.0 and g.plan.allocation.n_max == 6
+    assert GroundSettings.model_validate(
+        {"plan": {"grid": {"fov_margin_deg": 0.0}}}).plan.grid.fov_margin_deg == 0.0
+
+
+def test_losses_count_over_every_track_stretch() -> None:
+    cov = np.eye(3) * 1e-4
+    recs = flight(np.zeros((100, 3)), cov)
+    end = max(r.t for r in recs)
+    recs += [LogRecord(end + 1, LogKind.EVENT, {"phase": "track", "reason": "again"}),
+             LogRecord(end + 2, LogKind.TRACK, {"stamp": end + 2, "status": "lost"}),
+             LogRecord(end + 3, LogKind.EVENT, {"phase": "land", "reason": ""}),
+             LogRecord(end + 4, LogKind.TRACK, {"stamp": end + 4, "status": "lost"})]
+    assert perception_figures(recs).track_losses == 1  # the one while landing does not count
