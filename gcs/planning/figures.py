@@ -8,7 +8,7 @@ import numpy as np
 import numpy.typing as npt
 
 from gcs.planning.comms import FadingFigures, adjacency, fading_sinr, plan_sinr
-from gcs.planning.coverage import gamma_of, per_direction, sensor_fov
+from gcs.planning.coverage import fine_directions, gamma, gamma_of, per_direction, sensor_fov
 from gcs.planning.sensors import CAMERA, LIDAR, Array, fisher, logdet, prior_information
 from gcs.planning.sensors import whitened_jacobians as jacobians
 from gcs.planning.settings import PlanSettings
@@ -21,6 +21,9 @@ class FormationFigures:
     logdet_f: float
     objective_j: float
     gamma: float
+    """Gamma on the paper's N = 36 directions (its table)"""
+    gamma_fine: float
+    """Gamma on N_fine cell-centred directions (resolution-independent; what Alg. 2 uses)"""
     sinr_mean_db: float
     sinr_min_db: float
     floor_met: bool
@@ -58,6 +61,7 @@ def formation_figures(r: Array, sensor: npt.NDArray[np.int8], s: PlanSettings,
     return FormationFigures(
         n_camera=int(np.sum(sensor == CAMERA)), n_lidar=int(np.sum(sensor == LIDAR)),
         logdet_f=ld, objective_j=ld - sensor_costs(sensor, s), gamma=float(gamma_of(phi)),
+        gamma_fine=float(gamma(r, hfov, reach, s.coverage, fine_directions(s.coverage))),
         sinr_mean_db=links.mean_db, sinr_min_db=links.min_db, floor_met=links.floor_met,
         fading=fading_sinr(r, adj, s.comms, rng), phi=tuple(float(x) for x in phi),
     )
@@ -72,7 +76,7 @@ def mean_figures(items: list[FormationFigures]) -> FormationFigures:
                          float(np.mean([f.fading.outage for f in items])))
     return FormationFigures(
         n_camera=items[0].n_camera, n_lidar=items[0].n_lidar, logdet_f=avg("logdet_f"),
-        objective_j=avg("objective_j"), gamma=avg("gamma"), sinr_mean_db=avg("sinr_mean_db"),
+        objective_j=avg("objective_j"), gamma=avg("gamma"), gamma_fine=avg("gamma_fine"), sinr_mean_db=avg("sinr_mean_db"),
         sinr_min_db=avg("sinr_min_db"), floor_met=all(f.floor_met for f in items),
         fading=fade, phi=tuple(np.mean([f.phi for f in items], axis=0).tolist()),
     )

@@ -23,20 +23,23 @@ d_sep (ties: larger Gamma), flagged ``floor_met=False``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
 
 from gcs.planning.comms import adjacency, received_power, squared_distances, uav_sinr_db
+from gcs.planning.coverage import Directions, footprints, gamma_from, popcount, search_directions
 from gcs.planning.coverage import gamma as coverage_gamma
-from gcs.planning.coverage import intensity
 from gcs.planning.sensors import Array, facing_yaw
 from gcs.planning.settings import CommsSettings, CoverageSettings
 from infoswarm.errors import PlanningError
 
 Bools = npt.NDArray[np.bool_]
+Words = npt.NDArray[np.uint64]
 CHUNK = 4096
+TABLE_WORDS = 1 << 20  # 8 MB: the largest table of covered-direction bitmasks all_gammas holds
 TIE = 1e-9  # relative: Gammas (or SINRs) this close are equal for the tie-breaks
 
 
@@ -62,6 +65,12 @@ class Problem:
     comms: CommsSettings
     d_sep_m: float
     ground: bool = False
+    dirs: Directions | None = None
+    """directions Gamma is maximised on; None: coverage's search set (the fine one)"""
+
+    @property
+    def grid(self) -> Directions:
+        return self.dirs or search_directions(self.coverage)
 
 
 @dataclass(frozen=True)
@@ -100,7 +109,7 @@ def check_batch(p: Problem, pos: Array, separated_only: bool = False) -> tuple[A
 def _result(p: Problem, pattern: Bools, evaluated: int) -> FlipResult:
     pos = flip(p.r, pattern, p.ground)
     sinr_min, sep_ok = check_batch(p, pos[None])
-    g = float(coverage_gamma(pos, p.hfov, p.reach, p.coverage))
+    g = float(coverage_gamma(pos, p.hfov, p.reach, p.coverage, p.grid))
     return FlipResult(tuple(bool(b) for b in pattern), pos, g, float(sinr_min[0]),
                       bool(sinr_min[0] >= p.comms.sinr_min_db - 1e-9), bool(sep_ok[0]),
                       evaluated)
@@ -117,7 +126,7 @@ def sector_search(p: Problem, sectors: int) -> FlipResult:
     m = p.r.shape[0]
     best = np.zeros(m, dtype=bool)
     pos = flip(p.r, best, p.ground)
-    best_gamma = float(coverage_gamma(pos, p.hfov, p.reach, p.coverage))
+    best_gamma = float(coverage_gamma(pos, p.hfov, p.reach, p.coverage, p.grid))
     sector = sector_of(p.r, sectors)
     evaluated = 0
     for k in range(sectors):
@@ -130,7 +139,7 @@ def sector_search(p: Problem, sectors: int) -> FlipResult:
             pos = flip(p.r, trial, p.ground)
             sinr_min, sep_ok = check_batch(p, pos[None])
             evaluated += 1
-            g = float(coverage_gamma(pos, p.hfov, p.reach, p.coverage))
+            g = float(coverage_gamma(pos, p.hfov, p.reach, p.coverage, p.grid))
             if sep_ok[0] and sinr_min[0] >= p.comms.sinr_min_db - 1e-9 and g > best_gamma:
                 best, best_gamma = trial, g
     return _result(p, best, evaluated)
@@ -140,38 +149,40 @@ def _patterns(indices: npt.NDArray[np.int64], m: int) -> Bools:
     return ((indices[:, None] >> np.arange(m)) & 1).astype(bool)
 
 
-def _coverage_bits(q: Array) -> npt.NDArray[np.uint64]:
-    """Which directions each UAV covers, as bitmasks ``(M, W)`` of W 64-bit words."""
-    m, n = q.shape
-    words = -(-n // 64)
-    lit = np.zeros((m, 64 * words), dtype=np.uint64)
-    lit[:, :n] = q > 0
-    weights = np.uint64(1) << np.arange(64, dtype=np.uint64)
-    out: npt.NDArray[np.uint64] = (lit.reshape(m, words, 64) * weights).sum(
-        axis=2, dtype=np.uint64)
-    return out
+def _doubling(b0: Words, b1: Words, t0: Array, t1: Array) -> tuple[Words, Array]:
+    """Covered bitmasks and summed intensities of every side pattern of these UAVs."""
+    m = b0.shape[0]
+    covered = np.zeros((1 << m, b0.shape[1]), dtype=np.uint64)
+    total = np.zeros(1 << m)
+    for i in range(m):
+        size = 1 << i
+        covered[size:2 * size] = covered[:size] | b1[i]
+        covered[:size] |= b0[i]
+        total[size:2 * size] = total[:size] + t1[i]
+        total[:size] += t0[i]
+    return covered, total
 
 
 def all_gammas(p: Problem) -> Array:
-    """Gamma of every flip pattern, index bit i = UAV i flipped, shape (2^M,).
+    """Gamma of every flip pattern on ``p.grid``, index bit i = UAV i flipped, (2^M,).
 
     Gamma = (covered directions / N) * (sum of every UAV's intensity / N): the covered set
-    is an OR of per-UAV bitmasks and the intensity a sum, both built by doubling over the
-    UAVs in O(2^M W) memory (W = N / 64 words), not O(2^M N).
+    is an OR of per-UAV bitmasks and the intensity a sum (:func:`footprints`, each UAV's
+    two sides computed once). The patterns of the low bits and of the high bits are each
+    built by doubling; every high pattern is then one OR with the low table, so memory is
+    O(2^k W) (W = N / 64 words, 2^k W <= ``TABLE_WORDS``), never O(2^M N).
     """
-    q0 = intensity(p.r, p.hfov, p.reach, p.coverage)
-    q1 = intensity(flip(p.r, np.ones(p.r.shape[0], bool), p.ground), p.hfov, p.reach,
-                   p.coverage)
-    n = q0.shape[1]
-    b0, b1 = _coverage_bits(q0), _coverage_bits(q1)
-    t0, t1 = q0.sum(axis=1), q1.sum(axis=1)
-    covered = np.zeros((1, b0.shape[1]), dtype=np.uint64)
-    total = np.zeros(1)
-    for i in range(p.r.shape[0]):
-        covered = np.concatenate([covered | b0[i], covered | b1[i]])
-        total = np.concatenate([total + t0[i], total + t1[i]])
-    count = np.bitwise_count(covered).sum(axis=1)
-    out: Array = (count / n) * (total / n)
+    m = p.r.shape[0]
+    both = np.concatenate([p.r, flip(p.r, np.ones(m, bool), p.ground)])
+    bits, tot = footprints(both, np.tile(p.hfov, 2), np.tile(p.reach, 2), p.coverage, p.grid)
+    b0, b1, t0, t1 = bits[:m], bits[m:], tot[:m], tot[m:]
+    k = min(m, max(1, int(math.log2(max(2, TABLE_WORDS // bits.shape[1])))))
+    low_cov, low_tot = _doubling(b0[:k], b1[:k], t0[:k], t1[:k])
+    high_cov, high_tot = _doubling(b0[k:], b1[k:], t0[k:], t1[k:])
+    out = np.empty(1 << m)
+    for h in range(high_cov.shape[0]):
+        count = popcount(low_cov | high_cov[h])
+        out[h << k:(h + 1) << k] = gamma_from(count, low_tot + high_tot[h], p.grid.n)
     return out
 
 
@@ -196,7 +207,7 @@ def exact_search(p: Problem, max_uavs: int = 20) -> FlipResult:
                             f"{max_uavs} UAVs; Alg. 1 chose {m}")
     gammas = all_gammas(p)
     index = np.arange(gammas.size, dtype=np.int64)
-    if p.coverage.directions % 2 == 0 and m > 1:
+    if p.grid.n % 2 == 0 and m > 1:
         index = index[index < (1 << (m - 1))]  # the complement is congruent
     order = index[np.argsort(-gammas[index], kind="stable")]
     floor = p.comms.sinr_min_db - 1e-9

@@ -20,7 +20,10 @@ are considered; a climb stops when no move improves its key or after
 ``refine_max_moves``. log det F of a move is a rank update of the current F, Gamma a
 difference of per-direction intensities, the SINR that of each moved formation's graph.
 
-Answer: see :func:`refine` (the best formation that dominates the uniform enclosure).
+Gamma is on the search directions (:func:`gcs.planning.coverage.search_directions`: the
+fine 3600, so a gain from field-of-view edges landing on the paper's 36 directions is not
+a gain). Answer: see :func:`refine` (the best formation that dominates the uniform
+enclosure, or the uniform enclosure itself when nothing does).
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ import numpy.typing as npt
 
 from gcs.planning.allocation import exclude_after_pick
 from gcs.planning.comms import adjacency, received_power, squared_distances, uav_sinr_db
-from gcs.planning.coverage import gamma_of, intensity, sensor_fov
+from gcs.planning.coverage import footprints, gamma_from, popcount, search_directions, sensor_fov
 from gcs.planning.enclosure import uniform_enclosure
 from gcs.planning.grid import CandidateSet, candidates, grid_points
 from gcs.planning.sensors import Array, fisher, logdet, prior_information, whitened_jacobians
@@ -112,7 +115,9 @@ class _Climber:
         self.d_sep2 = s.allocation.d_sep_m**2 * (1 - 1e-12)
         self.hfov, self.reach = sensor_fov(sensor, s)
         p_hfov, p_reach = sensor_fov(pool.sensor, s)
-        self.q_pool = intensity(pool.r, p_hfov, p_reach, s.coverage)
+        self.dirs = search_directions(s.coverage)
+        self.bits_pool, self.tot_pool = footprints(pool.r, p_hfov, p_reach, s.coverage,
+                                                   self.dirs)
         self.f0 = prior_information(s.prior.sigma_m)
         self.moves_of = np.nonzero(sensor[:, None] == pool.sensor[None, :])  # (i, v) pairs
 
@@ -122,8 +127,10 @@ class _Climber:
                             .sum(axis=0)))
 
     def gamma_of(self, r: Array) -> float:
-        q = intensity(r, self.hfov, self.reach, self.s.coverage)
-        return round(float(gamma_of(q.sum(axis=0))), 10)
+        """Gamma on the search directions (rounded, so that ties are ties)."""
+        bits, tot = footprints(r, self.hfov, self.reach, self.s.coverage, self.dirs)
+        union = np.bitwise_or.reduce(bits, axis=0)
+        return round(float(gamma_from(popcount(union), tot.sum(), self.dirs.n)), 10)
 
     def _keys(self, sinr: Array, gam: Array, goal: float | None) -> tuple[Array, ...]:
         met = (sinr >= self.floor).astype(float)
@@ -144,7 +151,7 @@ class _Climber:
         r = r0.copy()
         m = r.shape[0]
         f_uav = fisher(whitened_jacobians(r, self.sensor, cam, lid))
-        q_uav = intensity(r, self.hfov, self.reach, s.coverage)
+        bits, tot = footprints(r, self.hfov, self.reach, s.coverage, self.dirs)
         key = self.key(r, goal)
         moves = 0
         while moves < s.formation.refine_max_moves:
@@ -157,7 +164,11 @@ class _Climber:
             ui, vi = ui[ok], vi[ok]
             if ui.size == 0:
                 break
-            gam = np.round(gamma_of(q_uav.sum(axis=0) - q_uav[ui] + self.q_pool[vi]), 10)
+            others = np.stack([np.bitwise_or.reduce(np.delete(bits, i, axis=0), axis=0)
+                               for i in range(m)])  # (M, W): every UAV but i
+            count = popcount(others[ui] | self.bits_pool[vi])
+            gam = np.round(gamma_from(count, tot.sum() - tot[ui] + self.tot_pool[vi],
+                                      self.dirs.n), 10)
             pos = np.broadcast_to(r, (ui.size, m, 3)).copy()
             pos[np.arange(ui.size), ui] = pool.r[vi]
             keys = self._keys(_sinr_min(pos, s, SOFT_DB if goal is not None else 0.0), gam,
@@ -167,7 +178,8 @@ class _Climber:
             if cand <= key:
                 break
             i, v = int(ui[best]), int(vi[best])
-            r[i], f_uav[i], q_uav[i] = pool.r[v], pool.f[v], self.q_pool[v]
+            r[i], f_uav[i] = pool.r[v], pool.f[v]
+            bits[i], tot[i] = self.bits_pool[v], self.tot_pool[v]
             key = cand
             moves += 1
         return r, key, moves
@@ -181,8 +193,10 @@ def refine(start: Array, sensor: npt.NDArray[np.int8], pool: CandidateSet, s: Pl
     from every start; the best result (key, then log det F) goes through phase B with the
     goal of keeping Gamma above the uniform enclosure's. The answer is the formation, among
     the climbs' results and the starts, that dominates the uniform enclosure (larger Gamma,
-    minimum SINR at least as large, floor met) with the largest Gamma, then minimum SINR;
-    if none does, phase B's result.
+    minimum SINR at least as large, floor met, or equal Gamma and larger minimum SINR) with
+    the largest Gamma, then minimum SINR; if none does, the uniform enclosure itself when it
+    keeps log det F and the floor (a formation is never recommended on a gain that is not
+    there), else phase B's result.
     """
     climber = _Climber(sensor, pool, s, target_logdet)
     m = start.shape[0]
@@ -217,9 +231,15 @@ def refine(start: Array, sensor: npt.NDArray[np.int8], pool: CandidateSet, s: Pl
     winners = []
     for n, r, moves in results:
         key = climber.key(r)
-        if key != WORST and key[0] and key[1] > g_u + 1e-9 and key[2] >= s_u - 1e-9:
+        if key == WORST or not key[0] or key[1] < g_u - 1e-9 or key[2] < s_u - 1e-9:
+            continue
+        if key[1] > g_u + 1e-9 or key[2] > s_u + 1e-9:  # strictly better on one, not worse
             winners.append(((key[1], key[2], climber.logdet_of(r)), n, r, moves))
     if winners:
         _, n, r, moves = max(winners, key=lambda t: t[0])
         return Refined(r, n, moves)
+    u_key = climber.key(uniform)
+    if u_key != WORST and u_key[0]:
+        return Refined(uniform.copy(), "the uniform enclosure itself: no formation found "
+                       "beats it on Gamma or minimum SINR without losing on the other", 0)
     return Refined(r_b, f"climb from the {name}, then phase B", moves_a + moves_b)

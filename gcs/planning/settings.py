@@ -118,6 +118,14 @@ class CoverageSettings(_Settings):
     """FOV coverage Gamma (spec "FOV-oriented formation")."""
 
     directions: int = Field(default=36, ge=4, le=360, description="N azimuth directions (paper)")
+    fine_directions: int = Field(
+        default=3600, ge=36, le=36000,
+        description="N_fine directions (cell centres) of the resolution-independent Gamma "
+        "(spec, The perception loop)")
+    optimise_on: Literal["fine", "paper"] = Field(
+        default="fine", description="direction set Alg. 2, the refinement and the "
+        "recommendation maximise Gamma on: the fine one (spec) or the paper's N (to "
+        "reproduce its grid artefacts)")
     sigma_deg: float = Field(default=25.0, gt=0.0, description="sigma_gamma (paper)")
     d_ref_m: float = Field(default=10.0, gt=0.0, description="reference distance (paper)")
 
@@ -158,6 +166,22 @@ class FormationSettings(_Settings):
         default=3, ge=0, description="turned uniform enclosures climbed besides the flips")
 
 
+class ScanCheckSettings(_Settings):
+    """Single-scan Monte Carlo of every formation (spec "The perception loop"; issue 9)."""
+
+    scans: int = Field(default=1000, ge=10, le=100_000,
+                       description="single scans per formation (issue 9: 1000)")
+    seed: int = Field(default=0, ge=0, description="seed of the measurement and prior draws")
+    tolerance: float = Field(
+        default=1e-10, gt=0.0, lt=1.0,
+        description="Gauss-Newton stops when the Newton decrement dx^T N dx (squared step "
+        "in standard deviations) falls below this")
+    max_iterations: int = Field(default=50, ge=1, le=1000,
+                                description="Gauss-Newton iteration cap per scan")
+    bootstrap: int = Field(default=200, ge=10, le=10_000,
+                           description="bootstrap resamples for the Monte Carlo noise")
+
+
 class PlanSettings(_Settings):
     """Everything the planner needs; ``plan_formation(settings)`` is a function of it alone."""
 
@@ -180,6 +204,7 @@ class PlanSettings(_Settings):
     coverage: CoverageSettings = CoverageSettings()
     comms: CommsSettings = CommsSettings()
     formation: FormationSettings = FormationSettings()
+    scan_check: ScanCheckSettings = ScanCheckSettings()
 
     @model_validator(mode="after")
     def _cross_checks(self) -> Self:

@@ -35,7 +35,7 @@ def brute_force(p: Problem) -> tuple[float, float, bool]:
     pats = ((np.arange(2**m)[:, None] >> np.arange(m)) & 1).astype(bool)
     pos = flip(p.r, pats, p.ground)
     sinr, sep = check_batch(p, pos)
-    g = gamma(pos, p.hfov, p.reach, p.coverage)
+    g = gamma(pos, p.hfov, p.reach, p.coverage, p.grid)
     ok = sep & (sinr >= p.comms.sinr_min_db - 1e-9)
     if ok.any():
         best_g = g[ok].max()
@@ -103,7 +103,7 @@ def test_sector_search_never_lowers_gamma_and_keeps_the_floor() -> None:
     for seed in range(10):
         rng = np.random.default_rng(200 + seed)
         p = problem(random_formation(rng, 8))
-        start_g = float(gamma(p.r, p.hfov, p.reach, p.coverage))
+        start_g = float(gamma(p.r, p.hfov, p.reach, p.coverage, p.grid))
         start_sinr, _ = check_batch(p, p.r[None])
         res = sector_search(p, 8)
         assert res.gamma >= start_g - 1e-12

@@ -27,14 +27,20 @@ def test_flips_keep_log_det_and_refinement_stays_within_tolerance(
         assert f[name].logdet_f == pytest.approx(f["alg1"].logdet_f, rel=1e-9)
     tol = settings.formation.refine_logdet_tolerance
     assert f["refined"].logdet_f >= f["alg1"].logdet_f * (1 - tol)
-    # with the defaults the refinement dominates the uniform enclosure (the issue's goal):
-    # more coverage, a minimum SINR at least as high, no loss of log det F against it
-    assert f["refined"].gamma > f["uniform"].gamma
-    assert f["refined"].sinr_min_db >= f["uniform"].sinr_min_db - 1e-9
-    assert f["refined"].logdet_f >= f["uniform"].logdet_f - 1e-9
-    # and never loses to its own start on (Gamma, min SINR)
-    assert (f["refined"].gamma, f["refined"].sinr_min_db) >= (
-        f["alg2_exact"].gamma, f["alg2_exact"].sinr_min_db)
+    # on the fine (resolution-independent) Gamma the refinement never loses to the uniform
+    # enclosure and gains on Gamma or minimum SINR, or it is the uniform enclosure itself
+    # (issue 9: no formation recommended on a gain that vanishes there)
+    ref, uni = f["refined"], f["uniform"]
+    assert ref.gamma_fine >= uni.gamma_fine - 1e-9
+    assert ref.sinr_min_db >= uni.sinr_min_db - 1e-9
+    assert ref.logdet_f >= uni.logdet_f - 1e-9 or np.allclose(
+        result.formations["refined"].r, result.formations["uniform"].r)
+    gains = (ref.gamma_fine > uni.gamma_fine + 1e-9, ref.sinr_min_db > uni.sinr_min_db + 1e-9)
+    assert any(gains) or np.allclose(result.formations["refined"].r,
+                                     result.formations["uniform"].r)
+    # and never loses to its own start on (fine Gamma, min SINR)
+    assert (ref.gamma_fine, ref.sinr_min_db) >= (
+        f["alg2_exact"].gamma_fine, f["alg2_exact"].sinr_min_db)
 
 
 def test_figures_match_the_plan(result: PlanningResult, settings: PlanSettings) -> None:
