@@ -20,6 +20,8 @@ from gcs.planning.compare import AllocationRow
 from gcs.planning.coverage import directions
 from gcs.planning.figures import FormationFigures
 from gcs.planning.planner import PlanningResult
+from gcs.planning.checks import ScanReport
+from gcs.planning.paper_figures import PaperFigures
 from infoswarm.domain.plan import Plan, Sensor
 
 FORMATION_LABELS = {
@@ -31,7 +33,8 @@ FORMATION_LABELS = {
     "hemispherical": "hemispherical (mean)",
     "refined": "refined (beyond paper)",
 }
-FORMATION_COLUMNS = ("formation", "sensors", "log det F", "J", "Gamma", "SINR mean dB",
+FORMATION_COLUMNS = ("formation", "sensors", "log det F", "J", "Gamma (N=36)",
+                     "Gamma (N_fine)", "SINR mean dB",
                      "SINR min dB", "floor met", "fading mean/min dB", "outage")
 ALLOCATION_COLUMNS = ("method", "grid", "candidates", "sensors", "log det F", "J", "time ms",
                       "note")
@@ -65,7 +68,7 @@ def formation_table(result: PlanningResult) -> Table:
             continue
         mark = " *" if key == result.plan.variant else ""
         rows.append((label + mark, fig.sensors, _f(fig.logdet_f), _f(fig.objective_j),
-                     _f(fig.gamma), _f(fig.sinr_mean_db, 2), _f(fig.sinr_min_db, 2),
+                     _f(fig.gamma), _f(fig.gamma_fine, 4), _f(fig.sinr_mean_db, 2), _f(fig.sinr_min_db, 2),
                      "yes" if fig.floor_met else "NO",
                      f"{fig.fading.mean_db:.2f}/{fig.fading.min_db:.2f}",
                      f"{100 * fig.fading.outage:.1f}%"))
@@ -83,6 +86,7 @@ def allocation_table(rows: list[AllocationRow]) -> Table:
 def _figures_json(fig: FormationFigures) -> dict[str, Any]:
     return {"sensors": fig.sensors, "n_camera": fig.n_camera, "n_lidar": fig.n_lidar,
             "logdet_f": fig.logdet_f, "objective_j": fig.objective_j, "gamma": fig.gamma,
+            "gamma_fine": fig.gamma_fine,
             "sinr_mean_db": fig.sinr_mean_db, "sinr_min_db": fig.sinr_min_db,
             "sinr_floor_met": fig.floor_met, "fading_mean_db": fig.fading.mean_db,
             "fading_min_db": fig.fading.min_db, "fading_outage": fig.fading.outage,
@@ -108,13 +112,18 @@ def report_json(result: PlanningResult, rows: list[AllocationRow]) -> dict[str, 
     }
 
 
-def markdown(tables: list[Table], notes: tuple[str, ...], pictures: list[str]) -> str:
+def table_lines(t: Table, level: str = "##") -> list[str]:
+    lines = [f"{level} {t.title}", "", "| " + " | ".join(t.columns) + " |",
+             "|" + "---|" * len(t.columns)]
+    return lines + ["| " + " | ".join(r) + " |" for r in t.rows] + [""]
+
+
+def markdown(tables: list[Table], notes: tuple[str, ...], pictures: list[str],
+             extra: list[str] | None = None) -> str:
     lines = ["# Plan report", ""]
     for t in tables:
-        lines += [f"## {t.title}", "", "| " + " | ".join(t.columns) + " |",
-                  "|" + "---|" * len(t.columns)]
-        lines += ["| " + " | ".join(r) + " |" for r in t.rows]
-        lines.append("")
+        lines += table_lines(t)
+    lines += extra or []
     lines += ["## Paper's figures (its units)", "",
               "| formation | log det F | Gamma | SINR mean dB | SINR min dB |",
               "|---|---|---|---|---|"]
@@ -180,8 +189,43 @@ def draw_coverage_rose(result: PlanningResult, path: Path,
     plt.close(fig)
 
 
-def write_report(result: PlanningResult, rows: list[AllocationRow], out: Path) -> list[Path]:
-    """Write plan.json, plans/<variant>.json, report.json, report.md and the PNGs."""
+def check_sections(result: PlanningResult, scans: ScanReport | None,
+                   paper: PaperFigures | None) -> tuple[list[Table], list[str]]:
+    """The checks' tables and Markdown (Gamma on two measures always; the Monte Carlo and
+    the paper's figures when computed)."""
+    from gcs import plan_checks_report as cr
+
+    n_fine = result.settings.coverage.fine_directions
+    tables = [Table(f"Gamma on the paper's 36 directions and on N_fine = {n_fine} (what Alg. 2, "
+                    "the refinement and the recommendation use)", cr.GAMMA_COLUMNS,
+                    cr.gamma_rows(result))]
+    lines = table_lines(tables[0]) + [cr.refinement_verdict(result), ""]
+    if scans is not None:
+        t = Table("Monte Carlo: does log det F mean what it claims? (single scans, * planned)",
+                  cr.SCAN_COLUMNS, cr.scan_rows(scans, result.plan.variant))
+        tables.append(t)
+        lines += table_lines(t) + [f"- {x}" for x in cr.scan_lines(scans, result)] + [""]
+        lines += table_lines(Table("Monte Carlo: every hemispherical draw", cr.SCAN_COLUMNS,
+                                   cr.draw_rows(scans)), "###")
+    if paper is not None:
+        lines += ["## The paper's remaining planning figures", ""]
+        for title, cols, rows, reading in cr.paper_tables(paper):
+            t = Table(title, cols, rows)
+            tables.append(t)
+            lines += table_lines(t, "###") + [f"Paper: {reading}.", ""]
+    return tables, lines
+
+
+def write_report(result: PlanningResult, rows: list[AllocationRow], out: Path,
+                 scans: ScanReport | None = None,
+                 paper: PaperFigures | None = None) -> list[Path]:
+    """Write plan.json, plans/<variant>.json, report.json, report.md and the PNGs.
+
+    ``scans`` (:func:`gcs.planning.checks.scan_report`) and ``paper``
+    (:func:`gcs.planning.paper_figures.paper_figures`) add their sections and pictures;
+    without them (the demo's report) the report stays as fast as the planner."""
+    from gcs import plan_checks_report as cr
+
     out.mkdir(parents=True, exist_ok=True)
     written = [out / "plan.json"]
     result.plan.save(written[0])
@@ -196,9 +240,28 @@ def write_report(result: PlanningResult, rows: list[AllocationRow], out: Path) -
         pictures.append(png)
     draw_coverage_rose(result, out / "coverage_rose.png")
     pictures.append("coverage_rose.png")
+    if scans is not None:
+        pictures += cr.draw_scans(scans, result.plan.variant, out)
+    if paper is not None:
+        pictures += cr.draw_paper(paper, out)
     tables = [formation_table(result), allocation_table(rows)]
-    (out / "report.json").write_text(json.dumps(report_json(result, rows), indent=2) + "\n",
+    _, extra = check_sections(result, scans, paper)
+    body = report_json(result, rows)
+    if scans is not None:
+        body["monte_carlo"] = cr.scan_json(scans)
+    if paper is not None:
+        body["paper_figures"] = cr.paper_json(paper)
+    (out / "report.json").write_text(json.dumps(body, indent=2, default=_json_default) + "\n",
                                      encoding="utf-8")
-    (out / "report.md").write_text(markdown(tables, result.notes, pictures), encoding="utf-8")
+    (out / "report.md").write_text(markdown(tables, result.notes, pictures, extra),
+                                   encoding="utf-8")
     written += [out / "report.json", out / "report.md"] + [out / p for p in pictures]
     return written
+
+
+def _json_default(x: object) -> object:
+    if isinstance(x, np.generic):
+        return x.item()
+    if isinstance(x, tuple | list):
+        return list(x)
+    raise TypeError(f"not JSON: {type(x).__name__}")

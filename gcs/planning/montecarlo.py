@@ -188,6 +188,7 @@ def _solve_from(model: _Model, x: Scans, y0: Array,
     done = np.zeros(n, dtype=bool)
     failed = ~np.isfinite(cost)  # a start behind a camera: the other start serves
     iterations = np.zeros(n, dtype=np.int64)
+    last = np.full(n, np.inf)  # the latest Newton decrement of each scan
     for _ in range(c.max_iterations):
         live = np.flatnonzero(~(done | failed))
         if live.size == 0:
@@ -195,6 +196,7 @@ def _solve_from(model: _Model, x: Scans, y0: Array,
         xs = x.take(live)
         dy, decrement = model.step(y[live], xs)
         bad = ~(np.isfinite(decrement) & np.all(np.isfinite(dy), axis=1))
+        last[live] = decrement
         failed[live[bad]] = True
         small = ~bad & (decrement < c.tolerance)
         done[live[small]] = True
@@ -215,6 +217,8 @@ def _solve_from(model: _Model, x: Scans, y0: Array,
         tiny = decrement[todo] < ROUNDING_DECREMENT
         done[stuck[tiny]] = True
         failed[stuck[~tiny]] = True
+    # at the iteration cap a tolerance below the rounding floor counts as met there
+    done |= ~failed & (last < ROUNDING_DECREMENT)
     return y, iterations, done & np.isfinite(cost)
 
 
@@ -234,10 +238,11 @@ def solve_scans(model: _Model, x: Scans,
         return y, iterations, ok, 0
     xb = x.take(again)
     y_b, it_b, ok_b = _solve_from(model, xb, model.triangulate(xb), c)
-    c_b = np.where(ok_b, model.cost(y_b, xb), np.inf)
-    better = c_b < cost[again]
+    c_b = model.cost(y_b, xb)  # unconverged but finite iterates compete too
+    c_a = np.where(ok[again], cost[again], model.cost(y[again], xb))
+    better = np.where(ok_b == ok[again], c_b < c_a, ok_b)  # converged first, then cost
     idx = again[better]
-    y[idx], ok[idx] = y_b[better], True
+    y[idx], ok[idx] = y_b[better], ok_b[better]
     iterations[again] += it_b
     return y, iterations, ok, int(better.sum())
 

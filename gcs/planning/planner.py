@@ -70,6 +70,8 @@ class PlanningResult:
     formations: dict[str, Formation]
     flips: dict[str, FlipResult]
     notes: tuple[str, ...] = field(default=())
+    draws: tuple[Array, ...] = field(default=())
+    """the hemispherical random formations (offsets, Alg. 1's sensors in order)"""
 
 
 def limits_of(s: PlanSettings) -> Limits:
@@ -211,4 +213,4 @@ def plan_formation(settings: PlanSettings, created_unix: float = 0.0) -> Plannin
         chosen = "ground"
     return PlanningResult(settings=s, variants=variants, figures=figures,
                           plan=variants[chosen], allocation=alloc, formations=formations,
-                          flips=flips, notes=tuple(notes))
+                          flips=flips, notes=tuple(notes), draws=tuple(draws))
