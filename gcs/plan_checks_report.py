@@ -13,7 +13,12 @@ import numpy as np
 
 from gcs.planning.checks import HEMI, ScanReport, settings_label
 from gcs.planning.coverage import (
-    Directions, continuous_gamma, fine_directions, gamma, paper_directions, sensor_fov,
+    Directions,
+    continuous_gamma,
+    fine_directions,
+    gamma,
+    paper_directions,
+    sensor_fov,
 )
 from gcs.planning.montecarlo import ScanFigures
 from gcs.planning.paper_figures import PAPER, PaperFigures
@@ -45,7 +50,7 @@ GAMMA_COLUMNS = ("formation", "Gamma N=36 (paper)", "Gamma N=360", "Gamma N_fine
 def gamma_rows(result: PlanningResult) -> Rows:
     s = result.settings
     cov = s.coverage
-    rows = []
+    rows: Rows = []
     for name in VARIANTS:
         f = result.formations[name]
         hfov, reach = sensor_fov(f.sensor, s)
@@ -208,7 +213,7 @@ def draw_scans(rep: ScanReport, planned: str, out: Path) -> list[str]:
     a.errorbar(crb[~hemi], emp[~hemi], yerr=se[~hemi], fmt="o", ms=6, color="tab:blue",
                label="report's formations")
     for r, x, y in zip(rep.rows, crb, emp, strict=True):
-        if not r.name.startswith(HEMI):
+        if r.name in (planned, "camera_only", "lidar_only"):  # the rest sit on the planned
             a.annotate(_label(r.name), (x, y), fontsize=7, xytext=(4, -8),
                        textcoords="offset points")
     a.set_xscale("log")
@@ -239,23 +244,25 @@ def draw_scans(rep: ScanReport, planned: str, out: Path) -> list[str]:
 
 # --- the paper's remaining figures ------------------------------------------------------
 
-def paper_tables(p: PaperFigures) -> list[tuple[str, tuple[str, ...], Rows, str]]:
+PaperTable = tuple[str, tuple[str, ...], Rows, str]
+
+
+def paper_tables(p: PaperFigures) -> list[PaperTable]:
     """(title, columns, rows, the paper's reading) of each figure."""
     cv = p.convergence
-    conv = [(str(k + 1), cv.sensors[k], _f(cv.logdet_f[k + 1]), _f(cv.gains[k]),
+    conv: Rows = [(str(k + 1), cv.sensors[k], _f(cv.logdet_f[k + 1]), _f(cv.gains[k]),
              "kept" if k < cv.stop else ("stop: G <= rho" if k == cv.stop else "past stop"))
             for k in range(len(cv.gains))]
     el_steps = sorted({c.el_step_deg for c in p.discretisation}, reverse=True)
-    disc = []
+    disc: Rows = []
     for az in sorted({c.az_step_deg for c in p.discretisation}, reverse=True):
         cells = {c.el_step_deg: c for c in p.discretisation if c.az_step_deg == az}
-        disc.append((f"{az:g}",) + tuple(
-            f"{cells[e].logdet_f:.4f} {cells[e].sensors}"
-            for e in el_steps))
-    noise = [(f"{n.factor:.1f}x", _f(n.fixed_logdet_f), _f(n.reoptimised_logdet_f),
+        disc.append((f"{az:g}", *(f"{cells[e].logdet_f:.4f} {cells[e].sensors}"
+                                   for e in el_steps)))
+    noise: Rows = [(f"{n.factor:.1f}x", _f(n.fixed_logdet_f), _f(n.reoptimised_logdet_f),
               _f(n.fixed_logdet_f - n.reoptimised_logdet_f, 6), n.reoptimised_sensors,
               "yes" if n.same_allocation else "NO") for n in p.noise]
-    rt = [(str(r.candidates), r.method, _f(1e3 * r.seconds, 1), _f(r.logdet_f),
+    rt: Rows = [(str(r.candidates), r.method, _f(1e3 * r.seconds, 1), _f(r.logdet_f),
            _f(r.objective_j), r.sensors) for r in p.run_times]
     drop = p.noise[0].fixed_logdet_f - p.noise[-1].fixed_logdet_f
     k = p.noise[-1].factor
@@ -263,7 +270,7 @@ def paper_tables(p: PaperFigures) -> list[tuple[str, tuple[str, ...], Rows, str]
         ("Greedy convergence (paper Fig. Q1_curves)",
          ("UAVs", "pick", "log det F", "net gain G", "Alg. 1"), conv, PAPER["convergence"]),
         ("Angular discretisation: log det F of Alg. 1 (rows: azimuth step deg; columns: "
-         "elevation step deg)", ("az step",) + tuple(f"el {e:g}" for e in el_steps), disc,
+         "elevation step deg)", ("az step", *tuple(f"el {e:g}" for e in el_steps)), disc,
          PAPER["discretisation"]),
         ("Noise inflation (Q scaled): Test A fixed at 1.0x, Test B re-optimised",
          ("Q factor", "Test A log det F", "Test B log det F", "A - B", "Test B sensors",

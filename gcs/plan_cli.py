@@ -44,7 +44,11 @@ def run(args: argparse.Namespace) -> int:
 
     from gcs.plan_checks_report import paper_tables, refinement_verdict, scan_lines
     from gcs.plan_report import (
-        Table, allocation_table, check_sections, formation_table, write_report,
+        Table,
+        allocation_table,
+        check_sections,
+        formation_table,
+        write_report,
     )
     from gcs.planning import PlanSettings, plan_formation
     from gcs.planning.checks import scan_report
@@ -60,7 +64,7 @@ def run(args: argparse.Namespace) -> int:
     paper = paper_figures(settings, time.perf_counter) if args.paper_figures else None
     written = write_report(result, rows, args.out, scans, paper)
 
-    console = Console(width=max(140, Console().width), highlight=False)
+    console = Console(width=max(170, Console().width), highlight=False)
 
     def show(t: Table) -> None:
         table = RichTable(title=t.title)

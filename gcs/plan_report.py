@@ -16,12 +16,12 @@ from typing import Any
 
 import numpy as np
 
+from gcs.planning.checks import ScanReport
 from gcs.planning.compare import AllocationRow
 from gcs.planning.coverage import directions
 from gcs.planning.figures import FormationFigures
-from gcs.planning.planner import PlanningResult
-from gcs.planning.checks import ScanReport
 from gcs.planning.paper_figures import PaperFigures
+from gcs.planning.planner import PlanningResult
 from infoswarm.domain.plan import Plan, Sensor
 
 FORMATION_LABELS = {
@@ -68,7 +68,8 @@ def formation_table(result: PlanningResult) -> Table:
             continue
         mark = " *" if key == result.plan.variant else ""
         rows.append((label + mark, fig.sensors, _f(fig.logdet_f), _f(fig.objective_j),
-                     _f(fig.gamma), _f(fig.gamma_fine, 4), _f(fig.sinr_mean_db, 2), _f(fig.sinr_min_db, 2),
+                     _f(fig.gamma), _f(fig.gamma_fine, 4), _f(fig.sinr_mean_db, 2),
+                     _f(fig.sinr_min_db, 2),
                      "yes" if fig.floor_met else "NO",
                      f"{fig.fading.mean_db:.2f}/{fig.fading.min_db:.2f}",
                      f"{100 * fig.fading.outage:.1f}%"))
@@ -199,7 +200,7 @@ def check_sections(result: PlanningResult, scans: ScanReport | None,
     tables = [Table(f"Gamma on the paper's 36 directions and on N_fine = {n_fine} (what Alg. 2, "
                     "the refinement and the recommendation use)", cr.GAMMA_COLUMNS,
                     cr.gamma_rows(result))]
-    lines = table_lines(tables[0]) + [cr.refinement_verdict(result), ""]
+    lines = [*table_lines(tables[0]), cr.refinement_verdict(result), ""]
     if scans is not None:
         t = Table("Monte Carlo: does log det F mean what it claims? (single scans, * planned)",
                   cr.SCAN_COLUMNS, cr.scan_rows(scans, result.plan.variant))
@@ -212,7 +213,7 @@ def check_sections(result: PlanningResult, scans: ScanReport | None,
         for title, cols, rows, reading in cr.paper_tables(paper):
             t = Table(title, cols, rows)
             tables.append(t)
-            lines += table_lines(t, "###") + [f"Paper: {reading}.", ""]
+            lines += [*table_lines(t, "###"), f"Paper: {reading}.", ""]
     return tables, lines
 
 

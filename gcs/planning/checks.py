@@ -17,7 +17,15 @@ import numpy as np
 from gcs.planning.baselines import single_modality
 from gcs.planning.grid import default_candidates
 from gcs.planning.montecarlo import (
-    Claim, Ranking, Robustness, ScanFigures, Subject, claim, ranking, robustness, scan_check,
+    Claim,
+    Ranking,
+    Robustness,
+    ScanFigures,
+    Subject,
+    claim,
+    ranking,
+    robustness,
+    scan_check,
 )
 from gcs.planning.planner import VARIANTS, PlanningResult, limits_of
 from gcs.planning.sensors import CAMERA, LIDAR, prior_information

@@ -148,7 +148,8 @@ def footprints(r: Array, hfov: Array, reach: Array, cov: CoverageSettings,
 
 def gamma_from(covered: npt.NDArray[np.int64] | Array, total: Array, n: int) -> Array:
     """Gamma from the count of covered directions and the summed intensity."""
-    out: Array = (np.asarray(covered) / n) * (np.asarray(total) / n)
+    out: Array = (np.asarray(covered, dtype=np.float64) / n) * (
+        np.asarray(total, dtype=np.float64) / n)
     return out
 
 

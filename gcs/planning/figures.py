@@ -76,7 +76,8 @@ def mean_figures(items: list[FormationFigures]) -> FormationFigures:
                          float(np.mean([f.fading.outage for f in items])))
     return FormationFigures(
         n_camera=items[0].n_camera, n_lidar=items[0].n_lidar, logdet_f=avg("logdet_f"),
-        objective_j=avg("objective_j"), gamma=avg("gamma"), gamma_fine=avg("gamma_fine"), sinr_mean_db=avg("sinr_mean_db"),
+        objective_j=avg("objective_j"), gamma=avg("gamma"), gamma_fine=avg("gamma_fine"),
+        sinr_mean_db=avg("sinr_mean_db"),
         sinr_min_db=avg("sinr_min_db"), floor_met=all(f.floor_met for f in items),
         fading=fade, phi=tuple(np.mean([f.phi for f in items], axis=0).tolist()),
     )

@@ -34,8 +34,20 @@ import numpy as np
 import numpy.typing as npt
 
 from gcs.planning.sensors import (
-    CAMERA, LIDAR, Array, camera_jacobian, camera_measurement, camera_noise, facing_yaw, fisher,
-    lidar_jacobian, lidar_measurement, lidar_noise, logdet, prior_information, whitened_jacobians,
+    CAMERA,
+    LIDAR,
+    Array,
+    camera_jacobian,
+    camera_measurement,
+    camera_noise,
+    facing_yaw,
+    fisher,
+    lidar_jacobian,
+    lidar_measurement,
+    lidar_noise,
+    logdet,
+    prior_information,
+    whitened_jacobians,
     wrap_angle,
 )
 from gcs.planning.settings import PlanSettings, ScanCheckSettings
@@ -179,8 +191,11 @@ class _Model:
         return out
 
 
+Ints = npt.NDArray[np.int64]
+
+
 def _solve_from(model: _Model, x: Scans, y0: Array,
-                c: ScanCheckSettings) -> tuple[Array, Array, npt.NDArray[np.bool_]]:
+                c: ScanCheckSettings) -> tuple[Array, Ints, npt.NDArray[np.bool_]]:
     """Gauss-Newton from ``y0``: estimates ``(n, 3)``, iterations, converged ``(n,)``."""
     y = y0.copy()
     cost = model.cost(y, x)
@@ -223,7 +238,7 @@ def _solve_from(model: _Model, x: Scans, y0: Array,
 
 
 def solve_scans(model: _Model, x: Scans,
-                c: ScanCheckSettings) -> tuple[Array, Array, npt.NDArray[np.bool_], int]:
+                c: ScanCheckSettings) -> tuple[Array, Ints, npt.NDArray[np.bool_], int]:
     """The MAP estimate of every scan: Gauss-Newton from the prior mean (the truth plus a
     prior draw). Where that fails, or ends at a cost no global minimum has (above
     ``n + 10 sqrt(2 n) + 30`` for n measured components: c at the MAP is about chi^2(n)),
@@ -302,8 +317,8 @@ def scan_check(subjects: Sequence[Subject], s: PlanSettings,
                           []).append(i)
     model = _Model(s)
     for members in groups.values():
-        x = _scans([subjects[i] for i in members], s, c.scans, rng)
-        y, iterations, done, _ = solve_scans(model, x, c)
+        scans = _scans([subjects[i] for i in members], s, c.scans, rng)
+        y, iterations, done, _ = solve_scans(model, scans, c)
         shape = (len(members), c.scans)
         y, iterations, done = (y.reshape(*shape, 3), iterations.reshape(shape),
                                done.reshape(shape))

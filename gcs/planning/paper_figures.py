@@ -160,15 +160,18 @@ def run_times(s: PlanSettings, clock: Callable[[], float],
     out = []
     for n_az, n_el in grids:
         c = candidates(benchmark_points(n_az, n_el), s)
-        runs: tuple[tuple[str, Callable[[], Allocation]], ...] = (
-            ("Alg. 1", lambda c=c: greedy(c, f0, lim, threshold=al.threshold)),
-            ("Monte Carlo", lambda c=c: monte_carlo(
-                c, f0, lim, al.monte_carlo_trials, al.monte_carlo_samples,
-                np.random.default_rng(al.seed))),
-            ("particle swarm", lambda c=c: particle_swarm(
-                c, f0, lim, al.pso_particles, al.pso_iterations,
-                np.random.default_rng(al.seed))),
-        )
+        def alg1(c: CandidateSet = c) -> Allocation:
+            return greedy(c, f0, lim, threshold=al.threshold)
+
+        def mc(c: CandidateSet = c) -> Allocation:
+            return monte_carlo(c, f0, lim, al.monte_carlo_trials, al.monte_carlo_samples,
+                               np.random.default_rng(al.seed))
+
+        def pso(c: CandidateSet = c) -> Allocation:
+            return particle_swarm(c, f0, lim, al.pso_particles, al.pso_iterations,
+                                  np.random.default_rng(al.seed))
+
+        runs = (("Alg. 1", alg1), ("Monte Carlo", mc), ("particle swarm", pso))
         for name, run in runs:
             t = clock()
             a = run()
