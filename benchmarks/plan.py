@@ -21,9 +21,13 @@ import numpy as np
 from gcs.planning import PlanSettings
 from gcs.planning.allocation import Limits, greedy, local_search
 from gcs.planning.baselines import exhaustive, monte_carlo, particle_swarm
+from gcs.planning.checks import subjects_of
+from gcs.planning.coverage import Directions, fine_directions, paper_directions, sensor_fov
+from gcs.planning.coverage import gamma as coverage_gamma
 from gcs.planning.formation import exact_search, sector_search
 from gcs.planning.grid import benchmark_points, candidates, default_candidates, grid_points
-from gcs.planning.planner import Formation, flip_problem, limits_of
+from gcs.planning.montecarlo import ranking, scan_check
+from gcs.planning.planner import Formation, flip_problem, limits_of, plan_formation
 from gcs.planning.sensors import logdet, prior_information
 
 
@@ -87,6 +91,41 @@ def main() -> None:
     med, p90 = timed(lambda: exact_search(worst), max(3, args.repeat // 3))
     row("Alg. 2 exact, M = 16, floor unreachable (all 32,768)", med, p90, "<= 1000 ms",
         med <= 1.0, "")
+    paper6 = replace(p6, dirs=paper_directions(s.coverage))
+    paper16 = replace(p16, dirs=paper_directions(s.coverage))
+    med, p90 = timed(lambda: exact_search(paper6), args.repeat)
+    row("  same, M = 6, paper's 36 directions", med, p90, "", True, "")
+    med, p90 = timed(lambda: exact_search(paper16), max(3, args.repeat // 3))
+    row("  same, M = 16, paper's 36 directions", med, p90, "", True, "")
+    print(f"\n(Alg. 2 maximises Gamma on N_fine = {s.coverage.fine_directions} cell-centred "
+          "directions; the rows marked 'paper's 36' are the same search on the paper's grid)")
+
+    print("\n## The checks of issue 9 (one run each)\n")
+    t = time.perf_counter()
+    result = plan_formation(s)
+    t_plan = time.perf_counter() - t
+    subjects = subjects_of(result)
+    t = time.perf_counter()
+    scans = scan_check(subjects, s)
+    t_mc = time.perf_counter() - t
+    ratio = np.array([r.rmse_ratio for r in scans])
+    rk = ranking(scans)
+    print(f"plan_formation (all variants, refinement on N_fine): {t_plan:.2f} s")
+    print(f"Monte Carlo check, {len(subjects)} formations x {s.scan_check.scans} scans: "
+          f"{t_mc:.2f} s (target: seconds); RMSE / sqrt(trace F^-1) "
+          f"{ratio.min():.3f}..{ratio.max():.3f} (target within 10%: "
+          f"{'yes' if np.all(np.abs(ratio - 1) <= 0.1) else 'NO'}); Spearman(log det F, "
+          f"-empirical log det) {rk.spearman_logdet:.4f}")
+    worst = 0.0
+    for f in result.formations.values():
+        hfov, reach = sensor_fov(f.sensor, s)
+        g360 = float(coverage_gamma(f.r, hfov, reach, s.coverage, Directions(360, True)))
+        g_fine = float(coverage_gamma(f.r, hfov, reach, s.coverage,
+                                      fine_directions(s.coverage)))
+        worst = max(worst, abs(g360 - g_fine) / g_fine)
+    print(f"fine Gamma, largest relative gap 360 vs {s.coverage.fine_directions} directions "
+          f"over the report's formations: {100 * worst:.4f}% (target <= 1%)")
+
     dense = sorted(sizes)
     per = [sizes[k][0] / k / sizes[k][1] for k in dense]
     print("\nAlg. 1 growth: time per candidate per pick (ns): "
