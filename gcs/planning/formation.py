@@ -30,7 +30,15 @@ import numpy as np
 import numpy.typing as npt
 
 from gcs.planning.comms import adjacency, received_power, squared_distances, uav_sinr_db
-from gcs.planning.coverage import Directions, footprints, gamma_from, popcount, search_directions
+from gcs.planning.coverage import (
+    Directions,
+    footprints,
+    gamma_from,
+    intensity,
+    pack_bits,
+    popcount,
+    search_directions,
+)
 from gcs.planning.coverage import gamma as coverage_gamma
 from gcs.planning.sensors import Array, facing_yaw
 from gcs.planning.settings import CommsSettings, CoverageSettings
@@ -106,10 +114,12 @@ def check_batch(p: Problem, pos: Array, separated_only: bool = False) -> tuple[A
     return sinr, sep_ok
 
 
-def _result(p: Problem, pattern: Bools, evaluated: int) -> FlipResult:
+def _result(p: Problem, pattern: Bools, evaluated: int,
+            known_gamma: float | None = None) -> FlipResult:
     pos = flip(p.r, pattern, p.ground)
     sinr_min, sep_ok = check_batch(p, pos[None])
-    g = float(coverage_gamma(pos, p.hfov, p.reach, p.coverage, p.grid))
+    g = (float(coverage_gamma(pos, p.hfov, p.reach, p.coverage, p.grid))
+         if known_gamma is None else known_gamma)
     return FlipResult(tuple(bool(b) for b in pattern), pos, g, float(sinr_min[0]),
                       bool(sinr_min[0] >= p.comms.sinr_min_db - 1e-9), bool(sep_ok[0]),
                       evaluated)
@@ -173,10 +183,18 @@ def all_gammas(p: Problem) -> Array:
     O(2^k W) (W = N / 64 words, 2^k W <= ``TABLE_WORDS``), never O(2^M N).
     """
     m = p.r.shape[0]
-    both = np.concatenate([p.r, flip(p.r, np.ones(m, bool), p.ground)])
-    bits, tot = footprints(both, np.tile(p.hfov, 2), np.tile(p.reach, 2), p.coverage, p.grid)
-    b0, b1, t0, t1 = bits[:m], bits[m:], tot[:m], tot[m:]
-    k = min(m, max(1, int(math.log2(max(2, TABLE_WORDS // bits.shape[1])))))
+    n = p.grid.n
+    if n % 2 == 0:  # a flip turns the azimuth by pi: N / 2 directions, the range kept
+        q = intensity(p.r, p.hfov, p.reach, p.coverage, p.grid)
+        lit = q > 0
+        b0, b1 = pack_bits(lit), pack_bits(np.roll(lit, n // 2, axis=1))
+        t0 = t1 = q.sum(axis=1)
+    else:
+        both = np.concatenate([p.r, flip(p.r, np.ones(m, bool), p.ground)])
+        bits, tot = footprints(both, np.tile(p.hfov, 2), np.tile(p.reach, 2), p.coverage,
+                               p.grid)
+        b0, b1, t0, t1 = bits[:m], bits[m:], tot[:m], tot[m:]
+    k = min(m, max(1, int(math.log2(max(2, TABLE_WORDS // b0.shape[1])))))
     low_cov, low_tot = _doubling(b0[:k], b1[:k], t0[:k], t1[:k])
     high_cov, high_tot = _doubling(b0[k:], b1[k:], t0[k:], t1[k:])
     out = np.empty(1 << m)
@@ -232,5 +250,6 @@ def exact_search(p: Problem, max_uavs: int = 20) -> FlipResult:
     if chosen < 0:  # the floor cannot be met: the best minimum SINR that keeps d_sep
         chosen = _pick(sep, sinr, g, flips, done)
     pattern = done[chosen] if chosen >= 0 else 0  # nothing keeps d_sep: Alg. 1's, flagged
-    return _result(p, _patterns(np.array([pattern]), m)[0], int(done.size))
+    return _result(p, _patterns(np.array([pattern]), m)[0], int(done.size),
+                   float(gammas[pattern]))
 

@@ -37,14 +37,17 @@ from gcs.planning.sensors import (
     CAMERA,
     LIDAR,
     Array,
+    camera_depth,
     camera_jacobian,
     camera_measurement,
     camera_noise,
+    camera_ray,
     facing_yaw,
     fisher,
     lidar_jacobian,
     lidar_measurement,
     lidar_noise,
+    lidar_position,
     logdet,
     prior_information,
     whitened_jacobians,
@@ -102,10 +105,6 @@ def _chol_whitener(q: Array) -> Array:
     return out
 
 
-def _axis(yaw: Array) -> Array:
-    return np.stack([np.cos(yaw), np.sin(yaw), np.zeros_like(yaw)], -1)
-
-
 @dataclass(frozen=True)
 class Scans:
     """``n`` single scans, flat: each scan's sensors' positions and yaws, measurements and
@@ -144,8 +143,7 @@ class _Model:
 
     def depth(self, y: Array, x: Scans) -> Array:
         """Depth of ``y`` along every camera's optical axis, ``(n, C)``."""
-        out: Array = np.sum((y[:, None, :] - x.p_cam) * _axis(x.yaw_cam), -1)
-        return out
+        return camera_depth(y[:, None, :], x.p_cam, x.yaw_cam)
 
     def cost(self, y: Array, x: Scans) -> Array:
         """c(y), ``(n,)``; infinite where y is behind a camera or within 1 mm of its image
@@ -172,21 +170,13 @@ class _Model:
 
     def triangulate(self, x: Scans) -> Array:
         """The measurements' own fix, the second start: the least-squares point of the
-        cameras' rays and the LiDARs' points (each ray and point weighted 1 / d^2)."""
-        cam = self.cam
-        u = (x.z_cam[..., 0] - cam.width_px / 2) / cam.fx
-        v = (x.z_cam[..., 1] - cam.height_px / 2) / cam.fy
-        c, s_ = np.cos(x.yaw_cam), np.sin(x.yaw_cam)
-        ray = np.stack([c + u * s_, s_ - u * c, -v], -1)  # axis + u right + v down
-        ray /= np.linalg.norm(ray, axis=-1, keepdims=True)
-        proj = np.eye(3) - ray[..., :, None] * ray[..., None, :]  # (n, C, 3, 3)
-        a = np.sum(proj, axis=1) + 1e-9 * np.eye(3)
-        b = np.einsum("scij,scj->si", proj, x.p_cam)
-        rng, az, el = x.z_lid[..., 0], x.z_lid[..., 1] + x.yaw_lid, x.z_lid[..., 2]
-        pts = x.p_lid + rng[..., None] * np.stack([np.cos(el) * np.cos(az),
-                                                    np.cos(el) * np.sin(az), np.sin(el)], -1)
-        a = a + pts.shape[1] * np.eye(3)
-        b = b + pts.sum(axis=1)
+        cameras' rays and the LiDARs' points (the sensor model read backwards:
+        :func:`camera_ray`, :func:`lidar_position`), every ray and point weighted alike."""
+        ray = camera_ray(x.z_cam, x.p_cam, x.yaw_cam, self.cam)  # (n, C, 3)
+        proj = np.eye(3) - ray[..., :, None] * ray[..., None, :]  # off-ray distance
+        pts = lidar_position(x.z_lid, x.p_lid, x.yaw_lid)  # (n, L, 3)
+        a = np.sum(proj, axis=1) + (pts.shape[1] + 1e-9) * np.eye(3)
+        b = np.einsum("scij,scj->si", proj, x.p_cam) + pts.sum(axis=1)
         out: Array = np.linalg.solve(a, b[..., None])[..., 0]
         return out
 

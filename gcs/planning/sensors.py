@@ -74,6 +74,13 @@ def camera_measurement(target: Array, uav: Array, yaw: Array, cam: CameraSetting
     return out
 
 
+def camera_depth(target: Array, uav: Array, yaw: Array) -> Array:
+    """Depth ``Z`` of the target along the optical axis, shape ``(n,)``: a camera sees only
+    what has ``Z > 0`` (the pinhole is singular at ``Z = 0``)."""
+    out: Array = _camera_frame(target, uav, yaw)[2]
+    return out
+
+
 def camera_jacobian(target: Array, uav: Array, yaw: Array, cam: CameraSettings) -> Array:
     """d(u, v) / d p_target, shape ``(n, 2, 3)``: ``du = fx (right Z - axis X) / Z^2``,
     ``dv = fy (down Z - axis Y) / Z^2``."""
