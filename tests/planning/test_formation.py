@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from gcs.planning import PlanSettings
 from gcs.planning.comms import adjacency, plan_sinr
-from gcs.planning.coverage import gamma, sensor_fov
+from gcs.planning.coverage import gamma, paper_directions, sensor_fov
 from gcs.planning.formation import Problem, check_batch, exact_search, flip, sector_search
 from gcs.planning.grid import spherical_to_enu
 from gcs.planning.settings import CommsSettings
@@ -65,7 +67,10 @@ def test_exact_search_matches_brute_force_across_chunks() -> None:
     az = rng.choice(18, 14, replace=False) * 20.0  # 20 deg apart at least: d_sep can hold
     r = spherical_to_enu(np.full(14, 8.0), np.radians(az),
                          np.radians(rng.choice([-20.0, 20.0], 14)))
-    p = problem(r)
+    # the paper's 36 directions: this test is about the chunks and the pruning (the brute
+    # force's 2^14 x 14 x N intensities would take minutes on N_fine; the search on N_fine
+    # is checked against the brute force for M = 3..8 above)
+    p = replace(problem(r), dirs=paper_directions(S.coverage))
     res = exact_search(p)
     g, sinr, met = brute_force(p)
     assert res.floor_met == met
