@@ -135,15 +135,23 @@ def footprints(r: Array, hfov: Array, reach: Array, cov: CoverageSettings,
     bitmask ``(n, W)`` of the directions it covers and its summed intensity ``(n,)``.
     Computed in chunks, so a refinement pool of thousands of candidates on 3600
     directions never holds more than ``CHUNK_CELLS`` floats."""
-    n = r.shape[0]
+    # q depends on the azimuth, the distance and the sensor only: candidates of a pool that
+    # differ in elevation alone (same |r|) share one footprint, computed once
+    key = np.stack([np.arctan2(r[:, 1], r[:, 0]), np.sum(r**2, axis=1), hfov, reach], axis=1)
+    uniq, inverse = np.unique(np.round(key, 12), axis=0, return_inverse=True)
+    first = np.zeros(uniq.shape[0], dtype=np.int64)
+    first[inverse[::-1]] = np.arange(r.shape[0])[::-1]  # a representative of each
+    n = first.size
     bits = np.zeros((n, dirs.words), dtype=np.uint64)
     total = np.zeros(n)
     step = max(1, CHUNK_CELLS // dirs.n)
     for a in range(0, n, step):
-        q = intensity(r[a:a + step], hfov[a:a + step], reach[a:a + step], cov, dirs)
+        rows = first[a:a + step]
+        q = intensity(r[rows], hfov[rows], reach[rows], cov, dirs)
         bits[a:a + step] = pack_bits(q > 0)
         total[a:a + step] = q.sum(axis=1)
-    return bits, total
+    inverse = inverse.reshape(-1)
+    return bits[inverse], total[inverse]
 
 
 def gamma_from(covered: npt.NDArray[np.int64] | Array, total: Array, n: int) -> Array:
