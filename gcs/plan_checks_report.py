@@ -76,14 +76,28 @@ def refinement_verdict(result: PlanningResult) -> str:
             f"{uni.gamma_fine:.4f} on {result.settings.coverage.fine_directions} "
             f"({fine_gain:+.2f}%); minimum SINR {ref.sinr_min_db:.2f} vs {uni.sinr_min_db:.2f} "
             "dB. ")
+    # the artefact, measured: the uniform enclosure turned in steps of the refinement pool's
+    # azimuth step over one spacing, on the paper's directions and on the fine ones
+    s, uniform = result.settings, result.formations["uniform"]
+    hfov, reach = sensor_fov(uniform.sensor, s)
+    step = s.formation.refine_az_step_deg
+    turns = np.arange(0.0, 360.0 / uniform.r.shape[0], step)
+    g36, gfine = [], []
+    for deg in turns:
+        c, sn = math.cos(math.radians(deg)), math.sin(math.radians(deg))
+        r = uniform.r @ np.array([[c, sn, 0.0], [-sn, c, 0.0], [0.0, 0.0, 1.0]])
+        g36.append(float(gamma(r, hfov, reach, s.coverage, paper_directions(s.coverage))))
+        gfine.append(float(gamma(r, hfov, reach, s.coverage, fine_directions(s.coverage))))
+    k = int(np.argmax(g36))
+    artefact = (f"The uniform enclosure turned by {turns[k]:g} deg has Gamma {g36[k]:.3f} on the "
+                f"paper's directions ({100 * (g36[k] - g36[0]) / g36[0]:+.1f}%: field-of-view "
+                f"edges landing on them) and {gfine[k]:.4f} on the fine ones "
+                f"({100 * (gfine[k] - gfine[0]) / gfine[0]:+.3f}%).")
     if same:
-        return head + ("Nothing is left: no formation found beats the uniform enclosure on "
-                       "the fine Gamma or the minimum SINR, so the refined plan IS the uniform "
-                       "enclosure. The old 36-direction gain (2.243 vs 1.658) came from a "
-                       "turned enclosure whose field-of-view edges (azimuth +- 25 deg) land "
-                       "exactly on the 10-deg directions, each UAV counting one direction "
-                       "more; on cell-centred fine directions that gain is 0.")
-    return head + "The gain on the fine measure is what is left."
+        return head + ("Nothing is left: no formation found beats the uniform enclosure on the "
+                       "fine Gamma or the minimum SINR, so the refined plan IS the uniform "
+                       "enclosure. " + artefact)
+    return head + "The gain on the fine measure is what is left. " + artefact
 
 
 # --- the Monte Carlo ------------------------------------------------------------------------
