@@ -98,3 +98,14 @@ def test_the_old_refinement_gain_was_the_36_direction_grid(result: PlanningResul
     # and the recommendation does not rest on it: the refined plan's fine Gamma is the
     # uniform enclosure's or more, never a 36-direction artefact
     assert result.figures["refined"].gamma_fine >= result.figures["uniform"].gamma_fine - 1e-9
+
+
+def test_optimising_on_the_paper_grid_brings_the_artefact_back() -> None:
+    """``coverage.optimise_on = "paper"`` reproduces the old recommendation: a refined
+    formation 'better' than the uniform enclosure on 36 directions and equal on 3600."""
+    from gcs.planning import plan_formation
+
+    s = PlanSettings.model_validate({"coverage": {"optimise_on": "paper"}})
+    f = plan_formation(s).figures
+    assert f["refined"].gamma > 1.3 * f["uniform"].gamma
+    assert f["refined"].gamma_fine == pytest.approx(f["uniform"].gamma_fine, rel=1e-6)
