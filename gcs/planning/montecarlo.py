@@ -18,8 +18,15 @@ step in standard deviations) falls below ``scan_check.tolerance``. In the linear
 limit the error ``y - x`` has covariance exactly ``F^-1``; the Monte Carlo measures how far
 the real, nonlinear models are from it.
 
-Everything is vectorised over scans and over the formations of one sensor mix
-(``(F, S, M)`` arrays): the report's ~110 formations x 1000 scans take about a second.
+A 5 m prior draw puts ~18% of the starts behind one of the cameras at 6 m (infinite c
+there: a camera detects only what is in front of it); those scans, and any that end at a
+cost no global minimum has, are solved again from the measurements' own fix (camera rays
+and LiDAR points: the sensor model read backwards), and the lower cost wins
+(:func:`solve_scans`).
+
+Everything is vectorised over the scans of the formations of one sensor mix (flat
+``(n, M, ...)`` arrays, iterations on the live scans only): the report's 108 formations x
+1000 scans take 4-5 s on the shared 2-core machine.
 Monte Carlo noise is measured by the bootstrap (resampling the scans); rankings are
 compared with Spearman's rho and Kendall's tau-b (numpy, ties averaged).
 """
