@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from gcs.planning import PlanSettings
 from gcs.planning.comms import adjacency, plan_sinr
-from gcs.planning.coverage import gamma, sensor_fov
+from gcs.planning.coverage import gamma, paper_directions, sensor_fov
 from gcs.planning.formation import Problem, check_batch, exact_search, flip, sector_search
 from gcs.planning.grid import spherical_to_enu
 from gcs.planning.settings import CommsSettings
@@ -35,7 +37,7 @@ def brute_force(p: Problem) -> tuple[float, float, bool]:
     pats = ((np.arange(2**m)[:, None] >> np.arange(m)) & 1).astype(bool)
     pos = flip(p.r, pats, p.ground)
     sinr, sep = check_batch(p, pos)
-    g = gamma(pos, p.hfov, p.reach, p.coverage)
+    g = gamma(pos, p.hfov, p.reach, p.coverage, p.grid)
     ok = sep & (sinr >= p.comms.sinr_min_db - 1e-9)
     if ok.any():
         best_g = g[ok].max()
@@ -65,7 +67,10 @@ def test_exact_search_matches_brute_force_across_chunks() -> None:
     az = rng.choice(18, 14, replace=False) * 20.0  # 20 deg apart at least: d_sep can hold
     r = spherical_to_enu(np.full(14, 8.0), np.radians(az),
                          np.radians(rng.choice([-20.0, 20.0], 14)))
-    p = problem(r)
+    # the paper's 36 directions: this test is about the chunks and the pruning (the brute
+    # force's 2^14 x 14 x N intensities would take minutes on N_fine; the search on N_fine
+    # is checked against the brute force for M = 3..8 above)
+    p = replace(problem(r), dirs=paper_directions(S.coverage))
     res = exact_search(p)
     g, sinr, met = brute_force(p)
     assert res.floor_met == met
@@ -103,7 +108,7 @@ def test_sector_search_never_lowers_gamma_and_keeps_the_floor() -> None:
     for seed in range(10):
         rng = np.random.default_rng(200 + seed)
         p = problem(random_formation(rng, 8))
-        start_g = float(gamma(p.r, p.hfov, p.reach, p.coverage))
+        start_g = float(gamma(p.r, p.hfov, p.reach, p.coverage, p.grid))
         start_sinr, _ = check_batch(p, p.r[None])
         res = sector_search(p, 8)
         assert res.gamma >= start_g - 1e-12
