@@ -59,7 +59,7 @@ def compare_allocations(s: PlanSettings, clock: Callable[[], float]) -> list[All
     rho = al.threshold
     v = candidates(grid_points(s.grid), s)
     small = candidates(grid_points(s.exhaustive_grid), s)
-    return [
+    rows = [
         _row("Alg. 1 (multimodal)", "default", v,
              lambda: greedy(v, f0, lim, threshold=rho), clock),
         _row("Alg. 1, camera only", "default", v,
@@ -74,6 +74,11 @@ def compare_allocations(s: PlanSettings, clock: Callable[[], float]) -> list[All
         _row("particle swarm", "default", v,
              lambda: particle_swarm(v, f0, lim, al.pso_particles, al.pso_iterations,
                                     np.random.default_rng(al.seed)), clock),
+    ]
+    if small.r.shape[0] == 0:  # e.g. a FOV margin leaves none of its points: no small rows
+        return rows
+    return [
+        *rows,
         _row("Alg. 1 (multimodal)", "small", small,
              lambda: greedy(small, f0, lim, threshold=rho), clock),
         _row("Alg. 1 + local search (beyond paper)", "small", small,
