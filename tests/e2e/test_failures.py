@@ -50,40 +50,55 @@ def vehicle_mode(port: int, timeout: float = 10.0) -> tuple[int, int]:
 @pytest.mark.timeout(420)
 @pytest.mark.demo(uavs=4, duration_s=600.0,
                   companion_overrides=("failsafe.neighbour_stale_s=0.5",))
-def test_killed_companion_vehicle_holds_others_keep_formation_then_it_rejoins(
-    mission: Mission,
-) -> None:
+def test_killed_companion_is_planned_out_then_back_in(mission: Mission) -> None:
+    """Issue 9's target: a companion killed while tracking is re-planned out within 3 s, the
+    estimate is back within 1.5x of the smaller formation's prediction within 10 s; its
+    vehicle holds by itself; restarted, it is planned back in and flies its new slot."""
     svc = mission.service
     mission.tick_until(lambda: svc.phase is Phase.TRACK, 200, "the formation reached")
     assert svc.plan is not None
     victim = next(s.uav_id for s in svc.plan.slots
                   if s.uav_id is not None and s.index != svc.plan.leader)
     assert victim is not None
+    killed_at = time.time()
     mission.stack.kill(f"companion-{victim}", signal.SIGKILL)
 
-    # the ground service reports it; the others keep formation meanwhile
-    mission.tick_until(lambda: victim in svc.machine.lost, 15, "the loss reported")
-    assert any(f"UAV {victim} lost" in n.reason for n in svc.notices)
-    worst: dict[int, float] = {}
-    t_end = time.monotonic() + 5.0
-    while time.monotonic() < t_end:
+    def planned_out() -> bool:
+        return svc.plan is not None and svc.plan.slot_of_uav(victim) is None
+
+    mission.tick_until(planned_out, 15, "re-planned without the killed UAV")
+    replanned_after = time.time() - killed_at
+    assert replanned_after <= 3.0 + 1.0 / svc.settings.loop_hz, replanned_after
+    assert any(f"UAV {victim} lost" in e.reason for e in svc.machine.events)
+    predicted = svc.plan.figures.predicted_sigma_m if svc.plan else None
+    assert predicted is not None
+
+    # within 10 s the estimate is back within 1.5x of what the smaller formation predicts
+    t_back = time.monotonic() + 10.0
+    while time.monotonic() < t_back:
         svc.tick()
-        for u, e in mission.slot_errors().items():
-            if u != victim:
-                worst[u] = max(worst.get(u, 0.0), e)
         time.sleep(0.1)
-    assert worst and max(worst.values()) < 1.0, worst
+    errors = []
+    for _ in range(30):
+        svc.tick()
+        e = svc.snapshot().truth_error_m
+        if e is not None:
+            errors.append(e)
+        time.sleep(0.1)
+    rmse = float(np.sqrt(np.mean(np.square(errors))))
+    assert len(errors) >= 20 and rmse <= 1.5 * predicted, (rmse, predicted)
 
     # its vehicle holds by itself: PX4 falls back to Hold after the offboard loss timeout
     main, sub = vehicle_mode(mission.stack.mav_base + victim)
     assert (main, sub) == (PX4_AUTO, PX4_AUTO_LOITER)
 
-    # restarted, it fetches the plan from the queryable and is told to rejoin
+    # restarted, it fetches the plan, is planned back in once steady, and flies its slot
     mission.stack.start_companion(victim)
     mission.tick_until(lambda: victim not in svc.machine.lost, 30, "the companion back")
+    mission.tick_until(lambda: not planned_out(), 60, "re-planned with the UAV back")
+    assert any(f"UAV {victim} back" in e.reason for e in svc.machine.events)
     mission.tick_until(lambda: mission.slot_errors().get(victim, 99.0) < 0.5, 90,
-                       "the restarted UAV back in its slot")
-    assert any(f"UAV {victim} told to rejoin" in n.reason for n in svc.notices)
+                       "the restarted UAV in its new slot")
 
 
 @pytest.mark.slow
