@@ -36,6 +36,7 @@ from gcs.mission import (
 )
 from gcs.missionlog import LogKind, MissionLog
 from gcs.planning import PlanningResult, PlanSettings, plan_formation
+from gcs.planning.planner import draw_plan
 from gcs.settings import GroundSettings
 from gcs.target_feed import TargetFeed, TrackStatus, estimate_message
 from gcs.tracking import DetectionTracker, plan_steady_state
@@ -336,7 +337,9 @@ class GroundService:
         })
         result = plan_formation(capped, created_unix=now)
         self.planning = (capped, result)
-        assignment = assign_slots(result.plan, online, est.position)
+        chosen = result.plan if self.settings.fly_draw is None else draw_plan(
+            result, self.settings.fly_draw, created_unix=now)
+        assignment = assign_slots(chosen, online, est.position)
         if assignment.unassigned:
             self._notice(Event(now, self.phase, f"UAVs {list(assignment.unassigned)} have no "
                                "slot in the plan and stay on the ground"))

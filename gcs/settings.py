@@ -66,6 +66,11 @@ class GroundSettings(_Settings):
         "probability, for the plan's predicted steady-state sigma (as the UAVs' detectors: "
         "the simulated ones default to the same)",
     )
+    fly_draw: int | None = Field(
+        default=None, ge=0, le=999, description="fly the k-th hemispherical random formation "
+        "of the plan report instead of the recommended one (the flown comparison of the "
+        "paper's task-level claim; None: the recommended formation)",
+    )
     uav_position_sigma_m: float = Field(
         default=0.0, ge=0.0, le=100.0, description="the UAVs' own position error (1-sigma "
         "per axis) the prediction assumes; the fusion takes each detection's own",

@@ -214,3 +214,17 @@ def plan_formation(settings: PlanSettings, created_unix: float = 0.0) -> Plannin
     return PlanningResult(settings=s, variants=variants, figures=figures,
                           plan=variants[chosen], allocation=alloc, formations=formations,
                           flips=flips, notes=tuple(notes), draws=tuple(draws))
+
+
+def draw_plan(result: PlanningResult, k: int, created_unix: float = 0.0) -> Plan:
+    """The ``k``-th hemispherical random formation as a plan to fly (the flown comparison of
+    the paper's task-level claim: the same sensors, placed at random on the upper half of V)."""
+    if not 0 <= k < len(result.draws):
+        raise PlanningError(f"hemispherical draw {k} does not exist: the planner drew "
+                            f"{len(result.draws)} (0..{len(result.draws) - 1})")
+    s = result.settings
+    f = Formation(result.draws[k], result.formations["alg1"].sensor)
+    name = f"hemispherical{k}"
+    figs = formation_figures(f.r, f.sensor, s, np.random.default_rng([s.comms.seed,
+                                                                      *name.encode()]))
+    return to_plan(name, f, figs, s, created_unix)
