@@ -6,14 +6,17 @@ builds it for its loopback network. Each default says where it came from.
 
 from __future__ import annotations
 
-from enum import StrEnum
 from typing import Annotated
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator
 
 from gcs.mission import MissionSettings
 from gcs.planning import PlanSettings
+from gcs.planning.settings import GridSettings
+from gcs.target_feed import TargetSettings
 from gcs.tracker import TrackerSettings
+from gcs.tracking import FusionSettings, SensorSchedule
+from infoswarm.config import deep_merge
 from protocol.keys import check_name
 from protocol.messages import GeodeticOrigin
 from protocol.receive import ReceiveSettings
@@ -26,34 +29,16 @@ class _Settings(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
-class TargetSource(StrEnum):
-    SIMULATED = "simulated"  # a Kalman filter of noisy observations of <p>/sim/truth
-    EXTERNAL = "external"  # another tracker's estimates on <p>/track (sender "tracker")
-
-
-class TargetSettings(_Settings):
-    source: TargetSource = TargetSource.SIMULATED
-    observation_sigma_m: float = Field(
-        default=0.1, gt=0.0, le=100.0,
-        description="noise of the simulated observations of the truth, 1-sigma per axis; "
-        "the formation's own Fisher information (log det F ~ 31) bounds it to millimetres, "
-        "0.1 m stands in for a real detector's errors",
-    )
-    observation_hz: float = Field(
-        default=10.0, gt=0.0, le=100.0, description="observations fed to the filter per second"
-    )
-    publish_hz: float = Field(
-        default=20.0, gt=0.0, le=100.0, description="target estimates sent to the companions"
-    )
-    seed: int = Field(default=0, ge=0, description="seed of the observation noise")
-
-
 DEFAULT_ZENOH = ZenohSettings(
     mode=ZenohMode.CLIENT, connect=("tcp/127.0.0.1:7447",), lease_ms=3000
 )
 """A client of the router on the ground station (``infoswarm router``). The 3 s lease:
 a ground service that freezes is declared gone after it, not Zenoh's 10 s, so the
 companions' ground-lost failsafe starts in time (docs/protocol.md, "Lease")."""
+
+
+FLOWN_PLAN = PlanSettings(grid=GridSettings(fov_margin_deg=5.0))
+"""The planner's settings as the ground service flies them (see ``GroundSettings.plan``)."""
 
 
 class GroundSettings(_Settings):
@@ -66,9 +51,30 @@ class GroundSettings(_Settings):
         description="mission origin of the shared ENU frame (default: PX4 SITL's home)",
     )
     phases: MissionSettings = MissionSettings()
-    plan: PlanSettings = PlanSettings()
+    plan: PlanSettings = Field(
+        default=FLOWN_PLAN,
+        description="the planner's settings; unlike `infoswarm plan` (the paper's tables), a "
+        "flown plan keeps the target 5 deg inside every sensor's vertical field of view "
+        "(grid.fov_margin_deg): at pitch 0 a sensor on the edge loses the target with any "
+        "altitude error (measured: the six UAVs saw it 10-56% of the time on the edge)",
+    )
     tracker: TrackerSettings = TrackerSettings()
     target: TargetSettings = TargetSettings()
+    fusion: FusionSettings = FusionSettings()
+    sensing: SensorSchedule = Field(
+        default=SensorSchedule(), description="the fleet's sensor rates and detection "
+        "probability, for the plan's predicted steady-state sigma (as the UAVs' detectors: "
+        "the simulated ones default to the same)",
+    )
+    fly_draw: int | None = Field(
+        default=None, ge=0, le=999, description="fly the k-th hemispherical random formation "
+        "of the plan report instead of the recommended one (the flown comparison of the "
+        "paper's task-level claim; None: the recommended formation)",
+    )
+    uav_position_sigma_m: float = Field(
+        default=0.0, ge=0.0, le=100.0, description="the UAVs' own position error (1-sigma "
+        "per axis) the prediction assumes; the fusion takes each detection's own",
+    )
     loop_hz: float = Field(default=10.0, gt=0.0, le=100.0, description="mission loop rate")
     ack_timeout_s: float = Field(
         default=5.0, gt=0.0, le=60.0, description="a command unacknowledged this long is "
@@ -88,3 +94,12 @@ class GroundSettings(_Settings):
         description="re-plan when the estimate is this far from the plan's target (None: "
         "never; the plan's slots are relative to the target, so it follows without one)",
     )
+
+    @field_validator("plan", mode="before")
+    @classmethod
+    def _plan_over_flown_defaults(cls, value: object) -> object:
+        """A partial ``[gcs.plan]`` table keeps the flown defaults (the FOV margin) for the
+        keys it does not name, table by table."""
+        if isinstance(value, dict):
+            return deep_merge(FLOWN_PLAN.model_dump(), value)
+        return value
