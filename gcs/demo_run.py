@@ -47,12 +47,16 @@ def ground_settings(demo: DemoSettings, stack: DemoStack, overrides: list[str]) 
     return GroundSettings.model_validate(apply_overrides(base, overrides))
 
 
-def verdict(s: MissionSummary, d_sep: float) -> list[str]:
-    reasons = []
-    if s.outcome != "success":
-        reasons.append(f"the mission ended in phase '{s.outcome}'")
+def verdict(s: MissionSummary, d_sep: float, tracking_bound_m: float | None = None) -> list[str]:
+    """Why the demo did not succeed (empty: it did): the summary's reasons (the failure,
+    a UAV that left the formation), then what the demo demands of the flight itself."""
+    reasons = s.reasons()
     if s.time_to_converge_s is None:
         reasons.append(f"the formation was never within {s.tolerance_m} m of its slots")
+    worst = s.worst_tracking_error_m
+    if tracking_bound_m is not None and worst is not None and worst > tracking_bound_m:
+        reasons.append(f"the worst slot error while tracking was {worst:.1f} m "
+                       f"(bound {tracking_bound_m} m)")
     if s.min_separation_m is not None and s.min_separation_m < d_sep:
         reasons.append(f"two UAVs came {s.min_separation_m:.2f} m apart (d_sep {d_sep} m)")
     down = [u for u, ok in s.landed_disarmed.items() if not ok]
@@ -123,7 +127,8 @@ def run_demo(demo: DemoSettings, out: Path, overrides: list[str] | None = None,
     draw_slot_errors(flight, out / "slot_errors.png", summary.tolerance_m)
     with console.status("writing the plan report"):
         write_plan_report(service, out)
-    reasons = verdict(summary, settings.plan.allocation.d_sep_m)
+    reasons = verdict(summary, settings.plan.allocation.d_sep_m,
+                      settings.supervision.tracking_error_bound_m)
     write_summary_md(summary, reasons, out)
     result = DemoResult(ok=not reasons, reasons=reasons, summary=summary,
                         wall_s=time.monotonic() - wall0, gcs_cpu_s=gcs_cpu,

@@ -30,7 +30,7 @@ def run(args: argparse.Namespace) -> int:
     from rich.console import Console
 
     from gcs.missionlog import MissionLog
-    from gcs.runner import close_out, open_transport, run_mission, summary_table
+    from gcs.runner import close_out, open_transport, print_outcome, run_mission, summary_table
     from gcs.service import GroundService
     from gcs.settings import GroundSettings
     from infoswarm.config import load_settings
@@ -52,4 +52,4 @@ def run(args: argparse.Namespace) -> int:
             service.close()
     summary = close_out(service, mlog, out)
     console.print(summary_table(summary))
-    return 0 if summary.outcome == "success" else 1
+    return print_outcome(console, summary)  # the reason on the console, 1 if not a success

@@ -32,6 +32,7 @@ class LiveSnapshot:
     online: dict[int, bool]
     notices: tuple[Event, ...]
     comms: CommsSettings
+    left: frozenset[int] = frozenset()  # UAVs out of the formation (gcs.supervision)
 
 
 def sinr_by_uav(snap: LiveSnapshot) -> dict[int, float]:
@@ -81,7 +82,9 @@ def render(snap: LiveSnapshot) -> RenderableType:
             str(uid),
             "-" if rec.sensor is None else rec.sensor.value,
             "-" if slot is None else str(slot.index),
-            Text("offline", "red") if not online else ("-" if st is None else st.lifecycle.value),
+            Text("offline", "red") if not online else ("-" if st is None else Text(
+                st.lifecycle.value + (" (left)" if uid in snap.left else ""),
+                "red" if uid in snap.left else "")),
             "-" if st is None else st.mode,
             "-" if st is None else ("yes" if st.armed else "no"),
             "-" if st is None or st.link_age_s is None else f"{st.link_age_s:.2f}",

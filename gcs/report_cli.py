@@ -39,6 +39,8 @@ def run(args: argparse.Namespace) -> int:
     summary = summarize_flight(flight, args.tolerance)
     console = Console()
     console.print(summary_table(summary))
+    for reason in summary.reasons():
+        console.print(f"[bold red]did not succeed:[/] {reason}")
     if stats.malformed:
         console.print(f"[yellow]{stats.malformed} malformed lines skipped[/]")
     (out / "report_summary.json").write_text(json.dumps(summary.to_dict(), indent=2) + "\n")

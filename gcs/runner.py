@@ -131,6 +131,8 @@ def summary_rows(s: MissionSummary) -> list[tuple[str, str]]:
 
     rows = [
         ("outcome", s.outcome),
+        *([("why", s.failure)] if s.failure else []),
+        ("left the formation", "; ".join(s.left_formation) or "never"),
         ("UAVs flown", ", ".join(str(u) for u in s.uavs) or "-"),
         ("duration", fmt(s.duration_s, "s")),
         (f"time to converge (<= {s.tolerance_m} m)", fmt(s.time_to_converge_s, "s")),
@@ -148,6 +150,16 @@ def summary_rows(s: MissionSummary) -> list[tuple[str, str]]:
                                            for u, ok in s.landed_disarmed.items()) or "-"),
     ]
     return rows
+
+
+def print_outcome(console: Console, s: MissionSummary, what: str = "mission") -> int:
+    """The summary's verdict on the console; the exit status (0: it succeeded)."""
+    reasons = s.reasons()
+    if reasons:
+        console.print(f"[bold red]{what} did not succeed:[/] " + "; ".join(reasons))
+        return 1
+    console.print(f"[bold green]{what} succeeded[/]")
+    return 0
 
 
 def summary_table(s: MissionSummary) -> Table:

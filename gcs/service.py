@@ -17,7 +17,7 @@ import logging
 import math
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -33,10 +33,12 @@ from gcs.mission import (
     OperatorWord,
     Phase,
     SendCommand,
+    UavView,
 )
 from gcs.missionlog import LogKind, MissionLog
 from gcs.planning import PlanningResult, PlanSettings, plan_formation
 from gcs.settings import GroundSettings, TargetSource
+from gcs.supervision import Supervisor, notice_body, observed
 from gcs.tracker import ConstantVelocityKF, ExternalTrack
 from infoswarm.domain.estimate import TrackEstimate
 from infoswarm.domain.plan import Plan, Sensor
@@ -171,6 +173,7 @@ class GroundService:
         self._last_target_pub = -math.inf
         self._closers: list[Callable[[], None]] = []
         self.phase_listeners: list[Callable[[Phase], None]] = []
+        self.supervisor = Supervisor(settings.supervision)  # who left the formation
 
     # ---- wiring ------------------------------------------------------------------------
 
@@ -263,6 +266,7 @@ class GroundService:
         views = self.fleet.views(now, self.plan, None if est is None else est.position)
         self._run(self.machine.step(now, views))
         self._flush_events()
+        self._supervise(now, views)
 
     def _run(self, intents: list[MakePlan | SendCommand]) -> None:
         for intent in intents:
@@ -283,10 +287,17 @@ class GroundService:
             self._notice(ev)
         self._notices_logged = len(self.machine.notices)
 
-    def _notice(self, ev: Event) -> None:
+    def _notice(self, ev: Event, extra: dict[str, object] | None = None) -> None:
         self.notices.append(ev)
-        self.log.write(ev.t, LogKind.NOTICE, {"phase": ev.phase.value, "reason": ev.reason})
+        self.log.write(ev.t, LogKind.NOTICE,
+                       {"phase": ev.phase.value, "reason": ev.reason, **(extra or {})})
         log.warning("%s", ev.reason)
+
+    def _supervise(self, now: float, views: Mapping[int, UavView]) -> None:
+        seen = observed(views, self.fleet.snapshot())
+        for dep in self.supervisor.observe(now, self.phase, self.machine.uav_ids, seen):
+            text = dep.text if dep.back_at is None else f"UAV {dep.uav_id} back in formation"
+            self._notice(Event(now, self.phase, text), notice_body(dep))
 
     # ---- planning ----------------------------------------------------------------------
 
@@ -426,4 +437,5 @@ class GroundService:
             online={u: self.fleet.is_online(r, now) for u, r in uavs.items()},
             notices=tuple(self.notices),
             comms=self.settings.plan.comms,
+            left=self.supervisor.out,
         )

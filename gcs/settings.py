@@ -13,6 +13,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field
 
 from gcs.mission import MissionSettings
 from gcs.planning import PlanSettings
+from gcs.supervision import SupervisionSettings
 from gcs.tracker import TrackerSettings
 from protocol.keys import check_name
 from protocol.messages import GeodeticOrigin
@@ -66,6 +67,7 @@ class GroundSettings(_Settings):
         description="mission origin of the shared ENU frame (default: PX4 SITL's home)",
     )
     phases: MissionSettings = MissionSettings()
+    supervision: SupervisionSettings = SupervisionSettings()
     plan: PlanSettings = PlanSettings()
     tracker: TrackerSettings = TrackerSettings()
     target: TargetSettings = TargetSettings()

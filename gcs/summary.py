@@ -50,6 +50,7 @@ class Flight:
     failsafes: set[str] = field(default_factory=set)
     phases: list[tuple[float, str, str]] = field(default_factory=list)
     notices: list[str] = field(default_factory=list)
+    departures: list[tuple[float, str]] = field(default_factory=list)  # gcs.supervision
     t0: float | None = None
     t_end: float = 0.0
 
@@ -117,6 +118,8 @@ def collect(records: Iterable[LogRecord]) -> Flight:
             f.phases.append((rec.t, str(b["phase"]), str(b["reason"])))
         elif rec.kind is LogKind.NOTICE:
             f.notices.append(str(b["reason"]))
+            if "left_formation" in b:
+                f.departures.append((rec.t, str(b["reason"])))
     f.targets.sort(key=lambda x: x[0])
     for seq in f.states.values():
         seq.sort(key=lambda x: x[0])
@@ -129,6 +132,8 @@ class MissionSummary:
     plan_id: str | None = None
     phases: list[tuple[float, str, str]] = field(default_factory=list)
     outcome: str = "unknown"
+    failure: str | None = None  # why the mission failed or stopped short, in its own words
+    left_formation: list[str] = field(default_factory=list)  # "t+12.3 s UAV 2 left ..."
     duration_s: float = 0.0
     tolerance_m: float = 0.5
     time_to_converge_s: float | None = None
@@ -144,7 +149,17 @@ class MissionSummary:
     missed_ticks: float | None = None  # fraction of state intervals over 1.5 periods
 
     def to_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        return {**asdict(self), "reasons": self.reasons()}
+
+    def reasons(self) -> list[str]:
+        """Why the mission did not succeed (empty: it did): the failure, the departures."""
+        out = []
+        if self.outcome != "success":
+            out.append(self.failure or f"the mission ended in phase '{self.outcome}'")
+        if self.left_formation:
+            out.append(f"{len(self.left_formation)} departure(s) from the formation without "
+                       f"the ground's word, the first: {self.left_formation[0]}")
+        return out
 
 
 def summarize(records: Iterable[LogRecord], tolerance_m: float = 0.5) -> MissionSummary:
@@ -157,8 +172,15 @@ def summarize_flight(f: Flight, tolerance_m: float = 0.5) -> MissionSummary:
                        failsafes_seen=sorted(f.failsafes))
     s.duration_s = f.t_end - (f.t0 if f.t0 is not None else f.t_end)
     if f.phases:
-        last = f.phases[-1][1]
+        _, last, reason = f.phases[-1]
         s.outcome = "success" if last == "done" else last
+        if last == "failed":
+            s.failure = reason
+        elif last != "done":
+            s.failure = (f"the mission stopped in phase '{last}' (the ground service left its "
+                         "loop: timeout, Ctrl-C three times or SIGTERM)")
+    t0 = f.phases[0][0] if f.phases else (f.t0 or 0.0)
+    s.left_formation = [f"t+{t - t0:.1f} s {text}" for t, text in f.departures]
     for uid in s.uavs:
         st = f.last_status.get(uid)
         s.landed_disarmed[uid] = bool(

@@ -1,0 +1,120 @@
+"""Supervision on a virtual clock: who left the formation, when it is said, and when not."""
+
+from __future__ import annotations
+
+from gcs.mission import Phase, UavView
+from gcs.summary import MissionSummary
+from gcs.supervision import Observed, SupervisionSettings, Supervisor
+from protocol.messages import Lifecycle
+
+S = SupervisionSettings(slot_error_bound_m=3.0, slot_error_for_s=1.0, settle_s=5.0)
+
+
+def flying(uid: int, error: float = 0.3, lifecycle: Lifecycle = Lifecycle.IN_FORMATION,
+           mode: str = "offboard", online: bool = True) -> Observed:
+    view = UavView(uav_id=uid, online=online, lifecycle=lifecycle, armed=True, landed=False,
+                   at_altitude=True, slot_error_m=error)
+    return Observed(view, mode)
+
+
+def test_a_formation_that_holds_is_never_reported() -> None:
+    sup = Supervisor(S)
+    for k in range(200):
+        t = 0.1 * k
+        phase = Phase.FORMATION if t < 10 else Phase.TRACK
+        assert sup.observe(t, phase, (1, 2), {1: flying(1, 2.9), 2: flying(2)}) == []
+    assert sup.departures == [] and sup.out == frozenset()
+
+
+def test_landing_without_the_grounds_word_is_reported_on_the_first_tick() -> None:
+    sup = Supervisor(S)
+    sup.observe(0.0, Phase.TRACK, (1, 2), {1: flying(1), 2: flying(2)})
+    t_left = 20.0
+    sup.observe(t_left - 0.1, Phase.TRACK, (1, 2), {1: flying(1), 2: flying(2)})
+    deps = sup.observe(t_left, Phase.TRACK, (1, 2),
+                       {1: flying(1), 2: flying(2, lifecycle=Lifecycle.LANDING, mode="land")})
+    assert [(d.uav_id, d.t) for d in deps] == [(2, t_left)]
+    assert "lifecycle landing" in deps[0].why and "in_formation" in deps[0].why
+    assert "without the ground's word" in deps[0].text
+    # said once while it lasts; its end is said once
+    assert sup.observe(21.0, Phase.TRACK, (1, 2),
+                       {1: flying(1), 2: flying(2, lifecycle=Lifecycle.LANDED)}) == []
+    back = sup.observe(30.0, Phase.TRACK, (1, 2), {1: flying(1), 2: flying(2)})
+    assert [(d.uav_id, d.back_at) for d in back] == [(2, 30.0)]
+    assert len(sup.departures) == 1 and sup.out == frozenset()
+
+
+def test_a_phase_change_gives_the_uavs_time_to_follow() -> None:
+    sup = Supervisor(S)
+    # start of the formation phase: holding, mode hold, while they switch
+    for k in range(50):
+        assert sup.observe(0.1 * k, Phase.FORMATION, (1,),
+                           {1: flying(1, 20.0, Lifecycle.HOLDING, "hold")}) == []
+    deps = sup.observe(5.0, Phase.FORMATION, (1,), {1: flying(1, 20.0, Lifecycle.HOLDING,
+                                                               "hold")})
+    assert len(deps) == 1 and "holding" in deps[0].why
+
+
+def test_offboard_not_granted_is_a_departure_after_the_settling_time() -> None:
+    sup = Supervisor(S)
+    assert sup.observe(0.0, Phase.FORMATION, (1,), {1: flying(1, mode="hold")}) == []
+    assert sup.observe(4.9, Phase.FORMATION, (1,), {1: flying(1, mode="hold")}) == []
+    deps = sup.observe(5.0, Phase.FORMATION, (1,), {1: flying(1, mode="hold")})
+    assert len(deps) == 1 and "autopilot mode hold" in deps[0].why
+
+
+def test_slot_error_counts_only_above_the_bound_for_the_time_set() -> None:
+    sup = Supervisor(S)
+    sup.observe(0.0, Phase.TRACK, (1,), {1: flying(1)})
+    assert sup.observe(10.0, Phase.TRACK, (1,), {1: flying(1, 3.5)}) == []
+    assert sup.observe(10.5, Phase.TRACK, (1,), {1: flying(1, 0.5)}) == []  # a gust
+    assert sup.observe(11.0, Phase.TRACK, (1,), {1: flying(1, 3.5)}) == []
+    assert sup.observe(11.9, Phase.TRACK, (1,), {1: flying(1, 4.0)}) == []
+    deps = sup.observe(12.0, Phase.TRACK, (1,), {1: flying(1, 4.2)})
+    assert len(deps) == 1 and "slot error 4.2 m above 3.0 m for 1.0 s" in deps[0].why
+    # while forming, the slot error is large by design: not supervised
+    sup2 = Supervisor(S)
+    for k in range(100):
+        assert sup2.observe(0.1 * k, Phase.FORMATION, (1,), {1: flying(1, 30.0)}) == []
+
+
+def test_silence_is_a_departure_at_once_even_while_settling() -> None:
+    sup = Supervisor(S)
+    deps = sup.observe(0.0, Phase.TRACK, (1, 2), {1: flying(1), 2: flying(2, online=False)})
+    assert [d.uav_id for d in deps] == [2] and "silent" in deps[0].why
+    deps = sup.observe(0.1, Phase.TRACK, (1, 2), {1: flying(1)})  # not even in the registry
+    assert deps == []  # the same departure, not a new one
+
+
+def test_the_grounds_own_word_is_no_departure() -> None:
+    sup = Supervisor(S)
+    sup.observe(0.0, Phase.TRACK, (1,), {1: flying(1)})
+    # the ground said land: the landing phase is not supervised
+    for k in range(100):
+        assert sup.observe(10 + 0.1 * k, Phase.LAND, (1,),
+                           {1: flying(1, 50.0, Lifecycle.LANDING, "land")}) == []
+    # the operator said hold: the UAVs get settle_s to hold, and holding is then right
+    assert sup.observe(30.0, Phase.HOLD, (1,), {1: flying(1, 0.3)}) == []
+    assert sup.observe(33.0, Phase.HOLD, (1,), {1: flying(1, 0.3, Lifecycle.HOLDING,
+                                                              "hold")}) == []
+    assert sup.observe(40.0, Phase.HOLD, (1,), {1: flying(1, 0.3, Lifecycle.HOLDING,
+                                                              "hold")}) == []
+    assert sup.departures == []
+
+
+def test_the_summary_fails_a_mission_whose_formation_dissolved() -> None:
+    ok = MissionSummary(outcome="success")
+    assert ok.reasons() == []
+    left = MissionSummary(outcome="success",
+                          left_formation=["t+40.0 s UAV 2 left the formation ..."])
+    assert len(left.reasons()) == 1 and "UAV 2" in left.reasons()[0]
+    failed = MissionSummary(outcome="failed", failure="planning failed: Alg. 1 chose 1 UAV")
+    assert failed.reasons() == ["planning failed: Alg. 1 chose 1 UAV"]
+
+
+def test_forming_to_tracking_asks_nothing_new_so_gives_no_settling_time() -> None:
+    sup = Supervisor(S)
+    sup.observe(0.0, Phase.FORMATION, (1,), {1: flying(1)})
+    sup.observe(10.0, Phase.TRACK, (1,), {1: flying(1)})
+    deps = sup.observe(10.1, Phase.TRACK, (1,), {1: flying(1, mode="hold")})
+    assert len(deps) == 1 and "mode hold" in deps[0].why

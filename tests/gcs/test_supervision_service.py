@@ -1,0 +1,105 @@
+"""The ground service's supervision over real Zenoh: a UAV that lands in the tracking phase
+without the ground's word is a notice within 2 s (issue 12), in the log and the summary."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from companion.testing import KEYS, Network
+from companion.wire import MissionWire
+from gcs.mission import Phase
+from gcs.missionlog import MissionLog, read_log
+from gcs.service import GroundService
+from gcs.settings import GroundSettings
+from gcs.summary import summarize
+from gcs.supervision import SupervisionSettings
+from protocol.keys import GCS, uav_sender
+from protocol.messages import Lifecycle, UavStatus
+from protocol.testing import wait_for
+
+REPORT_WITHIN_S = 2.0  # issue 12's target
+
+
+class FakeUav:
+    """A companion's wire (the real one) publishing the status a test scripts, at 5 Hz."""
+
+    def __init__(self, network: Network, uav_id: int) -> None:
+        self.wire = MissionWire(network.client(uav_sender(uav_id)), uav_id)
+        self.uav_id = uav_id
+        self.lifecycle, self.mode = Lifecycle.IN_FORMATION, "offboard"
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, daemon=True)
+        self._thread.start()
+
+    def publish(self) -> None:
+        self.wire.publish_status(UavStatus(
+            uav_id=self.uav_id, lifecycle=self.lifecycle, mode=self.mode, armed=True,
+            link_age_s=0.01))
+
+    def _loop(self) -> None:
+        while not self._stop.wait(0.2):
+            self.publish()
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(timeout=2.0)
+        self.wire.close()
+
+
+@pytest.fixture
+def network() -> Iterator[Network]:
+    n = Network()
+    try:
+        yield n
+    finally:
+        n.close()
+
+
+def test_a_uav_that_lands_while_tracking_is_reported_within_2_s(
+    network: Network, tmp_path: Path
+) -> None:
+    settings = GroundSettings(mission=KEYS.mission, key_root=KEYS.root,
+                              zenoh=network.client_settings,
+                              supervision=SupervisionSettings(settle_s=0.5))
+    mlog = MissionLog(tmp_path / "mission.jsonl")
+    service = GroundService(settings, network.client(GCS), mlog)
+    uavs = [FakeUav(network, 1), FakeUav(network, 2)]
+    try:
+        service.start()
+        period = 1.0 / settings.loop_hz
+
+        def tick() -> None:
+            service.tick()
+            time.sleep(period)
+
+        wait_for(lambda: all(service.fleet.is_online(r, time.time())
+                             for r in service.fleet.snapshot().values())
+                 and len(service.fleet.snapshot()) == 2, 15.0, every=tick)
+        # the mission is tracking with these two (how it got there is the machine's tests')
+        m = service.machine
+        m.uav_ids, m.phase, m.since = (1, 2), Phase.TRACK, time.time()
+        for _ in range(20):
+            tick()
+        assert service.supervisor.departures == []
+        uavs[1].lifecycle, uavs[1].mode = Lifecycle.LANDING, "land"
+        uavs[1].publish()
+        left_at = time.monotonic()
+        wait_for(lambda: service.supervisor.out, 2 * REPORT_WITHIN_S, every=tick)
+        took = time.monotonic() - left_at
+        assert took < REPORT_WITHIN_S
+        notice = service.notices[-1].reason
+        assert notice.startswith("UAV 2 left the formation without the ground's word")
+        assert "lifecycle landing" in notice
+    finally:
+        service.close()
+        for u in uavs:
+            u.close()
+        mlog.close()
+    summary = summarize(read_log(mlog.path))
+    assert len(summary.left_formation) == 1 and "UAV 2" in summary.left_formation[0]
+    assert any("UAV 2 left the formation" in r for r in summary.reasons())
