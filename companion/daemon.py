@@ -58,6 +58,7 @@ from companion.inputs import (
 )
 from companion.lifecycle import AIRBORNE, Lifecycle, Phase, Transition
 from companion.link.base import FlightMode, LandedState, Telemetry, VehicleLink
+from companion.modekeeping import OffboardAttempts
 from companion.settings import CompanionSettings, Flavour, LinkRegainedAction
 from companion.wire import MissionWire
 from infoswarm.domain.plan import Plan
@@ -142,6 +143,7 @@ class Companion:
         self._mode_changed_at: float | None = None  # our last accepted mode change
         self._stream_since: float | None = None
         self._offboard_engaged = False
+        self._offboard_tries = self._new_offboard_tries()  # companion.modekeeping
         self._station: Vec3 | None = None
         self._takeoff_alt_m: float | None = None
         self._interrupted: Phase | None = None  # the phase a link loss interrupted
@@ -282,7 +284,12 @@ class Companion:
         self._to(Phase.IN_FORMATION, reason)
         self._stream_since = now
         self._offboard_engaged = False
+        self._offboard_tries = self._new_offboard_tries()
         self._request(FlightMode.OFFBOARD, reason, command_id)
+
+    def _new_offboard_tries(self) -> OffboardAttempts:
+        return OffboardAttempts(self.settings.mavlink.offboard_prestream_s,
+                                self.settings.mode_keeping)
 
     # ---- commands to the autopilot ------------------------------------------------------
 
@@ -294,10 +301,9 @@ class Companion:
         if want is None or self._link is not LinkVerdict.UP or self.worker.busy:
             return
         if want is FlightMode.OFFBOARD:
-            since = self._stream_since
-            if since is None or now - since < self.settings.mavlink.offboard_prestream_s:
-                return
-        if self._want_asked_at is not None and now - self._want_asked_at < MODE_RETRY_S:
+            if not self._offboard_tries.may_ask(now, self._stream_since):
+                return  # streaming for the lead, or backing off after a refusal
+        elif self._want_asked_at is not None and now - self._want_asked_at < MODE_RETRY_S:
             return
         self._want_asked_at = self._asked_at = now
         self.worker.submit(Job(JobKind.MODE, mode=want))
@@ -325,9 +331,13 @@ class Companion:
         if mode is None or mode is not self._want or self._pilot_has_it():
             return  # superseded, or no longer ours to ask
         if not ok:
-            if mode is FlightMode.OFFBOARD:
-                self._clear_want(f"autopilot refused offboard ({detail})")
-                self._request(FlightMode.HOLD, "offboard refused")
+            if mode is FlightMode.OFFBOARD:  # keep streaming; retry with a longer lead
+                given_up = self._offboard_tries.refused(self._mono(), detail)
+                if given_up is not None:
+                    log.error("%s; not asking again, holding", given_up)
+                    self.counters["offboard_given_up"] += 1
+                    self._clear_want(given_up)
+                    self._request(FlightMode.HOLD, given_up)
             return  # a stop mode is asked again after MODE_RETRY_S
         if mode is FlightMode.OFFBOARD:
             self._offboard_engaged = True

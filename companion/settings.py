@@ -13,6 +13,7 @@ from typing import Annotated
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator
 
 from companion.control import ControlSettings
+from companion.modekeeping import ModeKeepingSettings
 from infoswarm.domain.plan import Sensor
 from protocol.keys import check_name
 from protocol.receive import ReceiveSettings
@@ -173,6 +174,7 @@ class CompanionSettings(_Settings):
     limits: LimitSettings = LimitSettings()
     geofence: GeofenceSettings = GeofenceSettings()
     failsafe: FailsafeSettings = FailsafeSettings()
+    mode_keeping: ModeKeepingSettings = ModeKeepingSettings()
 
     @field_validator("control", mode="before")
     @classmethod

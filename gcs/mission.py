@@ -137,6 +137,7 @@ class MissionMachine:
     notices: list[Event] = field(default_factory=list)
     _lost: set[int] = field(default_factory=set)
     _rejoin_sent: dict[int, float] = field(default_factory=dict)
+    no_rejoin: set[int] = field(default_factory=set)  # their autopilot refused: told once
     _armed_reported: bool = False
 
     def __post_init__(self) -> None:
@@ -198,6 +199,7 @@ class MissionMachine:
                 self._notice(now, "'resume' ignored: not holding")
                 return []
             self._go(now, Phase.FORMATION, "resumed by the operator")
+            self.no_rejoin.clear()  # the operator's word: every UAV is asked again
             return self._start_formation(now)
         if word is OperatorWord.LAND:
             self._go(now, Phase.LAND, "land at the operator's word")
@@ -304,7 +306,7 @@ class MissionMachine:
         out: list[Intent] = []
         for u in self._online_ours(fleet):
             idle = u.lifecycle in (Lifecycle.HOLDING, Lifecycle.READY, Lifecycle.ARMED)
-            if not (idle and u.armed and not u.landed):
+            if not (idle and u.armed and not u.landed) or u.uav_id in self.no_rejoin:
                 continue
             last = self._rejoin_sent.get(u.uav_id, -1e18)
             if now - last >= self.settings.rejoin_interval_s:

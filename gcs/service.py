@@ -407,6 +407,8 @@ class GroundService:
                 b = msg.body
                 self._notice(Event(now, self.phase, f"UAV {b.uav_id} {b.result.value} "
                                    f"'{p.command.kind.value}': {b.reason}"))
+                if b.result is AckResult.FAILED and p.command.kind is CommandKind.START_FORMATION:
+                    self.machine.no_rejoin.add(b.uav_id)  # its autopilot said no, for good
         keep = []
         for p in self.pending:
             late = now - p.sent_at > self.settings.ack_timeout_s

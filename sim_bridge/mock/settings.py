@@ -73,6 +73,15 @@ class FlightSettings(_Model):
         description="s, newest setpoint age that still counts as a stream when entering "
         "offboard (PX4 wants more than 2 Hz; project choice)",
     )
+    offboard_entry_lead_s: float = Field(
+        0.0,
+        ge=0.0,
+        le=30.0,
+        description="s of unbroken setpoint stream the vehicle demands before it grants "
+        "offboard (and, on the ArduPilot flavour, GUIDED); 0: a fresh setpoint is enough. "
+        "PX4's own examples stream about 1 s first: set 1.0 to hold a companion to that "
+        "(issue 12); a gap longer than offboard_entry_max_age_s restarts the stream",
+    )
     guided_velocity_timeout_s: float = Field(
         3.0, gt=0.0, le=60.0, description="s, ArduCopter GUIDED_POSVEL_TIMEOUT_MS"
     )

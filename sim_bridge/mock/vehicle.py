@@ -149,6 +149,7 @@ class Vehicle:
         self._guide = _Guidance()
         self._setpoint: Setpoint | None = None
         self._setpoint_time = -math.inf
+        self._stream_start = -math.inf  # when the current unbroken setpoint stream began
         self._guided_target: Setpoint | None = None  # ArduPilot GUIDED: what it follows
         self._guided_target_time = -math.inf
         self._flew_since_arming = False
@@ -226,6 +227,12 @@ class Vehicle:
             return ACCEPTED  # ArduPilot's takeoff runs inside GUIDED: nothing changes
         if mode is Mode.OFFBOARD and not self._stream_fresh():
             return self._refuse("offboard", "no setpoint stream")
+        streamed_mode = mode is Mode.OFFBOARD or (mode is Mode.GUIDED and not self.landed)
+        if streamed_mode and not self._stream_long_enough():  # GUIDED take-off needs none
+            lead = self.flight.offboard_entry_lead_s
+            streamed = max(0.0, self.time - self._stream_start) if self._stream_fresh() else 0.0
+            return self._refuse(mode.value, f"setpoints streamed {streamed:.2f} s, "
+                                f"{lead:.2f} s wanted first")
         if mode is Mode.TAKEOFF:
             return self.takeoff(None)
         self._enter(mode, "command")
@@ -276,6 +283,8 @@ class Vehicle:
             if sp.offset:
                 position = position + self.position
             sp = Setpoint(position=position, velocity=velocity, yaw=sp.yaw, yaw_rate=sp.yaw_rate)
+        if not self._stream_fresh():
+            self._stream_start = self.time  # the stream (re)starts with this setpoint
         self._setpoint = sp
         self._setpoint_time = self.time
         if self._is_ardupilot and self.mode is Mode.GUIDED:
@@ -304,6 +313,10 @@ class Vehicle:
 
     def _stream_fresh(self) -> bool:
         return self.setpoint_age() <= self.flight.offboard_entry_max_age_s
+
+    def _stream_long_enough(self) -> bool:
+        lead = self.flight.offboard_entry_lead_s
+        return lead <= 0.0 or (self._stream_fresh() and self.time - self._stream_start >= lead)
 
     def _hold_here(self) -> None:
         self._guide.hold = self.position.copy()

@@ -118,3 +118,20 @@ def test_forming_to_tracking_asks_nothing_new_so_gives_no_settling_time() -> Non
     sup.observe(10.0, Phase.TRACK, (1,), {1: flying(1)})
     deps = sup.observe(10.1, Phase.TRACK, (1,), {1: flying(1, mode="hold")})
     assert len(deps) == 1 and "mode hold" in deps[0].why
+
+
+def test_a_uav_whose_autopilot_refused_the_formation_is_not_told_to_rejoin_again() -> None:
+    from gcs.mission import MissionMachine, MissionSettings, OperatorWord, SendCommand
+    from protocol.messages import CommandKind
+
+    m = MissionMachine(MissionSettings(uavs_expected=2, rejoin_interval_s=2.0), started=0.0)
+    m.uav_ids, m.phase, m.since = (1, 2), Phase.TRACK, 0.0
+    holding = {i: UavView(uav_id=i, online=True, lifecycle=Lifecycle.HOLDING, armed=True,
+                          landed=False, at_altitude=True) for i in (1, 2)}
+    assert m.step(10.0, holding) == [SendCommand(CommandKind.START_FORMATION, 1),
+                                     SendCommand(CommandKind.START_FORMATION, 2)]
+    m.no_rejoin.add(2)  # the service saw its start_formation FAILED (autopilot refused)
+    assert m.step(12.0, holding) == [SendCommand(CommandKind.START_FORMATION, 1)]
+    m.operator(13.0, OperatorWord.HOLD)
+    resumed = m.operator(14.0, OperatorWord.RESUME)  # the operator's word asks everyone again
+    assert SendCommand(CommandKind.START_FORMATION, 2) in resumed and not m.no_rejoin

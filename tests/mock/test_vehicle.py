@@ -71,6 +71,28 @@ def test_offboard_is_refused_without_a_recent_setpoint() -> None:
     assert v.set_mode(Mode.OFFBOARD) == MavResult.ACCEPTED
 
 
+@pytest.mark.parametrize("flavour", [Flavour.PX4, Flavour.ARDUPILOT])
+def test_a_demanded_stream_lead_is_enforced_and_a_gap_restarts_it(flavour: Flavour) -> None:
+    v = airborne(flavour, offboard_entry_lead_s=1.0)
+    streamed = Mode.OFFBOARD if flavour is Flavour.PX4 else Mode.GUIDED
+    assert v.set_mode(Mode.HOLD) == MavResult.ACCEPTED
+    run(v, 0.5, velocity(0.0))
+    assert v.set_mode(streamed) == v.rules.refused
+    assert "setpoints streamed 0.50 s, 1.00 s wanted first" in v.events[-1].detail
+    run(v, 0.4, velocity(0.0))
+    assert v.set_mode(streamed) == v.rules.refused  # 0.90 s < 1 s
+    run(v, 0.6)  # a gap longer than offboard_entry_max_age_s: the stream starts again
+    run(v, 0.8, velocity(0.0))
+    assert v.set_mode(streamed) == v.rules.refused
+    run(v, 0.22, velocity(0.0))
+    assert v.set_mode(streamed) == MavResult.ACCEPTED and v.mode is streamed
+
+
+def test_ardupilot_takes_off_in_guided_without_a_stream_even_when_a_lead_is_demanded() -> None:
+    v = make(Flavour.ARDUPILOT, offboard_entry_lead_s=1.0)
+    assert v.set_mode(Mode.GUIDED) == MavResult.ACCEPTED
+
+
 @pytest.mark.parametrize("period", [0.02, 0.1, 0.45])
 def test_offboard_loss_falls_back_to_hold_within_timeout_plus_one_period(period: float) -> None:
     v = airborne()
