@@ -14,7 +14,7 @@ from gcs.demo import DemoSettings, DemoStack
 from gcs.mission import Phase
 from gcs.mission_figures import draw_slot_errors, draw_trajectories
 from gcs.missionlog import MissionLog, read_log
-from gcs.runner import close_out, run_mission, summary_rows, summary_table
+from gcs.runner import close_out, run_mission, summary_table, write_summary_md
 from gcs.service import GroundService
 from gcs.settings import GroundSettings
 from gcs.summary import MissionSummary, collect
@@ -67,19 +67,6 @@ def verdict(s: MissionSummary, d_sep: float, tracking_bound_m: float | None = No
     return reasons
 
 
-def write_summary_md(s: MissionSummary, reasons: list[str], out: Path) -> None:
-    lines = ["# Mission summary", "", "| what | value |", "| --- | --- |"]
-    lines += [f"| {k} | {v} |" for k, v in summary_rows(s)]
-    lines += ["", "Phases:", ""]
-    lines += [f"- t+{t - s.phases[0][0]:.1f} s `{p}`: {r}" for t, p, r in s.phases]
-    if s.notices:
-        lines += ["", "Notices:", ""] + [f"- {n}" for n in s.notices]
-    lines += ["", "Verdict: " + ("success" if not reasons else "; ".join(reasons)), ""]
-    lines += ["![trajectories](trajectories.png)", "", "![slot error](slot_errors.png)", "",
-              "![coverage](plan/coverage_rose.png)", ""]
-    (out / "summary.md").write_text("\n".join(lines))
-
-
 def write_plan_report(service: GroundService, out: Path) -> None:
     if service.planning is None:
         return
@@ -129,7 +116,9 @@ def run_demo(demo: DemoSettings, out: Path, overrides: list[str] | None = None,
         write_plan_report(service, out)
     reasons = verdict(summary, settings.plan.allocation.d_sep_m,
                       settings.supervision.tracking_error_bound_m)
-    write_summary_md(summary, reasons, out)
+    write_summary_md(summary, reasons, out, (
+        ("trajectories", "trajectories.png"), ("slot error", "slot_errors.png"),
+        ("coverage", "plan/coverage_rose.png")))
     result = DemoResult(ok=not reasons, reasons=reasons, summary=summary,
                         wall_s=time.monotonic() - wall0, gcs_cpu_s=gcs_cpu,
                         child_cpu_s=child_cpu,

@@ -163,13 +163,19 @@ def _run_command(kind_name: str, args: argparse.Namespace) -> int:
     for uid in sorted(expected | set(acks)):
         a = acks.get(uid)
         if a is None:
-            console.print(f"UAV {uid}: [red]no acknowledgement[/] within {args.wait:.0f} s")
+            console.print(f"UAV {uid}: [red]no acknowledgement[/] within {args.wait:.0f} s "
+                          "(its companion is gone or out of reach: infoswarm status)")
         else:
             colour = "green" if a.result is AckResult.ACCEPTED else "red"
             why = f" ({a.reason})" if a.reason else ""
             console.print(f"UAV {uid}: [{colour}]{a.result.value}[/]{why}")
     if not expected:
-        console.print("[red]no UAV is online in this mission[/]")
+        console.print(f"[red]'{kind.value}' reached nobody:[/] no UAV is online in mission "
+                      f"'{settings.mission}' within {args.wait:.0f} s")
+    elif not ok:
+        refused = sorted(u for u in expected if u not in acks
+                         or acks[u].result is not AckResult.ACCEPTED)
+        console.print(f"[red]'{kind.value}' not done by UAVs {refused}[/] (reasons above)")
     return 0 if ok else 1
 
 

@@ -122,7 +122,23 @@ def close_out(service: GroundService, log: MissionLog, out: Path) -> MissionSumm
     log.close()
     summary = summarize(read_log(log.path), service.settings.phases.formation_tolerance_m)
     (out / "summary.json").write_text(json.dumps(summary.to_dict(), indent=2) + "\n")
+    write_summary_md(summary, summary.reasons(), out)
     return summary
+
+
+def write_summary_md(s: MissionSummary, reasons: list[str], out: Path,
+                     pictures: tuple[tuple[str, str], ...] = ()) -> None:
+    """``summary.md``: the table, the phases, the notices, the verdict and its reasons."""
+    lines = ["# Mission summary", "", "| what | value |", "| --- | --- |"]
+    lines += [f"| {k} | {v} |" for k, v in summary_rows(s)]
+    lines += ["", "Phases:", ""]
+    lines += [f"- t+{t - s.phases[0][0]:.1f} s `{p}`: {r}" for t, p, r in s.phases]
+    if s.notices:
+        lines += ["", "Notices:", ""] + [f"- {n}" for n in s.notices]
+    lines += ["", "Verdict: " + ("success" if not reasons else "; ".join(reasons)), ""]
+    for title, path in pictures:
+        lines += [f"![{title}]({path})", ""]
+    (out / "summary.md").write_text("\n".join(lines))
 
 
 def summary_rows(s: MissionSummary) -> list[tuple[str, str]]:
