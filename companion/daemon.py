@@ -103,13 +103,13 @@ class Companion:
         link: VehicleLink,
         wire: MissionWire,
         *,
-        wall: Callable[[], float] = time.time,
+        wall: Callable[[], float] | None = None,
         mono: Callable[[], float] = time.monotonic,
     ) -> None:
         self.settings = settings
         self.link = link
         self.wire = wire
-        self._wall = wall
+        self._wall = wall or wire.clock  # mission time (protocol.clocks) unless a test's
         self._mono = mono
         fs = settings.failsafe
         o = settings.origin
@@ -675,6 +675,10 @@ class Companion:
                 return fs
         return Failsafe.NONE
 
+    def _clock_offset(self) -> float | None:
+        clock = self.wire.transport.clock
+        return round(clock.offset_s, 4) if clock.calibrated else None
+
     def _publish_status(self, now: float, tel: Telemetry) -> None:
         self._status_due = now + 1.0 / self.settings.rates.status_hz
         counters = dict(self.counters)
@@ -695,5 +699,6 @@ class Companion:
             link_age_s=None if tel.heard_at is None else max(0.0, now - tel.heard_at),
             failsafe=self.failsafe(),
             plan_id=self._plan.plan_id if self._plan is not None else None,
+            clock_offset_s=self._clock_offset(),
             counters=dict(sorted(counters.items())[:64]),
         ))

@@ -196,8 +196,8 @@ class Network:
         self.grounds.append(g)
         return g
 
-    def client(self, sender: str | None) -> Transport:
-        return self.net.open(self.client_settings, sender)
+    def client(self, sender: str | None, clock: Callable[[], float] = time.time) -> Transport:
+        return self.net.open(self.client_settings, sender, clock)
 
     def close(self) -> None:
         for g in self.grounds:
@@ -228,13 +228,15 @@ def companion_settings(
 class RunningCompanion:
     """A companion daemon on its own thread (the real loop), in this process."""
 
-    def __init__(self, settings: CompanionSettings, network: Network) -> None:
+    def __init__(self, settings: CompanionSettings, network: Network,
+                 clock: Callable[[], float] = time.time) -> None:
+        """``clock``: the companion computer's wall clock (a test may set it off)."""
         self.settings = settings
-        self.transport = network.client(uav_sender(settings.uav_id))
+        self.transport = network.client(uav_sender(settings.uav_id), clock)
         self.wire = MissionWire(self.transport, settings.uav_id)
         self.link = MavlinkLink(settings.mavlink, telemetry_hz=settings.control.rate_hz)
         self.link.connect()
-        self.daemon = Companion(settings, self.link, self.wire)
+        self.daemon = Companion(settings, self.link, self.wire, wall=self.transport.clock)
         self.errors: list[BaseException] = []
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=f"uav {settings.uav_id}")

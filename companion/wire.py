@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import logging
 import threading
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from types import MappingProxyType
 from typing import Any, Generic, TypeVar
 
@@ -110,6 +110,11 @@ class MissionWire:
         log.info("ground service %s", "up" if change.alive else "gone")
 
     # ---- what the daemon reads ----------------------------------------------------------
+
+    @property
+    def clock(self) -> Callable[[], float]:
+        """Mission time, the clock every stamp on the wire is in (protocol.clocks)."""
+        return self.transport.clock
 
     @property
     def ground_alive(self) -> bool:

@@ -19,6 +19,7 @@ from gcs.mission import Event, Phase
 from gcs.planning.comms import plan_sinr
 from gcs.planning.settings import CommsSettings
 from infoswarm.domain.plan import Plan
+from protocol.messages import UavStatus
 
 
 @dataclass(frozen=True)
@@ -52,6 +53,17 @@ def sinr_by_uav(snap: LiveSnapshot) -> dict[int, float]:
     return {int(uid): db for uid, db in zip(ids, fig.per_uav_db, strict=True) if uid is not None}
 
 
+SKEW_WARN_S = 0.1  # a clock this far off mission time is shown in yellow (NTP keeps ms)
+
+
+def _skew(st: UavStatus | None) -> Text | str:
+    """The companion computer's clock minus mission time (protocol.clocks), signed."""
+    if st is None or st.clock_offset_s is None:
+        return "-"
+    off = st.clock_offset_s
+    return Text(f"{off:+.3f}", "yellow" if abs(off) > SKEW_WARN_S else "")
+
+
 def render(snap: LiveSnapshot) -> RenderableType:
     elapsed = snap.now - snap.started
     head = Text.assemble(
@@ -65,9 +77,10 @@ def render(snap: LiveSnapshot) -> RenderableType:
     }
     sinr = sinr_by_uav(snap)
     table = Table(expand=False, header_style="bold")
+    numbers = ("link s", "err m", "SINR dB", "clock s")
     for col in ("UAV", "sensor", "slot", "lifecycle", "mode", "armed", "link s", "err m",
-                "SINR dB", "failsafe"):
-        table.add_column(col, justify="right" if col in ("link s", "err m", "SINR dB") else "left")
+                "SINR dB", "clock s", "failsafe"):
+        table.add_column(col, justify="right" if col in numbers else "left")
     for uid in sorted(snap.uavs):
         rec = snap.uavs[uid]
         st = rec.status
@@ -90,6 +103,7 @@ def render(snap: LiveSnapshot) -> RenderableType:
             "-" if st is None or st.link_age_s is None else f"{st.link_age_s:.2f}",
             err,
             f"{sinr[uid]:.1f}" if uid in sinr else "-",
+            _skew(st),
             Text(failsafe, "red") if failsafe not in ("-", "none") else failsafe,
         )
     lines: list[RenderableType] = [head, table]

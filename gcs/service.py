@@ -16,7 +16,6 @@ from __future__ import annotations
 import logging
 import math
 import threading
-import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -149,17 +148,17 @@ class GroundService:
         settings: GroundSettings,
         transport: Transport,
         mission_log: MissionLog,
-        clock: Callable[[], float] = time.time,
+        clock: Callable[[], float] | None = None,
     ) -> None:
         if transport.sender != GCS:
             raise InfoswarmError("the ground service's transport must be opened as 'gcs'")
         self.settings = settings
         self.transport = transport
         self.log = mission_log
-        self.clock = clock
+        self.clock = clock or transport.clock  # mission time (protocol.clocks)
         self.fleet = FleetRegistry(settings.status_timeout_s)
         self.target = TargetFeed(settings)
-        self.machine = MissionMachine(settings.phases, started=clock())
+        self.machine = MissionMachine(settings.phases, started=self.clock())
         self.plan: Plan | None = None
         self.planning: tuple[PlanSettings, PlanningResult] | None = None  # the last planning
         self.estimate: TrackEstimate | None = None

@@ -162,6 +162,11 @@ class UavStatus(_Message):
     )
     failsafe: Failsafe = Failsafe.NONE
     plan_id: str | None = Field(default=None, max_length=64, description="plan being flown")
+    clock_offset_s: float | None = Field(
+        default=None, ge=-1e6, le=1e6,
+        description="this computer's clock minus mission time (the router's, protocol.clocks), "
+        "s; None: not measured (no router)",
+    )
     counters: dict[CounterName, Annotated[int, Field(ge=0, le=MAX_SEQ)]] = Field(
         default_factory=dict, max_length=64, description="e.g. setpoints_sent, dropped.stale"
     )

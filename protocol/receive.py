@@ -26,8 +26,11 @@ by its age. A stream is forgotten only after ``max_age_s + max_future_s`` withou
 when any replay of it is stale anyway; at most ``max_streams`` are kept (least recently
 heard forgotten first), which bounds the memory a flood of bogus boot ids can take.
 
-Timestamps compare the sender's clock with the receiver's: the fleet's clocks must agree
-to well within ``max_future_s`` (NTP or GNSS time on every computer).
+Timestamps compare the sender's clock with the receiver's, both in *mission time*: the
+router's clock as each process measures it from the stamps the router puts on every sample
+(:mod:`protocol.clocks`), so computers whose clocks disagree by seconds agree on the wire.
+Without a router, mission time is the local clock, and the fleet's clocks must agree to
+well within ``max_future_s`` (NTP or GNSS time on every computer).
 """
 
 from __future__ import annotations
@@ -43,6 +46,7 @@ from typing import Generic, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from protocol.clocks import MissionClock
 from protocol.encoding import peek_schema_version
 from protocol.errors import InvalidKeyError
 from protocol.keys import MissionKeys, ParsedKey, sender_allowed
@@ -128,12 +132,14 @@ class ReceiveRules(Generic[B]):
         clock: Clock = time.time,
         name: str = "",
         logger: logging.Logger = _log,
+        mission_clock: MissionClock | None = None,
     ) -> None:
         self.keys = keys
         self.body_type = body_type
         self.settings = settings or ReceiveSettings()
         self._envelope: type[Envelope[B]] = Envelope[body_type]  # type: ignore[valid-type]
         self._clock = clock
+        self._mission = mission_clock  # fed the router's stamps (protocol.clocks)
         self._name = name or body_type.__name__
         self._logger = logger
         self._lock = threading.Lock()
@@ -162,8 +168,13 @@ class ReceiveRules(Generic[B]):
 
     # ---- the rules ---------------------------------------------------------------------
 
-    def accept(self, key: str, payload: bytes | bytearray) -> Received[B] | None:
-        """The message on ``key`` if it passes every rule, else ``None`` (counted)."""
+    def accept(self, key: str, payload: bytes | bytearray,
+               router_stamp: float | None = None) -> Received[B] | None:
+        """The message on ``key`` if it passes every rule, else ``None`` (counted).
+        ``router_stamp``: the router's clock on the sample, if it has one; it feeds the
+        mission clock (:mod:`protocol.clocks`) before the message is judged by it."""
+        if router_stamp is not None and self._mission is not None:
+            self._mission.observe(router_stamp)
         verdict = self._judge(key, payload)
         if isinstance(verdict, Received):
             return verdict

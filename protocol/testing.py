@@ -68,8 +68,12 @@ class LoopbackNet:
     def connector(self, sender: str | None, mode: ZenohMode = ZenohMode.PEER) -> Transport:
         return self.open(ZenohSettings(mode=mode, connect=(self.endpoint,)), sender)
 
-    def open(self, settings: ZenohSettings, sender: str | None) -> Transport:
-        transport = Transport.open(settings, self.keys, sender, receive=self.receive)
+    def open(self, settings: ZenohSettings, sender: str | None,
+             clock: Callable[[], float] = time.time) -> Transport:
+        """A session of this mission; ``clock``: its computer's wall clock (a test may
+        set it off to play a computer whose clock disagrees)."""
+        transport = Transport.open(settings, self.keys, sender, receive=self.receive,
+                                   clock=clock)
         self.opened.append(transport)
         return transport
 

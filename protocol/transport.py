@@ -40,6 +40,7 @@ import zenoh
 from pydantic import BaseModel, ConfigDict, Field, FilePath, field_validator, model_validator
 
 from infoswarm.errors import ProtocolError
+from protocol.clocks import MissionClock
 from protocol.encoding import ENCODING, encode
 from protocol.errors import InvalidKeyError, TransportError
 from protocol.keys import KeyKind, MissionKeys, ParsedKey, check_sender, sender_allowed
@@ -242,7 +243,7 @@ class Transport(_ClosedOnExit):
         self.receive = receive
         self.boot = secrets.token_hex(8)
         """This session's boot id: a restarted process is a new stream to its receivers."""
-        self._clock = clock
+        self._clock = MissionClock(clock)  # the router's clock, measured (protocol.clocks)
         self._state = SessionState.OPEN
         self._tokens: list[AliveToken] = []  # a dropped zenoh token is undeclared: keep them
         self._headers: dict[str, _HeaderMaker] = {}  # per key, shared by its publishers
@@ -268,6 +269,12 @@ class Transport(_ClosedOnExit):
             settings.mode.value, session.zid(), list(settings.listen), list(settings.connect),
         )
         return cls(session, settings, keys, sender, receive or ReceiveSettings(), clock)
+
+    @property
+    def clock(self) -> MissionClock:
+        """Mission time: what this session stamps and judges messages by, UNIX seconds (the
+        router's clock as measured here; this computer's clock without a router)."""
+        return self._clock
 
     # ---- lifecycle ---------------------------------------------------------------------
 
@@ -340,7 +347,8 @@ class Transport(_ClosedOnExit):
 
     def rules(self, body_type: type[B], name: str = "") -> ReceiveRules[B]:
         """Receive rules for ``body_type`` with this transport's settings and clock."""
-        return ReceiveRules(self.keys, body_type, self.receive, clock=self._clock, name=name)
+        return ReceiveRules(self.keys, body_type, self.receive, clock=self._clock, name=name,
+                            mission_clock=self._clock)
 
     def subscribe(
         self,
@@ -359,7 +367,8 @@ class Transport(_ClosedOnExit):
         def on_sample(sample: zenoh.Sample) -> None:
             if sample.kind != zenoh.SampleKind.PUT:
                 return
-            received = rules.accept(str(sample.key_expr), sample.payload.to_bytes())
+            received = rules.accept(str(sample.key_expr), sample.payload.to_bytes(),
+                                    _router_stamp(sample))
             if received is not None:
                 guard.run(lambda: sink(received))
 
@@ -426,7 +435,8 @@ class Transport(_ClosedOnExit):
                     sample = reply.ok
                     if sample is None:
                         continue
-                    received = rules.accept(str(sample.key_expr), sample.payload.to_bytes())
+                    received = rules.accept(str(sample.key_expr), sample.payload.to_bytes(),
+                                            _router_stamp(sample))
                     if received is not None:
                         return received
             time.sleep(min(0.02, max(0.0, deadline - time.monotonic())))
@@ -625,6 +635,12 @@ class Subscription(_Declared, Generic[B]):
         return self._guard.errors
 
 
+def _router_stamp(sample: zenoh.Sample) -> float | None:
+    """The hybrid-logical-clock stamp the router put on ``sample`` (UNIX s), if any."""
+    ts = sample.timestamp
+    return None if ts is None else ts.get_time_as_ntp64().as_secs_f64()  # us precision
+
+
 class DrainedSubscription(_Declared, Generic[B]):
     """A subscriber whose samples wait in Zenoh's ring until :meth:`drain` takes them;
     ``rules`` holds its counts. One consumer thread drains it."""
@@ -659,7 +675,8 @@ class DrainedSubscription(_Declared, Generic[B]):
                 break
             if sample.kind != zenoh.SampleKind.PUT:
                 continue
-            received = accept(str(sample.key_expr), sample.payload.to_bytes())
+            received = accept(str(sample.key_expr), sample.payload.to_bytes(),
+                              _router_stamp(sample))
             if received is not None:
                 out.append(received)
         return out
