@@ -1,0 +1,155 @@
+"""The fault proxy (sim_bridge/netfault.py) against a real TCP echo server and a real Zenoh
+router: the delay, the cap, the stall and the reset it claims, measured from outside."""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from collections.abc import Iterator
+
+import pytest
+
+from companion.testing import KEYS
+from protocol.messages import UavStatus
+from protocol.testing import LoopbackNet, wait_for
+from protocol.transport import ZenohMode, ZenohSettings
+from sim_bridge.netfault import LinkFault, Shape
+
+
+@pytest.fixture
+def echo() -> Iterator[int]:
+    """A TCP echo server on 127.0.0.1; its port."""
+    srv = socket.create_server(("127.0.0.1", 0))
+    stop = threading.Event()
+
+    def serve(conn: socket.socket) -> None:
+        with conn:
+            while not stop.is_set():
+                try:
+                    data = conn.recv(65536)
+                except OSError:
+                    return
+                if not data:
+                    return
+                conn.sendall(data)
+
+    def accept() -> None:
+        while not stop.is_set():
+            try:
+                conn, _ = srv.accept()
+            except OSError:
+                return
+            threading.Thread(target=serve, args=(conn,), daemon=True).start()
+
+    threading.Thread(target=accept, daemon=True).start()
+    try:
+        yield srv.getsockname()[1]
+    finally:
+        stop.set()
+        srv.close()
+
+
+@pytest.fixture
+def proxy(echo: int) -> Iterator[LinkFault]:
+    p = LinkFault.start(("127.0.0.1", echo), seed=1)
+    try:
+        yield p
+    finally:
+        p.close()
+
+
+def connect(p: LinkFault) -> socket.socket:
+    s = socket.create_connection(("127.0.0.1", p.port), timeout=10.0)
+    s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+    return s
+
+
+def round_trip(s: socket.socket, payload: bytes) -> float:
+    t0 = time.monotonic()
+    s.sendall(payload)
+    got = b""
+    while len(got) < len(payload):
+        chunk = s.recv(65536)
+        assert chunk, "connection closed"
+        got += chunk
+    assert got == payload
+    return time.monotonic() - t0
+
+
+def test_delay_and_jitter_are_one_way_each_direction(proxy: LinkFault) -> None:
+    with connect(proxy) as s:
+        clean = round_trip(s, b"x")
+        proxy.shape(delay_s=0.1, jitter_s=0.02)
+        rtts = [round_trip(s, b"x") for _ in range(8)]
+    assert clean < 0.05
+    # two crossings of 0.1 +- 0.02 s each (plus the loaded machine's scheduling)
+    assert all(0.16 <= r <= 0.24 + 0.1 for r in rtts), rtts
+    assert max(rtts) - min(rtts) > 0.002  # jitter there is
+
+
+def test_the_bandwidth_cap_serialises_the_bytes(proxy: LinkFault) -> None:
+    proxy.shape(rate_bps=256_000)
+    with connect(proxy) as s:
+        took = round_trip(s, bytes(16_000))  # 128 kbit each way at 256 kbit/s: 0.5 s each
+    assert 0.95 <= took <= 3.0
+
+
+def test_a_stall_holds_everything_then_delivers_it_in_order(proxy: LinkFault) -> None:
+    with connect(proxy) as s:
+        round_trip(s, b"warm")
+        proxy.stall(1.0)
+        took = round_trip(s, b"held")
+    assert 0.95 <= took <= 2.5
+
+
+def test_a_reset_cuts_the_connection(proxy: LinkFault) -> None:
+    with connect(proxy) as s:
+        round_trip(s, b"x")
+        assert proxy.reset() == 1
+        with pytest.raises((ConnectionResetError, AssertionError, BrokenPipeError)):
+            for _ in range(3):
+                round_trip(s, b"y")
+                time.sleep(0.05)
+
+
+def test_bad_shapes_are_refused_with_the_fields_named() -> None:
+    with pytest.raises(ValueError, match="jitter_s"):
+        Shape(delay_s=0.1, jitter_s=0.2)
+    with pytest.raises(ValueError, match="rate_bps"):
+        Shape(rate_bps=0.0)
+
+
+def test_a_zenoh_client_behind_the_proxy_is_partitioned_and_comes_back() -> None:
+    net = LoopbackNet(KEYS)
+    net.listener(None, mode=ZenohMode.ROUTER)
+    port = int(net.endpoint.rsplit(":", 1)[1])
+    proxy = LinkFault.start(("127.0.0.1", port))
+    try:
+        got: list[float] = []
+        listener = net.open(ZenohSettings(mode=ZenohMode.CLIENT, connect=(net.endpoint,)), None)
+        listener.subscribe(KEYS.status(1), UavStatus, lambda r: got.append(time.monotonic()))
+        behind = net.open(ZenohSettings(mode=ZenohMode.CLIENT, connect=(proxy.endpoint,),
+                                        lease_ms=2000), "uav/1")
+        pub = behind.publisher(KEYS.status(1), UavStatus)
+        status = UavStatus(uav_id=1, lifecycle="ready", mode="hold", armed=False,
+                           link_age_s=0.1)
+
+        def put() -> None:
+            pub.put(status)
+            time.sleep(0.05)
+
+        wait_for(lambda: got, 10.0, every=put)
+        proxy.stall(None)
+        time.sleep(0.3)  # what was in flight lands
+        n = len(got)
+        for _ in range(20):
+            put()
+        assert len(got) == n  # partitioned: nothing passes
+        proxy.heal()
+        proxy.reset()  # and the connection is cut: Zenoh reconnects through the proxy
+        wait_for(lambda: len(got) > n, 20.0, every=put)
+        assert proxy.stats.connections >= 2
+    finally:
+        proxy.close()
+        net.close_all()
