@@ -7,6 +7,7 @@ it names, waits for the UAVs, plans, and flies the mission; the operator watches
 table and can steer from another terminal (``infoswarm status | hold | land | abort``).
 Ctrl-C once: hold; twice: land; three times: leave (the companions' failsafes take over).
 Writes the mission log and summary into DIR (default ``out/mission-<UTC time>``).
+``--resume LOG`` takes over the mission of a ground service that died (gcs/resume.py).
 """
 
 from __future__ import annotations
@@ -22,6 +23,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         metavar="KEY=VALUE", help="override a [gcs] setting (repeatable)")
     parser.add_argument("--out", type=Path, default=None, help="where the log and summary go")
     parser.add_argument("--no-live", action="store_true", help="no live table, log lines only")
+    parser.add_argument("--resume", type=Path, default=None, metavar="LOG",
+                        help="take over the mission in LOG (the mission.jsonl of a ground "
+                        "service that died mid-mission): same plan, same phase")
     parser.add_argument("--timeout", type=float, default=3600.0,
                         help="leave the loop after this many seconds (default 3600)")
 
@@ -36,6 +40,20 @@ def run(args: argparse.Namespace) -> int:
     from infoswarm.config import load_settings
 
     settings = load_settings(GroundSettings, args.config, args.overrides, section="gcs")
+    point = None
+    if args.resume is not None:
+        from gcs.missionlog import read_log
+        from gcs.resume import resume_point
+        from infoswarm.errors import FieldProblem, SettingsError
+
+        if not args.resume.is_file():
+            raise SettingsError([FieldProblem("--resume", str(args.resume), "file not found")])
+        point = resume_point(read_log(args.resume))
+        if point is None:
+            raise SettingsError([FieldProblem(
+                "--resume", str(args.resume),
+                "no mission to take over: the log has no plan, or it ended outside the "
+                "formation, track and hold phases")])
     out = args.out or Path("out") / time.strftime("mission-%Y%m%dT%H%M%SZ", time.gmtime())
     out.mkdir(parents=True, exist_ok=True)
     console = Console()
@@ -44,6 +62,8 @@ def run(args: argparse.Namespace) -> int:
         service = GroundService(settings, transport, mlog)
         try:
             service.start()
+            if point is not None:
+                service.resume_from(point)
             console.print(f"ground service up: mission '{settings.mission}', "
                           f"log {mlog.path}")
             run_mission(service, live=not args.no_live and console.is_terminal,

@@ -222,6 +222,22 @@ class MissionMachine:
         self._go(now, Phase.FAILED, f"planning failed: {reason}")
         return []
 
+    def resume(self, now: float, phase: Phase, uav_ids: tuple[int, ...], elapsed_s: float,
+               converged: bool) -> list[Intent]:
+        """Take over a mission a ground service that died was flying (:mod:`gcs.resume`):
+        carry on in ``phase`` with the plan's UAVs, ``elapsed_s`` of it already done. No
+        command now: UAVs still in formation are left alone, those that fell back to hold
+        are told to rejoin by the next steps."""
+        if self.phase is not Phase.CONNECT or phase not in FLYING:
+            self._notice(now, f"cannot resume into {phase.value} from {self.phase.value}")
+            return []
+        self.uav_ids = tuple(sorted(uav_ids))
+        self.converged = converged
+        self._go(now, phase, f"resumed after a ground service restart: UAVs "
+                 f"{list(self.uav_ids)}, {elapsed_s:.0f} s into {phase.value}")
+        self.since = now - elapsed_s
+        return []
+
     # ---- time passes -------------------------------------------------------------------
 
     def step(self, now: float, fleet: Mapping[int, UavView]) -> list[Intent]:

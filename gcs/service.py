@@ -36,6 +36,7 @@ from gcs.mission import (
 )
 from gcs.missionlog import LogKind, MissionLog
 from gcs.planning import PlanningResult, PlanSettings, plan_formation
+from gcs.resume import ResumePoint
 from gcs.settings import GroundSettings, TargetSource
 from gcs.supervision import Supervisor, notice_body, observed
 from gcs.tracker import ConstantVelocityKF, ExternalTrack
@@ -297,6 +298,14 @@ class GroundService:
         for dep in self.supervisor.observe(now, self.phase, self.machine.uav_ids, seen):
             text = dep.text if dep.back_at is None else f"UAV {dep.uav_id} back in formation"
             self._notice(Event(now, self.phase, text), notice_body(dep))
+
+    def resume_from(self, point: ResumePoint) -> None:
+        """Take over the mission of a ground service that died (gcs.resume): serve its plan
+        again (the same plan_id, nothing re-planned) and carry on in its phase."""
+        now = self.clock()
+        self._publish_plan(point.plan.plan, now)
+        self._run(self.machine.resume(now, point.phase, point.uav_ids, point.elapsed_s,
+                                      point.converged))
 
     # ---- planning ----------------------------------------------------------------------
 

@@ -111,6 +111,7 @@ class Supervisor:
     _phase_since: float = 0.0
     _open: dict[int, int] = field(default_factory=dict)  # uav -> index in departures
     _far_since: dict[int, float] = field(default_factory=dict)
+    _seen: set[int] = field(default_factory=set)  # heard online at least once
 
     def observe(
         self, now: float, phase: Phase, uav_ids: Sequence[int], uavs: Mapping[int, Observed]
@@ -145,9 +146,12 @@ class Supervisor:
 
     def _why_out(self, now: float, want: Want, uid: int, seen: Observed | None) -> str | None:
         view = None if seen is None else seen.view
-        if view is None or not view.online:
-            return "silent (its companion is gone or its status is stale)"
         settled = now - self._phase_since >= self.settings.settle_s
+        if view is None or not view.online:
+            if uid in self._seen or settled:  # a ground just restarted has not heard it yet
+                return "silent (its companion is gone or its status is stale)"
+            return None
+        self._seen.add(uid)
         if settled and view.lifecycle is not want.lifecycle:
             got = "unknown" if view.lifecycle is None else view.lifecycle.value
             return f"lifecycle {got}, the phase '{self._phase}' wants {want.lifecycle.value}"

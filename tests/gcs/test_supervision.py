@@ -80,10 +80,20 @@ def test_slot_error_counts_only_above_the_bound_for_the_time_set() -> None:
 
 def test_silence_is_a_departure_at_once_even_while_settling() -> None:
     sup = Supervisor(S)
-    deps = sup.observe(0.0, Phase.TRACK, (1, 2), {1: flying(1), 2: flying(2, online=False)})
+    assert sup.observe(0.0, Phase.TRACK, (1, 2), {1: flying(1), 2: flying(2)}) == []
+    deps = sup.observe(0.1, Phase.TRACK, (1, 2), {1: flying(1), 2: flying(2, online=False)})
     assert [d.uav_id for d in deps] == [2] and "silent" in deps[0].why
-    deps = sup.observe(0.1, Phase.TRACK, (1, 2), {1: flying(1)})  # not even in the registry
+    deps = sup.observe(0.2, Phase.TRACK, (1, 2), {1: flying(1)})  # not even in the registry
     assert deps == []  # the same departure, not a new one
+
+
+def test_a_uav_never_heard_is_silent_only_after_the_settling_time() -> None:
+    """A ground service that just took a mission over has not heard every UAV yet."""
+    sup = Supervisor(S)
+    assert sup.observe(0.0, Phase.TRACK, (1, 2), {1: flying(1)}) == []
+    assert sup.observe(4.9, Phase.TRACK, (1, 2), {1: flying(1)}) == []
+    deps = sup.observe(5.0, Phase.TRACK, (1, 2), {1: flying(1)})
+    assert [d.uav_id for d in deps] == [2] and "silent" in deps[0].why
 
 
 def test_the_grounds_own_word_is_no_departure() -> None:
@@ -135,3 +145,25 @@ def test_a_uav_whose_autopilot_refused_the_formation_is_not_told_to_rejoin_again
     m.operator(13.0, OperatorWord.HOLD)
     resumed = m.operator(14.0, OperatorWord.RESUME)  # the operator's word asks everyone again
     assert SendCommand(CommandKind.START_FORMATION, 2) in resumed and not m.no_rejoin
+
+
+def test_only_a_mission_flying_its_plan_is_taken_over() -> None:
+    from companion.testing import make_plan
+    from gcs.missionlog import LogKind, LogRecord
+    from gcs.resume import resume_point
+
+    plan = {"plan": make_plan([(2.0, 0.0, 4.0)], [3]).model_dump(mode="json")}
+
+    def log(*phases: str) -> list[LogRecord]:
+        out = [LogRecord(0.0, LogKind.PLAN, plan)]
+        out += [LogRecord(1.0 + k, LogKind.EVENT, {"phase": p, "reason": "r"})
+                for k, p in enumerate(phases)]
+        return out
+
+    hold = resume_point(log("connect", "formation", "hold"))
+    assert hold is not None and hold.phase is Phase.HOLD and hold.uav_ids == (3,)
+    assert not hold.converged
+    assert resume_point(log("connect", "formation", "track", "land")) is None
+    assert resume_point(log("connect", "plan", "arm")) is None
+    assert resume_point(log("connect", "formation", "track", "done")) is None
+    assert resume_point(log("connect", "formation")[1:]) is None  # no plan in the log

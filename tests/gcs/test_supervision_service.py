@@ -103,3 +103,66 @@ def test_a_uav_that_lands_while_tracking_is_reported_within_2_s(
     summary = summarize(read_log(mlog.path))
     assert len(summary.left_formation) == 1 and "UAV 2" in summary.left_formation[0]
     assert any("UAV 2 left the formation" in r for r in summary.reasons())
+
+
+def test_a_restarted_ground_service_takes_the_mission_over_from_its_log(
+    network: Network, tmp_path: Path
+) -> None:
+    """The log of a service that died 20 s into tracking: the new one serves the same plan,
+    carries on tracking, re-plans nothing, and tells only the UAV that fell back to hold to
+    rejoin (with the plan's id); the one still in formation is left alone."""
+    from companion.testing import make_plan
+    from gcs.missionlog import LogKind
+    from gcs.resume import resume_point
+    from protocol.messages import CommandKind, PlanMessage
+
+    plan = make_plan([(2.0, 0.0, 4.0), (-2.0, 0.0, 4.0)], [1, 2], plan_id="flown")
+    t0 = time.time() - 60.0
+    with MissionLog(tmp_path / "before.jsonl") as old:
+        old.write(t0, LogKind.EVENT, {"phase": "connect", "reason": "mission started"})
+        old.write(t0 + 1, LogKind.PLAN, PlanMessage(plan=plan))
+        old.write(t0 + 30, LogKind.EVENT, {"phase": "track",
+                                           "reason": "every UAV within 0.5 m of its slot"})
+        old.write(t0 + 50, LogKind.NOTICE, {"phase": "track", "reason": "the last record"})
+    point = resume_point(read_log(tmp_path / "before.jsonl"))
+    assert point is not None and point.phase is Phase.TRACK and point.uav_ids == (1, 2)
+    assert point.elapsed_s == 20.0 and point.converged
+
+    settings = GroundSettings(mission=KEYS.mission, key_root=KEYS.root,
+                              zenoh=network.client_settings)
+    mlog = MissionLog(tmp_path / "mission.jsonl")
+    service = GroundService(settings, network.client(GCS), mlog)
+    uavs = [FakeUav(network, 1), FakeUav(network, 2)]
+    uavs[1].lifecycle, uavs[1].mode = Lifecycle.HOLDING, "hold"  # its ground-lost failsafe
+    sent: list[tuple[CommandKind, int | None, str | None]] = []
+    try:
+        service.start()
+        service.resume_from(point)
+        assert service.phase is Phase.TRACK and service.machine.uav_ids == (1, 2)
+        assert time.time() - service.machine.since >= 20.0
+        real_send = service.send
+
+        def spy(kind: CommandKind, uav_id: int | None, altitude_m: float | None = None):  # type: ignore[no-untyped-def]
+            cmd = real_send(kind, uav_id, altitude_m)
+            sent.append((kind, uav_id, cmd.plan_id))
+            return cmd
+
+        service.send = spy  # type: ignore[method-assign]
+        fetched = network.client(None).fetch(KEYS.plan, PlanMessage, 10.0)
+        assert fetched is not None and fetched.body.plan.plan_id == "flown"
+
+        def tick() -> None:
+            service.tick()
+            time.sleep(1.0 / settings.loop_hz)
+
+        wait_for(lambda: sent, 15.0, every=tick)
+        for _ in range(10):
+            tick()
+        assert set(sent) == {(CommandKind.START_FORMATION, 2, "flown")}
+        assert service.plan is not None and service.plan.plan_id == "flown"
+        assert not any("already armed" in n.reason for n in service.notices)
+    finally:
+        service.close()
+        for u in uavs:
+            u.close()
+        mlog.close()
