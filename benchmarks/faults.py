@@ -1,0 +1,149 @@
+"""The fault matrix (issue 12): one mission per fault of the field, one row per fault.
+
+    flock /tmp/infoswarm-heavy.lock .venv/bin/python benchmarks/faults.py [--rows NAME ...]
+
+Each row flies a 4-UAV mission against mock vehicles (router, mock, companions as
+processes; the ground service in this one), injects its fault 4 s into the tracking phase
+(:mod:`gcs.faultdrill`), and prints what the architecture's failsafe table says should
+happen and what did: the minimum separation (d_sep 2 m), whether every UAV stayed inside
+the geofence, how long after the fault's end the formation was back (target: 10 s), the
+commands neither acknowledged nor reported, the outcome, and the departures from the
+formation the supervision reported. Rows that exist elsewhere as tests (a companion
+killed and restarted, the MAVLink link cut: tests/e2e/test_failures.py,
+tests/companion/test_failsafes.py) are not flown again here.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+# Run as a file, this folder comes first on sys.path, and benchmarks/protocol.py and
+# benchmarks/companion.py would shadow the packages of those names.
+if sys.path and Path(sys.path[0] or ".").resolve() == Path(__file__).resolve().parent:
+    sys.path.pop(0)
+
+from gcs.faultdrill import DrillResult, Fault, FaultStack, Inject, run_drill
+
+
+def _shape(delay_s: float = 0.0, jitter_s: float = 0.0, rate_bps: float | None = None
+           ) -> Inject:
+    def inject(stack: FaultStack, victim: int) -> Callable[[], None]:
+        p = stack.proxies["victim"]
+        p.shape(delay_s, jitter_s, rate_bps)
+        return lambda: p.shape()
+    return inject
+
+
+def _stall(name: str) -> Inject:
+    def inject(stack: FaultStack, victim: int) -> Callable[[], None]:
+        p = stack.proxies[name]
+        p.stall(None)
+        return p.heal
+    return inject
+
+
+def _router_restart(stack: FaultStack, victim: int) -> Callable[[], None]:
+    stack.kill("router")
+    return stack.start_router
+
+
+def _nothing(stack: FaultStack, victim: int) -> Callable[[], None]:
+    return lambda: None
+
+
+ROWS: dict[str, tuple[Fault, Inject]] = {
+    "delay": (Fault(
+        "one UAV's link 200 +- 50 ms", proxied=("victim",), duration_s=10.0,
+        expect="stays in formation: its neighbours' states arrive 0.2 s old (< 0.5 s stale)"),
+        _shape(0.2, 0.05)),
+    "64kbit": (Fault(
+        "one UAV's link 64 kbit/s", proxied=("victim",), duration_s=10.0,
+        expect="its link cannot carry the 50 Hz states: its target estimate goes stale, it "
+        "extrapolates then holds; back in formation once the link is clean"),
+        _shape(rate_bps=64_000)),
+    "partition-uav": (Fault(
+        "one UAV partitioned 5 s", proxied=("victim",),
+        expect="target estimate stale: extrapolate 3 s, then hold; ground gone (its lease, "
+        "3 s): keep station, then hold; healed: told to rejoin, back in formation"),
+        _stall("victim")),
+    "partition-gcs": (Fault(
+        "ground service partitioned 5 s", proxied=("gcs",),
+        expect="every companion: ground gone -> keep station 5 s, target stale -> "
+        "extrapolate then hold; healed: the ground tells them to rejoin"),
+        _stall("gcs")),
+    "router": (Fault(
+        "router killed, restarted after 3 s", duration_s=3.0,
+        expect="every link gone: companions keep station / hold; after the restart every "
+        "session reconnects and the ground tells them to rejoin"),
+        _router_restart),
+    "gcs-restart": (Fault(
+        "ground service killed, a new one resumes from its log after 5 s", restart_gcs=True,
+        expect="companions: ground gone -> keep station 5 s, then hold; the new service "
+        "serves the same plan, carries on tracking and tells the holding UAVs to rejoin"),
+        _nothing),
+    "clock": (Fault(
+        "ground computer's clock 2 s ahead", clock_offset_s=2.0, duration_s=5.0,
+        expect="mission time (the router's clock) hides the skew: nothing dropped, the "
+        "mission flies as on a clean network"),
+        _nothing),
+    "offboard": (Fault(
+        "autopilots demand a 1 s stream before offboard",
+        mock_sets=("flight.offboard_entry_lead_s=1.0",), duration_s=5.0,
+        expect="the companions keep streaming and retry with a longer lead: offboard on the "
+        "second attempt, the mission flies"),
+        _nothing),
+}
+
+
+def row_text(key: str, r: DrillResult) -> str:
+    s = r.summary
+    sep = "-" if r.min_separation_m is None else f"{r.min_separation_m:.2f}"
+    back = "-" if r.recovered_s is None else f"{r.recovered_s:.1f}"
+    outcome = "-" if s is None else s.outcome
+    left = 0 if s is None else len(s.left_formation)
+    dead = [n for n, ok in r.alive.items() if not ok]
+    return (f"{key:14} {'PASS' if r.ok else 'FAIL':4} {sep:>6} "
+            f"{'yes' if r.inside_geofence else 'NO':>5} {back:>6} "
+            f"{r.commands:>4}/{r.unanswered:<3} {outcome:>8} {left:>4} "
+            f"{','.join(dead) or '-':>8} {r.wall_s:6.0f}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--rows", nargs="+", choices=list(ROWS), default=list(ROWS))
+    ap.add_argument("--out", type=Path, default=None, help="keep each row's logs here")
+    args = ap.parse_args()
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    base = args.out or Path(tempfile.mkdtemp(prefix="faults-"))
+    print(f"{'row':14} {'ok':4} {'sep m':>6} {'fence':>5} {'back s':>6} {'cmds/un':>8} "
+          f"{'outcome':>8} {'left':>4} {'dead':>8} {'wall s':>6}", flush=True)
+    results = []
+    for key in args.rows:
+        fault, inject = ROWS[key]
+        t0 = time.monotonic()
+        r = run_drill(fault, inject, base / key)
+        results.append((key, r))
+        print(row_text(key, r), flush=True)
+        del t0
+    print()
+    for key, r in results:
+        s = r.summary
+        print(f"{key}: {r.fault.name}")
+        print(f"  expected: {r.fault.expect}")
+        what = [] if s is None else [*s.reasons(), *s.left_formation[:3]]
+        if r.error:
+            what.insert(0, r.error)
+        print(f"  happened: {'; '.join(what) or 'as expected, no departure, mission done'}")
+        if s is not None and s.notices:
+            print(f"  notices: {len(s.notices)}, e.g. " + " | ".join(s.notices[-3:]))
+    print(f"\nlogs: {base}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,256 @@
+"""Fault drills: the whole mission on loopback with one fault of the field injected while
+it tracks, and what came of it (``benchmarks/faults.py`` prints the matrix; the slow e2e
+tests run a few rows).
+
+Each :class:`Fault` says what it does, when, and what the architecture's failsafe table
+says should happen (``expect``); :func:`run_drill` flies a mission on a
+:class:`FaultStack` (the demo's processes, with a :class:`sim_bridge.netfault.LinkFault`
+proxy in front of the router for the links a fault needs), injects the fault
+``settle_s`` into the tracking phase, and measures, from the ground service and its log:
+
+- the minimum separation and whether every UAV stayed inside the geofence;
+- ``recovered_s``: from the end of the fault until every planned UAV is back in formation
+  (supervision: lifecycle in_formation, offboard, slot error under its bound) and within
+  1 m of its slot; None if not within ``recover_within_s``;
+- the commands sent, and those neither acknowledged nor reported;
+- the mission's outcome, its failure reason, the departures from the formation;
+- which processes were alive at the end.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from gcs.demo import DemoSettings, DemoStack, infoswarm_cmd
+from gcs.demo_run import ground_settings
+from gcs.mission import Phase
+from gcs.missionlog import LogKind, MissionLog, read_log
+from gcs.resume import resume_point
+from gcs.service import GroundService
+from gcs.summary import MissionSummary, collect, summarize_flight
+from protocol.keys import GCS
+from protocol.transport import Transport, ZenohMode, ZenohSettings
+from sim_bridge.netfault import LinkFault
+from sim_bridge.simulator.scenario import ScenarioSettings
+from sim_bridge.target_truth import MovingTarget, TruthPublisher
+
+GEOFENCE_RADIUS_M = 300.0  # companion.settings.GeofenceSettings defaults
+GEOFENCE_CEILING_M = 120.0
+BACK_WITHIN_M = 1.0
+
+
+@dataclass(frozen=True)
+class Fault:
+    name: str
+    expect: str  # what the failsafe table says should happen
+    duration_s: float = 5.0
+    recovers: bool = True  # the formation should be back within 10 s of the fault's end
+    proxied: tuple[str, ...] = ()  # "victim" (a follower UAV), "gcs"
+    mock_sets: tuple[str, ...] = ()
+    clock_offset_s: float = 0.0  # the ground computer's clock off by this
+    restart_gcs: bool = False  # the ground service dies at the fault, a new one resumes
+
+
+@dataclass
+class DrillResult:
+    fault: Fault
+    summary: MissionSummary | None = None
+    victim: int | None = None
+    recovered_s: float | None = None
+    min_separation_m: float | None = None
+    inside_geofence: bool = True
+    commands: int = 0
+    unanswered: int = 0  # neither acknowledged nor reported
+    alive: dict[str, bool] = field(default_factory=dict)
+    error: str | None = None
+    wall_s: float = 0.0
+
+    @property
+    def ok(self) -> bool:
+        s = self.summary
+        if self.error is not None or s is None:
+            return False
+        sep_ok = self.min_separation_m is None or self.min_separation_m >= 2.0
+        recovered = self.recovered_s is not None and self.recovered_s <= 10.0
+        return (sep_ok and self.inside_geofence and self.unanswered == 0
+                and all(self.alive.values()) and (recovered or not self.fault.recovers)
+                and s.outcome == "success")
+
+
+class FaultStack(DemoStack):
+    """The demo's processes, with fault proxies for the UAVs in ``proxied`` (by id)."""
+
+    def __init__(self, settings: DemoSettings, out: Path, mock_sets: tuple[str, ...] = ()
+                 ) -> None:
+        super().__init__(settings, out)
+        self.mock_sets = mock_sets
+        self.proxies: dict[str, LinkFault] = {}
+        self.via: dict[int, str] = {}
+
+    @property
+    def router_port(self) -> int:
+        return int(self.router_endpoint.rsplit(":", 1)[1])
+
+    def proxy(self, name: str) -> LinkFault:
+        if name not in self.proxies:
+            self.proxies[name] = LinkFault.start(("127.0.0.1", self.router_port))
+        return self.proxies[name]
+
+    def start_mock(self) -> None:
+        s = self.settings
+        self.spawn("mock", infoswarm_cmd(
+            "mock", "--count", str(s.uavs), "--base-port", str(self.mav_base),
+            "--seed", str(s.seed), *(a for kv in self.mock_sets for a in ("--set", kv))))
+
+    def companion_argv(self, i: int) -> list[str]:
+        argv = super().companion_argv(i)
+        if i in self.via:
+            argv = [a.replace(self.router_endpoint, self.via[i]) for a in argv]
+        return argv
+
+    def transport_via(self, endpoint: str, sender: str, clock: Callable[[], float]
+                      ) -> Transport:
+        return Transport.open(ZenohSettings(mode=ZenohMode.CLIENT, connect=(endpoint,)),
+                              self.keys, sender, clock=clock)
+
+    def __enter__(self) -> FaultStack:
+        return self
+
+    def stop_all(self, grace_s: float = 8.0) -> dict[str, int | None]:
+        codes = super().stop_all(grace_s)
+        for p in self.proxies.values():
+            p.close()
+        return codes
+
+
+Inject = Callable[[FaultStack, int], Callable[[], None]]
+"""Start the fault on the stack (the victim UAV's id); returns what ends it."""
+
+
+def run_drill(fault: Fault, inject: Inject, out: Path, *, uavs: int = 4,
+              track_s: float = 35.0, settle_s: float = 4.0, recover_within_s: float = 15.0,
+              seed: int = 0) -> DrillResult:
+    out.mkdir(parents=True, exist_ok=True)
+    result = DrillResult(fault)
+    wall0 = time.monotonic()
+    demo = DemoSettings(uavs=uavs, duration_s=track_s, mission="drill", seed=seed,
+                        companion_overrides=("failsafe.neighbour_stale_s=0.5",))
+    victim = uavs - 1  # the highest id (its link is proxied before the fleet starts)
+    mlog = MissionLog(out / "mission.jsonl")
+    logs: list[Path] = []  # the logs of ground services that died
+    with FaultStack(demo, out, fault.mock_sets) as stack:
+        if "victim" in fault.proxied:
+            stack.via[victim] = stack.proxy("victim").endpoint
+        stack.start_fleet()
+        settings = ground_settings(demo, stack, [])
+        offset = fault.clock_offset_s
+        ground_clock = (lambda: time.time() + offset) if offset else time.time
+        gcs_endpoint = stack.proxy("gcs").endpoint if "gcs" in fault.proxied else (
+            stack.router_endpoint)
+        gcs_net = stack.transport_via(gcs_endpoint, GCS, ground_clock)
+        sim_net = stack.sim_transport()
+        truth = TruthPublisher(sim_net, MovingTarget(ScenarioSettings(),
+                                                     np.asarray(demo.target_start))).start()
+        service = GroundService(settings, gcs_net, mlog)
+        service.phase_listeners.append(
+            lambda p: truth.release() if p is Phase.FORMATION else None)
+        try:
+            service.start()
+            loop = _Loop(service)
+            loop.until(lambda: service.phase is Phase.TRACK, 200.0)
+            result.victim = victim
+            loop.run_for(settle_s)
+            end = inject(stack, victim)
+            if fault.restart_gcs:  # it dies (its liveliness goes), a new one takes over
+                service.close()
+                gcs_net.close()
+                mlog.close()
+                time.sleep(fault.duration_s)
+                point = resume_point(read_log(mlog.path))
+                logs.append(mlog.path)
+                mlog = MissionLog(out / "mission-resumed.jsonl")
+                gcs_net = stack.transport_via(gcs_endpoint, GCS, ground_clock)
+                service = GroundService(settings, gcs_net, mlog)
+                service.start()
+                if point is None:
+                    raise RuntimeError("the log of the ground service gives no resume point")
+                service.resume_from(point)
+                loop = _Loop(service)
+            else:
+                loop.run_for(fault.duration_s)
+            end()
+            ended = time.monotonic()
+            if loop.until(lambda: _back(service), recover_within_s, fail=False):
+                result.recovered_s = time.monotonic() - ended
+            loop.until(lambda: service.finished, 200.0, fail=False)
+            result.alive = {n: c.alive() for n, c in stack.children.items()}
+        except Exception as exc:  # a drill reports what broke, the matrix goes on
+            result.error = f"{type(exc).__name__}: {exc}"
+        finally:
+            service.close()
+            truth.close()
+            gcs_net.close()
+            sim_net.close()
+            mlog.close()
+    _judge_log(result, [*logs, mlog.path], settings.phases.formation_tolerance_m)
+    result.wall_s = time.monotonic() - wall0
+    return result
+
+
+class _Loop:
+    def __init__(self, service: GroundService) -> None:
+        self.service = service
+        self.period = 1.0 / service.settings.loop_hz
+
+    def until(self, cond: Callable[[], bool], timeout_s: float, fail: bool = True) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while not cond():
+            if time.monotonic() > deadline:
+                if fail:
+                    raise TimeoutError(f"not within {timeout_s:.0f} s "
+                                       f"(phase {self.service.phase.value})")
+                return False
+            self.service.tick()
+            time.sleep(self.period)
+        return True
+
+    def run_for(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        self.until(lambda: time.monotonic() >= end or self.service.finished, seconds + 5.0,
+                   fail=False)
+
+
+def _back(service: GroundService) -> bool:
+    """Every planned UAV back in formation (supervision) and within 1 m of its slot."""
+    if service.supervisor.out or service.plan is None or service.estimate is None:
+        return False
+    views = service.fleet.views(service.clock(), service.plan, service.estimate.position)
+    ids = [s.uav_id for s in service.plan.slots if s.uav_id is not None]
+    errors = [views[u].slot_error_m if u in views else None for u in ids]
+    return all(e is not None and e <= BACK_WITHIN_M for e in errors)
+
+
+def _judge_log(result: DrillResult, paths: list[Path], tolerance_m: float) -> None:
+    """The summary of the last log (the service that finished the mission); separation,
+    geofence and commands over all of them."""
+    records = [r for p in paths for r in read_log(p)]
+    flight = collect(records)
+    result.summary = summarize_flight(collect(read_log(paths[-1])), tolerance_m)
+    result.min_separation_m = summarize_flight(flight, tolerance_m).min_separation_m
+    for seq in flight.states.values():
+        for _, p, _ in seq:
+            if math.hypot(p[0], p[1]) > GEOFENCE_RADIUS_M or p[2] > GEOFENCE_CEILING_M:
+                result.inside_geofence = False
+    sent = {r.body["command_id"] for r in records
+            if r.kind is LogKind.COMMAND and "sender" not in r.body}
+    acked = {r.body["command_id"] for r in records if r.kind is LogKind.ACK}
+    result.commands = len(sent)
+    reported = sum(1 for r in records if r.kind is LogKind.NOTICE
+                   and "not acknowledged" in str(r.body.get("reason", "")))
+    result.unanswered = max(0, len(sent - acked) - reported)
