@@ -31,6 +31,7 @@ from gcs.mission import (
     MissionMachine,
     OperatorWord,
     Phase,
+    Replan,
     SendCommand,
     UavView,
 )
@@ -174,6 +175,7 @@ class GroundService:
         self._closers: list[Callable[[], None]] = []
         self.phase_listeners: list[Callable[[Phase], None]] = []
         self.supervisor = Supervisor(settings.supervision)  # who left the formation
+        self._resume: tuple[ResumePoint, float] | None = None  # a mission to take over
 
     # ---- wiring ------------------------------------------------------------------------
 
@@ -262,16 +264,20 @@ class GroundService:
             self._operator_seen.add(op.body.command_id)
             self.machine.operator(now, word)  # the operator's command already went out
         self._collect_acks(now)
+        if not self._take_over(now):
+            return
         self._maybe_replan(now, est)
         views = self.fleet.views(now, self.plan, None if est is None else est.position)
         self._run(self.machine.step(now, views))
         self._flush_events()
         self._supervise(now, views)
 
-    def _run(self, intents: list[MakePlan | SendCommand]) -> None:
+    def _run(self, intents: list[MakePlan | Replan | SendCommand]) -> None:
         for intent in intents:
             if isinstance(intent, MakePlan):
                 self._make_plan(intent.uav_ids)
+            elif isinstance(intent, Replan):
+                self._replan(intent)
             else:
                 self.send(intent.kind, intent.uav_id, intent.altitude_m)
         self._flush_events()
@@ -301,11 +307,24 @@ class GroundService:
 
     def resume_from(self, point: ResumePoint) -> None:
         """Take over the mission of a ground service that died (gcs.resume): serve its plan
-        again (the same plan_id, nothing re-planned) and carry on in its phase."""
+        again now (the same plan_id, nothing re-planned) and, once its UAVs are heard (or
+        after ``status_timeout_s + 2`` s), carry on in its phase (:meth:`_take_over`)."""
         now = self.clock()
         self._publish_plan(point.plan.plan, now)
+        self._resume = (point, now)
+
+    def _take_over(self, now: float) -> bool:
+        """Whether the mission machine runs this tick (False: still waiting to resume)."""
+        if self._resume is None:
+            return True
+        point, asked = self._resume
+        heard = {u.uav_id for u in self.fleet.online(now)}
+        if not set(point.uav_ids) <= heard and now - asked < self.settings.status_timeout_s + 2:
+            return False  # a UAV not heard yet would look lost and be planned out
+        self._resume = None
         self._run(self.machine.resume(now, point.phase, point.uav_ids, point.elapsed_s,
                                       point.converged))
+        return True
 
     # ---- planning ----------------------------------------------------------------------
 
@@ -325,6 +344,24 @@ class GroundService:
         self._run(self.machine.plan_ready(now, tuple(
             s.uav_id for s in plan.slots if s.uav_id is not None
         )))
+
+    def _replan(self, intent: Replan) -> None:
+        """The fleet in flight changed: plan for the UAVs left (Alg. 1 capped by their
+        sensors, then Alg. 2), assign by minimum travel from where they are, publish."""
+        now = self.clock()
+        online = [u for u in self.fleet.online(now) if u.uav_id in intent.uav_ids]
+        est = self.target.estimate(now)
+        try:
+            if est is None:
+                raise InfoswarmError("no target estimate")
+            plan = self._plan_for(online, est, now)
+        except InfoswarmError as exc:
+            self._run(self.machine.replan_failed(now, str(exc)))
+            return
+        self._publish_plan(plan, now)
+        self._run(self.machine.replan_ready(now, tuple(
+            s.uav_id for s in plan.slots if s.uav_id is not None
+        ), intent.reason))
 
     def _plan_for(self, online: list[OnlineUav], est: TrackEstimate, now: float) -> Plan:
         s = self.settings.plan

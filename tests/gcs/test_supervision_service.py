@@ -138,7 +138,12 @@ def test_a_restarted_ground_service_takes_the_mission_over_from_its_log(
     try:
         service.start()
         service.resume_from(point)
-        assert service.phase is Phase.TRACK and service.machine.uav_ids == (1, 2)
+        fetched = network.client(None).fetch(KEYS.plan, PlanMessage, 10.0)
+        assert fetched is not None and fetched.body.plan.plan_id == "flown"  # served at once
+        assert service.phase is Phase.CONNECT  # until its UAVs are heard
+        wait_for(lambda: service.phase is Phase.TRACK, 10.0,
+                 every=lambda: (service.tick(), time.sleep(0.1)))
+        assert service.machine.uav_ids == (1, 2) and service.machine.members == (1, 2)
         assert time.time() - service.machine.since >= 20.0
         real_send = service.send
 
@@ -148,8 +153,6 @@ def test_a_restarted_ground_service_takes_the_mission_over_from_its_log(
             return cmd
 
         service.send = spy  # type: ignore[method-assign]
-        fetched = network.client(None).fetch(KEYS.plan, PlanMessage, 10.0)
-        assert fetched is not None and fetched.body.plan.plan_id == "flown"
 
         def tick() -> None:
             service.tick()
