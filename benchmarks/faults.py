@@ -69,8 +69,15 @@ ROWS: dict[str, tuple[Fault, Inject]] = {
         _shape(rate_bps=64_000)),
     "partition-uav": (Fault(
         "one UAV partitioned 5 s", proxied=("victim",),
-        expect="target estimate stale: extrapolate 3 s, then hold; ground gone (its lease, "
-        "3 s): keep station, then hold; healed: told to rejoin, back in formation"),
+        expect="target estimate stale: extrapolate 3 s, then hold; the ground loses it "
+        "(status stale 3 s) and, after phases.replan.lost_after_s = 1 s, re-plans the others; "
+        "healed: planned in again after back_after_s 5 s / min_interval_s 10 s"),
+        _stall("victim")),
+    "partition-uav-kept": (Fault(
+        "one UAV partitioned 5 s, the plan kept (phases.replan.lost_after_s = 8)",
+        proxied=("victim",), ground_overrides=("phases.replan.lost_after_s=8.0",),
+        expect="as above, but the ground keeps it in the plan through the partition: "
+        "told to rejoin once healed"),
         _stall("victim")),
     "partition-gcs": (Fault(
         "ground service partitioned 5 s", proxied=("gcs",),

@@ -55,6 +55,7 @@ class Fault:
     mock_sets: tuple[str, ...] = ()
     clock_offset_s: float = 0.0  # the ground computer's clock off by this
     restart_gcs: bool = False  # the ground service dies at the fault, a new one resumes
+    ground_overrides: tuple[str, ...] = ()  # KEY=VALUE of the ground settings
 
 
 @dataclass
@@ -148,7 +149,7 @@ def run_drill(fault: Fault, inject: Inject, out: Path, *, uavs: int = 4,
         if "victim" in fault.proxied:
             stack.via[victim] = stack.proxy("victim").endpoint
         stack.start_fleet()
-        settings = ground_settings(demo, stack, [])
+        settings = ground_settings(demo, stack, list(fault.ground_overrides))
         offset = fault.clock_offset_s
         ground_clock = (lambda: time.time() + offset) if offset else time.time
         gcs_endpoint = stack.proxy("gcs").endpoint if "gcs" in fault.proxied else (

@@ -23,8 +23,11 @@ def partition(stack: FaultStack, victim: int):  # type: ignore[no-untyped-def]
 @pytest.mark.slow
 @pytest.mark.timeout(400)
 def test_one_uav_partitioned_for_5_s_holds_then_rejoins(tmp_path: Path) -> None:
+    # the ground keeps it in the plan through the partition (fleet change would plan it out
+    # after 1 s and in again only 15 s later: benchmarks/faults.py, row partition-uav)
     fault = Fault("one UAV partitioned 5 s", proxied=("victim",), duration_s=5.0,
-                  expect="extrapolate, hold, rejoin")
+                  expect="extrapolate, hold, rejoin",
+                  ground_overrides=("phases.replan.lost_after_s=8.0",))
     r = run_drill(fault, partition, tmp_path, uavs=3, track_s=25.0)
     s = r.summary
     assert r.error is None, r.error
