@@ -143,7 +143,7 @@ def main() -> None:
         s = r.summary
         print(f"{key}: {r.fault.name}")
         print(f"  expected: {r.fault.expect}")
-        what = [] if s is None else [*s.reasons(), *s.left_formation[:3]]
+        what = [] if s is None else [*s.reasons(), *s.left_formation[1:3]]
         if r.error:
             what.insert(0, r.error)
         print(f"  happened: {'; '.join(what) or 'as expected, no departure, mission done'}")

@@ -635,9 +635,10 @@ class Companion:
         target = predict_target(self._target, wall)
         others = planned_uavs(self._plan, self.settings.uav_id)
         stamped = {uav: (rec.body.stamp, rec.body) for uav, rec in self._neighbours.items()}
-        fresh, missing = fresh_neighbours(
-            wall, stamped, others.keys(), self.settings.failsafe.neighbour_stale_s
-        )
+        stale_s = self.settings.failsafe.neighbour_stale_s
+        fresh, missing = fresh_neighbours(wall, stamped, others.keys(), stale_s)
+        # UAVs flying outside the plan (planned out by a re-plan, holding) are kept clear of
+        strangers, _ = fresh_neighbours(wall, stamped, stamped.keys() - others.keys(), stale_s)
         graph = self._geometry.neighbours
         if any(others[uav] in graph for uav in missing):
             self._active.add(Failsafe.NEIGHBOUR_STALE)
@@ -645,7 +646,8 @@ class Companion:
         else:
             self._active.discard(Failsafe.NEIGHBOUR_STALE)
         sp = control_step(
-            own.kinematics(), neighbour_kinematics(fresh, self._plan, wall), self._geometry,
+            own.kinematics(), neighbour_kinematics({**strangers, **fresh}, self._plan, wall),
+            self._geometry,
             target, self.period, self.params,
         )
         return sp.velocity, sp.yaw

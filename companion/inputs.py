@@ -61,16 +61,18 @@ def predict_target(estimate: TargetEstimate, now: float) -> TargetPrediction:
 def neighbour_kinematics(
     fresh: Mapping[int, UavState], plan: Plan, now: float
 ) -> list[NeighbourKinematics]:
-    """The fresh states of UAVs that hold a slot in ``plan``, predicted to ``now``."""
+    """The fresh states of other UAVs, predicted to ``now``. One that holds a slot in
+    ``plan`` has that slot's index; one that does not (planned out by a re-plan, or of no
+    plan) an index past the plan's slots, ``len(plan.slots) + uav_id``: the law keeps clear
+    of it (separation) without flying formation with it."""
     out: list[NeighbourKinematics] = []
     for uav_id, state in fresh.items():
         slot = plan.slot_of_uav(uav_id)
-        if slot is None:
-            continue
+        index = slot.index if slot is not None else len(plan.slots) + uav_id
         dt = max(0.0, now - state.stamp)
         out.append(
             NeighbourKinematics(
-                slot=slot.index,
+                slot=index,
                 position=_ahead(state.position, state.velocity, dt),
                 velocity=state.velocity,
             )

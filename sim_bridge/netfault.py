@@ -12,7 +12,10 @@ a process connects to instead of the router::
     proxy.close()
 
 Bytes keep their order (TCP cannot reorder): a chunk read at ``t`` leaves at ``max(t +
-delay + U(-jitter, +jitter), the previous chunk's departure) + size / rate``. A stall holds
+delay + U(-jitter, +jitter), the previous chunk's departure) + size / rate``. At most
+``buffer_bytes`` (64 KiB) wait per direction, as in a real link's queue: beyond that the
+proxy stops reading, the sender's TCP window closes and Zenoh drops what it may drop
+(its stream messages), rather than a backlog of minutes building up. A stall holds
 every byte read (both ways) and accepts new connections without forwarding them until it
 ends, as a partition does to a TCP link: what was sent arrives late, or the session's
 lease expires first and Zenoh reconnects. ``infoswarm netfault`` runs one from the command
@@ -57,6 +60,7 @@ class _Pipe:
     writer: asyncio.StreamWriter
     queue: asyncio.Queue[tuple[float, bytes] | None] = field(default_factory=asyncio.Queue)
     last_out: float = 0.0
+    queued: int = 0  # bytes read and not yet written
 
 
 @dataclass
@@ -71,8 +75,10 @@ class LinkFault:
     """A TCP proxy on 127.0.0.1 in front of ``upstream``, with settable faults (thread-safe:
     every method may be called from any thread)."""
 
-    def __init__(self, upstream: tuple[str, int], listen_port: int = 0, seed: int = 0) -> None:
+    def __init__(self, upstream: tuple[str, int], listen_port: int = 0, seed: int = 0,
+                 buffer_bytes: int = 64 * 1024) -> None:
         self.upstream = upstream
+        self.buffer_bytes = buffer_bytes  # held per direction; beyond it, TCP backpressure
         self._listen_port = listen_port
         self._rng = random.Random(seed)
         self._shape = Shape()
@@ -87,9 +93,9 @@ class LinkFault:
         self.port = 0
 
     @classmethod
-    def start(cls, upstream: tuple[str, int], listen_port: int = 0, seed: int = 0
-              ) -> LinkFault:
-        proxy = cls(upstream, listen_port, seed)
+    def start(cls, upstream: tuple[str, int], listen_port: int = 0, seed: int = 0,
+              buffer_bytes: int = 64 * 1024) -> LinkFault:
+        proxy = cls(upstream, listen_port, seed, buffer_bytes)
         proxy._thread.start()
         proxy._call(proxy._serve())
         return proxy
@@ -167,9 +173,12 @@ class LinkFault:
 
     async def _read(self, reader: asyncio.StreamReader, pipe: _Pipe, up: bool) -> None:
         while True:
+            while pipe.queued >= self.buffer_bytes:  # a slow link's buffer is full: the
+                await asyncio.sleep(0.005)  # sender's TCP blocks, Zenoh drops what it may
             data = await reader.read(CHUNK)
             if not data:
                 return
+            pipe.queued += len(data)
             if up:
                 self.stats.bytes_up += len(data)
             else:
@@ -198,6 +207,7 @@ class LinkFault:
                 await asyncio.sleep(wait)
             pipe.writer.write(data)
             await pipe.writer.drain()
+            pipe.queued -= len(data)
 
     async def _reset(self) -> int:
         n = len(self._conns)
@@ -212,6 +222,10 @@ class LinkFault:
         if self._server is not None:
             self._server.close()
         await self._reset()
+        tasks = [t for t in asyncio.all_tasks() if t is not asyncio.current_task()]
+        for t in tasks:
+            t.cancel()
+        await asyncio.gather(*tasks, return_exceptions=True)  # none left for a closed loop
 
 
 def _abort(writer: asyncio.StreamWriter) -> None:

@@ -153,3 +153,25 @@ def test_a_zenoh_client_behind_the_proxy_is_partitioned_and_comes_back() -> None
     finally:
         proxy.close()
         net.close_all()
+
+
+def test_a_slow_link_holds_a_bounded_backlog(echo: int) -> None:
+    """What waits in the proxy is bounded: a sender that offers more than the cap blocks."""
+    p = LinkFault.start(("127.0.0.1", echo), buffer_bytes=16 * 1024)
+    try:
+        p.shape(rate_bps=64_000)
+        with connect(p) as s:
+            s.setblocking(False)
+            sent = 0
+            deadline = time.monotonic() + 2.0
+            while time.monotonic() < deadline:
+                try:
+                    sent += s.send(bytes(4096))
+                except BlockingIOError:
+                    time.sleep(0.01)
+            # the sender offered megabytes (the kernel's socket buffers take them); the proxy
+            # took in 2 s at 64 kbit/s (16 kB) plus its 16 KiB buffer and one read's chunk
+            assert sent > 1_000_000
+            assert p.stats.bytes_up <= 16_000 + 16 * 1024 + 64 * 1024
+    finally:
+        p.close()
