@@ -45,10 +45,21 @@ class DemoSettings(BaseModel):
         default=(12.5, 24.0, 8.0),
         description="target's start, ENU m from the origin: about 20 m from the line of homes",
     )
+    cue_offset_m: tuple[float, float, float] = Field(
+        default=(1.5, -1.0, 0.0),
+        description="the operator's designation of the target is off its truth by this much "
+        "(ENU m): the estimate the swarm is planned and flown on until its sensors start a "
+        "track (with sensors on)",
+    )
     seed: int = Field(default=0, ge=0)
     timeout_s: float = Field(default=600.0, gt=0.0, description="give up after this long")
     companion_overrides: tuple[str, ...] = Field(
         default=(), description="extra --set KEY=VALUE for every companion"
+    )
+    sensors: bool = Field(
+        default=True,
+        description="the mock vehicles carry simulated sensors (vehicle i: sensor_of(i)) and "
+        "send their detections to their companions' local detector ports (docs/perception.md)",
     )
 
     def sensor_of(self, i: int) -> Sensor:
@@ -111,6 +122,7 @@ class DemoStack:
         (self.out / "logs").mkdir(exist_ok=True)
         self.router_endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.mav_base = free_udp_block(self.settings.uavs)
+        self.detection_base = free_udp_block(self.settings.uavs)  # companion i's detector port
         self.keys = MissionKeys(self.settings.mission)
 
     # ---- processes ---------------------------------------------------------------------
@@ -163,10 +175,20 @@ class DemoStack:
         raise RuntimeError(f"the Zenoh router did not listen on {self.router_endpoint}")
 
     def start_mock(self) -> None:
+        s = self.settings
         self.spawn("mock", infoswarm_cmd(
-            "mock", "--count", str(self.settings.uavs), "--base-port", str(self.mav_base),
-            "--seed", str(self.settings.seed),
+            "mock", "--count", str(s.uavs), "--base-port", str(self.mav_base),
+            "--seed", str(s.seed), *self.sensor_args(),
         ))
+
+    def sensor_args(self) -> list[str]:
+        """The mock's simulated sensors: vehicle i's detections to companion i's port."""
+        s = self.settings
+        if not s.sensors:
+            return []
+        return ["--sensors", ",".join(s.sensor_of(i).value for i in range(s.uavs)),
+                "--detection-base-port", str(self.detection_base),
+                "--zenoh-connect", self.router_endpoint, "--mission", s.mission]
 
     def companion_argv(self, i: int) -> list[str]:
         s = self.settings
@@ -174,6 +196,7 @@ class DemoStack:
             "--log-level", "INFO",
             "companion", "--uav-id", str(i), "--sensor", s.sensor_of(i).value,
             "--mavlink", f"udpin:127.0.0.1:{self.mav_base + i}",
+            *(["--detection-port", str(self.detection_base + i)] if s.sensors else []),
             "--set", f"mission={s.mission}",
             "--set", "zenoh.mode=client",
             "--set", f'zenoh.connect=["{self.router_endpoint}"]',

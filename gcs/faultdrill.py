@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from gcs.demo import DemoSettings, DemoStack, infoswarm_cmd
-from gcs.demo_run import ground_settings
+from gcs.demo_run import ground_settings, release_phase
 from gcs.mission import Phase
 from gcs.missionlog import LogKind, MissionLog, read_log
 from gcs.resume import resume_point
@@ -107,7 +107,8 @@ class FaultStack(DemoStack):
         s = self.settings
         self.spawn("mock", infoswarm_cmd(
             "mock", "--count", str(s.uavs), "--base-port", str(self.mav_base),
-            "--seed", str(s.seed), *(a for kv in self.mock_sets for a in ("--set", kv))))
+            "--seed", str(s.seed), *self.sensor_args(),
+            *(a for kv in self.mock_sets for a in ("--set", kv))))
 
     def companion_argv(self, i: int) -> list[str]:
         argv = super().companion_argv(i)
@@ -159,8 +160,8 @@ def run_drill(fault: Fault, inject: Inject, out: Path, *, uavs: int = 4,
         truth = TruthPublisher(sim_net, MovingTarget(ScenarioSettings(),
                                                      np.asarray(demo.target_start))).start()
         service = GroundService(settings, gcs_net, mlog)
-        service.phase_listeners.append(
-            lambda p: truth.release() if p is Phase.FORMATION else None)
+        release = release_phase(demo)
+        service.phase_listeners.append(lambda p: truth.release() if p is release else None)
         try:
             service.start()
             loop = _Loop(service)
