@@ -56,12 +56,17 @@ class DetectionPublisher:
         max_ahead_s: float = 0.05,
         max_pending: int = 256,
         close: Callable[[], None] | None = None,
+        clock_offset: Callable[[], float] = lambda: 0.0,
     ) -> None:
+        """``clock_offset``: this computer's clock minus mission time (protocol.clocks): the
+        detector stamps its exposures with this computer's clock, the wire is in mission
+        time (``wall``)."""
         self.uav_id = uav_id
         self.sensor = sensor
         self.source = source
         self._publish = publish
         self._close = close
+        self._clock_offset = clock_offset
         self.position_sigma_m = position_sigma_m
         self.history = PoseHistory(pose_history_s, max_pose_gap_s)
         self.pose_wait_s = pose_wait_s
@@ -107,7 +112,7 @@ class DetectionPublisher:
         """Publish or drop ``m`` (True), or keep it waiting for its pose (False)."""
         if m.measurement.kind != self.sensor.value:
             return self._drop("wrong_sensor")
-        t = m.exposure_unix
+        t = m.exposure_unix - self._clock_offset()  # in mission time
         if t - wall > self.max_ahead_s:
             return self._drop("future")
         if wall - t > self.max_age_s:
@@ -119,12 +124,12 @@ class DetectionPublisher:
             return self._drop(pose.value)
         if isinstance(pose, PoseMiss):
             return self._drop(pose.value)
-        return self._send(m, pose)
+        return self._send(m, pose, t)
 
-    def _send(self, m: SensedMeasurement, pose: Pose) -> bool:
+    def _send(self, m: SensedMeasurement, pose: Pose, t: float) -> bool:
         try:
             detection = Detection(
-                uav_id=self.uav_id, sensor=self.sensor, exposure_unix=m.exposure_unix,
+                uav_id=self.uav_id, sensor=self.sensor, exposure_unix=t,
                 measurement=m.measurement,
                 pose=SensorPose(position=pose.position, yaw_rad=pose.yaw,
                                 position_sigma_m=self.position_sigma_m),

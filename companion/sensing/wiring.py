@@ -30,4 +30,5 @@ def open_detections(settings: CompanionSettings, transport: Transport) -> Detect
         position_sigma_m=d.position_sigma_m, pose_history_s=d.pose_history_s,
         max_pose_gap_s=d.max_pose_gap_s, pose_wait_s=d.pose_wait_s, max_age_s=d.max_age_s,
         max_ahead_s=d.max_ahead_s, close=pub.close,
+        clock_offset=lambda: transport.clock.offset_s,  # local exposures to mission time
     )

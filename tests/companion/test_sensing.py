@@ -246,3 +246,16 @@ def test_what_the_publisher_refuses_is_counted_per_cause() -> None:
         "detections.dropped.future": 1, "detections.dropped.stale": 1,
         "detections.dropped.pose_not_yet": 1,
     }
+
+
+def test_exposures_in_this_computers_clock_are_published_in_mission_time() -> None:
+    """A companion computer 2 s ahead of mission time (protocol.clocks): its detector's
+    stamps are 2 s ahead too; what goes on the wire is in mission time, not dropped."""
+    src = ListSource()
+    out: list[Detection] = []
+    pub = DetectionPublisher(4, Sensor.CAMERA, src, out.append, clock_offset=lambda: 2.0)
+    pub.tick(T0, (T0, (0.0, 0.0, 10.0), 0.0))
+    src.queue.append(cam(T0 + 2.0 + 0.01))  # local clock: mission time + 2 s
+    pub.tick(T0 + 0.021, (T0 + 0.02, (1.0, 0.0, 10.0), 0.0))
+    assert len(out) == 1 and out[0].exposure_unix == pytest.approx(T0 + 0.01)
+    assert pub.counters() == {"detections.published": 1}
