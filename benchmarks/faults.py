@@ -125,6 +125,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--rows", nargs="+", choices=list(ROWS), default=list(ROWS))
     ap.add_argument("--out", type=Path, default=None, help="keep each row's logs here")
+    ap.add_argument("--sensors", action="store_true",
+                    help="track on the simulated detections (default: the truth plus noise)")
     args = ap.parse_args()
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     base = args.out or Path(tempfile.mkdtemp(prefix="faults-"))
@@ -134,7 +136,7 @@ def main() -> None:
     for key in args.rows:
         fault, inject = ROWS[key]
         t0 = time.monotonic()
-        r = run_drill(fault, inject, base / key)
+        r = run_drill(fault, inject, base / key, sensors=args.sensors)
         results.append((key, r))
         print(row_text(key, r), flush=True)
         del t0

@@ -137,11 +137,16 @@ Inject = Callable[[FaultStack, int], Callable[[], None]]
 
 def run_drill(fault: Fault, inject: Inject, out: Path, *, uavs: int = 4,
               track_s: float = 35.0, settle_s: float = 4.0, recover_within_s: float = 15.0,
-              seed: int = 0) -> DrillResult:
+              seed: int = 0, sensors: bool = False) -> DrillResult:
+    """``sensors``: track on the swarm's own simulated detections (the demo's default) or,
+    by default here, on the simulator's truth plus noise, so that a row measures its fault
+    and not the perception (with 4 UAVs the detections lose the track about 4 s after the
+    target starts to move, fault or not: benchmarks/faults.py, second run)."""
     out.mkdir(parents=True, exist_ok=True)
     result = DrillResult(fault)
     wall0 = time.monotonic()
     demo = DemoSettings(uavs=uavs, duration_s=track_s, mission="drill", seed=seed,
+                        sensors=sensors,
                         companion_overrides=("failsafe.neighbour_stale_s=0.5",))
     victim = uavs - 1  # the highest id (its link is proxied before the fleet starts)
     mlog = MissionLog(out / "mission.jsonl")
