@@ -28,10 +28,12 @@ class FleetChangeSettings(BaseModel):
         "plan (its liveliness goes as its session closes; a frozen one after the 3 s lease)",
     )
     back_after_s: float = Field(
-        default=5.0, ge=0.0, le=600.0, description="a UAV back, airborne, this long rejoins"
+        default=2.0, ge=0.0, le=600.0, description="a UAV back, airborne, this long rejoins "
+        "(with min_interval_s: a UAV partitioned for 5 s is back in the plan about 4 s "
+        "after the link heals, issue 12's 10 s recovery)",
     )
     min_interval_s: float = Field(
-        default=10.0, ge=0.0, le=600.0, description="no UAV rejoins sooner after a re-plan"
+        default=5.0, ge=0.0, le=600.0, description="no UAV rejoins sooner after a re-plan"
     )
 
 

@@ -15,8 +15,7 @@ from __future__ import annotations
 
 import logging
 import math
-import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -33,11 +32,14 @@ from gcs.mission import (
     Phase,
     Replan,
     SendCommand,
+    UavView,
 )
 from gcs.missionlog import LogKind, MissionLog
 from gcs.planning import PlanningResult, PlanSettings, plan_formation
 from gcs.planning.planner import draw_plan
+from gcs.resume import ResumePoint
 from gcs.settings import GroundSettings
+from gcs.supervision import Supervisor, notice_body, observed
 from gcs.target_feed import TargetFeed, TrackStatus, estimate_message
 from gcs.tracking import DetectionTracker, plan_steady_state
 from infoswarm.domain.detection import Detection
@@ -101,20 +103,20 @@ class GroundService:
         settings: GroundSettings,
         transport: Transport,
         mission_log: MissionLog,
-        clock: Callable[[], float] = time.time,
+        clock: Callable[[], float] | None = None,
     ) -> None:
         if transport.sender != GCS:
             raise InfoswarmError("the ground service's transport must be opened as 'gcs'")
         self.settings = settings
         self.transport = transport
         self.log = mission_log
-        self.clock = clock
+        self.clock = clock or transport.clock  # mission time (protocol.clocks)
         self.fleet = FleetRegistry(settings.status_timeout_s)
         self.target = TargetFeed(settings.target, settings.tracker, settings.fusion,
                                  DetectionTracker(settings.fusion, settings.plan.sensors.camera))
         self.track_status = TrackStatus.NONE
         self.truth: TargetEstimate | None = None  # the simulator's, for the live error
-        self.machine = MissionMachine(settings.phases, started=clock())
+        self.machine = MissionMachine(settings.phases, started=self.clock())
         self.plan: Plan | None = None
         self.planning: tuple[PlanSettings, PlanningResult] | None = None  # the last planning
         self.estimate: TrackEstimate | None = None
@@ -128,6 +130,8 @@ class GroundService:
         self._last_target_pub = -math.inf
         self._closers: list[Callable[[], None]] = []
         self.phase_listeners: list[Callable[[Phase], None]] = []
+        self.supervisor = Supervisor(settings.supervision)  # who left the formation
+        self._resume: tuple[ResumePoint, float] | None = None  # a mission to take over
 
     # ---- wiring ------------------------------------------------------------------------
 
@@ -234,10 +238,13 @@ class GroundService:
             self._operator_seen.add(op.body.command_id)
             self.machine.operator(now, word)  # the operator's command already went out
         self._collect_acks(now)
+        if not self._take_over(now):
+            return
         self._maybe_replan(now, est)
         views = self.fleet.views(now, self.plan, None if est is None else est.position)
         self._run(self.machine.step(now, views))
         self._flush_events()
+        self._supervise(now, views)
 
     def _follow_track(self, now: float, status: TrackStatus) -> None:
         """The track's changes are notices: started, lost (the companions then hold)."""
@@ -274,10 +281,38 @@ class GroundService:
             self._notice(ev)
         self._notices_logged = len(self.machine.notices)
 
-    def _notice(self, ev: Event) -> None:
+    def _notice(self, ev: Event, extra: dict[str, object] | None = None) -> None:
         self.notices.append(ev)
-        self.log.write(ev.t, LogKind.NOTICE, {"phase": ev.phase.value, "reason": ev.reason})
+        self.log.write(ev.t, LogKind.NOTICE,
+                       {"phase": ev.phase.value, "reason": ev.reason, **(extra or {})})
         log.warning("%s", ev.reason)
+
+    def _supervise(self, now: float, views: Mapping[int, UavView]) -> None:
+        seen = observed(views, self.fleet.snapshot())
+        for dep in self.supervisor.observe(now, self.phase, self.machine.uav_ids, seen):
+            text = dep.text if dep.back_at is None else f"UAV {dep.uav_id} back in formation"
+            self._notice(Event(now, self.phase, text), notice_body(dep))
+
+    def resume_from(self, point: ResumePoint) -> None:
+        """Take over the mission of a ground service that died (gcs.resume): serve its plan
+        again now (the same plan_id, nothing re-planned) and, once its UAVs are heard (or
+        after ``status_timeout_s + 2`` s), carry on in its phase (:meth:`_take_over`)."""
+        now = self.clock()
+        self._publish_plan(point.plan.plan, now)
+        self._resume = (point, now)
+
+    def _take_over(self, now: float) -> bool:
+        """Whether the mission machine runs this tick (False: still waiting to resume)."""
+        if self._resume is None:
+            return True
+        point, asked = self._resume
+        heard = {u.uav_id for u in self.fleet.online(now)}
+        if not set(point.uav_ids) <= heard and now - asked < self.settings.status_timeout_s + 2:
+            return False  # a UAV not heard yet would look lost and be planned out
+        self._resume = None
+        self._run(self.machine.resume(now, point.phase, point.uav_ids, point.elapsed_s,
+                                      point.converged))
+        return True
 
     # ---- planning ----------------------------------------------------------------------
 
@@ -416,6 +451,8 @@ class GroundService:
                 b = msg.body
                 self._notice(Event(now, self.phase, f"UAV {b.uav_id} {b.result.value} "
                                    f"'{p.command.kind.value}': {b.reason}"))
+                if b.result is AckResult.FAILED and p.command.kind is CommandKind.START_FORMATION:
+                    self.machine.no_rejoin.add(b.uav_id)  # its autopilot said no, for good
         keep = []
         for p in self.pending:
             late = now - p.sent_at > self.settings.ack_timeout_s
@@ -446,6 +483,7 @@ class GroundService:
             online={u: self.fleet.is_online(r, now) for u, r in uavs.items()},
             notices=tuple(self.notices),
             comms=self.settings.plan.comms,
+            left=self.supervisor.out,
             track_status=self.track_status.value,
             track_sigma_m=None if self.estimate is None else
             float(math.sqrt(np.trace(self.estimate.covariance[:3, :3]))),
