@@ -27,6 +27,7 @@ class OwnState:
     velocity: Vec3  # m/s, ENU
     yaw: float  # rad, ENU
     fix_at: float  # monotonic seconds the fix arrived
+    taken_at: float  # monotonic seconds the autopilot had it (its own stamp, mapped)
 
     def kinematics(self) -> UavKinematics:
         return UavKinematics(position=self.position, velocity=self.velocity, yaw=self.yaw)
@@ -43,6 +44,7 @@ def own_state(tel: Telemetry, origin: GeodeticOrigin) -> OwnState | None:
         velocity=ned_to_enu(fix.velocity_ned),
         yaw=yaw_ned_to_enu(yaw_ned) if yaw_ned is not None else 0.0,
         fix_at=fix.received_at,
+        taken_at=fix.taken_at,
     )
 
 

@@ -55,6 +55,7 @@ class GeodeticFix:
     velocity_ned: Vec3  # m/s
     heading_ned: float | None  # rad, None when the autopilot does not know it
     received_at: float  # monotonic seconds, on the link's receive thread
+    taken_at: float  # monotonic seconds the autopilot had this fix (its boot stamp, mapped)
 
 
 @dataclass(frozen=True)

@@ -37,6 +37,7 @@ from companion.link.base import (
     LandedState,
     Telemetry,
 )
+from companion.link.boot_clock import BootClock
 from companion.link.modes import decode_mode, is_armed, set_mode_params
 from companion.settings import Flavour, MavlinkSettings
 from infoswarm.errors import LinkError
@@ -116,6 +117,7 @@ class MavlinkLink:
         # Telemetry (cached until the next change). Waiters sleep on one of two conditions, so
         # that the control loop wakes on positions only, not on every message.
         self._lock = threading.Lock()
+        self._boot_clock = BootClock()  # the fixes' own stamps on our clock
         self._position_cv = threading.Condition(self._lock)
         self._event_cv = threading.Condition(self._lock)  # heartbeats, acks, closing
         self._live = _Live(system_id=settings.target_system)
@@ -260,6 +262,7 @@ class MavlinkLink:
                     velocity_ned=(msg.vx * 1e-2, msg.vy * 1e-2, msg.vz * 1e-2),
                     heading_ned=None if msg.hdg == 65535 else math.radians(msg.hdg * 1e-2),
                     received_at=now,
+                    taken_at=self._boot_clock.taken_at(msg.time_boot_ms * 1e-3, now),
                 )
                 self._position_cv.notify_all()
             elif kind == "ATTITUDE":

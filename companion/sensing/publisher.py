@@ -81,13 +81,15 @@ class DetectionPublisher:
         The pose of a fix is its position and the heading of the same GLOBAL_POSITION_INT
         (its ``hdg``, 0.01 deg): ATTITUDE comes at a lower rate (10 Hz, the control law
         needs no more), so its yaw can be 100 ms older than the position, which at 0.5
-        rad/s is 70 px of a camera. Without a heading in the fix, ATTITUDE's yaw is used."""
+        rad/s is 70 px of a camera. Without a heading in the fix, ATTITUDE's yaw is used.
+        The fix is stamped with the autopilot's own time of it (``taken_at``), not with
+        when it arrived: a loaded companion reads it tens of ms late."""
         if own is None or tel.fix is None:
             self.tick(wall, None)
             return
         heading = tel.fix.heading_ned
         yaw = yaw_ned_to_enu(heading) if heading is not None else own.yaw
-        self.tick(wall, (wall - (now - own.fix_at), own.position, yaw))
+        self.tick(wall, (wall - (now - own.taken_at), own.position, yaw))
 
     def tick(self, wall: float, fix: tuple[float, Vec3, float] | None) -> None:
         """One control tick at wall time ``wall``; ``fix`` the newest own fix as (wall time
