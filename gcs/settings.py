@@ -13,6 +13,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validat
 from gcs.mission import MissionSettings
 from gcs.planning import PlanSettings
 from gcs.planning.settings import GridSettings
+from gcs.supervision import SupervisionSettings
 from gcs.target_feed import TargetSettings
 from gcs.tracker import TrackerSettings
 from gcs.tracking import FusionSettings, SensorSchedule
@@ -51,6 +52,7 @@ class GroundSettings(_Settings):
         description="mission origin of the shared ENU frame (default: PX4 SITL's home)",
     )
     phases: MissionSettings = MissionSettings()
+    supervision: SupervisionSettings = SupervisionSettings()
     plan: PlanSettings = Field(
         default=FLOWN_PLAN,
         description="the planner's settings; unlike `infoswarm plan` (the paper's tables), a "

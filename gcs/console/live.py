@@ -108,7 +108,8 @@ class LiveConsole:
         self.link = OperatorLink(operator_transport)
         self._truth_sub: Subscription[Any] = operator_transport.subscribe(
             operator_transport.keys.sim_truth, TargetEstimate, self.feed.on_truth)
-        self.controller = Controller(self.link, settings.command_wait_s)
+        self.controller = Controller(self.link, settings.command_wait_s,
+                                     clock=operator_transport.clock)  # mission time
         source = LiveSource(self.feed, self.controller.book, settings)
         source.mission = operator_transport.keys.mission
         self.server: ConsoleServer = ConsoleServer(settings, source, auth=self.auth,
