@@ -226,6 +226,7 @@ class MockFleet:
         self._stop = threading.Event()
         # called after every physics step, under the lock (e.g. the simulated sensors)
         self.step_hooks: list[Callable[[], None]] = []
+        self.step_unix = time.time()  # the wall time the last step's state is of (on time)
         self._thread: threading.Thread | None = None
         self._error: BaseException | None = None
         seeds = np.random.SeedSequence(seed).spawn(count)
@@ -352,6 +353,10 @@ class MockFleet:
                     now = time.monotonic()
                     if now >= next_wall:
                         k += 1
+                        # the state after this step is of next_wall, however late it runs:
+                        # what is stamped with it (the simulated sensors' exposures) must be
+                        # too, or a late step shifts every measurement by its lateness
+                        self.step_unix = time.time() - (now - next_wall)
                         self._tick()
                         self.tick_lateness.append(now - next_wall)
                         self.tick_duration.append(time.monotonic() - now)

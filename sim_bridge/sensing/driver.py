@@ -9,8 +9,9 @@ sends each measurement as a :class:`~companion.sensing.datagram.DetectorDatagram
 vehicle's companion on ``127.0.0.1:<port>``: the local detector interface a real detector
 uses, so a companion cannot tell the simulated sensor from a real one.
 
-The exposure is stamped with the wall clock at the step (the time the vehicle's telemetry
-of that step is sent, so the companion's pose history brackets it).
+The exposure is stamped with the wall time the step's state is of (``MockFleet.step_unix``:
+on time, however late a loaded machine runs the step; the vehicle's telemetry of that step
+carries the same instant as its boot time, so the companion's pose history brackets it).
 """
 
 from __future__ import annotations
@@ -197,7 +198,8 @@ def attach(
     """Sensors on ``fleet``'s vehicles, stepped by its loop, the truth from ``transport``
     (close both after the fleet)."""
     feed = TruthFeed(transport)
-    driver = SensorDriver(fleet.vehicles, assignments, settings, feed)
+    driver = SensorDriver(fleet.vehicles, assignments, settings, feed,
+                          wall=lambda: fleet.step_unix)
     with fleet.lock:
         fleet.step_hooks.append(driver.tick)
     return driver, feed
