@@ -32,6 +32,10 @@ from gcs.missionlog import LogKind, LogRecord
 from gcs.tracking.nees import nees_interval
 
 Array = npt.NDArray[np.float64]
+VERDICT_PROBABILITY = 0.999
+"""The verdict calls the filter inconsistent outside this interval, not the 95% one that the
+summary reports (issue 9's target): a verdict that fails one good run in twenty says
+nothing; one in a thousand, and a mean NEES 20% off on a minute of tracking, does."""
 SEEN_BIN_S = 0.2
 """A UAV saw the target in a bin of this length if one of its detections falls in it (the
 LiDAR's 10 Hz period twice: a UAV that sees at its rate fills every bin)."""
@@ -54,7 +58,8 @@ class PerceptionFigures:
     nees_mean: float | None = None
     nees_interval: tuple[float, float] | None = None
     nees_n_eff: float | None = None
-    nees_consistent: bool | None = None
+    nees_consistent: bool | None = None  # inside the 95% interval (issue 9's target)
+    nees_interval_verdict: tuple[float, float] | None = None  # the 99.9% one the verdict uses
     track_losses: int = 0
     uavs: dict[int, UavPerception] = field(default_factory=dict)
 
@@ -141,6 +146,7 @@ def perception_figures(records: Iterable[LogRecord]) -> PerceptionFigures:
     out.nees_n_eff = max(1.0, float(nees.size / integrated_autocorrelation(nees)))
     out.nees_interval = nees_interval(out.nees_n_eff)
     out.nees_consistent = out.nees_interval[0] <= out.nees_mean <= out.nees_interval[1]
+    out.nees_interval_verdict = nees_interval(out.nees_n_eff, probability=VERDICT_PROBABILITY)
     if predicted:
         out.rmse_over_predicted = out.rmse_m / predicted
     return out
@@ -172,8 +178,9 @@ def _per_uav(out: PerceptionFigures, detections: dict[int, list[float]],
 
 def perception_verdict(f: PerceptionFigures, rmse_factor: float = 1.5) -> list[str]:
     """What an operator would call a failure of the perception loop (issue 9's targets):
-    no track, a track lost, an RMSE above ``rmse_factor`` times the plan's prediction, an
-    inconsistent filter. Nothing when the log holds no track (another target source)."""
+    no track, a track lost, an RMSE above ``rmse_factor`` times the plan's prediction, a
+    filter whose NEES is outside its 99.9% interval (:data:`VERDICT_PROBABILITY`). Nothing
+    when the log holds no track (another target source)."""
     if f.track_records == 0:
         return []
     if f.estimates == 0:
@@ -185,10 +192,11 @@ def perception_verdict(f: PerceptionFigures, rmse_factor: float = 1.5) -> list[s
     if f.rmse_m is not None and predicted and f.rmse_m > rmse_factor * predicted:
         out.append(f"target RMSE {f.rmse_m * 100:.1f} cm is over {rmse_factor}x the plan's "
                    f"predicted {predicted * 100:.1f} cm")
-    if f.nees_consistent is False and f.nees_interval is not None and f.nees_mean is not None:
-        lo, hi = f.nees_interval
-        out.append(f"the filter is inconsistent: mean NEES {f.nees_mean:.2f} outside "
-                   f"[{lo:.2f}, {hi:.2f}]")
+    if f.nees_interval_verdict is not None and f.nees_mean is not None:
+        lo, hi = f.nees_interval_verdict
+        if not lo <= f.nees_mean <= hi:
+            out.append(f"the filter is inconsistent: mean NEES {f.nees_mean:.2f} outside "
+                       f"its 99.9% interval [{lo:.2f}, {hi:.2f}]")
     return out
 
 
@@ -204,7 +212,7 @@ def perception_rows(f: PerceptionFigures) -> list[tuple[str, str]]:
     if f.nees_mean is not None and f.nees_interval is not None:
         lo, hi = f.nees_interval
         nees = f"{f.nees_mean:.2f} in [{lo:.2f}, {hi:.2f}]" + ("" if f.nees_consistent
-                                                               else " (inconsistent)")
+                                                               else " (outside)")
     rows = [
         ("target RMSE while tracking / predicted sigma",
          f"{cm(f.rmse_m)} / {cm(f.predicted_sigma_m)}"

@@ -103,13 +103,14 @@ def test_the_verdict_fails_what_an_operator_would() -> None:
     assert "never tracked" in perception_verdict(PerceptionFigures(track_records=5))[0]
     good = PerceptionFigures(track_records=10, estimates=10, rmse_m=0.014,
                              predicted_sigma_m=0.01, nees_mean=3.1, nees_interval=(2.5, 3.5),
-                             nees_consistent=True)
+                             nees_consistent=True, nees_interval_verdict=(2.2, 3.9))
     assert perception_verdict(good) == []
     from dataclasses import replace as dc_replace
 
     assert "RMSE" in perception_verdict(dc_replace(good, rmse_m=0.016))[0]
     assert "lost 1" in perception_verdict(dc_replace(good, track_losses=1))[0]
-    assert "inconsistent" in perception_verdict(dc_replace(good, nees_consistent=False))[0]
+    assert perception_verdict(dc_replace(good, nees_mean=2.4, nees_consistent=False)) == []
+    assert "inconsistent" in perception_verdict(dc_replace(good, nees_mean=4.0))[0]
 
 
 def test_a_flown_plan_keeps_its_fov_margin_under_a_partial_table() -> None:
