@@ -22,6 +22,7 @@ from gcs.settings import GroundSettings
 from gcs.summary import MissionSummary, collect
 from infoswarm.config import apply_overrides
 from protocol.keys import GCS, OPERATOR
+from protocol.transport import Transport
 from sim_bridge.simulator.scenario import ScenarioSettings
 from sim_bridge.target_truth import MovingTarget, TruthPublisher
 
@@ -63,6 +64,17 @@ def release_phase(demo: DemoSettings) -> Phase:
     about the designated point (where its sensors will find the target) and the target moves
     once the formation holds it; on the debug truth it moves from the formation phase on."""
     return Phase.TRACK if demo.sensors else Phase.FORMATION
+
+
+def start_truth(demo: DemoSettings, sim_net: Transport,
+                service: GroundService) -> TruthPublisher:
+    """The simulated target's truth on ``sim_net``, released when ``service`` reaches
+    :func:`release_phase` (close it after the mission)."""
+    truth = TruthPublisher(sim_net, MovingTarget(ScenarioSettings(),
+                                                 np.asarray(demo.target_start))).start()
+    release = release_phase(demo)
+    service.phase_listeners.append(lambda p: truth.release() if p is release else None)
+    return truth
 
 
 def verdict(s: MissionSummary, d_sep: float, tracking_bound_m: float | None = None) -> list[str]:
@@ -111,11 +123,8 @@ def run_demo(demo: DemoSettings, out: Path, overrides: list[str] | None = None,
         mlog = MissionLog(out / "mission.jsonl")
         gcs_net = stack.open_transport(GCS)
         sim_net = stack.sim_transport()
-        truth = TruthPublisher(sim_net, MovingTarget(ScenarioSettings(),
-                                                     np.asarray(demo.target_start))).start()
         service = GroundService(settings, gcs_net, mlog)
-        release = release_phase(demo)
-        service.phase_listeners.append(lambda p: truth.release() if p is release else None)
+        truth = start_truth(demo, sim_net, service)
         cpu0 = time.process_time()
         try:
             service.start()

@@ -25,10 +25,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
 from gcs.demo import DemoSettings, DemoStack, infoswarm_cmd
-from gcs.demo_run import ground_settings, release_phase
+from gcs.demo_run import ground_settings, start_truth
 from gcs.mission import Phase
 from gcs.missionlog import LogKind, MissionLog, read_log
 from gcs.resume import resume_point
@@ -37,8 +35,6 @@ from gcs.summary import MissionSummary, collect, summarize_flight
 from protocol.keys import GCS
 from protocol.transport import Transport, ZenohMode, ZenohSettings
 from sim_bridge.netfault import LinkFault
-from sim_bridge.simulator.scenario import ScenarioSettings
-from sim_bridge.target_truth import MovingTarget, TruthPublisher
 
 GEOFENCE_RADIUS_M = 300.0  # companion.settings.GeofenceSettings defaults
 GEOFENCE_CEILING_M = 120.0
@@ -162,11 +158,8 @@ def run_drill(fault: Fault, inject: Inject, out: Path, *, uavs: int = 4,
             stack.router_endpoint)
         gcs_net = stack.transport_via(gcs_endpoint, GCS, ground_clock)
         sim_net = stack.sim_transport()
-        truth = TruthPublisher(sim_net, MovingTarget(ScenarioSettings(),
-                                                     np.asarray(demo.target_start))).start()
         service = GroundService(settings, gcs_net, mlog)
-        release = release_phase(demo)
-        service.phase_listeners.append(lambda p: truth.release() if p is release else None)
+        truth = start_truth(demo, sim_net, service)
         try:
             service.start()
             loop = _Loop(service)

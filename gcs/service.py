@@ -318,38 +318,35 @@ class GroundService:
 
     def _make_plan(self, uav_ids: tuple[int, ...]) -> None:
         now = self.clock()
-        online = [u for u in self.fleet.online(now) if u.uav_id in uav_ids]
-        est = self.target.estimate(now)
-        if est is None:
-            self._run(self.machine.plan_failed(now, "no target estimate yet"))
-            return
-        try:
-            plan = self._plan_for(online, est, now)
-        except InfoswarmError as exc:
-            self._run(self.machine.plan_failed(now, str(exc)))
-            return
-        self._publish_plan(plan, now)
-        self._run(self.machine.plan_ready(now, tuple(
-            s.uav_id for s in plan.slots if s.uav_id is not None
-        )))
+        planned = self._plan_and_publish(uav_ids, now)
+        if isinstance(planned, str):
+            self._run(self.machine.plan_failed(now, planned))
+        else:
+            self._run(self.machine.plan_ready(now, planned))
 
     def _replan(self, intent: Replan) -> None:
         """The fleet in flight changed: plan for the UAVs left (Alg. 1 capped by their
         sensors, then Alg. 2), assign by minimum travel from where they are, publish."""
         now = self.clock()
-        online = [u for u in self.fleet.online(now) if u.uav_id in intent.uav_ids]
+        planned = self._plan_and_publish(intent.uav_ids, now)
+        if isinstance(planned, str):
+            self._run(self.machine.replan_failed(now, planned))
+        else:
+            self._run(self.machine.replan_ready(now, planned, intent.reason))
+
+    def _plan_and_publish(self, uav_ids: tuple[int, ...], now: float) -> tuple[int, ...] | str:
+        """Plan for those of ``uav_ids`` online and publish: the UAVs given a slot, or why
+        there is no plan."""
+        online = [u for u in self.fleet.online(now) if u.uav_id in uav_ids]
         est = self.target.estimate(now)
+        if est is None:
+            return "no target estimate yet"
         try:
-            if est is None:
-                raise InfoswarmError("no target estimate")
             plan = self._plan_for(online, est, now)
         except InfoswarmError as exc:
-            self._run(self.machine.replan_failed(now, str(exc)))
-            return
+            return str(exc)
         self._publish_plan(plan, now)
-        self._run(self.machine.replan_ready(now, tuple(
-            s.uav_id for s in plan.slots if s.uav_id is not None
-        ), intent.reason))
+        return tuple(s.uav_id for s in plan.slots if s.uav_id is not None)
 
     def _plan_for(self, online: list[OnlineUav], est: TrackEstimate, now: float) -> Plan:
         s = self.settings.plan

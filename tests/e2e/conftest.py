@@ -7,17 +7,15 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from gcs.demo import DemoSettings, DemoStack
-from gcs.demo_run import ground_settings, release_phase
+from gcs.demo_run import ground_settings, start_truth
 from gcs.missionlog import MissionLog
 from gcs.service import GroundService
 from protocol.keys import GCS
 from protocol.transport import Transport
-from sim_bridge.simulator.scenario import ScenarioSettings
-from sim_bridge.target_truth import MovingTarget, TruthPublisher
+from sim_bridge.target_truth import TruthPublisher
 
 
 @dataclass
@@ -57,12 +55,9 @@ def mission(tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[Mission]
         gcs_net = stack.open_transport(GCS)
         sim_net = stack.sim_transport()
         opened += [gcs_net, sim_net]
-        truth = TruthPublisher(sim_net, MovingTarget(ScenarioSettings(),
-                                                     np.asarray(demo.target_start))).start()
         log = MissionLog(tmp_path / "mission.jsonl")
         service = GroundService(settings, gcs_net, log)
-        release = release_phase(demo)
-        service.phase_listeners.append(lambda p: truth.release() if p is release else None)
+        truth = start_truth(demo, sim_net, service)
         service.start()
         try:
             yield Mission(stack, service, truth, log)
