@@ -38,6 +38,7 @@ COLUMNS = [  # header, key in PAPER_TABLE ("" if the paper has none), key in Fli
     ("E_total", "e", "e_total"),  # applied acceleration
     ("E_cmd", "", "e_total_commanded"),
     ("min sep m", "", "min_separation_m"),
+    ("conv s", "", "time_to_converge_s"),  # every UAV within 0.5 m of its slot from then on
 ]
 LAW_TITLE = {"log": "Logarithmic", "quadratic": "Quadratic", "apf": "Classical APF"}
 

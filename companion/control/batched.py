@@ -214,6 +214,26 @@ def _push_vectors(push: Array, n: Array, params: ControlParams) -> Array:
     return s
 
 
+def _handover(d: Array, params: ControlParams) -> Array:
+    """The assembly's weight at each distance from the slot (the smoothstep of ``law``)."""
+    x = np.clip((d - params.asm_inner) / params.asm_band, 0.0, 1.0)
+    out: Array = x * x * (3.0 - 2.0 * x)
+    return out
+
+
+def _assembly(a: Array, s: Array, v: Array, target_v: Array, params: ControlParams) -> Array:
+    """The law's acceleration blended toward the straight approach to the slot (``s`` is
+    each UAV's offset from its slot), as in ``law``."""
+    d = _norms(s)
+    b = _handover(d, params)
+    if not np.count_nonzero(b):
+        return a
+    c = np.minimum(params.asm_speed, params.asm_k_approach * d) / np.maximum(d, 1e-300)
+    a_asm = params.asm_k_velocity * (target_v - c[:, None] * s - v)
+    out: Array = a + b[:, None] * (a_asm - a)
+    return out
+
+
 def control_step_batched(
     p: Array,
     v: Array,
@@ -244,7 +264,10 @@ def control_step_batched(
         u = -params.k1 * (formation.edge_sum @ e) - params.k2 * w
         tracks = formation.orphans if params.orphan_tracks_slot else formation.leader_only
         u -= (params.kp * tracks)[:, None] * (q - target_p)
-    a, _ = _clip_rows(u * params.inv_mass, params.a_max)
+    a = u * params.inv_mass
+    if params.assembly:
+        a = _assembly(a, q - target_p, v, target_v, params)
+    a, _ = _clip_rows(a, params.a_max)
 
     s = _separation(p, v, a, formation, params) if params.separation else None
     if s is not None:

@@ -10,10 +10,18 @@ The law, for UAV ``i`` with fresh formation neighbours ``M_i`` (spec "Flight con
     apf:       u_i = -ka (q_i - p_t) + sum_j kr (1/r - 1/d0) r_ij / r^3 [r < d0] - k2 w_i
 
 The bracketed term is the leader's (and, with ``orphan_tracks_slot``, that of a follower
-with no fresh neighbour). Then, in this order: ``a = u / m``; the separation push (below)
+with no fresh neighbour). Then, in this order: ``a = u / m``; the assembly blend (below);
+the separation push (below)
 with priority over the law within ``a_max``; the velocity setpoint one period ahead,
 ``v + a h`` clamped to ``v_max`` (``h = dt`` for the double integrator, see
 :func:`setpoint_horizon`); the yaw that faces the target.
+
+Assembly: with ``s_i = q_i - p_t`` (the UAV's offset from its slot about the predicted
+target) at distance ``d = |s_i|``, the straight approach is ``a_asm = kv (v_t - s_i
+min(v_asm, ka d) / d - v_i)``, and the law's ``a`` becomes ``a + beta(d) (a_asm - a)`` with
+``beta`` the smoothstep from 0 at ``assembly_inner_m`` to 1 at ``assembly_outer_m``: C1 in
+the state, so the commanded velocity has no step; inside the inner radius the formation
+law is untouched (and its Lyapunov function holds).
 
 Separation keeping: for every other UAV at distance ``r`` closing at ``v_c`` (m/s), the
 zone is ``d_sep + buffer + v_c t_react + v_c^2 / (2 a_max)`` (reaction plus braking
@@ -89,6 +97,15 @@ def setpoint_horizon(dt: float, lag: float) -> float:
     if lag <= 0.0 or dt <= 0.0:
         return dt
     return dt / -math.expm1(-dt / lag)
+
+
+def _handover(d: float, params: ControlParams) -> float:
+    """The assembly's weight at distance ``d`` from the slot: 0 inside the inner radius, 1
+    beyond the outer, the smoothstep ``x^2 (3 - 2 x)`` across the band (C1)."""
+    x = (d - params.asm_inner) / params.asm_band
+    if x <= 0.0:
+        return 0.0
+    return 1.0 if x >= 1.0 else x * x * (3.0 - 2.0 * x)
 
 
 def _hold(own: UavKinematics) -> Setpoint:
@@ -167,6 +184,8 @@ def control_step(
     base, react, two_a = params.zone_base, params.reaction_s, 2.0 * params.a_brake
     inside: list[tuple[float, float, float, float]] = []  # (n, depth) of zones we are in
     neighbours = geometry.neighbours
+    assembly = params.assembly
+    tpx, tpy, tpz = t.position
     for nb in others:
         j = nb.slot
         if j == i:
@@ -238,6 +257,17 @@ def control_step(
             uz -= kp * (qz - t.position[2])
     im = params.inv_mass
     ax, ay, az = ux * im, uy * im, uz * im
+    if assembly:  # far from the slot: blend toward the straight approach
+        sx, sy, sz = qx - tpx, qy - tpy, qz - tpz
+        d = math.sqrt(sx * sx + sy * sy + sz * sz)
+        b = _handover(d, params)
+        if b > 0.0:
+            c = min(params.asm_speed, params.asm_k_approach * d) / d
+            kv = params.asm_k_velocity
+            tv = t.velocity
+            ax += b * (kv * (tv[0] - c * sx - v[0]) - ax)
+            ay += b * (kv * (tv[1] - c * sy - v[1]) - ay)
+            az += b * (kv * (tv[2] - c * sz - v[2]) - az)
     a_max = params.a_max
     an = math.sqrt(ax * ax + ay * ay + az * az)
     if an > a_max:

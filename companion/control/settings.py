@@ -12,9 +12,9 @@ which the control loop reads.
 from __future__ import annotations
 
 from enum import StrEnum
-from typing import Any
+from typing import Any, Self
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 
 class Law(StrEnum):
@@ -99,6 +99,51 @@ class ControlSettings(BaseModel):
         description="a follower with no fresh neighbour flies to its own slot (architecture)",
     )
 
+    # Assembly (issue 11; chosen, see docs/control.md "Assembly"): far from its slot a UAV
+    # flies straight to it and hands over to the formation law over a radius band.
+    assembly: bool = Field(
+        default=True, description="far from its slot, fly straight to it (then hand over)"
+    )
+    assembly_inner_m: float = Field(
+        default=1.0,
+        gt=0,
+        le=100,
+        description="within this of its slot the formation law alone flies the UAV, m",
+    )
+    assembly_outer_m: float = Field(
+        default=4.0,
+        gt=0,
+        le=500,
+        description="beyond this from its slot the straight approach alone flies it, m",
+    )
+    assembly_speed_mps: float = Field(
+        default=5.0,
+        gt=0,
+        le=50,
+        description="approach speed relative to the target, m/s (capped by the speed limit)",
+    )
+    assembly_approach_gain: float = Field(
+        default=1.0,
+        gt=0,
+        le=20,
+        description="approach speed per metre from the slot, s^-1 (slows the approach near it)",
+    )
+    assembly_velocity_gain: float = Field(
+        default=2.0,
+        gt=0,
+        le=50,
+        description="gain of the approach's velocity tracking, s^-1",
+    )
+
+    @model_validator(mode="after")
+    def _band(self) -> Self:
+        if self.assembly_outer_m <= self.assembly_inner_m:
+            raise ValueError(
+                f"assembly_outer_m ({self.assembly_outer_m}) must exceed assembly_inner_m "
+                f"({self.assembly_inner_m}): the hand-over is a band, not a step"
+            )
+        return self
+
     @property
     def period_s(self) -> float:
         return 1.0 / self.rate_hz
@@ -107,12 +152,13 @@ class ControlSettings(BaseModel):
 PRESETS: dict[str, dict[str, Any]] = {
     "default": {},
     # The paper's law as printed: l = 1 m, damping of the absolute velocity, no limits and
-    # no separation keeping (spec "Flight control").
+    # no separation keeping (spec "Flight control"), and no assembly phase.
     "paper": {
         "length_scale_m": 1.0,
         "damping": Damping.ABSOLUTE.value,
         "limits": False,
         "separation": False,
+        "assembly": False,
     },
 }
 

@@ -117,6 +117,12 @@ class ControlParams:
     lag: float  # s, the vehicle's velocity time constant (0: double integrator)
     dt_max: float
     orphan_tracks_slot: bool
+    assembly: bool
+    asm_inner: float  # m: within it, the formation law alone
+    asm_band: float  # m: outer - inner, the hand-over band's width
+    asm_speed: float  # m/s, approach speed cap relative to the target
+    asm_k_approach: float  # s^-1
+    asm_k_velocity: float  # s^-1
 
     @classmethod
     def from_settings(cls, s: ControlSettings) -> ControlParams:
@@ -143,4 +149,10 @@ class ControlParams:
             lag=s.vehicle_lag_s,
             dt_max=s.dt_max_s,
             orphan_tracks_slot=s.orphan_tracks_slot,
+            assembly=s.assembly,
+            asm_inner=s.assembly_inner_m,
+            asm_band=s.assembly_outer_m - s.assembly_inner_m,
+            asm_speed=s.assembly_speed_mps,
+            asm_k_approach=s.assembly_approach_gain,
+            asm_k_velocity=s.assembly_velocity_gain,
         )

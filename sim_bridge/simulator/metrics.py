@@ -5,8 +5,9 @@
 - mean final position error ``|p_i(T) - p_i*(T)|`` over UAVs, m;
 - ``E_total = sum_i int |u_i|^2 dt`` of the acceleration the vehicle got (m = 1 kg), and
   the same of the commanded one, m^2/s^3;
-- and, beyond the table: the closest approach of any pair, m, and the largest formation
-  error ``|e_ij|`` at the end, m.
+- and, beyond the table: the time to converge (from the start to the first time after
+  which every UAV stays within ``CONVERGED_M`` of its slot; inf if never), s; the closest
+  approach of any pair, m; and the largest formation error ``|e_ij|`` at the end, m.
 """
 
 from __future__ import annotations
@@ -28,9 +29,26 @@ class FlightMetrics:
     e_total_commanded: float
     min_separation_m: float
     final_formation_error_max_m: float
+    time_to_converge_s: float
 
     def as_dict(self) -> dict[str, float]:
         return asdict(self)
+
+
+CONVERGED_M = 0.5
+"""Within this of its slot a UAV has converged (the demo's criterion, gcs/summary.py)."""
+
+
+def time_to_converge(r: SimResult, within_m: float = CONVERGED_M) -> float:
+    """From the start to the first time after which every UAV stays within ``within_m``
+    of its slot, s; inf if the run ends before."""
+    worst = np.linalg.norm(position_errors(r), axis=2).max(axis=1)
+    late = np.nonzero(worst >= within_m)[0]
+    if late.size == 0:
+        return 0.0
+    if late[-1] + 1 >= r.t.size:
+        return float("inf")
+    return float(r.t[late[-1] + 1] - r.t[0])
 
 
 def min_separation(p: Array) -> float:
@@ -62,4 +80,5 @@ def flight_metrics(r: SimResult) -> FlightMetrics:
         e_total_commanded=float(np.sum(r.u_command**2) * r.dt),
         min_separation_m=min_separation(r.p),
         final_formation_error_max_m=max(e, default=0.0),
+        time_to_converge_s=time_to_converge(r),
     )

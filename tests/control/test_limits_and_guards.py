@@ -155,7 +155,10 @@ def test_orphan_follower_flies_to_its_own_slot(fixture_plan: Plan) -> None:
     own = UavKinematics((float(x) + 4.0, float(y), float(z)), (0.5, 0.3, 0.0))
     sp = control_step(own, [], geo, TARGET, 0.02, PARAMS)
     assert sp.accel[0] < -1.0  # pulled back toward the slot
-    off = ControlParams.from_settings(preset("default", orphan_tracks_slot=False))
+    # 4 m out is in the assembly's hand-over band: without it, the orphan rule alone acts
+    off = ControlParams.from_settings(
+        preset("default", orphan_tracks_slot=False, assembly=False)
+    )
     assert control_step(own, [], geo, TARGET, 0.02, off).accel == (0.0, 0.0, 0.0)
 
 

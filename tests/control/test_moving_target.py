@@ -47,7 +47,9 @@ def _equilibrium(plan: Plan, k1: float, k2: float, kp: float, l: float, vt: np.n
 
 
 def test_absolute_damping_lags_by_the_force_balance(alg2_plan: Plan) -> None:
-    s = preset("default", damping="absolute", limits=False, separation=False)
+    # the lags reach past the assembly's inner radius (1 m): the law's own balance is
+    # what this pins, so without the assembly
+    s = preset("default", damping="absolute", limits=False, separation=False, assembly=False)
     r = simulate(alg2_plan, s, STRAIGHT)
     vt = np.array(STRAIGHT.target_velocity_mps)
     lag = position_errors(r)[-1]
