@@ -71,7 +71,6 @@ from protocol.messages import (
     UavStatus,
 )
 from protocol.messages import GeodeticOrigin as WireOrigin
-from protocol.receive import Received
 
 log = logging.getLogger(__name__)
 
@@ -130,7 +129,7 @@ class Companion:
         self._plan_version = 0
         self._geometry: SlotGeometry | None = None
         self._target: TargetEstimate | None = None
-        self._neighbours: Mapping[int, Received[UavState]] = {}
+        self._neighbours: Mapping[int, UavState] = {}
         self._mode = FlightMode.UNKNOWN  # the autopilot's, as of this tick
         self._want: FlightMode | None = None
         self._want_reason = ""
@@ -236,6 +235,7 @@ class Companion:
                 if self.lifecycle.phase is Phase.IN_FORMATION:  # every position just jumped
                     self._request(FlightMode.HOLD, "mission origin changed in flight")
         self._plan = plan
+        self.wire.follow_plan(plan)
         self._geometry = slot_geometry(plan, self.settings.uav_id)
         log.info("plan %s adopted: slot %s", plan.plan_id,
                  None if self._geometry is None else self._geometry.slot)
@@ -624,7 +624,7 @@ class Companion:
             return zero, own.yaw
         target = predict_target(self._target, wall)
         others = planned_uavs(self._plan, self.settings.uav_id)
-        stamped = {uav: (rec.body.stamp, rec.body) for uav, rec in self._neighbours.items()}
+        stamped = {uav: (state.stamp, state) for uav, state in self._neighbours.items()}
         fresh, missing = fresh_neighbours(
             wall, stamped, others.keys(), self.settings.failsafe.neighbour_stale_s
         )
@@ -672,6 +672,7 @@ class Companion:
         counters["mavlink_messages"] = tel.messages
         counters["mavlink_bad_data"] = tel.bad_data
         counters.update(self.wire.dropped())
+        counters.update(self.wire.intake())
         if self.latency_s:
             p50, p99 = np.percentile(np.fromiter(self.latency_s, float), [50, 99])
             counters["latency_p50_us"] = max(0, round(p50 * 1e6))

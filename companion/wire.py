@@ -5,11 +5,12 @@ so a malformed, stale, replayed or foreign message never reaches the daemon):
 
 - ``<p>/plan`` (and the plan queryable, asked once at start): the newest plan;
 - ``<p>/target``: the newest target estimate (:class:`NewestOf`);
-- ``<p>/uav/*/state``: the newest state of every other UAV
-  (:meth:`MissionWire.neighbour_states`);
-  these two streams (20 estimates a second, 50 states of each neighbour) wait in rings
-  inside Zenoh until the control loop takes them in and judges them, on each tick: no
-  Python thread is woken per message on Zenoh's side;
+- ``<p>/uav/<j>/state`` of each graph neighbour ``j`` in the plan, and the ground service's
+  swarm picture ``<p>/swarm`` for the others (:mod:`companion.neighbours`,
+  :meth:`MissionWire.neighbour_states`);
+  these streams (20 estimates a second, 50 states of each graph neighbour, 10 pictures)
+  wait in rings inside Zenoh until the control loop takes them in and judges them, on each
+  tick: no Python thread is woken per message on Zenoh's side;
 - ``<p>/cmd/<uav>`` and ``<p>/cmd/all``: every command, in order (a bounded queue);
 - the ground service's liveliness token ``<p>/alive/gcs``.
 
@@ -23,11 +24,12 @@ from __future__ import annotations
 import logging
 import threading
 from collections.abc import Mapping
-from types import MappingProxyType
 from typing import Any, Generic, TypeVar
 
 from pydantic import BaseModel
 
+from companion.neighbours import NeighbourFeed
+from infoswarm.domain.plan import Plan
 from infoswarm.errors import ProtocolError
 from protocol.channels import BoundedQueue, LatestValue
 from protocol.keys import KeyKind, uav_sender
@@ -41,10 +43,6 @@ B = TypeVar("B", bound=BaseModel)
 
 COMMAND_QUEUE = 64
 """Commands waiting for the control loop; more than this in 20 ms is a flood."""
-STATE_RING = 1024
-"""Neighbour states Zenoh keeps between two drains by the control loop: 64 UAVs at 50 Hz
-for 320 ms, i.e. a loop that stalls that long loses only the oldest states (which the
-newer ones replace anyway)."""
 TARGET_RING = 256
 """Target estimates Zenoh keeps between two drains (13 s of a 20 Hz estimator): garbage
 pushes a genuine estimate out unjudged only when more than this arrives in one tick."""
@@ -75,19 +73,15 @@ class MissionWire:
         self.uav_id = uav_id
         keys = transport.keys
         self.plan: LatestValue[Received[PlanMessage]] = LatestValue()
-        self._states: dict[int, Received[UavState]] = {}
         self.commands: BoundedQueue[Received[Command]] = BoundedQueue(COMMAND_QUEUE)
         self._ground_alive = threading.Event()
-        own_state = self._own_state = keys.state(uav_id)
-        self._state_sub = transport.subscribe_drained(
-            keys.all_states, UavState, capacity=STATE_RING, remote_only=True
-        )
+        own_state = keys.state(uav_id)
+        self.neighbours = NeighbourFeed(transport, uav_id)
         target = transport.subscribe_drained(keys.target, TargetEstimate, capacity=TARGET_RING)
         self.target = NewestOf(target)
         self._subs: dict[str, Subscription[Any] | DrainedSubscription[Any]] = {
             "plan": transport.subscribe(keys.plan, PlanMessage, self.plan.put),
             "target": target,
-            "state": self._state_sub,
             "cmd": transport.subscribe(keys.command(uav_id), Command, self.commands.put),
             "cmd_all": transport.subscribe(keys.command_all, Command, self.commands.put),
         }
@@ -115,16 +109,19 @@ class MissionWire:
     def ground_alive(self) -> bool:
         return self._ground_alive.is_set()
 
-    def neighbour_states(self) -> Mapping[int, Received[UavState]]:
+    def follow_plan(self, plan: Plan) -> None:
+        """Hear the graph neighbours of ``plan`` directly (the control loop, on adoption)."""
+        self.neighbours.follow(plan)
+
+    def neighbour_states(self) -> Mapping[int, UavState]:
         """The newest state heard from every other UAV (by id), after taking in what
         arrived since the last call (each through the receive rules). One thread calls
         this: the control loop."""
-        own = self._own_state
-        states = self._states
-        for msg in self._state_sub.drain():
-            if msg.key != own:  # the own key from another session: a UAV with our id
-                states[msg.body.uav_id] = msg
-        return MappingProxyType(states)
+        return self.neighbours.states()
+
+    def intake(self) -> dict[str, int]:
+        """Messages the neighbour feed took in so far (``intake.states``, ``.pictures``)."""
+        return {f"intake.{k}": n for k, n in self.neighbours.intake.items()}
 
     def fetch_plan(self, timeout_s: float) -> bool:
         """Ask the plan queryable once; True if a plan is known now."""
@@ -149,6 +146,8 @@ class MissionWire:
             for cause, n in sub.rules.dropped.items():
                 if n:
                     out[f"dropped.{name}.{cause.value}"] = n
+        for name, n in self.neighbours.dropped().items():
+            out[f"dropped.{name}"] = n
         return out
 
     # ---- what the daemon says -----------------------------------------------------------
@@ -169,3 +168,4 @@ class MissionWire:
         for entity in (self._token, self._watch, self._state_pub, self._status_pub,
                        self._ack_pub, *self._subs.values()):
             entity.close()
+        self.neighbours.close()

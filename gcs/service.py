@@ -35,6 +35,7 @@ from gcs.mission import (
     SendCommand,
 )
 from gcs.missionlog import LogKind, MissionLog
+from gcs.picture import SwarmPicturePublisher
 from gcs.planning import PlanningResult, PlanSettings, plan_formation
 from gcs.settings import GroundSettings, TargetSource
 from gcs.tracker import ConstantVelocityKF, ExternalTrack
@@ -180,6 +181,7 @@ class GroundService:
         self._cmd_all = t.publisher(keys.command_all, Command, Qos.CONTROL)
         self._cmd_pubs: dict[int, Publisher[Command]] = {}
         self.plan_server = t.serve_plan()
+        self.picture = SwarmPicturePublisher(t, self.settings.swarm_hz)
         subs: list[Subscription[Any] | AliveWatch] = [
             t.subscribe(keys.all_states, UavState, self._on_state),
             t.subscribe(keys.all_statuses, UavStatus, self._on_status),
@@ -190,7 +192,7 @@ class GroundService:
             t.watch_alive(keys.all_alive_uavs, self._on_alive),
         ]
         t.declare_alive(keys.alive_gcs)
-        self._closers += [s.close for s in subs] + [self.plan_server.close]
+        self._closers += [s.close for s in subs] + [self.plan_server.close, self.picture.close]
 
     def close(self) -> None:
         for close in reversed(self._closers):
@@ -202,6 +204,7 @@ class GroundService:
 
     def _on_state(self, msg: Received[UavState]) -> None:
         self.fleet.on_state(msg.body, msg.received_at)
+        self.picture.note(msg.body, msg.received_at)
         self.log.write(msg.received_at, LogKind.STATE, msg.body)
 
     def _on_status(self, msg: Received[UavStatus]) -> None:
@@ -252,6 +255,7 @@ class GroundService:
             self._target_pub.put(msg)
             self.log.write(now, LogKind.TARGET, msg)
             self._last_target_pub = now
+        self.picture.publish_due(now)
         for op in self._operator.drain():
             word = OPERATOR_WORDS.get(op.body.kind)
             if word is None or op.body.command_id in self._operator_seen:

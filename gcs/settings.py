@@ -70,6 +70,11 @@ class GroundSettings(_Settings):
     tracker: TrackerSettings = TrackerSettings()
     target: TargetSettings = TargetSettings()
     loop_hz: float = Field(default=10.0, gt=0.0, le=100.0, description="mission loop rate")
+    swarm_hz: float = Field(
+        default=10.0, gt=0.0, le=50.0,
+        description="rate of the swarm picture (every UAV's newest state, for the companions' "
+        "separation keeping; published from the mission loop, so at most loop_hz)",
+    )
     ack_timeout_s: float = Field(
         default=5.0, gt=0.0, le=60.0, description="a command unacknowledged this long is "
         "reported (a companion's mode change may take 3 x 0.5 s of MAVLink retries)"

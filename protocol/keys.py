@@ -56,6 +56,7 @@ class KeyKind(StrEnum):
     ALIVE_UAV = "alive_uav"
     SIM_TRUTH = "sim_truth"
     TRACK = "track"
+    SWARM = "swarm"
 
 
 def check_name(name: str, what: str = "mission name") -> str:
@@ -160,6 +161,11 @@ class MissionKeys:
     def track(self) -> str:
         return f"{self.prefix}/track"
 
+    @property
+    def swarm(self) -> str:
+        """The ground service's low-rate picture of every UAV's state (separation keeping)."""
+        return f"{self.prefix}/swarm"
+
     # ---- wildcards (for subscribers) ---------------------------------------------------
 
     @property
@@ -214,6 +220,8 @@ class MissionKeys:
                 return ParsedKey(KeyKind.SIM_TRUTH)
             case ["track"]:
                 return ParsedKey(KeyKind.TRACK)
+            case ["swarm"]:
+                return ParsedKey(KeyKind.SWARM)
         raise InvalidKeyError(f"key {key!r} is not a key of mission {self.mission!r}")
 
 
@@ -226,7 +234,7 @@ def sender_allowed(key: ParsedKey, sender: str) -> bool:
     match key.kind:
         case KeyKind.COMMAND | KeyKind.COMMAND_ALL:
             return sender in (GCS, OPERATOR)
-        case KeyKind.PLAN | KeyKind.TARGET | KeyKind.ALIVE_GCS:
+        case KeyKind.PLAN | KeyKind.TARGET | KeyKind.ALIVE_GCS | KeyKind.SWARM:
             return sender == GCS
         case KeyKind.SIM_TRUTH:
             return sender == SIM

@@ -225,7 +225,19 @@ class Ack(_Message):
         return self
 
 
-Body = PlanMessage | TargetEstimate | UavState | UavStatus | Command | Ack
+class SwarmPicture(_Message):
+    """The newest state of every UAV the ground service hears, at a low rate (``swarm``).
+
+    What a companion keeps its separation from when a UAV is not its graph neighbour (those
+    it hears directly at the control rate): one message per period instead of every UAV's
+    50 Hz states. Each state keeps its own stamp, so its freshness is judged as a direct
+    one's; the ground service vouches for the states, having taken each in through its
+    own receive rules."""
+
+    states: tuple[UavState, ...] = Field(max_length=MAX_UAV_ID + 1)
+
+
+Body = PlanMessage | TargetEstimate | UavState | UavStatus | Command | Ack | SwarmPicture
 
 BODY_OF_KIND: dict[KeyKind, type[BaseModel]] = {
     KeyKind.PLAN: PlanMessage,
@@ -237,5 +249,6 @@ BODY_OF_KIND: dict[KeyKind, type[BaseModel]] = {
     KeyKind.STATUS: UavStatus,
     KeyKind.SIM_TRUTH: TargetEstimate,
     KeyKind.TRACK: TargetEstimate,
+    KeyKind.SWARM: SwarmPicture,
 }
 """The body type published on each kind of key (liveliness keys carry no message)."""

@@ -1,0 +1,123 @@
+"""The other UAVs' states a companion flies on, at what the control law needs of each.
+
+The law sums over the UAV's **graph neighbours** (the plan's communication graph, the
+paper's N_i) and keeps its separation from **every** UAV. So (issue 11, traffic that grows
+as N k instead of N^2):
+
+- the graph neighbours' states at the control rate: one drained subscription per
+  neighbour's own key ``<p>/uav/<j>/state``, declared from the plan and re-declared when
+  the plan changes (:meth:`NeighbourFeed.follow`); before a plan, none;
+- every other UAV from the ground service's swarm picture ``<p>/swarm`` (10 Hz,
+  :mod:`gcs.picture`): one message per period whatever the swarm's size, each state with
+  its own stamp.
+
+:meth:`NeighbourFeed.states` merges the two, keeping per UAV the state with the newest
+stamp; the daemon judges freshness exactly as before (``neighbour_stale_s``), so the
+failsafes are unchanged: a graph neighbour whose direct states stop goes stale (its state in
+the picture is at most as new, and goes stale as well when the UAV is silent), and a
+follower with no fresh neighbour flies to its slot. The price: without the ground service
+the UAVs outside the graph are not heard, which is the ground-lost failsafe's case (keep
+station, then hold) anyway.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import Counter
+from collections.abc import Mapping
+from types import MappingProxyType
+
+from infoswarm.domain.plan import Plan
+from protocol.messages import SwarmPicture, UavState
+from protocol.transport import DrainedSubscription, Transport
+
+log = logging.getLogger(__name__)
+
+DIRECT_RING = 64
+"""States of one neighbour Zenoh keeps between two drains: 1.3 s at 50 Hz."""
+PICTURE_RING = 16
+"""Swarm pictures kept between two drains (1.6 s at 10 Hz); only the newest matters."""
+
+
+class NeighbourFeed:
+    """Direct subscriptions to the graph neighbours' states, and the swarm picture. One
+    thread (the control loop) calls :meth:`follow`, :meth:`states` and :meth:`close`."""
+
+    def __init__(self, transport: Transport, uav_id: int) -> None:
+        self._transport = transport
+        self._uav_id = uav_id
+        self._picture = transport.subscribe_drained(
+            transport.keys.swarm, SwarmPicture, capacity=PICTURE_RING
+        )
+        self._direct: dict[int, DrainedSubscription[UavState]] = {}
+        self._states: dict[int, UavState] = {}
+        self._closed_drops: Counter[str] = Counter()
+        self.intake: Counter[str] = Counter()  # messages taken in: states, pictures
+
+    @property
+    def direct(self) -> frozenset[int]:
+        """The UAVs whose states come directly (the graph neighbours of the plan)."""
+        return frozenset(self._direct)
+
+    def follow(self, plan: Plan | None) -> None:
+        """Subscribe to the graph neighbours of this UAV in ``plan`` (none without a plan
+        or a slot), undeclaring those no longer neighbours."""
+        wanted: set[int] = set()
+        slot = None if plan is None else plan.slot_of_uav(self._uav_id)
+        if plan is not None and slot is not None:
+            for j in plan.neighbours(slot.index):
+                uav = plan.slots[j].uav_id
+                if uav is not None and uav != self._uav_id:
+                    wanted.add(uav)
+        for uav in set(self._direct) - wanted:
+            sub = self._direct.pop(uav)
+            for cause, n in sub.rules.dropped.items():
+                self._closed_drops[cause.value] += n
+            sub.close()
+        keys = self._transport.keys
+        for uav in sorted(wanted - set(self._direct)):
+            self._direct[uav] = self._transport.subscribe_drained(
+                keys.state(uav), UavState, capacity=DIRECT_RING
+            )
+        log.debug("neighbour states directly from %s", sorted(self._direct))
+
+    def states(self) -> Mapping[int, UavState]:
+        """The newest state of every other UAV heard (directly or in the picture), after
+        taking in what arrived since the last call."""
+        states, own = self._states, self._uav_id
+        taken = 0
+        for sub in self._direct.values():
+            for msg in sub.drain():
+                taken += 1
+                s = msg.body
+                old = states.get(s.uav_id)
+                if old is None or s.stamp >= old.stamp:
+                    states[s.uav_id] = s
+        pictures = self._picture.drain()
+        if pictures:
+            self.intake["pictures"] += len(pictures)
+            for s in pictures[-1].body.states:  # the newest picture holds the newest states
+                if s.uav_id == own:
+                    continue
+                old = states.get(s.uav_id)
+                if old is None or s.stamp > old.stamp:
+                    states[s.uav_id] = s
+        if taken:
+            self.intake["states"] += taken
+        return MappingProxyType(states)
+
+    def dropped(self) -> dict[str, int]:
+        """Refused by the receive rules, per cause (``state.<cause>``, ``swarm.<cause>``)."""
+        out: Counter[str] = Counter({f"state.{c}": n for c, n in self._closed_drops.items()})
+        for sub in self._direct.values():
+            for cause, n in sub.rules.dropped.items():
+                out[f"state.{cause.value}"] += n
+        for cause, n in self._picture.rules.dropped.items():
+            out[f"swarm.{cause.value}"] += n
+        return {k: n for k, n in out.items() if n}
+
+    def close(self) -> None:
+        for sub in self._direct.values():
+            sub.close()
+        self._direct.clear()
+        self._picture.close()

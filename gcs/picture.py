@@ -1,0 +1,60 @@
+"""The swarm picture: every UAV's newest state, published by the ground service at a low
+rate on ``<p>/swarm``, so that a companion hears the UAVs outside its graph without
+taking in their 50 Hz states (issue 11: the traffic grows as N k, not N^2).
+
+A companion needs its graph neighbours' states at the control rate (it subscribes to those
+keys directly, :mod:`companion.neighbours`) and the others' only for separation keeping,
+which a state 100 ms old predicted at its velocity serves (the error is ``a t^2 / 2``, 1.5 cm
+at 3 m/s^2). The ground service hears every state anyway; one picture per period is one
+message per companion per period whatever the swarm's size.
+"""
+
+from __future__ import annotations
+
+import math
+
+from protocol.messages import SwarmPicture, UavState
+from protocol.transport import Publisher, Qos, Transport
+
+PICTURE_MAX_AGE_S = 2.0
+"""A UAV last heard longer ago than this is left out of the picture (a companion would
+find its state stale anyway: neighbour_stale_s is 0.5 s)."""
+
+
+class SwarmPicturePublisher:
+    """Keeps the newest state per UAV (:meth:`note`, from the state subscription's thread)
+    and publishes them together at most every ``1 / rate_hz`` (:meth:`publish_due`, from
+    the service's loop)."""
+
+    def __init__(self, transport: Transport, rate_hz: float) -> None:
+        if not rate_hz > 0.0:
+            raise ValueError(f"swarm picture rate {rate_hz} Hz must be positive")
+        self._period = 1.0 / rate_hz
+        self._pub: Publisher[SwarmPicture] = transport.publisher(
+            transport.keys.swarm, SwarmPicture, Qos.STREAM
+        )
+        self._newest: dict[int, tuple[float, UavState]] = {}  # uav -> (received at, state)
+        self._last = -math.inf
+        self.published = 0
+
+    def note(self, state: UavState, received_at: float) -> None:
+        """The newest state of its UAV (a dict store: safe from another thread)."""
+        self._newest[state.uav_id] = (received_at, state)
+
+    def publish_due(self, now: float) -> bool:
+        """Publish the picture if a period has passed since the last; True if it did."""
+        if now - self._last < self._period * 0.95:  # a loop a little early still counts
+            return False
+        self._last = now
+        states = tuple(
+            s for at, s in sorted(self._newest.copy().values(), key=lambda x: x[1].uav_id)
+            if now - at <= PICTURE_MAX_AGE_S
+        )
+        if not states:
+            return False
+        self._pub.put(SwarmPicture(states=states))
+        self.published += 1
+        return True
+
+    def close(self) -> None:
+        self._pub.close()

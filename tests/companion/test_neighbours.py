@@ -1,0 +1,102 @@
+"""The neighbour feed on real Zenoh sessions: graph neighbours heard directly, the others
+from the ground's swarm picture, subscriptions following the plan."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+
+import pytest
+
+from companion.neighbours import NeighbourFeed
+from companion.testing import make_plan
+from gcs.picture import SwarmPicturePublisher
+from protocol.keys import GCS, MissionKeys, uav_sender
+from protocol.messages import UavState
+from protocol.testing import LoopbackNet, wait_for
+from protocol.transport import Qos, ZenohMode
+
+KEYS = MissionKeys("nbr")
+
+
+@pytest.fixture
+def net() -> Iterator[LoopbackNet]:
+    n = LoopbackNet(KEYS)
+    try:
+        yield n
+    finally:
+        n.close_all()
+
+
+def _state(uav: int, x: float, stamp: float | None = None) -> UavState:
+    return UavState(uav_id=uav, position=(x, 0.0, 5.0), velocity=(0.0, 0.0, 0.0), yaw=0.0,
+                    stamp=time.time() if stamp is None else stamp)
+
+
+def test_graph_neighbours_directly_the_others_from_the_picture(net: LoopbackNet) -> None:
+    net.listener(None, ZenohMode.ROUTER)
+    ground = net.connector(GCS, ZenohMode.CLIENT)
+    uavs = {u: net.connector(uav_sender(u), ZenohMode.CLIENT) for u in (1, 3, 4)}
+    pubs = {u: t.publisher(KEYS.state(u), UavState, Qos.STREAM) for u, t in uavs.items()}
+    # a chain 1 - 2 - 3 - 4: UAV 2's graph neighbours are 1 and 3
+    chain = make_plan([(0.0, 0.0, 0.0), (3.0, 0.0, 0.0), (6.0, 0.0, 0.0), (9.0, 0.0, 0.0)],
+                      [1, 2, 3, 4], complete=False)
+    me = net.connector(uav_sender(2), ZenohMode.CLIENT)
+    feed = NeighbourFeed(me, 2)
+    try:
+        feed.follow(chain)
+        assert feed.direct == {1, 3}
+        assert pubs[1].wait_matched(5.0) and pubs[3].wait_matched(5.0)
+
+        def heard(uavs_wanted: set[int]) -> bool:
+            return uavs_wanted <= set(feed.states())
+
+        def publish_all() -> None:
+            for u in (1, 3, 4):
+                pubs[u].put(_state(u, float(u)))
+
+        wait_for(lambda: heard({1, 3}), 5.0, every=publish_all)
+        time.sleep(0.3)  # what was still on its way lands before the count starts
+        feed.states()
+        before = dict(feed.intake)
+        for _ in range(20):
+            publish_all()
+            time.sleep(0.005)
+        wait_for(lambda: feed.states() and feed.intake["states"] >= before["states"] + 40, 5.0)
+        time.sleep(0.1)
+        feed.states()
+        assert 4 not in feed.states()  # not a neighbour, and no picture yet
+        assert feed.intake["states"] - before["states"] == 40  # 1's and 3's, never 4's
+
+        # the ground's picture brings UAV 4 (and its own state is never taken from it)
+        picture = SwarmPicturePublisher(ground, rate_hz=10.0)
+        for u in (1, 2, 3, 4):
+            picture.note(_state(u, 10.0 * u), time.time())
+        wait_for(lambda: 4 in feed.states(), 5.0, every=lambda: picture.publish_due(time.time()))
+        assert feed.states()[4].position[0] == 40.0
+        assert feed.intake["pictures"] >= 1
+
+        # a newer direct state wins over an older one in the picture, and vice versa
+        old = time.time() - 1.0
+        picture.note(_state(1, 99.0, stamp=old), time.time())
+        pubs[1].put(_state(1, 7.0))
+        wait_for(lambda: feed.states()[1].position[0] == 7.0, 5.0)
+        picture._last = float("-inf")
+        picture.publish_due(time.time())
+        time.sleep(0.2)
+        assert feed.states()[1].position[0] == 7.0
+
+        # the plan changes: 4 becomes a neighbour, 1 is not any more
+        ring = make_plan([(0.0, 0.0, 0.0), (3.0, 0.0, 0.0), (6.0, 0.0, 0.0), (9.0, 0.0, 0.0)],
+                         [1, 4, 2, 3], complete=False)  # chain 1 - 4 - 2 - 3
+        feed.follow(ring)
+        assert feed.direct == {3, 4}
+        n0 = feed.intake["states"]
+        wait_for(lambda: feed.states()[4].position[0] == 4.0, 5.0,
+                 every=lambda: pubs[4].put(_state(4, 4.0)))
+        assert feed.intake["states"] > n0
+        feed.follow(None)
+        assert feed.direct == frozenset()
+        picture.close()
+    finally:
+        feed.close()
