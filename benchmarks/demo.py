@@ -7,7 +7,10 @@ For each size N it runs ``infoswarm demo`` with N mock vehicles and N companions
 in the plan: the greedy's stopping threshold is lowered so that all N fly) and prints the
 mission's wall time, the ground service's CPU, the companions' mean CPU, and the loop
 timing seen from the ground (intervals between each UAV's state messages, from the
-formation phase on: median, p99, and the share over 1.5 control periods).
+formation phase on: median, p99, and the share over 1.5 control periods), and the
+messages a companion takes in per second from the other UAVs (its graph neighbours'
+states and the swarm picture: the ``intake.*`` counters of its status, from the
+formation phase on, mean over the companions).
 """
 
 from __future__ import annotations
@@ -26,6 +29,25 @@ from rich.console import Console
 
 from gcs.demo import DemoSettings
 from gcs.demo_run import run_demo
+from gcs.missionlog import LogKind, read_log
+
+
+def intake_per_s(log: Path, since: float | None) -> float:
+    """Mean over the UAVs of (states + pictures taken in) per second, between the first
+    status at or after ``since`` and the last."""
+    first: dict[int, tuple[float, int]] = {}
+    last: dict[int, tuple[float, int]] = {}
+    for rec in read_log(log):
+        if rec.kind is not LogKind.STATUS or (since is not None and rec.t < since):
+            continue
+        c = rec.body.get("counters", {})
+        n = int(c.get("intake.states", 0)) + int(c.get("intake.pictures", 0))
+        uav = int(rec.body["uav_id"])
+        first.setdefault(uav, (rec.t, n))
+        last[uav] = (rec.t, n)
+    rates = [(last[u][1] - first[u][1]) / (last[u][0] - first[u][0])
+             for u in first if last[u][0] - first[u][0] > 1.0]
+    return sum(rates) / len(rates) if rates else float("nan")
 
 
 def main() -> None:
@@ -33,24 +55,31 @@ def main() -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[6, 12, 24, 48])
     ap.add_argument("--duration", type=float, default=20.0, help="tracking seconds")
     ap.add_argument("--formation-timeout", type=float, default=90.0)
+    ap.add_argument("--per-process", type=int, default=None,
+                    help="companions per process (default: the demo's choice by size)")
     args = ap.parse_args()
     quiet = Console(file=open("/dev/null", "w"), width=120)  # noqa: SIM115
     print(f"{'N':>3} {'ok':>3} {'mission s':>9} {'conv s':>7} {'gcs cpu %':>9} "
           f"{'companion cpu %':>15} {'mock cpu %':>10} {'p50 ms':>7} {'p99 ms':>7} "
-          f"{'late %':>7}  reasons")
+          f"{'late %':>7} {'intake/s':>8} {'procs':>5}  reasons")
     for n in args.sizes:
         with tempfile.TemporaryDirectory() as tmp:
-            demo = DemoSettings(uavs=n, duration_s=args.duration)
-            r = run_demo(demo, Path(tmp) / "demo", live=False, console=quiet, overrides=[
+            demo = DemoSettings(uavs=n, duration_s=args.duration,
+                                companions_per_process=args.per_process)
+            out = Path(tmp) / "demo"
+            r = run_demo(demo, out, live=False, console=quiet, overrides=[
                 "plan.allocation.threshold=-1000.0",
                 f"phases.formation_timeout_s={args.formation_timeout}",
                 "phases.connect_timeout_s=120.0",
             ])
-        s = r.summary
+            s = r.summary
+            assert s is not None
+            formation = [t for t, name, _ in s.phases if name == "formation"]
+            intake = intake_per_s(out / "mission.jsonl", formation[0] if formation else None)
         assert s is not None
         span = max(r.mission_s, 1e-9)
         comp = [v for k, v in r.child_cpu_s.items() if k.startswith("companion")]
-        comp_pct = 100 * sum(comp) / len(comp) / span if comp else float("nan")
+        comp_pct = 100 * sum(comp) / n / span if comp else float("nan")  # per companion
         mock_pct = 100 * r.child_cpu_s.get("mock", float("nan")) / span
         conv = "-" if s.time_to_converge_s is None else f"{s.time_to_converge_s:.1f}"
         p50 = s.state_interval_p50_ms or float("nan")
@@ -58,7 +87,8 @@ def main() -> None:
         late = 100 * (s.missed_ticks or 0.0)
         print(f"{n:>3} {'yes' if r.ok else 'no':>3} {r.mission_s:>9.1f} {conv:>7} "
               f"{100 * r.gcs_cpu_s / span:>9.1f} {comp_pct:>15.1f} {mock_pct:>10.1f} "
-              f"{p50:>7.1f} {p99:>7.1f} {late:>7.2f}  {'; '.join(r.reasons)}", flush=True)
+              f"{p50:>7.1f} {p99:>7.1f} {late:>7.2f} {intake:>8.1f} {len(comp):>5}  "
+              f"{'; '.join(r.reasons)}", flush=True)
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ from typing import IO
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from gcs.demo_hosts import companion_groups
 from infoswarm.domain.plan import Sensor
 from protocol.keys import SIM, MissionKeys
 from protocol.testing import free_port
@@ -49,6 +50,10 @@ class DemoSettings(BaseModel):
     timeout_s: float = Field(default=600.0, gt=0.0, description="give up after this long")
     companion_overrides: tuple[str, ...] = Field(
         default=(), description="extra --set KEY=VALUE for every companion"
+    )
+    companions_per_process: int | None = Field(
+        default=None, ge=1, le=64, description="companions per process (None: by size, "
+        "one each up to 6 UAVs, else hosts of 12; gcs/demo_hosts.py)"
     )
 
     def sensor_of(self, i: int) -> Sensor:
@@ -112,6 +117,8 @@ class DemoStack:
         self.router_endpoint = f"tcp/127.0.0.1:{free_port()}"
         self.mav_base = free_udp_block(self.settings.uavs)
         self.keys = MissionKeys(self.settings.mission)
+        self.companion_groups = companion_groups(
+            self.settings.uavs, self.settings.companions_per_process)
 
     # ---- processes ---------------------------------------------------------------------
 
@@ -174,11 +181,24 @@ class DemoStack:
             "--log-level", "INFO",
             "companion", "--uav-id", str(i), "--sensor", s.sensor_of(i).value,
             "--mavlink", f"udpin:127.0.0.1:{self.mav_base + i}",
+            *self._companion_sets(),
+        )
+
+    def host_argv(self, ids: list[int]) -> list[str]:
+        s = self.settings
+        uavs = [a for i in ids for a in (
+            "--uav", f"{i}:{s.sensor_of(i).value}:udpin:127.0.0.1:{self.mav_base + i}")]
+        return infoswarm_cmd("--log-level", "INFO", "companions", *uavs,
+                             *self._companion_sets())
+
+    def _companion_sets(self) -> list[str]:
+        s = self.settings
+        return [
             "--set", f"mission={s.mission}",
             "--set", "zenoh.mode=client",
             "--set", f'zenoh.connect=["{self.router_endpoint}"]',
             *(a for o in s.companion_overrides for a in ("--set", o)),
-        )
+        ]
 
     def start_companion(self, i: int) -> Child:
         return self.spawn(f"companion-{i}", self.companion_argv(i))
@@ -186,8 +206,11 @@ class DemoStack:
     def start_fleet(self) -> None:
         self.start_router()
         self.start_mock()
-        for i in range(self.settings.uavs):
-            self.start_companion(i)
+        for ids in self.companion_groups:
+            if len(ids) == 1:
+                self.start_companion(ids[0])
+            else:
+                self.spawn(f"companions-{ids[0]}-{ids[-1]}", self.host_argv(ids))
 
     def kill(self, name: str, sig: int = signal.SIGKILL) -> None:
         child = self.children[name]

@@ -11,6 +11,7 @@ import numpy as np
 from rich.console import Console
 
 from gcs.demo import DemoSettings, DemoStack
+from gcs.demo_hosts import describe
 from gcs.mission import Phase
 from gcs.mission_figures import draw_slot_errors, draw_trajectories
 from gcs.missionlog import MissionLog, read_log
@@ -95,6 +96,7 @@ def run_demo(demo: DemoSettings, out: Path, overrides: list[str] | None = None,
         with console.status(f"starting a router, {demo.uavs} mock vehicles and "
                             f"{demo.uavs} companions"):
             stack.start_fleet()
+        console.print(f"companions: {describe(stack.companion_groups)}")
         settings = ground_settings(demo, stack, overrides or [])
         (out / "ground_settings.json").write_text(settings.model_dump_json(indent=2))
         mlog = MissionLog(out / "mission.jsonl")

@@ -34,6 +34,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "abort": ("gcs.operator_cli", "abort the mission: every UAV holds, then lands"),
     "report": ("gcs.report_cli", "turn a mission log back into tables and pictures"),
     "companion": ("companion.cli", "run the companion daemon of one UAV"),
+    "companions": ("companion.host_cli", "run several companions in one process (simulation)"),
     "mock": ("sim_bridge.mock_cli", "run mock MAVLink vehicles (no autopilot binary needed)"),
     "router": ("protocol.router_cli", "run a Zenoh router for a fleet"),
 }

@@ -1,0 +1,118 @@
+"""Several whole companions in one process, for simulation (issue 11: 48 UAVs on one
+2-core machine).
+
+Each companion is exactly the daemon a UAV runs (:class:`companion.daemon.Companion`),
+with its own MAVLink link to its own (mock) vehicle, its own Zenoh session, its own
+control loop thread (and the link's receive thread and command worker); they share only
+the interpreter. Nothing here is for an aircraft, which runs one ``infoswarm companion``
+per UAV: on one machine, one process per companion pays a Python interpreter, its import
+and its cold caches per UAV (docs/companion.md: a tick costs ~85 us run warm and ~840 us
+after a 20 ms sleep), and a few processes of many companions keep the code hot.
+
+One companion that fails to start is reported and left out; the others fly on. A
+companion whose loop ends (it never does before ``stop`` unless it raises) does not stop
+the others.
+"""
+
+from __future__ import annotations
+
+import logging
+import sys
+import threading
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+from companion.daemon import Companion
+from companion.link.mavlink import MavlinkLink
+from companion.settings import CompanionSettings
+from companion.wire import MissionWire
+from protocol.keys import MissionKeys, uav_sender
+from protocol.transport import Transport
+
+log = logging.getLogger(__name__)
+
+SWITCH_INTERVAL_S = 0.001
+"""The interpreter's thread switch interval in a host (CPython's default is 5 ms): a loop
+woken by its position waits at most this long for the interpreter while another
+companion's tick runs."""
+
+
+def open_companion(settings: CompanionSettings) -> tuple[Companion, Transport]:
+    """One whole companion: its Zenoh session, its wire, its MAVLink link (connected), the
+    daemon. The caller runs ``companion.run(stop)`` and closes the transport after it."""
+    keys = MissionKeys(settings.mission, settings.key_root)
+    transport = Transport.open(
+        settings.zenoh, keys, uav_sender(settings.uav_id), receive=settings.receive
+    )
+    try:
+        wire = MissionWire(transport, settings.uav_id)
+        link = MavlinkLink(settings.mavlink, telemetry_hz=settings.control.rate_hz)
+        try:
+            link.connect()
+        except Exception:
+            wire.close()
+            raise
+        return Companion(settings, link, wire), transport
+    except Exception:
+        transport.close()
+        raise
+
+
+@dataclass
+class Hosted:
+    uav_id: int
+    companion: Companion
+    transport: Transport
+    thread: threading.Thread | None = None
+    error: BaseException | None = field(default=None)
+
+
+class FleetHost:
+    """Companions of ``settings`` (one per UAV), each in its own threads, in this process."""
+
+    def __init__(self, settings: Sequence[CompanionSettings]) -> None:
+        ids = [s.uav_id for s in settings]
+        if len(set(ids)) != len(ids):
+            raise ValueError(f"UAV ids must differ within a host: {ids}")
+        self.settings = list(settings)
+        self.hosted: list[Hosted] = []
+        self.failed: dict[int, str] = {}
+
+    def start(self, stop: threading.Event) -> None:
+        """Open every companion and start its loop (a failing one is logged and skipped)."""
+        sys.setswitchinterval(SWITCH_INTERVAL_S)
+        for s in self.settings:
+            try:
+                companion, transport = open_companion(s)
+            except Exception as exc:  # one UAV's trouble is not the others'
+                log.exception("companion of UAV %d did not start", s.uav_id)
+                self.failed[s.uav_id] = f"{type(exc).__name__}: {exc}"
+                continue
+            h = Hosted(s.uav_id, companion, transport)
+            h.thread = threading.Thread(
+                target=self._run, args=(h, stop), name=f"companion {s.uav_id}", daemon=True
+            )
+            self.hosted.append(h)
+            h.thread.start()
+
+    @staticmethod
+    def _run(h: Hosted, stop: threading.Event) -> None:
+        try:
+            h.companion.run(stop)  # returns after its own shutdown (hold, close wire, link)
+        except BaseException as exc:
+            h.error = exc
+            log.exception("companion of UAV %d ended", h.uav_id)
+        finally:
+            h.transport.close()
+
+    def join(self, timeout_s: float | None = None) -> None:
+        for h in self.hosted:
+            if h.thread is not None:
+                h.thread.join(timeout_s)
+
+    def run(self, stop: threading.Event) -> int:
+        """Start, wait for ``stop``, let every companion shut down; 0 if all flew."""
+        self.start(stop)
+        stop.wait()
+        self.join(timeout_s=15.0)
+        return 1 if self.failed or any(h.error for h in self.hosted) else 0

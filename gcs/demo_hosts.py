@@ -1,0 +1,38 @@
+"""How the demo runs its companions: one process each, or several whole companions per
+process (``infoswarm companions``, :mod:`companion.host`) once the swarm is larger than
+one process per companion lets this machine fly.
+
+Measured on the 2-core machine (README, "Speed of the whole"): six companion processes
+keep every 50 Hz loop on time, twelve do not (each costs 5-8 % of a core, most of it the
+cold caches of a process woken 50 times a second). A host of several companions keeps its
+code warm. The choice is by size, and the demo says which it made.
+"""
+
+from __future__ import annotations
+
+import math
+
+ONE_PROCESS_EACH_UP_TO = 6
+"""Swarms up to this size get one companion process per UAV (what an aircraft runs)."""
+COMPANIONS_PER_HOST = 12
+"""Above it, companions per host process (48 UAVs: 4 hosts)."""
+
+
+def companion_groups(uavs: int, per_process: int | None) -> list[list[int]]:
+    """The UAV ids of each companion process: ``per_process`` each (None: by size)."""
+    if per_process is None:
+        per_process = 1 if uavs <= ONE_PROCESS_EACH_UP_TO else COMPANIONS_PER_HOST
+    hosts = math.ceil(uavs / per_process)
+    size = math.ceil(uavs / hosts)  # even groups: 48 by 12 is 4 x 12, 13 by 12 is 7 + 6
+    return [list(range(k, min(k + size, uavs))) for k in range(0, uavs, size)]
+
+
+def describe(groups: list[list[int]]) -> str:
+    """What the demo says about it."""
+    if all(len(g) == 1 for g in groups):
+        return f"{len(groups)} companion processes (one per UAV, as on aircraft)"
+    sizes = sorted({len(g) for g in groups})
+    each = " or ".join(str(s) for s in sizes)
+    return (f"{sum(len(g) for g in groups)} companions in {len(groups)} host processes "
+            f"of {each} (simulation: each companion whole, with its own MAVLink link and "
+            "Zenoh session)")
