@@ -13,6 +13,7 @@ SIGINT hand an airborne vehicle to its hold, then close the link and the Zenoh s
 from __future__ import annotations
 
 import argparse
+import gc
 import logging
 import signal
 import threading
@@ -42,6 +43,15 @@ def _overrides(args: argparse.Namespace) -> list[str]:
     if args.mavlink is not None:
         out.append(f'mavlink.url="{args.mavlink}"')
     return out
+
+
+def freeze_startup_objects() -> None:
+    """Move everything allocated so far (modules, settings, the sessions' objects: about
+    200 000) out of the garbage collector's reach: the 50 Hz loop allocates and frees
+    small objects, and each of the collector's older-generation passes would walk them
+    all again (docs/companion.md, "Where the CPU goes")."""
+    gc.collect()
+    gc.freeze()
 
 
 def run(args: argparse.Namespace) -> int:
@@ -80,6 +90,7 @@ def run(args: argparse.Namespace) -> int:
             f"mission {keys.prefix}",
             flush=True,
         )
+        freeze_startup_objects()
         companion.run(stop)
     print(f"companion of UAV {settings.uav_id} stopped", flush=True)
     return 0

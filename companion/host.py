@@ -22,6 +22,7 @@ import threading
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
+from companion.cli import freeze_startup_objects
 from companion.daemon import Companion
 from companion.link.mavlink import MavlinkLink
 from companion.settings import CompanionSettings
@@ -93,6 +94,9 @@ class FleetHost:
                 target=self._run, args=(h, stop), name=f"companion {s.uav_id}", daemon=True
             )
             self.hosted.append(h)
+        freeze_startup_objects()
+        for h in self.hosted:
+            assert h.thread is not None
             h.thread.start()
 
     @staticmethod

@@ -51,6 +51,82 @@ def sinr_by_uav(snap: LiveSnapshot) -> dict[int, float]:
     return {int(uid): db for uid, db in zip(ids, fig.per_uav_db, strict=True) if uid is not None}
 
 
+FULL_TABLE_UP_TO = 12
+"""Swarms up to this size get a row per UAV; larger ones a summary line and the rows that
+need the operator: every UAV offline or in a failsafe, then the worst slot errors, up to
+this many rows (issue 11: the operator's view at 48)."""
+
+
+@dataclass(frozen=True)
+class _Row:
+    uid: int
+    cells: tuple[str | Text, ...]
+    online: bool
+    failsafe: str  # "-" (no status yet), "none", or the failsafe
+    lifecycle: str
+    err: float | None  # m from its slot
+
+    @property
+    def alarm(self) -> bool:
+        return not self.online or self.failsafe not in ("-", "none")
+
+
+def _rows(snap: LiveSnapshot) -> list[_Row]:
+    slots = {} if snap.plan is None else {
+        s.uav_id: s for s in snap.plan.slots if s.uav_id is not None
+    }
+    sinr = sinr_by_uav(snap)
+    out: list[_Row] = []
+    for uid in sorted(snap.uavs):
+        rec = snap.uavs[uid]
+        st = rec.status
+        slot = slots.get(uid)
+        err: float | None = None
+        if slot is not None and rec.state is not None and snap.target is not None:
+            err = float(np.linalg.norm(np.asarray(rec.state.position) - snap.target - slot.offset))
+        online = snap.online.get(uid, False)
+        failsafe = "-" if st is None else st.failsafe.value
+        lifecycle = "offline" if not online else ("-" if st is None else st.lifecycle.value)
+        out.append(_Row(uid, (
+            str(uid),
+            "-" if rec.sensor is None else rec.sensor.value,
+            "-" if slot is None else str(slot.index),
+            Text("offline", "red") if not online else lifecycle,
+            "-" if st is None else st.mode,
+            "-" if st is None else ("yes" if st.armed else "no"),
+            "-" if st is None or st.link_age_s is None else f"{st.link_age_s:.2f}",
+            "-" if err is None else f"{err:.2f}",
+            f"{sinr[uid]:.1f}" if uid in sinr else "-",
+            Text(failsafe, "red") if failsafe not in ("-", "none") else failsafe,
+        ), online, failsafe, lifecycle, err))
+    return out
+
+
+def _shown(rows: list[_Row]) -> list[_Row]:
+    """All rows for a small swarm; else the alarms (all of them), then the worst errors."""
+    if len(rows) <= FULL_TABLE_UP_TO:
+        return rows
+    alarms = [r for r in rows if r.alarm]
+    rest = sorted((r for r in rows if not r.alarm),
+                  key=lambda r: -1.0 if r.err is None else r.err, reverse=True)
+    keep = {r.uid for r in alarms + rest[:max(0, FULL_TABLE_UP_TO - len(alarms))]}
+    return [r for r in rows if r.uid in keep]
+
+
+def _summary(rows: list[_Row]) -> Text:
+    by_phase: dict[str, int] = {}
+    for r in rows:
+        by_phase[r.lifecycle] = by_phase.get(r.lifecycle, 0) + 1
+    errs = sorted(r.err for r in rows if r.err is not None)
+    line = Text(f"{len(rows)} UAVs: ")
+    line.append(", ".join(f"{n} {p}" for p, n in sorted(by_phase.items(), key=lambda x: -x[1])))
+    alarms = sum(r.alarm for r in rows)
+    line.append(f"   failsafe/offline {alarms}", "red" if alarms else "green")
+    if errs:
+        line.append(f"   slot error median {errs[len(errs) // 2]:.2f} m, max {errs[-1]:.2f} m")
+    return line
+
+
 def render(snap: LiveSnapshot) -> RenderableType:
     elapsed = snap.now - snap.started
     head = Text.assemble(
@@ -59,37 +135,21 @@ def render(snap: LiveSnapshot) -> RenderableType:
     if snap.target is not None:
         x, y, z = snap.target
         head.append(f"   target ({x:6.1f}, {y:6.1f}, {z:5.1f}) m ENU")
-    slots = {} if snap.plan is None else {
-        s.uav_id: s for s in snap.plan.slots if s.uav_id is not None
-    }
-    sinr = sinr_by_uav(snap)
+    rows = _rows(snap)
+    shown = _shown(rows)
     table = Table(expand=False, header_style="bold")
     for col in ("UAV", "sensor", "slot", "lifecycle", "mode", "armed", "link s", "err m",
                 "SINR dB", "failsafe"):
         table.add_column(col, justify="right" if col in ("link s", "err m", "SINR dB") else "left")
-    for uid in sorted(snap.uavs):
-        rec = snap.uavs[uid]
-        st = rec.status
-        slot = slots.get(uid)
-        err = "-"
-        if slot is not None and rec.state is not None and snap.target is not None:
-            e = np.linalg.norm(np.asarray(rec.state.position) - snap.target - slot.offset)
-            err = f"{e:.2f}"
-        online = snap.online.get(uid, False)
-        failsafe = "-" if st is None else st.failsafe.value
-        table.add_row(
-            str(uid),
-            "-" if rec.sensor is None else rec.sensor.value,
-            "-" if slot is None else str(slot.index),
-            Text("offline", "red") if not online else ("-" if st is None else st.lifecycle.value),
-            "-" if st is None else st.mode,
-            "-" if st is None else ("yes" if st.armed else "no"),
-            "-" if st is None or st.link_age_s is None else f"{st.link_age_s:.2f}",
-            err,
-            f"{sinr[uid]:.1f}" if uid in sinr else "-",
-            Text(failsafe, "red") if failsafe not in ("-", "none") else failsafe,
-        )
-    lines: list[RenderableType] = [head, table]
+    for r in shown:
+        table.add_row(*r.cells)
+    lines: list[RenderableType] = [head]
+    if len(shown) < len(rows):
+        lines.append(_summary(rows))
+    lines.append(table)
+    if len(shown) < len(rows):
+        lines.append(Text(f"{len(rows) - len(shown)} more UAVs, none in a failsafe or offline, "
+                          "each closer to its slot than those above", "dim"))
     for ev in snap.notices[-4:]:
         lines.append(Text(f"t+{ev.t - snap.started:6.1f} s  {ev.reason}", "yellow"))
     return Group(*lines)

@@ -1,0 +1,81 @@
+"""The operator's live view: every UAV up to 12; at 48 a summary line, every UAV offline
+or in a failsafe, and the worst slot errors."""
+
+from __future__ import annotations
+
+import io
+import time
+
+import numpy as np
+from rich.console import Console
+
+from companion.testing import make_plan
+from gcs.fleet import UavRecord
+from gcs.live_view import FULL_TABLE_UP_TO, LiveSnapshot, render
+from gcs.mission import Phase
+from gcs.planning.settings import CommsSettings
+from infoswarm.domain.plan import Sensor
+from protocol.messages import Failsafe, Lifecycle, UavState, UavStatus
+
+
+def _snapshot(n: int, failsafes: dict[int, Failsafe], offline: set[int]) -> LiveSnapshot:
+    offsets = [(8.0 * np.cos(k), 8.0 * np.sin(k), 3.0 + 0.1 * k) for k in range(n)]
+    plan = make_plan(offsets, list(range(n)), complete=False)
+    target = np.zeros(3)
+    now = time.time()
+    uavs = {}
+    for i in range(n):
+        err = 0.01 * i  # UAV i is i cm from its slot: the worst are the highest ids
+        pos = tuple(float(x) for x in np.add(offsets[i], (err, 0.0, 0.0)))
+        uavs[i] = UavRecord(
+            uav_id=i, alive=i not in offline,
+            state=UavState(uav_id=i, position=pos, velocity=(0, 0, 0), yaw=0.0, stamp=now),
+            status=UavStatus(uav_id=i, sensor=Sensor.CAMERA, lifecycle=Lifecycle.IN_FORMATION,
+                             mode="OFFBOARD", armed=True, link_age_s=0.01,
+                             failsafe=failsafes.get(i, Failsafe.NONE)),
+        )
+    return LiveSnapshot(now=now, started=now - 30.0, phase=Phase.TRACK, plan=plan,
+                        target=target, uavs=uavs, online={i: i not in offline for i in range(n)},
+                        notices=(), comms=CommsSettings())
+
+
+def _text(snap: LiveSnapshot) -> str:
+    console = Console(width=140, record=True, file=io.StringIO())
+    console.print(render(snap))
+    return console.export_text()
+
+
+def _rows(text: str) -> list[int]:
+    out = []
+    for line in text.splitlines():
+        cells = line.replace("│", " ").split()
+        if len(cells) >= 2 and cells[0].isdigit() and cells[1] in ("camera", "lidar"):
+            out.append(int(cells[0]))
+    return out
+
+
+def test_a_small_swarm_shows_every_uav() -> None:
+    text = _text(_snapshot(6, {}, set()))
+    assert _rows(text) == list(range(6))
+    assert "UAVs:" not in text  # no summary line
+
+
+def test_at_48_the_summary_every_alarm_and_the_worst_errors() -> None:
+    failsafes = {3: Failsafe.NEIGHBOUR_STALE, 17: Failsafe.TARGET_LOST, 30: Failsafe.GCS_LOST}
+    text = _text(_snapshot(48, failsafes, offline={5}))
+    rows = _rows(text)
+    assert len(rows) == FULL_TABLE_UP_TO
+    assert {3, 5, 17, 30} <= set(rows)  # every failsafe and the offline one
+    worst = set(range(48)) - {3, 5, 17, 30}
+    assert set(rows) - {3, 5, 17, 30} == set(sorted(worst)[-(FULL_TABLE_UP_TO - 4):])
+    assert "48 UAVs:" in text and "failsafe/offline 4" in text
+    assert "slot error median" in text and "max 0.47 m" in text
+    assert "36 more UAVs" in text
+    for fs in failsafes.values():
+        assert fs.value in text
+
+
+def test_more_alarms_than_rows_shows_every_alarm() -> None:
+    failsafes = {i: Failsafe.TARGET_LOST for i in range(0, 48, 2)}
+    rows = _rows(_text(_snapshot(48, failsafes, set())))
+    assert set(failsafes) <= set(rows) and len(rows) == len(failsafes)
