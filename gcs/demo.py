@@ -51,6 +51,10 @@ class DemoSettings(BaseModel):
     companion_overrides: tuple[str, ...] = Field(
         default=(), description="extra --set KEY=VALUE for every companion"
     )
+    routers: int = Field(
+        default=1, ge=1, le=4, description="Zenoh routers, linked in a chain; the companion "
+        "processes are spread over them (what a fleet split over machines would do)"
+    )
     companions_per_process: int | None = Field(
         default=None, ge=1, le=64, description="companions per process (None: by size, "
         "one each up to 6 UAVs, else hosts of 12; gcs/demo_hosts.py)"
@@ -114,7 +118,9 @@ class DemoStack:
     def __post_init__(self) -> None:
         self.out.mkdir(parents=True, exist_ok=True)
         (self.out / "logs").mkdir(exist_ok=True)
-        self.router_endpoint = f"tcp/127.0.0.1:{free_port()}"
+        self.router_endpoints = [f"tcp/127.0.0.1:{free_port()}"
+                                 for _ in range(self.settings.routers)]
+        self.router_endpoint = self.router_endpoints[0]  # the ground service's
         self.mav_base = free_udp_block(self.settings.uavs)
         self.keys = MissionKeys(self.settings.mission)
         self.companion_groups = companion_groups(
@@ -155,19 +161,32 @@ class DemoStack:
     def start_router(self) -> None:
         self.spawn("router", infoswarm_cmd("router", "--listen", self.router_endpoint))
         self._wait_router()
+        for k, endpoint in enumerate(self.router_endpoints[1:], 1):  # each linked to the last
+            self.spawn(f"router-{k}", infoswarm_cmd(
+                "router", "--listen", endpoint, "--connect", self.router_endpoints[k - 1]))
+            self._wait_router(endpoint=endpoint, name=f"router-{k}")
 
-    def _wait_router(self, timeout: float = 20.0) -> None:
-        host, port = self.router_endpoint.removeprefix("tcp/").rsplit(":", 1)
+    def router_of(self, uav: int) -> str:
+        """The router the companion of ``uav`` connects to (its group's, round robin)."""
+        for k, ids in enumerate(self.companion_groups):
+            if uav in ids:
+                return self.router_endpoints[k % len(self.router_endpoints)]
+        return self.router_endpoint
+
+    def _wait_router(self, timeout: float = 20.0, endpoint: str | None = None,
+                     name: str = "router") -> None:
+        endpoint = endpoint or self.router_endpoint
+        host, port = endpoint.removeprefix("tcp/").rsplit(":", 1)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             try:
                 with socket.create_connection((host, int(port)), timeout=0.5):
                     return
             except OSError:
-                if not self.children["router"].alive():
-                    raise RuntimeError("the Zenoh router exited; see logs/router.log") from None
+                if not self.children[name].alive():
+                    raise RuntimeError(f"the Zenoh router exited; see logs/{name}.log") from None
                 time.sleep(0.05)
-        raise RuntimeError(f"the Zenoh router did not listen on {self.router_endpoint}")
+        raise RuntimeError(f"the Zenoh router did not listen on {endpoint}")
 
     def start_mock(self) -> None:
         self.spawn("mock", infoswarm_cmd(
@@ -181,7 +200,7 @@ class DemoStack:
             "--log-level", "INFO",
             "companion", "--uav-id", str(i), "--sensor", s.sensor_of(i).value,
             "--mavlink", f"udpin:127.0.0.1:{self.mav_base + i}",
-            *self._companion_sets(),
+            *self._companion_sets(self.router_of(i)),
         )
 
     def host_argv(self, ids: list[int]) -> list[str]:
@@ -189,14 +208,14 @@ class DemoStack:
         uavs = [a for i in ids for a in (
             "--uav", f"{i}:{s.sensor_of(i).value}:udpin:127.0.0.1:{self.mav_base + i}")]
         return infoswarm_cmd("--log-level", "INFO", "companions", *uavs,
-                             *self._companion_sets())
+                             *self._companion_sets(self.router_of(ids[0])))
 
-    def _companion_sets(self) -> list[str]:
+    def _companion_sets(self, router: str) -> list[str]:
         s = self.settings
         return [
             "--set", f"mission={s.mission}",
             "--set", "zenoh.mode=client",
-            "--set", f'zenoh.connect=["{self.router_endpoint}"]',
+            "--set", f'zenoh.connect=["{router}"]',
             *(a for o in s.companion_overrides for a in ("--set", o)),
         ]
 
@@ -228,7 +247,7 @@ class DemoStack:
         the others (mock vehicles, a ground service), then the router; SIGKILL whatever
         outlives ``grace_s``."""
         companions = [n for n in self.children if n.startswith("companion")]
-        router = [n for n in self.children if n == "router"]
+        router = [n for n in self.children if n == "router" or n.startswith("router-")]
         others = [n for n in self.children if n not in companions and n not in router]
         codes: dict[str, int | None] = {}
         for group in (companions, others, router):

@@ -27,6 +27,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         metavar="KEY=VALUE", help="override a ground-service setting")
     parser.add_argument("--seed", type=int, default=0, help="seed of the simulation's noise")
     parser.add_argument("--no-live", action="store_true", help="no live table, log lines only")
+    parser.add_argument("--routers", type=int, default=1,
+                        help="linked Zenoh routers the companions are spread over (1)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -36,6 +38,7 @@ def run(args: argparse.Namespace) -> int:
 
     demo = load_settings(DemoSettings, None, [
         f"uavs={args.uavs}", f"duration_s={args.duration}", f"seed={args.seed}",
+        f"routers={args.routers}",
         *([f"lidars={args.lidars}"] if args.lidars is not None else []),
     ])
     result = run_demo(demo, args.out, overrides=args.overrides, live=not args.no_live)

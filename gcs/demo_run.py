@@ -98,7 +98,9 @@ def run_demo(demo: DemoSettings, out: Path, overrides: list[str] | None = None,
         with console.status(f"starting a router, {demo.uavs} mock vehicles and "
                             f"{demo.uavs} companions"):
             stack.start_fleet()
-        console.print(f"companions: {describe(stack.companion_groups)}")
+        console.print(f"companions: {describe(stack.companion_groups)}"
+                      + (f", over {demo.routers} linked Zenoh routers" if demo.routers > 1
+                         else ""))
         settings = ground_settings(demo, stack, overrides or [])
         (out / "ground_settings.json").write_text(settings.model_dump_json(indent=2))
         mlog = MissionLog(out / "mission.jsonl")

@@ -13,8 +13,8 @@ from companion.testing import make_plan
 from gcs.picture import SwarmPicturePublisher
 from protocol.keys import GCS, MissionKeys, uav_sender
 from protocol.messages import UavState
-from protocol.testing import LoopbackNet, wait_for
-from protocol.transport import Qos, ZenohMode
+from protocol.testing import LoopbackNet, free_port, wait_for
+from protocol.transport import Qos, ZenohMode, ZenohSettings
 
 KEYS = MissionKeys("nbr")
 
@@ -99,4 +99,32 @@ def test_graph_neighbours_directly_the_others_from_the_picture(net: LoopbackNet)
         assert feed.direct == frozenset()
         picture.close()
     finally:
+        feed.close()
+
+
+def test_states_and_the_picture_cross_two_linked_routers(net: LoopbackNet) -> None:
+    """A fleet split over two machines: each with its router, the routers linked. A UAV on
+    router B hears its graph neighbour on router A directly, and the ground's picture."""
+    net.listener(None, ZenohMode.ROUTER)  # router A
+    b_endpoint = f"tcp/127.0.0.1:{free_port()}"
+    net.open(ZenohSettings(mode=ZenohMode.ROUTER, listen=(b_endpoint,),
+                           connect=(net.endpoint,)), None)  # router B, linked to A
+    on_b = ZenohSettings(mode=ZenohMode.CLIENT, connect=(b_endpoint,))
+    ground = net.connector(GCS, ZenohMode.CLIENT)
+    neighbour = net.connector(uav_sender(1), ZenohMode.CLIENT)
+    me = net.open(on_b, uav_sender(2))
+    pub = neighbour.publisher(KEYS.state(1), UavState, Qos.STREAM)
+    chain = make_plan([(0.0, 0.0, 0.0), (3.0, 0.0, 0.0), (6.0, 0.0, 0.0)], [1, 2, 3],
+                      complete=False)
+    feed = NeighbourFeed(me, 2)
+    picture = SwarmPicturePublisher(ground, rate_hz=10.0)
+    try:
+        feed.follow(chain)
+        wait_for(lambda: 1 in feed.states(), 10.0, every=lambda: pub.put(_state(1, 1.0)))
+        picture.note(_state(3, 30.0), time.time())
+        wait_for(lambda: 3 in feed.states(), 10.0,
+                 every=lambda: picture.publish_due(time.time()))
+        assert feed.states()[3].position[0] == 30.0
+    finally:
+        picture.close()
         feed.close()
