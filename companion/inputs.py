@@ -58,19 +58,38 @@ def predict_target(estimate: TargetEstimate, now: float) -> TargetPrediction:
     )
 
 
+_SLOT_MAPS: dict[int, tuple[Plan, dict[int, int]]] = {}
+_SLOT_MAPS_KEPT = 256  # plans remembered (a fleet host holds one per companion)
+
+
+def slots_by_uav(plan: Plan) -> Mapping[int, int]:
+    """UAV id -> slot index of every assigned slot of ``plan``, built once per plan object
+    (the loop asks every tick; a linear search per neighbour would make a tick quadratic in
+    the swarm's size)."""
+    hit = _SLOT_MAPS.get(id(plan))
+    if hit is not None and hit[0] is plan:
+        return hit[1]
+    if len(_SLOT_MAPS) >= _SLOT_MAPS_KEPT:
+        _SLOT_MAPS.clear()
+    table = {s.uav_id: s.index for s in plan.slots if s.uav_id is not None}
+    _SLOT_MAPS[id(plan)] = (plan, table)
+    return table
+
+
 def neighbour_kinematics(
     fresh: Mapping[int, UavState], plan: Plan, now: float
 ) -> list[NeighbourKinematics]:
     """The fresh states of UAVs that hold a slot in ``plan``, predicted to ``now``."""
     out: list[NeighbourKinematics] = []
+    slots = slots_by_uav(plan)
     for uav_id, state in fresh.items():
-        slot = plan.slot_of_uav(uav_id)
+        slot = slots.get(uav_id)
         if slot is None:
             continue
         dt = max(0.0, now - state.stamp)
         out.append(
             NeighbourKinematics(
-                slot=slot.index,
+                slot=slot,
                 position=_ahead(state.position, state.velocity, dt),
                 velocity=state.velocity,
             )
@@ -86,7 +105,7 @@ def slot_geometry(plan: Plan, uav_id: int) -> SlotGeometry | None:
 
 def planned_uavs(plan: Plan, exclude: int) -> dict[int, int]:
     """UAV id -> slot index of every assigned slot but ``exclude``'s."""
-    return {s.uav_id: s.index for s in plan.slots if s.uav_id is not None and s.uav_id != exclude}
+    return {uav: slot for uav, slot in slots_by_uav(plan).items() if uav != exclude}
 
 
 def station_velocity(position: Vec3, hold: Vec3, gain: float) -> Vec3:
