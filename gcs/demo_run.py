@@ -86,7 +86,9 @@ def write_plan_report(service: GroundService, out: Path) -> None:
     from gcs.planning.compare import compare_allocations
 
     settings, result = service.planning
-    write_report(result, compare_allocations(settings, time.perf_counter), out / "plan")
+    large = result.plan.size > settings.formation.large_swarm_uavs  # its baselines take minutes
+    rows = [] if large else compare_allocations(settings, time.perf_counter)
+    write_report(result, rows, out / "plan")
 
 
 def run_demo(demo: DemoSettings, out: Path, overrides: list[str] | None = None,

@@ -184,19 +184,27 @@ def plan_formation(settings: PlanSettings, created_unix: float = 0.0) -> Plannin
         formations[name] = Formation(res.r, start.sensor, start.ground)
     formations["uniform"] = Formation(uniform_enclosure(alg1.r), alg1.sensor)
     base = formations["ground"] if s.ground else formations["alg2_exact"]
-    refined = refine(base.r, base.sensor, refine_pool(s, above_only=s.ground), s,
-                     target_logdet=g_alloc.logdet_f if s.ground else alloc.logdet_f,
-                     uniform=formations["uniform"].r)
-    formations["refined"] = Formation(refined.r, base.sensor, ground=s.ground)
-    notes.append(f"refined: {refined.start} ({refined.moves} move(s))")
+    large = alg1.r.shape[0] > fm.large_swarm_uavs
+    if large:
+        formations["refined"] = Formation(base.r, base.sensor, ground=s.ground)
+        notes.append(f"refined: skipped for {alg1.r.shape[0]} UAVs (formation."
+                     f"large_swarm_uavs = {fm.large_swarm_uavs}): the flip formation stands")
+    else:
+        refined = refine(base.r, base.sensor, refine_pool(s, above_only=s.ground), s,
+                         target_logdet=g_alloc.logdet_f if s.ground else alloc.logdet_f,
+                         uniform=formations["uniform"].r)
+        formations["refined"] = Formation(refined.r, base.sensor, ground=s.ground)
+        notes.append(f"refined: {refined.start} ({refined.moves} move(s))")
 
+    n_draws = min(fm.hemispherical_draws, fm.large_swarm_draws) if large else (
+        fm.hemispherical_draws)
     draws = hemispherical_draws(ground_v, alg1.sensor, s.allocation.d_sep_m,
-                                fm.hemispherical_draws, np.random.default_rng(fm.seed))
+                                n_draws, np.random.default_rng(fm.seed))
     figures = _all_figures(formations, draws, alg1.sensor, s)
     notes.append(f"ground: log det F {g_alloc.logdet_f:.4f} for Alg. 1 on el >= 0, "
                  f"{figures['ground'].logdet_f:.4f} after the ground flips")
-    if len(draws) < fm.hemispherical_draws:
-        notes.append(f"hemispherical: only {len(draws)} of {fm.hemispherical_draws} random "
+    if len(draws) < n_draws:
+        notes.append(f"hemispherical: only {len(draws)} of {n_draws} random "
                      "formations fit the grid with d_sep")
     n_lidar = int(np.sum(alg1.sensor == LIDAR))
     notes.append(

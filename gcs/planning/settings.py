@@ -156,6 +156,15 @@ class FormationSettings(_Settings):
         description="azimuth step of the refinement's pool (half the direction spacing)")
     refine_starts: int = Field(
         default=3, ge=0, description="turned uniform enclosures climbed besides the flips")
+    large_swarm_uavs: int = Field(
+        default=20, ge=1, le=256, description="above this M (issue 11: = exact_max_uavs) the "
+        "refinement is skipped (its every-move batch grows as M^3 times the pool: over 10 min "
+        "at M = 48) and the hemispherical baseline draws large_swarm_draws formations",
+    )
+    large_swarm_draws: int = Field(
+        default=10, ge=1, description="hemispherical draws above large_swarm_uavs (each "
+        "formation's fading SINR figures cost ~1 s at M = 48)",
+    )
 
 
 class PlanSettings(_Settings):
