@@ -55,6 +55,8 @@ def main() -> None:
     ap.add_argument("--sizes", type=int, nargs="+", default=[6, 12, 24, 48])
     ap.add_argument("--duration", type=float, default=20.0, help="tracking seconds")
     ap.add_argument("--formation-timeout", type=float, default=90.0)
+    ap.add_argument("--keep", type=Path, default=None,
+                    help="keep each run's output under KEEP/<N> (default: a temporary folder)")
     ap.add_argument("--per-process", type=int, default=None,
                     help="companions per process (default: the demo's choice by size)")
     args = ap.parse_args()
@@ -63,7 +65,8 @@ def main() -> None:
           f"{'companion cpu %':>15} {'mock cpu %':>10} {'p50 ms':>7} {'p99 ms':>7} "
           f"{'late %':>7} {'intake/s':>8} {'procs':>5}  reasons")
     for n in args.sizes:
-        with tempfile.TemporaryDirectory() as tmp:
+        with tempfile.TemporaryDirectory() as scratch:
+            tmp = scratch if args.keep is None else str(args.keep / str(n))
             demo = DemoSettings(uavs=n, duration_s=args.duration,
                                 companions_per_process=args.per_process)
             out = Path(tmp) / "demo"
