@@ -25,7 +25,7 @@ from typing import IO
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from gcs.demo_hosts import companion_groups
+from gcs.demo_hosts import companion_groups, die_with_parent
 from infoswarm.domain.plan import Sensor
 from protocol.keys import SIM, MissionKeys
 from protocol.testing import free_port
@@ -137,7 +137,8 @@ class DemoStack:
         log = (self.out / "logs" / f"{name}.log").open("ab")
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=env,
-                                stdin=subprocess.DEVNULL, start_new_session=True)
+                                stdin=subprocess.DEVNULL, start_new_session=True,
+                                preexec_fn=die_with_parent)
         child = Child(name, proc, log)
         self.children[name] = child
         return child

@@ -10,7 +10,10 @@ code warm. The choice is by size, and the demo says which it made.
 
 from __future__ import annotations
 
+import ctypes
 import math
+import signal
+import sys
 
 ONE_PROCESS_EACH_UP_TO = 6
 """Swarms up to this size get one companion process per UAV (what an aircraft runs)."""
@@ -36,3 +39,12 @@ def describe(groups: list[list[int]]) -> str:
     return (f"{sum(len(g) for g in groups)} companions in {len(groups)} host processes "
             f"of {each} (simulation: each companion whole, with its own MAVLink link and "
             "Zenoh session)")
+
+
+def die_with_parent() -> None:
+    """In a demo child, before it runs: SIGTERM it when the demo's process dies, however
+    (Linux ``PR_SET_PDEATHSIG``), so that a demo killed outright leaves no fleet of
+    companions, mock vehicles and routers flying on a shared machine."""
+    if sys.platform.startswith("linux"):
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
