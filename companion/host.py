@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from companion.cli import freeze_startup_objects
 from companion.daemon import Companion
 from companion.link.mavlink import MavlinkLink
+from companion.sensing.wiring import open_detections
 from companion.settings import CompanionSettings
 from companion.wire import MissionWire
 from protocol.keys import MissionKeys, uav_sender
@@ -39,7 +40,8 @@ companion's tick runs."""
 
 
 def open_companion(settings: CompanionSettings) -> tuple[Companion, Transport]:
-    """One whole companion: its Zenoh session, its wire, its MAVLink link (connected), the
+    """One whole companion, as ``infoswarm companion`` opens it: its Zenoh session, its
+    wire, its local detector's seam (when enabled), its MAVLink link (connected), the
     daemon. The caller runs ``companion.run(stop)`` and closes the transport after it."""
     keys = MissionKeys(settings.mission, settings.key_root)
     transport = Transport.open(
@@ -48,12 +50,17 @@ def open_companion(settings: CompanionSettings) -> tuple[Companion, Transport]:
     try:
         wire = MissionWire(transport, settings.uav_id)
         link = MavlinkLink(settings.mavlink, telemetry_hz=settings.control.rate_hz)
+        detections = None
         try:
+            if settings.detections.enabled:
+                detections = open_detections(settings, transport)
             link.connect()
         except Exception:
+            if detections is not None:
+                detections.close()
             wire.close()
             raise
-        return Companion(settings, link, wire), transport
+        return Companion(settings, link, wire, detections=detections), transport
     except Exception:
         transport.close()
         raise

@@ -5,8 +5,9 @@
     infoswarm companions --uav 0:lidar:udpin:127.0.0.1:14540 --uav 1:camera:udpin:127.0.0.1:14541 \\
         [--config deploy/companion.toml] [--set mission=demo]
 
-Each ``--uav ID:SENSOR:MAVLINK_URL`` is one companion, exactly ``infoswarm companion
---uav-id ID --sensor SENSOR --mavlink URL`` with the same file and ``--set``s, but sharing
+Each ``--uav ID:SENSOR:MAVLINK_URL[@PORT]`` is one companion, exactly ``infoswarm companion
+--uav-id ID --sensor SENSOR --mavlink URL [--detection-port PORT]`` with the same file and
+``--set``s, but sharing
 this process (:mod:`companion.host`). On an aircraft, run ``infoswarm companion``.
 SIGTERM or SIGINT stop them all (each holds its vehicle and closes, as one alone does).
 """
@@ -23,18 +24,23 @@ from types import FrameType
 log = logging.getLogger(__name__)
 
 
-def _uav(spec: str) -> tuple[int, str, str]:
-    parts = spec.split(":", 2)
-    if len(parts) != 3 or not parts[0].isdigit() or parts[1] not in ("camera", "lidar"):
+def _uav(spec: str) -> tuple[int, str, str, int | None]:
+    head, _, port = spec.partition("@")
+    parts = head.split(":", 2)
+    if (len(parts) != 3 or not parts[0].isdigit() or parts[1] not in ("camera", "lidar")
+            or (port and not port.isdigit())):
         raise argparse.ArgumentTypeError(
-            f"--uav {spec!r}: expected ID:SENSOR:MAVLINK_URL, SENSOR camera or lidar"
+            f"--uav {spec!r}: expected ID:SENSOR:MAVLINK_URL[@DETECTOR_PORT], SENSOR camera or "
+            "lidar"
         )
-    return int(parts[0]), parts[1], parts[2]
+    return int(parts[0]), parts[1], parts[2], int(port) if port else None
 
 
 def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--uav", type=_uav, action="append", required=True,
-                        metavar="ID:SENSOR:URL", help="one companion (repeatable)")
+                        metavar="ID:SENSOR:URL[@PORT]",
+                        help="one companion (repeatable); @PORT: its local detector's UDP port "
+                        "(as infoswarm companion --detection-port)")
     parser.add_argument("--config", type=Path, metavar="FILE", help="TOML settings file")
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE",
@@ -50,8 +56,9 @@ def run(args: argparse.Namespace) -> int:
     settings = [
         load_settings(CompanionSettings, args.config, [
             *args.set, f"uav_id={uav}", f"sensor={sensor}", f'mavlink.url="{url}"',
+            *([] if port is None else ["detections.enabled=true", f"detections.udp_port={port}"]),
         ], section="companion")
-        for uav, sensor, url in args.uav
+        for uav, sensor, url, port in args.uav
     ]
     stop = threading.Event()
 

@@ -19,6 +19,7 @@ from typing import Annotated, Generic, Literal, Self, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
+from infoswarm.domain.detection import Detection
 from infoswarm.domain.plan import Plan, Sensor
 from protocol.keys import MAX_UAV_ID, SENDER_PATTERN, KeyKind
 
@@ -237,7 +238,8 @@ class SwarmPicture(_Message):
     states: tuple[UavState, ...] = Field(max_length=MAX_UAV_ID + 1)
 
 
-Body = PlanMessage | TargetEstimate | UavState | UavStatus | Command | Ack | SwarmPicture
+Body = (PlanMessage | TargetEstimate | UavState | UavStatus | Command | Ack | Detection
+        | SwarmPicture)
 
 BODY_OF_KIND: dict[KeyKind, type[BaseModel]] = {
     KeyKind.PLAN: PlanMessage,
@@ -247,6 +249,7 @@ BODY_OF_KIND: dict[KeyKind, type[BaseModel]] = {
     KeyKind.ACK: Ack,
     KeyKind.STATE: UavState,
     KeyKind.STATUS: UavStatus,
+    KeyKind.DETECTION: Detection,
     KeyKind.SIM_TRUTH: TargetEstimate,
     KeyKind.TRACK: TargetEstimate,
     KeyKind.SWARM: SwarmPicture,
