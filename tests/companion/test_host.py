@@ -52,3 +52,18 @@ def test_the_demo_chooses_hosts_by_size() -> None:
     assert companion_groups(4, 2) == [[0, 1], [2, 3]]
     assert "one per UAV" in describe(companion_groups(6, None))
     assert "4 host processes of 12" in describe(groups)
+
+
+def test_the_host_command_line_reads_each_companion() -> None:
+    import argparse
+
+    import pytest
+
+    from companion.host_cli import _uav
+
+    assert _uav("3:camera:udpin:127.0.0.1:14543") == (3, "camera", "udpin:127.0.0.1:14543", None)
+    assert _uav("0:lidar:udpin:127.0.0.1:14540@15000") == (
+        0, "lidar", "udpin:127.0.0.1:14540", 15000)
+    for bad in ("x:camera:udpin:1:2", "1:radar:udpin:1:2", "1:camera", "1:camera:u@p"):
+        with pytest.raises(argparse.ArgumentTypeError, match="ID:SENSOR:MAVLINK_URL"):
+            _uav(bad)
