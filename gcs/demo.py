@@ -25,7 +25,7 @@ from typing import IO
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from gcs.demo_hosts import companion_groups, die_with_parent
+from gcs.demo_hosts import companion_groups, die_with_parent, mock_layout_args
 from infoswarm.domain.plan import Sensor
 from protocol.keys import SIM, MissionKeys
 from protocol.testing import free_port
@@ -205,7 +205,7 @@ class DemoStack:
         s = self.settings
         self.spawn("mock", infoswarm_cmd(
             "mock", "--count", str(s.uavs), "--base-port", str(self.mav_base),
-            "--seed", str(s.seed), *self.sensor_args(),
+            "--seed", str(s.seed), *self.sensor_args(), *mock_layout_args(s.uavs),
         ))
 
     def sensor_args(self) -> list[str]:

@@ -48,3 +48,20 @@ def die_with_parent() -> None:
     if sys.platform.startswith("linux"):
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+
+
+HOMES_PER_ROW = 8
+"""Above ONE_PROCESS_EACH_UP_TO UAVs the mock's homes are a grid of rows of this many (5 m
+apart), not one line: 48 homes in a line span 235 m, and their ground, raised 0.5 m per
+home, would reach 23.5 m, above the formation's lowest slots."""
+LARGE_HOME_ALT_STEP_M = 0.05
+"""The ground's step from one home to the next in that grid (still different heights, so
+a client must use the shared frame; 2.35 m over 48)."""
+
+
+def mock_layout_args(uavs: int) -> list[str]:
+    """The mock's ``--set``s for the home layout at this size (none for a small swarm)."""
+    if uavs <= ONE_PROCESS_EACH_UP_TO:
+        return []
+    return ["--set", f"home_per_row={HOMES_PER_ROW}",
+            "--set", f"home_alt_step_m={LARGE_HOME_ALT_STEP_M}"]

@@ -25,12 +25,16 @@ def ned_to_geodetic(ned: Array, homes: Array) -> Array:
 
 
 def default_homes(settings: MockSettings, count: int) -> list[Home]:
-    """Vehicle i's home: ``home_spacing_m * i`` east of the base home, ground raised by
-    ``home_alt_step_m * i``: different points, so clients must use a shared frame."""
+    """Vehicle i's home: ``home_spacing_m * i`` east of the base home (with
+    ``home_per_row``: column ``i % per_row`` east, row ``i // per_row`` south), ground raised
+    by ``home_alt_step_m * i``: different points, so clients must use a shared frame."""
     base = settings.home
-    east = settings.home_spacing_m * np.arange(count, dtype=np.float64)
+    k = np.arange(count, dtype=np.float64)
+    per_row = settings.home_per_row or max(count, 1)
+    east = settings.home_spacing_m * (k % per_row)
+    north = -settings.home_spacing_m * (k // per_row)
     lat, lon, _ = pymap3d.ned2geodetic(
-        np.zeros(count), east, np.zeros(count), base.lat, base.lon, base.alt
+        north, east, np.zeros(count), base.lat, base.lon, base.alt
     )
     lat, lon = np.atleast_1d(lat), np.atleast_1d(lon)
     return [

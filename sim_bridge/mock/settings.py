@@ -183,6 +183,10 @@ class MockSettings(_Model):
     home_alt_step_m: float = Field(
         0.5, ge=-100.0, le=100.0, description="m, ground height step from one home to the next"
     )
+    home_per_row: int | None = Field(
+        None, ge=1, le=256, description="homes per row (east); the next row home_spacing_m "
+        "further south; None: one row (a large fleet in one row is a long walk to the target)",
+    )
     sensing: SensingSettings = Field(
         SensingSettings(),
         description="the simulated sensors, when vehicles carry them (infoswarm mock --sensors)",
