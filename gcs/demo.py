@@ -133,7 +133,12 @@ class DemoStack:
                                  for _ in range(self.settings.routers)]
         self.router_endpoint = self.router_endpoints[0]  # the ground service's
         self.mav_base = free_udp_block(self.settings.uavs)
-        self.detection_base = free_udp_block(self.settings.uavs)  # companion i's detector port
+        # companion i's detector port; a block apart from the MAVLink ports (both are only
+        # free when chosen, nothing binds them yet: at 48 UAVs two blocks drawn alone overlap)
+        n = self.settings.uavs
+        self.detection_base = free_udp_block(n)
+        while abs(self.detection_base - self.mav_base) < n:
+            self.detection_base = free_udp_block(n)
         self.keys = MissionKeys(self.settings.mission)
         self.companion_groups = companion_groups(
             self.settings.uavs, self.settings.companions_per_process)
