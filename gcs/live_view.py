@@ -19,6 +19,7 @@ from gcs.mission import Event, Phase
 from gcs.planning.comms import plan_sinr
 from gcs.planning.settings import CommsSettings
 from infoswarm.domain.plan import Plan
+from protocol.messages import UavStatus
 
 
 @dataclass(frozen=True)
@@ -32,6 +33,7 @@ class LiveSnapshot:
     online: dict[int, bool]
     notices: tuple[Event, ...]
     comms: CommsSettings
+    left: frozenset[int] = frozenset()  # UAVs out of the formation (gcs.supervision)
     track_status: str = "none"  # gcs.target_feed.TrackStatus: none, cued, tracking, lost
     track_sigma_m: float | None = None  # the estimate's sqrt(trace P_pos), m
     truth_error_m: float | None = None  # |estimate - truth| now (simulation only), m
@@ -54,6 +56,17 @@ def sinr_by_uav(snap: LiveSnapshot) -> dict[int, float]:
     return {int(uid): db for uid, db in zip(ids, fig.per_uav_db, strict=True) if uid is not None}
 
 
+SKEW_WARN_S = 0.1  # a clock this far off mission time is shown in yellow (NTP keeps ms)
+
+
+def _skew(st: UavStatus | None) -> Text | str:
+    """The companion computer's clock minus mission time (protocol.clocks), signed."""
+    if st is None or st.clock_offset_s is None:
+        return "-"
+    off = st.clock_offset_s
+    return Text(f"{off:+.3f}", "yellow" if abs(off) > SKEW_WARN_S else "")
+
+
 FULL_TABLE_UP_TO = 12
 """Swarms up to this size get a row per UAV; larger ones a summary line and the rows that
 need the operator: every UAV offline or in a failsafe, then the worst slot errors, up to
@@ -68,10 +81,11 @@ class _Row:
     failsafe: str  # "-" (no status yet), "none", or the failsafe
     lifecycle: str
     err: float | None  # m from its slot
+    left: bool = False  # out of the formation (gcs.supervision)
 
     @property
     def alarm(self) -> bool:
-        return not self.online or self.failsafe not in ("-", "none")
+        return not self.online or self.left or self.failsafe not in ("-", "none")
 
 
 def _rows(snap: LiveSnapshot) -> list[_Row]:
@@ -90,18 +104,21 @@ def _rows(snap: LiveSnapshot) -> list[_Row]:
         online = snap.online.get(uid, False)
         failsafe = "-" if st is None else st.failsafe.value
         lifecycle = "offline" if not online else ("-" if st is None else st.lifecycle.value)
+        left = uid in snap.left
         out.append(_Row(uid, (
             str(uid),
             "-" if rec.sensor is None else rec.sensor.value,
             "-" if slot is None else str(slot.index),
-            Text("offline", "red") if not online else lifecycle,
+            Text("offline", "red") if not online else (lifecycle if st is None else Text(
+                lifecycle + (" (left)" if left else ""), "red" if left else "")),
             "-" if st is None else st.mode,
             "-" if st is None else ("yes" if st.armed else "no"),
             "-" if st is None or st.link_age_s is None else f"{st.link_age_s:.2f}",
             "-" if err is None else f"{err:.2f}",
             f"{sinr[uid]:.1f}" if uid in sinr else "-",
+            _skew(st),
             Text(failsafe, "red") if failsafe not in ("-", "none") else failsafe,
-        ), online, failsafe, lifecycle, err))
+        ), online, failsafe, lifecycle, err, left))
     return out
 
 
@@ -155,9 +172,10 @@ def render(snap: LiveSnapshot) -> RenderableType:
     rows = _rows(snap)
     shown = _shown(rows)
     table = Table(expand=False, header_style="bold")
+    numbers = ("link s", "err m", "SINR dB", "clock s")
     for col in ("UAV", "sensor", "slot", "lifecycle", "mode", "armed", "link s", "err m",
-                "SINR dB", "failsafe"):
-        table.add_column(col, justify="right" if col in ("link s", "err m", "SINR dB") else "left")
+                "SINR dB", "clock s", "failsafe"):
+        table.add_column(col, justify="right" if col in numbers else "left")
     for r in shown:
         table.add_row(*r.cells)
     lines: list[RenderableType] = [head]
@@ -165,8 +183,8 @@ def render(snap: LiveSnapshot) -> RenderableType:
         lines.append(_summary(rows))
     lines.append(table)
     if len(shown) < len(rows):
-        lines.append(Text(f"{len(rows) - len(shown)} more UAVs, none in a failsafe or offline, "
-                          "each closer to its slot than those above", "dim"))
+        lines.append(Text(f"{len(rows) - len(shown)} more UAVs, none in a failsafe, left or "
+                          "offline, each closer to its slot than those above", "dim"))
     for ev in snap.notices[-4:]:
         lines.append(Text(f"t+{ev.t - snap.started:6.1f} s  {ev.reason}", "yellow"))
     return Group(*lines)

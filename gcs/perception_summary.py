@@ -32,6 +32,10 @@ from gcs.missionlog import LogKind, LogRecord
 from gcs.tracking.nees import nees_interval
 
 Array = npt.NDArray[np.float64]
+VERDICT_PROBABILITY = 0.999
+"""The verdict calls the filter inconsistent outside this interval, not the 95% one that the
+summary reports (issue 9's target): a verdict that fails one good run in twenty says
+nothing; one in a thousand, and a mean NEES 20% off on a minute of tracking, does."""
 SEEN_BIN_S = 0.2
 """A UAV saw the target in a bin of this length if one of its detections falls in it (the
 LiDAR's 10 Hz period twice: a UAV that sees at its rate fills every bin)."""
@@ -54,7 +58,8 @@ class PerceptionFigures:
     nees_mean: float | None = None
     nees_interval: tuple[float, float] | None = None
     nees_n_eff: float | None = None
-    nees_consistent: bool | None = None
+    nees_consistent: bool | None = None  # inside the 95% interval (issue 9's target)
+    nees_interval_verdict: tuple[float, float] | None = None  # the 99.9% one the verdict uses
     track_losses: int = 0
     uavs: dict[int, UavPerception] = field(default_factory=dict)
 
@@ -92,13 +97,16 @@ def _interp_truth(truth: list[tuple[float, Array]], t: Array) -> tuple[Array, Ar
 
 def perception_figures(records: Iterable[LogRecord]) -> PerceptionFigures:
     tracks: list[tuple[float, Array, Array, str]] = []
+    changes: list[tuple[float, str]] = []  # the track's status changes
     truth: list[tuple[float, Array]] = []
     detections: dict[int, list[float]] = defaultdict(list)
     phases: list[tuple[float, str]] = []
     predicted: float | None = None
     for rec in records:
         b = rec.body
-        if rec.kind is LogKind.TRACK:
+        if rec.kind is LogKind.TRACK and "position" not in b:
+            changes.append((float(b["stamp"]), str(b["status"])))
+        elif rec.kind is LogKind.TRACK:
             tracks.append((float(b["stamp"]), np.asarray(b["position"], dtype=float),
                            np.asarray(b["position_covariance"], dtype=float), str(b["status"])))
         elif rec.kind is LogKind.TRUTH:
@@ -110,17 +118,18 @@ def perception_figures(records: Iterable[LogRecord]) -> PerceptionFigures:
         elif rec.kind is LogKind.PLAN:
             figs = b.get("plan", b).get("figures", {})
             predicted = figs.get("predicted_sigma_m", predicted)
+    windows = _phase_windows(phases, "track")
     out = PerceptionFigures(predicted_sigma_m=predicted, track_records=len(tracks))
-    window = _phase_window(phases, "track")
-    if window is None:
+
+    def tracking(t: float) -> bool:
+        return any(a <= t < b for a, b in windows)
+
+    out.track_losses = sum(1 for t, status in changes if status == "lost" and tracking(t))
+    if not windows:
         return out
-    t0, t1 = window
-    out.track_losses = sum(
-        1 for (t, _, _, s), prev in zip(tracks[1:], tracks, strict=False)
-        if t0 <= t < t1 and s == "lost" and prev[3] != "lost"
-    )
-    _per_uav(out, detections, t0, min(t1, max((x[0] for x in tracks), default=t0)))
-    est = [x for x in tracks if t0 <= x[0] < t1 and x[3] == "tracking"]
+    last = max((x[0] for x in tracks), default=windows[0][0])
+    _per_uav(out, detections, [(a, min(b, last)) for a, b in windows if a < last])
+    est = [x for x in tracks if tracking(x[0]) and x[3] == "tracking"]
     if not est or len(truth) < 2:
         return out
     truth.sort(key=lambda x: x[0])
@@ -137,36 +146,41 @@ def perception_figures(records: Iterable[LogRecord]) -> PerceptionFigures:
     out.nees_n_eff = max(1.0, float(nees.size / integrated_autocorrelation(nees)))
     out.nees_interval = nees_interval(out.nees_n_eff)
     out.nees_consistent = out.nees_interval[0] <= out.nees_mean <= out.nees_interval[1]
+    out.nees_interval_verdict = nees_interval(out.nees_n_eff, probability=VERDICT_PROBABILITY)
     if predicted:
         out.rmse_over_predicted = out.rmse_m / predicted
     return out
 
 
-def _phase_window(phases: list[tuple[float, str]], name: str) -> tuple[float, float] | None:
-    for k, (t, phase) in enumerate(phases):
-        if phase == name:
-            return t, phases[k + 1][0] if k + 1 < len(phases) else math.inf
-    return None
+def _phase_windows(phases: list[tuple[float, str]], name: str) -> list[tuple[float, float]]:
+    """Every stretch of the phase ``name`` (a re-plan sends the swarm back to formation)."""
+    return [(t, phases[k + 1][0] if k + 1 < len(phases) else math.inf)
+            for k, (t, phase) in enumerate(phases) if phase == name]
 
 
-def _per_uav(out: PerceptionFigures, detections: dict[int, list[float]], t0: float,
-             t1: float) -> None:
-    span = t1 - t0
+def _per_uav(out: PerceptionFigures, detections: dict[int, list[float]],
+             windows: list[tuple[float, float]]) -> None:
+    span = sum(b - a for a, b in windows)
     if span <= 0:
         return
-    bins = max(1, math.floor(span / SEEN_BIN_S))
     for uid, stamps in sorted(detections.items()):
-        inside = [t for t in stamps if t0 <= t < t0 + bins * SEEN_BIN_S]
-        filled = {math.floor((t - t0) / SEEN_BIN_S) for t in inside}
+        filled: set[tuple[int, int]] = set()
+        count, bins = 0, 0
+        for w, (t0, t1) in enumerate(windows):
+            n = max(1, math.floor((t1 - t0) / SEEN_BIN_S))
+            bins += n
+            inside = [t for t in stamps if t0 <= t < t0 + n * SEEN_BIN_S]
+            count += len(inside)
+            filled |= {(w, math.floor((t - t0) / SEEN_BIN_S)) for t in inside}
         out.uavs[uid] = UavPerception(seen_fraction=len(filled) / bins,
-                                      detections_per_s=len(inside) / span,
-                                      detections=len(inside))
+                                      detections_per_s=count / span, detections=count)
 
 
 def perception_verdict(f: PerceptionFigures, rmse_factor: float = 1.5) -> list[str]:
     """What an operator would call a failure of the perception loop (issue 9's targets):
-    no track, a track lost, an RMSE above ``rmse_factor`` times the plan's prediction, an
-    inconsistent filter. Nothing when the log holds no track (another target source)."""
+    no track, a track lost, an RMSE above ``rmse_factor`` times the plan's prediction, a
+    filter whose NEES is outside its 99.9% interval (:data:`VERDICT_PROBABILITY`). Nothing
+    when the log holds no track (another target source)."""
     if f.track_records == 0:
         return []
     if f.estimates == 0:
@@ -178,10 +192,11 @@ def perception_verdict(f: PerceptionFigures, rmse_factor: float = 1.5) -> list[s
     if f.rmse_m is not None and predicted and f.rmse_m > rmse_factor * predicted:
         out.append(f"target RMSE {f.rmse_m * 100:.1f} cm is over {rmse_factor}x the plan's "
                    f"predicted {predicted * 100:.1f} cm")
-    if f.nees_consistent is False and f.nees_interval is not None and f.nees_mean is not None:
-        lo, hi = f.nees_interval
-        out.append(f"the filter is inconsistent: mean NEES {f.nees_mean:.2f} outside "
-                   f"[{lo:.2f}, {hi:.2f}]")
+    if f.nees_interval_verdict is not None and f.nees_mean is not None:
+        lo, hi = f.nees_interval_verdict
+        if not lo <= f.nees_mean <= hi:
+            out.append(f"the filter is inconsistent: mean NEES {f.nees_mean:.2f} outside "
+                       f"its 99.9% interval [{lo:.2f}, {hi:.2f}]")
     return out
 
 
@@ -197,7 +212,7 @@ def perception_rows(f: PerceptionFigures) -> list[tuple[str, str]]:
     if f.nees_mean is not None and f.nees_interval is not None:
         lo, hi = f.nees_interval
         nees = f"{f.nees_mean:.2f} in [{lo:.2f}, {hi:.2f}]" + ("" if f.nees_consistent
-                                                               else " (inconsistent)")
+                                                               else " (outside)")
     rows = [
         ("target RMSE while tracking / predicted sigma",
          f"{cm(f.rmse_m)} / {cm(f.predicted_sigma_m)}"

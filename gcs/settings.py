@@ -8,13 +8,16 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator
 
 from gcs.mission import MissionSettings
 from gcs.planning import PlanSettings
+from gcs.planning.settings import GridSettings
+from gcs.supervision import SupervisionSettings
 from gcs.target_feed import TargetSettings
 from gcs.tracker import TrackerSettings
 from gcs.tracking import FusionSettings, SensorSchedule
+from infoswarm.config import deep_merge
 from protocol.keys import check_name
 from protocol.messages import GeodeticOrigin
 from protocol.receive import ReceiveSettings
@@ -35,6 +38,10 @@ a ground service that freezes is declared gone after it, not Zenoh's 10 s, so th
 companions' ground-lost failsafe starts in time (docs/protocol.md, "Lease")."""
 
 
+FLOWN_PLAN = PlanSettings(grid=GridSettings(fov_margin_deg=5.0))
+"""The planner's settings as the ground service flies them (see ``GroundSettings.plan``)."""
+
+
 class GroundSettings(_Settings):
     mission: MissionName = Field(default="default", description="keys live under root/mission")
     key_root: MissionName = "swarm"
@@ -45,7 +52,14 @@ class GroundSettings(_Settings):
         description="mission origin of the shared ENU frame (default: PX4 SITL's home)",
     )
     phases: MissionSettings = MissionSettings()
-    plan: PlanSettings = PlanSettings()
+    supervision: SupervisionSettings = SupervisionSettings()
+    plan: PlanSettings = Field(
+        default=FLOWN_PLAN,
+        description="the planner's settings; unlike `infoswarm plan` (the paper's tables), a "
+        "flown plan keeps the target 5 deg inside every sensor's vertical field of view "
+        "(grid.fov_margin_deg): at pitch 0 a sensor on the edge loses the target with any "
+        "altitude error (measured: the six UAVs saw it 10-56% of the time on the edge)",
+    )
     tracker: TrackerSettings = TrackerSettings()
     target: TargetSettings = TargetSettings()
     fusion: FusionSettings = FusionSettings()
@@ -53,6 +67,11 @@ class GroundSettings(_Settings):
         default=SensorSchedule(), description="the fleet's sensor rates and detection "
         "probability, for the plan's predicted steady-state sigma (as the UAVs' detectors: "
         "the simulated ones default to the same)",
+    )
+    fly_draw: int | None = Field(
+        default=None, ge=0, le=999, description="fly the k-th hemispherical random formation "
+        "of the plan report instead of the recommended one (the flown comparison of the "
+        "paper's task-level claim; None: the recommended formation)",
     )
     uav_position_sigma_m: float = Field(
         default=0.0, ge=0.0, le=100.0, description="the UAVs' own position error (1-sigma "
@@ -82,3 +101,12 @@ class GroundSettings(_Settings):
         description="re-plan when the estimate is this far from the plan's target (None: "
         "never; the plan's slots are relative to the target, so it follows without one)",
     )
+
+    @field_validator("plan", mode="before")
+    @classmethod
+    def _plan_over_flown_defaults(cls, value: object) -> object:
+        """A partial ``[gcs.plan]`` table keeps the flown defaults (the FOV margin) for the
+        keys it does not name, table by table."""
+        if isinstance(value, dict):
+            return deep_merge(FLOWN_PLAN.model_dump(), value)
+        return value

@@ -167,7 +167,8 @@ def flying(n: int, **kw: object) -> dict[int, UavView]:
 
 
 def test_a_uav_lost_in_flight_is_planned_out_and_back_in_with_hysteresis() -> None:
-    s = MissionSettings(uavs_expected=3, track_duration_s=60.0)
+    s = MissionSettings(uavs_expected=3, track_duration_s=60.0,
+                        replan={"back_after_s": 5.0, "min_interval_s": 10.0})  # type: ignore[arg-type]
     m = MissionMachine(s, started=0.0)
     t = fly_to_track(m)
     gone = flying(3)
