@@ -25,6 +25,7 @@ from typing import IO
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from gcs.demo_hosts import companion_groups, die_with_parent, mock_layout_args
 from infoswarm.domain.plan import Sensor
 from protocol.keys import SIM, MissionKeys
 from protocol.testing import free_port
@@ -55,6 +56,14 @@ class DemoSettings(BaseModel):
     timeout_s: float = Field(default=600.0, gt=0.0, description="give up after this long")
     companion_overrides: tuple[str, ...] = Field(
         default=(), description="extra --set KEY=VALUE for every companion"
+    )
+    routers: int = Field(
+        default=1, ge=1, le=4, description="Zenoh routers, linked in a chain; the companion "
+        "processes are spread over them (what a fleet split over machines would do)"
+    )
+    companions_per_process: int | None = Field(
+        default=None, ge=1, le=64, description="companions per process (None: by size, "
+        "one each up to 6 UAVs, else hosts of 12; gcs/demo_hosts.py)"
     )
     sensors: bool = Field(
         default=True,
@@ -120,10 +129,19 @@ class DemoStack:
     def __post_init__(self) -> None:
         self.out.mkdir(parents=True, exist_ok=True)
         (self.out / "logs").mkdir(exist_ok=True)
-        self.router_endpoint = f"tcp/127.0.0.1:{free_port()}"
+        self.router_endpoints = [f"tcp/127.0.0.1:{free_port()}"
+                                 for _ in range(self.settings.routers)]
+        self.router_endpoint = self.router_endpoints[0]  # the ground service's
         self.mav_base = free_udp_block(self.settings.uavs)
-        self.detection_base = free_udp_block(self.settings.uavs)  # companion i's detector port
+        # companion i's detector port; a block apart from the MAVLink ports (both are only
+        # free when chosen, nothing binds them yet: at 48 UAVs two blocks drawn alone overlap)
+        n = self.settings.uavs
+        self.detection_base = free_udp_block(n)
+        while abs(self.detection_base - self.mav_base) < n:
+            self.detection_base = free_udp_block(n)
         self.keys = MissionKeys(self.settings.mission)
+        self.companion_groups = companion_groups(
+            self.settings.uavs, self.settings.companions_per_process)
 
     # ---- processes ---------------------------------------------------------------------
 
@@ -136,7 +154,8 @@ class DemoStack:
         log = (self.out / "logs" / f"{name}.log").open("ab")
         env = dict(os.environ, PYTHONUNBUFFERED="1")
         proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=env,
-                                stdin=subprocess.DEVNULL, start_new_session=True)
+                                stdin=subprocess.DEVNULL, start_new_session=True,
+                                preexec_fn=die_with_parent)
         child = Child(name, proc, log)
         self.children[name] = child
         return child
@@ -160,25 +179,38 @@ class DemoStack:
     def start_router(self) -> None:
         self.spawn("router", infoswarm_cmd("router", "--listen", self.router_endpoint))
         self._wait_router()
+        for k, endpoint in enumerate(self.router_endpoints[1:], 1):  # each linked to the last
+            self.spawn(f"router-{k}", infoswarm_cmd(
+                "router", "--listen", endpoint, "--connect", self.router_endpoints[k - 1]))
+            self._wait_router(endpoint=endpoint, name=f"router-{k}")
 
-    def _wait_router(self, timeout: float = 20.0) -> None:
-        host, port = self.router_endpoint.removeprefix("tcp/").rsplit(":", 1)
+    def router_of(self, uav: int) -> str:
+        """The router the companion of ``uav`` connects to (its group's, round robin)."""
+        for k, ids in enumerate(self.companion_groups):
+            if uav in ids:
+                return self.router_endpoints[k % len(self.router_endpoints)]
+        return self.router_endpoint
+
+    def _wait_router(self, timeout: float = 20.0, endpoint: str | None = None,
+                     name: str = "router") -> None:
+        endpoint = endpoint or self.router_endpoint
+        host, port = endpoint.removeprefix("tcp/").rsplit(":", 1)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             try:
                 with socket.create_connection((host, int(port)), timeout=0.5):
                     return
             except OSError:
-                if not self.children["router"].alive():
-                    raise RuntimeError("the Zenoh router exited; see logs/router.log") from None
+                if not self.children[name].alive():
+                    raise RuntimeError(f"the Zenoh router exited; see logs/{name}.log") from None
                 time.sleep(0.05)
-        raise RuntimeError(f"the Zenoh router did not listen on {self.router_endpoint}")
+        raise RuntimeError(f"the Zenoh router did not listen on {endpoint}")
 
     def start_mock(self) -> None:
         s = self.settings
         self.spawn("mock", infoswarm_cmd(
             "mock", "--count", str(s.uavs), "--base-port", str(self.mav_base),
-            "--seed", str(s.seed), *self.sensor_args(),
+            "--seed", str(s.seed), *self.sensor_args(), *mock_layout_args(s.uavs),
         ))
 
     def sensor_args(self) -> list[str]:
@@ -197,11 +229,25 @@ class DemoStack:
             "companion", "--uav-id", str(i), "--sensor", s.sensor_of(i).value,
             "--mavlink", f"udpin:127.0.0.1:{self.mav_base + i}",
             *(["--detection-port", str(self.detection_base + i)] if s.sensors else []),
+            *self._companion_sets(self.router_of(i)),
+        )
+
+    def host_argv(self, ids: list[int]) -> list[str]:
+        s = self.settings
+        uavs = [a for i in ids for a in (
+            "--uav", f"{i}:{s.sensor_of(i).value}:udpin:127.0.0.1:{self.mav_base + i}"
+            + (f"@{self.detection_base + i}" if s.sensors else ""))]
+        return infoswarm_cmd("--log-level", "INFO", "companions", *uavs,
+                             *self._companion_sets(self.router_of(ids[0])))
+
+    def _companion_sets(self, router: str) -> list[str]:
+        s = self.settings
+        return [
             "--set", f"mission={s.mission}",
             "--set", "zenoh.mode=client",
-            "--set", f'zenoh.connect=["{self.router_endpoint}"]',
+            "--set", f'zenoh.connect=["{router}"]',
             *(a for o in s.companion_overrides for a in ("--set", o)),
-        )
+        ]
 
     def start_companion(self, i: int) -> Child:
         return self.spawn(f"companion-{i}", self.companion_argv(i))
@@ -209,8 +255,11 @@ class DemoStack:
     def start_fleet(self) -> None:
         self.start_router()
         self.start_mock()
-        for i in range(self.settings.uavs):
-            self.start_companion(i)
+        for ids in self.companion_groups:
+            if len(ids) == 1:
+                self.start_companion(ids[0])
+            else:
+                self.spawn(f"companions-{ids[0]}-{ids[-1]}", self.host_argv(ids))
 
     def kill(self, name: str, sig: int = signal.SIGKILL) -> None:
         child = self.children[name]
@@ -228,7 +277,7 @@ class DemoStack:
         the others (mock vehicles, a ground service), then the router; SIGKILL whatever
         outlives ``grace_s``."""
         companions = [n for n in self.children if n.startswith("companion")]
-        router = [n for n in self.children if n == "router"]
+        router = [n for n in self.children if n == "router" or n.startswith("router-")]
         others = [n for n in self.children if n not in companions and n not in router]
         codes: dict[str, int | None] = {}
         for group in (companions, others, router):

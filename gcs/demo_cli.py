@@ -29,6 +29,8 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-live", action="store_true", help="no live table, log lines only")
     parser.add_argument("--web", metavar="HOST:PORT", default=None,
                         help="serve the operator's web console there (docs/console.md)")
+    parser.add_argument("--routers", type=int, default=1,
+                        help="linked Zenoh routers the companions are spread over (1)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -38,6 +40,7 @@ def run(args: argparse.Namespace) -> int:
 
     demo = load_settings(DemoSettings, None, [
         f"uavs={args.uavs}", f"duration_s={args.duration}", f"seed={args.seed}",
+        f"routers={args.routers}",
         *([f"lidars={args.lidars}"] if args.lidars is not None else []),
     ])
     result = run_demo(demo, args.out, overrides=args.overrides, live=not args.no_live,

@@ -12,6 +12,7 @@ from rich.console import Console
 
 from gcs.console.launch import live_console
 from gcs.demo import DemoSettings, DemoStack
+from gcs.demo_hosts import describe
 from gcs.mission import Phase
 from gcs.mission_figures import draw_slot_errors, draw_trajectories
 from gcs.missionlog import MissionLog, read_log
@@ -105,7 +106,9 @@ def write_plan_report(service: GroundService, out: Path) -> None:
     from gcs.planning.compare import compare_allocations
 
     settings, result = service.planning
-    write_report(result, compare_allocations(settings, time.perf_counter), out / "plan")
+    large = result.plan.size > settings.formation.large_swarm_uavs  # its baselines take minutes
+    rows = [] if large else compare_allocations(settings, time.perf_counter)
+    write_report(result, rows, out / "plan")
 
 
 def run_demo(demo: DemoSettings, out: Path, overrides: list[str] | None = None,
@@ -118,6 +121,9 @@ def run_demo(demo: DemoSettings, out: Path, overrides: list[str] | None = None,
         with console.status(f"starting a router, {demo.uavs} mock vehicles and "
                             f"{demo.uavs} companions"):
             stack.start_fleet()
+        console.print(f"companions: {describe(stack.companion_groups)}"
+                      + (f", over {demo.routers} linked Zenoh routers" if demo.routers > 1
+                         else ""))
         settings = ground_settings(demo, stack, overrides or [])
         (out / "ground_settings.json").write_text(settings.model_dump_json(indent=2))
         mlog = MissionLog(out / "mission.jsonl")
