@@ -116,6 +116,7 @@ class GroundService:
         self.target = TargetFeed(settings.target, settings.tracker, settings.fusion,
                                  DetectionTracker(settings.fusion, settings.plan.sensors.camera))
         self.track_status = TrackStatus.NONE
+        self._waiting_for_target: tuple[tuple[int, ...], float] | None = None  # ids, since
         self.truth: TargetEstimate | None = None  # the simulator's, for the live error
         self.machine = MissionMachine(settings.phases, started=self.clock())
         self.plan: Plan | None = None
@@ -244,6 +245,8 @@ class GroundService:
         self._collect_acks(now)
         if not self._take_over(now):
             return
+        if self._waiting_for_target is not None:
+            self._make_plan(self._waiting_for_target[0])
         self._maybe_replan(now, est)
         views = self.fleet.views(now, self.plan, None if est is None else est.position)
         self._run(self.machine.step(now, views))
@@ -321,7 +324,21 @@ class GroundService:
     # ---- planning ----------------------------------------------------------------------
 
     def _make_plan(self, uav_ids: tuple[int, ...]) -> None:
+        """Plan, or wait (``target_wait_s``) for a target estimate when there is none yet:
+        with no cue the swarm's sensors on the ground may be the first to see it."""
         now = self.clock()
+        if self.target.estimate(now) is None:
+            if self._waiting_for_target is None:
+                self._waiting_for_target = (uav_ids, now)
+                self._notice(Event(now, self.phase, "waiting for a target estimate to plan "
+                                   "about (no cue given, no track yet)"))
+            elif now - self._waiting_for_target[1] >= self.settings.target_wait_s:
+                self._waiting_for_target = None
+                self._run(self.machine.plan_failed(
+                    now, f"no target estimate within {self.settings.target_wait_s:.0f} s: "
+                    "no cue ([gcs.target.cue]) and the swarm's sensors have not seen it"))
+            return
+        self._waiting_for_target = None
         planned = self._plan_and_publish(uav_ids, now)
         if isinstance(planned, str):
             self._run(self.machine.plan_failed(now, planned))

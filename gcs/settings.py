@@ -68,6 +68,10 @@ class GroundSettings(_Settings):
         "probability, for the plan's predicted steady-state sigma (as the UAVs' detectors: "
         "the simulated ones default to the same)",
     )
+    target_wait_s: float = Field(
+        default=30.0, ge=0.0, le=3600.0, description="planning waits this long for a target "
+        "estimate (a cue, a track) before the mission fails",
+    )
     fly_draw: int | None = Field(
         default=None, ge=0, le=999, description="fly the k-th hemispherical random formation "
         "of the plan report instead of the recommended one (the flown comparison of the "

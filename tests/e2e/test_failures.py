@@ -119,6 +119,8 @@ def test_killed_ground_service_companions_hold_then_land(tmp_path: Path) -> None
             "[gcs.phases]\n"
             f"uavs_expected = {demo.uavs}\nuavs_min = {demo.uavs}\n"
             "track_duration_s = 600.0\n"
+            "[gcs.target.cue]\n"
+            f"position_enu_m = {list(demo.target_start)}\n"
         )
         gcs = stack.spawn("gcs", [sys.executable, "-m", "infoswarm.cli", "--log-level", "INFO",
                                   "launch", "--config", str(config), "--no-live",
