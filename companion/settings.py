@@ -10,7 +10,7 @@ from __future__ import annotations
 from enum import StrEnum
 from typing import Annotated
 
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, FilePath, field_validator
 
 from companion.control import ControlSettings
 from infoswarm.domain.plan import Sensor
@@ -60,6 +60,14 @@ class MavlinkSettings(_Settings):
     command_attempts: int = Field(default=3, ge=1, le=10, description="sends per command")
     heartbeat_period_s: float = Field(
         default=1.0, gt=0.0, le=5.0, description="our HEARTBEAT (MAVLink: 1 Hz)"
+    )
+    signing_key_file: FilePath | None = Field(
+        default=None,
+        description="MAVLink 2 signing key of this UAV (64 hex digits, `infoswarm keys`): "
+        "sign everything sent, accept only correctly signed frames (None: unsigned link)",
+    )
+    signing_link_id: int = Field(
+        default=0, ge=0, le=255, description="link id in our signatures (MAVLink signing)"
     )
     offboard_prestream_s: float = Field(
         default=0.5,

@@ -27,6 +27,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from infoswarm.domain.plan import Sensor
 from protocol.keys import SIM, MissionKeys
+from protocol.security import DemoFleet
 from protocol.testing import free_port
 from protocol.transport import Transport, ZenohMode, ZenohSettings
 
@@ -49,6 +50,11 @@ class DemoSettings(BaseModel):
     timeout_s: float = Field(default=600.0, gt=0.0, description="give up after this long")
     companion_overrides: tuple[str, ...] = Field(
         default=(), description="extra --set KEY=VALUE for every companion"
+    )
+    secure: bool = Field(
+        default=True, description="mutual TLS, the fleet's ACL on the router and MAVLink "
+        "signing, with a throwaway fleet in <out>/fleet (False: everything open; "
+        "`infoswarm demo --insecure`)",
     )
 
     def sensor_of(self, i: int) -> Sensor:
@@ -109,9 +115,13 @@ class DemoStack:
     def __post_init__(self) -> None:
         self.out.mkdir(parents=True, exist_ok=True)
         (self.out / "logs").mkdir(exist_ok=True)
-        self.router_endpoint = f"tcp/127.0.0.1:{free_port()}"
+        scheme = "tls" if self.settings.secure else "tcp"
+        self.router_endpoint = f"{scheme}/127.0.0.1:{free_port()}"
         self.mav_base = free_udp_block(self.settings.uavs)
         self.keys = MissionKeys(self.settings.mission)
+        self.fleet = DemoFleet.make(self.out / "fleet", range(self.settings.uavs),
+                                    self.router_endpoint) if self.settings.secure else None
+        """The throwaway fleet (None: insecure); its args() give each process its keys."""
 
     # ---- processes ---------------------------------------------------------------------
 
@@ -142,15 +152,33 @@ class DemoStack:
             out[name] = (int(parts[11]) + int(parts[12])) / tick  # utime, stime
         return out
 
-    def client_settings(self) -> ZenohSettings:
-        return ZenohSettings(mode=ZenohMode.CLIENT, connect=(self.router_endpoint,))
+    def client_settings(self, identity: str = "gcs") -> ZenohSettings:
+        """A client's settings; ``identity`` (gcs, operator, sim, uav-<id>) picks its keys."""
+        return ZenohSettings(
+            mode=ZenohMode.CLIENT, connect=(self.router_endpoint,),
+            config_file=self.fleet.zenoh_config(identity) if self.fleet else None,
+        )
+
+    def zenoh_args(self, identity: str) -> list[str]:
+        """``--set`` arguments that give an infoswarm command ``identity``'s Zenoh keys."""
+        return self.fleet.zenoh_args(identity) if self.fleet else []
+
+    def operator_args(self) -> list[str]:
+        """What ``infoswarm status|hold|land|abort`` needs to speak as the operator here."""
+        ops = ["--connect", self.router_endpoint]
+        if self.fleet:
+            ops += ["--zenoh-config", str(self.fleet.zenoh_config("operator"))]
+        return ops
 
     def start_router(self) -> None:
-        self.spawn("router", infoswarm_cmd("router", "--listen", self.router_endpoint))
+        self.spawn("router", infoswarm_cmd(
+            "router", "--listen", self.router_endpoint,
+            *(self.fleet.router_args() if self.fleet else ()),
+        ))
         self._wait_router()
 
     def _wait_router(self, timeout: float = 20.0) -> None:
-        host, port = self.router_endpoint.removeprefix("tcp/").rsplit(":", 1)
+        host, port = self.router_endpoint.split("/", 1)[1].rsplit(":", 1)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             try:
@@ -166,6 +194,7 @@ class DemoStack:
         self.spawn("mock", infoswarm_cmd(
             "mock", "--count", str(self.settings.uavs), "--base-port", str(self.mav_base),
             "--seed", str(self.settings.seed),
+            *(self.fleet.mock_args() if self.fleet else ()),
         ))
 
     def companion_argv(self, i: int) -> list[str]:
@@ -177,6 +206,7 @@ class DemoStack:
             "--set", f"mission={s.mission}",
             "--set", "zenoh.mode=client",
             "--set", f'zenoh.connect=["{self.router_endpoint}"]',
+            *(self.fleet.companion_args(i) if self.fleet else ()),
             *(a for o in s.companion_overrides for a in ("--set", o)),
         )
 
@@ -195,7 +225,9 @@ class DemoStack:
         child.proc.wait(timeout=10)
 
     def open_transport(self, sender: str | None) -> Transport:
-        return Transport.open(self.client_settings(), self.keys, sender)
+        """A session speaking as ``sender`` (None: a listener, with the operator's rights)."""
+        identity = "operator" if sender is None else sender.replace("/", "-")
+        return Transport.open(self.client_settings(identity), self.keys, sender)
 
     def sim_transport(self) -> Transport:
         return self.open_transport(SIM)

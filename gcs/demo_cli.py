@@ -27,6 +27,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         metavar="KEY=VALUE", help="override a ground-service setting")
     parser.add_argument("--seed", type=int, default=0, help="seed of the simulation's noise")
     parser.add_argument("--no-live", action="store_true", help="no live table, log lines only")
+    parser.add_argument("--insecure", action="store_true",
+                        help="no TLS, no access control, no MAVLink signing (default: a "
+                        "throwaway fleet of keys in <out>/fleet, everything authenticated)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -37,6 +40,14 @@ def run(args: argparse.Namespace) -> int:
     demo = load_settings(DemoSettings, None, [
         f"uavs={args.uavs}", f"duration_s={args.duration}", f"seed={args.seed}",
         *([f"lidars={args.lidars}"] if args.lidars is not None else []),
+        *(["secure=false"] if args.insecure else []),
     ])
+    if args.insecure:
+        from rich.console import Console
+
+        Console(stderr=True).print(
+            "[bold red]INSECURE DEMO:[/] Zenoh without TLS or access control, MAVLink "
+            "unsigned: anyone who reaches these ports can command the vehicles."
+        )
     result = run_demo(demo, args.out, overrides=args.overrides, live=not args.no_live)
     return 0 if result.ok else 1

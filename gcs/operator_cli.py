@@ -26,7 +26,10 @@ def _common(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", type=Path, help="mission TOML ([gcs] table)")
     parser.add_argument("--mission", help="mission name (instead of --config)")
     parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
-                        help="Zenoh router endpoint, e.g. tcp/192.168.1.10:7447")
+                        help="Zenoh router endpoint, e.g. tls/192.168.1.10:7447")
+    parser.add_argument("--zenoh-config", type=Path, default=None, metavar="FILE",
+                        help="the operator's Zenoh config: its TLS identity "
+                        "(<fleet>/zenoh/operator.json5, `infoswarm keys`)")
     parser.add_argument("--wait", type=float, default=3.0,
                         help="seconds to listen for the fleet / the acknowledgements (3)")
 
@@ -53,6 +56,9 @@ def _settings(args: argparse.Namespace) -> GroundSettings:
     if args.connect:
         quoted = ", ".join(f'"{c}"' for c in args.connect)
         overrides += ["zenoh.mode=client", f"zenoh.connect=[{quoted}]"]
+    if args.zenoh_config is not None:
+        path = str(args.zenoh_config).replace("\\", "\\\\").replace('"', '\\"')
+        overrides.append(f'zenoh.config_file="{path}"')
     return load_settings(GroundSettings, args.config, overrides, section="gcs")
 
 

@@ -36,6 +36,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "companion": ("companion.cli", "run the companion daemon of one UAV"),
     "mock": ("sim_bridge.mock_cli", "run mock MAVLink vehicles (no autopilot binary needed)"),
     "router": ("protocol.router_cli", "run a Zenoh router for a fleet"),
+    "keys": ("infoswarm.keys_cli", "make a fleet's CA, identities and MAVLink keys"),
 }
 
 

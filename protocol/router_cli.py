@@ -41,6 +41,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="override a [zenoh] setting, e.g. --set multicast_scouting=true",
     )
     parser.add_argument(
+        "--log-refusals", action="store_true",
+        help="log every refused TLS handshake and every message the access-control list "
+        "denies (Zenoh's log, on stdout)",
+    )
+    parser.add_argument(
         "--mission", default=None,
         help="show only this mission's liveliness tokens (default: every mission's)",
     )
@@ -49,7 +54,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from infoswarm.config import load_settings
     from protocol.keys import MissionKeys
-    from protocol.transport import AliveChange, Transport, ZenohMode, ZenohSettings
+    from protocol.transport import (
+        AliveChange,
+        Transport,
+        ZenohMode,
+        ZenohSettings,
+        enable_zenoh_log,
+    )
 
     toml_path: Path | None = args.config
     zenoh_path: Path | None = args.zenoh_config
@@ -70,6 +81,8 @@ def run(args: argparse.Namespace) -> int:
     settings = load_settings(ZenohSettings, toml_path, overrides, section="zenoh")
     assert settings.mode is ZenohMode.ROUTER
 
+    if args.log_refusals:
+        enable_zenoh_log()
     keys = MissionKeys(args.mission or "all")
     watched = keys.all_alive if args.mission else f"{keys.root}/*/alive/**"
     stop = threading.Event()

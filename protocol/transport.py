@@ -174,6 +174,16 @@ def zenoh_config(settings: ZenohSettings) -> zenoh.Config:
     return config
 
 
+REFUSALS_LOG = "warn,zenoh::net::routing::interceptor::access_control=trace"
+"""Zenoh's log filter that shows refusals: TLS handshakes refused (WARN, zenoh_link_tls)
+and messages the access-control list denied (TRACE only, in Zenoh 1.10)."""
+
+
+def enable_zenoh_log(spec: str = REFUSALS_LOG) -> None:
+    """Zenoh's own log to this process's stdout (``RUST_LOG``, if set, wins over ``spec``)."""
+    zenoh.init_log_from_env_or(spec)
+
+
 @dataclass(frozen=True)
 class AliveChange:
     """A liveliness token appeared (``alive``) or went away (its session closed or died)."""

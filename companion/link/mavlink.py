@@ -38,6 +38,7 @@ from companion.link.base import (
     Telemetry,
 )
 from companion.link.modes import decode_mode, is_armed, set_mode_params
+from companion.link.signing import LinkSigning
 from companion.settings import Flavour, MavlinkSettings
 from infoswarm.errors import LinkError
 
@@ -127,6 +128,11 @@ class MavlinkLink:
         self._started = clock()
         self.setpoints_sent = 0
         self.handler_errors = 0
+        self.signing = (
+            LinkSigning.from_file(settings.signing_key_file, settings.signing_link_id)
+            if settings.signing_key_file is not None else None
+        )
+        """MAVLink 2 signing (None: an unsigned link); its ``refused`` counts refusals."""
 
     # ---- lifecycle ----------------------------------------------------------------------
 
@@ -163,12 +169,15 @@ class MavlinkLink:
     def _open(self) -> Any:
         s = self._settings
         try:
-            return mavutil.mavlink_connection(
+            conn = mavutil.mavlink_connection(
                 s.url, baud=s.baud, source_system=s.source_system,
                 source_component=s.source_component, dialect="common", autoreconnect=True,
             )
         except (OSError, ValueError) as exc:
             raise LinkError(f"cannot open MAVLink {s.url}: {exc}") from exc
+        if self.signing is not None:
+            self.signing.install(conn.mav)
+        return conn
 
     # ---- receiving ----------------------------------------------------------------------
 
@@ -336,6 +345,8 @@ class MavlinkLink:
 
     def _send_heartbeat(self) -> None:
         with self._send_lock:
+            if self.signing is not None:
+                self.signing.tick(self._conn.mav)
             self._conn.mav.heartbeat_send(
                 mav.MAV_TYPE_ONBOARD_CONTROLLER, mav.MAV_AUTOPILOT_INVALID, 0, 0,
                 mav.MAV_STATE_ACTIVE,

@@ -71,7 +71,7 @@ class Endpoint:
         self.vehicle = vehicle
         self.index = index
         self.geodetic: Geodetic = (vehicle.home.lat, vehicle.home.lon, vehicle.home.alt)
-        key = settings.signing.key
+        key = settings.signing.key_for(index)
         self.verifier = Verifier(key) if key else None
         signer = Signer(key, settings.signing.link_id) if key else None
         self.codec = Codec(vehicle.sysid, 1, signer)

@@ -10,8 +10,9 @@ from __future__ import annotations
 import ipaddress
 from enum import StrEnum
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, DirectoryPath, Field, field_validator
 
+from infoswarm.fleetkeys import read_mavlink_key
 from sim_bridge.mock.modes import Flavour
 
 
@@ -138,11 +139,21 @@ class SigningSettings(_Model):
     key_hex: str | None = Field(
         None, pattern="^[0-9a-fA-F]{64}$", description="32-byte secret key as 64 hex digits"
     )
+    key_dir: DirectoryPath | None = Field(
+        None, description="one key per vehicle: vehicle i uses <key_dir>/uav-<i>.key (a "
+        "fleet's mavlink/ folder, `infoswarm keys`); takes precedence over key_hex",
+    )
     link_id: int = Field(0, ge=0, le=255, description="link id of the vehicle's signatures")
 
     @property
     def key(self) -> bytes | None:
         return bytes.fromhex(self.key_hex) if self.key_hex else None
+
+    def key_for(self, index: int) -> bytes | None:
+        """Vehicle ``index``'s key: its own file in ``key_dir``, else the shared ``key_hex``."""
+        if self.key_dir is not None:
+            return read_mavlink_key(self.key_dir / f"uav-{index}.key")
+        return self.key
 
 
 class FaultSettings(_Model):

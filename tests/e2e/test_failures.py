@@ -101,7 +101,8 @@ def test_killed_ground_service_companions_hold_then_land(tmp_path: Path) -> None
             f'mission = "{demo.mission}"\n'
             "[gcs.zenoh]\n"
             f'mode = "client"\nconnect = ["{stack.router_endpoint}"]\nlease_ms = 3000\n'
-            "[gcs.phases]\n"
+            + (f'config_file = "{stack.fleet.zenoh_config("gcs")}"\n' if stack.fleet else "")
+            + "[gcs.phases]\n"
             f"uavs_expected = {demo.uavs}\nuavs_min = {demo.uavs}\n"
             "track_duration_s = 600.0\n"
         )

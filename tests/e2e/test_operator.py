@@ -15,7 +15,7 @@ from .conftest import Mission
 def operator(mission: Mission, *words: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [sys.executable, "-m", "infoswarm.cli", *words, "--mission", mission.stack.keys.mission,
-         "--connect", mission.stack.router_endpoint],
+         *mission.stack.operator_args()],
         capture_output=True, text=True, timeout=60,
     )
 

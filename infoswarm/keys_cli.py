@@ -1,0 +1,109 @@
+"""``infoswarm keys``: make and keep a fleet's keys (see :mod:`infoswarm.fleetkeys`).
+
+::
+
+    infoswarm keys init   --fleet DIR --uavs 0-5 [--router-host 192.168.10.1] [--force]
+    infoswarm keys add    --fleet DIR --uav 6
+    infoswarm keys revoke --fleet DIR --identity uav-3
+    infoswarm keys zenoh  --fleet DIR --listen tls/0.0.0.0:7447 --connect tls/192.168.10.1:7447
+
+``init`` and ``add`` print every file they write; ``init``, ``add`` and ``revoke`` also
+rewrite the Zenoh configs (``<fleet>/zenoh/<identity>.json5``, the router's with the
+access-control list) from the endpoints ``zenoh`` was last given (kept in
+``<fleet>/zenoh/endpoints.json``). After a change, restart the router.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+DEFAULT_LISTEN = "tls/0.0.0.0:7447"
+DEFAULT_CONNECT = "tls/127.0.0.1:7447"
+
+
+def _uav_range(text: str) -> list[int]:
+    out: list[int] = []
+    for part in text.split(","):
+        lo, _, hi = part.partition("-")
+        try:
+            a, b = int(lo), int(hi or lo)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r}: UAV ids like 0-5 or 0,2,7") from None
+        if not 0 <= a <= b <= 255:
+            raise argparse.ArgumentTypeError(f"{part!r}: UAV ids are within 0..255")
+        out.extend(range(a, b + 1))
+    return out
+
+
+def configure(parser: argparse.ArgumentParser) -> None:
+    sub = parser.add_subparsers(dest="action", metavar="ACTION", required=True)
+    init = sub.add_parser("init", help="a new fleet: CA, identities, MAVLink keys")
+    init.add_argument("--uavs", type=_uav_range, required=True, help="UAV ids, e.g. 0-5")
+    init.add_argument("--name", default="infoswarm fleet", help="the CA's name")
+    init.add_argument(
+        "--router-host", action="append", default=[], metavar="HOST",
+        help="an address the companions dial the router at (its certificate names it; "
+        "repeatable; default localhost and 127.0.0.1)",
+    )
+    init.add_argument("--days", type=int, default=365, help="identities' validity, days")
+    add = sub.add_parser("add", help="a new UAV in an existing fleet")
+    add.add_argument("--uav", type=int, required=True)
+    add.add_argument("--days", type=int, default=365)
+    rev = sub.add_parser("revoke", help="remove an identity (a lost UAV) from the fleet")
+    rev.add_argument("--identity", required=True, help="e.g. uav-3")
+    zen = sub.add_parser("zenoh", help="(re)write the Zenoh configs of every identity")
+    zen.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                     help=f"the router's endpoints (default {DEFAULT_LISTEN})")
+    zen.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                     help=f"where the clients dial the router (default {DEFAULT_CONNECT})")
+    for p in (init, add):
+        p.add_argument("--force", action="store_true", help="overwrite existing files")
+    for p in (init, add, rev, zen):
+        p.add_argument("--fleet", type=Path, required=True, metavar="DIR")
+
+
+def _endpoints(fleet_root: Path, listen: list[str], connect: list[str]) -> tuple[list[str],
+                                                                                list[str]]:
+    path = fleet_root / "zenoh" / "endpoints.json"
+    saved: dict[str, list[str]] = {}
+    if path.exists():
+        saved = json.loads(path.read_text())
+    listen = listen or saved.get("listen", [DEFAULT_LISTEN])
+    connect = connect or saved.get("connect", [DEFAULT_CONNECT])
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"listen": listen, "connect": connect}, indent=2) + "\n")
+    return listen, connect
+
+
+def run(args: argparse.Namespace) -> int:
+    from infoswarm.fleetkeys import Fleet, add_uav, init, revoke
+    from protocol.security import write_zenoh_configs
+
+    fleet = Fleet(args.fleet)
+    listen: list[str] = getattr(args, "listen", [])
+    connect: list[str] = getattr(args, "connect", [])
+    if args.action == "init":
+        fleet, written = init(args.fleet, args.uavs, name=args.name,
+                              router_hosts=args.router_host or ("localhost", "127.0.0.1"),
+                              days=args.days, force=args.force)
+        paths = written.paths
+    elif args.action == "add":
+        paths = add_uav(fleet, args.uav, days=args.days, force=args.force).paths
+    elif args.action == "revoke":
+        for p in revoke(fleet, args.identity):
+            print(f"deleted {p}")
+        print(f"{args.identity} is out of the fleet: restart the router with the new ACL; "
+              "its certificate stays valid for TLS until it expires (Zenoh has no CRL), "
+              "but it may do nothing. Re-key the fleet (keys init --force) to shut it out "
+              "of TLS too.")
+        paths = []
+    else:
+        paths = []
+    listen, connect = _endpoints(fleet.root, listen, connect)
+    paths += write_zenoh_configs(fleet, listen, connect)
+    for p in paths:
+        mode = p.stat().st_mode & 0o777
+        print(f"wrote {p} ({mode:o})")
+    return 0

@@ -1,0 +1,265 @@
+"""Zenoh, closed: mutual TLS with the fleet CA and an access-control list made from the fleet.
+
+Every process opens its session from a Zenoh config file written here
+(:func:`write_zenoh_configs`, run by ``infoswarm keys``): its own certificate and key, the
+fleet CA as the only root, ``enable_mtls`` (the router asks every client for a certificate
+of the fleet) and ``verify_name_on_connect`` (a client checks the router's certificate
+names the address it dialled). The router's config adds the access-control list
+(:func:`acl`): default deny, subjects matched by certificate common name, one policy per
+identity. So the key a message arrives on is bound to an authenticated identity, and the
+receive rules' sender check (:func:`protocol.keys.sender_allowed`) stands on it.
+
+What zenoh-python 1.10.2 does, as measured on loopback (docs/security.md, "Measured"):
+
+- A put is checked ``ingress`` on the publisher's link and ``egress`` on each subscriber's.
+  A client's declared publisher sends only once the router has passed it a matching
+  subscriber's declaration, so a writer needs ``declare_subscriber`` *egress* too;
+  a subscriber needs ``declare_subscriber`` (ingress) as well, and a subscription wider
+  than every rule that allows it (``swarm/m/**`` against a rule on ``swarm/m/uav/*/state``)
+  is dropped whole, silently: it receives nothing, not even the allowed part. So each rule
+  below names exactly the key expressions the project subscribes to (or wider ones).
+- Liveliness: ``liveliness_token`` ingress for the declarer, ``declare_liveliness_subscriber``
+  and ``liveliness_query`` (history) ingress plus ``liveliness_token`` egress for a watcher.
+- The plan's query: ``query`` ingress and ``reply`` egress for the asker; ``declare_queryable``
+  and ``reply`` ingress plus ``query`` egress for the ground service.
+- The ACL of a session applies to what it receives from remote links (router or peer);
+  a session's own local publications are not checked. A peer-to-peer fleet would need the
+  ACL in every peer (and each peer's listen certificate naming its address); the fleet
+  here uses one router, and the ACL lives there.
+- Denials are logged by Zenoh at TRACE (``zenoh::net::routing::interceptor::access_control``:
+  ``... CertCommonName(uav-3) ... is unauthorized to Put (ingress) on <key>``); TLS
+  refusals at WARN (``zenoh_link_tls``). ``infoswarm router --log-refusals`` turns both on.
+- Zenoh 1.10.2's TLS has no certificate revocation list (``transport/link/tls`` has no such
+  key): a lost identity is revoked by taking it out of the ACL (``infoswarm keys revoke``;
+  it may still complete TLS, and then may do nothing), or by a new CA.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from infoswarm.fleetkeys import Fleet, init, uav_identity
+
+# ---- what each identity may do ----------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Grant:
+    """Messages of some kinds, in one direction, on some key expressions."""
+
+    flow: str  # "ingress": from the identity to the router; "egress": to the identity
+    messages: tuple[str, ...]
+    keys: tuple[str, ...]
+
+
+PUT_IN = ("put",)
+SUB_IN = ("declare_subscriber",)
+LIVE_WATCH_IN = ("declare_liveliness_subscriber", "liveliness_query")
+
+
+def _writes(keys: Sequence[str], root: str) -> list[Grant]:
+    """Put on ``keys``, and hear of the subscribers.
+
+    A declared publisher of a client sends only when the router has told it of a matching
+    subscriber (writer-side filtering); that news is a ``declare_subscriber`` *egress*,
+    checked against the subscriber's key expression, which is usually wider than the
+    writer's key (``uav/*/state`` against ``uav/3/state``). Without it the put is allowed
+    and never made (measured). Subscribers' key expressions are no secret: every identity
+    hears of all of them under ``<root>/**``.
+    """
+    return [Grant("ingress", PUT_IN, tuple(keys)),
+            Grant("egress", ("declare_subscriber",), (f"{root}/**",))]
+
+
+def _reads(keys: Sequence[str]) -> list[Grant]:
+    """Subscribe to ``keys`` and be sent what is put there."""
+    return [Grant("ingress", SUB_IN, tuple(keys)), Grant("egress", PUT_IN, tuple(keys))]
+
+
+def _watches(keys: Sequence[str]) -> list[Grant]:
+    """Watch the liveliness tokens under ``keys`` (with their history)."""
+    return [Grant("ingress", LIVE_WATCH_IN, tuple(keys)),
+            Grant("egress", ("liveliness_token",), tuple(keys))]
+
+
+def grants(identity: str, root: str = "swarm") -> list[Grant]:
+    """What ``identity`` may do, on every mission under ``root`` (``<root>/*/...``).
+
+    The keys are those of :mod:`protocol.keys`; the subscriptions are those of the project's
+    code (companion/wire.py, gcs/service.py, gcs/operator_cli.py), each allowed as written.
+    """
+    p = f"{root}/*"
+    if identity.startswith("uav-"):
+        n = int(identity[4:])
+        return [
+            *_writes([f"{p}/uav/{n}/state", f"{p}/uav/{n}/status",
+                      f"{p}/uav/{n}/detection", f"{p}/ack/{n}"], root),
+            Grant("ingress", ("liveliness_token",), (f"{p}/alive/uav/{n}",)),
+            *_reads([f"{p}/uav/*/state", f"{p}/target", f"{p}/plan",
+                     f"{p}/cmd/{n}", f"{p}/cmd/all"]),
+            *_watches([f"{p}/alive/gcs"]),
+            Grant("ingress", ("query",), (f"{p}/plan",)),
+            Grant("egress", ("reply", "declare_queryable"), (f"{p}/plan",)),  # a querier
+            # sends only to queryables it heard of, as a publisher to subscribers
+        ]
+    if identity == "gcs":
+        return [
+            *_writes([f"{p}/plan", f"{p}/target", f"{p}/cmd/*"], root),
+            Grant("ingress", ("liveliness_token",), (f"{p}/alive/gcs",)),
+            Grant("ingress", ("declare_queryable", "reply"), (f"{p}/plan",)),
+            Grant("egress", ("query",), (f"{p}/plan",)),
+            *_reads([f"{p}/uav/*/state", f"{p}/uav/*/status", f"{p}/uav/*/detection",
+                     f"{p}/ack/*", f"{p}/cmd/all", f"{p}/sim/truth", f"{p}/track"]),
+            *_watches([f"{p}/alive/uav/*"]),
+        ]
+    if identity == "operator":
+        return [
+            *_writes([f"{p}/cmd/*"], root),
+            *_reads([f"{p}/uav/*/state", f"{p}/uav/*/status", f"{p}/ack/*"]),
+            *_watches([f"{p}/alive/**"]),
+        ]
+    if identity == "sim":
+        return _writes([f"{p}/sim/**"], root)
+    if identity == "tracker":
+        return _writes([f"{p}/track"], root)
+    if identity == "router":
+        return []  # the router's own session is local: the ACL does not apply to it
+    raise ValueError(f"no grants for identity {identity!r}")
+
+
+def acl(identities: Iterable[str], root: str = "swarm") -> dict[str, Any]:
+    """Zenoh's ``access_control`` block: default deny, one subject and policy per identity."""
+    rules: list[dict[str, Any]] = []
+    subjects: list[dict[str, Any]] = []
+    policies: list[dict[str, Any]] = []
+    for ident in identities:
+        ids = []
+        for k, g in enumerate(grants(ident, root)):
+            rule_id = f"{ident}:{k}"
+            rules.append({"id": rule_id, "permission": "allow", "flows": [g.flow],
+                          "messages": list(g.messages), "key_exprs": list(g.keys)})
+            ids.append(rule_id)
+        if not ids:
+            continue
+        subjects.append({"id": ident, "cert_common_names": [ident]})
+        policies.append({"id": ident, "rules": ids, "subjects": [ident]})
+    return {"enabled": True, "default_permission": "deny", "rules": rules,
+            "subjects": subjects, "policies": policies}
+
+
+# ---- Zenoh configs ----------------------------------------------------------------------
+
+
+def tls_block(fleet: Fleet, identity: str, listen: bool = False) -> dict[str, Any]:
+    """``transport/link/tls`` for ``identity``: its certificate, the fleet CA, mutual TLS."""
+    ident = fleet.identity(identity)
+    block: dict[str, Any] = {
+        "root_ca_certificate": str(fleet.ca_cert.resolve()),
+        "enable_mtls": True,
+        "verify_name_on_connect": True,
+        "connect_certificate": str(ident.cert.resolve()),
+        "connect_private_key": str(ident.key.resolve()),
+    }
+    if listen:
+        block["listen_certificate"] = str(ident.cert.resolve())
+        block["listen_private_key"] = str(ident.key.resolve())
+    return block
+
+
+LEASE_MS = 3000
+"""The router's lease (deploy/zenoh-router.json5 says why 3 s)."""
+
+
+def router_config(fleet: Fleet, listen: Sequence[str], root: str = "swarm",
+                  lease_ms: int = LEASE_MS) -> dict[str, Any]:
+    return {
+        "mode": "router",
+        "listen": {"endpoints": list(listen)},
+        "connect": {"endpoints": []},
+        "scouting": {"multicast": {"enabled": False}},
+        "transport": {
+            "link": {"tx": {"lease": lease_ms, "keep_alive": 4},
+                     "tls": tls_block(fleet, "router", listen=True)},
+            "unicast": {"max_sessions": 256},
+        },
+        "access_control": acl(fleet.identities(), root),
+    }
+
+
+def client_config(fleet: Fleet, identity: str, connect: Sequence[str]) -> dict[str, Any]:
+    return {
+        "mode": "client",
+        "connect": {"endpoints": list(connect)},
+        "scouting": {"multicast": {"enabled": False}},
+        "transport": {"link": {"tls": tls_block(fleet, identity)}},
+    }
+
+
+def zenoh_config_path(fleet: Fleet, identity: str) -> Path:
+    return fleet.root / "zenoh" / f"{identity}.json5"
+
+
+def write_zenoh_configs(
+    fleet: Fleet, router_listen: Sequence[str], connect: Sequence[str], root: str = "swarm"
+) -> list[Path]:
+    """One Zenoh config per identity of the fleet (the router's with the ACL); returns them.
+
+    Rewritten every time (they hold no secret, only paths): after a revocation or a new UAV,
+    run it again and restart the router.
+    """
+    written = []
+    for ident in fleet.identities():
+        cfg = (router_config(fleet, router_listen, root) if ident == "router"
+               else client_config(fleet, ident, connect))
+        path = zenoh_config_path(fleet, ident)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        header = (f"// Zenoh config of {ident}, generated by `infoswarm keys` from "
+                  f"{fleet.manifest_path.name}; do not edit (regenerate it).\n")
+        path.write_text(header + json.dumps(cfg, indent=2) + "\n")
+        written.append(path)
+    for stale in (fleet.root / "zenoh").glob("*.json5"):
+        if stale not in written:
+            stale.unlink()  # a revoked identity's config
+    return written
+
+
+def tls_endpoint(host: str, port: int) -> str:
+    return f"tls/{host}:{port}"
+
+
+@dataclass(frozen=True)
+class DemoFleet:
+    """A throwaway fleet for one run on this machine (``infoswarm demo``, the e2e tests),
+    and the arguments that hand each process its keys."""
+
+    fleet: Fleet
+
+    @classmethod
+    def make(cls, root: Path, uav_ids: Iterable[int], router_endpoint: str) -> DemoFleet:
+        fleet, _ = init(root, uav_ids, name="infoswarm demo fleet", force=True)
+        write_zenoh_configs(fleet, [router_endpoint], [router_endpoint])
+        return cls(fleet)
+
+    def zenoh_config(self, identity: str) -> Path:
+        return zenoh_config_path(self.fleet, identity)
+
+    def zenoh_args(self, identity: str) -> list[str]:
+        return ["--set", f'zenoh.config_file="{self.zenoh_config(identity)}"']
+
+    def router_args(self) -> list[str]:
+        return ["--config", str(self.zenoh_config("router")), "--log-refusals"]
+
+    def mock_args(self) -> list[str]:
+        return ["--set", f'signing.key_dir="{self.fleet.root / "mavlink"}"']
+
+    def companion_args(self, uav_id: int) -> list[str]:
+        return [*self.zenoh_args(uav_identity(uav_id)),
+                "--set", f'mavlink.signing_key_file="{self.fleet.mavlink_key_path(uav_id)}"']
+
+
+__all__ = ["DemoFleet", "acl", "client_config", "grants", "router_config", "tls_block",
+           "uav_identity", "write_zenoh_configs", "zenoh_config_path"]
