@@ -42,8 +42,12 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument(
         "--log-refusals", action="store_true",
-        help="log every refused TLS handshake and every message the access-control list "
-        "denies (Zenoh's log, on stdout)",
+        help="log every refused TLS handshake (Zenoh's log, on stdout)",
+    )
+    parser.add_argument(
+        "--log-acl", action="store_true",
+        help="also log every access-control decision, denials included (Zenoh logs them "
+        "at TRACE, a line per message: for tests and investigations)",
     )
     parser.add_argument(
         "--mission", default=None,
@@ -55,6 +59,8 @@ def run(args: argparse.Namespace) -> int:
     from infoswarm.config import load_settings
     from protocol.keys import MissionKeys
     from protocol.transport import (
+        ACL_TRACE_LOG,
+        REFUSALS_LOG,
         AliveChange,
         Transport,
         ZenohMode,
@@ -81,8 +87,10 @@ def run(args: argparse.Namespace) -> int:
     settings = load_settings(ZenohSettings, toml_path, overrides, section="zenoh")
     assert settings.mode is ZenohMode.ROUTER
 
-    if args.log_refusals:
-        enable_zenoh_log()
+    if args.log_acl:
+        enable_zenoh_log(ACL_TRACE_LOG)
+    elif args.log_refusals:
+        enable_zenoh_log(REFUSALS_LOG)
     keys = MissionKeys(args.mission or "all")
     watched = keys.all_alive if args.mission else f"{keys.root}/*/alive/**"
     stop = threading.Event()

@@ -28,7 +28,8 @@ What zenoh-python 1.10.2 does, as measured on loopback (docs/security.md, "Measu
   here uses one router, and the ACL lives there.
 - Denials are logged by Zenoh at TRACE (``zenoh::net::routing::interceptor::access_control``:
   ``... CertCommonName(uav-3) ... is unauthorized to Put (ingress) on <key>``); TLS
-  refusals at WARN (``zenoh_link_tls``). ``infoswarm router --log-refusals`` turns both on.
+  refusals at WARN (``zenoh_link_tls``). ``infoswarm router --log-refusals`` shows the
+  latter, ``--log-acl`` both (a line per message: tests and investigations only).
 - Zenoh 1.10.2's TLS has no certificate revocation list (``transport/link/tls`` has no such
   key): a lost identity is revoked by taking it out of the ACL (``infoswarm keys revoke``;
   it may still complete TLS, and then may do nothing), or by a new CA.

@@ -174,9 +174,11 @@ def zenoh_config(settings: ZenohSettings) -> zenoh.Config:
     return config
 
 
-REFUSALS_LOG = "warn,zenoh::net::routing::interceptor::access_control=trace"
-"""Zenoh's log filter that shows refusals: TLS handshakes refused (WARN, zenoh_link_tls)
-and messages the access-control list denied (TRACE only, in Zenoh 1.10)."""
+REFUSALS_LOG = "warn"
+"""Zenoh's log filter that shows refused TLS handshakes (WARN, ``zenoh_link_tls``)."""
+ACL_TRACE_LOG = "warn,zenoh::net::routing::interceptor::access_control=trace"
+"""... and every access-control decision: Zenoh 1.10 logs denials at TRACE only, with a
+line for every message (megabytes a minute for a fleet): for tests and investigations."""
 
 
 def enable_zenoh_log(spec: str = REFUSALS_LOG) -> None:
