@@ -33,9 +33,10 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 from companion.testing import ORIGIN, Network, make_plan, still  # noqa: E402
 from protocol.keys import uav_sender  # noqa: E402
 from protocol.messages import AckResult, CommandKind, Lifecycle, UavState  # noqa: E402
+from protocol.security import DemoFleet  # noqa: E402
 from protocol.testing import wait_for  # noqa: E402
 from protocol.transport import Qos  # noqa: E402
-from sim_bridge.mock import MockFleet, free_port_block  # noqa: E402
+from sim_bridge.mock import MockFleet, MockSettings, free_port_block  # noqa: E402
 
 PREFIX = os.environ.get("COMPANION_PREFIX", "").split()  # e.g. a profiler
 NEIGHBOURS = 5
@@ -85,17 +86,27 @@ def neighbours(network: Network, stop: threading.Event, count: int) -> threading
     return thread
 
 
-def one_run(seconds: float, count: int = NEIGHBOURS) -> tuple[float, float, float]:
+def one_run(seconds: float, count: int = NEIGHBOURS,
+            secure: bool = False) -> tuple[float, float, float]:
     """(latency p50 ms, latency p99 ms, CPU %) of one companion flying with ``count``
-    neighbours (the plan has 6 slots; with fewer neighbours the others are stale)."""
-    network = Network()
-    fleet = MockFleet.start(count=1, base_port=free_port_block(1))
-    stop = threading.Event()
+    neighbours (the plan has 6 slots; with fewer neighbours the others are stale).
+    ``secure``: every session over the fleet's mutual TLS and ACL, MAVLink signed."""
     with tempfile.TemporaryDirectory() as tmp:
+        fleet_keys = (DemoFleet.make(Path(tmp) / "fleet", range(NEIGHBOURS + 1),
+                                     "tls/127.0.0.1:7447") if secure else None)
+        network = Network(fleet_keys)
+        mock = MockSettings.model_validate(
+            {"signing": {"key_dir": str(fleet_keys.fleet.root / "mavlink")}}
+            if fleet_keys else {})
+        fleet = MockFleet.start(count=1, base_port=free_port_block(1), settings=mock)
+        stop = threading.Event()
         cfg = Path(tmp) / "companion.toml"
+        secured = "" if fleet_keys is None else (
+            f'config_file = "{fleet_keys.zenoh_config("uav-0")}"\n[companion.mavlink]\n'
+            f'signing_key_file = "{fleet_keys.fleet.mavlink_key_path(0)}"\n')
         cfg.write_text(
             "[companion]\nmission = \"ctest\"\n[companion.zenoh]\nmode = \"client\"\n"
-            f"connect = [\"{network.net.endpoint}\"]\n[companion.origin]\n"
+            f"connect = [\"{network.net.endpoint}\"]\n{secured}[companion.origin]\n"
             f"lat_deg = {ORIGIN.lat_deg}\nlon_deg = {ORIGIN.lon_deg}\nalt_m = {ORIGIN.alt_m}\n"
         )
         log = (Path(tmp) / "companion.log").open("wb")

@@ -36,6 +36,7 @@ from protocol.messages import (
     new_command_id,
 )
 from protocol.receive import Received
+from protocol.security import DemoFleet
 from protocol.testing import LoopbackNet, wait_for
 from protocol.transport import Qos, Transport, ZenohMode, ZenohSettings
 
@@ -180,16 +181,33 @@ class Ground:
 
 
 class Network:
-    """A router and its clients on loopback."""
+    """A router and its clients on loopback; with a ``fleet``, over its mutual TLS and
+    access-control list (each client with the identity of the sender it speaks as)."""
 
-    def __init__(self) -> None:
+    def __init__(self, fleet: DemoFleet | None = None) -> None:
         self.net = LoopbackNet(KEYS)
-        self.router = self.net.listener(None, mode=ZenohMode.ROUTER)
+        self.fleet = fleet
+        if fleet is None:
+            self.router = self.net.listener(None, mode=ZenohMode.ROUTER)
+        else:
+            self.net.endpoint = self.net.endpoint.replace("tcp/", "tls/", 1)
+            self.router = self.net.open(ZenohSettings(
+                mode=ZenohMode.ROUTER, listen=(self.net.endpoint,),
+                config_file=fleet.zenoh_config("router")), None)
         self.grounds: list[Ground] = []
+
+    def settings_of(self, sender: str | None) -> ZenohSettings:
+        """A client's settings; with a fleet, the keys of ``sender`` (None: the operator's)."""
+        config = None
+        if self.fleet is not None:
+            config = self.fleet.zenoh_config(
+                "operator" if sender is None else sender.replace("/", "-"))
+        return ZenohSettings(mode=ZenohMode.CLIENT, connect=(self.net.endpoint,),
+                             config_file=config)
 
     @property
     def client_settings(self) -> ZenohSettings:
-        return ZenohSettings(mode=ZenohMode.CLIENT, connect=(self.net.endpoint,))
+        return self.settings_of(GCS)
 
     def ground(self) -> Ground:
         g = Ground(self.net.open(self.client_settings, GCS))
@@ -197,7 +215,7 @@ class Network:
         return g
 
     def client(self, sender: str | None) -> Transport:
-        return self.net.open(self.client_settings, sender)
+        return self.net.open(self.settings_of(sender), sender)
 
     def close(self) -> None:
         for g in self.grounds:
@@ -213,8 +231,11 @@ def companion_settings(
         "uav_id": uav_id,
         "sensor": "camera",
         "mission": KEYS.mission,
-        "zenoh": network.client_settings.model_dump(mode="json"),
-        "mavlink": {"url": f"udpin:127.0.0.1:{port}"},
+        "zenoh": network.settings_of(uav_sender(uav_id)).model_dump(mode="json"),
+        "mavlink": {"url": f"udpin:127.0.0.1:{port}"} if network.fleet is None else {
+            "url": f"udpin:127.0.0.1:{port}",
+            "signing_key_file": str(network.fleet.fleet.mavlink_key_path(uav_id)),
+        },
         "origin": ORIGIN.model_dump(),
     }
     for name, value in sections.items():

@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import Any
 
 DEFAULT_LISTEN = "tls/0.0.0.0:7447"
 DEFAULT_CONNECT = "tls/127.0.0.1:7447"
@@ -53,6 +54,14 @@ def configure(parser: argparse.ArgumentParser) -> None:
     add.add_argument("--days", type=int, default=365)
     rev = sub.add_parser("revoke", help="remove an identity (a lost UAV) from the fleet")
     rev.add_argument("--identity", required=True, help="e.g. uav-3")
+    prov = sub.add_parser("provision", help="give a UAV's autopilot its MAVLink signing key "
+                          "(SETUP_SIGNING, over USB), then check it signs with it")
+    prov.add_argument("--uav", type=int, required=True)
+    prov.add_argument("--mavlink", required=True, metavar="URL",
+                      help="the autopilot's link, e.g. /dev/ttyACM0 (USB) or udpout:HOST:PORT")
+    prov.add_argument("--current-key", type=Path, default=None, metavar="FILE",
+                      help="the key the autopilot has now (a rotation); default: it has none")
+    prov.add_argument("--timeout", type=float, default=5.0, help="s to wait for each step")
     zen = sub.add_parser("zenoh", help="(re)write the Zenoh configs of every identity")
     zen.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
                      help=f"the router's endpoints (default {DEFAULT_LISTEN})")
@@ -60,21 +69,29 @@ def configure(parser: argparse.ArgumentParser) -> None:
                      help=f"where the clients dial the router (default {DEFAULT_CONNECT})")
     for p in (init, add):
         p.add_argument("--force", action="store_true", help="overwrite existing files")
+    prov.add_argument("--fleet", type=Path, required=True, metavar="DIR")
     for p in (init, add, rev, zen):
         p.add_argument("--fleet", type=Path, required=True, metavar="DIR")
+        p.add_argument("--install-dir", type=Path, default=None, metavar="DIR",
+                       help="where the fleet directory is installed on the aircraft and the "
+                       "ground station (the key paths in the Zenoh configs; default: --fleet)")
 
 
-def _endpoints(fleet_root: Path, listen: list[str], connect: list[str]) -> tuple[list[str],
-                                                                                list[str]]:
+def _endpoints(fleet_root: Path, listen: list[str], connect: list[str],
+               install_dir: Path | None) -> tuple[list[str], list[str], Path | None]:
+    """The endpoints and install directory given, else those given last time (kept in
+    ``<fleet>/zenoh/endpoints.json``), else the defaults."""
     path = fleet_root / "zenoh" / "endpoints.json"
-    saved: dict[str, list[str]] = {}
+    saved: dict[str, Any] = {}
     if path.exists():
         saved = json.loads(path.read_text())
     listen = listen or saved.get("listen", [DEFAULT_LISTEN])
     connect = connect or saved.get("connect", [DEFAULT_CONNECT])
+    where = install_dir or (Path(saved["install_dir"]) if saved.get("install_dir") else None)
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"listen": listen, "connect": connect}, indent=2) + "\n")
-    return listen, connect
+    path.write_text(json.dumps({"listen": listen, "connect": connect,
+                                "install_dir": str(where) if where else None}, indent=2) + "\n")
+    return listen, connect, where
 
 
 def run(args: argparse.Namespace) -> int:
@@ -82,6 +99,8 @@ def run(args: argparse.Namespace) -> int:
     from protocol.security import write_zenoh_configs
 
     fleet = Fleet(args.fleet)
+    if args.action == "provision":
+        return _provision(fleet, args)
     listen: list[str] = getattr(args, "listen", [])
     connect: list[str] = getattr(args, "connect", [])
     if args.action == "init":
@@ -101,9 +120,21 @@ def run(args: argparse.Namespace) -> int:
         paths = []
     else:
         paths = []
-    listen, connect = _endpoints(fleet.root, listen, connect)
-    paths += write_zenoh_configs(fleet, listen, connect)
+    listen, connect, where = _endpoints(fleet.root, listen, connect, args.install_dir)
+    paths += write_zenoh_configs(fleet, listen, connect, install_dir=where)
     for p in paths:
         mode = p.stat().st_mode & 0o777
         print(f"wrote {p} ({mode:o})")
     return 0
+
+
+def _provision(fleet: object, args: argparse.Namespace) -> int:
+    from companion.link.provision import provision
+    from infoswarm.fleetkeys import Fleet, read_mavlink_key
+
+    assert isinstance(fleet, Fleet)
+    current = read_mavlink_key(args.current_key) if args.current_key else None
+    result = provision(args.mavlink, fleet.mavlink_key(args.uav), current_key=current,
+                       timeout_s=args.timeout)
+    print(f"uav-{args.uav} on {args.mavlink}: {result.detail}")
+    return 0 if result.ok else 1

@@ -23,6 +23,7 @@ from itertools import islice
 import numpy as np
 
 from sim_bridge.mock.commands import CommandHandler
+from sim_bridge.mock.enums import MsgId
 from sim_bridge.mock.faults import LinkFaults
 from sim_bridge.mock.messages import (
     BUILDERS,
@@ -73,7 +74,10 @@ class Endpoint:
         self.geodetic: Geodetic = (vehicle.home.lat, vehicle.home.lon, vehicle.home.alt)
         key = settings.signing.key_for(index)
         self.verifier = Verifier(key) if key else None
+        self._link_id = settings.signing.link_id
         signer = Signer(key, settings.signing.link_id) if key else None
+        self.signing_changes = 0
+        """SETUP_SIGNING messages obeyed (a key set, changed or removed)."""
         self.codec = Codec(vehicle.sysid, 1, signer)
         self.schedule = Schedule(settings.telemetry)
         self.handler = CommandHandler(vehicle, self.schedule, lambda: self.geodetic)
@@ -166,6 +170,9 @@ class Endpoint:
                 self.drops[Drop.UNDECODABLE] += 1
                 continue
             self.received[msg.get_type()] += 1
+            if msg.get_msgId() == MsgId.SETUP_SIGNING:
+                self._setup_signing(msg)
+                continue
             outcome = self.handler.handle(msg)
             if outcome.dropped is not Drop.NOT_FOR_US:
                 self._heard(address)  # a valid frame meant for us: its sender is a client
@@ -174,6 +181,24 @@ class Endpoint:
             if outcome.replies:
                 replies = b"".join(self.codec.pack(m, self._stamp()) for m in outcome.replies)
                 self._send(replies, [address])  # answers go to who asked
+
+    def _setup_signing(self, msg: Message) -> None:
+        """SETUP_SIGNING, as PX4 (main, 2026) takes it: a key is set on any link while there
+        is none; a change, or an all-zero key and timestamp (signing off), arrives here only
+        signed with the current key (the verifier above saw to it); nothing while armed."""
+        if msg.target_system not in (0, self.vehicle.sysid):
+            self.drops[Drop.NOT_FOR_US] += 1
+            return
+        if self.vehicle.armed:
+            self.drops[Drop.SIGNING_REFUSED] += 1
+            return
+        key = bytes(msg.secret_key)
+        if not any(key) and msg.initial_timestamp == 0:
+            self.verifier, self.codec.signer = None, None
+        else:
+            self.verifier = Verifier(key)
+            self.codec.signer = Signer(key, self._link_id)
+        self.signing_changes += 1
 
     # ------------------------------------------------------------ sending
 

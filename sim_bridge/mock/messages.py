@@ -60,6 +60,7 @@ class Drop(StrEnum):
     NOT_FOR_US = "addressed to another vehicle"
     BAD_VALUE = "value not finite or out of range"
     UNSUPPORTED = "unsupported frame or type mask"
+    SIGNING_REFUSED = "SETUP_SIGNING refused (armed)"
 
 
 @dataclass(frozen=True)

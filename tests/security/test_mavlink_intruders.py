@@ -182,3 +182,30 @@ def test_a_companion_with_the_wrong_key_hears_nothing_and_is_not_heard(
         assert _received(vehicle) == {}
     finally:
         link.close()
+
+
+def test_setup_signing_provisions_a_vehicle_then_only_the_key_holder_may_change_it(
+        attacker: socket.socket) -> None:
+    """A vehicle without a key takes one by SETUP_SIGNING (the PX4-main way, which the mock
+    follows), then refuses the unsigned; a second, unsigned SETUP_SIGNING (an intruder's
+    key) is refused and counted; the key holder rotates it."""
+    from companion.link.provision import provision
+
+    port = free_port_block(1)
+    with MockFleet.start(count=1, base_port=port, settings=MockSettings()) as fleet:
+        done = provision(f"udpin:127.0.0.1:{port}", KEY, timeout_s=TIMEOUT)
+        assert done.ok, done.detail
+        with fleet.lock:
+            assert fleet.endpoints[0].signing_changes == 1
+        intruder = mavlink.MAVLink_setup_signing_message(1, 1, list(WRONG), 0)
+        raw, _ = _frame(intruder)
+        attacker.sendto(raw, fleet.address(0))
+        wait_for(lambda: _drops(fleet, Drop.UNSIGNED) >= 1, TIMEOUT)
+        with fleet.lock:
+            assert fleet.endpoints[0].signing_changes == 1
+        rotated = provision(f"udpin:127.0.0.1:{port}", WRONG, current_key=KEY,
+                            timeout_s=TIMEOUT)
+        assert rotated.ok, rotated.detail
+        # and the old key no longer opens it
+        stale = provision(f"udpin:127.0.0.1:{port}", KEY, current_key=KEY, timeout_s=1.0)
+        assert not stale.ok

@@ -307,16 +307,18 @@ def test_a_revoked_uav_joins_but_may_do_nothing(net: Net, scene: Scene) -> None:
 
 
 class _FleetNetwork:
-    """What :class:`companion.testing.RunningCompanion` asks of a network, over the fleet's
-    TLS: the companion's sessions open with its own identity."""
+    """What :mod:`companion.testing` asks of a network, against this module's router
+    process: sessions with the identity of the sender they speak as."""
 
-    def __init__(self, net: Net, identity: str) -> None:
+    def __init__(self, net: Net) -> None:
         self._net = net
-        self.client_settings = net.settings(net.fleet.zenoh_config(identity))
-        self._identity = identity
+        self.fleet = net.fleet
+
+    def settings_of(self, sender: str | None) -> ZenohSettings:
+        return self._net.settings(self.fleet.zenoh_config((sender or "operator").replace("/", "-")))
 
     def client(self, sender: str | None) -> Transport:
-        return self._net.open(self._identity, sender)
+        return self._net.open((sender or "operator").replace("/", "-"), sender)
 
 
 def test_a_secured_companion_flies_its_whole_wire(net: Net) -> None:
@@ -343,11 +345,10 @@ def test_a_secured_companion_flies_its_whole_wire(net: Net) -> None:
     sim = net.open("sim", "sim")
     truth_pub = sim.publisher(KEYS.sim_truth, TargetEstimate)
     with MockFleet.start(count=1, base_port=port, settings=mock_settings) as fleet:
-        settings = companion_settings(
-            3, port, _FleetNetwork(net, "uav-3"),  # type: ignore[arg-type]
-            mission=KEYS.mission,
-            mavlink={"url": f"udpin:127.0.0.1:{port}", "signing_key_file": str(key_file)})
-        companion = RunningCompanion(settings, _FleetNetwork(net, "uav-3"))  # type: ignore[arg-type]
+        network = _FleetNetwork(net)
+        settings = companion_settings(3, port, network, mission=KEYS.mission)  # type: ignore[arg-type]
+        assert settings.mavlink.signing_key_file == key_file
+        companion = RunningCompanion(settings, network)  # type: ignore[arg-type]
         try:
             status = wait_for(lambda: (s := ground.status(3)) is not None
                               and s.plan_id == "p1" and s.link_age_s is not None
