@@ -46,7 +46,7 @@ def configure(parser: argparse.ArgumentParser) -> None:
     init.add_argument(
         "--router-host", action="append", default=[], metavar="HOST",
         help="an address the companions dial the router at (its certificate names it; "
-        "repeatable; default localhost and 127.0.0.1)",
+        "repeatable; localhost and 127.0.0.1 always)",
     )
     init.add_argument("--days", type=int, default=365, help="identities' validity, days")
     add = sub.add_parser("add", help="a new UAV in an existing fleet")
@@ -105,7 +105,7 @@ def run(args: argparse.Namespace) -> int:
     connect: list[str] = getattr(args, "connect", [])
     if args.action == "init":
         fleet, written = init(args.fleet, args.uavs, name=args.name,
-                              router_hosts=args.router_host or ("localhost", "127.0.0.1"),
+                              router_hosts=("localhost", "127.0.0.1", *args.router_host),
                               days=args.days, force=args.force)
         paths = written.paths
     elif args.action == "add":

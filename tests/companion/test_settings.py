@@ -13,11 +13,21 @@ from infoswarm.errors import SettingsError
 EXAMPLE = Path(__file__).parents[2] / "deploy" / "companion.example.toml"
 
 
-def test_example_file_loads_with_overrides() -> None:
+def _installed(tmp_path: Path) -> list[str]:
+    """Overrides pointing the example's key files (installed by `infoswarm keys`) here."""
+    zenoh, key = tmp_path / "uav-3.json5", tmp_path / "uav-3.key"
+    zenoh.write_text("{}")
+    key.write_text("00" * 32)
+    return [f'zenoh.config_file="{zenoh}"', f'mavlink.signing_key_file="{key}"']
+
+
+def test_example_file_loads_with_overrides(tmp_path: Path) -> None:
     s = load_settings(
-        CompanionSettings, EXAMPLE, ["uav_id=9", "mavlink.flavour=ardupilot"], section="companion"
+        CompanionSettings, EXAMPLE, ["uav_id=9", "mavlink.flavour=ardupilot",
+                                     *_installed(tmp_path)], section="companion"
     )
     assert s.uav_id == 9 and s.mavlink.flavour is Flavour.ARDUPILOT
+    assert s.zenoh.connect[0].startswith("tls/") and s.mavlink.signing_key_file is not None
     assert s.control.rate_hz == 50.0 and s.limits.max_speed_m_s == 5.0
 
 
@@ -31,9 +41,12 @@ def test_example_file_loads_with_overrides() -> None:
         ("geofence.radius=5", "geofence.radius", "unknown setting"),
     ],
 )
-def test_bad_values_name_field_and_range(override: str, field: str, allowed: str) -> None:
+def test_bad_values_name_field_and_range(
+    override: str, field: str, allowed: str, tmp_path: Path
+) -> None:
     with pytest.raises(SettingsError) as info:
-        load_settings(CompanionSettings, EXAMPLE, [override], section="companion")
+        load_settings(CompanionSettings, EXAMPLE, [*_installed(tmp_path), override],
+                      section="companion")
     problem = info.value.problems[0]
     assert problem.field == field
     assert allowed in problem.allowed

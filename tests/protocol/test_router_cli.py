@@ -19,7 +19,7 @@ from protocol.channels import BoundedQueue, LatestValue
 from protocol.keys import GCS, MissionKeys, uav_sender
 from protocol.messages import UavState
 from protocol.receive import Received
-from protocol.testing import LoopbackNet, free_port, wait_for
+from protocol.testing import free_port, wait_for
 from protocol.transport import Qos, Transport, ZenohMode, ZenohSettings, zenoh_config
 
 KEYS = MissionKeys("test")
@@ -53,7 +53,7 @@ def router_process() -> Iterator[tuple[subprocess.Popen[str], Lines, str]]:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     proc = subprocess.Popen(
         [sys.executable, "-m", "infoswarm.cli", "router", "--listen", endpoint,
-         "--config", str(ROUTER_CONFIG), "--mission", KEYS.mission],  # as deploy/systemd
+         "--mission", KEYS.mission],  # plain: tests/security runs it with a fleet's config
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         env={**os.environ, "PYTHONUNBUFFERED": "1"},
     )
@@ -110,21 +110,30 @@ def test_router_refuses_settings_it_cannot_use(
     assert words in capsys.readouterr().err
 
 
-def test_deploy_router_config_loads_and_our_endpoints_replace_its_own() -> None:
-    net = LoopbackNet(KEYS)
-    endpoint = net.endpoint
-    settings = ZenohSettings(mode=ZenohMode.ROUTER, listen=(endpoint,),
-                             config_file=ROUTER_CONFIG)
-    config = zenoh_config(settings)
-    assert json.loads(config.get_json("transport/link/tx/lease")) == 3000
-    assert json.loads(config.get_json("scouting/multicast/enabled")) is False
-    assert json.loads(config.get_json("listen/endpoints")) == [endpoint]
-    try:
-        net.open(settings, None)
-        uav = net.connector(uav_sender(1), mode=ZenohMode.CLIENT)
-        assert uav.routers()
-    finally:
-        net.close_all()
+def test_deploy_router_config_is_closed_and_agrees_with_the_generated_one(
+    tmp_path: Path,
+) -> None:
+    """deploy/zenoh-router.json5 listens on TLS only, asks every client for a certificate
+    and denies by default; the config ``infoswarm keys`` generates has its settings."""
+    from infoswarm.fleetkeys import Fleet
+    from protocol.security import router_config
+
+    deploy = zenoh_config(ZenohSettings(mode=ZenohMode.ROUTER, config_file=ROUTER_CONFIG))
+
+    def get(key: str) -> object:
+        return json.loads(deploy.get_json(key))
+
+    assert all(str(e).startswith("tls/") for e in get("listen/endpoints"))  # type: ignore[attr-defined]
+    assert get("transport/link/tls/enable_mtls") is True
+    assert get("transport/link/tls/verify_name_on_connect") is True
+    assert get("access_control/enabled") is True
+    assert get("access_control/default_permission") == "deny"
+    generated = router_config(Fleet(tmp_path), ["tls/0.0.0.0:7447"], identities=["gcs"])
+    for key, value in generated["transport"]["link"]["tx"].items():
+        assert get(f"transport/link/tx/{key}") == value
+    assert get("transport/unicast/max_sessions") == generated["transport"]["unicast"][
+        "max_sessions"]
+    assert get("scouting/multicast/enabled") is generated["scouting"]["multicast"]["enabled"]
 
 
 def test_router_refuses_a_zenoh_config_zenoh_cannot_read(
