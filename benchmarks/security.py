@@ -57,9 +57,63 @@ def companion_part(runs: int, seconds: float) -> None:
         print(f"{name:>8} {med[s][0]:>8.3f} {med[s][1]:>8.3f} {med[s][2]:>8.2f}")
     delta = med[True][2] - med[False][2]
     pairs = [b[2] - a[2] for a, b in zip(results[False], results[True], strict=True)]
-    print(f"  TLS + ACL + signing: {delta:+.2f} percentage points of one core "
-          f"(per interleaved pair: {', '.join(f'{d:+.2f}' for d in pairs)}; "
-          f"target <= +1: {'met' if delta <= 1.0 else 'NOT met'})", flush=True)
+    paired = statistics.median(pairs)
+    print(f"  TLS + ACL + signing, CPU: median of the pairs' differences {paired:+.2f}, "
+          f"difference of the medians {delta:+.2f} percentage points of one core")
+    print(f"  (pairs: {', '.join(f'{d:+.2f}' for d in pairs)}; target <= +1: "
+          f"{'met' if paired <= 1.0 else 'NOT met'})", flush=True)
+
+
+def signing_part(n: int = 20_000) -> None:
+    """What MAVLink signing costs the companion per second at 50 Hz, from the cost per
+    frame measured here (pymavlink's signing of what it sends; our verifier on what it
+    receives) and the frame rates of the link."""
+    import os
+    import time
+
+    os.environ.setdefault("MAVLINK20", "1")
+    from pymavlink.dialects.v20 import common as mavlink
+
+    from companion.link.signing import LinkSigning
+    from infoswarm.mavlink_signing import Signer, signing_timestamp
+
+    key = bytes(range(32))
+
+    def sender(signed: bool) -> mavlink.MAVLink:
+        m = mavlink.MAVLink(None, srcSystem=255, srcComponent=191)
+        if signed:
+            LinkSigning(key).install(m)
+        return m
+
+    def setpoint() -> mavlink.MAVLink_message:
+        return mavlink.MAVLink_set_position_target_local_ned_message(
+            0, 1, 1, 1, 2503, 0, 0, 0, 1.0, 2.0, -0.5, 0, 0, 0, 0.3, 0)
+
+    def per_frame(fn: object) -> float:
+        t0 = time.perf_counter()
+        for _ in range(n):
+            fn()  # type: ignore[operator]
+        return (time.perf_counter() - t0) / n
+
+    plain, signed = sender(False), sender(True)
+    send = per_frame(lambda: setpoint().pack(signed)) - per_frame(lambda: setpoint().pack(plain))
+    # receive: a vehicle's signed GLOBAL_POSITION_INT through a receiving MAVLink object
+    vehicle = Signer(key)
+    pos = mavlink.MAVLink_global_position_int_message(0, 473977420, 85455940, 490000,
+                                                      2000, 10, 0, 0, 9000)
+    unsigned = bytes(pos.pack(mavlink.MAVLink(None, srcSystem=1, srcComponent=1)))
+    frames = [vehicle.sign(unsigned, pos.crc_extra, signing_timestamp(time.time()) + k)
+              for k in range(n)]
+    rx_plain, rx_signed = mavlink.MAVLink(None), mavlink.MAVLink(None)
+    LinkSigning(key).install(rx_signed)
+    it_p, it_s = iter([unsigned] * n), iter(frames)
+    recv = (per_frame(lambda: rx_signed.parse_char(next(it_s)))
+            - per_frame(lambda: rx_plain.parse_char(next(it_p))))
+    rx_hz, tx_hz = 50 + 10 + 5 + 1 + 1, 50 + 1  # position, attitude, ext state, sys, hb
+    pct = 100 * (recv * rx_hz + send * tx_hz)
+    print(f"\nMAVLink signing, per frame: sign +{send * 1e6:.1f} us, verify "
+          f"+{recv * 1e6:.1f} us (median machine load); at {tx_hz} frames/s out and "
+          f"~{rx_hz}/s in: {pct:.3f} % of one core", flush=True)
 
 
 def demo_part(runs: int, duration: float) -> None:
@@ -95,6 +149,7 @@ def main() -> int:
     ap.add_argument("--demo-runs", type=int, default=1, help="demo runs per mode (0: skip)")
     ap.add_argument("--duration", type=float, default=20.0, help="demo tracking seconds")
     args = ap.parse_args()
+    signing_part()
     if args.runs:
         companion_part(args.runs, args.seconds)
     if args.demo_runs:

@@ -58,6 +58,7 @@ from companion.inputs import (
 )
 from companion.lifecycle import AIRBORNE, Lifecycle, Phase, Transition
 from companion.link.base import FlightMode, LandedState, Telemetry, VehicleLink
+from companion.link.signing import signing_counters
 from companion.settings import CompanionSettings, Flavour, LinkRegainedAction
 from companion.wire import MissionWire
 from infoswarm.domain.plan import Plan
@@ -672,6 +673,7 @@ class Companion:
         counters["mavlink_messages"] = tel.messages
         counters["mavlink_bad_data"] = tel.bad_data
         counters.update(self.wire.dropped())
+        counters.update(signing_counters(self.link))
         if self.latency_s:
             p50, p99 = np.percentile(np.fromiter(self.latency_s, float), [50, 99])
             counters["latency_p50_us"] = max(0, round(p50 * 1e6))

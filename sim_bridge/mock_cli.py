@@ -2,7 +2,10 @@
 
 Vehicle ``i`` (system id ``first_sysid + i``) sends to ``127.0.0.1:(P + i)`` and answers
 whoever talks to it, as PX4 SITL does; so ``udpin://0.0.0.0:P+i`` in MAVSDK, pymavlink,
-MAVProxy or QGroundControl finds it. SIGINT and SIGTERM stop it cleanly.
+MAVProxy or QGroundControl finds it. SIGINT and SIGTERM stop it cleanly. With a signing
+key (``--set signing.key_dir=<fleet>/mavlink``: vehicle i's ``uav-<i>.key``) every
+unsigned, wrongly signed or replayed input is refused; the refusals are counted and
+printed per vehicle and kind when it stops.
 """
 
 from __future__ import annotations
@@ -88,6 +91,10 @@ def run(args: argparse.Namespace) -> int:
         f"stopped after {fleet.time:.1f} s simulated in {wall:.1f} s "
         f"({fleet.overruns} times behind schedule); {dropped} malformed or refused inputs"
     )
+    for i, e in enumerate(fleet.endpoints):
+        if e.drops:
+            kinds = ", ".join(f"{n} {drop.value}" for drop, n in sorted(e.drops.items()) if n)
+            print(f"  vehicle {i}: {kinds}")
     if fleet.tick_lateness:
         late = sorted(fleet.tick_lateness)
         took = sorted(fleet.tick_duration)

@@ -99,3 +99,14 @@ class LinkSigning:
     def refusals(self) -> dict[str, int]:
         with self._lock:
             return {c.value: n for c, n in self.refused.items()}
+
+
+def signing_counters(link: object) -> dict[str, int]:
+    """A link's signing refusals as status counters (``mavlink_refused.<kind>``), non-zero
+    only; nothing for a link without signing."""
+    signing = getattr(link, "signing", None)
+    if not isinstance(signing, LinkSigning):
+        return {}
+    with signing._lock:
+        return {f"mavlink_refused.{check.name.lower()}": n
+                for check, n in signing.refused.items() if n}

@@ -161,6 +161,11 @@ def test_the_companion_keeps_its_link_through_a_forged_future_timestamp(
         fix = link.telemetry().fix
         assert fix is not None and abs(fix.lat_deg - 48.0) > 0.5
         assert set(link.signing.refusals()) == {Check.BAD_SIGNATURE.value, Check.UNSIGNED.value}
+        # what the companion's status reports to the ground
+        from companion.link.signing import signing_counters
+
+        counters = signing_counters(link)
+        assert set(counters) == {"mavlink_refused.bad_signature", "mavlink_refused.unsigned"}
         # and what the companion sent was signed: the vehicle refused nothing of it
         assert _drops(vehicle, Drop.UNSIGNED) == _drops(vehicle, Drop.BAD_SIGNATURE) == 0
         assert _received(vehicle).get("COMMAND_LONG", 0) > 0  # its stream requests
