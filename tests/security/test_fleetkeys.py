@@ -1,0 +1,117 @@
+"""``infoswarm keys`` and what it writes: a fleet's CA, identities, MAVLink keys, the ACL."""
+
+from __future__ import annotations
+
+import datetime as dt
+import ipaddress
+import json
+import stat
+from pathlib import Path
+
+import pytest
+from cryptography import x509
+from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
+
+from gcs.demo import DemoSettings, DemoStack
+from infoswarm.cli import main
+from infoswarm.fleetkeys import Fleet, FleetKeysError, init, read_mavlink_key, revoke
+from protocol.security import acl, grants
+
+
+def _mode(p: Path) -> int:
+    return stat.S_IMODE(p.stat().st_mode)
+
+
+def test_init_writes_every_identity_private_files_0600_and_prints_them(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    root = tmp_path / "fleet"
+    assert main(["keys", "init", "--fleet", str(root), "--uavs", "0-2,7",
+                 "--router-host", "192.168.1.10"]) == 0
+    out = capsys.readouterr().out
+    fleet = Fleet(root)
+    names = ["router", "gcs", "operator", "sim", "tracker", "uav-0", "uav-1", "uav-2", "uav-7"]
+    assert fleet.identities() == tuple(names)
+    for name in names:
+        ident = fleet.identity(name)
+        assert _mode(ident.key) == 0o600 and f"wrote {ident.key} (600)" in out
+        assert f"wrote {ident.cert}" in out
+    assert _mode(fleet.ca_key) == 0o600
+    for u in (0, 1, 2, 7):
+        path = fleet.mavlink_key_path(u)
+        assert _mode(path) == 0o600 and f"wrote {path} (600)" in out
+        assert len(read_mavlink_key(path)) == 32
+    keys = {read_mavlink_key(fleet.mavlink_key_path(u)) for u in (0, 1, 2, 7)}
+    assert len(keys) == 4  # one key per UAV
+    # the router's certificate: CN, DNS and the addresses the clients dial; both usages
+    ca = x509.load_pem_x509_certificate(fleet.ca_cert.read_bytes())
+    cert = x509.load_pem_x509_certificate(fleet.identity("router").cert.read_bytes())
+    assert cert.subject.get_attributes_for_oid(NameOID.COMMON_NAME)[0].value == "router"
+    assert cert.issuer == ca.subject
+    cert.verify_directly_issued_by(ca)
+    san = cert.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+    assert set(san.get_values_for_type(x509.DNSName)) == {"router", "localhost"}
+    assert set(san.get_values_for_type(x509.IPAddress)) == {
+        ipaddress.ip_address("127.0.0.1"), ipaddress.ip_address("192.168.1.10")}
+    eku = cert.extensions.get_extension_for_class(x509.ExtendedKeyUsage).value
+    assert {ExtendedKeyUsageOID.SERVER_AUTH, ExtendedKeyUsageOID.CLIENT_AUTH} <= set(eku)
+    left = cert.not_valid_after_utc - dt.datetime.now(dt.UTC)
+    assert dt.timedelta(days=364) < left <= dt.timedelta(days=365)
+
+
+def test_nothing_is_overwritten_without_force(tmp_path: Path,
+                                              capsys: pytest.CaptureFixture[str]) -> None:
+    root = tmp_path / "fleet"
+    init(root, [1])
+    key = Fleet(root).mavlink_key_path(1).read_text()
+    assert main(["keys", "init", "--fleet", str(root), "--uavs", "1"]) == 2
+    assert "pass --force" in capsys.readouterr().err
+    assert main(["keys", "add", "--fleet", str(root), "--uav", "1"]) == 2
+    assert Fleet(root).mavlink_key_path(1).read_text() == key
+    assert main(["keys", "add", "--fleet", str(root), "--uav", "1", "--force"]) == 0
+    assert Fleet(root).mavlink_key_path(1).read_text() != key
+
+
+def test_revoking_a_lost_uav_takes_it_out_of_the_acl_and_deletes_its_keys(
+        tmp_path: Path) -> None:
+    fleet, _ = init(tmp_path / "fleet", [3, 4])
+    gone = revoke(fleet, "uav-3")
+    assert fleet.mavlink_key_path(3) in gone and fleet.identity("uav-3").key in gone
+    assert not fleet.identity("uav-3").cert.exists()
+    assert "uav-3" not in fleet.identities() and fleet.manifest().revoked == ("uav-3",)
+    block = acl(fleet.identities())
+    assert "uav-3" not in {s["id"] for s in block["subjects"]}
+    assert {"cert_common_names": ["uav-4"], "id": "uav-4"} in block["subjects"]
+    with pytest.raises(FleetKeysError, match="not an identity"):
+        revoke(fleet, "uav-3")
+
+
+def test_each_uav_may_put_only_on_its_own_keys() -> None:
+    puts = {g.keys for g in grants("uav-3") if g.flow == "ingress" and "put" in g.messages}
+    keys = {k for ks in puts for k in ks}
+    assert keys == {"swarm/*/uav/3/state", "swarm/*/uav/3/status", "swarm/*/uav/3/detection",
+                    "swarm/*/ack/3"}
+    op = {k for g in grants("operator") if g.flow == "ingress" and "put" in g.messages
+          for k in g.keys}
+    assert op == {"swarm/*/cmd/*"}
+    sim = {k for g in grants("sim") if g.flow == "ingress" and "put" in g.messages
+           for k in g.keys}
+    assert sim == {"swarm/*/sim/**"}
+    assert not [g for g in grants("sim") if "declare_subscriber" in g.messages
+                and g.flow == "ingress"]  # it reads nothing
+
+
+def test_the_demo_hands_every_process_its_keys_unless_insecure(tmp_path: Path) -> None:
+    secure = DemoStack(DemoSettings(uavs=2), tmp_path / "s")
+    assert secure.router_endpoint.startswith("tls/") and secure.fleet is not None
+    argv = secure.companion_argv(1)
+    assert f'zenoh.config_file="{secure.fleet.zenoh_config("uav-1")}"' in argv
+    assert f'mavlink.signing_key_file="{secure.fleet.fleet.mavlink_key_path(1)}"' in argv
+    assert secure.client_settings("sim").config_file == secure.fleet.zenoh_config("sim")
+    assert "--zenoh-config" in secure.operator_args()
+    router = json.loads(secure.fleet.zenoh_config("router").read_text().split("\n", 1)[1])
+    assert router["access_control"]["default_permission"] == "deny"
+    assert router["listen"]["endpoints"] == [secure.router_endpoint]
+    plain = DemoStack(DemoSettings(uavs=2, secure=False), tmp_path / "p")
+    assert plain.router_endpoint.startswith("tcp/") and plain.fleet is None
+    assert not any("config_file" in a or "signing" in a for a in plain.companion_argv(1))
+    assert not (tmp_path / "p" / "fleet").exists()
