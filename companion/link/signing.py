@@ -3,9 +3,10 @@
 :class:`LinkSigning` is installed on a pymavlink ``MAVLink`` object (``conn.mav``):
 
 - outgoing: pymavlink signs every frame (``sign_outgoing``) with our key and link id; the
-  timestamp is kept at least the wall clock (:meth:`LinkSigning.tick`, called by the link
-  once a heartbeat period) and above every timestamp heard in a verified frame (MAVLink
-  signing spec), so an autopilot that rebooted accepts the stream as new.
+  timestamp is moved up to the wall clock and to the newest timestamp heard in a verified
+  frame (MAVLink signing spec) by :meth:`LinkSigning.tick`, which the link calls under its
+  send lock once a heartbeat period, so an autopilot that rebooted, or whose clock runs
+  ahead, accepts the stream as new.
 - incoming: pymavlink's own ``check_signature`` (2.4.50) stores a frame's timestamp
   *before* it compares the signature, so one forged frame dated in the future locks the
   real autopilot out for good. This replaces it on the instance with
@@ -45,6 +46,7 @@ class LinkSigning:
         self.refused: Counter[Check] = Counter()
         self.accepted = 0
         self._just_failed = False
+        self._heard = 0  # the newest timestamp of a verified frame
 
     @classmethod
     def from_file(cls, path: Path, link_id: int = 0) -> LinkSigning:
@@ -59,22 +61,26 @@ class LinkSigning:
         signing.timestamp = max(int(signing.timestamp), self.now())
         signing.allow_unsigned_callback = self._unsigned
         mav.check_signature = lambda msgbuf, src_system, src_component: self._check(
-            mav, bytes(msgbuf))
+            bytes(msgbuf))
 
     def now(self) -> int:
         return signing_timestamp(self._wall())
 
     def tick(self, mav: Any) -> None:
-        """Keep the outgoing timestamp up with the wall clock (call under the send lock)."""
-        mav.signing.timestamp = max(int(mav.signing.timestamp), self.now())
+        """Move the outgoing timestamp up to the wall clock and to the newest verified
+        timestamp heard (MAVLink signing: an autopilot whose clock runs ahead of ours still
+        takes our stream as new). Call under the link's send lock: pymavlink's signing
+        reads and increments it there."""
+        with self._lock:
+            target = max(self.now(), self._heard)
+        mav.signing.timestamp = max(int(mav.signing.timestamp), target)
 
-    def _check(self, mav: Any, raw: bytes) -> bool:
+    def _check(self, raw: bytes) -> bool:
         with self._lock:
             result = self._verifier.check(raw, self.now())
             if result is Check.OK:
                 self.accepted += 1
-                ts = int.from_bytes(raw[-12:-6], "little")
-                mav.signing.timestamp = max(int(mav.signing.timestamp), ts)
+                self._heard = max(self._heard, int.from_bytes(raw[-12:-6], "little"))
                 return True
             self._refuse(result)
             self._just_failed = True
