@@ -262,7 +262,7 @@ class DemoFleet:
         return ["--config", str(self.zenoh_config("router")), "--log-refusals"]
 
     def mock_args(self) -> list[str]:
-        return ["--set", f'signing.key_dir="{self.fleet.root / "mavlink"}"']
+        return ["--signing-keys", str(self.fleet.root / "mavlink")]
 
     def companion_args(self, uav_id: int) -> list[str]:
         return [*self.zenoh_args(uav_identity(uav_id)),

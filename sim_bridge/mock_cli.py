@@ -3,7 +3,7 @@
 Vehicle ``i`` (system id ``first_sysid + i``) sends to ``127.0.0.1:(P + i)`` and answers
 whoever talks to it, as PX4 SITL does; so ``udpin://0.0.0.0:P+i`` in MAVSDK, pymavlink,
 MAVProxy or QGroundControl finds it. SIGINT and SIGTERM stop it cleanly. With a signing
-key (``--set signing.key_dir=<fleet>/mavlink``: vehicle i's ``uav-<i>.key``) every
+key (``--signing-keys <fleet>/mavlink``: vehicle i's ``uav-<i>.key``) every
 unsigned, wrongly signed or replayed input is refused; the refusals are counted and
 printed per vehicle and kind when it stops.
 """
@@ -35,6 +35,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="override a setting"
     )
+    parser.add_argument(
+        "--signing-keys", type=Path, default=None, metavar="DIR",
+        help="MAVLink 2 signing: vehicle i uses DIR/uav-<i>.key (a fleet's mavlink/ folder, "
+        "`infoswarm keys`) and refuses unsigned or wrongly signed input",
+    )
     parser.add_argument("--speed", type=float, default=1.0, help="simulated s per wall s")
     parser.add_argument("--seed", type=int, default=0, help="seed of wind, GPS error, faults")
 
@@ -45,6 +50,9 @@ def run(args: argparse.Namespace) -> int:
     from sim_bridge.mock import MockError, MockFleet, MockSettings
 
     overrides = list(args.set)
+    if args.signing_keys is not None:
+        path = str(args.signing_keys).replace("\\", "\\\\").replace('"', '\\"')
+        overrides.append(f'signing.key_dir="{path}"')
     if args.flavour:
         overrides.append(f"flavour={args.flavour}")
     settings = load_settings(MockSettings, args.config, overrides, section="mock")

@@ -22,6 +22,7 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mavlink
 
 from companion.link.mavlink import MavlinkLink
+from companion.link.signing import LinkSigning
 from companion.settings import MavlinkSettings
 from infoswarm.mavlink_signing import (
     TICKS_PER_SECOND,
@@ -214,3 +215,54 @@ def test_setup_signing_provisions_a_vehicle_then_only_the_key_holder_may_change_
         # and the old key no longer opens it
         stale = provision(f"udpin:127.0.0.1:{port}", KEY, current_key=KEY, timeout_s=1.0)
         assert not stale.ok
+
+
+def test_a_signing_mock_process_refuses_and_reports_unsigned_commands(tmp_path: Path) -> None:
+    """``infoswarm mock --signing-keys DIR`` as its own process: an unsigned arm and setpoint
+    are refused, and its stop summary counts them per vehicle and kind."""
+    import signal
+    import subprocess
+    import sys
+
+    from infoswarm.fleetkeys import init
+
+    fleet, _ = init(tmp_path / "fleet", [0])
+    port = free_port_block(1)
+    listener = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)  # where it sends: learn its address
+    listener.bind(("127.0.0.1", port))
+    listener.settimeout(TIMEOUT)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "infoswarm.cli", "mock", "--count", "1", "--base-port",
+         str(port), "--signing-keys", str(fleet.root / "mavlink")],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        data, vehicle = listener.recvfrom(2048)
+        assert data[0] == 0xFD and data[2] & 0x01  # MAVLink 2, signed
+        for msg in (_arm(), _setpoint()):
+            listener.sendto(_frame(msg)[0], vehicle)
+        # then a genuine signed request: once its answer is back, the frames sent before it
+        # (in order, on loopback) have been judged
+        request = mavlink.MAVLink_command_long_message(
+            1, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+            0, 0, 0, 0, 0, 0)
+        raw, extra = _frame(request)
+        listener.sendto(Signer(fleet.mavlink_key(0)).sign(
+            raw, extra, signing_timestamp(time.time())), vehicle)
+        parser = mavlink.MAVLink(None)
+        LinkSigning(fleet.mavlink_key(0)).install(parser)
+
+        def answered() -> bool:
+            data, _ = listener.recvfrom(4096)
+            msgs = parser.parse_buffer(data) or []
+            return any(m.get_type() == "AUTOPILOT_VERSION" for m in msgs)
+
+        wait_for(answered, TIMEOUT)
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=TIMEOUT)
+    finally:
+        listener.close()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=5)
+    assert proc.returncode == 0, out
+    assert "vehicle 0: 2 unsigned" in out, out
