@@ -46,10 +46,21 @@ class DemoSettings(BaseModel):
         default=(12.5, 24.0, 8.0),
         description="target's start, ENU m from the origin: about 20 m from the line of homes",
     )
+    cue_offset_m: tuple[float, float, float] = Field(
+        default=(1.5, -1.0, 0.0),
+        description="the operator's designation of the target is off its truth by this much "
+        "(ENU m): the estimate the swarm is planned and flown on until its sensors start a "
+        "track (with sensors on)",
+    )
     seed: int = Field(default=0, ge=0)
     timeout_s: float = Field(default=600.0, gt=0.0, description="give up after this long")
     companion_overrides: tuple[str, ...] = Field(
         default=(), description="extra --set KEY=VALUE for every companion"
+    )
+    sensors: bool = Field(
+        default=True,
+        description="the mock vehicles carry simulated sensors (vehicle i: sensor_of(i)) and "
+        "send their detections to their companions' local detector ports (docs/perception.md)",
     )
     secure: bool = Field(
         default=True, description="mutual TLS, the fleet's ACL on the router and MAVLink "
@@ -118,6 +129,7 @@ class DemoStack:
         scheme = "tls" if self.settings.secure else "tcp"
         self.router_endpoint = f"{scheme}/127.0.0.1:{free_port()}"
         self.mav_base = free_udp_block(self.settings.uavs)
+        self.detection_base = free_udp_block(self.settings.uavs)  # companion i's detector port
         self.keys = MissionKeys(self.settings.mission)
         self.fleet = DemoFleet.make(self.out / "fleet", range(self.settings.uavs),
                                     self.router_endpoint) if self.settings.secure else None
@@ -191,11 +203,21 @@ class DemoStack:
         raise RuntimeError(f"the Zenoh router did not listen on {self.router_endpoint}")
 
     def start_mock(self) -> None:
+        s = self.settings
         self.spawn("mock", infoswarm_cmd(
-            "mock", "--count", str(self.settings.uavs), "--base-port", str(self.mav_base),
-            "--seed", str(self.settings.seed),
+            "mock", "--count", str(s.uavs), "--base-port", str(self.mav_base),
+            "--seed", str(s.seed), *self.sensor_args(),
             *(self.fleet.mock_args() if self.fleet else ()),
         ))
+
+    def sensor_args(self) -> list[str]:
+        """The mock's simulated sensors: vehicle i's detections to companion i's port."""
+        s = self.settings
+        if not s.sensors:
+            return []
+        return ["--sensors", ",".join(s.sensor_of(i).value for i in range(s.uavs)),
+                "--detection-base-port", str(self.detection_base),
+                "--zenoh-connect", self.router_endpoint, "--mission", s.mission]
 
     def companion_argv(self, i: int) -> list[str]:
         s = self.settings
@@ -203,6 +225,7 @@ class DemoStack:
             "--log-level", "INFO",
             "companion", "--uav-id", str(i), "--sensor", s.sensor_of(i).value,
             "--mavlink", f"udpin:127.0.0.1:{self.mav_base + i}",
+            *(["--detection-port", str(self.detection_base + i)] if s.sensors else []),
             "--set", f"mission={s.mission}",
             "--set", "zenoh.mode=client",
             "--set", f'zenoh.connect=["{self.router_endpoint}"]',

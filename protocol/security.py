@@ -123,8 +123,8 @@ def grants(identity: str, root: str = "swarm") -> list[Grant]:
             *_reads([f"{p}/uav/*/state", f"{p}/uav/*/status", f"{p}/ack/*"]),
             *_watches([f"{p}/alive/**"]),
         ]
-    if identity == "sim":
-        return _writes([f"{p}/sim/**"], root)
+    if identity == "sim":  # the target's truth, and the simulated sensors that read it
+        return [*_writes([f"{p}/sim/**"], root), *_reads([f"{p}/sim/truth"])]
     if identity == "tracker":
         return _writes([f"{p}/track"], root)
     if identity == "router":
@@ -262,7 +262,8 @@ class DemoFleet:
         return ["--config", str(self.zenoh_config("router")), "--log-refusals"]
 
     def mock_args(self) -> list[str]:
-        return ["--signing-keys", str(self.fleet.root / "mavlink")]
+        return ["--signing-keys", str(self.fleet.root / "mavlink"),
+                "--zenoh-config", str(self.zenoh_config("sim"))]
 
     def companion_args(self, uav_id: int) -> list[str]:
         return [*self.zenoh_args(uav_identity(uav_id)),

@@ -14,6 +14,7 @@ from pydantic import BaseModel, ConfigDict, DirectoryPath, Field, field_validato
 
 from infoswarm.fleetkeys import read_mavlink_key
 from sim_bridge.mock.modes import Flavour
+from sim_bridge.sensing.settings import SensingSettings
 
 
 class _Model(BaseModel):
@@ -192,6 +193,10 @@ class MockSettings(_Model):
     )
     home_alt_step_m: float = Field(
         0.5, ge=-100.0, le=100.0, description="m, ground height step from one home to the next"
+    )
+    sensing: SensingSettings = Field(
+        SensingSettings(),
+        description="the simulated sensors, when vehicles carry them (infoswarm mock --sensors)",
     )
 
     @field_validator("host")

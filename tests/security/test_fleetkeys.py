@@ -96,8 +96,9 @@ def test_each_uav_may_put_only_on_its_own_keys() -> None:
     sim = {k for g in grants("sim") if g.flow == "ingress" and "put" in g.messages
            for k in g.keys}
     assert sim == {"swarm/*/sim/**"}
-    assert not [g for g in grants("sim") if "declare_subscriber" in g.messages
-                and g.flow == "ingress"]  # it reads nothing
+    sim_reads = {k for g in grants("sim") if "declare_subscriber" in g.messages
+                 and g.flow == "ingress" for k in g.keys}
+    assert sim_reads == {"swarm/*/sim/truth"}  # its sensors read the truth, nothing else
 
 
 def test_the_demo_hands_every_process_its_keys_unless_insecure(tmp_path: Path) -> None:
