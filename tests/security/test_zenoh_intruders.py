@@ -12,6 +12,7 @@ and the router's log names the identity and the key it was refused.
 from __future__ import annotations
 
 import datetime as dt
+import json
 import re
 import shutil
 import socket
@@ -33,6 +34,7 @@ from protocol.keys import GCS, OPERATOR, MissionKeys, uav_sender
 from protocol.messages import (
     Command,
     CommandKind,
+    Detection,
     Envelope,
     Header,
     TargetEstimate,
@@ -344,9 +346,25 @@ def test_a_secured_companion_flies_its_whole_wire(net: Net) -> None:
     operator.subscribe(KEYS.all_states, UavState, op_states.put)
     sim = net.open("sim", "sim")
     truth_pub = sim.publisher(KEYS.sim_truth, TargetEstimate)
+    sensors = net.open("sim", None)  # the mock's simulated sensors read the truth
+    sensed: BoundedQueue[Received[TargetEstimate]] = BoundedQueue(100)
+    sensors.subscribe(KEYS.sim_truth, TargetEstimate, sensed.put)
     with MockFleet.start(count=1, base_port=port, settings=mock_settings) as fleet:
         network = _FleetNetwork(net)
-        settings = companion_settings(3, port, network, mission=KEYS.mission)  # type: ignore[arg-type]
+        detector_port = free_port_block(1)
+        settings = companion_settings(  # type: ignore[arg-type]
+            3, port, network, mission=KEYS.mission,
+            detections={"enabled": True, "udp_port": detector_port})
+        detections: BoundedQueue[Received[Detection]] = BoundedQueue(1000)
+        ground.transport.subscribe(KEYS.all_detections, Detection, detections.put)
+        detector = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+
+        def detect() -> None:
+            detector.sendto(json.dumps({"v": 1, "exposure_unix": time.time() - 0.005,
+                                        "measurement": {"kind": "camera", "u_px": 640.0,
+                                                        "v_px": 360.0, "covariance": [
+                                                            [6.0, 0.0], [0.0, 6.0]]}}).encode(),
+                            ("127.0.0.1", detector_port))
         assert settings.mavlink.signing_key_file == key_file
         companion = RunningCompanion(settings, network)  # type: ignore[arg-type]
         try:
@@ -359,10 +377,12 @@ def test_a_secured_companion_flies_its_whole_wire(net: Net) -> None:
             wait_for(lambda: len(op_states), TIMEOUT)
             wait_for(lambda: {KEYS.alive_gcs, KEYS.alive_uav(3)} <= set(seen_alive.alive()),
                      TIMEOUT)
-            wait_for(lambda: len(truth), TIMEOUT, every=lambda: truth_pub.put(TargetEstimate(
-                position=(1.0, 2.0, 3.0), velocity=(0.0, 0.0, 0.0), stamp=time.time())),
-                poll_s=0.1)
+            wait_for(lambda: len(truth) and len(sensed), TIMEOUT,
+                     every=lambda: truth_pub.put(TargetEstimate(
+                         position=(1.0, 2.0, 3.0), velocity=(0.0, 0.0, 0.0),
+                         stamp=time.time())), poll_s=0.1)
             assert ground.states.get("3") is not None
+            wait_for(lambda: len(detections), TIMEOUT, every=detect, poll_s=0.05)
             # the link is signed both ways and nothing was refused on either side
             link = companion.link
             assert link.signing is not None and link.signing.accepted > 0
@@ -373,3 +393,4 @@ def test_a_secured_companion_flies_its_whole_wire(net: Net) -> None:
         finally:
             companion.stop()
             ground.close()
+            detector.close()
