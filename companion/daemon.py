@@ -59,6 +59,7 @@ from companion.inputs import (
 from companion.lifecycle import AIRBORNE, Lifecycle, Phase, Transition
 from companion.link.base import FlightMode, LandedState, Telemetry, VehicleLink
 from companion.link.signing import signing_counters
+from companion.modekeeping import OffboardAttempts
 from companion.sensing.publisher import DetectionPublisher
 from companion.settings import CompanionSettings, Flavour, LinkRegainedAction
 from companion.wire import MissionWire
@@ -104,7 +105,7 @@ class Companion:
         link: VehicleLink,
         wire: MissionWire,
         *,
-        wall: Callable[[], float] = time.time,
+        wall: Callable[[], float] | None = None,
         mono: Callable[[], float] = time.monotonic,
         detections: DetectionPublisher | None = None,
     ) -> None:
@@ -112,7 +113,7 @@ class Companion:
         self.link = link
         self.wire = wire
         self.detections = detections  # the sensor seam (companion.sensing), if a detector
-        self._wall = wall
+        self._wall = wall or wire.clock  # mission time (protocol.clocks) unless a test's
         self._mono = mono
         fs = settings.failsafe
         o = settings.origin
@@ -146,6 +147,7 @@ class Companion:
         self._mode_changed_at: float | None = None  # our last accepted mode change
         self._stream_since: float | None = None
         self._offboard_engaged = False
+        self._offboard_tries = self._new_offboard_tries()  # companion.modekeeping
         self._station: Vec3 | None = None
         self._takeoff_alt_m: float | None = None
         self._interrupted: Phase | None = None  # the phase a link loss interrupted
@@ -290,7 +292,12 @@ class Companion:
         self._to(Phase.IN_FORMATION, reason)
         self._stream_since = now
         self._offboard_engaged = False
+        self._offboard_tries = self._new_offboard_tries()
         self._request(FlightMode.OFFBOARD, reason, command_id)
+
+    def _new_offboard_tries(self) -> OffboardAttempts:
+        return OffboardAttempts(self.settings.mavlink.offboard_prestream_s,
+                                self.settings.mode_keeping)
 
     # ---- commands to the autopilot ------------------------------------------------------
 
@@ -302,10 +309,9 @@ class Companion:
         if want is None or self._link is not LinkVerdict.UP or self.worker.busy:
             return
         if want is FlightMode.OFFBOARD:
-            since = self._stream_since
-            if since is None or now - since < self.settings.mavlink.offboard_prestream_s:
-                return
-        if self._want_asked_at is not None and now - self._want_asked_at < MODE_RETRY_S:
+            if not self._offboard_tries.may_ask(now, self._stream_since):
+                return  # streaming for the lead, or backing off after a refusal
+        elif self._want_asked_at is not None and now - self._want_asked_at < MODE_RETRY_S:
             return
         self._want_asked_at = self._asked_at = now
         self.worker.submit(Job(JobKind.MODE, mode=want))
@@ -333,9 +339,13 @@ class Companion:
         if mode is None or mode is not self._want or self._pilot_has_it():
             return  # superseded, or no longer ours to ask
         if not ok:
-            if mode is FlightMode.OFFBOARD:
-                self._clear_want(f"autopilot refused offboard ({detail})")
-                self._request(FlightMode.HOLD, "offboard refused")
+            if mode is FlightMode.OFFBOARD:  # keep streaming; retry with a longer lead
+                given_up = self._offboard_tries.refused(self._mono(), detail)
+                if given_up is not None:
+                    log.error("%s; not asking again, holding", given_up)
+                    self.counters["offboard_given_up"] += 1
+                    self._clear_want(given_up)
+                    self._request(FlightMode.HOLD, given_up)
             return  # a stop mode is asked again after MODE_RETRY_S
         if mode is FlightMode.OFFBOARD:
             self._offboard_engaged = True
@@ -633,9 +643,10 @@ class Companion:
         target = predict_target(self._target, wall)
         others = planned_uavs(self._plan, self.settings.uav_id)
         stamped = {uav: (rec.body.stamp, rec.body) for uav, rec in self._neighbours.items()}
-        fresh, missing = fresh_neighbours(
-            wall, stamped, others.keys(), self.settings.failsafe.neighbour_stale_s
-        )
+        stale_s = self.settings.failsafe.neighbour_stale_s
+        fresh, missing = fresh_neighbours(wall, stamped, others.keys(), stale_s)
+        # UAVs flying outside the plan (planned out by a re-plan, holding) are kept clear of
+        strangers, _ = fresh_neighbours(wall, stamped, stamped.keys() - others.keys(), stale_s)
         graph = self._geometry.neighbours
         if any(others[uav] in graph for uav in missing):
             self._active.add(Failsafe.NEIGHBOUR_STALE)
@@ -643,7 +654,8 @@ class Companion:
         else:
             self._active.discard(Failsafe.NEIGHBOUR_STALE)
         sp = control_step(
-            own.kinematics(), neighbour_kinematics(fresh, self._plan, wall), self._geometry,
+            own.kinematics(), neighbour_kinematics({**strangers, **fresh}, self._plan, wall),
+            self._geometry,
             target, self.period, self.params,
         )
         return sp.velocity, sp.yaw
@@ -673,6 +685,10 @@ class Companion:
                 return fs
         return Failsafe.NONE
 
+    def _clock_offset(self) -> float | None:
+        clock = self.wire.transport.clock
+        return round(clock.offset_s, 4) if clock.calibrated else None
+
     def _publish_status(self, now: float, tel: Telemetry) -> None:
         self._status_due = now + 1.0 / self.settings.rates.status_hz
         counters = dict(self.counters)
@@ -696,5 +712,6 @@ class Companion:
             link_age_s=None if tel.heard_at is None else max(0.0, now - tel.heard_at),
             failsafe=self.failsafe(),
             plan_id=self._plan.plan_id if self._plan is not None else None,
+            clock_offset_s=self._clock_offset(),
             counters=dict(sorted(counters.items())[:64]),
         ))

@@ -13,6 +13,7 @@ from typing import Annotated
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, FilePath, field_validator
 
 from companion.control import ControlSettings
+from companion.modekeeping import ModeKeepingSettings
 from infoswarm.domain.plan import Sensor
 from protocol.detection_rules import DetectionLimits
 from protocol.keys import check_name
@@ -233,6 +234,7 @@ class CompanionSettings(_Settings):
     limits: LimitSettings = LimitSettings()
     geofence: GeofenceSettings = GeofenceSettings()
     failsafe: FailsafeSettings = FailsafeSettings()
+    mode_keeping: ModeKeepingSettings = ModeKeepingSettings()
     detections: DetectionSettings = DetectionSettings()
 
     @field_validator("control", mode="before")

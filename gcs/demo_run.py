@@ -15,7 +15,7 @@ from gcs.mission import Phase
 from gcs.mission_figures import draw_slot_errors, draw_trajectories
 from gcs.missionlog import MissionLog, read_log
 from gcs.perception_summary import perception_verdict
-from gcs.runner import close_out, run_mission, summary_rows, summary_table
+from gcs.runner import close_out, run_mission, summary_table, write_summary_md
 from gcs.service import GroundService
 from gcs.settings import GroundSettings
 from gcs.summary import MissionSummary, collect
@@ -64,12 +64,16 @@ def release_phase(demo: DemoSettings) -> Phase:
     return Phase.TRACK if demo.sensors else Phase.FORMATION
 
 
-def verdict(s: MissionSummary, d_sep: float) -> list[str]:
-    reasons = []
-    if s.outcome != "success":
-        reasons.append(f"the mission ended in phase '{s.outcome}'")
+def verdict(s: MissionSummary, d_sep: float, tracking_bound_m: float | None = None) -> list[str]:
+    """Why the demo did not succeed (empty: it did): the summary's reasons (the failure,
+    a UAV that left the formation), then what the demo demands of the flight itself."""
+    reasons = s.reasons()
     if s.time_to_converge_s is None:
         reasons.append(f"the formation was never within {s.tolerance_m} m of its slots")
+    worst = s.worst_tracking_error_m
+    if tracking_bound_m is not None and worst is not None and worst > tracking_bound_m:
+        reasons.append(f"the worst slot error while tracking was {worst:.1f} m "
+                       f"(bound {tracking_bound_m} m)")
     if s.min_separation_m is not None and s.min_separation_m < d_sep:
         reasons.append(f"two UAVs came {s.min_separation_m:.2f} m apart (d_sep {d_sep} m)")
     down = [u for u, ok in s.landed_disarmed.items() if not ok]
@@ -79,19 +83,6 @@ def verdict(s: MissionSummary, d_sep: float) -> list[str]:
         reasons.append(f"failsafes: {', '.join(s.failsafes_seen)}")
     reasons += perception_verdict(s.perception)
     return reasons
-
-
-def write_summary_md(s: MissionSummary, reasons: list[str], out: Path) -> None:
-    lines = ["# Mission summary", "", "| what | value |", "| --- | --- |"]
-    lines += [f"| {k} | {v} |" for k, v in summary_rows(s)]
-    lines += ["", "Phases:", ""]
-    lines += [f"- t+{t - s.phases[0][0]:.1f} s `{p}`: {r}" for t, p, r in s.phases]
-    if s.notices:
-        lines += ["", "Notices:", ""] + [f"- {n}" for n in s.notices]
-    lines += ["", "Verdict: " + ("success" if not reasons else "; ".join(reasons)), ""]
-    lines += ["![trajectories](trajectories.png)", "", "![slot error](slot_errors.png)", "",
-              "![coverage](plan/coverage_rose.png)", ""]
-    (out / "summary.md").write_text("\n".join(lines))
 
 
 def write_plan_report(service: GroundService, out: Path) -> None:
@@ -141,8 +132,11 @@ def run_demo(demo: DemoSettings, out: Path, overrides: list[str] | None = None,
     draw_slot_errors(flight, out / "slot_errors.png", summary.tolerance_m)
     with console.status("writing the plan report"):
         write_plan_report(service, out)
-    reasons = verdict(summary, settings.plan.allocation.d_sep_m)
-    write_summary_md(summary, reasons, out)
+    reasons = verdict(summary, settings.plan.allocation.d_sep_m,
+                      settings.supervision.tracking_error_bound_m)
+    write_summary_md(summary, reasons, out, (
+        ("trajectories", "trajectories.png"), ("slot error", "slot_errors.png"),
+        ("coverage", "plan/coverage_rose.png")))
     result = DemoResult(ok=not reasons, reasons=reasons, summary=summary,
                         wall_s=time.monotonic() - wall0, gcs_cpu_s=gcs_cpu,
                         child_cpu_s=child_cpu,

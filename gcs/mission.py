@@ -148,6 +148,7 @@ class MissionMachine:
     notices: list[Event] = field(default_factory=list)
     _lost: set[int] = field(default_factory=set)
     _rejoin_sent: dict[int, float] = field(default_factory=dict)
+    no_rejoin: set[int] = field(default_factory=set)  # their autopilot refused: told once
     _armed_reported: bool = False
     members: tuple[int, ...] = ()  # every UAV the mission took off with
     _tracked_s: float = 0.0  # tracking time before a re-plan sent the swarm back to formation
@@ -214,6 +215,7 @@ class MissionMachine:
                 self._notice(now, "'resume' ignored: not holding")
                 return []
             self._go(now, Phase.FORMATION, "resumed by the operator")
+            self.no_rejoin.clear()  # the operator's word: every UAV is asked again
             return self._start_formation(now)
         if word is OperatorWord.LAND:
             self._go(now, Phase.LAND, "land at the operator's word")
@@ -234,6 +236,22 @@ class MissionMachine:
     def plan_failed(self, now: float, reason: str) -> list[Intent]:
         self.failure = reason
         self._go(now, Phase.FAILED, f"planning failed: {reason}")
+        return []
+
+    def resume(self, now: float, phase: Phase, uav_ids: tuple[int, ...], elapsed_s: float,
+               converged: bool) -> list[Intent]:
+        """Take over a mission a ground service that died was flying (:mod:`gcs.resume`):
+        carry on in ``phase`` with the plan's UAVs, ``elapsed_s`` of it already done. No
+        command now: UAVs still in formation are left alone, those that fell back to hold
+        are told to rejoin by the next steps."""
+        if self.phase is not Phase.CONNECT or phase not in FLYING:
+            self._notice(now, f"cannot resume into {phase.value} from {self.phase.value}")
+            return []
+        self.uav_ids = self.members = tuple(sorted(uav_ids))
+        self.converged = converged
+        self._go(now, phase, f"resumed after a ground service restart: UAVs "
+                 f"{list(self.uav_ids)}, {elapsed_s:.0f} s into {phase.value}")
+        self.since = now - elapsed_s
         return []
 
     def replan_ready(self, now: float, uav_ids: tuple[int, ...], reason: str) -> list[Intent]:
@@ -344,7 +362,7 @@ class MissionMachine:
         out: list[Intent] = []
         for u in self._online_ours(fleet):
             idle = u.lifecycle in (Lifecycle.HOLDING, Lifecycle.READY, Lifecycle.ARMED)
-            if not (idle and u.armed and not u.landed):
+            if not (idle and u.armed and not u.landed) or u.uav_id in self.no_rejoin:
                 continue
             last = self._rejoin_sent.get(u.uav_id, -1e18)
             if now - last >= self.settings.rejoin_interval_s:

@@ -319,7 +319,7 @@ class _FleetNetwork:
     def settings_of(self, sender: str | None) -> ZenohSettings:
         return self._net.settings(self.fleet.zenoh_config((sender or "operator").replace("/", "-")))
 
-    def client(self, sender: str | None) -> Transport:
+    def client(self, sender: str | None, clock: object = None) -> Transport:
         return self._net.open((sender or "operator").replace("/", "-"), sender)
 
 
