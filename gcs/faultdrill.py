@@ -103,11 +103,18 @@ class FaultStack(DemoStack):
             self.proxies[name] = LinkFault.start(("127.0.0.1", self.router_port))
         return self.proxies[name]
 
+    def via_proxy(self, name: str) -> str:
+        """The endpoint of proxy ``name``, in the router's scheme (TLS passes through the
+        proxy's bytes; the router's certificate names 127.0.0.1, the address dialled)."""
+        scheme = self.router_endpoint.split("/", 1)[0]
+        return scheme + "/" + self.proxy(name).endpoint.split("/", 1)[1]
+
     def start_mock(self) -> None:
         s = self.settings
         self.spawn("mock", infoswarm_cmd(
             "mock", "--count", str(s.uavs), "--base-port", str(self.mav_base),
             "--seed", str(s.seed), *self.sensor_args(),
+            *(self.fleet.mock_args() if self.fleet else ()),
             *(a for kv in self.mock_sets for a in ("--set", kv))))
 
     def companion_argv(self, i: int) -> list[str]:
@@ -118,7 +125,9 @@ class FaultStack(DemoStack):
 
     def transport_via(self, endpoint: str, sender: str, clock: Callable[[], float]
                       ) -> Transport:
-        return Transport.open(ZenohSettings(mode=ZenohMode.CLIENT, connect=(endpoint,)),
+        config = self.fleet.zenoh_config(sender.replace("/", "-")) if self.fleet else None
+        return Transport.open(ZenohSettings(mode=ZenohMode.CLIENT, connect=(endpoint,),
+                                            config_file=config),
                               self.keys, sender, clock=clock)
 
     def __enter__(self) -> FaultStack:
@@ -153,12 +162,12 @@ def run_drill(fault: Fault, inject: Inject, out: Path, *, uavs: int = 4,
     logs: list[Path] = []  # the logs of ground services that died
     with FaultStack(demo, out, fault.mock_sets) as stack:
         if "victim" in fault.proxied:
-            stack.via[victim] = stack.proxy("victim").endpoint
+            stack.via[victim] = stack.via_proxy("victim")
         stack.start_fleet()
         settings = ground_settings(demo, stack, list(fault.ground_overrides))
         offset = fault.clock_offset_s
         ground_clock = (lambda: time.time() + offset) if offset else time.time
-        gcs_endpoint = stack.proxy("gcs").endpoint if "gcs" in fault.proxied else (
+        gcs_endpoint = stack.via_proxy("gcs") if "gcs" in fault.proxied else (
             stack.router_endpoint)
         gcs_net = stack.transport_via(gcs_endpoint, GCS, ground_clock)
         sim_net = stack.sim_transport()
