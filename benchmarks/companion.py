@@ -40,9 +40,10 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 from companion.testing import ORIGIN, Network, make_plan, still  # noqa: E402
 from protocol.keys import uav_sender  # noqa: E402
 from protocol.messages import AckResult, CommandKind, Lifecycle, UavState  # noqa: E402
+from protocol.security import DemoFleet  # noqa: E402
 from protocol.testing import wait_for  # noqa: E402
 from protocol.transport import Qos  # noqa: E402
-from sim_bridge.mock import MockFleet, free_port_block  # noqa: E402
+from sim_bridge.mock import MockFleet, MockSettings, free_port_block  # noqa: E402
 
 PREFIX = os.environ.get("COMPANION_PREFIX", "").split()  # e.g. a profiler
 NEIGHBOURS = 5
@@ -116,20 +117,29 @@ def detector(port: int, stop: threading.Event, rate_hz: float = 30.0) -> threadi
 
 
 def one_run(
-    seconds: float, count: int = NEIGHBOURS, detections: bool = False
+    seconds: float, count: int = NEIGHBOURS, detections: bool = False, secure: bool = False
 ) -> tuple[float, float, float, int]:
     """(latency p50 ms, latency p99 ms, CPU %, detections published) of one companion
     flying with ``count`` neighbours (the plan has 6 slots; with fewer neighbours the
-    others are stale), with a local detector at 30 Hz if ``detections``."""
-    network = Network()
-    fleet = MockFleet.start(count=1, base_port=free_port_block(1))
-    stop = threading.Event()
+    others are stale), with a local detector at 30 Hz if ``detections``. ``secure``: every
+    session over a throwaway fleet's mutual TLS and ACL, MAVLink signed both ways."""
     detection_port = free_port_block(1)
     with tempfile.TemporaryDirectory() as tmp:
+        fleet_keys = (DemoFleet.make(Path(tmp) / "fleet", range(NEIGHBOURS + 1),
+                                     "tls/127.0.0.1:7447") if secure else None)
+        network = Network(fleet_keys)
+        mock = MockSettings.model_validate(
+            {"signing": {"key_dir": str(fleet_keys.fleet.root / "mavlink")}}
+            if fleet_keys else {})
+        fleet = MockFleet.start(count=1, base_port=free_port_block(1), settings=mock)
+        stop = threading.Event()
         cfg = Path(tmp) / "companion.toml"
+        secured = "" if fleet_keys is None else (
+            f'config_file = "{fleet_keys.zenoh_config("uav-0")}"\n[companion.mavlink]\n'
+            f'signing_key_file = "{fleet_keys.fleet.mavlink_key_path(0)}"\n')
         cfg.write_text(
             "[companion]\nmission = \"ctest\"\n[companion.zenoh]\nmode = \"client\"\n"
-            f"connect = [\"{network.net.endpoint}\"]\n[companion.origin]\n"
+            f"connect = [\"{network.net.endpoint}\"]\n{secured}[companion.origin]\n"
             f"lat_deg = {ORIGIN.lat_deg}\nlon_deg = {ORIGIN.lon_deg}\nalt_m = {ORIGIN.alt_m}\n"
             + (f"[companion.detections]\nenabled = true\nudp_port = {detection_port}\n"
                if detections else "")

@@ -58,6 +58,7 @@ from companion.inputs import (
 )
 from companion.lifecycle import AIRBORNE, Lifecycle, Phase, Transition
 from companion.link.base import FlightMode, LandedState, Telemetry, VehicleLink
+from companion.link.signing import signing_counters
 from companion.modekeeping import OffboardAttempts
 from companion.sensing.publisher import DetectionPublisher
 from companion.settings import CompanionSettings, Flavour, LinkRegainedAction
@@ -696,6 +697,7 @@ class Companion:
         counters["mavlink_bad_data"] = tel.bad_data
         counters.update(self.wire.dropped())
         counters.update(self.wire.intake())
+        counters.update(signing_counters(self.link))
         if self.detections is not None:
             counters.update(self.detections.counters())
         if self.latency_s:

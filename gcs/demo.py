@@ -28,6 +28,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from gcs.demo_hosts import companion_groups, die_with_parent, mock_layout_args
 from infoswarm.domain.plan import Sensor
 from protocol.keys import SIM, MissionKeys
+from protocol.security import DemoFleet
 from protocol.testing import free_port
 from protocol.transport import Transport, ZenohMode, ZenohSettings
 
@@ -69,6 +70,11 @@ class DemoSettings(BaseModel):
         default=True,
         description="the mock vehicles carry simulated sensors (vehicle i: sensor_of(i)) and "
         "send their detections to their companions' local detector ports (docs/perception.md)",
+    )
+    secure: bool = Field(
+        default=True, description="mutual TLS, the fleet's ACL on the router and MAVLink "
+        "signing, with a throwaway fleet in <out>/fleet (False: everything open; "
+        "`infoswarm demo --insecure`)",
     )
 
     def sensor_of(self, i: int) -> Sensor:
@@ -129,7 +135,11 @@ class DemoStack:
     def __post_init__(self) -> None:
         self.out.mkdir(parents=True, exist_ok=True)
         (self.out / "logs").mkdir(exist_ok=True)
-        self.router_endpoints = [f"tcp/127.0.0.1:{free_port()}"
+        scheme = "tls" if self.settings.secure else "tcp"
+        if self.settings.secure and self.settings.routers > 1:
+            raise ValueError("linked routers are not secured yet (router-to-router "
+                             "certificates and ACL grants): pass --insecure with --routers")
+        self.router_endpoints = [f"{scheme}/127.0.0.1:{free_port()}"
                                  for _ in range(self.settings.routers)]
         self.router_endpoint = self.router_endpoints[0]  # the ground service's
         self.mav_base = free_udp_block(self.settings.uavs)
@@ -140,8 +150,14 @@ class DemoStack:
         while abs(self.detection_base - self.mav_base) < n:
             self.detection_base = free_udp_block(n)
         self.keys = MissionKeys(self.settings.mission)
-        self.companion_groups = companion_groups(
+        # a secured fleet gives each companion its own identity and MAVLink key on its
+        # command line, so each runs in a process of its own (hosts are not secured yet)
+        self.companion_groups = [[i] for i in range(self.settings.uavs)] if (
+            self.settings.secure) else companion_groups(
             self.settings.uavs, self.settings.companions_per_process)
+        self.fleet = DemoFleet.make(self.out / "fleet", range(self.settings.uavs),
+                                    self.router_endpoint) if self.settings.secure else None
+        """The throwaway fleet (None: insecure); its args() give each process its keys."""
 
     # ---- processes ---------------------------------------------------------------------
 
@@ -173,11 +189,29 @@ class DemoStack:
             out[name] = (int(parts[11]) + int(parts[12])) / tick  # utime, stime
         return out
 
-    def client_settings(self) -> ZenohSettings:
-        return ZenohSettings(mode=ZenohMode.CLIENT, connect=(self.router_endpoint,))
+    def client_settings(self, identity: str = "gcs") -> ZenohSettings:
+        """A client's settings; ``identity`` (gcs, operator, sim, uav-<id>) picks its keys."""
+        return ZenohSettings(
+            mode=ZenohMode.CLIENT, connect=(self.router_endpoint,),
+            config_file=self.fleet.zenoh_config(identity) if self.fleet else None,
+        )
+
+    def zenoh_args(self, identity: str) -> list[str]:
+        """``--set`` arguments that give an infoswarm command ``identity``'s Zenoh keys."""
+        return self.fleet.zenoh_args(identity) if self.fleet else []
+
+    def operator_args(self) -> list[str]:
+        """What ``infoswarm status|hold|land|abort`` needs to speak as the operator here."""
+        ops = ["--connect", self.router_endpoint]
+        if self.fleet:
+            ops += ["--zenoh-config", str(self.fleet.zenoh_config("operator"))]
+        return ops
 
     def start_router(self) -> None:
-        self.spawn("router", infoswarm_cmd("router", "--listen", self.router_endpoint))
+        self.spawn("router", infoswarm_cmd(
+            "router", "--listen", self.router_endpoint,
+            *(self.fleet.router_args() if self.fleet else ()),
+        ))
         self._wait_router()
         for k, endpoint in enumerate(self.router_endpoints[1:], 1):  # each linked to the last
             self.spawn(f"router-{k}", infoswarm_cmd(
@@ -194,7 +228,7 @@ class DemoStack:
     def _wait_router(self, timeout: float = 20.0, endpoint: str | None = None,
                      name: str = "router") -> None:
         endpoint = endpoint or self.router_endpoint
-        host, port = endpoint.removeprefix("tcp/").rsplit(":", 1)
+        host, port = endpoint.split("/", 1)[1].rsplit(":", 1)
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             try:
@@ -211,6 +245,7 @@ class DemoStack:
         self.spawn("mock", infoswarm_cmd(
             "mock", "--count", str(s.uavs), "--base-port", str(self.mav_base),
             "--seed", str(s.seed), *self.sensor_args(), *mock_layout_args(s.uavs),
+            *(self.fleet.mock_args() if self.fleet else ()),
         ))
 
     def sensor_args(self) -> list[str]:
@@ -229,7 +264,7 @@ class DemoStack:
             "companion", "--uav-id", str(i), "--sensor", s.sensor_of(i).value,
             "--mavlink", f"udpin:127.0.0.1:{self.mav_base + i}",
             *(["--detection-port", str(self.detection_base + i)] if s.sensors else []),
-            *self._companion_sets(self.router_of(i)),
+            *self._companion_sets(self.router_of(i), i),
         )
 
     def host_argv(self, ids: list[int]) -> list[str]:
@@ -240,12 +275,14 @@ class DemoStack:
         return infoswarm_cmd("--log-level", "INFO", "companions", *uavs,
                              *self._companion_sets(self.router_of(ids[0])))
 
-    def _companion_sets(self, router: str) -> list[str]:
+    def _companion_sets(self, router: str, uav: int | None = None) -> list[str]:
+        """The settings every companion gets; ``uav``'s own keys when it runs alone."""
         s = self.settings
         return [
             "--set", f"mission={s.mission}",
             "--set", "zenoh.mode=client",
             "--set", f'zenoh.connect=["{router}"]',
+            *(self.fleet.companion_args(uav) if self.fleet and uav is not None else ()),
             *(a for o in s.companion_overrides for a in ("--set", o)),
         ]
 
@@ -267,7 +304,9 @@ class DemoStack:
         child.proc.wait(timeout=10)
 
     def open_transport(self, sender: str | None) -> Transport:
-        return Transport.open(self.client_settings(), self.keys, sender)
+        """A session speaking as ``sender`` (None: a listener, with the operator's rights)."""
+        identity = "operator" if sender is None else sender.replace("/", "-")
+        return Transport.open(self.client_settings(identity), self.keys, sender)
 
     def sim_transport(self) -> Transport:
         return self.open_transport(SIM)

@@ -31,6 +31,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         help="serve the operator's web console there (docs/console.md)")
     parser.add_argument("--routers", type=int, default=1,
                         help="linked Zenoh routers the companions are spread over (1)")
+    parser.add_argument("--insecure", action="store_true",
+                        help="no TLS, no access control, no MAVLink signing (default: a "
+                        "throwaway fleet of keys in <out>/fleet, everything authenticated)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -42,7 +45,15 @@ def run(args: argparse.Namespace) -> int:
         f"uavs={args.uavs}", f"duration_s={args.duration}", f"seed={args.seed}",
         f"routers={args.routers}",
         *([f"lidars={args.lidars}"] if args.lidars is not None else []),
+        *(["secure=false"] if args.insecure else []),
     ])
+    if args.insecure:
+        from rich.console import Console
+
+        Console(stderr=True).print(
+            "[bold red]INSECURE DEMO:[/] Zenoh without TLS or access control, MAVLink "
+            "unsigned: anyone who reaches these ports can command the vehicles."
+        )
     result = run_demo(demo, args.out, overrides=args.overrides, live=not args.no_live,
                       web=args.web)
     return 0 if result.ok else 1

@@ -37,6 +37,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "companions": ("companion.host_cli", "run several companions in one process (simulation)"),
     "mock": ("sim_bridge.mock_cli", "run mock MAVLink vehicles (no autopilot binary needed)"),
     "router": ("protocol.router_cli", "run a Zenoh router for a fleet"),
+    "keys": ("infoswarm.keys_cli", "make a fleet's CA, identities and MAVLink keys"),
 }
 
 

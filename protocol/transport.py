@@ -175,6 +175,18 @@ def zenoh_config(settings: ZenohSettings) -> zenoh.Config:
     return config
 
 
+REFUSALS_LOG = "warn"
+"""Zenoh's log filter that shows refused TLS handshakes (WARN, ``zenoh_link_tls``)."""
+ACL_TRACE_LOG = "warn,zenoh::net::routing::interceptor::access_control=trace"
+"""... and every access-control decision: Zenoh 1.10 logs denials at TRACE only, with a
+line for every message (megabytes a minute for a fleet): for tests and investigations."""
+
+
+def enable_zenoh_log(spec: str = REFUSALS_LOG) -> None:
+    """Zenoh's own log to this process's stdout (``RUST_LOG``, if set, wins over ``spec``)."""
+    zenoh.init_log_from_env_or(spec)
+
+
 @dataclass(frozen=True)
 class AliveChange:
     """A liveliness token appeared (``alive``) or went away (its session closed or died)."""

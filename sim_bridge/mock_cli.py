@@ -2,7 +2,10 @@
 
 Vehicle ``i`` (system id ``first_sysid + i``) sends to ``127.0.0.1:(P + i)`` and answers
 whoever talks to it, as PX4 SITL does; so ``udpin://0.0.0.0:P+i`` in MAVSDK, pymavlink,
-MAVProxy or QGroundControl finds it. SIGINT and SIGTERM stop it cleanly.
+MAVProxy or QGroundControl finds it. SIGINT and SIGTERM stop it cleanly. With a signing
+key (``--signing-keys <fleet>/mavlink``: vehicle i's ``uav-<i>.key``) every
+unsigned, wrongly signed or replayed input is refused; the refusals are counted and
+printed per vehicle and kind when it stops.
 """
 
 from __future__ import annotations
@@ -37,6 +40,11 @@ def configure(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE", help="override a setting"
     )
+    parser.add_argument(
+        "--signing-keys", type=Path, default=None, metavar="DIR",
+        help="MAVLink 2 signing: vehicle i uses DIR/uav-<i>.key (a fleet's mavlink/ folder, "
+        "`infoswarm keys`) and refuses unsigned or wrongly signed input",
+    )
     parser.add_argument("--speed", type=float, default=1.0, help="simulated s per wall s")
     parser.add_argument("--seed", type=int, default=0, help="seed of wind, GPS error, faults")
     sensing = parser.add_argument_group("simulated sensors (docs/perception.md)")
@@ -49,7 +57,10 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="vehicle i sends its detections to 127.0.0.1:PORT+i (its companion's)",
     )
     sensing.add_argument("--zenoh-connect", metavar="ENDPOINT",
-                         help="where the target's truth is, e.g. tcp/127.0.0.1:7447")
+                         help="where the target's truth is, e.g. tls/127.0.0.1:7447")
+    sensing.add_argument("--zenoh-config", type=Path, default=None, metavar="FILE",
+                         help="the simulator's Zenoh config: its TLS identity "
+                         "(<fleet>/zenoh/sim.json5, `infoswarm keys`)")
     sensing.add_argument("--mission", default="default", help="mission name (keys' prefix)")
 
 
@@ -59,6 +70,9 @@ def run(args: argparse.Namespace) -> int:
     from sim_bridge.mock import MockError, MockFleet, MockSettings
 
     overrides = list(args.set)
+    if args.signing_keys is not None:
+        path = str(args.signing_keys).replace("\\", "\\\\").replace('"', '\\"')
+        overrides.append(f'signing.key_dir="{path}"')
     if args.flavour:
         overrides.append(f"flavour={args.flavour}")
     settings = load_settings(MockSettings, args.config, overrides, section="mock")
@@ -115,6 +129,10 @@ def run(args: argparse.Namespace) -> int:
         f"stopped after {fleet.time:.1f} s simulated in {wall:.1f} s "
         f"({fleet.overruns} times behind schedule); {dropped} malformed or refused inputs"
     )
+    for i, e in enumerate(fleet.endpoints):
+        if e.drops:
+            kinds = ", ".join(f"{n} {drop.value}" for drop, n in sorted(e.drops.items()) if n)
+            print(f"  vehicle {i}: {kinds}")
     if fleet.tick_lateness:
         late = sorted(fleet.tick_lateness)
         took = sorted(fleet.tick_duration)
@@ -155,7 +173,8 @@ def _start_sensors(
     from protocol.transport import Transport, ZenohMode, ZenohSettings
     from sim_bridge.sensing.driver import Assignment, attach
 
-    zenoh = ZenohSettings(mode=ZenohMode.CLIENT, connect=(args.zenoh_connect,))
+    zenoh = ZenohSettings(mode=ZenohMode.CLIENT, connect=(args.zenoh_connect,),
+                          config_file=args.zenoh_config)
     transport = Transport.open(zenoh, MissionKeys(args.mission), None)
     try:
         assignments = [Assignment(i, s, args.detection_base_port + i)
