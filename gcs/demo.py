@@ -47,6 +47,11 @@ class DemoSettings(BaseModel):
         default=(12.5, 24.0, 8.0),
         description="target's start, ENU m from the origin: about 20 m from the line of homes",
     )
+    target_ramp_s: float = Field(
+        default=5.0, ge=0.0, le=60.0, description="the released target speeds up from rest "
+        "over this long (at most 0.18 m/s^2; 0: the scenario's 0.58 m/s at once, a step that "
+        "made the first second's error 3x the steady state's)",
+    )
     cue_offset_m: tuple[float, float, float] = Field(
         default=(1.5, -1.0, 0.0),
         description="the operator's designation of the target is off its truth by this much "

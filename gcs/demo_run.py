@@ -71,8 +71,8 @@ def start_truth(demo: DemoSettings, sim_net: Transport,
                 service: GroundService) -> TruthPublisher:
     """The simulated target's truth on ``sim_net``, released when ``service`` reaches
     :func:`release_phase` (close it after the mission)."""
-    truth = TruthPublisher(sim_net, MovingTarget(ScenarioSettings(),
-                                                 np.asarray(demo.target_start))).start()
+    truth = TruthPublisher(sim_net, MovingTarget(
+        ScenarioSettings(), np.asarray(demo.target_start), ramp_s=demo.target_ramp_s)).start()
     release = release_phase(demo)
     service.phase_listeners.append(lambda p: truth.release() if p is release else None)
     return truth

@@ -32,24 +32,36 @@ def target_velocity(s: ScenarioSettings, t: float) -> Array:
     return np.array([c * vx - sn * vy, sn * vx + c * vy, vz])
 
 
+def start_ramp(t: float, ramp_s: float) -> float:
+    """Share of the scenario's velocity ``t`` s after the start: ``(1 - cos(pi t / T)) / 2``
+    over ``T = ramp_s``, then 1 (the velocity C1, the acceleration at most v pi / 2T)."""
+    if ramp_s <= 0.0 or t >= ramp_s:
+        return 1.0
+    return 0.5 - 0.5 * math.cos(math.pi * max(0.0, t) / ramp_s)
+
+
 @dataclass
 class MovingTarget:
-    """The target's truth: ``advance(t)`` integrates its path up to time ``t`` (s)."""
+    """The target's truth: ``advance(t)`` integrates its path up to time ``t`` (s).
+
+    ``ramp_s``: it speeds up from rest over this long (0: the scenario's velocity at once,
+    an instant 0.58 m/s, which no target does and a constant-velocity filter lags)."""
 
     scenario: ScenarioSettings
     start: Array
+    ramp_s: float = 0.0
     t: float = 0.0
     position: Array = field(init=False)
     velocity: Array = field(init=False)
 
     def __post_init__(self) -> None:
         self.position = np.asarray(self.start, dtype=np.float64).copy()
-        self.velocity = target_velocity(self.scenario, 0.0)
+        self.velocity = target_velocity(self.scenario, 0.0) * start_ramp(0.0, self.ramp_s)
 
     def advance(self, t: float) -> None:
         if t <= self.t:
             return
-        v_new = target_velocity(self.scenario, t)
+        v_new = target_velocity(self.scenario, t) * start_ramp(t, self.ramp_s)
         self.position = self.position + 0.5 * (self.velocity + v_new) * (t - self.t)
         self.velocity, self.t = v_new, t
 

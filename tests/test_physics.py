@@ -57,3 +57,28 @@ def test_yaw_turns_the_short_way_at_bounded_rate() -> None:
     assert math.isclose(float(out[0]), math.radians(175.0), abs_tol=1e-12)
     done = yaw_step(yaw, cmd, 1.0, math.radians(50.0))
     assert math.isclose(float(done[0]), math.radians(-170.0), abs_tol=1e-12)
+
+
+def test_the_released_target_speeds_up_smoothly() -> None:
+    """The ramp is 0 at rest, 1 after it, its velocity continuous and its acceleration
+    bounded by v pi / 2T; integrated, the target lags the unramped one by v T / 2."""
+    import math
+
+    import numpy as np
+
+    from sim_bridge.simulator.scenario import ScenarioSettings
+    from sim_bridge.target_truth import MovingTarget, start_ramp
+
+    assert start_ramp(0.0, 5.0) == 0.0 and start_ramp(5.0, 5.0) == 1.0
+    ts = np.linspace(0.0, 5.0, 5001)
+    ramp = np.array([start_ramp(t, 5.0) for t in ts])
+    assert np.max(np.abs(np.diff(ramp) / np.diff(ts))) <= math.pi / 10 + 1e-6
+    s = ScenarioSettings()
+    ramped, plain = MovingTarget(s, np.zeros(3), ramp_s=5.0), MovingTarget(s, np.zeros(3))
+    for t in np.arange(0.01, 10.0, 0.01):
+        ramped.advance(float(t))
+        plain.advance(float(t))
+    lag = np.linalg.norm(plain.position - ramped.position)
+    speed = np.linalg.norm(plain.velocity)
+    assert abs(lag - speed * 2.5) < 0.05 * speed * 2.5
+    np.testing.assert_allclose(ramped.velocity, plain.velocity)
