@@ -178,9 +178,12 @@ def _per_uav(out: PerceptionFigures, detections: dict[int, list[float]],
 
 def perception_verdict(f: PerceptionFigures, rmse_factor: float = 1.5) -> list[str]:
     """What an operator would call a failure of the perception loop (issue 9's targets):
-    no track, a track lost, an RMSE above ``rmse_factor`` times the plan's prediction, a
-    filter whose NEES is outside its 99.9% interval (:data:`VERDICT_PROBABILITY`). Nothing
-    when the log holds no track (another target source)."""
+    no track, a track lost, an RMSE above ``rmse_factor`` times the plan's prediction, an
+    overconfident filter (mean NEES above its 99.9% bound, :data:`VERDICT_PROBABILITY`: its
+    covariance, the planner's prior and the gate's, claims more than it has). A conservative
+    filter (NEES below 3: the white-acceleration q is sized for the target's turns, and the
+    demo's target turns slowly) is reported by the summary, not failed. Nothing when the
+    log holds no track (another target source)."""
     if f.track_records == 0:
         return []
     if f.estimates == 0:
@@ -193,10 +196,10 @@ def perception_verdict(f: PerceptionFigures, rmse_factor: float = 1.5) -> list[s
         out.append(f"target RMSE {f.rmse_m * 100:.1f} cm is over {rmse_factor}x the plan's "
                    f"predicted {predicted * 100:.1f} cm")
     if f.nees_interval_verdict is not None and f.nees_mean is not None:
-        lo, hi = f.nees_interval_verdict
-        if not lo <= f.nees_mean <= hi:
-            out.append(f"the filter is inconsistent: mean NEES {f.nees_mean:.2f} outside "
-                       f"its 99.9% interval [{lo:.2f}, {hi:.2f}]")
+        hi = f.nees_interval_verdict[1]
+        if f.nees_mean > hi:
+            out.append(f"the filter is overconfident: mean NEES {f.nees_mean:.2f} above "
+                       f"its 99.9% bound {hi:.2f}")
     return out
 
 

@@ -109,8 +109,8 @@ def test_the_verdict_fails_what_an_operator_would() -> None:
 
     assert "RMSE" in perception_verdict(dc_replace(good, rmse_m=0.016))[0]
     assert "lost 1" in perception_verdict(dc_replace(good, track_losses=1))[0]
-    assert perception_verdict(dc_replace(good, nees_mean=2.4, nees_consistent=False)) == []
-    assert "inconsistent" in perception_verdict(dc_replace(good, nees_mean=4.0))[0]
+    assert perception_verdict(dc_replace(good, nees_mean=1.5, nees_consistent=False)) == []
+    assert "overconfident" in perception_verdict(dc_replace(good, nees_mean=4.0))[0]
 
 
 def test_a_flown_plan_keeps_its_fov_margin_under_a_partial_table() -> None:
