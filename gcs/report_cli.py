@@ -30,7 +30,7 @@ def run(args: argparse.Namespace) -> int:
     from gcs.mission_figures import draw_slot_errors, draw_trajectories
     from gcs.missionlog import ReadStats, read_log
     from gcs.runner import summary_table
-    from gcs.summary import collect, summarize_flight
+    from gcs.summary import collect, summarize
     from infoswarm.errors import FieldProblem, SettingsError
 
     if not args.log.is_file():
@@ -38,8 +38,9 @@ def run(args: argparse.Namespace) -> int:
     out = args.out or args.log.parent
     out.mkdir(parents=True, exist_ok=True)
     stats = ReadStats()
-    flight = collect(read_log(args.log, stats))
-    summary = summarize_flight(flight, args.tolerance)
+    records = list(read_log(args.log, stats))
+    flight = collect(records)
+    summary = summarize(records, args.tolerance)
     console = Console()
     console.print(summary_table(summary))
     for reason in summary.reasons():
