@@ -25,6 +25,7 @@ from pathlib import Path
 
 import pytest
 
+from companion.testing import make_plan
 from companion.wire import MissionWire
 from infoswarm.fleetkeys import Fleet, init, issue, revoke
 from protocol.channels import BoundedQueue
@@ -194,6 +195,9 @@ class Scene:
 @pytest.fixture(scope="module")
 def scene(net: Net) -> Iterator[Scene]:
     wire = MissionWire(net.open("uav-4", uav_sender(4)), 4)
+    # UAV 4 takes its graph neighbours' states directly: 3 and 5 are, in a complete graph
+    wire.follow_plan(make_plan([(0.0, 0.0, 0.0), (4.0, 0.0, 0.0), (8.0, 0.0, 0.0)],
+                               [3, 4, 5]))
     gcs = net.open("gcs", GCS)
     states: BoundedQueue[Received[UavState]] = BoundedQueue(10_000)
     targets: BoundedQueue[Received[TargetEstimate]] = BoundedQueue(10_000)
@@ -228,7 +232,7 @@ def _legit_state_arrives(intruder: Transport, uav_id: int, scene: Scene) -> None
 
     def arrived() -> bool:
         got = scene.wire.neighbour_states().get(uav_id)
-        return got is not None and got.body.position[0] == marker
+        return got is not None and got.position[0] == marker
 
     wait_for(arrived, TIMEOUT, every=lambda: intruder.put_raw(KEYS.state(uav_id), payload),
              poll_s=0.05)
