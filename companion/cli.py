@@ -62,14 +62,9 @@ def freeze_startup_objects() -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from companion.daemon import Companion
-    from companion.link.mavlink import MavlinkLink
-    from companion.sensing.wiring import open_detections
+    from companion.host import open_companion
     from companion.settings import CompanionSettings
-    from companion.wire import MissionWire
     from infoswarm.config import load_settings
-    from protocol.keys import MissionKeys, uav_sender
-    from protocol.transport import Transport
 
     settings = load_settings(CompanionSettings, args.config, _overrides(args), section="companion")
     stop = threading.Event()
@@ -81,27 +76,13 @@ def run(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
-    keys = MissionKeys(settings.mission, settings.key_root)
-    with Transport.open(
-        settings.zenoh, keys, uav_sender(settings.uav_id), receive=settings.receive
-    ) as transport:
-        wire = MissionWire(transport, settings.uav_id)
-        link = MavlinkLink(settings.mavlink, telemetry_hz=settings.control.rate_hz)
-        detections = None
-        try:
-            if settings.detections.enabled:
-                detections = open_detections(settings, transport)
-            link.connect()
-        except Exception:
-            if detections is not None:
-                detections.close()
-            wire.close()
-            raise
-        companion = Companion(settings, link, wire, detections=detections)
+    companion, transport = open_companion(settings)
+    with transport:
         print(
             f"companion of UAV {settings.uav_id} ({settings.sensor}) on {settings.mavlink.url}, "
-            f"mission {keys.prefix}"
-            + (f", detector on 127.0.0.1:{settings.detections.udp_port}" if detections else ""),
+            f"mission {transport.keys.prefix}"
+            + (f", detector on 127.0.0.1:{settings.detections.udp_port}"
+               if settings.detections.enabled else ""),
             flush=True,
         )
         freeze_startup_objects()
