@@ -211,6 +211,14 @@ def _plt() -> Any:
     return plt
 
 
+def _save(fig: Any, path: Path) -> str:
+    """Lay the figure out, write it, close it; its file name."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    _plt().close(fig)
+    return path.name
+
+
 def draw_scans(rep: ScanReport, planned: str, out: Path) -> list[str]:
     plt = _plt()
     fig, (a, b) = plt.subplots(1, 2, figsize=(12, 5))
@@ -316,10 +324,7 @@ def draw_paper(p: PaperFigures, out: Path) -> list[str]:
     b.set_ylabel("net marginal gain G")
     b.legend(fontsize=8)
     fig.suptitle("Greedy convergence (green: LiDAR, blue: camera)", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(out / "paper_convergence.png", dpi=110)
-    plt.close(fig)
-    names.append("paper_convergence.png")
+    names.append(_save(fig, out / "paper_convergence.png"))
 
     az = sorted({c.az_step_deg for c in p.discretisation}, reverse=True)
     el = sorted({c.el_step_deg for c in p.discretisation}, reverse=True)
@@ -338,10 +343,7 @@ def draw_paper(p: PaperFigures, out: Path) -> list[str]:
     ax.set_ylabel("azimuth step, deg")
     fig.colorbar(im, label="log det F of Alg. 1")
     ax.set_title("Angular discretisation", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(out / "paper_discretisation.png", dpi=110)
-    plt.close(fig)
-    names.append("paper_discretisation.png")
+    names.append(_save(fig, out / "paper_discretisation.png"))
 
     fig, ax = plt.subplots(figsize=(6, 4))
     f = [n.factor for n in p.noise]
@@ -352,10 +354,7 @@ def draw_paper(p: PaperFigures, out: Path) -> list[str]:
     ax.set_ylabel("log det F")
     ax.legend(fontsize=8)
     ax.set_title("Noise inflation", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(out / "paper_noise.png", dpi=110)
-    plt.close(fig)
-    names.append("paper_noise.png")
+    names.append(_save(fig, out / "paper_noise.png"))
 
     fig, ax = plt.subplots(figsize=(6, 4))
     for method in dict.fromkeys(r.method for r in p.run_times):
@@ -367,10 +366,7 @@ def draw_paper(p: PaperFigures, out: Path) -> list[str]:
     ax.set_ylabel("run time, ms")
     ax.legend(fontsize=8)
     ax.set_title("Run time against the grid", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(out / "paper_run_time.png", dpi=110)
-    plt.close(fig)
-    names.append("paper_run_time.png")
+    names.append(_save(fig, out / "paper_run_time.png"))
     return names
 
 
