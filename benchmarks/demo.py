@@ -59,6 +59,8 @@ def main() -> None:
                     help="keep each run's output under KEEP/<N> (default: a temporary folder)")
     ap.add_argument("--per-process", type=int, default=None,
                     help="companions per process (default: the demo's choice by size)")
+    ap.add_argument("--insecure", action="store_true",
+                    help="fly without TLS, ACL and MAVLink signing (infoswarm demo --insecure)")
     args = ap.parse_args()
     quiet = Console(file=open("/dev/null", "w"), width=120)  # noqa: SIM115
     print(f"{'N':>3} {'ok':>3} {'mission s':>9} {'conv s':>7} {'gcs cpu %':>9} "
@@ -68,7 +70,8 @@ def main() -> None:
         with tempfile.TemporaryDirectory() as scratch:
             tmp = scratch if args.keep is None else str(args.keep / str(n))
             demo = DemoSettings(uavs=n, duration_s=args.duration,
-                                companions_per_process=args.per_process)
+                                companions_per_process=args.per_process,
+                                secure=not args.insecure)
             out = Path(tmp) / "demo"
             r = run_demo(demo, out, live=False, console=quiet, overrides=[
                 "plan.allocation.threshold=-1000.0",

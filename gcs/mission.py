@@ -17,6 +17,7 @@ the companion's status and state messages and from its liveliness token.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from enum import StrEnum
@@ -24,6 +25,7 @@ from enum import StrEnum
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from gcs.fleet_change import FleetChangeSettings, FleetChangeWatch, Presence
+from gcs.landing import LandingSettings
 from protocol.messages import CommandKind, Lifecycle
 
 
@@ -76,6 +78,7 @@ class MissionSettings(BaseModel):
         default=2.0, gt=0.0, description="how often a UAV that came back is told to rejoin"
     )
     replan: FleetChangeSettings = FleetChangeSettings()
+    landing: LandingSettings = LandingSettings()
 
     @model_validator(mode="after")
     def _min_le_expected(self) -> MissionSettings:
@@ -123,7 +126,13 @@ class SendCommand:
     altitude_m: float | None = None
 
 
-Intent = MakePlan | Replan | SendCommand
+@dataclass(frozen=True)
+class SpreadToLand:
+    """The mission lands: fly the landing formation first if the formation needs one
+    (:mod:`gcs.landing`), then call ``spread_ready``."""
+
+
+Intent = MakePlan | Replan | SpreadToLand | SendCommand
 
 
 @dataclass(frozen=True)
@@ -153,6 +162,9 @@ class MissionMachine:
     members: tuple[int, ...] = ()  # every UAV the mission took off with
     _tracked_s: float = 0.0  # tracking time before a re-plan sent the swarm back to formation
     _replanning: bool = False
+    _spread_asked: bool = False  # SpreadToLand out, spread_ready not yet called
+    _spreading: bool = False  # flying the landing formation; the land command not yet sent
+    _land_sent_at: float = 0.0
     _fleet_change: FleetChangeWatch = field(init=False)
 
     def __post_init__(self) -> None:
@@ -189,6 +201,26 @@ class MissionMachine:
         self._go(now, Phase.FAILED, reason)
         return [SendCommand(CommandKind.LAND)]
 
+    def _land(self, now: float, reason: str) -> list[Intent]:
+        """Land the formation: spread into landing columns first where it needs it."""
+        self._go(now, Phase.LAND, reason)
+        self._land_sent_at = now
+        self._spread_asked = True
+        return [SpreadToLand()]
+
+    def spread_ready(self, now: float, spreading: bool) -> list[Intent]:
+        """The service published the landing formation (``spreading``) or found that the
+        formation's columns are apart already: in the latter case, land now."""
+        if self.phase is not Phase.LAND or not self._spread_asked:
+            return []
+        self._spread_asked = False
+        if not spreading:
+            return [SendCommand(CommandKind.LAND)]
+        self._spreading = True
+        self._notice(now, "spreading into landing columns "
+                     f"{self.settings.landing.clearance_m:g} m apart before landing")
+        return []
+
     # ---- the operator ------------------------------------------------------------------
 
     def operator(self, now: float, word: OperatorWord) -> list[Intent]:
@@ -203,6 +235,7 @@ class MissionMachine:
                 self._go(now, Phase.DONE, "aborted by the operator before take-off")
                 return []
             self._go(now, Phase.LAND, "aborted by the operator")
+            self._spreading, self._land_sent_at = False, now
             return [SendCommand(CommandKind.ABORT)]
         if not flying:
             self._notice(now, f"'{word.value}' ignored in phase {self.phase.value}")
@@ -218,7 +251,10 @@ class MissionMachine:
             self.no_rejoin.clear()  # the operator's word: every UAV is asked again
             return self._start_formation(now)
         if word is OperatorWord.LAND:
+            if self.phase in (Phase.FORMATION, Phase.TRACK):  # flying the plan: spread
+                return self._land(now, "land at the operator's word")
             self._go(now, Phase.LAND, "land at the operator's word")
+            self._spreading, self._land_sent_at = False, now
             return [SendCommand(CommandKind.LAND)]
         self._go(now, Phase.RETURN, "return at the operator's word")
         return [SendCommand(CommandKind.RETURN)]
@@ -332,19 +368,42 @@ class MissionMachine:
                 elif self._elapsed(now) >= s.formation_timeout_s:
                     self._go(now, Phase.TRACK, "formation not reached in time; tracking anyway")
             elif self._tracked_s + self._elapsed(now) >= s.track_duration_s:
-                self._go(now, Phase.LAND, f"tracked for {s.track_duration_s:.0f} s")
-                return [*intents, SendCommand(CommandKind.LAND)]
+                return [*intents, *self._land(now, f"tracked for {s.track_duration_s:.0f} s")]
             return intents
+        if self.phase is Phase.LAND and self._spreading:
+            return self._spread_step(now, ours)
         if self.phase in (Phase.LAND, Phase.RETURN):
             down = [u for u in self._ours(fleet) if u.landed and not u.armed]
             if len(down) == len(self.uav_ids):
                 self._go(now, Phase.DONE, "every UAV landed and disarmed")
-            elif self._elapsed(now) >= s.land_timeout_s:
+            elif now - max(self.since, self._land_sent_at) >= s.land_timeout_s:
                 missing = sorted(set(self.uav_ids) - {u.uav_id for u in down})
                 self.failure = f"UAVs {missing} not seen landed and disarmed in time"
                 self._go(now, Phase.FAILED, self.failure)
             return []
         return []
+
+    def _spread_step(self, now: float, ours: list[UavView]) -> list[Intent]:
+        """Flying the landing formation: land when every UAV is in its column (or the
+        time is up, or a UAV cannot fly it)."""
+        land = self.settings.landing
+        errors = [u.slot_error_m for u in ours]
+        reached = all(e is not None and e <= land.tolerance_m for e in errors)
+        away = len(ours) < len(self.uav_ids) or any(
+            u.lifecycle is not Lifecycle.IN_FORMATION for u in ours)
+        spent = now - self._land_sent_at
+        if not (reached or away or spent >= land.timeout_s):
+            return []
+        self._spreading, self._land_sent_at = False, now
+        if reached:
+            self._notice(now, f"in landing columns after {spent:.1f} s: landing")
+        elif away:
+            self._notice(now, "a UAV is not flying the landing formation: landing now")
+        else:
+            worst = max((e for e in errors if e is not None), default=math.nan)
+            self._notice(now, f"landing formation not reached in {land.timeout_s:.0f} s "
+                         f"(worst {worst:.1f} m from its column): landing anyway")
+        return [SendCommand(CommandKind.LAND)]
 
     def _watch_losses(self, now: float, fleet: Mapping[int, UavView]) -> None:
         for uid in self.uav_ids:

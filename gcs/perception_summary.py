@@ -86,7 +86,9 @@ def integrated_autocorrelation(x: Array) -> float:
     return max(1.0, tau)
 
 
-def _interp_truth(truth: list[tuple[float, Array]], t: Array) -> tuple[Array, Array]:
+def _interp_truth(
+    truth: list[tuple[float, Array]], t: Array
+) -> tuple[Array, npt.NDArray[np.bool_]]:
     """Truth at times ``t`` (linear), and a mask of the times inside the truth's span."""
     ts = np.array([x[0] for x in truth])
     ps = np.array([x[1] for x in truth])

@@ -23,6 +23,7 @@ import numpy as np
 
 from gcs.assignment import OnlineUav, assign_slots
 from gcs.fleet import FleetRegistry
+from gcs.landing import landing_plan
 from gcs.live_view import LiveSnapshot
 from gcs.mission import (
     Event,
@@ -32,6 +33,7 @@ from gcs.mission import (
     Phase,
     Replan,
     SendCommand,
+    SpreadToLand,
     UavView,
 )
 from gcs.missionlog import LogKind, MissionLog
@@ -267,12 +269,14 @@ class GroundService:
             self._notice(Event(now, self.phase, "target track lost: no accepted detection for "
                                f"{self.settings.fusion.lost_after_s:.1f} s"))
 
-    def _run(self, intents: list[MakePlan | Replan | SendCommand]) -> None:
+    def _run(self, intents: list[MakePlan | Replan | SpreadToLand | SendCommand]) -> None:
         for intent in intents:
             if isinstance(intent, MakePlan):
                 self._make_plan(intent.uav_ids)
             elif isinstance(intent, Replan):
                 self._replan(intent)
+            elif isinstance(intent, SpreadToLand):
+                self._spread_to_land()
             else:
                 self.send(intent.kind, intent.uav_id, intent.altitude_m)
         self._flush_events()
@@ -406,6 +410,15 @@ class GroundService:
                                   position_sigma_m=g.uav_position_sigma_m).sigma_m
         figures = plan.figures.model_copy(update={"predicted_sigma_m": sigma})
         return plan.model_copy(update={"figures": figures})
+
+    def _spread_to_land(self) -> None:
+        """Publish the landing formation (gcs.landing) when the formation needs one."""
+        now = self.clock()
+        spread = None if self.plan is None else landing_plan(
+            self.plan, self.settings.phases.landing)
+        if spread is not None:
+            self._publish_plan(spread, now)
+        self._run(self.machine.spread_ready(now, spread is not None))
 
     def _publish_plan(self, plan: Plan, now: float) -> None:
         self.plan = plan

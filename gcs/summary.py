@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from gcs.landing import LANDING_VARIANT
 from gcs.missionlog import LogKind, LogRecord
 from gcs.perception_summary import PerceptionFigures, perception_figures
 
@@ -100,6 +101,8 @@ def collect(records: Iterable[LogRecord]) -> Flight:
         b = rec.body
         if rec.kind is LogKind.PLAN:
             plan = b.get("plan", b)
+            if plan.get("variant") == LANDING_VARIANT:
+                continue  # the columns it lands from (gcs.landing), not the formation flown
             f.plan_id = plan.get("plan_id")
             slots = [sl for sl in plan["slots"] if sl.get("uav_id") is not None]
             f.offsets = {int(sl["uav_id"]): np.asarray(sl["offset"], dtype=float) for sl in slots}

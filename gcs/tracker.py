@@ -63,9 +63,8 @@ def cv_transition(dt: float) -> Array:
 def cv_process_noise(dt: float, q: float) -> Array:
     """Exact discrete process noise of the continuous white-acceleration model."""
     i3 = np.eye(3)
-    return q * np.block(
-        [[dt**3 / 3 * i3, dt**2 / 2 * i3], [dt**2 / 2 * i3, dt * i3]]
-    )
+    block: Array = np.block([[dt**3 / 3 * i3, dt**2 / 2 * i3], [dt**2 / 2 * i3, dt * i3]])
+    return q * block
 
 
 def _finite(x: Array) -> bool:

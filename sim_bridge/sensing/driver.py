@@ -105,7 +105,8 @@ class SensorDriver:
         if truth is None or abs(t - truth.stamp) > self.settings.truth_max_age_s:
             return None
         dt = t - truth.stamp
-        return np.asarray(truth.position) + dt * np.asarray(truth.velocity)
+        return np.asarray(truth.position, dtype=np.float64) + dt * np.asarray(
+            truth.velocity, dtype=np.float64)
 
     def _frame(self, vehicle: Vehicle) -> tuple[Array, Array]:
         """The rigid map from the vehicle's home NED frame to the mission's ENU frame: both

@@ -14,6 +14,7 @@ from gcs.mission import (
     Phase,
     Replan,
     SendCommand,
+    SpreadToLand,
     UavView,
 )
 from infoswarm.config import load_settings
@@ -49,8 +50,10 @@ def test_a_whole_mission() -> None:
     t = fly_to_track(m)
     assert m.converged and m.converged_at == t
     assert m.step(t + 29, fleet(3, armed=True, landed=False)) == []
-    assert m.step(t + 30, fleet(3, armed=True, landed=False)) == [SendCommand(CommandKind.LAND)]
+    assert m.step(t + 30, fleet(3, armed=True, landed=False)) == [SpreadToLand()]
     assert m.phase is Phase.LAND
+    # the formation's columns are apart already: the service says so, the land goes out
+    assert m.spread_ready(t + 30, spreading=False) == [SendCommand(CommandKind.LAND)]
     m.step(t + 40, fleet(3, armed=False, landed=True))
     assert m.phase is Phase.DONE
     assert [e.phase for e in m.events] == [
@@ -203,7 +206,7 @@ def test_tracking_time_adds_up_across_a_replan() -> None:
     m.step(t + 15, gone)  # back in TRACK after 4 s of formation
     assert m.phase is Phase.TRACK
     assert m.step(t + 33.9, gone) == []
-    assert m.step(t + 34.1, gone) == [SendCommand(CommandKind.LAND)]  # 11 + 19 s tracked
+    assert m.step(t + 34.1, gone) == [SpreadToLand()]  # 11 + 19 s tracked
 
 
 def test_a_replan_that_fails_keeps_the_formation() -> None:
@@ -234,3 +237,62 @@ def test_a_flapping_link_never_churns_the_formation() -> None:
         intents = m.step(t + 0.2 * k, down if (k // 2) % 2 else up)
         assert not any(isinstance(i, Replan) for i in intents)
     assert m.uav_ids == (0, 1, 2)
+
+
+def _in_columns(n: int, error: float | None, **kw: object) -> dict[int, UavView]:
+    return fleet(n, armed=True, landed=False, lifecycle=Lifecycle.IN_FORMATION,
+                 slot_error_m=error, **kw)
+
+
+def test_the_land_waits_for_the_landing_columns() -> None:
+    s = MissionSettings(uavs_expected=3, track_duration_s=30.0)
+    m = MissionMachine(s, started=0.0)
+    t = fly_to_track(m)
+    assert m.step(t + 30, _in_columns(3, 0.3)) == [SpreadToLand()]
+    assert m.spread_ready(t + 30, spreading=True) == []
+    assert any("spreading" in n.reason for n in m.notices)
+    assert m.step(t + 31, _in_columns(3, 3.5)) == []  # on their way
+    assert m.step(t + 35, _in_columns(3, 1.1)) == []  # one metre and a bit: not yet
+    assert m.step(t + 36, _in_columns(3, 0.9)) == [SendCommand(CommandKind.LAND)]
+    assert m.step(t + 37, _in_columns(3, 0.5)) == []  # the land is sent once
+    # the land timeout runs from the land command, not from the spread's start
+    m.step(t + 36 + s.land_timeout_s - 1, fleet(3, armed=True, landed=False))
+    assert m.phase is Phase.LAND
+    m.step(t + 36 + s.land_timeout_s + 1, fleet(3, armed=True, landed=False))
+    assert m.phase is Phase.FAILED
+
+
+def test_a_spread_that_takes_too_long_lands_anyway_and_says_so() -> None:
+    s = MissionSettings(uavs_expected=2, track_duration_s=10.0)
+    m = MissionMachine(s, started=0.0)
+    t = fly_to_track(m, n=2)
+    m.step(t + 10, _in_columns(2, 0.3))
+    m.spread_ready(t + 10, spreading=True)
+    limit = s.landing.timeout_s
+    assert m.step(t + 10 + limit - 0.1, _in_columns(2, 2.0)) == []
+    assert m.step(t + 10 + limit, _in_columns(2, 2.0)) == [SendCommand(CommandKind.LAND)]
+    assert "not reached" in m.notices[-1].reason
+
+
+def test_a_uav_that_stops_flying_the_spread_lands_everyone_at_once() -> None:
+    s = MissionSettings(uavs_expected=2, track_duration_s=10.0)
+    m = MissionMachine(s, started=0.0)
+    t = fly_to_track(m, n=2)
+    m.step(t + 10, _in_columns(2, 0.3))
+    m.spread_ready(t + 10, spreading=True)
+    holding = _in_columns(2, 2.0)
+    holding[1] = replace(holding[1], lifecycle=Lifecycle.HOLDING)
+    assert m.step(t + 11, holding) == [SendCommand(CommandKind.LAND)]
+
+
+def test_the_operators_land_spreads_a_formation_but_not_a_hold() -> None:
+    m = MissionMachine(MissionSettings(uavs_expected=2), started=0.0)
+    t = fly_to_track(m, n=2)
+    assert m.operator(t + 1, OperatorWord.LAND) == [SpreadToLand()]
+    m2 = MissionMachine(MissionSettings(uavs_expected=2), started=0.0)
+    t = fly_to_track(m2, n=2)
+    m2.operator(t + 1, OperatorWord.HOLD)
+    assert m2.operator(t + 2, OperatorWord.LAND) == [SendCommand(CommandKind.LAND)]
+    assert m2.spread_ready(t + 2, spreading=True) == []  # nobody asked: no spread
+    m2.step(t + 20, fleet(2, landed=True))
+    assert m2.phase is Phase.DONE

@@ -7,8 +7,9 @@ order, bearing ``atan2(dy, dx)`` from the x axis of the *world* (no rotation off
 elevation ``asin(dz / r)``, about ``translation_offset`` (the sensor position). Ours is
 ``(range, azimuth, elevation)`` with the azimuth from the sensor's yaw: so its bearing is
 our azimuth plus the yaw (wrapped), its elevation ours, its range ours, and its noise
-``diag(s_el^2, s_az^2, s_r^2)``. Its Jacobian is numerical, so the tolerance is 1e-6
-relative on the estimate and the covariance (ours is analytic).
+``diag(s_el^2, s_az^2, s_r^2)``. Its Jacobian is numerical, so the tolerance is 1e-5
+relative on the estimate and the covariance (ours is analytic; Stone Soup 1.9 lands at
+1.1e-6, earlier releases under 1e-6; a modelling difference shows at 1e-3 and more).
 """
 
 from __future__ import annotations
@@ -98,8 +99,8 @@ def test_lidar_sequence_matches_stone_soup(pose_sigma: float) -> None:
     theirs_x = np.asarray(ss_state.state_vector, dtype=float).ravel()
     theirs_p = np.asarray(ss_state.covar, dtype=float)
     assert len(dets) > 150
-    # the estimate within 1e-6 of its own standard deviation, the covariance within 1e-6
+    # the estimate within 1e-5 of its own standard deviation, the covariance within 1e-5
     sd = np.sqrt(np.diag(theirs_p))
-    assert np.max(np.abs(ours_x - theirs_x) / sd) < 1e-6, (ours_x - theirs_x) / sd
+    assert np.max(np.abs(ours_x - theirs_x) / sd) < 1e-5, (ours_x - theirs_x) / sd
     rel = np.abs(ours_p - theirs_p) / np.sqrt(np.outer(np.diag(theirs_p), np.diag(theirs_p)))
-    assert np.max(rel) < 1e-6, np.max(rel)
+    assert np.max(rel) < 1e-5, np.max(rel)

@@ -1,0 +1,101 @@
+"""The landing formation (gcs.landing): columns apart, heights kept, least travel."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from companion.testing import make_plan
+from gcs.landing import (
+    LANDING_VARIANT,
+    LandingSettings,
+    closest_columns_m,
+    landing_offsets,
+    landing_plan,
+    ring_points,
+)
+from gcs.planning import plan_formation
+from gcs.settings import FLOWN_PLAN
+
+
+def pairwise_min(xy: np.ndarray) -> float:
+    return min(math.dist(a, b) for a, b in itertools.combinations(xy, 2))
+
+
+@given(count=st.integers(1, 80), inner=st.floats(0.0, 20.0), c=st.floats(0.5, 8.0))
+@settings(max_examples=200, deadline=None)
+def test_ring_points_are_enough_and_apart(count: int, inner: float, c: float) -> None:
+    pts = ring_points(count, inner, c)
+    assert len(pts) >= count
+    if len(pts) > 1:
+        assert pairwise_min(pts) >= c * (1 - 1e-9)
+    assert np.linalg.norm(pts, axis=1).min() >= min(max(inner, c), 1e9) - 1e-9
+
+
+def test_a_formation_with_columns_apart_needs_no_spread() -> None:
+    o = np.array([[6.0, 0.0, 1.0], [0.0, 6.0, -1.0], [-6.0, 0.0, 0.0]])
+    assert landing_offsets(o, 4.0) is None
+    plan = make_plan([tuple(r) for r in o], [3, 4, 5])
+    assert landing_plan(plan, LandingSettings()) is None
+
+
+def test_stacked_slots_land_down_columns_of_their_own() -> None:
+    o = np.array([[6.0, 0.0, -1.0], [6.0, 0.0, 1.0], [0.0, 6.0, -1.0], [0.0, 6.0, 1.0]])
+    spread = landing_offsets(o, 4.0)
+    assert spread is not None
+    assert closest_columns_m(spread) >= 4.0 - 1e-9
+    np.testing.assert_array_equal(spread[:, 2], o[:, 2])  # heights kept
+
+
+def test_the_assignment_is_the_least_squared_travel() -> None:
+    """Against every way of giving the slots distinct ring points (brute force)."""
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        o = np.column_stack([rng.uniform(-4, 4, (5, 2)), rng.uniform(-1, 1, 5)])
+        o[1, :2] = o[0, :2]  # one stacked pair: a spread is needed
+        c = 3.0
+        spread = landing_offsets(o, c)
+        assert spread is not None
+        pts = ring_points(len(o), float(np.linalg.norm(o[:, :2], axis=1).min()), c)
+        best = min(sum(float(np.sum((o[i, :2] - pts[p]) ** 2)) for i, p in enumerate(perm))
+                   for perm in itertools.permutations(range(len(pts)), len(o)))
+        assert float(np.sum((spread[:, :2] - o[:, :2]) ** 2)) == pytest.approx(best)
+
+
+@pytest.mark.parametrize("uavs", [24, 48])
+def test_the_planners_dense_formations_get_landing_columns(uavs: int) -> None:
+    """The demo's plans at 24 and 48 (every UAV flown) stack slots: the landing plan
+    spreads them, keeps each UAV's slot index, height, graph and leader."""
+    lidars = uavs // 6
+    s = FLOWN_PLAN.model_copy(update={
+        "target_enu_m": (14.0, 23.0, 8.0),
+        "allocation": FLOWN_PLAN.allocation.model_copy(
+            update={"threshold": -1000.0, "n_max": uavs}),
+        "sensors": FLOWN_PLAN.sensors.model_copy(update={
+            "camera": FLOWN_PLAN.sensors.camera.model_copy(
+                update={"fleet_max": uavs - lidars}),
+            "lidar": FLOWN_PLAN.sensors.lidar.model_copy(update={"fleet_max": lidars}),
+        }),
+    })
+    plan = plan_formation(s).plan
+    assert plan.size == uavs
+    assert closest_columns_m(plan.offsets()) < 2.0  # stacked: landing straight would meet
+    dumped = plan.model_dump()
+    for k, slot in enumerate(dumped["slots"]):
+        slot["uav_id"] = 100 + k
+    plan = type(plan).model_validate(dumped)
+    land = landing_plan(plan, LandingSettings())
+    assert land is not None and land.variant == LANDING_VARIANT
+    spread = land.offsets()
+    assert closest_columns_m(spread) >= LandingSettings().clearance_m - 1e-9
+    np.testing.assert_allclose(spread[:, 2], plan.offsets()[:, 2])
+    assert [s.uav_id for s in land.slots] == [s.uav_id for s in plan.slots]
+    assert land.edges == plan.edges and land.leader == plan.leader
+    # no UAV is sent far: the rings start at the formation's own radius
+    travel = np.linalg.norm(spread[:, :2] - plan.offsets()[:, :2], axis=1)
+    assert travel.max() < 4 * LandingSettings().clearance_m
