@@ -43,7 +43,15 @@ from sim_bridge.mock.signing import signing_timestamp
 from sim_bridge.mock.vehicle import Event, LandedState, Vehicle, step_all
 
 T = TypeVar("T")
-MAX_LAG_S = 0.25  # wall seconds behind schedule after which the loop stops catching up
+MAX_LAG_S = 0.25
+"""Wall seconds behind schedule after which the loop stops running its steps one by one
+(each with its telemetry) and skips ahead: the physics takes the missed steps at once, and
+the telemetry and the sensors go on from the step that is due now. The vehicles' clocks
+(``time_boot_ms``) never fall behind the wall, as an autopilot's do not: a companion maps
+them to its own clock once (:mod:`companion.link.boot_clock`), and a boot clock that slowed
+whenever this machine was busy would shift every pose it looks up by the lag (measured at
+24 UAVs before: poses up to 0.35 s ahead of the exposures, 1.2 m at 5 m/s, and the target
+track ran away)."""
 Direction = Literal["both", "inbound", "outbound"]
 
 
@@ -352,23 +360,28 @@ class MockFleet:
                         endpoint.on_readable(self.time)
                     now = time.monotonic()
                     if now >= next_wall:
-                        k += 1
+                        late = now - next_wall
+                        skip = int(late // period) if late > MAX_LAG_S else 0
+                        k += 1 + skip
+                        next_wall += skip * period
                         # the state after this step is of next_wall, however late it runs:
                         # what is stamped with it (the simulated sensors' exposures) must be
                         # too, or a late step shifts every measurement by its lateness
                         self.step_unix = time.time() - (now - next_wall)
-                        self._tick()
-                        self.tick_lateness.append(now - next_wall)
+                        self._tick(1 + skip)
+                        self.tick_lateness.append(late)
                         self.tick_duration.append(time.monotonic() - now)
-                        if now - next_wall > MAX_LAG_S:
+                        if skip:
                             self.overruns += 1
-                            t0 += now - next_wall  # give up catching up: simulated time slows
         finally:
             selector.close()
 
-    def _tick(self) -> None:
-        step_all(self.vehicles, self._dt)
-        self.steps += 1
+    def _tick(self, steps: int = 1) -> None:
+        """``steps`` physics steps (more than one: the loop skips ahead), then the
+        telemetry and the step hooks of the last."""
+        for _ in range(steps):
+            step_all(self.vehicles, self._dt)
+            self.steps += 1
         self.time = self.steps * self._dt
         self._update_geodetic()
         for e in self.endpoints:

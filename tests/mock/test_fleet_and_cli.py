@@ -209,3 +209,35 @@ def test_the_settings_example_in_the_docs_loads(tmp_path: Path) -> None:
     path.write_text(match.group(1))
     s = load_settings(MockSettings, path, [], section="mock")
     assert s.flight.offboard_loss_action == "land" and s.faults.loss == 0.05
+
+
+def test_a_stalled_step_skips_ahead_and_the_boot_clock_keeps_to_the_wall() -> None:
+    """A busy machine stalls the loop for 0.6 s twice: the vehicles' clocks (what
+    ``time_boot_ms`` says) stay with the wall clock, the step after the stall is stamped as
+    of its schedule, and what a client hears of the boot time maps to the wall with one
+    offset throughout (a boot clock that slowed would shift every looked-up pose)."""
+    port = free_port_block(1)
+    stalls = {40: 0.6, 90: 0.6}  # step number -> seconds of stall
+    fleet = MockFleet(count=1, base_port=port)
+
+    def busy() -> None:
+        time.sleep(stalls.pop(fleet.steps, 0.0))
+
+    fleet.step_hooks.append(busy)
+    with Client(port) as c:
+        fleet.start_thread()
+        t_start = time.monotonic()
+        offsets = []
+        while time.monotonic() - t_start < 3.5:
+            msg = c.conn.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=0.1)
+            if msg is not None:
+                offsets.append(time.monotonic() - msg.time_boot_ms / 1000.0)
+        wall = time.monotonic() - t_start
+        assert fleet.overruns == 2
+        # simulated time kept up with the wall (within a few steps), the stalls included
+        assert fleet.time == pytest.approx(wall, abs=0.15)
+        # the offset boot -> wall: its smallest value before the stalls is its smallest
+        # after them (a slowed clock would add 0.6 s per stall)
+        early, late = min(offsets[:20]), min(offsets[-50:])
+        assert abs(late - early) < 0.03
+    fleet.close()
