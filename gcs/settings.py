@@ -12,7 +12,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, field_validat
 
 from gcs.mission import MissionSettings
 from gcs.planning import PlanSettings
-from gcs.planning.settings import GridSettings
+from gcs.planning.settings import AllocationSettings, GridSettings
 from gcs.supervision import SupervisionSettings
 from gcs.target_feed import TargetSettings
 from gcs.tracker import TrackerSettings
@@ -38,7 +38,22 @@ a ground service that freezes is declared gone after it, not Zenoh's 10 s, so th
 companions' ground-lost failsafe starts in time (docs/protocol.md, "Lease")."""
 
 
-FLOWN_PLAN = PlanSettings(grid=GridSettings(fov_margin_deg=5.0))
+FLOWN_SLOT_SPACING_M = 3.1
+"""The least distance between two slots of a flown plan, m (chosen): the companions'
+separation zone at rest (d_sep 2.0 m + its 0.1 m buffer) plus twice the formation
+tolerance (0.5 m), so that two UAVs, each within the tolerance of its slot, are outside
+each other's zone. At the spec's 2.0 m the planner packs dense formations (24 UAVs and
+more) at 2.05 m, inside the zone: the separation keeping and the formation law fight and the
+formation never settles (offline simulator, `infoswarm simulate --plan`, lagged-velocity
+vehicle, two start bearings: 24 and 48 UAVs at 2.0 m never within 0.5 m in 60 s, final
+errors 0.4-2.9 m; at 3.1 m converged in 29-41 s, final 0.02-0.1 m), and the demo's 24 never
+reached its formation. It costs 0.9 (24 UAVs) and 1.4 (48) of log det F; six UAVs are 5.9 m
+apart either way. ``infoswarm plan`` (the paper's tables) keeps the spec's 2.0 m."""
+
+FLOWN_PLAN = PlanSettings(
+    grid=GridSettings(fov_margin_deg=5.0),
+    allocation=AllocationSettings(d_sep_m=FLOWN_SLOT_SPACING_M),
+)
 """The planner's settings as the ground service flies them (see ``GroundSettings.plan``)."""
 
 
@@ -58,7 +73,9 @@ class GroundSettings(_Settings):
         description="the planner's settings; unlike `infoswarm plan` (the paper's tables), a "
         "flown plan keeps the target 5 deg inside every sensor's vertical field of view "
         "(grid.fov_margin_deg): at pitch 0 a sensor on the edge loses the target with any "
-        "altitude error (measured: the six UAVs saw it 10-56% of the time on the edge)",
+        "altitude error (measured: the six UAVs saw it 10-56% of the time on the edge); "
+        "and its slots are FLOWN_SLOT_SPACING_M = 3.1 m apart (allocation.d_sep_m), not the "
+        "spec's 2.0, so that UAVs in their slots are outside each other's separation zone",
     )
     tracker: TrackerSettings = TrackerSettings()
     target: TargetSettings = TargetSettings()
