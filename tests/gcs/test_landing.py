@@ -20,7 +20,7 @@ from gcs.landing import (
     ring_points,
 )
 from gcs.planning import plan_formation
-from gcs.settings import FLOWN_PLAN
+from gcs.settings import FLOWN_PLAN, FLOWN_SLOT_SPACING_M
 
 
 def pairwise_min(xy: np.ndarray) -> float:
@@ -84,6 +84,8 @@ def test_the_planners_dense_formations_get_landing_columns(uavs: int) -> None:
     })
     plan = plan_formation(s).plan
     assert plan.size == uavs
+    # a flown plan keeps its slots outside each other's separation zone (gcs.settings)
+    assert pairwise_min(plan.offsets()) >= FLOWN_SLOT_SPACING_M * (1 - 1e-9)
     assert closest_columns_m(plan.offsets()) < 2.0  # stacked: landing straight would meet
     dumped = plan.model_dump()
     for k, slot in enumerate(dumped["slots"]):
