@@ -58,8 +58,11 @@ class MissionLog:
         self.written = 0
 
     def write(self, t: float, kind: LogKind, body: BaseModel | dict[str, Any]) -> None:
-        data = body.model_dump(mode="json") if isinstance(body, BaseModel) else body
-        line = json.dumps({"t": t, "kind": kind.value, "body": data}, separators=(",", ":"))
+        # a message body goes through pydantic's own serializer (Rust, a few microseconds;
+        # the dict and json.dumps round cost ~5x that, for 2400 states a second at 48 UAVs)
+        data = body.model_dump_json() if isinstance(body, BaseModel) else json.dumps(
+            body, separators=(",", ":"))
+        line = f'{{"t":{float(t)!r},"kind":"{kind.value}","body":{data}}}'
         with self._lock:
             if self._fh is None:
                 return
