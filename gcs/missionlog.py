@@ -38,6 +38,13 @@ class LogKind(StrEnum):
     SUMMARY = "summary"
 
 
+STREAMED = frozenset({LogKind.STATE, LogKind.DETECTION, LogKind.TRACK, LogKind.TARGET,
+                      LogKind.TRUTH})
+"""The kinds that come many times a second (2400 states and 1300 detections a second at 48
+UAVs): written through the buffer, flushed every ``flush_every`` records; every other
+record (a plan, a command, an event) is flushed at once."""
+
+
 @dataclass(frozen=True)
 class LogRecord:
     t: float
@@ -69,7 +76,7 @@ class MissionLog:
             self._fh.write(line + "\n")
             self.written += 1
             self._pending += 1
-            if self._pending >= self._flush_every or kind is not LogKind.STATE:
+            if self._pending >= self._flush_every or kind not in STREAMED:
                 self._fh.flush()
                 self._pending = 0
 
