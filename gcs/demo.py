@@ -76,6 +76,13 @@ class DemoSettings(BaseModel):
         description="the mock vehicles carry simulated sensors (vehicle i: sensor_of(i)) and "
         "send their detections to their companions' local detector ports (docs/perception.md)",
     )
+    world_priority: int | None = Field(
+        default=-10, ge=-20, le=19, description="the mock vehicles' nice value (None: the "
+        "demo's own): on one machine the simulated aircraft run first and keep their clock, "
+        "as real ones would on their own processors, and what is late is the software under "
+        "test (`infoswarm mock --world-priority`; refused without the privilege, and said so "
+        "in logs/mock.log)",
+    )
     secure: bool = Field(
         default=True, description="mutual TLS, the fleet's ACL on the router and MAVLink "
         "signing, with a throwaway fleet in <out>/fleet (False: everything open; "
@@ -251,6 +258,7 @@ class DemoStack:
             "mock", "--count", str(s.uavs), "--base-port", str(self.mav_base),
             "--seed", str(s.seed), *self.sensor_args(), *mock_layout_args(s.uavs),
             *(self.fleet.mock_args() if self.fleet else ()),
+            *(() if s.world_priority is None else ("--world-priority", str(s.world_priority))),
         ))
 
     def sensor_args(self) -> list[str]:

@@ -47,6 +47,13 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--speed", type=float, default=1.0, help="simulated s per wall s")
     parser.add_argument("--seed", type=int, default=0, help="seed of wind, GPS error, faults")
+    parser.add_argument(
+        "--world-priority", type=int, default=None, metavar="NICE",
+        help="run at this nice value (e.g. -10; lower runs first): on a machine that also runs "
+        "the software under test, the simulated aircraft keep their clock as real ones "
+        "would on their own processors (needs the privilege to lower a nice value; "
+        "without it the mock says so and runs at its own)",
+    )
     sensing = parser.add_argument_group("simulated sensors (docs/perception.md)")
     sensing.add_argument(
         "--sensors", metavar="KINDS",
@@ -87,8 +94,13 @@ def run(args: argparse.Namespace) -> int:
     if not 0 < args.speed <= 100:
         problems.append(FieldProblem("--speed", args.speed, "must be within (0, 100]"))
     sensors = _sensor_list(args, problems)
+    if args.world_priority is not None and not -20 <= args.world_priority <= 19:
+        problems.append(FieldProblem("--world-priority", args.world_priority,
+                                     "must be within [-20, 19] (a nice value)"))
     if problems:
         raise SettingsError(problems)
+    if args.world_priority is not None:
+        print(world_priority(args.world_priority), flush=True)
 
     try:
         fleet = MockFleet(
@@ -145,6 +157,20 @@ def run(args: argparse.Namespace) -> int:
             f" step duration p50 {1e3 * took[len(took) // 2]:.2f} ms, p99 {1e3 * took[p99]:.2f} ms"
         )
     return 0
+
+
+def world_priority(nice: int) -> str:
+    """Set this process's nice value; what happened, in a line."""
+    import os
+
+    try:
+        os.setpriority(os.PRIO_PROCESS, 0, nice)
+    except OSError as exc:
+        return (f"world priority: nice {nice} refused ({exc.strerror}); the simulated "
+                f"aircraft run at nice {os.getpriority(os.PRIO_PROCESS, 0)} and may fall "
+                "behind their clock on a busy machine")
+    return (f"world priority: nice {nice}; the simulated aircraft run before the software "
+            "under test")
 
 
 def _sensor_list(args: argparse.Namespace, problems: list[FieldProblem]) -> list[Sensor]:

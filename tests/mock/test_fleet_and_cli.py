@@ -119,6 +119,22 @@ def test_cli_refuses_bad_settings_naming_the_field(capsys: pytest.CaptureFixture
     assert "host = 'localhost': must be an IPv4 address" in capsys.readouterr().err
     with pytest.raises(ValueError, match="system id 255"):
         MockFleet(count=10, settings=MockSettings(first_sysid=250))
+    assert main(["mock", "--world-priority", "-21"]) == 2
+    assert "--world-priority = -21: must be within [-20, 19]" in capsys.readouterr().err
+
+
+def test_world_priority_sets_the_nice_value_or_says_why_not() -> None:
+    """In a child (the test's own priority stays): a higher nice value is always allowed;
+    a lower one than the child's is refused to an unprivileged process and said so."""
+    code = (
+        "import os; from sim_bridge.mock_cli import world_priority as w; "
+        "print(w(7)); print(os.getpriority(os.PRIO_PROCESS, 0)); "
+        "os.setuid(65534) if os.getuid() == 0 else None; print(w(3))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=30).stdout.splitlines()
+    assert out[0].startswith("world priority: nice 7;") and out[1] == "7"
+    assert "nice 3 refused" in out[2] and "run at nice 7" in out[2]
 
 
 @pytest.mark.slow
