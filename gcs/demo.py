@@ -31,6 +31,7 @@ from protocol.keys import SIM, MissionKeys
 from protocol.security import DemoFleet
 from protocol.testing import free_port
 from protocol.transport import Transport, ZenohMode, ZenohSettings
+from sim_bridge.mock.fleet import free_port_block
 
 
 class DemoSettings(BaseModel):
@@ -94,27 +95,6 @@ class DemoSettings(BaseModel):
         return Sensor.LIDAR if i < n_lidar else Sensor.CAMERA
 
 
-def free_udp_block(count: int, tries: int = 50) -> int:
-    """A base port such that UDP ports base .. base + count - 1 on 127.0.0.1 are free."""
-    for _ in range(tries):
-        base = free_port()
-        if base + count > 65000:
-            continue
-        socks = []
-        try:
-            for k in range(count):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                socks.append(s)
-                s.bind(("127.0.0.1", base + k))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError(f"no block of {count} free UDP ports found")
-
-
 @dataclass
 class Child:
     name: str
@@ -154,13 +134,15 @@ class DemoStack:
         self.router_endpoints = [f"{scheme}/127.0.0.1:{free_port()}"
                                  for _ in range(self.settings.routers)]
         self.router_endpoint = self.router_endpoints[0]  # the ground service's
-        self.mav_base = free_udp_block(self.settings.uavs)
+        # UDP blocks below the kernel's ephemeral range: the mock's 48 vehicle sockets bind
+        # port 0, and one drawn inside a block chosen there took a companion's port (48 UAVs)
+        self.mav_base = free_port_block(self.settings.uavs)
         # companion i's detector port; a block apart from the MAVLink ports (both are only
         # free when chosen, nothing binds them yet: at 48 UAVs two blocks drawn alone overlap)
         n = self.settings.uavs
-        self.detection_base = free_udp_block(n)
+        self.detection_base = free_port_block(n)
         while abs(self.detection_base - self.mav_base) < n:
-            self.detection_base = free_udp_block(n)
+            self.detection_base = free_port_block(n)
         self.keys = MissionKeys(self.settings.mission)
         # a secured fleet gives each companion its own identity and MAVLink key on its
         # command line, so each runs in a process of its own (hosts are not secured yet)
