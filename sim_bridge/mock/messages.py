@@ -92,6 +92,8 @@ def _crc(data: bytes) -> int:
 
 
 _HEADER_V2 = struct.Struct("<BBBBBBBHB")
+_CRC = struct.Struct("<H")
+_EXTRA = [bytes((k,)) for k in range(256)]
 
 
 def _next_magic(data: bytes, start: int) -> int:
@@ -190,14 +192,10 @@ class Codec:
 
     def _frame(self, msgid: int, crc_extra: int, payload: bytes) -> bytes:
         """An unsigned MAVLink 2 frame (trailing zero bytes of the payload trimmed)."""
-        n = len(payload)
-        while n > 1 and payload[n - 1] == 0:
-            n -= 1
-        head = _HEADER_V2.pack(
-            MAGIC_V2, n, 0, 0, self._mav.seq, self.sysid, self.compid, msgid & 0xFFFF, msgid >> 16
-        )
-        body = head + payload[:n]
-        return body + struct.pack("<H", _crc(body[1:] + bytes((crc_extra,))))
+        trimmed = payload.rstrip(b"\0") or payload[:1]  # at least one byte stays
+        body = _HEADER_V2.pack(MAGIC_V2, len(trimmed), 0, 0, self._mav.seq, self.sysid,
+                               self.compid, msgid & 0xFFFF, msgid >> 16) + trimmed
+        return body + _CRC.pack(_crc(body[1:] + _EXTRA[crc_extra]))
 
 
 # ---------------------------------------------------------------- telemetry builders

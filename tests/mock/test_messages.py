@@ -132,3 +132,19 @@ def test_codec_packs_the_same_bytes_as_pymavlink(msgid: int) -> None:
         theirs = BUILDERS[msgid](v, geo).pack(mav)
         mav.seq += 1
         assert ours == theirs, seq
+
+
+@pytest.mark.parametrize("msg", [
+    mavlink.MAVLink_heartbeat_message(2, 12, 0x1D, px4_custom_mode(4, 3), 3, 3),
+    mavlink.MAVLink_attitude_message(0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0),  # all zero: one byte
+    mavlink.MAVLink_attitude_message(1234, 0.1, -0.2, 3.0, 0.0, 0.0, 0.0),  # zeros trimmed
+    mavlink.MAVLink_global_position_int_message(5, 473977420, 85455940, 488000, 5000,
+                                                 -12, 7, 0, 9000),
+])
+def test_the_codecs_frames_are_pymavlinks_byte_for_byte(msg: object) -> None:
+    for seq in (0, 1, 255):
+        ours = Codec(7)
+        ours._mav.seq = seq
+        ref = mavlink.MAVLink(None, srcSystem=7, srcComponent=1)
+        ref.seq = seq
+        assert ours.pack(msg) == msg.pack(ref)  # type: ignore[attr-defined]
