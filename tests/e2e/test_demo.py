@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import itertools
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -12,6 +14,8 @@ from rich.console import Console
 
 from gcs.demo import DemoSettings
 from gcs.demo_run import run_demo
+from gcs.landing import LANDING_VARIANT
+from gcs.missionlog import LogKind, read_log
 
 
 @pytest.mark.slow
@@ -20,8 +24,10 @@ def test_six_uav_demo_flies_converges_lands_and_replays(tmp_path: Path) -> None:
     out = tmp_path / "demo"
     with (tmp_path / "console.txt").open("w") as screen:
         console = Console(file=screen, width=120)
+        # landing columns 7 m apart: wider than the six-UAV formation's 5.9 m, so the
+        # mission flies its landing formation before the land command (gcs.landing)
         result = run_demo(DemoSettings(uavs=6, duration_s=15.0), out, live=False,
-                          console=console)
+                          console=console, overrides=["phases.landing.clearance_m=7.0"])
     s = result.summary
     assert s is not None
     assert result.ok, result.reasons
@@ -30,6 +36,19 @@ def test_six_uav_demo_flies_converges_lands_and_replays(tmp_path: Path) -> None:
     assert s.min_separation_m is not None and s.min_separation_m >= 2.0
     assert s.landed_disarmed and all(s.landed_disarmed.values())
     assert len(s.uavs) >= 4
+    # the landing formation was flown, reached, and each UAV came down in its own column
+    records = list(read_log(out / "mission.jsonl"))
+    variants = [r.body["plan"]["variant"] for r in records if r.kind is LogKind.PLAN]
+    assert variants[-1] == LANDING_VARIANT and variants.count(LANDING_VARIANT) == 1
+    notices = [str(r.body["reason"]) for r in records if r.kind is LogKind.NOTICE]
+    assert any(n.startswith("in landing columns after") for n in notices), notices
+    last: dict[int, tuple[float, float]] = {}
+    for r in records:
+        if r.kind is LogKind.STATE:
+            last[int(r.body["uav_id"])] = (r.body["position"][0], r.body["position"][1])
+    ground = [last[u] for u in s.uavs]
+    apart = min(math.dist(a, b) for a, b in itertools.combinations(ground, 2))
+    assert apart >= 7.0 - 2 * 1.0, apart  # the clearance, less each one's tolerance
     for name in ("mission.jsonl", "summary.json", "summary.md", "trajectories.png",
                  "slot_errors.png", "plan/plan.json", "plan/report.md",
                  "plan/coverage_rose.png"):
