@@ -165,6 +165,7 @@ class MissionMachine:
     _spread_asked: bool = False  # SpreadToLand out, spread_ready not yet called
     _spreading: bool = False  # flying the landing formation; the land command not yet sent
     _land_sent_at: float = 0.0
+    _held_spreading: bool = False  # the operator held the swarm in its landing formation
     _fleet_change: FleetChangeWatch = field(init=False)
 
     def __post_init__(self) -> None:
@@ -241,12 +242,20 @@ class MissionMachine:
             self._notice(now, f"'{word.value}' ignored in phase {self.phase.value}")
             return []
         if word is OperatorWord.HOLD:
+            if self.phase is not Phase.HOLD:  # a second hold keeps what the first held
+                self._held_spreading = self._spreading
+            self._spreading = False
             self._go(now, Phase.HOLD, "hold at the operator's word")
             return [SendCommand(CommandKind.HOLD)]
         if word is OperatorWord.RESUME:
             if self.phase is not Phase.HOLD:
                 self._notice(now, "'resume' ignored: not holding")
                 return []
+            if self._held_spreading:  # the published plan is the landing formation
+                self._held_spreading = False
+                self._go(now, Phase.LAND, "landing resumed by the operator")
+                self._spreading, self._land_sent_at = True, now
+                return self._start_formation(now)
             self._go(now, Phase.FORMATION, "resumed by the operator")
             self.no_rejoin.clear()  # the operator's word: every UAV is asked again
             return self._start_formation(now)

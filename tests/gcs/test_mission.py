@@ -296,3 +296,17 @@ def test_the_operators_land_spreads_a_formation_but_not_a_hold() -> None:
     assert m2.spread_ready(t + 2, spreading=True) == []  # nobody asked: no spread
     m2.step(t + 20, fleet(2, landed=True))
     assert m2.phase is Phase.DONE
+
+
+def test_a_hold_in_the_landing_formation_resumes_the_landing_not_the_tracking() -> None:
+    s = MissionSettings(uavs_expected=2, track_duration_s=10.0)
+    m = MissionMachine(s, started=0.0)
+    t = fly_to_track(m, n=2)
+    m.step(t + 10, _in_columns(2, 0.3))
+    m.spread_ready(t + 10, spreading=True)
+    assert m.operator(t + 11, OperatorWord.HOLD) == [SendCommand(CommandKind.HOLD)]
+    assert m.step(t + 12, _in_columns(2, 0.2)) == []  # holding: no land command
+    go = m.operator(t + 20, OperatorWord.RESUME)
+    assert go == [SendCommand(CommandKind.START_FORMATION, u) for u in (0, 1)]
+    assert m.phase is Phase.LAND
+    assert m.step(t + 25, _in_columns(2, 0.5)) == [SendCommand(CommandKind.LAND)]
