@@ -151,7 +151,7 @@ def run_demo(demo: DemoSettings, out: Path, overrides: list[str] | None = None,
     draw_slot_errors(flight, out / "slot_errors.png", summary.tolerance_m)
     with console.status("writing the plan report"):
         write_plan_report(service, out)
-    reasons = verdict(summary, settings.plan.allocation.d_sep_m,
+    reasons = verdict(summary, settings.supervision.d_sep_m,
                       settings.supervision.tracking_error_bound_m)
     write_summary_md(summary, reasons, out, (
         ("trajectories", "trajectories.png"), ("slot error", "slot_errors.png"),

@@ -56,6 +56,12 @@ class SupervisionSettings(BaseModel):
         "mode it wants: offboard needs 0.5 s of stream and, if refused, retries with longer "
         "leads (companion mode keeping, about 4.5 s for the first three attempts)",
     )
+    d_sep_m: float = Field(
+        default=2.0, gt=0.0, le=50.0,
+        description="the demo's verdict fails when two UAVs come closer than this, m (the "
+        "spec's d_sep, which the companions keep: control.d_sep_m; not the planner's slot "
+        "spacing, which a flown plan sets wider, gcs.settings.FLOWN_SLOT_SPACING_M)",
+    )
     tracking_error_bound_m: float = Field(
         default=3.0, gt=0.0, le=1000.0,
         description="the demo's verdict fails when the worst slot error while tracking "
