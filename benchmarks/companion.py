@@ -18,6 +18,11 @@ With ``--detections`` every run is a pair, interleaved: the companion without a 
 then with detections on (``[companion.detections]``) and a local detector (this process)
 sending it 30 camera datagrams a second on its UDP port; it prints both and the
 difference (the cost of the sensor seam: receive, parse, judge, pose, publish).
+
+With ``--variant 'LABEL;KEY=VALUE;...'`` (repeatable) every round runs the companion once per
+variant, in order, each with those variables in its environment (e.g. ``PYTHONPATH=`` an
+older checkout, ``ZENOH_RUNTIME=...``): old and new code measured interleaved in one run,
+then the medians per variant and the median of each variant's differences to the first.
 """
 
 from __future__ import annotations
@@ -117,12 +122,14 @@ def detector(port: int, stop: threading.Event, rate_hz: float = 30.0) -> threadi
 
 
 def one_run(
-    seconds: float, count: int = NEIGHBOURS, detections: bool = False, secure: bool = False
+    seconds: float, count: int = NEIGHBOURS, detections: bool = False, secure: bool = False,
+    env: dict[str, str] | None = None,
 ) -> tuple[float, float, float, int]:
     """(latency p50 ms, latency p99 ms, CPU %, detections published) of one companion
     flying with ``count`` neighbours (the plan has 6 slots; with fewer neighbours the
     others are stale), with a local detector at 30 Hz if ``detections``. ``secure``: every
-    session over a throwaway fleet's mutual TLS and ACL, MAVLink signed both ways."""
+    session over a throwaway fleet's mutual TLS and ACL, MAVLink signed both ways. ``env``:
+    variables added to the companion's environment."""
     detection_port = free_port_block(1)
     with tempfile.TemporaryDirectory() as tmp:
         fleet_keys = (DemoFleet.make(Path(tmp) / "fleet", range(NEIGHBOURS + 1),
@@ -149,7 +156,7 @@ def one_run(
             [*PREFIX, sys.executable, "-m", "infoswarm.cli", "companion", "--config", str(cfg),
              "--uav-id", "0", "--sensor", "camera", "--mavlink",
              f"udpin:127.0.0.1:{fleet.base_port}"],
-            stdout=log, stderr=subprocess.STDOUT,
+            stdout=log, stderr=subprocess.STDOUT, env={**os.environ, **(env or {})},
         )
         try:
             ground = network.ground()
@@ -221,6 +228,41 @@ def compare_detections(runs: int, seconds: float, count: int) -> int:
     return 0
 
 
+def parse_variant(spec: str) -> tuple[str, dict[str, str]]:
+    """``'LABEL;KEY=VALUE;...'`` -> (label, environment)."""
+    label, *assignments = spec.split(";")
+    env = {}
+    for a in assignments:
+        key, sep, value = a.partition("=")
+        if not sep:
+            raise SystemExit(f"--variant {spec!r}: {a!r} is not KEY=VALUE")
+        env[key] = value
+    return label, env
+
+
+def compare_variants(specs: list[str], runs: int, seconds: float, count: int) -> int:
+    """Rounds of one run per variant, interleaved; medians, and differences to the first."""
+    variants = [parse_variant(s) for s in specs]
+    results: dict[str, list[tuple[float, float, float, int]]] = {v[0]: [] for v in variants}
+    for k in range(1, runs + 1):
+        for label, env in variants:
+            r = one_run(seconds, count, env=env)
+            results[label].append(r)
+            print(f"round {k} {label}: CPU {r[2]:.2f} %, p50 {r[0]:.3f} ms, p99 {r[1]:.3f} ms",
+                  flush=True)
+    med = statistics.median
+    first = variants[0][0]
+    print(f"\ncompanion at 50 Hz with {count} neighbours, {runs} interleaved rounds of "
+          f"{seconds:.0f} s per variant (medians)")
+    for label, _ in variants:
+        rs = results[label]
+        diff = med(r[2] - b[2] for r, b in zip(rs, results[first], strict=True))
+        print(f"  {label}: CPU {med(r[2] for r in rs):.2f} % of one core "
+              f"(runs {', '.join(f'{r[2]:.1f}' for r in rs)}; vs {first} {diff:+.2f} points), "
+              f"latency p50 {med(r[0] for r in rs):.3f} ms, p99 {med(r[1] for r in rs):.3f} ms")
+    return 0
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--runs", type=int, default=3)
@@ -228,7 +270,11 @@ def main() -> int:
     parser.add_argument("--neighbours", type=int, default=NEIGHBOURS, choices=range(6))
     parser.add_argument("--detections", action="store_true",
                         help="compare detections off and on (interleaved pairs)")
+    parser.add_argument("--variant", action="append", default=[], metavar="'LABEL;K=V;...'",
+                        help="run each variant once per round, interleaved (repeatable)")
     args = parser.parse_args()
+    if args.variant:
+        return compare_variants(args.variant, args.runs, args.seconds, args.neighbours)
     if args.detections:
         return compare_detections(args.runs, args.seconds, args.neighbours)
     runs = [one_run(args.seconds, args.neighbours) for _ in range(args.runs)]

@@ -29,7 +29,6 @@ import time
 from collections import Counter, OrderedDict, deque
 from collections.abc import Callable, Mapping
 
-import numpy as np
 from pydantic import ValidationError
 
 from companion.commands import CommandWorker, Job, JobDone, JobKind
@@ -56,6 +55,7 @@ from companion.inputs import (
     slot_geometry,
     station_velocity,
 )
+from companion.latency import percentiles
 from companion.lifecycle import AIRBORNE, Lifecycle, Phase, Transition
 from companion.link.base import FlightMode, LandedState, Telemetry, VehicleLink
 from companion.link.signing import signing_counters
@@ -701,7 +701,7 @@ class Companion:
         if self.detections is not None:
             counters.update(self.detections.counters())
         if self.latency_s:
-            p50, p99 = np.percentile(np.fromiter(self.latency_s, float), [50, 99])
+            p50, p99 = percentiles(self.latency_s, (50.0, 99.0))
             counters["latency_p50_us"] = max(0, round(p50 * 1e6))
             counters["latency_p99_us"] = max(0, round(p99 * 1e6))
         self.wire.publish_status(UavStatus(
