@@ -41,10 +41,11 @@ from pydantic import BaseModel, ConfigDict, Field, FilePath, field_validator, mo
 
 from infoswarm.errors import ProtocolError
 from protocol.clocks import MissionClock
-from protocol.encoding import ENCODING, encode
+from protocol.encoding import ENCODING
+from protocol.envelopes import HeaderStream
 from protocol.errors import InvalidKeyError, TransportError
 from protocol.keys import KeyKind, MissionKeys, ParsedKey, check_sender, sender_allowed
-from protocol.messages import BODY_OF_KIND, SCHEMA_VERSION, Envelope, Header, PlanMessage
+from protocol.messages import BODY_OF_KIND, Envelope, PlanMessage
 from protocol.receive import BodyCheck, Clock, Received, ReceiveRules, ReceiveSettings
 
 B = TypeVar("B", bound=BaseModel)
@@ -258,7 +259,7 @@ class Transport(_ClosedOnExit):
         self._clock = MissionClock(clock)  # the router's clock, measured (protocol.clocks)
         self._state = SessionState.OPEN
         self._tokens: list[AliveToken] = []  # a dropped zenoh token is undeclared: keep them
-        self._headers: dict[str, _HeaderMaker] = {}  # per key, shared by its publishers
+        self._headers: dict[str, HeaderStream] = {}  # per key, shared by its publishers
 
     @classmethod
     def open(
@@ -345,7 +346,7 @@ class Transport(_ClosedOnExit):
                 express=stream,
             )
         headers = self._headers.setdefault(
-            key, _HeaderMaker(self.sender, self.boot, self._clock)
+            key, HeaderStream(self.sender, self.boot, self._clock)
         )
         return Publisher(zpub, key, body_type, headers)
 
@@ -540,34 +541,6 @@ class Transport(_ClosedOnExit):
         return where
 
 
-class _HeaderMaker:
-    """The headers of one key's stream: sequence numbers and stamps.
-
-    One per key and transport, shared by every publisher on that key (and the plan
-    queryable's answers), so that two publishers on one key never repeat a seq. Hold
-    ``lock`` from :meth:`next` until the message has left, so that seqs leave in order.
-    """
-
-    def __init__(self, sender: str, boot: str, clock: Clock) -> None:
-        self._sender = sender
-        self._boot = boot
-        self._clock = clock
-        self.lock = threading.Lock()
-        self._seq = 0
-
-    def next(self) -> Header:
-        """The next header (``lock`` held by the caller)."""
-        seq = self._seq
-        self._seq += 1
-        return Header(
-            schema_version=SCHEMA_VERSION,
-            sender=self._sender,
-            boot=self._boot,
-            seq=seq,
-            stamp=self._clock(),
-        )
-
-
 class _Declared(_ClosedOnExit):
     """A Zenoh entity that is undeclared by ``close`` or at the end of a ``with``."""
 
@@ -584,12 +557,12 @@ class Publisher(_Declared, Generic[B]):
     """Puts ``B`` bodies on one key, each in a fresh envelope."""
 
     def __init__(
-        self, publisher: zenoh.Publisher, key: str, body_type: type[B], headers: _HeaderMaker
+        self, publisher: zenoh.Publisher, key: str, body_type: type[B], headers: HeaderStream
     ) -> None:
         self._entity = publisher
         self.key = key
         self._envelope: type[Envelope[B]] = Envelope[body_type]  # type: ignore[valid-type]
-        self._headers = headers
+        self._headers, self._body_type = headers, body_type
 
     @property
     def matched(self) -> bool:
@@ -621,7 +594,7 @@ class Publisher(_Declared, Generic[B]):
             return self._encode(body)
 
     def _encode(self, body: B) -> bytes:
-        return encode(self._envelope(header=self._headers.next(), body=body))
+        return self._headers.encode(self._envelope, body, self._body_type)  # type: ignore[arg-type]
 
     def put(self, body: B) -> None:
         """Send ``body``. Thread-safe; sequence numbers leave in order (a later seq never
