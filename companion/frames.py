@@ -40,6 +40,8 @@ class GeodeticOrigin:
     alt_m: float  # AMSL, the same datum as the vehicles' GLOBAL_POSITION_INT.alt
     ecef: Vec3 = field(init=False, repr=False, compare=False)
     """The origin in ECEF metres (computed once: every position is taken relative to it)."""
+    rotation: tuple[float, float, float, float] = field(init=False, repr=False, compare=False)
+    """sin and cos of the origin's latitude and longitude (ECEF -> ENU), computed once."""
 
     def __post_init__(self) -> None:
         if not (-90.0 <= self.lat_deg <= 90.0 and -180.0 <= self.lon_deg <= 180.0):
@@ -48,17 +50,39 @@ class GeodeticOrigin:
             raise ValueError(f"origin altitude must be finite: {self}")
         x, y, z = pymap3d.geodetic2ecef(self.lat_deg, self.lon_deg, self.alt_m, WGS84)
         object.__setattr__(self, "ecef", (float(x), float(y), float(z)))
+        lat0, lon0 = math.radians(self.lat_deg), math.radians(self.lon_deg)
+        object.__setattr__(self, "rotation", (math.sin(lat0), math.cos(lat0),
+                                              math.sin(lon0), math.cos(lon0)))
+
+
+_A = WGS84.semimajor_axis
+_B = WGS84.semiminor_axis
+_A2 = _A**2
+_B2_OVER_A2 = (_B / _A) ** 2
 
 
 def geodetic_to_enu(lat_deg: float, lon_deg: float, alt_m: float, origin: GeodeticOrigin) -> Vec3:
     """A geodetic point as ENU metres about ``origin``.
 
-    pymap3d's ``geodetic2enu`` step by step, with the origin's ECEF point kept rather than
-    computed again on every call (the same operations, so the same result)."""
-    x, y, z = pymap3d.geodetic2ecef(lat_deg, lon_deg, alt_m, WGS84)
+    pymap3d's ``geodetic2ecef`` then ``uvw2enu`` about the origin's ECEF point, written out
+    in ``math`` on plain floats (pymap3d runs every step through numpy's scalar functions,
+    which costs several times the arithmetic on each control tick), with the origin's
+    point and rotation computed once: the same formulas, so the same point to well under
+    a micrometre (tests/companion/test_frames.py compares it with pymap3d)."""
+    lat, lon = math.radians(lat_deg), math.radians(lon_deg)
+    cos_lat, sin_lat = math.cos(lat), math.sin(lat)
+    n = _A2 / math.hypot(_A * cos_lat, _B * sin_lat)  # prime vertical radius of curvature
+    x = (n + alt_m) * cos_lat * math.cos(lon)
+    y = (n + alt_m) * cos_lat * math.sin(lon)
+    z = (n * _B2_OVER_A2 + alt_m) * sin_lat
     x0, y0, z0 = origin.ecef
-    e, n, u = pymap3d.uvw2enu(x - x0, y - y0, z - z0, origin.lat_deg, origin.lon_deg)
-    return float(e), float(n), float(u)
+    u, v, w = x - x0, y - y0, z - z0
+    sin_lat0, cos_lat0, sin_lon0, cos_lon0 = origin.rotation
+    t = cos_lon0 * u + sin_lon0 * v
+    east = -sin_lon0 * u + cos_lon0 * v
+    up = cos_lat0 * t + sin_lat0 * w
+    north = -sin_lat0 * t + cos_lat0 * w
+    return east, north, up
 
 
 def enu_to_geodetic(p_enu: Sequence[float], origin: GeodeticOrigin) -> Vec3:

@@ -99,3 +99,18 @@ def test_yaw_round_trip_and_range(yaw: float) -> None:
 def test_origin_refuses_out_of_range() -> None:
     with pytest.raises(ValueError, match="origin"):
         GeodeticOrigin(lat_deg=91.0, lon_deg=0.0, alt_m=0.0)
+
+
+@given(
+    dlat=st.floats(-0.2, 0.2), dlon=st.floats(-0.2, 0.2), alt=st.floats(-100.0, 3000.0),
+    lat0=st.floats(-80.0, 80.0), lon0=st.floats(-179.0, 179.0),
+)
+def test_geodetic_to_enu_is_pymap3ds_geodetic2enu(
+    dlat: float, dlon: float, alt: float, lat0: float, lon0: float
+) -> None:
+    origin = GeodeticOrigin(lat_deg=lat0, lon_deg=lon0, alt_m=100.0)
+    lat, lon = lat0 + dlat, lon0 + dlon
+    ref = pymap3d.geodetic2enu(lat, lon, alt, lat0, lon0, 100.0)
+    got = geodetic_to_enu(lat, lon, alt, origin)
+    assert all(type(c) is float for c in got)
+    np.testing.assert_allclose(got, [float(c) for c in ref], rtol=0.0, atol=1e-6)  # 1 um
