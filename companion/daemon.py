@@ -41,16 +41,15 @@ from companion.failsafe import (
     LinkWatch,
     TargetVerdict,
     TargetWatch,
-    fresh_neighbours,
     pilot_took_over,
 )
 from companion.frames import GeodeticOrigin, enu_to_ned, yaw_enu_to_ned
 from companion.guard import guard_setpoint
 from companion.inputs import (
     OwnState,
+    formation_neighbours,
     neighbour_kinematics,
     own_state,
-    planned_uavs,
     predict_target,
     slot_geometry,
     station_velocity,
@@ -641,20 +640,17 @@ class Companion:
         if self._target is None:
             return zero, own.yaw
         target = predict_target(self._target, wall)
-        others = planned_uavs(self._plan, self.settings.uav_id)
-        stamped = {uav: (state.stamp, state) for uav, state in self._neighbours.items()}
         stale_s = self.settings.failsafe.neighbour_stale_s
-        fresh, missing = fresh_neighbours(wall, stamped, others.keys(), stale_s)
-        # UAVs flying outside the plan (planned out by a re-plan, holding) are kept clear of
-        strangers, _ = fresh_neighbours(wall, stamped, stamped.keys() - others.keys(), stale_s)
+        flown, missing = formation_neighbours(
+            self._plan, self.settings.uav_id, self._neighbours, wall, stale_s)
         graph = self._geometry.neighbours
-        if any(others[uav] in graph for uav in missing):
+        if any(slot in graph for slot in missing):
             self._active.add(Failsafe.NEIGHBOUR_STALE)
             self.counters["neighbour_stale_ticks"] += 1
         else:
             self._active.discard(Failsafe.NEIGHBOUR_STALE)
         sp = control_step(
-            own.kinematics(), neighbour_kinematics({**strangers, **fresh}, self._plan, wall),
+            own.kinematics(), neighbour_kinematics(flown, self._plan, wall),
             self._geometry,
             target, self.period, self.params,
         )

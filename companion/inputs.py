@@ -112,6 +112,50 @@ def planned_uavs(plan: Plan, exclude: int) -> dict[int, int]:
     return {uav: slot for uav, slot in slots_by_uav(plan).items() if uav != exclude}
 
 
+_PLANNED: dict[tuple[int, int], tuple[Plan, dict[int, int], tuple[int, ...]]] = {}
+
+
+def _planned_sorted(plan: Plan, exclude: int) -> tuple[dict[int, int], tuple[int, ...]]:
+    """:func:`planned_uavs` and its ids ascending, built once per plan object and UAV."""
+    hit = _PLANNED.get((id(plan), exclude))
+    if hit is not None and hit[0] is plan:
+        return hit[1], hit[2]
+    if len(_PLANNED) >= _SLOT_MAPS_KEPT:
+        _PLANNED.clear()
+    others = planned_uavs(plan, exclude)
+    _PLANNED[(id(plan), exclude)] = (plan, others, tuple(sorted(others)))
+    return others, tuple(sorted(others))
+
+
+def formation_neighbours(
+    plan: Plan, uav_id: int, states: Mapping[int, UavState], now: float, stale_s: float
+) -> tuple[dict[int, UavState], tuple[int, ...]]:
+    """The states the control law flies on, and the slots of the planned UAVs left out.
+
+    The planned UAVs (every assigned slot but ``uav_id``'s) whose state is at most
+    ``stale_s`` old at ``now``, and the fresh UAVs outside the plan (planned out by a
+    re-plan, holding: kept clear of), in one pass: :func:`companion.failsafe.fresh_neighbours`
+    over the planned UAVs and over the others, merged as the daemon merged them (the
+    strangers by id, then the planned by id). Returns ``(states by id, slots missing)``,
+    the slots of the planned UAVs whose state is stale or never heard, ascending by UAV id.
+    """
+    others, ordered = _planned_sorted(plan, uav_id)
+    merged: dict[int, UavState] = {}
+    for uav in sorted(states):
+        if uav not in others:
+            state = states[uav]
+            if now - state.stamp <= stale_s:
+                merged[uav] = state
+    missing: list[int] = []
+    for uav in ordered:
+        state = states.get(uav)
+        if state is not None and now - state.stamp <= stale_s:
+            merged[uav] = state
+        else:
+            missing.append(others[uav])
+    return merged, tuple(missing)
+
+
 def station_velocity(position: Vec3, hold: Vec3, gain: float) -> Vec3:
     """Keep station: a velocity back toward ``hold``, proportional to the drift."""
     return (
