@@ -38,6 +38,7 @@ from companion.link.base import (
     Telemetry,
 )
 from companion.link.boot_clock import BootClock
+from companion.link.datagrams import parse_read
 from companion.link.modes import decode_mode, is_armed, set_mode_params
 from companion.link.signing import LinkSigning
 from companion.settings import Flavour, MavlinkSettings
@@ -211,7 +212,8 @@ class MavlinkLink:
         per datagram, not a second one that finds nothing (and raises inside pymavlink).
         A descriptor that went bad raises ``OSError`` here, which reopens the connection.
         Parses with the connection's MAVLink object, without pymavlink's per-message
-        bookkeeping (``recv_match``), which costs more than the parsing on a 50 Hz link.
+        bookkeeping (``recv_match``), which costs more than the parsing on a 50 Hz link,
+        a read of whole frames frame by frame (:mod:`companion.link.datagrams`).
         """
         conn = self._conn
         fd = conn.fd
@@ -225,15 +227,13 @@ class MavlinkLink:
                 conn.select(timeout_s)
             return
         now = self._clock()
-        msg = conn.mav.parse_char(data)
-        while msg is not None:
+        for msg in parse_read(conn.mav, data):  # whole frames decoded as they are
             try:
                 self._handle(msg, now)
             except Exception:  # a malformed message must not end the receive thread
                 self.handler_errors += 1
                 if self.handler_errors == 1:
                     log.exception("MAVLink message handler failed (logged once)")
-            msg = conn.mav.parse_char(b"")
 
     def _reopen(self) -> None:
         with contextlib.suppress(OSError):
