@@ -164,6 +164,7 @@ class ReceiveRules(Generic[B]):
         self._streams: OrderedDict[tuple[str, str, str], _Stream] = OrderedDict()
         self._dropped: dict[DropCause, int] = dict.fromkeys(DropCause, 0)
         self._parsed: dict[str, ParsedKey] = {}  # keys seen (a handful), parsed once
+        self._allowed: dict[tuple[str, str], bool] = {}  # (key, sender): may it publish there
         self._names_uav = "uav_id" in body_type.model_fields  # the body says whose it is
         self._accepted = 0
 
@@ -228,7 +229,13 @@ class ReceiveRules(Generic[B]):
             first = exc.errors()[0]
             return DropCause.INVALID, f"{_loc(first['loc'])}: {first['msg']}"
         header = envelope.header
-        problem = _sender_problem(where, header.sender, envelope.body, self._names_uav)
+        sender = header.sender
+        allowed = self._allowed.get((key, sender))
+        if allowed is None:  # a pure function of the two: decided once per pair
+            allowed = sender_allowed(where, sender)
+            if len(self._allowed) < _MAX_PARSED_KEYS:
+                self._allowed[(key, sender)] = allowed
+        problem = _sender_problem(where, sender, envelope.body, self._names_uav, allowed)
         if problem:
             return DropCause.WRONG_SENDER, problem
         now = self._clock()
@@ -270,10 +277,13 @@ class ReceiveRules(Generic[B]):
         return True
 
 
-def _sender_problem(where: ParsedKey, sender: str, body: BaseModel, names_uav: bool) -> str:
-    """Why ``sender`` may not say ``body`` on this key ('' if it may); ``names_uav``: the
-    body's type has a ``uav_id``, which must be the key's."""
-    if not sender_allowed(where, sender):
+def _sender_problem(
+    where: ParsedKey, sender: str, body: BaseModel, names_uav: bool, allowed: bool
+) -> str:
+    """Why ``sender`` may not say ``body`` on this key ('' if it may); ``allowed``: whether
+    ``sender_allowed(where, sender)``; ``names_uav``: the body's type has a ``uav_id``, which
+    must be the key's."""
+    if not allowed:
         return f"{sender!r} may not publish on a {where.kind.value} key"
     if names_uav:
         body_uav = getattr(body, "uav_id", None)

@@ -200,3 +200,16 @@ def test_time_rules_match_their_definition(offset: float, max_age: float,
         assert got is None and only_drop(r) is DropCause.STALE
     else:
         assert got is not None
+
+
+def test_senders_are_judged_per_key_and_sender_however_often_each_comes() -> None:
+    # the rules decide once per (key, sender) whether that sender may publish on that key
+    r = rules()
+    others = KEYS.state(3)
+    verdicts = []
+    for seq in range(6):
+        verdicts.append(r.accept(KEY, message(seq=seq)) is not None)  # uav/2 on its own key
+        verdicts.append(r.accept(KEY, message(seq=seq, sender="uav/3")) is not None)
+        verdicts.append(r.accept(others, message(seq=seq, sender="uav/2")) is not None)
+    assert verdicts == [True, False, False] * 6
+    assert r.accepted == 6 and r.dropped[DropCause.WRONG_SENDER] == 12
