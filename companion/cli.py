@@ -63,10 +63,12 @@ def freeze_startup_objects() -> None:
 
 def run(args: argparse.Namespace) -> int:
     from companion.host import open_companion
+    from companion.runtime import apply_zenoh_runtime
     from companion.settings import CompanionSettings
     from infoswarm.config import load_settings
 
     settings = load_settings(CompanionSettings, args.config, _overrides(args), section="companion")
+    apply_zenoh_runtime(settings.zenoh_runtime)  # before the first Zenoh session opens
     stop = threading.Event()
 
     def on_signal(signum: int, frame: FrameType | None) -> None:

@@ -148,9 +148,9 @@ def formation_neighbours(
                 merged[uav] = state
     missing: list[int] = []
     for uav in ordered:
-        state = states.get(uav)
-        if state is not None and now - state.stamp <= stale_s:
-            merged[uav] = state
+        heard = states.get(uav)
+        if heard is not None and now - heard.stamp <= stale_s:
+            merged[uav] = heard
         else:
             missing.append(others[uav])
     return merged, tuple(missing)

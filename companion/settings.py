@@ -14,6 +14,7 @@ from pydantic import AfterValidator, BaseModel, ConfigDict, Field, FilePath, fie
 
 from companion.control import ControlSettings
 from companion.modekeeping import ModeKeepingSettings
+from companion.runtime import ONE_WORKER
 from infoswarm.domain.plan import Sensor
 from protocol.detection_rules import DetectionLimits
 from protocol.keys import check_name
@@ -236,6 +237,12 @@ class CompanionSettings(_Settings):
     failsafe: FailsafeSettings = FailsafeSettings()
     mode_keeping: ModeKeepingSettings = ModeKeepingSettings()
     detections: DetectionSettings = DetectionSettings()
+    zenoh_runtime: str | None = Field(
+        default=ONE_WORKER, min_length=1, max_length=1000,
+        description="Zenoh's runtimes for the companion process (ZENOH_RUNTIME, RON), set "
+        "unless the environment sets it (ZENOH_RUNTIME='(app: (worker_threads: 1))' gives "
+        "Zenoh's defaults); companion.runtime",
+    )
 
     @field_validator("control", mode="before")
     @classmethod
