@@ -40,6 +40,7 @@ from companion.link.base import (
 from companion.link.boot_clock import BootClock
 from companion.link.datagrams import parse_read
 from companion.link.modes import decode_mode, is_armed, set_mode_params
+from companion.link.setpoints import send_setpoint
 from companion.link.signing import LinkSigning
 from companion.settings import Flavour, MavlinkSettings
 from infoswarm.errors import LinkError
@@ -369,11 +370,9 @@ class MavlinkLink:
             raise ValueError(f"refusing a non-finite setpoint {velocity_ned}, yaw {yaw_ned}")
         system, component = self._target()
         boot_ms = int((self._clock() - self._started) * 1000) & 0xFFFFFFFF
-        with self._send_lock:
-            self._conn.mav.set_position_target_local_ned_send(
-                boot_ms, system, component, mav.MAV_FRAME_LOCAL_NED, TYPE_MASK_VELOCITY_YAW,
-                0.0, 0.0, 0.0, vn, ve, vd, 0.0, 0.0, 0.0, float(yaw_ned), 0.0,
-            )
+        with self._send_lock:  # pymavlink's frame, packed without a message object
+            send_setpoint(self._conn.mav, boot_ms, system, component, mav.MAV_FRAME_LOCAL_NED,
+                          TYPE_MASK_VELOCITY_YAW, vn, ve, vd, float(yaw_ned))
         self.setpoints_sent += 1
 
     # ---- commands -----------------------------------------------------------------------
