@@ -10,7 +10,7 @@ loopback), the target at 20 Hz. Per run of ``--seconds`` it measures:
 - CPU of the companion process, user + system time over the run, in % of one core
   (``/proc/<pid>/stat``).
 
-Targets: latency p99 <= 5 ms; CPU <= 5 % of one core. Run::
+Targets: latency p99 <= 5 ms; CPU <= 3 % of one core (issue 11; 5 % before it). Run::
 
     .venv/bin/python benchmarks/companion.py [--runs 3] [--seconds 10]
 
@@ -52,6 +52,7 @@ from sim_bridge.mock import MockFleet, MockSettings, free_port_block  # noqa: E4
 
 PREFIX = os.environ.get("COMPANION_PREFIX", "").split()  # e.g. a profiler
 NEIGHBOURS = 5
+CPU_TARGET = 3.0  # % of one core, issue 11
 OFFSETS = [(0.0, 0.0, 4.0), *[(6.0 * k, 8.0, 4.0) for k in range(1, 6)]]
 
 
@@ -288,7 +289,7 @@ def main() -> int:
     print(f"  position received -> setpoint sent: p50 {p50:.3f} ms, p99 {p99:.3f} ms "
           f"(target p99 <= 5 ms: {'met' if p99 <= 5.0 else 'NOT met'})")
     print(f"  CPU of the companion process: {cpu:.2f} % of one core "
-          f"(target <= 5 %: {'met' if cpu <= 5.0 else 'NOT met'})")
+          f"(target <= 3 %: {'met' if cpu <= CPU_TARGET else 'NOT met'})")
     return 0
 
 
