@@ -158,6 +158,9 @@ def one_run(
              "--uav-id", "0", "--sensor", "camera", "--mavlink",
              f"udpin:127.0.0.1:{fleet.base_port}"],
             stdout=log, stderr=subprocess.STDOUT, env={**os.environ, **(env or {})},
+            # a variant's PYTHONPATH must win over the working directory, which ``-m``
+            # puts first on the path: the companion then starts in the run's own folder
+            cwd=tmp if env and "PYTHONPATH" in env else None,
         )
         try:
             ground = network.ground()
