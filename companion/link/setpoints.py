@@ -31,7 +31,7 @@ def setpoint_frame(parser: Any, boot_ms: int, system: int, component: int, frame
                    type_mask: int, vn: float, ve: float, vd: float, yaw: float) -> bytes:
     """The unsigned MAVLink 2 frame of the setpoint with ``parser``'s next sequence number
     and its source ids (the sequence number is not advanced here)."""
-    payload = _PAYLOAD.pack(boot_ms, 0.0, 0.0, 0.0, vn, ve, vd, 0.0, 0.0, 0.0, yaw, 0.0,
+    payload: bytes = _PAYLOAD.pack(boot_ms, 0.0, 0.0, 0.0, vn, ve, vd, 0.0, 0.0, 0.0, yaw, 0.0,
                             type_mask, system, component, frame)
     n = len(payload)
     while n > 1 and payload[n - 1] == 0:  # MAVLink 2 drops the payload's trailing zeros
@@ -41,7 +41,8 @@ def setpoint_frame(parser: Any, boot_ms: int, system: int, component: int, frame
     body = head + payload[:n]
     crc = _CRC(body[1:])
     crc.accumulate(_CRC_EXTRA)
-    return body + struct.pack("<H", crc.crc)
+    checksum: int = crc.crc
+    return body + struct.pack("<H", checksum)
 
 
 def send_setpoint(parser: Any, boot_ms: int, system: int, component: int, frame: int,
