@@ -29,7 +29,6 @@ import time
 from collections import Counter, OrderedDict, deque
 from collections.abc import Callable, Mapping
 
-import numpy as np
 from pydantic import ValidationError
 
 from companion.commands import CommandWorker, Job, JobDone, JobKind
@@ -42,20 +41,20 @@ from companion.failsafe import (
     LinkWatch,
     TargetVerdict,
     TargetWatch,
-    fresh_neighbours,
     pilot_took_over,
 )
 from companion.frames import GeodeticOrigin, enu_to_ned, yaw_enu_to_ned
 from companion.guard import guard_setpoint
 from companion.inputs import (
     OwnState,
+    formation_neighbours,
     neighbour_kinematics,
     own_state,
-    planned_uavs,
     predict_target,
     slot_geometry,
     station_velocity,
 )
+from companion.latency import percentiles
 from companion.lifecycle import AIRBORNE, Lifecycle, Phase, Transition
 from companion.link.base import FlightMode, LandedState, Telemetry, VehicleLink
 from companion.link.signing import signing_counters
@@ -641,20 +640,17 @@ class Companion:
         if self._target is None:
             return zero, own.yaw
         target = predict_target(self._target, wall)
-        others = planned_uavs(self._plan, self.settings.uav_id)
-        stamped = {uav: (state.stamp, state) for uav, state in self._neighbours.items()}
         stale_s = self.settings.failsafe.neighbour_stale_s
-        fresh, missing = fresh_neighbours(wall, stamped, others.keys(), stale_s)
-        # UAVs flying outside the plan (planned out by a re-plan, holding) are kept clear of
-        strangers, _ = fresh_neighbours(wall, stamped, stamped.keys() - others.keys(), stale_s)
+        flown, missing = formation_neighbours(
+            self._plan, self.settings.uav_id, self._neighbours, wall, stale_s)
         graph = self._geometry.neighbours
-        if any(others[uav] in graph for uav in missing):
+        if any(slot in graph for slot in missing):
             self._active.add(Failsafe.NEIGHBOUR_STALE)
             self.counters["neighbour_stale_ticks"] += 1
         else:
             self._active.discard(Failsafe.NEIGHBOUR_STALE)
         sp = control_step(
-            own.kinematics(), neighbour_kinematics({**strangers, **fresh}, self._plan, wall),
+            own.kinematics(), neighbour_kinematics(flown, self._plan, wall),
             self._geometry,
             target, self.period, self.params,
         )
@@ -701,7 +697,7 @@ class Companion:
         if self.detections is not None:
             counters.update(self.detections.counters())
         if self.latency_s:
-            p50, p99 = np.percentile(np.fromiter(self.latency_s, float), [50, 99])
+            p50, p99 = percentiles(self.latency_s, (50.0, 99.0))
             counters["latency_p50_us"] = max(0, round(p50 * 1e6))
             counters["latency_p99_us"] = max(0, round(p99 * 1e6))
         self.wire.publish_status(UavStatus(

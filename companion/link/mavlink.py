@@ -38,7 +38,9 @@ from companion.link.base import (
     Telemetry,
 )
 from companion.link.boot_clock import BootClock
+from companion.link.datagrams import parse_read
 from companion.link.modes import decode_mode, is_armed, set_mode_params
+from companion.link.setpoints import send_setpoint
 from companion.link.signing import LinkSigning
 from companion.settings import Flavour, MavlinkSettings
 from infoswarm.errors import LinkError
@@ -211,7 +213,8 @@ class MavlinkLink:
         per datagram, not a second one that finds nothing (and raises inside pymavlink).
         A descriptor that went bad raises ``OSError`` here, which reopens the connection.
         Parses with the connection's MAVLink object, without pymavlink's per-message
-        bookkeeping (``recv_match``), which costs more than the parsing on a 50 Hz link.
+        bookkeeping (``recv_match``), which costs more than the parsing on a 50 Hz link,
+        a read of whole frames frame by frame (:mod:`companion.link.datagrams`).
         """
         conn = self._conn
         fd = conn.fd
@@ -225,15 +228,13 @@ class MavlinkLink:
                 conn.select(timeout_s)
             return
         now = self._clock()
-        msg = conn.mav.parse_char(data)
-        while msg is not None:
+        for msg in parse_read(conn.mav, data):  # whole frames decoded as they are
             try:
                 self._handle(msg, now)
             except Exception:  # a malformed message must not end the receive thread
                 self.handler_errors += 1
                 if self.handler_errors == 1:
                     log.exception("MAVLink message handler failed (logged once)")
-            msg = conn.mav.parse_char(b"")
 
     def _reopen(self) -> None:
         with contextlib.suppress(OSError):
@@ -369,11 +370,9 @@ class MavlinkLink:
             raise ValueError(f"refusing a non-finite setpoint {velocity_ned}, yaw {yaw_ned}")
         system, component = self._target()
         boot_ms = int((self._clock() - self._started) * 1000) & 0xFFFFFFFF
-        with self._send_lock:
-            self._conn.mav.set_position_target_local_ned_send(
-                boot_ms, system, component, mav.MAV_FRAME_LOCAL_NED, TYPE_MASK_VELOCITY_YAW,
-                0.0, 0.0, 0.0, vn, ve, vd, 0.0, 0.0, 0.0, float(yaw_ned), 0.0,
-            )
+        with self._send_lock:  # pymavlink's frame, packed without a message object
+            send_setpoint(self._conn.mav, boot_ms, system, component, mav.MAV_FRAME_LOCAL_NED,
+                          TYPE_MASK_VELOCITY_YAW, vn, ve, vd, float(yaw_ned))
         self.setpoints_sent += 1
 
     # ---- commands -----------------------------------------------------------------------
