@@ -69,6 +69,10 @@ def run(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
+    if settings:  # Zenoh's threads are the process's: every companion's sessions share them
+        from companion.runtime import apply_zenoh_runtime
+
+        apply_zenoh_runtime(settings[0].zenoh_runtime)  # before the first session opens
     host = FleetHost(settings)
     print(f"companions of UAVs {', '.join(str(s.uav_id) for s in settings)} in one process",
           flush=True)
