@@ -8,9 +8,9 @@ processes; the ground service in this one), injects its fault 4 s into the track
 happen and what did: the minimum separation (d_sep 2 m), whether every UAV stayed inside
 the geofence, how long after the fault's end the formation was back (target: 10 s), the
 commands neither acknowledged nor reported, the outcome, and the departures from the
-formation the supervision reported. Rows that exist elsewhere as tests (a companion
-killed and restarted, the MAVLink link cut: tests/e2e/test_failures.py,
-tests/companion/test_failsafes.py) are not flown again here.
+formation the supervision reported. The separation is printed for the whole flight
+(``sep m``, the assembly from the take-off points included) and from the fault's start
+(``sep@f``, what the row is judged on). docs/faults.md has the last results.
 """
 
 from __future__ import annotations
@@ -51,6 +51,20 @@ def _stall(name: str) -> Inject:
 def _router_restart(stack: FaultStack, victim: int) -> Callable[[], None]:
     stack.kill("router")
     return stack.start_router
+
+
+def _companion_restart(stack: FaultStack, victim: int) -> Callable[[], None]:
+    stack.kill(f"companion-{victim}", signal.SIGKILL)
+
+    def restart() -> None:
+        stack.start_companion(victim)
+    return restart
+
+
+def _mavlink_cut(stack: FaultStack, victim: int) -> Callable[[], None]:
+    relay = stack.mavlink_cuts[victim]
+    relay.cut(3600.0)  # until healed
+    return relay.heal
 
 
 def _nothing(stack: FaultStack, victim: int) -> Callable[[], None]:
@@ -94,6 +108,18 @@ ROWS: dict[str, tuple[Fault, Inject]] = {
         expect="companions: ground gone -> keep station 5 s, then hold; the new service "
         "serves the same plan, carries on tracking and tells the holding UAVs to rejoin"),
         _nothing),
+    "companion": (Fault(
+        "one companion killed (SIGKILL), restarted after 3 s", duration_s=3.0,
+        expect="its vehicle holds by itself (PX4's offboard loss); the ground loses it "
+        "(liveliness) and re-plans the others after lost_after_s 1 s; restarted, it fetches "
+        "the plan, is planned back in after back_after_s 2 s and flies its new slot"),
+        _companion_restart),
+    "mavlink": (Fault(
+        "one UAV's MAVLink link cut 3 s", proxied=("victim-mavlink",), duration_s=3.0,
+        expect="autopilot link lost: the companion stops streaming and reports it (failsafe "
+        "link_lost), its vehicle holds by itself; back, the operator's rule "
+        "(link_regained_action = hold) holds it and the ground tells it to rejoin"),
+        _mavlink_cut),
     "clock": (Fault(
         "ground computer's clock 2 s ahead", clock_offset_s=2.0, duration_s=5.0,
         expect="mission time (the router's clock) hides the skew: nothing dropped, the "
@@ -111,11 +137,12 @@ ROWS: dict[str, tuple[Fault, Inject]] = {
 def row_text(key: str, r: DrillResult) -> str:
     s = r.summary
     sep = "-" if r.min_separation_m is None else f"{r.min_separation_m:.2f}"
+    sep_f = "-" if r.fault_separation_m is None else f"{r.fault_separation_m:.2f}"
     back = "-" if r.recovered_s is None else f"{r.recovered_s:.1f}"
     outcome = "-" if s is None else s.outcome
     left = 0 if s is None else len(s.left_formation)
     dead = [n for n, ok in r.alive.items() if not ok]
-    return (f"{key:14} {'PASS' if r.ok else 'FAIL':4} {sep:>6} "
+    return (f"{key:14} {'PASS' if r.ok else 'FAIL':4} {sep:>6} {sep_f:>6} "
             f"{'yes' if r.inside_geofence else 'NO':>5} {back:>6} "
             f"{r.commands:>4}/{r.unanswered:<3} {outcome:>8} {left:>4} "
             f"{','.join(dead) or '-':>8} {r.wall_s:6.0f}")
@@ -130,8 +157,8 @@ def main() -> None:
     args = ap.parse_args()
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     base = args.out or Path(tempfile.mkdtemp(prefix="faults-"))
-    print(f"{'row':14} {'ok':4} {'sep m':>6} {'fence':>5} {'back s':>6} {'cmds/un':>8} "
-          f"{'outcome':>8} {'left':>4} {'dead':>8} {'wall s':>6}", flush=True)
+    print(f"{'row':14} {'ok':4} {'sep m':>6} {'sep@f':>6} {'fence':>5} {'back s':>6} "
+          f"{'cmds/un':>8} {'outcome':>8} {'left':>4} {'dead':>8} {'wall s':>6}", flush=True)
     results = []
     for key in args.rows:
         fault, inject = ROWS[key]

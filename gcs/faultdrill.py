@@ -25,7 +25,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from gcs.demo import DemoSettings, DemoStack, infoswarm_cmd
+from gcs.demo import DemoSettings, DemoStack, free_udp_block, infoswarm_cmd
+from gcs.demo_hosts import mock_layout_args
 from gcs.demo_run import ground_settings, start_truth
 from gcs.mission import Phase
 from gcs.missionlog import LogKind, MissionLog, read_log
@@ -34,7 +35,7 @@ from gcs.service import GroundService
 from gcs.summary import MissionSummary, collect, summarize_flight
 from protocol.keys import GCS
 from protocol.transport import Transport, ZenohMode, ZenohSettings
-from sim_bridge.netfault import LinkFault
+from sim_bridge.netfault import DatagramCut, LinkFault
 
 GEOFENCE_RADIUS_M = 300.0  # companion.settings.GeofenceSettings defaults
 GEOFENCE_CEILING_M = 120.0
@@ -47,7 +48,8 @@ class Fault:
     expect: str  # what the failsafe table says should happen
     duration_s: float = 5.0
     recovers: bool = True  # the formation should be back within 10 s of the fault's end
-    proxied: tuple[str, ...] = ()  # "victim" (a follower UAV), "gcs"
+    proxied: tuple[str, ...] = ()  # "victim" (a follower UAV), "gcs": their Zenoh link;
+    # "victim-mavlink": the victim's MAVLink link (a DatagramCut between mock and companion)
     mock_sets: tuple[str, ...] = ()
     clock_offset_s: float = 0.0  # the ground computer's clock off by this
     restart_gcs: bool = False  # the ground service dies at the fault, a new one resumes
@@ -60,7 +62,10 @@ class DrillResult:
     summary: MissionSummary | None = None
     victim: int | None = None
     recovered_s: float | None = None
-    min_separation_m: float | None = None
+    min_separation_m: float | None = None  # the whole flight (assembly included)
+    fault_separation_m: float | None = None  # from the fault's start to the end
+    d_sep_m: float = 2.0  # the plan's (allocation.d_sep_m)
+    injected_at: float | None = None  # mission time
     inside_geofence: bool = True
     commands: int = 0
     unanswered: int = 0  # neither acknowledged nor reported
@@ -73,7 +78,7 @@ class DrillResult:
         s = self.summary
         if self.error is not None or s is None:
             return False
-        sep_ok = self.min_separation_m is None or self.min_separation_m >= 2.0
+        sep_ok = self.fault_separation_m is None or self.fault_separation_m >= self.d_sep_m
         recovered = self.recovered_s is not None and self.recovered_s <= 10.0
         return (sep_ok and self.inside_geofence and self.unanswered == 0
                 and all(self.alive.values()) and (recovered or not self.fault.recovers)
@@ -89,6 +94,14 @@ class FaultStack(DemoStack):
         self.mock_sets = mock_sets
         self.proxies: dict[str, LinkFault] = {}
         self.via: dict[int, str] = {}
+        self.mavlink_cuts: dict[int, DatagramCut] = {}  # uav -> the relay on its MAVLink
+
+    def cut_mavlink_of(self, uav: int) -> DatagramCut:
+        """Put a relay between the mock's vehicle ``uav`` and its companion (before the
+        fleet starts): the mock sends to its usual port, the companion listens on another."""
+        if uav not in self.mavlink_cuts:
+            self.mavlink_cuts[uav] = DatagramCut.start(self.mav_base + uav, free_udp_block(1))
+        return self.mavlink_cuts[uav]
 
     @property
     def router_port(self) -> int:
@@ -109,7 +122,7 @@ class FaultStack(DemoStack):
         s = self.settings
         self.spawn("mock", infoswarm_cmd(
             "mock", "--count", str(s.uavs), "--base-port", str(self.mav_base),
-            "--seed", str(s.seed), *self.sensor_args(),
+            "--seed", str(s.seed), *self.sensor_args(), *mock_layout_args(s.uavs),
             *(self.fleet.mock_args() if self.fleet else ()),
             *(a for kv in self.mock_sets for a in ("--set", kv))))
 
@@ -117,6 +130,10 @@ class FaultStack(DemoStack):
         argv = super().companion_argv(i)
         if i in self.via:
             argv = [a.replace(self.router_endpoint, self.via[i]) for a in argv]
+        if i in self.mavlink_cuts:
+            mine = f"udpin:127.0.0.1:{self.mav_base + i}"
+            relayed = f"udpin:127.0.0.1:{self.mavlink_cuts[i].to_port}"
+            argv = [relayed if a == mine else a for a in argv]
         return argv
 
     def transport_via(self, endpoint: str, sender: str, clock: Callable[[], float]
@@ -133,6 +150,8 @@ class FaultStack(DemoStack):
         codes = super().stop_all(grace_s)
         for p in self.proxies.values():
             p.close()
+        for r in self.mavlink_cuts.values():
+            r.close()
         return codes
 
 
@@ -159,6 +178,8 @@ def run_drill(fault: Fault, inject: Inject, out: Path, *, uavs: int = 4,
     with FaultStack(demo, out, fault.mock_sets) as stack:
         if "victim" in fault.proxied:
             stack.via[victim] = stack.via_proxy("victim")
+        if "victim-mavlink" in fault.proxied:
+            stack.cut_mavlink_of(victim)
         stack.start_fleet()
         settings = ground_settings(demo, stack, list(fault.ground_overrides))
         offset = fault.clock_offset_s
@@ -175,6 +196,7 @@ def run_drill(fault: Fault, inject: Inject, out: Path, *, uavs: int = 4,
             loop.until(lambda: service.phase is Phase.TRACK, 200.0)
             result.victim = victim
             loop.run_for(settle_s)
+            result.injected_at = service.clock()
             end = inject(stack, victim)
             if fault.restart_gcs:  # it dies (its liveliness goes), a new one takes over
                 service.close()
@@ -207,6 +229,7 @@ def run_drill(fault: Fault, inject: Inject, out: Path, *, uavs: int = 4,
             gcs_net.close()
             sim_net.close()
             mlog.close()
+    result.d_sep_m = settings.plan.allocation.d_sep_m
     _judge_log(result, [*logs, mlog.path], settings.phases.formation_tolerance_m)
     result.wall_s = time.monotonic() - wall0
     return result
@@ -252,6 +275,9 @@ def _judge_log(result: DrillResult, paths: list[Path], tolerance_m: float) -> No
     flight = collect(records)
     result.summary = summarize_flight(collect(read_log(paths[-1])), tolerance_m)
     result.min_separation_m = summarize_flight(flight, tolerance_m).min_separation_m
+    if result.injected_at is not None:
+        after = collect(r for r in records if r.t >= result.injected_at)
+        result.fault_separation_m = summarize_flight(after, tolerance_m).min_separation_m
     for seq in flight.states.values():
         for _, p, _ in seq:
             if math.hypot(p[0], p[1]) > GEOFENCE_RADIUS_M or p[2] > GEOFENCE_CEILING_M:

@@ -225,16 +225,7 @@ class GroundService:
         self._follow_track(now, self.target.status(now))
         self.estimate = est
         if est is not None and now - self._last_target_pub >= 1.0 / self.settings.target.publish_hz:
-            msg = estimate_message(est)
-            self._target_pub.put(msg)
-            self.log.write(now, LogKind.TARGET, msg)
-            self.log.write(now, LogKind.TRACK, {
-                "stamp": est.stamp, "position": est.position.tolist(),
-                "velocity": est.velocity.tolist(),
-                "position_covariance": est.covariance[:3, :3].tolist(),
-                "status": self.track_status.value,
-            })
-            self._last_target_pub = now
+            self._publish_target(now, est)
         self.picture.publish_due(now)
         for op in self._operator.drain():
             word = OPERATOR_WORDS.get(op.body.kind)
@@ -252,6 +243,18 @@ class GroundService:
         self._run(self.machine.step(now, views))
         self._flush_events()
         self._supervise(now, views)
+
+    def _publish_target(self, now: float, est: TrackEstimate) -> None:
+        msg = estimate_message(est)
+        self._target_pub.put(msg)
+        self.log.write(now, LogKind.TARGET, msg)
+        self.log.write(now, LogKind.TRACK, {
+            "stamp": est.stamp, "position": est.position.tolist(),
+            "velocity": est.velocity.tolist(),
+            "position_covariance": est.covariance[:3, :3].tolist(),
+            "status": self.track_status.value,
+        })
+        self._last_target_pub = now
 
     def _follow_track(self, now: float, status: TrackStatus) -> None:
         """The track's changes are notices: started, lost (the companions then hold)."""
@@ -412,6 +415,13 @@ class GroundService:
         msg = PlanMessage(plan=plan, origin=self.settings.origin)
         self.plan_server.set(msg)
         self.log.write(now, LogKind.PLAN, msg)
+        # planning may take longer than the companions' target_fresh_s (1.3 s measured on a
+        # loaded machine): a fresh estimate goes out before the commands that follow, which
+        # a companion refuses on a stale one (issue 12, the fault matrix's re-plans)
+        after = self.clock()
+        fresh = self.target.estimate(after)
+        if fresh is not None:
+            self._publish_target(after, fresh)
 
     def _maybe_replan(self, now: float, est: TrackEstimate | None) -> None:
         limit = self.settings.replan_distance_m

@@ -12,7 +12,9 @@ a process connects to instead of the router::
     proxy.close()
 
 Bytes keep their order (TCP cannot reorder): a chunk read at ``t`` leaves at ``max(t +
-delay + U(-jitter, +jitter), the previous chunk's departure) + size / rate``. At most
+delay + U(-jitter, +jitter), the previous chunk's departure) + size / rate``, on the shape
+of the link while it waits (a link that heals drains its queue at once, as a radio back in
+range does; a capped link reads at most 50 ms of its rate at a time). At most
 ``buffer_bytes`` (64 KiB) wait per direction, as in a real link's queue: beyond that the
 proxy stops reading, the sender's TCP window closes and Zenoh drops what it may drop
 (its stream messages), rather than a backlog of minutes building up. A stall holds
@@ -20,6 +22,9 @@ every byte read (both ways) and accepts new connections without forwarding them 
 ends, as a partition does to a TCP link: what was sent arrives late, or the session's
 lease expires first and Zenoh reconnects. ``infoswarm netfault`` runs one from the command
 line (:func:`main`). Seeded jitter (``seed``) makes a run repeatable.
+
+:class:`DatagramCut` does the same for a UDP link (MAVLink between a companion and its
+vehicle): a relay that cuts both ways for a time.
 """
 
 from __future__ import annotations
@@ -37,6 +42,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 CHUNK = 64 * 1024
+MIN_CHUNK = 256  # bytes read at least at once on a capped link
 
 
 @dataclass
@@ -58,7 +64,8 @@ class _Pipe:
     """One direction of one connection: chunks and the time each may leave."""
 
     writer: asyncio.StreamWriter
-    queue: asyncio.Queue[tuple[float, bytes] | None] = field(default_factory=asyncio.Queue)
+    queue: asyncio.Queue[tuple[float, float, bytes] | None] = field(
+        default_factory=asyncio.Queue)  # (read at, jitter draw in [-1, 1], bytes)
     last_out: float = 0.0
     queued: int = 0  # bytes read and not yet written
 
@@ -175,7 +182,11 @@ class LinkFault:
         while True:
             while pipe.queued >= self.buffer_bytes:  # a slow link's buffer is full: the
                 await asyncio.sleep(0.005)  # sender's TCP blocks, Zenoh drops what it may
-            data = await reader.read(CHUNK)
+            rate = self._shape.rate_bps
+            # a capped link takes at most 50 ms of its time per read, so that a chunk
+            # leaves as the bytes would, not all at once after seconds
+            size = CHUNK if rate is None else max(MIN_CHUNK, min(CHUNK, int(rate / 8 * 0.05)))
+            data = await reader.read(size)
             if not data:
                 return
             pipe.queued += len(data)
@@ -183,28 +194,32 @@ class LinkFault:
                 self.stats.bytes_up += len(data)
             else:
                 self.stats.bytes_down += len(data)
-            s, now = self._shape, time.monotonic()
-            leave = now + s.delay_s + (self._rng.uniform(-s.jitter_s, s.jitter_s)
-                                       if s.jitter_s else 0.0)
-            leave = max(leave, pipe.last_out)
-            if s.rate_bps is not None:
-                leave += 8 * len(data) / s.rate_bps
-            pipe.last_out = leave
-            await pipe.queue.put((leave, data))
+            # the jitter's draw now (seeded, in order), its size and the rest of the shape
+            # when the chunk leaves: a link that heals drains its queue at once
+            await pipe.queue.put((time.monotonic(), self._rng.uniform(-1.0, 1.0), data))
+
+    def _departure(self, pipe: _Pipe, arrived: float, u: float, size: int) -> float:
+        """When a chunk read at ``arrived`` leaves, on the link's shape now: after its
+        delay (and jitter ``u`` in [-1, 1] of the jitter), after the previous chunk, plus
+        its time on the wire at the rate."""
+        s = self._shape
+        start = max(arrived + s.delay_s + u * s.jitter_s, pipe.last_out)
+        return start + (0.0 if s.rate_bps is None else 8 * size / s.rate_bps)
 
     async def _write(self, pipe: _Pipe) -> None:
         while True:
             item = await pipe.queue.get()
             if item is None:
                 return
-            leave, data = item
+            arrived, u, data = item
             while True:
-                wait = leave - time.monotonic()
+                wait = self._departure(pipe, arrived, u, len(data)) - time.monotonic()
                 if self.stalled:
                     wait = max(wait, 0.02)
                 if wait <= 0:
                     break
-                await asyncio.sleep(wait)
+                await asyncio.sleep(min(wait, 0.05))  # the shape may change meanwhile
+            pipe.last_out = max(time.monotonic(), pipe.last_out)
             pipe.writer.write(data)
             await pipe.writer.drain()
             pipe.queued -= len(data)
@@ -226,6 +241,89 @@ class LinkFault:
         for t in tasks:
             t.cancel()
         await asyncio.gather(*tasks, return_exceptions=True)  # none left for a closed loop
+
+
+class DatagramCut:
+    """A UDP relay that can cut a MAVLink link (both ways) for a time, in user space.
+
+    The mock vehicle sends to a fixed port and answers whoever talks to it, as PX4 SITL
+    does; the relay takes that port (``listen_port``) and hands every datagram on to the
+    companion's port (``to_port``) from a socket of its own, whose address the companion
+    then answers; what the companion sends goes back to the vehicle from ``listen_port``.
+    Bytes pass unchanged (a signed link stays signed). :meth:`cut` drops every datagram,
+    both ways, for a time, as a radio out of range does (the mock's own ``cut`` does the
+    same inside its process; this one works on any process's link, from outside)::
+
+        relay = DatagramCut.start(listen_port=mav_base + i, to_port=companion_port)
+        relay.cut(3.0)
+        relay.close()
+    """
+
+    def __init__(self, listen_port: int, to_port: int, host: str = "127.0.0.1") -> None:
+        self._host = host
+        self.to_port = to_port
+        self._vehicle_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._vehicle_side.bind((host, listen_port))
+        self._companion_side = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self._companion_side.bind((host, 0))
+        for s in (self._vehicle_side, self._companion_side):
+            s.settimeout(0.05)
+        self._vehicle: tuple[str, int] | None = None  # the vehicle's address, once heard
+        self._cut_until = 0.0
+        self._running = True
+        self.dropped = 0
+        self.passed = 0
+        self._threads = [threading.Thread(target=self._pump, args=(a, b), daemon=True,
+                                          name=f"datagram-cut-{n}")
+                         for n, (a, b) in enumerate(((self._vehicle_side, True),
+                                                     (self._companion_side, False)))]
+
+    @classmethod
+    def start(cls, listen_port: int, to_port: int, host: str = "127.0.0.1") -> DatagramCut:
+        relay = cls(listen_port, to_port, host)
+        for t in relay._threads:
+            t.start()
+        return relay
+
+    def cut(self, seconds: float) -> None:
+        """Drop every datagram, both ways, for ``seconds`` from now."""
+        self._cut_until = time.monotonic() + seconds
+
+    def heal(self) -> None:
+        self._cut_until = 0.0
+
+    @property
+    def is_cut(self) -> bool:
+        return time.monotonic() < self._cut_until
+
+    def close(self) -> None:
+        self._running = False
+        for t in self._threads:
+            t.join(timeout=2.0)
+        for s in (self._vehicle_side, self._companion_side):
+            s.close()
+
+    def _pump(self, sock: socket.socket, from_vehicle: bool) -> None:
+        while self._running:
+            try:
+                data, addr = sock.recvfrom(65535)
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+            if from_vehicle:
+                self._vehicle = addr
+            if self.is_cut:
+                self.dropped += 1
+                continue
+            try:
+                if from_vehicle:
+                    self._companion_side.sendto(data, (self._host, self.to_port))
+                elif self._vehicle is not None:
+                    self._vehicle_side.sendto(data, self._vehicle)
+                self.passed += 1
+            except OSError:  # nobody listens yet (ICMP unreachable): a datagram lost
+                self.dropped += 1
 
 
 def _abort(writer: asyncio.StreamWriter) -> None:

@@ -14,7 +14,7 @@ from companion.testing import KEYS
 from protocol.messages import UavStatus
 from protocol.testing import LoopbackNet, wait_for
 from protocol.transport import ZenohMode, ZenohSettings
-from sim_bridge.netfault import LinkFault, Shape
+from sim_bridge.netfault import DatagramCut, LinkFault, Shape
 
 
 @pytest.fixture
@@ -92,7 +92,9 @@ def test_the_bandwidth_cap_serialises_the_bytes(proxy: LinkFault) -> None:
     proxy.shape(rate_bps=256_000)
     with connect(proxy) as s:
         took = round_trip(s, bytes(16_000))  # 128 kbit each way at 256 kbit/s: 0.5 s each
-    assert 0.95 <= took <= 3.0
+    # the bytes are pipelined as on a real link (50 ms of the rate per read): what the echo
+    # sends back crosses while the rest goes up, so 0.5 s plus a chunk's 50 ms, not 1 s
+    assert 0.5 <= took <= 2.0
 
 
 def test_a_stall_holds_everything_then_delivers_it_in_order(proxy: LinkFault) -> None:
@@ -155,6 +157,23 @@ def test_a_zenoh_client_behind_the_proxy_is_partitioned_and_comes_back() -> None
         net.close_all()
 
 
+def test_a_capped_link_that_heals_drains_its_queue_at_once(proxy: LinkFault) -> None:
+    """What waits at 8 kbit/s leaves as soon as the cap is lifted, not at the old rate (the
+    fault matrix's 64 kbit/s row: the link back clean, the backlog must not hold it)."""
+    proxy.shape(rate_bps=8_000)
+    with connect(proxy) as s:
+        s.sendall(bytes(8_000))  # 8 s at 8 kbit/s, each way
+        time.sleep(0.5)
+        proxy.shape()
+        t0 = time.monotonic()
+        got = 0
+        while got < 8_000:
+            chunk = s.recv(65536)
+            assert chunk
+            got += len(chunk)
+        assert time.monotonic() - t0 < 1.0
+
+
 def test_a_slow_link_holds_a_bounded_backlog(echo: int) -> None:
     """What waits in the proxy is bounded: a sender that offers more than the cap blocks."""
     p = LinkFault.start(("127.0.0.1", echo), buffer_bytes=16 * 1024)
@@ -175,3 +194,41 @@ def test_a_slow_link_holds_a_bounded_backlog(echo: int) -> None:
             assert p.stats.bytes_up <= 16_000 + 16 * 1024 + 64 * 1024
     finally:
         p.close()
+
+
+def test_the_datagram_cut_relays_both_ways_and_drops_while_cut() -> None:
+    """A vehicle that sends to a fixed port and answers whoever talks to it, a companion on
+    another port; the relay in between passes both ways, then drops everything for 0.3 s."""
+    vehicle = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    vehicle.bind(("127.0.0.1", 0))
+    companion = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    companion.bind(("127.0.0.1", 0))
+    for s in (vehicle, companion):
+        s.settimeout(0.5)
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", 0))
+    listen = probe.getsockname()[1]
+    probe.close()
+    relay = DatagramCut.start(listen, companion.getsockname()[1])
+    try:
+        vehicle.sendto(b"heartbeat", ("127.0.0.1", listen))
+        data, relay_addr = companion.recvfrom(100)
+        assert data == b"heartbeat"
+        companion.sendto(b"setpoint", relay_addr)  # the companion answers who spoke
+        data, addr = vehicle.recvfrom(100)
+        assert data == b"setpoint" and addr[1] == listen  # from the port it sends to
+        relay.cut(0.3)
+        vehicle.sendto(b"lost", ("127.0.0.1", listen))
+        companion.sendto(b"lost too", relay_addr)
+        with pytest.raises(TimeoutError):
+            companion.recvfrom(100)
+        with pytest.raises(TimeoutError):
+            vehicle.recvfrom(100)
+        assert relay.dropped == 2
+        wait_for(lambda: not relay.is_cut, 1.0)
+        vehicle.sendto(b"back", ("127.0.0.1", listen))
+        assert companion.recvfrom(100)[0] == b"back"
+    finally:
+        relay.close()
+        vehicle.close()
+        companion.close()
