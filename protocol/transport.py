@@ -95,6 +95,12 @@ class ZenohSettings(BaseModel):
     query_timeout_s: float = Field(
         default=2.0, gt=0.0, le=60.0, description="default deadline of a fetch (plan), s"
     )
+    retry_s: tuple[float, float] = Field(
+        default=(0.25, 1.0), description="after losing an endpoint, the first and the longest "
+        "wait between attempts to reach it again, s, doubling (Zenoh's connect/retry; its "
+        "default 1 s to 4 s brought clients back 4 s after a router restart, this 0.8 s: "
+        "docs/faults.md)",
+    )
 
     @field_validator("connect", "listen")
     @classmethod
@@ -108,6 +114,9 @@ class ZenohSettings(BaseModel):
 
     @model_validator(mode="after")
     def _reachable(self) -> Self:
+        if not 0.0 < self.retry_s[0] <= self.retry_s[1] <= 60.0:
+            raise ValueError(f"retry_s {self.retry_s} must be (first, longest) with "
+                             "0 < first <= longest <= 60 s")
         if self.multicast_scouting or self.config_file is not None:
             return self
         if self.mode is ZenohMode.CLIENT and not self.connect:
@@ -170,6 +179,10 @@ def zenoh_config(settings: ZenohSettings) -> zenoh.Config:
             config.insert_json5(
                 "connect/timeout_ms", json.dumps(round(settings.connect_timeout_s * 1000))
             )
+        first, most = settings.retry_s
+        config.insert_json5("connect/retry", json.dumps({
+            "period_init_ms": round(first * 1000), "period_max_ms": round(most * 1000),
+            "period_increase_factor": 2}))
         if settings.lease_ms is not None:
             config.insert_json5("transport/link/tx/lease", json.dumps(settings.lease_ms))
     return config

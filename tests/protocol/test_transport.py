@@ -365,6 +365,35 @@ def test_a_client_waits_for_a_late_router_and_survives_its_restart(net: Net) -> 
     target_flows_from_a_new_ground_client()  # ... and the client's subscription still works
 
 
+def test_a_client_is_back_within_a_second_of_its_routers_restart(net: Net) -> None:
+    """The retry periods (retry_s, 0.25 s doubling to 1 s) bring a client back to a router
+    that was down for 3 s within about 1 s of its restart (Zenoh's own 1 s to 4 s: 4 s);
+    the fault matrix's router row."""
+    assert ZenohSettings(mode=ZenohMode.CLIENT, connect=(net.endpoint,)).retry_s == (0.25, 1.0)
+    with pytest.raises(ValueError, match="retry_s"):
+        ZenohSettings(mode=ZenohMode.CLIENT, connect=(net.endpoint,), retry_s=(2.0, 1.0))
+    router_settings = ZenohSettings(mode=ZenohMode.ROUTER, listen=(net.endpoint,))
+    router = net.open(router_settings, None)
+    uav = net.connector(uav_sender(1), mode=ZenohMode.CLIENT)
+    gcs = net.connector(GCS, mode=ZenohMode.CLIENT)
+    latest: LatestValue[Received[TargetEstimate]] = LatestValue()
+    uav.subscribe(KEYS.target, TargetEstimate, latest.put)
+    pub = gcs.publisher(KEYS.target, TargetEstimate)
+
+    def put() -> None:
+        pub.put(TargetEstimate(position=(0.0, 0.0, 1.0), velocity=(0.0, 0.0, 0.0),
+                               stamp=time.time()))
+
+    wait_for(lambda: latest.version > 0, timeout=10.0, every=put)
+    router.close()
+    time.sleep(3.0)
+    net.open(router_settings, None)
+    restarted = time.monotonic()
+    version = latest.version
+    wait_for(lambda: latest.version > version, timeout=10.0, every=put)
+    assert time.monotonic() - restarted < 2.5  # 1 s at most between attempts, plus load
+
+
 def test_a_publisher_shared_by_threads_sends_its_sequence_in_order(net: Net) -> None:
     gcs = net.listener(GCS)
     uav = net.connector(uav_sender(6))
