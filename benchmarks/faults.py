@@ -127,7 +127,7 @@ ROWS: dict[str, tuple[Fault, Inject]] = {
         _nothing),
     "offboard": (Fault(
         "autopilots demand a 1 s stream before offboard",
-        mock_sets=("flight.offboard_entry_lead_s=1.0",), duration_s=5.0,
+        mock_sets=("flight.offboard_entry_lead_s=1.0",), duration_s=5.0, max_refusals=1,
         expect="the companions keep streaming and retry with a longer lead: offboard on the "
         "second attempt, the mission flies"),
         _nothing),
@@ -176,6 +176,9 @@ def main() -> None:
         if r.error:
             what.insert(0, r.error)
         print(f"  happened: {'; '.join(what) or 'as expected, no departure, mission done'}")
+        if any(r.refusals.values()):
+            print("  autopilot refusals per UAV: "
+                  + ", ".join(f"{u}: {n}" for u, n in sorted(r.refusals.items())))
         if s is not None and s.notices:
             print(f"  notices: {len(s.notices)}, e.g. " + " | ".join(s.notices[-3:]))
     print(f"\nlogs: {base}")

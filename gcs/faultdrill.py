@@ -5,14 +5,19 @@ tests run a few rows).
 Each :class:`Fault` says what it does, when, and what the architecture's failsafe table
 says should happen (``expect``); :func:`run_drill` flies a mission on a
 :class:`FaultStack` (the demo's processes, with a :class:`sim_bridge.netfault.LinkFault`
-proxy in front of the router for the links a fault needs), injects the fault
+proxy in front of the router for the links a fault needs, a
+:class:`sim_bridge.netfault.DatagramCut` relay on a UAV's MAVLink), injects the fault
 ``settle_s`` into the tracking phase, and measures, from the ground service and its log:
 
-- the minimum separation and whether every UAV stayed inside the geofence;
+- the minimum separation, over the whole flight and from the fault's start (the row is
+  judged on the second, against the plan's d_sep: the first includes the assembly from the
+  take-off points, which no fault touches), and whether every UAV stayed inside the
+  geofence;
 - ``recovered_s``: from the end of the fault until every planned UAV is back in formation
   (supervision: lifecycle in_formation, offboard, slot error under its bound) and within
   1 m of its slot; None if not within ``recover_within_s``;
-- the commands sent, and those neither acknowledged nor reported;
+- the commands sent, and those neither acknowledged nor reported; the autopilot's
+  refusals per UAV (its status counters);
 - the mission's outcome, its failure reason, the departures from the formation;
 - which processes were alive at the end.
 """
@@ -54,6 +59,7 @@ class Fault:
     clock_offset_s: float = 0.0  # the ground computer's clock off by this
     restart_gcs: bool = False  # the ground service dies at the fault, a new one resumes
     ground_overrides: tuple[str, ...] = ()  # KEY=VALUE of the ground settings
+    max_refusals: int | None = None  # the autopilot's refusals a UAV may see (None: any)
 
 
 @dataclass
@@ -70,6 +76,7 @@ class DrillResult:
     commands: int = 0
     unanswered: int = 0  # neither acknowledged nor reported
     alive: dict[str, bool] = field(default_factory=dict)
+    refusals: dict[int, int] = field(default_factory=dict)  # uav -> the autopilot's refusals
     error: str | None = None
     wall_s: float = 0.0
 
@@ -80,6 +87,9 @@ class DrillResult:
             return False
         sep_ok = self.fault_separation_m is None or self.fault_separation_m >= self.d_sep_m
         recovered = self.recovered_s is not None and self.recovered_s <= 10.0
+        most = self.fault.max_refusals
+        if most is not None and any(n > most for n in self.refusals.values()):
+            return False
         return (sep_ok and self.inside_geofence and self.unanswered == 0
                 and all(self.alive.values()) and (recovered or not self.fault.recovers)
                 and s.outcome == "success")
@@ -282,6 +292,11 @@ def _judge_log(result: DrillResult, paths: list[Path], tolerance_m: float) -> No
         for _, p, _ in seq:
             if math.hypot(p[0], p[1]) > GEOFENCE_RADIUS_M or p[2] > GEOFENCE_CEILING_M:
                 result.inside_geofence = False
+    for r in records:
+        if r.kind is LogKind.STATUS:
+            n = int(r.body.get("counters", {}).get("autopilot_refusals", 0))
+            uid = int(r.body["uav_id"])
+            result.refusals[uid] = max(n, result.refusals.get(uid, 0))
     sent = {r.body["command_id"] for r in records
             if r.kind is LogKind.COMMAND and "sender" not in r.body}
     acked = {r.body["command_id"] for r in records if r.kind is LogKind.ACK}
