@@ -100,7 +100,7 @@ def grants(identity: str, root: str = "swarm") -> list[Grant]:
             *_writes([f"{p}/uav/{n}/state", f"{p}/uav/{n}/status",
                       f"{p}/uav/{n}/detection", f"{p}/ack/{n}"], root),
             Grant("ingress", ("liveliness_token",), (f"{p}/alive/uav/{n}",)),
-            *_reads([f"{p}/uav/*/state", f"{p}/target", f"{p}/plan",
+            *_reads([f"{p}/uav/*/state", f"{p}/target", f"{p}/plan", f"{p}/swarm",
                      f"{p}/cmd/{n}", f"{p}/cmd/all"]),
             *_watches([f"{p}/alive/gcs"]),
             Grant("ingress", ("query",), (f"{p}/plan",)),
@@ -109,7 +109,9 @@ def grants(identity: str, root: str = "swarm") -> list[Grant]:
         ]
     if identity == "gcs":
         return [
-            *_writes([f"{p}/plan", f"{p}/target", f"{p}/cmd/*"], root),
+            # the swarm picture: the companions keep clear of the UAVs outside their graph
+            # with it (companion/neighbours.py); denied, they flew to 1.8 m of each other
+            *_writes([f"{p}/plan", f"{p}/target", f"{p}/swarm", f"{p}/cmd/*"], root),
             Grant("ingress", ("liveliness_token",), (f"{p}/alive/gcs",)),
             Grant("ingress", ("declare_queryable", "reply"), (f"{p}/plan",)),
             Grant("egress", ("query",), (f"{p}/plan",)),

@@ -312,6 +312,28 @@ def test_a_revoked_uav_joins_but_may_do_nothing(net: Net, scene: Scene) -> None:
 # ---- and everything the fleet's own processes say is delivered --------------------------
 
 
+def test_the_grounds_swarm_picture_reaches_a_companion(net: Net, scene: Scene) -> None:
+    """UAV 4 hears the UAVs outside its graph from the ground's swarm picture, which its
+    separation keeping needs (companion/neighbours.py): allowed through the ACL like every
+    other subscription (it was not, and in a secured fault drill two UAVs that were not
+    graph neighbours flew to 1.8 m of each other)."""
+    from gcs.picture import SwarmPicturePublisher
+
+    gcs = net.open("gcs", GCS)
+    picture = SwarmPicturePublisher(gcs, 50.0)
+
+    def put() -> None:
+        picture.note(_state(7, 1.5), time.time())
+        picture.publish_due(time.time())
+
+    try:
+        wait_for(lambda: 7 in scene.wire.neighbour_states(), TIMEOUT, every=put, poll_s=0.05)
+        assert scene.wire.intake()["intake.pictures"] > 0
+    finally:
+        picture.close()
+        gcs.close()
+
+
 class _FleetNetwork:
     """What :mod:`companion.testing` asks of a network, against this module's router
     process: sessions with the identity of the sender they speak as."""
