@@ -7,6 +7,9 @@ back, airborne and steady, for ``back_after_s`` rejoins it; additions wait at le
 ``min_interval_s`` after the last re-plan. The two delays are the hysteresis that keeps a
 flapping link from churning the formation: a UAV that drops for less than ``lost_after_s``
 never leaves, and one that flaps back and forth never stays up long enough to rejoin.
+While every planned UAV is silent at once, nobody counts as lost: that is the ground's own
+outage (its link or the router down), and re-planning for whoever is heard first would
+split the formation for nothing.
 """
 
 from __future__ import annotations
@@ -66,6 +69,14 @@ class FleetChangeWatch:
                 self._up_since.setdefault(uid, now)
             else:
                 self._up_since.pop(uid, None)
+        if planned and not any((p := fleet.get(u)) is not None and p.online for u in planned):
+            # the whole plan silent at once is the ground's own outage (its link, the
+            # router), not UAVs lost: each loss counts from when the ground hears again, so
+            # that the first UAV back does not plan the others out (a router restarted
+            # after 3 s: the first companion back 0.1 s before the rest re-planned for it
+            # alone, and had it worked the others would have waited min_interval_s)
+            for uid in planned:
+                self._down_since[uid] = now
         if not self.settings.enabled:
             return None
         s = self.settings

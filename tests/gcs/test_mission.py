@@ -234,3 +234,25 @@ def test_a_flapping_link_never_churns_the_formation() -> None:
         intents = m.step(t + 0.2 * k, down if (k // 2) % 2 else up)
         assert not any(isinstance(i, Replan) for i in intents)
     assert m.uav_ids == (0, 1, 2)
+
+
+def test_the_whole_plan_silent_at_once_is_no_loss() -> None:
+    """The router restarted (fault matrix, row router): every UAV silent for 4 s, then one
+    heard 0.1 s before the others; nobody is planned out (the first back alone would have
+    been planned for, and the rest would have waited min_interval_s to rejoin)."""
+    s = MissionSettings(uavs_expected=3)
+    m = MissionMachine(s, started=0.0)
+    t = fly_to_track(m)
+    silent = {u: replace(v, online=False) for u, v in flying(3).items()}
+    for k in range(40):
+        assert not any(isinstance(i, Replan) for i in m.step(t + 0.1 * k, silent))
+    first = dict(silent)
+    first[0] = flying(3)[0]
+    assert not any(isinstance(i, Replan) for i in m.step(t + 4.0, first))
+    assert not any(isinstance(i, Replan) for i in m.step(t + 4.1, flying(3)))
+    assert m.uav_ids == (0, 1, 2)
+    # a UAV lost while the others are heard still leaves the plan after lost_after_s
+    part = flying(3)
+    part[2] = replace(part[2], online=False)
+    m.step(t + 5.0, part)
+    assert m.step(t + 6.1, part) == [Replan((0, 1), "UAV 2 lost")]
