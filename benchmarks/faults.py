@@ -85,7 +85,7 @@ ROWS: dict[str, tuple[Fault, Inject]] = {
         "one UAV partitioned 5 s", proxied=("victim",),
         expect="target estimate stale: extrapolate 3 s, then hold; the ground loses it "
         "(status stale 3 s) and, after phases.replan.lost_after_s = 1 s, re-plans the others; "
-        "healed: planned in again after back_after_s 5 s / min_interval_s 10 s"),
+        "healed: planned in again after back_after_s 2 s, min_interval_s 5 s after that"),
         _stall("victim")),
     "partition-uav-kept": (Fault(
         "one UAV partitioned 5 s, the plan kept (phases.replan.lost_after_s = 8)",
@@ -142,9 +142,10 @@ def row_text(key: str, r: DrillResult) -> str:
     outcome = "-" if s is None else s.outcome
     left = 0 if s is None else len(s.left_formation)
     dead = [n for n, ok in r.alive.items() if not ok]
+    log = "-" if r.log_gap_s is None else f"{'ok' if r.log_complete else 'NO'}{r.log_gap_s:4.1f}"
     return (f"{key:14} {'PASS' if r.ok else 'FAIL':4} {sep:>6} {sep_f:>6} "
             f"{'yes' if r.inside_geofence else 'NO':>5} {back:>6} "
-            f"{r.commands:>4}/{r.unanswered:<3} {outcome:>8} {left:>4} "
+            f"{r.commands:>4}/{r.unanswered:<3} {outcome:>8} {left:>4} {log:>6} "
             f"{','.join(dead) or '-':>8} {r.wall_s:6.0f}")
 
 
@@ -158,7 +159,8 @@ def main() -> None:
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     base = args.out or Path(tempfile.mkdtemp(prefix="faults-"))
     print(f"{'row':14} {'ok':4} {'sep m':>6} {'sep@f':>6} {'fence':>5} {'back s':>6} "
-          f"{'cmds/un':>8} {'outcome':>8} {'left':>4} {'dead':>8} {'wall s':>6}", flush=True)
+          f"{'cmds/un':>8} {'outcome':>8} {'left':>4} {'log':>6} {'dead':>8} {'wall s':>6}",
+          flush=True)
     results = []
     for key in args.rows:
         fault, inject = ROWS[key]

@@ -19,11 +19,15 @@ proxy in front of the router for the links a fault needs, a
 - the commands sent, and those neither acknowledged nor reported; the autopilot's
   refusals per UAV (its status counters);
 - the mission's outcome, its failure reason, the departures from the formation;
+- whether the mission log is complete: no silence over ``LOG_GAP_S`` inside any ground
+  service's log (the one that died and the one that resumed are two logs), the mission done
+  at its end;
 - which processes were alive at the end.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from collections.abc import Callable
@@ -45,6 +49,7 @@ from sim_bridge.netfault import DatagramCut, LinkFault
 GEOFENCE_RADIUS_M = 300.0  # companion.settings.GeofenceSettings defaults
 GEOFENCE_CEILING_M = 120.0
 BACK_WITHIN_M = 1.0
+LOG_GAP_S = 1.0  # the states alone come at 50 Hz per UAV: a longer silence is a hole
 
 
 @dataclass(frozen=True)
@@ -77,8 +82,15 @@ class DrillResult:
     unanswered: int = 0  # neither acknowledged nor reported
     alive: dict[str, bool] = field(default_factory=dict)
     refusals: dict[int, int] = field(default_factory=dict)  # uav -> the autopilot's refusals
+    log_gap_s: float | None = None  # the longest silence inside one ground service's log
+    log_ends_done: bool = False  # the last log ends with the mission done
     error: str | None = None
     wall_s: float = 0.0
+
+    @property
+    def log_complete(self) -> bool:
+        """The mission log has no hole (LOG_GAP_S) and ends with the mission done."""
+        return self.log_ends_done and self.log_gap_s is not None and self.log_gap_s <= LOG_GAP_S
 
     @property
     def ok(self) -> bool:
@@ -90,7 +102,7 @@ class DrillResult:
         most = self.fault.max_refusals
         if most is not None and any(n > most for n in self.refusals.values()):
             return False
-        return (sep_ok and self.inside_geofence and self.unanswered == 0
+        return (sep_ok and self.inside_geofence and self.unanswered == 0 and self.log_complete
                 and all(self.alive.values()) and (recovered or not self.fault.recovers)
                 and s.outcome == "success")
 
@@ -281,7 +293,15 @@ def _back(service: GroundService) -> bool:
 def _judge_log(result: DrillResult, paths: list[Path], tolerance_m: float) -> None:
     """The summary of the last log (the service that finished the mission); separation,
     geofence and commands over all of them."""
-    records = [r for p in paths for r in read_log(p)]
+    per_log = [list(read_log(p)) for p in paths]
+    records = [r for recs in per_log for r in recs]
+    gaps = []
+    for recs in per_log:
+        ts = sorted(r.t for r in recs)
+        gaps += [b - a for a, b in itertools.pairwise(ts)]
+    result.log_gap_s = max(gaps, default=None)
+    result.log_ends_done = any(r.kind is LogKind.EVENT and r.body.get("phase") == "done"
+                               for r in per_log[-1])
     flight = collect(records)
     result.summary = summarize_flight(collect(read_log(paths[-1])), tolerance_m)
     result.min_separation_m = summarize_flight(flight, tolerance_m).min_separation_m
