@@ -120,7 +120,7 @@ class GroundService:
         self.truth: TargetEstimate | None = None  # the simulator's, for the live error
         self.machine = MissionMachine(settings.phases, started=self.clock())
         self.plan: Plan | None = None
-        self.planning: tuple[PlanSettings, PlanningResult] | None = None  # the last planning
+        self.planning: tuple[PlanSettings, PlanningResult] | None = None  # the first planning
         self.estimate: TrackEstimate | None = None
         self.pending: list[PendingCommand] = []
         self._acks: BoundedQueue[Received[Ack]] = BoundedQueue(1024)
@@ -391,8 +391,15 @@ class GroundService:
             ),
             "prior": s.prior.model_copy(update={"sigma_m": max(0.05, ahead.position_sigma_m)}),
         })
-        result = plan_formation(capped, created_unix=now)
-        self.planning = (capped, result)
+        replan = self.planning is not None and self.settings.fly_draw is None
+        if replan:  # in flight the report's 100 hemispherical baselines (half the planning
+            # time: 1.2 s of a re-plan on the loaded machine) are not planned again
+            formation = capped.formation.model_copy(update={"hemispherical_draws": 1})
+            result = plan_formation(capped.model_copy(update={"formation": formation}),
+                                    created_unix=now)
+        else:
+            result = plan_formation(capped, created_unix=now)
+            self.planning = (capped, result)  # the mission's first plan: the plan report's
         chosen = result.plan if self.settings.fly_draw is None else draw_plan(
             result, self.settings.fly_draw, created_unix=now)
         assignment = assign_slots(chosen, online, est.position)
