@@ -16,10 +16,10 @@ formation the supervision reported. The separation is printed for the whole flig
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import tempfile
-import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -158,17 +158,17 @@ def main() -> None:
     args = ap.parse_args()
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     base = args.out or Path(tempfile.mkdtemp(prefix="faults-"))
+    print("load average at the start: " + " ".join(f"{x:.2f}" for x in os.getloadavg()))
     print(f"{'row':14} {'ok':4} {'sep m':>6} {'sep@f':>6} {'fence':>5} {'back s':>6} "
           f"{'cmds/un':>8} {'outcome':>8} {'left':>4} {'log':>6} {'dead':>8} {'wall s':>6}",
           flush=True)
     results = []
     for key in args.rows:
         fault, inject = ROWS[key]
-        t0 = time.monotonic()
         r = run_drill(fault, inject, base / key, sensors=args.sensors)
         results.append((key, r))
         print(row_text(key, r), flush=True)
-        del t0
+    print("\nload average at the end: " + " ".join(f"{x:.2f}" for x in os.getloadavg()))
     print()
     for key, r in results:
         s = r.summary
