@@ -140,12 +140,14 @@ def row_text(key: str, r: DrillResult) -> str:
     sep_f = "-" if r.fault_separation_m is None else f"{r.fault_separation_m:.2f}"
     back = "-" if r.recovered_s is None else f"{r.recovered_s:.1f}"
     outcome = "-" if s is None else s.outcome
-    left = 0 if s is None else len(s.left_formation)
+    left = "0" if s is None or not s.left_formation else (
+        f"{len(s.left_formation)}@{r.reported_s:.1f}" if r.reported_s is not None
+        else str(len(s.left_formation)))
     dead = [n for n, ok in r.alive.items() if not ok]
     log = "-" if r.log_gap_s is None else f"{'ok' if r.log_complete else 'NO'}{r.log_gap_s:4.1f}"
     return (f"{key:14} {'PASS' if r.ok else 'FAIL':4} {sep:>6} {sep_f:>6} "
             f"{'yes' if r.inside_geofence else 'NO':>5} {back:>6} "
-            f"{r.commands:>4}/{r.unanswered:<3} {outcome:>8} {left:>4} {log:>6} "
+            f"{r.commands:>4}/{r.unanswered:<3} {outcome:>8} {left:>6} {log:>6} "
             f"{','.join(dead) or '-':>8} {r.wall_s:6.0f}")
 
 
@@ -160,7 +162,7 @@ def main() -> None:
     base = args.out or Path(tempfile.mkdtemp(prefix="faults-"))
     print("load average at the start: " + " ".join(f"{x:.2f}" for x in os.getloadavg()))
     print(f"{'row':14} {'ok':4} {'sep m':>6} {'sep@f':>6} {'fence':>5} {'back s':>6} "
-          f"{'cmds/un':>8} {'outcome':>8} {'left':>4} {'log':>6} {'dead':>8} {'wall s':>6}",
+          f"{'cmds/un':>8} {'outcome':>8} {'left@s':>6} {'log':>6} {'dead':>8} {'wall s':>6}",
           flush=True)
     results = []
     for key in args.rows:

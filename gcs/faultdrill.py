@@ -18,7 +18,8 @@ proxy in front of the router for the links a fault needs, a
   1 m of its slot; None if not within ``recover_within_s``;
 - the commands sent, and those neither acknowledged nor reported; the autopilot's
   refusals per UAV (its status counters);
-- the mission's outcome, its failure reason, the departures from the formation;
+- the mission's outcome, its failure reason, the departures from the formation and how
+  soon after the fault's start the first was noticed (``reported_s``);
 - whether the mission log is complete: no silence over ``LOG_GAP_S`` inside any ground
   service's log (the one that died and the one that resumed are two logs), the mission done
   at its end;
@@ -77,6 +78,7 @@ class DrillResult:
     fault_separation_m: float | None = None  # from the fault's start to the end
     d_sep_m: float = 2.0  # the plan's (allocation.d_sep_m)
     injected_at: float | None = None  # mission time
+    reported_s: float | None = None  # from the fault to the first departure noticed
     inside_geofence: bool = True
     commands: int = 0
     unanswered: int = 0  # neither acknowledged nor reported
@@ -312,6 +314,10 @@ def _judge_log(result: DrillResult, paths: list[Path], tolerance_m: float) -> No
         for _, p, _ in seq:
             if math.hypot(p[0], p[1]) > GEOFENCE_RADIUS_M or p[2] > GEOFENCE_CEILING_M:
                 result.inside_geofence = False
+    if result.injected_at is not None:
+        told = [r.t for r in records if r.kind is LogKind.NOTICE and "left_formation" in r.body
+                and r.t >= result.injected_at]
+        result.reported_s = min(told) - result.injected_at if told else None
     for r in records:
         if r.kind is LogKind.STATUS:
             n = int(r.body.get("counters", {}).get("autopilot_refusals", 0))
