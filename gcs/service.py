@@ -298,7 +298,7 @@ class GroundService:
         log.warning("%s", ev.reason)
 
     def _supervise(self, now: float, views: Mapping[int, UavView]) -> None:
-        seen = observed(views, self.fleet.snapshot())
+        seen = observed(views, self.fleet.snapshot(), now)
         for dep in self.supervisor.observe(now, self.phase, self.machine.uav_ids, seen):
             text = dep.text if dep.back_at is None else f"UAV {dep.uav_id} back in formation"
             self._notice(Event(now, self.phase, text), notice_body(dep))

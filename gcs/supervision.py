@@ -4,7 +4,9 @@ The mission machine (:mod:`gcs.mission`) moves the mission on; the supervisor wa
 UAVs of the plan and says, at once, when one of them *left the formation* without the
 ground's word (architecture.md, "Supervision"):
 
-- it is silent (its companion's liveliness token is gone or its status is stale);
+- it is silent (its companion's liveliness token is gone or its status is stale), or its
+  state stream (50 Hz) stopped for ``silent_after_s``: a partitioned UAV is reported after
+  1 s, not after the 3 s status timeout;
 - its lifecycle is not the one the phase wants (``in_formation`` while forming and
   tracking, ``holding`` in ``hold``);
 - its autopilot is not in the mode the phase wants (offboard / GUIDED while forming and
@@ -56,6 +58,12 @@ class SupervisionSettings(BaseModel):
         "mode it wants: offboard needs 0.5 s of stream and, if refused, retries with longer "
         "leads (companion mode keeping, about 4.5 s for the first three attempts)",
     )
+    silent_after_s: float = Field(
+        default=1.0, gt=0.0, le=60.0,
+        description="a UAV of the plan whose newest state (50 Hz) is older than this is "
+        "silent (the status, at 2 Hz, goes stale only after status_timeout_s, 3 s): issue "
+        "12's 2 s to report a formation that dissolved holds for a partition too",
+    )
     tracking_error_bound_m: float = Field(
         default=3.0, gt=0.0, le=1000.0,
         description="the demo's verdict fails when the worst slot error while tracking "
@@ -101,6 +109,7 @@ class Observed:
 
     view: UavView | None
     mode: str | None
+    state_age_s: float | None = None  # how old its newest state is (None: none yet)
 
 
 @dataclass
@@ -152,6 +161,9 @@ class Supervisor:
                 return "silent (its companion is gone or its status is stale)"
             return None
         self._seen.add(uid)
+        age = None if seen is None else seen.state_age_s
+        if age is not None and age > self.settings.silent_after_s:
+            return f"silent (no state for {age:.1f} s)"
         if settled and view.lifecycle is not want.lifecycle:
             got = "unknown" if view.lifecycle is None else view.lifecycle.value
             return f"lifecycle {got}, the phase '{self._phase}' wants {want.lifecycle.value}"
@@ -174,13 +186,16 @@ class Supervisor:
         return frozenset(self._open)
 
 
-def observed(views: Mapping[int, UavView], records: Mapping[int, UavRecord]) -> dict[int, Observed]:
-    """The supervisor's input from the fleet registry's views and records."""
+def observed(views: Mapping[int, UavView], records: Mapping[int, UavRecord],
+             now: float | None = None) -> dict[int, Observed]:
+    """The supervisor's input from the fleet registry's views and records (``now``: the
+    registry's clock, for the states' age; None: not judged)."""
     out = {}
     for uid, view in views.items():
         rec = records.get(uid)
         status = None if rec is None else rec.status
-        out[uid] = Observed(view, None if status is None else status.mode)
+        age = None if rec is None or now is None else rec.state_age(now)
+        out[uid] = Observed(view, None if status is None else status.mode, age)
     return out
 
 

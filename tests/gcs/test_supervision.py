@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 from gcs.mission import Phase, UavView
 from gcs.summary import MissionSummary
 from gcs.supervision import Observed, SupervisionSettings, Supervisor
@@ -167,3 +169,21 @@ def test_only_a_mission_flying_its_plan_is_taken_over() -> None:
     assert resume_point(log("connect", "plan", "arm")) is None
     assert resume_point(log("connect", "formation", "track", "done")) is None
     assert resume_point(log("connect", "formation")[1:]) is None  # no plan in the log
+
+
+def test_a_state_stream_that_stops_is_silence_after_a_second() -> None:
+    """A partitioned UAV's status goes stale only after the 3 s status timeout; its 50 Hz
+    states say it after silent_after_s (1 s), inside issue 12's 2 s."""
+    sup = Supervisor(S)
+
+    def aged(uid: int, age: float | None) -> Observed:
+        return replace(flying(uid), state_age_s=age)
+
+    assert sup.observe(0.0, Phase.TRACK, (1, 2), {1: aged(1, 0.02), 2: aged(2, 0.02)}) == []
+    assert sup.observe(0.9, Phase.TRACK, (1, 2), {1: aged(1, 0.02), 2: aged(2, 0.9)}) == []
+    deps = sup.observe(1.1, Phase.TRACK, (1, 2), {1: aged(1, 0.02), 2: aged(2, 1.1)})
+    assert [d.uav_id for d in deps] == [2] and "no state for 1.1 s" in deps[0].why
+    back = sup.observe(1.2, Phase.TRACK, (1, 2), {1: aged(1, 0.02), 2: aged(2, 0.02)})
+    assert [d.back_at for d in back] == [1.2]
+    # a registry that has heard no state yet says nothing of it
+    assert sup.observe(1.3, Phase.TRACK, (1, 2), {1: aged(1, None), 2: aged(2, None)}) == []
