@@ -9,8 +9,8 @@ happen and what did: the minimum separation (d_sep 2 m), whether every UAV staye
 the geofence, how long after the fault's end the formation was back (target: 10 s), the
 commands neither acknowledged nor reported, the outcome, and the departures from the
 formation the supervision reported. The separation is printed for the whole flight
-(``sep m``, the assembly from the take-off points included) and from the fault's start
-(``sep@f``, what the row is judged on). docs/faults.md has the last results.
+(``sep m``, the assembly from the take-off points included: what the row is judged on) and
+from the fault's start (``sep@f``). docs/faults.md has the last results.
 """
 
 from __future__ import annotations

@@ -9,9 +9,8 @@ proxy in front of the router for the links a fault needs, a
 :class:`sim_bridge.netfault.DatagramCut` relay on a UAV's MAVLink), injects the fault
 ``settle_s`` into the tracking phase, and measures, from the ground service and its log:
 
-- the minimum separation, over the whole flight and from the fault's start (the row is
-  judged on the second, against the plan's d_sep: the first includes the assembly from the
-  take-off points, which no fault touches), and whether every UAV stayed inside the
+- the minimum separation over the whole flight (judged against the plan's d_sep) and from
+  the fault's start (what the fault did to it), and whether every UAV stayed inside the
   geofence;
 - ``recovered_s``: from the end of the fault until every planned UAV is back in formation
   (supervision: lifecycle in_formation, offboard, slot error under its bound) and within
@@ -99,7 +98,7 @@ class DrillResult:
         s = self.summary
         if self.error is not None or s is None:
             return False
-        sep_ok = self.fault_separation_m is None or self.fault_separation_m >= self.d_sep_m
+        sep_ok = self.min_separation_m is not None and self.min_separation_m >= self.d_sep_m
         recovered = self.recovered_s is not None and self.recovered_s <= 10.0
         most = self.fault.max_refusals
         if most is not None and any(n > most for n in self.refusals.values()):
