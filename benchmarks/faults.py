@@ -125,6 +125,11 @@ ROWS: dict[str, tuple[Fault, Inject]] = {
         expect="mission time (the router's clock) hides the skew: nothing dropped, the "
         "mission flies as on a clean network"),
         _nothing),
+    "clock-uav": (Fault(
+        "one companion's computer clock 2 s ahead", victim_clock_offset_s=2.0, duration_s=5.0,
+        expect="its mission time is the router's clock less its measured offset (+2 s): "
+        "nothing it sends is dropped as future, nothing it receives as stale"),
+        _nothing),
     "offboard": (Fault(
         "autopilots demand a 1 s stream before offboard",
         mock_sets=("flight.offboard_entry_lead_s=1.0",), duration_s=5.0, max_refusals=1,
@@ -180,6 +185,11 @@ def main() -> None:
         if r.error:
             what.insert(0, r.error)
         print(f"  happened: {'; '.join(what) or 'as expected, no departure, mission done'}")
+        if r.fault.victim_clock_offset_s or r.fault.clock_offset_s:
+            print("  clock offsets measured per UAV (s): "
+                  + ", ".join(f"{u}: {o:+.3f}" for u, o in sorted(r.clock_offsets.items()))
+                  + "; messages dropped per UAV: "
+                  + ", ".join(f"{u}: {n}" for u, n in sorted(r.drops.items())))
         if any(r.refusals.values()):
             print("  autopilot refusals per UAV: "
                   + ", ".join(f"{u}: {n}" for u, n in sorted(r.refusals.items())))

@@ -50,6 +50,9 @@ GEOFENCE_RADIUS_M = 300.0  # companion.settings.GeofenceSettings defaults
 GEOFENCE_CEILING_M = 120.0
 BACK_WITHIN_M = 1.0
 LOG_GAP_S = 1.0  # the states alone come at 50 Hz per UAV: a longer silence is a hole
+SKEWED = ("import time; _wall = time.time; time.time = lambda: _wall() + {offset!r}; "
+          "import runpy; runpy.run_module('infoswarm.cli', run_name='__main__', alter_sys=True)")
+"""``python -c`` that runs ``infoswarm`` with the wall clock off by ``offset`` seconds."""
 
 
 @dataclass(frozen=True)
@@ -62,6 +65,7 @@ class Fault:
     # "victim-mavlink": the victim's MAVLink link (a DatagramCut between mock and companion)
     mock_sets: tuple[str, ...] = ()
     clock_offset_s: float = 0.0  # the ground computer's clock off by this
+    victim_clock_offset_s: float = 0.0  # the victim companion's computer's clock off by this
     restart_gcs: bool = False  # the ground service dies at the fault, a new one resumes
     ground_overrides: tuple[str, ...] = ()  # KEY=VALUE of the ground settings
     max_refusals: int | None = None  # the autopilot's refusals a UAV may see (None: any)
@@ -83,6 +87,8 @@ class DrillResult:
     unanswered: int = 0  # neither acknowledged nor reported
     alive: dict[str, bool] = field(default_factory=dict)
     refusals: dict[int, int] = field(default_factory=dict)  # uav -> the autopilot's refusals
+    clock_offsets: dict[int, float] = field(default_factory=dict)  # uav -> as it measured
+    drops: dict[int, int] = field(default_factory=dict)  # uav -> messages its rules dropped
     log_gap_s: float | None = None  # the longest silence inside one ground service's log
     log_ends_done: bool = False  # the last log ends with the mission done
     error: str | None = None
@@ -118,6 +124,7 @@ class FaultStack(DemoStack):
         self.proxies: dict[str, LinkFault] = {}
         self.via: dict[int, str] = {}
         self.mavlink_cuts: dict[int, DatagramCut] = {}  # uav -> the relay on its MAVLink
+        self.clock_offsets: dict[int, float] = {}  # uav -> its computer's clock off by this
 
     def cut_mavlink_of(self, uav: int) -> DatagramCut:
         """Put a relay between the mock's vehicle ``uav`` and its companion (before the
@@ -153,6 +160,10 @@ class FaultStack(DemoStack):
         argv = super().companion_argv(i)
         if i in self.via:
             argv = [a.replace(self.router_endpoint, self.via[i]) for a in argv]
+        if i in self.clock_offsets:  # its process's wall clock (time.time) off, as a
+            # computer's whose clock disagrees; Zenoh's stamps are the router's (Rust's)
+            assert argv[1:3] == ["-m", "infoswarm.cli"], argv
+            argv = [argv[0], "-c", SKEWED.format(offset=self.clock_offsets[i]), *argv[3:]]
         if i in self.mavlink_cuts:
             mine = f"udpin:127.0.0.1:{self.mav_base + i}"
             relayed = f"udpin:127.0.0.1:{self.mavlink_cuts[i].to_port}"
@@ -203,6 +214,8 @@ def run_drill(fault: Fault, inject: Inject, out: Path, *, uavs: int = 4,
             stack.via[victim] = stack.via_proxy("victim")
         if "victim-mavlink" in fault.proxied:
             stack.cut_mavlink_of(victim)
+        if fault.victim_clock_offset_s:
+            stack.clock_offsets[victim] = fault.victim_clock_offset_s
         stack.start_fleet()
         settings = ground_settings(demo, stack, list(fault.ground_overrides))
         offset = fault.clock_offset_s
@@ -319,9 +332,14 @@ def _judge_log(result: DrillResult, paths: list[Path], tolerance_m: float) -> No
         result.reported_s = min(told) - result.injected_at if told else None
     for r in records:
         if r.kind is LogKind.STATUS:
-            n = int(r.body.get("counters", {}).get("autopilot_refusals", 0))
+            counters = r.body.get("counters", {})
+            n = int(counters.get("autopilot_refusals", 0))
             uid = int(r.body["uav_id"])
             result.refusals[uid] = max(n, result.refusals.get(uid, 0))
+            dropped = sum(int(v) for k, v in counters.items() if k.startswith("dropped"))
+            result.drops[uid] = max(dropped, result.drops.get(uid, 0))
+            if r.body.get("clock_offset_s") is not None:
+                result.clock_offsets[uid] = float(r.body["clock_offset_s"])
     sent = {r.body["command_id"] for r in records
             if r.kind is LogKind.COMMAND and "sender" not in r.body}
     acked = {r.body["command_id"] for r in records if r.kind is LogKind.ACK}
