@@ -34,8 +34,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from gcs.demo import DemoSettings, DemoStack, free_udp_block, infoswarm_cmd
-from gcs.demo_hosts import mock_layout_args
+from gcs.demo import Child, DemoSettings, DemoStack
 from gcs.demo_run import ground_settings, start_truth
 from gcs.mission import Phase
 from gcs.missionlog import LogKind, MissionLog, read_log
@@ -44,6 +43,7 @@ from gcs.service import GroundService
 from gcs.summary import MissionSummary, collect, summarize_flight
 from protocol.keys import GCS
 from protocol.transport import Transport, ZenohMode, ZenohSettings
+from sim_bridge.mock.fleet import free_port_block
 from sim_bridge.netfault import DatagramCut, LinkFault
 
 GEOFENCE_RADIUS_M = 300.0  # companion.settings.GeofenceSettings defaults
@@ -130,7 +130,7 @@ class FaultStack(DemoStack):
         """Put a relay between the mock's vehicle ``uav`` and its companion (before the
         fleet starts): the mock sends to its usual port, the companion listens on another."""
         if uav not in self.mavlink_cuts:
-            self.mavlink_cuts[uav] = DatagramCut.start(self.mav_base + uav, free_udp_block(1))
+            self.mavlink_cuts[uav] = DatagramCut.start(self.mav_base + uav, free_port_block(1))
         return self.mavlink_cuts[uav]
 
     @property
@@ -148,13 +148,11 @@ class FaultStack(DemoStack):
         scheme = self.router_endpoint.split("/", 1)[0]
         return scheme + "/" + self.proxy(name).endpoint.split("/", 1)[1]
 
-    def start_mock(self) -> None:
-        s = self.settings
-        self.spawn("mock", infoswarm_cmd(
-            "mock", "--count", str(s.uavs), "--base-port", str(self.mav_base),
-            "--seed", str(s.seed), *self.sensor_args(), *mock_layout_args(s.uavs),
-            *(self.fleet.mock_args() if self.fleet else ()),
-            *(a for kv in self.mock_sets for a in ("--set", kv))))
+    def spawn(self, name: str, argv: list[str]) -> Child:
+        """The demo's processes, the mock with the fault's settings (``mock_sets``)."""
+        if name == "mock":
+            argv = [*argv, *(a for kv in self.mock_sets for a in ("--set", kv))]
+        return super().spawn(name, argv)
 
     def companion_argv(self, i: int) -> list[str]:
         argv = super().companion_argv(i)

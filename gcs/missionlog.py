@@ -38,6 +38,13 @@ class LogKind(StrEnum):
     SUMMARY = "summary"
 
 
+STREAMED = frozenset({LogKind.STATE, LogKind.DETECTION, LogKind.TRACK, LogKind.TARGET,
+                      LogKind.TRUTH})
+"""The kinds that come many times a second (2400 states and 1300 detections a second at 48
+UAVs): written through the buffer, flushed every ``flush_every`` records; every other
+record (a plan, a command, an event) is flushed at once."""
+
+
 @dataclass(frozen=True)
 class LogRecord:
     t: float
@@ -58,15 +65,18 @@ class MissionLog:
         self.written = 0
 
     def write(self, t: float, kind: LogKind, body: BaseModel | dict[str, Any]) -> None:
-        data = body.model_dump(mode="json") if isinstance(body, BaseModel) else body
-        line = json.dumps({"t": t, "kind": kind.value, "body": data}, separators=(",", ":"))
+        # a message body goes through pydantic's own serializer (Rust, a few microseconds;
+        # the dict and json.dumps round cost ~5x that, for 2400 states a second at 48 UAVs)
+        data = body.model_dump_json() if isinstance(body, BaseModel) else json.dumps(
+            body, separators=(",", ":"))
+        line = f'{{"t":{float(t)!r},"kind":"{kind.value}","body":{data}}}'
         with self._lock:
             if self._fh is None:
                 return
             self._fh.write(line + "\n")
             self.written += 1
             self._pending += 1
-            if self._pending >= self._flush_every or kind is not LogKind.STATE:
+            if self._pending >= self._flush_every or kind not in STREAMED:
                 self._fh.flush()
                 self._pending = 0
 

@@ -119,6 +119,22 @@ def test_cli_refuses_bad_settings_naming_the_field(capsys: pytest.CaptureFixture
     assert "host = 'localhost': must be an IPv4 address" in capsys.readouterr().err
     with pytest.raises(ValueError, match="system id 255"):
         MockFleet(count=10, settings=MockSettings(first_sysid=250))
+    assert main(["mock", "--world-priority", "-21"]) == 2
+    assert "--world-priority = -21: must be within [-20, 19]" in capsys.readouterr().err
+
+
+def test_world_priority_sets_the_nice_value_or_says_why_not() -> None:
+    """In a child (the test's own priority stays): a higher nice value is always allowed;
+    a lower one than the child's is refused to an unprivileged process and said so."""
+    code = (
+        "import os; from sim_bridge.mock_cli import world_priority as w; "
+        "print(w(7)); print(os.getpriority(os.PRIO_PROCESS, 0)); "
+        "os.setuid(65534) if os.getuid() == 0 else None; print(w(3))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, timeout=30).stdout.splitlines()
+    assert out[0].startswith("world priority: nice 7;") and out[1] == "7"
+    assert "nice 3 refused" in out[2] and "run at nice 7" in out[2]
 
 
 @pytest.mark.slow
@@ -209,3 +225,35 @@ def test_the_settings_example_in_the_docs_loads(tmp_path: Path) -> None:
     path.write_text(match.group(1))
     s = load_settings(MockSettings, path, [], section="mock")
     assert s.flight.offboard_loss_action == "land" and s.faults.loss == 0.05
+
+
+def test_a_stalled_step_skips_ahead_and_the_boot_clock_keeps_to_the_wall() -> None:
+    """A busy machine stalls the loop for 0.6 s twice: the vehicles' clocks (what
+    ``time_boot_ms`` says) stay with the wall clock, the step after the stall is stamped as
+    of its schedule, and what a client hears of the boot time maps to the wall with one
+    offset throughout (a boot clock that slowed would shift every looked-up pose)."""
+    port = free_port_block(1)
+    stalls = {40: 0.6, 90: 0.6}  # step number -> seconds of stall
+    fleet = MockFleet(count=1, base_port=port)
+
+    def busy() -> None:
+        time.sleep(stalls.pop(fleet.steps, 0.0))
+
+    fleet.step_hooks.append(busy)
+    with Client(port) as c:
+        fleet.start_thread()
+        t_start = time.monotonic()
+        offsets = []
+        while time.monotonic() - t_start < 3.5:
+            msg = c.conn.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=0.1)
+            if msg is not None:
+                offsets.append(time.monotonic() - msg.time_boot_ms / 1000.0)
+        wall = time.monotonic() - t_start
+        assert fleet.overruns == 2
+        # simulated time kept up with the wall (within a few steps), the stalls included
+        assert fleet.time == pytest.approx(wall, abs=0.15)
+        # the offset boot -> wall: its smallest value before the stalls is its smallest
+        # after them (a slowed clock would add 0.6 s per stall)
+        early, late = min(offsets[:20]), min(offsets[-50:])
+        assert abs(late - early) < 0.03
+    fleet.close()
