@@ -9,7 +9,8 @@ proxy in front of the router for the links a fault needs, a
 :class:`sim_bridge.netfault.DatagramCut` relay on a UAV's MAVLink), injects the fault
 ``settle_s`` into the tracking phase, and measures, from the ground service and its log:
 
-- the minimum separation over the whole flight (judged against the plan's d_sep) and from
+- the minimum separation over the whole flight (judged against the spec's d_sep, the
+  companions' separation keeping's 2 m) and from
   the fault's start (what the fault did to it), and whether every UAV stayed inside the
   geofence;
 - ``recovered_s``: from the end of the fault until every planned UAV is back in formation
@@ -34,6 +35,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from companion.settings import COMPANION_CONTROL
 from gcs.demo import Child, DemoSettings, DemoStack
 from gcs.demo_run import ground_settings, start_truth
 from gcs.mission import Phase
@@ -79,7 +81,7 @@ class DrillResult:
     recovered_s: float | None = None
     min_separation_m: float | None = None  # the whole flight (assembly included)
     fault_separation_m: float | None = None  # from the fault's start to the end
-    d_sep_m: float = 2.0  # the plan's (allocation.d_sep_m)
+    d_sep_m: float = 2.0  # the companions' separation keeping's (the spec's d_sep)
     injected_at: float | None = None  # mission time
     reported_s: float | None = None  # from the fault to the first departure noticed
     inside_geofence: bool = True
@@ -263,7 +265,9 @@ def run_drill(fault: Fault, inject: Inject, out: Path, *, uavs: int = 4,
             gcs_net.close()
             sim_net.close()
             mlog.close()
-    result.d_sep_m = settings.plan.allocation.d_sep_m
+    # the flight's d_sep is the companions' separation keeping's (the spec's 2 m); the
+    # ground plans its slots further apart (FLOWN_SLOT_SPACING_M, allocation.d_sep_m)
+    result.d_sep_m = COMPANION_CONTROL.d_sep_m
     _judge_log(result, [*logs, mlog.path], settings.phases.formation_tolerance_m)
     result.wall_s = time.monotonic() - wall0
     return result
