@@ -122,7 +122,7 @@ class GroundService:
         self.truth: TargetEstimate | None = None  # the simulator's, for the live error
         self.machine = MissionMachine(settings.phases, started=self.clock())
         self.plan: Plan | None = None
-        self.planning: tuple[PlanSettings, PlanningResult] | None = None  # the last planning
+        self.planning: tuple[PlanSettings, PlanningResult] | None = None  # the first planning
         self.estimate: TrackEstimate | None = None
         self.pending: list[PendingCommand] = []
         self._acks: BoundedQueue[Received[Ack]] = BoundedQueue(1024)
@@ -227,16 +227,7 @@ class GroundService:
         self._follow_track(now, self.target.status(now))
         self.estimate = est
         if est is not None and now - self._last_target_pub >= 1.0 / self.settings.target.publish_hz:
-            msg = estimate_message(est)
-            self._target_pub.put(msg)
-            self.log.write(now, LogKind.TARGET, msg)
-            self.log.write(now, LogKind.TRACK, {
-                "stamp": est.stamp, "position": est.position.tolist(),
-                "velocity": est.velocity.tolist(),
-                "position_covariance": est.covariance[:3, :3].tolist(),
-                "status": self.track_status.value,
-            })
-            self._last_target_pub = now
+            self._publish_target(now, est)
         self.picture.publish_due(now)
         for op in self._operator.drain():
             word = OPERATOR_WORDS.get(op.body.kind)
@@ -254,6 +245,18 @@ class GroundService:
         self._run(self.machine.step(now, views))
         self._flush_events()
         self._supervise(now, views)
+
+    def _publish_target(self, now: float, est: TrackEstimate) -> None:
+        msg = estimate_message(est)
+        self._target_pub.put(msg)
+        self.log.write(now, LogKind.TARGET, msg)
+        self.log.write(now, LogKind.TRACK, {
+            "stamp": est.stamp, "position": est.position.tolist(),
+            "velocity": est.velocity.tolist(),
+            "position_covariance": est.covariance[:3, :3].tolist(),
+            "status": self.track_status.value,
+        })
+        self._last_target_pub = now
 
     def _follow_track(self, now: float, status: TrackStatus) -> None:
         """The track's changes are notices: started, lost (the companions then hold)."""
@@ -299,7 +302,7 @@ class GroundService:
         log.warning("%s", ev.reason)
 
     def _supervise(self, now: float, views: Mapping[int, UavView]) -> None:
-        seen = observed(views, self.fleet.snapshot())
+        seen = observed(views, self.fleet.snapshot(), now)
         for dep in self.supervisor.observe(now, self.phase, self.machine.uav_ids, seen):
             text = dep.text if dep.back_at is None else f"UAV {dep.uav_id} back in formation"
             self._notice(Event(now, self.phase, text), notice_body(dep))
@@ -392,8 +395,15 @@ class GroundService:
             ),
             "prior": s.prior.model_copy(update={"sigma_m": max(0.05, ahead.position_sigma_m)}),
         })
-        result = plan_formation(capped, created_unix=now)
-        self.planning = (capped, result)
+        replan = self.planning is not None and self.settings.fly_draw is None
+        if replan:  # in flight the report's 100 hemispherical baselines (half the planning
+            # time: 1.2 s of a re-plan on the loaded machine) are not planned again
+            formation = capped.formation.model_copy(update={"hemispherical_draws": 1})
+            result = plan_formation(capped.model_copy(update={"formation": formation}),
+                                    created_unix=now)
+        else:
+            result = plan_formation(capped, created_unix=now)
+            self.planning = (capped, result)  # the mission's first plan: the plan report's
         chosen = result.plan if self.settings.fly_draw is None else draw_plan(
             result, self.settings.fly_draw, created_unix=now)
         assignment = assign_slots(chosen, online, est.position)
@@ -425,6 +435,13 @@ class GroundService:
         msg = PlanMessage(plan=plan, origin=self.settings.origin)
         self.plan_server.set(msg)
         self.log.write(now, LogKind.PLAN, msg)
+        # planning may take longer than the companions' target_fresh_s (1.3 s measured on a
+        # loaded machine): a fresh estimate goes out before the commands that follow, which
+        # a companion refuses on a stale one (issue 12, the fault matrix's re-plans)
+        after = self.clock()
+        fresh = self.target.estimate(after)
+        if fresh is not None:
+            self._publish_target(after, fresh)
 
     def _maybe_replan(self, now: float, est: TrackEstimate | None) -> None:
         limit = self.settings.replan_distance_m
