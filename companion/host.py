@@ -4,10 +4,15 @@
 Each companion is exactly the daemon a UAV runs (:class:`companion.daemon.Companion`),
 with its own MAVLink link to its own (mock) vehicle, its own Zenoh session, its own
 control loop thread (and the link's receive thread and command worker); they share only
-the interpreter. Nothing here is for an aircraft, which runs one ``infoswarm companion``
-per UAV: on one machine, one process per companion pays a Python interpreter, its import
-and its cold caches per UAV (docs/companion.md: a tick costs ~85 us run warm and ~840 us
-after a 20 ms sleep), and a few processes of many companions keep the code hot.
+the interpreter. Secured (``infoswarm companions --fleet``), each has its own identity as
+well: its session opens with ``uav-<id>``'s certificate, so the router's access-control
+list, which matches the certificate's common name, lets it speak only as its own UAV (one
+companion of a host is no more able to put on another's keys than a companion on another
+aircraft), and it signs MAVLink with its own UAV's key. Nothing here is for an aircraft,
+which runs one ``infoswarm companion`` per UAV: on one machine, one process per companion
+pays a Python interpreter, its import and its cold caches per UAV (docs/companion.md: a
+tick costs ~85 us run warm and ~840 us after a 20 ms sleep), and a few processes of many
+companions keep the code hot.
 
 One companion that fails to start is reported and left out; the others fly on. A
 companion whose loop ends (it never does before ``stop`` unless it raises) does not stop
@@ -82,6 +87,13 @@ class FleetHost:
         ids = [s.uav_id for s in settings]
         if len(set(ids)) != len(ids):
             raise ValueError(f"UAV ids must differ within a host: {ids}")
+        for what, files in (
+            ("Zenoh identity", [s.zenoh.config_file for s in settings]),
+            ("MAVLink signing key", [s.mavlink.signing_key_file for s in settings]),
+        ):
+            given = [f for f in files if f is not None]
+            if len(set(given)) != len(given):
+                raise ValueError(f"each companion of a host needs its own {what}: {files}")
         self.settings = list(settings)
         self.hosted: list[Hosted] = []
         self.failed: dict[int, str] = {}

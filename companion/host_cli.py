@@ -3,12 +3,16 @@
 ::
 
     infoswarm companions --uav 0:lidar:udpin:127.0.0.1:14540 --uav 1:camera:udpin:127.0.0.1:14541 \\
-        [--config deploy/companion.toml] [--set mission=demo]
+        [--fleet /etc/infoswarm/fleet] [--config deploy/companion.toml] [--set mission=demo]
 
 Each ``--uav ID:SENSOR:MAVLINK_URL[@PORT]`` is one companion, exactly ``infoswarm companion
 --uav-id ID --sensor SENSOR --mavlink URL [--detection-port PORT]`` with the same file and
 ``--set``s, but sharing
-this process (:mod:`companion.host`). On an aircraft, run ``infoswarm companion``.
+this process (:mod:`companion.host`). With ``--fleet DIR`` (a fleet's key folder, as
+``infoswarm keys`` writes it) each companion is secured as one alone on its aircraft: its
+Zenoh session speaks as ``uav-<ID>`` (``DIR/zenoh/uav-<ID>.json5``: its own certificate, so
+the router's ACL lets it put only on UAV ID's keys) and it signs MAVLink with
+``DIR/mavlink/uav-<ID>.key``. On an aircraft, run ``infoswarm companion``.
 SIGTERM or SIGINT stop them all (each holds its vehicle and closes, as one alone does).
 """
 
@@ -20,6 +24,10 @@ import signal
 import threading
 from pathlib import Path
 from types import FrameType
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from companion.settings import CompanionSettings
 
 log = logging.getLogger(__name__)
 
@@ -41,6 +49,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                         metavar="ID:SENSOR:URL[@PORT]",
                         help="one companion (repeatable); @PORT: its local detector's UDP port "
                         "(as infoswarm companion --detection-port)")
+    parser.add_argument("--fleet", type=Path, metavar="DIR",
+                        help="the fleet's key folder: each companion's own Zenoh identity "
+                        "(uav-<ID>) and MAVLink signing key (docs/security.md)")
     parser.add_argument("--config", type=Path, metavar="FILE", help="TOML settings file")
     parser.add_argument(
         "--set", action="append", default=[], metavar="KEY=VALUE",
@@ -48,18 +59,28 @@ def configure(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def run(args: argparse.Namespace) -> int:
-    from companion.host import FleetHost
+def host_settings(args: argparse.Namespace) -> list[CompanionSettings]:
+    """Each companion's settings: the file, the ``--set``s, its own ``--uav`` and, with
+    ``--fleet``, its own keys (last: a ``--set`` cannot give it another UAV's)."""
     from companion.settings import CompanionSettings
     from infoswarm.config import load_settings
+    from infoswarm.fleetkeys import Fleet
+    from protocol.security import uav_key_settings
 
-    settings = [
+    return [
         load_settings(CompanionSettings, args.config, [
             *args.set, f"uav_id={uav}", f"sensor={sensor}", f'mavlink.url="{url}"',
             *([] if port is None else ["detections.enabled=true", f"detections.udp_port={port}"]),
+            *([] if args.fleet is None else uav_key_settings(Fleet(args.fleet), uav)),
         ], section="companion")
         for uav, sensor, url, port in args.uav
     ]
+
+
+def run(args: argparse.Namespace) -> int:
+    from companion.host import FleetHost
+
+    settings = host_settings(args)
     stop = threading.Event()
 
     def on_signal(signum: int, frame: FrameType | None) -> None:
@@ -74,7 +95,8 @@ def run(args: argparse.Namespace) -> int:
 
         apply_zenoh_runtime(settings[0].zenoh_runtime)  # before the first session opens
     host = FleetHost(settings)
-    print(f"companions of UAVs {', '.join(str(s.uav_id) for s in settings)} in one process",
+    print(f"companions of UAVs {', '.join(str(s.uav_id) for s in settings)} in one process"
+          + (f", each with its own keys from {args.fleet}" if args.fleet else ", unsecured"),
           flush=True)
     code = host.run(stop)
     for uav, why in host.failed.items():

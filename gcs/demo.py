@@ -128,9 +128,6 @@ class DemoStack:
         self.out.mkdir(parents=True, exist_ok=True)
         (self.out / "logs").mkdir(exist_ok=True)
         scheme = "tls" if self.settings.secure else "tcp"
-        if self.settings.secure and self.settings.routers > 1:
-            raise ValueError("linked routers are not secured yet (router-to-router "
-                             "certificates and ACL grants): pass --insecure with --routers")
         self.router_endpoints = [f"{scheme}/127.0.0.1:{free_port()}"
                                  for _ in range(self.settings.routers)]
         self.router_endpoint = self.router_endpoints[0]  # the ground service's
@@ -144,13 +141,12 @@ class DemoStack:
         while abs(self.detection_base - self.mav_base) < n:
             self.detection_base = free_port_block(n)
         self.keys = MissionKeys(self.settings.mission)
-        # a secured fleet gives each companion its own identity and MAVLink key on its
-        # command line, so each runs in a process of its own (hosts are not secured yet)
-        self.companion_groups = [[i] for i in range(self.settings.uavs)] if (
-            self.settings.secure) else companion_groups(
-            self.settings.uavs, self.settings.companions_per_process)
+        # secured, a host gives each of its companions its own identity and MAVLink key
+        self.companion_groups = companion_groups(
+            self.settings.uavs, self.settings.companions_per_process,
+            min_groups=self.settings.routers)
         self.fleet = DemoFleet.make(self.out / "fleet", range(self.settings.uavs),
-                                    self.router_endpoint) if self.settings.secure else None
+                                    self.router_endpoints) if self.settings.secure else None
         """The throwaway fleet (None: insecure); its args() give each process its keys."""
 
     # ---- processes ---------------------------------------------------------------------
@@ -209,7 +205,8 @@ class DemoStack:
         self._wait_router()
         for k, endpoint in enumerate(self.router_endpoints[1:], 1):  # each linked to the last
             self.spawn(f"router-{k}", infoswarm_cmd(
-                "router", "--listen", endpoint, "--connect", self.router_endpoints[k - 1]))
+                "router", "--listen", endpoint, "--connect", self.router_endpoints[k - 1],
+                *(self.fleet.router_args(k) if self.fleet else ())))
             self._wait_router(endpoint=endpoint, name=f"router-{k}")
 
     def router_of(self, uav: int) -> str:
@@ -268,6 +265,7 @@ class DemoStack:
             "--uav", f"{i}:{s.sensor_of(i).value}:udpin:127.0.0.1:{self.mav_base + i}"
             + (f"@{self.detection_base + i}" if s.sensors else ""))]
         return infoswarm_cmd("--log-level", "INFO", "companions", *uavs,
+                             *(self.fleet.host_args() if self.fleet else ()),
                              *self._companion_sets(self.router_of(ids[0])))
 
     def _companion_sets(self, router: str, uav: int | None = None) -> list[str]:

@@ -21,16 +21,18 @@ COMPANIONS_PER_HOST = 12
 """Above it, companions per host process (48 UAVs: 4 hosts)."""
 
 
-def companion_groups(uavs: int, per_process: int | None) -> list[list[int]]:
-    """The UAV ids of each companion process: ``per_process`` each (None: by size)."""
+def companion_groups(uavs: int, per_process: int | None,
+                     min_groups: int = 1) -> list[list[int]]:
+    """The UAV ids of each companion process: ``per_process`` each (None: by size), in at
+    least ``min_groups`` processes (one host per router of a fleet split over routers)."""
     if per_process is None:
         per_process = 1 if uavs <= ONE_PROCESS_EACH_UP_TO else COMPANIONS_PER_HOST
-    hosts = math.ceil(uavs / per_process)
+    hosts = min(uavs, max(min_groups, math.ceil(uavs / per_process)))
     size = math.ceil(uavs / hosts)  # even groups: 48 by 12 is 4 x 12, 13 by 12 is 7 + 6
     return [list(range(k, min(k + size, uavs))) for k in range(0, uavs, size)]
 
 
-def describe(groups: list[list[int]]) -> str:
+def describe(groups: list[list[int]], secured: bool = False) -> str:
     """What the demo says about it."""
     if all(len(g) == 1 for g in groups):
         return f"{len(groups)} companion processes (one per UAV, as on aircraft)"
@@ -38,7 +40,8 @@ def describe(groups: list[list[int]]) -> str:
     each = " or ".join(str(s) for s in sizes)
     return (f"{sum(len(g) for g in groups)} companions in {len(groups)} host processes "
             f"of {each} (simulation: each companion whole, with its own MAVLink link and "
-            "Zenoh session)")
+            "Zenoh session" + (", each with its own identity and MAVLink key)" if secured
+                               else ")"))
 
 
 def die_with_parent() -> None:

@@ -51,7 +51,11 @@ CA_DAYS = 3650
 IDENTITY_DAYS = 365
 MANIFEST = "fleet.json"
 
-_IDENTITY = re.compile(r"^(router|gcs|operator|sim|tracker|uav-(0|[1-9][0-9]{0,2}))$")
+_IDENTITY = re.compile(
+    r"^(router|router-[1-9][0-9]?|gcs|operator|sim|tracker|uav-(0|[1-9][0-9]{0,2}))$")
+MAX_ROUTERS = 100
+"""Routers of one fleet: ``router`` (the ground station's) and ``router-1`` .. ``router-99``,
+linked to it (docs/security.md, "Linked routers")."""
 
 
 class FleetKeysError(InfoswarmError):
@@ -64,12 +68,24 @@ def uav_identity(uav_id: int) -> str:
     return f"uav-{uav_id}"
 
 
+def router_identity(k: int) -> str:
+    """The ``k``-th router's identity: ``router`` for the first (0), ``router-<k>`` after."""
+    if not 0 <= k < MAX_ROUTERS:
+        raise FleetKeysError(f"router number {k} must be in 0..{MAX_ROUTERS - 1}")
+    return "router" if k == 0 else f"router-{k}"
+
+
+def is_router(name: str) -> bool:
+    return name == "router" or name.startswith("router-")
+
+
 def check_identity(name: str) -> str:
     if _IDENTITY.fullmatch(name) is None or (
         name.startswith("uav-") and int(name[4:]) > 255
     ):
         raise FleetKeysError(
-            f"identity {name!r} must be one of {', '.join(ROLES)} or uav-<0..255>"
+            f"identity {name!r} must be one of {', '.join(ROLES)}, router-<1..99> or "
+            "uav-<0..255>"
         )
     return name
 
@@ -341,10 +357,13 @@ def init(
     *,
     name: str = "infoswarm fleet",
     router_hosts: Sequence[str] = ("localhost", "127.0.0.1"),
+    routers: int = 1,
     days: int = IDENTITY_DAYS,
     force: bool = False,
 ) -> tuple[Fleet, Written]:
-    """A new fleet: CA, every role's identity and every UAV's identity and MAVLink key."""
+    """A new fleet: CA, every role's identity and every UAV's identity and MAVLink key;
+    with ``routers`` > 1 also ``router-1`` .. (linked routers, each named for
+    ``router_hosts`` too: give another machine's router its own with :func:`add_router`)."""
     fleet = Fleet(root)
     ids = sorted(set(uavs))
     for u in ids:
@@ -359,13 +378,14 @@ def init(
     _write_public(fleet.ca_cert, ca_cert.public_bytes(serialization.Encoding.PEM), force)
     written.add(fleet.ca_cert)
     written.add(fleet.ca_key)
-    for role in ROLES:
-        issue(fleet, role, hosts=router_hosts if role == "router" else (), days=days,
+    linked = tuple(router_identity(k) for k in range(1, routers))
+    for role in (*ROLES, *linked):
+        issue(fleet, role, hosts=router_hosts if is_router(role) else (), days=days,
               force=force, written=written)
     for u in ids:
         issue(fleet, uav_identity(u), days=days, force=force, written=written)
         new_mavlink_key(fleet, u, force=force, written=written)
-    Manifest(uavs=tuple(ids)).write(fleet.manifest_path)
+    Manifest(uavs=tuple(ids), roles=(*ROLES, *linked)).write(fleet.manifest_path)
     written.add(fleet.manifest_path)
     return fleet, written
 
@@ -379,6 +399,23 @@ def add_uav(fleet: Fleet, uav_id: int, *, days: int = IDENTITY_DAYS,
     new_mavlink_key(fleet, uav_id, force=force, written=written)
     name = uav_identity(uav_id)
     Manifest(uavs=tuple(sorted({*m.uavs, uav_id})), roles=m.roles,
+             revoked=tuple(r for r in m.revoked if r != name)).write(fleet.manifest_path)
+    written.add(fleet.manifest_path)
+    return written
+
+
+def add_router(fleet: Fleet, k: int, *, hosts: Sequence[str] = ("localhost", "127.0.0.1"),
+               days: int = IDENTITY_DAYS, force: bool = False) -> Written:
+    """A linked router's identity (``router-<k>``), its certificate naming ``hosts`` (the
+    addresses its clients and the other routers dial)."""
+    if k < 1:
+        raise FleetKeysError("router-<k> counts from 1 (the first router is `router`)")
+    m = fleet.manifest()
+    name = router_identity(k)
+    written = Written()
+    issue(fleet, name, hosts=hosts, days=days, force=force, written=written)
+    roles = m.roles if name in m.roles else (*m.roles, name)
+    Manifest(uavs=m.uavs, roles=roles,
              revoked=tuple(r for r in m.revoked if r != name)).write(fleet.manifest_path)
     written.add(fleet.manifest_path)
     return written

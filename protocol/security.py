@@ -43,7 +43,14 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from infoswarm.fleetkeys import Fleet, init, uav_identity
+from infoswarm.fleetkeys import (
+    Fleet,
+    FleetKeysError,
+    init,
+    is_router,
+    router_identity,
+    uav_identity,
+)
 
 # ---- what each identity may do ----------------------------------------------------------
 
@@ -87,6 +94,27 @@ def _watches(keys: Sequence[str]) -> list[Grant]:
             Grant("egress", ("liveliness_token",), tuple(keys))]
 
 
+ALL_MESSAGES = ("put", "delete", "declare_subscriber", "query", "declare_queryable", "reply",
+                "liveliness_token", "declare_liveliness_subscriber", "liveliness_query")
+
+
+def _links(root: str) -> list[Grant]:
+    """What crosses a link between two of the fleet's routers: everything under ``root``,
+    both ways.
+
+    Zenoh's ACL applies on every unicast transport, a router's as a client's (zenoh 1.x
+    ``interceptor/access_control.rs``: ``new_transport_unicast`` matches the remote's
+    certificate common name whatever it is), so a default-deny router refuses what its
+    linked router forwards unless that router's identity is granted it. What a linked
+    router forwards it has already checked against the ACL of the client it came from (each
+    router holds the whole fleet's ACL), and the declarations it forwards (its clients'
+    subscriptions, the plan's queryable, liveliness tokens and watchers) carry the
+    clients' own key expressions, which a narrower rule would drop whole. So a router
+    identity is trusted with its clients' traffic: its key is as precious as the router.
+    """
+    return [Grant(flow, ALL_MESSAGES, (f"{root}/**",)) for flow in ("ingress", "egress")]
+
+
 def grants(identity: str, root: str = "swarm") -> list[Grant]:
     """What ``identity`` may do, on every mission under ``root`` (``<root>/*/...``).
 
@@ -127,17 +155,24 @@ def grants(identity: str, root: str = "swarm") -> list[Grant]:
         return [*_writes([f"{p}/sim/**"], root), *_reads([f"{p}/sim/truth"])]
     if identity == "tracker":
         return _writes([f"{p}/track"], root)
-    if identity == "router":
-        return []  # the router's own session is local: the ACL does not apply to it
+    if is_router(identity):
+        # at another router: a link (a router's own session is local, the ACL does not
+        # apply to it)
+        return _links(root)
     raise ValueError(f"no grants for identity {identity!r}")
 
 
 def acl(identities: Iterable[str], root: str = "swarm") -> dict[str, Any]:
-    """Zenoh's ``access_control`` block: default deny, one subject and policy per identity."""
+    """Zenoh's ``access_control`` block: default deny, one subject and policy per identity
+    (the routers only when there are several: the links between them)."""
     rules: list[dict[str, Any]] = []
     subjects: list[dict[str, Any]] = []
     policies: list[dict[str, Any]] = []
+    identities = list(identities)
+    linked = sum(1 for i in identities if is_router(i)) > 1
     for ident in identities:
+        if is_router(ident) and not linked:
+            continue
         ids = []
         for k, g in enumerate(grants(ident, root)):
             rule_id = f"{ident}:{k}"
@@ -177,17 +212,19 @@ LEASE_MS = 3000
 
 def router_config(fleet: Fleet, listen: Sequence[str], root: str = "swarm",
                   lease_ms: int = LEASE_MS, identities: Sequence[str] | None = None,
+                  identity: str = "router", connect: Sequence[str] = (),
                   ) -> dict[str, Any]:
-    """The router's config: its TLS identity, the lease, and the ACL of ``identities``
-    (default: the fleet's)."""
+    """A router's config: its TLS identity (``router``, or a linked ``router-<k>`` that
+    dials the routers at ``connect``), the lease, and the ACL of ``identities`` (default:
+    the fleet's), the same on every router of the fleet."""
     return {
         "mode": "router",
         "listen": {"endpoints": list(listen)},
-        "connect": {"endpoints": []},
+        "connect": {"endpoints": list(connect)},
         "scouting": {"multicast": {"enabled": False}},
         "transport": {
             "link": {"tx": {"lease": lease_ms, "keep_alive": 4},
-                     "tls": tls_block(fleet, "router", listen=True)},
+                     "tls": tls_block(fleet, identity, listen=True)},
             "unicast": {"max_sessions": 256},
         },
         "access_control": acl(fleet.identities() if identities is None else identities, root),
@@ -217,12 +254,23 @@ def write_zenoh_configs(
     e.g. ``/etc/infoswarm/fleet``; default: where it is now). Rewritten every time (they
     hold no secret, only paths): after a revocation or a new UAV, run it again and restart
     the router.
+
+    A linked router's config (``router-<k>``) listens where the first one does, on its own
+    machine, and dials the first router where the clients do (``connect``); its own clients
+    are pointed at it by their ``connect`` (``--set zenoh.connect=[...]``), and a chain or
+    other endpoints are given on ``infoswarm router``'s command line (``--listen``,
+    ``--connect``).
     """
     written = []
     at = Fleet(install_dir) if install_dir is not None else fleet
     for ident in fleet.identities():
-        cfg = (router_config(at, router_listen, root, identities=fleet.identities())
-               if ident == "router" else client_config(at, ident, connect))
+        if ident == "router":
+            cfg = router_config(at, router_listen, root, identities=fleet.identities())
+        elif is_router(ident):
+            cfg = router_config(at, router_listen, root, identities=fleet.identities(),
+                                identity=ident, connect=connect)
+        else:
+            cfg = client_config(at, ident, connect)
         path = zenoh_config_path(fleet, ident)
         path.parent.mkdir(parents=True, exist_ok=True)
         header = (f"// Zenoh config of {ident}, generated by `infoswarm keys` from "
@@ -235,6 +283,22 @@ def write_zenoh_configs(
     return written
 
 
+def uav_key_settings(fleet: Fleet, uav_id: int) -> list[str]:
+    """The companion settings (``KEY=VALUE``) that make UAV ``uav_id``'s companion speak as
+    ``uav-<id>`` on Zenoh (its certificate, in its Zenoh config) and sign MAVLink with its
+    own key: what ``infoswarm companion`` is given on an aircraft, and what ``infoswarm
+    companions --fleet`` gives each of its companions."""
+    config = zenoh_config_path(fleet, uav_identity(uav_id))
+    key = fleet.mavlink_key_path(uav_id)
+    missing = [str(p) for p in (config, key, fleet.identity(uav_identity(uav_id)).key)
+               if not p.is_file()]
+    if missing:
+        raise FleetKeysError(f"{fleet.root} has no keys for UAV {uav_id}: "
+                             f"{', '.join(missing)} missing (infoswarm keys add --uav "
+                             f"{uav_id}, then keys zenoh)")
+    return [f'zenoh.config_file="{config}"', f'mavlink.signing_key_file="{key}"']
+
+
 def tls_endpoint(host: str, port: int) -> str:
     return f"tls/{host}:{port}"
 
@@ -245,12 +309,25 @@ class DemoFleet:
     and the arguments that hand each process its keys."""
 
     fleet: Fleet
+    routers: int = 1
 
     @classmethod
-    def make(cls, root: Path, uav_ids: Iterable[int], router_endpoint: str) -> DemoFleet:
-        fleet, _ = init(root, uav_ids, name="infoswarm demo fleet", force=True)
-        write_zenoh_configs(fleet, [router_endpoint], [router_endpoint])
-        return cls(fleet)
+    def make(cls, root: Path, uav_ids: Iterable[int],
+             router_endpoints: str | Sequence[str]) -> DemoFleet:
+        """The fleet of the routers at ``router_endpoints`` (one, or several linked in a
+        chain: router k dials router k - 1)."""
+        endpoints = [router_endpoints] if isinstance(router_endpoints, str) else list(
+            router_endpoints)
+        fleet, _ = init(root, uav_ids, name="infoswarm demo fleet", routers=len(endpoints),
+                        force=True)
+        write_zenoh_configs(fleet, endpoints[:1], endpoints[:1])
+        for k in range(1, len(endpoints)):  # the chain's own endpoints
+            name = router_identity(k)
+            path = zenoh_config_path(fleet, name)
+            cfg = router_config(fleet, endpoints[k:k + 1], identities=fleet.identities(),
+                                identity=name, connect=endpoints[k - 1:k])
+            path.write_text(json.dumps(cfg, indent=2) + "\n")
+        return cls(fleet, len(endpoints))
 
     def zenoh_config(self, identity: str) -> Path:
         return zenoh_config_path(self.fleet, identity)
@@ -258,17 +335,22 @@ class DemoFleet:
     def zenoh_args(self, identity: str) -> list[str]:
         return ["--set", f'zenoh.config_file="{self.zenoh_config(identity)}"']
 
-    def router_args(self) -> list[str]:
-        return ["--config", str(self.zenoh_config("router")), "--log-refusals"]
+    def router_args(self, k: int = 0) -> list[str]:
+        """Router ``k``'s (0: the first; k: ``router-<k>``, linked to router k - 1)."""
+        return ["--config", str(self.zenoh_config(router_identity(k))), "--log-refusals"]
+
+    def host_args(self) -> list[str]:
+        """What ``infoswarm companions`` needs to give each of its companions its own keys."""
+        return ["--fleet", str(self.fleet.root)]
 
     def mock_args(self) -> list[str]:
         return ["--signing-keys", str(self.fleet.root / "mavlink"),
                 "--zenoh-config", str(self.zenoh_config("sim"))]
 
     def companion_args(self, uav_id: int) -> list[str]:
-        return [*self.zenoh_args(uav_identity(uav_id)),
-                "--set", f'mavlink.signing_key_file="{self.fleet.mavlink_key_path(uav_id)}"']
+        return [a for o in uav_key_settings(self.fleet, uav_id) for a in ("--set", o)]
 
 
-__all__ = ["DemoFleet", "acl", "client_config", "grants", "router_config", "tls_block",
-           "uav_identity", "write_zenoh_configs", "zenoh_config_path"]
+__all__ = ["ALL_MESSAGES", "DemoFleet", "acl", "client_config", "grants", "router_config",
+           "tls_block", "uav_identity", "uav_key_settings", "write_zenoh_configs",
+           "zenoh_config_path"]

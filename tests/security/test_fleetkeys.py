@@ -14,7 +14,16 @@ from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
 from gcs.demo import DemoSettings, DemoStack
 from infoswarm.cli import main
-from infoswarm.fleetkeys import Fleet, FleetKeysError, init, read_mavlink_key, revoke
+from infoswarm.fleetkeys import (
+    Fleet,
+    FleetKeysError,
+    add_router,
+    check_identity,
+    init,
+    read_mavlink_key,
+    revoke,
+    router_identity,
+)
 from protocol.security import acl, grants
 
 
@@ -116,3 +125,54 @@ def test_the_demo_hands_every_process_its_keys_unless_insecure(tmp_path: Path) -
     assert plain.router_endpoint.startswith("tcp/") and plain.fleet is None
     assert not any("config_file" in a or "signing" in a for a in plain.companion_argv(1))
     assert not (tmp_path / "p" / "fleet").exists()
+
+
+def test_linked_routers_have_identities_and_only_they_are_granted_the_links(
+        tmp_path: Path) -> None:
+    one, _ = init(tmp_path / "one", [3])
+    assert "router" not in {s["id"] for s in acl(one.identities())["subjects"]}  # no link
+    fleet, _ = init(tmp_path / "two", [3], routers=2, router_hosts=("10.0.0.2",))
+    assert {"router", "router-1"} <= set(fleet.identities())
+    cert = x509.load_pem_x509_certificate(fleet.identity("router-1").cert.read_bytes())
+    assert cert.subject.get_attributes_for_oid(NameOID.COMMON_NAME)[0].value == "router-1"
+    alt = cert.extensions.get_extension_for_class(x509.SubjectAlternativeName).value
+    assert ipaddress.ip_address("10.0.0.2") in alt.get_values_for_type(x509.IPAddress)
+    block = acl(fleet.identities())
+    assert {"id": "router-1", "cert_common_names": ["router-1"]} in block["subjects"]
+    linked = [r for r in block["rules"] if r["id"].startswith("router")]
+    assert {r["flows"][0] for r in linked} == {"ingress", "egress"}
+    assert all(r["key_exprs"] == ["swarm/**"] and len(r["messages"]) == 9 for r in linked)
+    # a UAV's rights did not grow with the link
+    assert not any(r["key_exprs"] == ["swarm/**"] and "put" in r["messages"]
+                   for r in block["rules"] if r["id"].startswith("uav-"))
+    add_router(fleet, 2, hosts=("10.0.0.3",))
+    assert "router-2" in fleet.identities()
+    with pytest.raises(FleetKeysError, match=r"router-<1\.\.99>"):
+        check_identity("router-0")
+    assert [router_identity(k) for k in range(3)] == ["router", "router-1", "router-2"]
+
+
+def test_a_secured_demo_hosts_companions_with_their_own_keys_over_linked_routers(
+        tmp_path: Path) -> None:
+    stack = DemoStack(DemoSettings(uavs=12, routers=2), tmp_path / "d")
+    assert stack.fleet is not None and len(stack.companion_groups) == 2  # a host per router
+    argv = stack.host_argv(stack.companion_groups[1])
+    assert argv[argv.index("--fleet") + 1] == str(stack.fleet.fleet.root)
+    assert f'zenoh.connect=["{stack.router_endpoints[1]}"]' in argv
+    assert not any("config_file" in a for a in argv)  # each companion's, from --fleet
+    linked = json.loads(stack.fleet.zenoh_config("router-1").read_text())
+    assert linked["connect"]["endpoints"] == [stack.router_endpoints[0]]
+    assert linked["listen"]["endpoints"] == [stack.router_endpoints[1]]
+    assert linked["transport"]["link"]["tls"]["connect_certificate"].endswith(
+        "router-1/cert.pem")
+    # what the host makes of that command line: each companion its own identity and key
+    from companion.host_cli import host_settings
+    from infoswarm.cli import build_parser
+
+    args = build_parser().parse_args(argv[3:])
+    settings = host_settings(args)
+    assert [s.uav_id for s in settings] == stack.companion_groups[1]
+    for s in settings:
+        assert s.zenoh.config_file == stack.fleet.zenoh_config(f"uav-{s.uav_id}")
+        assert s.mavlink.signing_key_file == stack.fleet.fleet.mavlink_key_path(s.uav_id)
+        assert s.zenoh.connect == (stack.router_endpoints[1],)
