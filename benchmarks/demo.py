@@ -1,7 +1,8 @@
 """The whole demo at several swarm sizes: how long it takes, what it costs, whether every
 50 Hz loop stays on time on this machine.
 
-    .venv/bin/python benchmarks/demo.py [--sizes 6 12 24 48] [--duration 20]
+    .venv/bin/python benchmarks/demo.py [--sizes 6 12 24 48] [--duration 20] [--routers 2]
+        [--insecure]
 
 For each size N it runs ``infoswarm demo`` with N mock vehicles and N companions (every UAV
 in the plan: the greedy's stopping threshold is lowered so that all N fly) and prints the
@@ -10,7 +11,9 @@ timing seen from the ground (intervals between each UAV's state messages, from t
 formation phase on: median, p99, and the share over 1.5 control periods), and the
 messages a companion takes in per second from the other UAVs (its graph neighbours'
 states and the swarm picture: the ``intake.*`` counters of its status, from the
-formation phase on, mean over the companions).
+formation phase on, mean over the companions). ``--routers K`` splits the fleet over K
+linked Zenoh routers (the companion processes spread over them, at least one each; the
+ground service and the mock vehicles on the first); secured unless ``--insecure``.
 """
 
 from __future__ import annotations
@@ -59,9 +62,12 @@ def main() -> None:
                     help="keep each run's output under KEEP/<N> (default: a temporary folder)")
     ap.add_argument("--per-process", type=int, default=None,
                     help="companions per process (default: the demo's choice by size)")
+    ap.add_argument("--routers", type=int, default=1,
+                    help="linked Zenoh routers the fleet is split over (default 1)")
     ap.add_argument("--insecure", action="store_true",
-                    help="fly without TLS, ACL and MAVLink signing (infoswarm demo --insecure)")
+                    help="no TLS, ACL or MAVLink signing (default: secured, as the demo)")
     args = ap.parse_args()
+    print(f"routers {args.routers}, {'insecure' if args.insecure else 'secured'}")
     quiet = Console(file=open("/dev/null", "w"), width=120)  # noqa: SIM115
     print(f"{'N':>3} {'ok':>3} {'mission s':>9} {'conv s':>7} {'gcs cpu %':>9} "
           f"{'companion cpu %':>15} {'mock cpu %':>10} {'p50 ms':>7} {'p99 ms':>7} "
@@ -71,7 +77,7 @@ def main() -> None:
             tmp = scratch if args.keep is None else str(args.keep / str(n))
             demo = DemoSettings(uavs=n, duration_s=args.duration,
                                 companions_per_process=args.per_process,
-                                secure=not args.insecure)
+                                routers=args.routers, secure=not args.insecure)
             out = Path(tmp) / "demo"
             r = run_demo(demo, out, live=False, console=quiet, overrides=[
                 "plan.allocation.threshold=-1000.0",

@@ -4,6 +4,7 @@
 
     infoswarm keys init   --fleet DIR --uavs 0-5 [--router-host 192.168.10.1] [--force]
     infoswarm keys add    --fleet DIR --uav 6
+    infoswarm keys add    --fleet DIR --router 1 --router-host 192.168.20.1
     infoswarm keys revoke --fleet DIR --identity uav-3
     infoswarm keys zenoh  --fleet DIR --listen tls/0.0.0.0:7447 --connect tls/192.168.10.1:7447
 
@@ -48,9 +49,18 @@ def configure(parser: argparse.ArgumentParser) -> None:
         help="an address the companions dial the router at (its certificate names it; "
         "repeatable; localhost and 127.0.0.1 always)",
     )
+    init.add_argument("--routers", type=int, default=1, metavar="K",
+                      help="routers of the fleet (linked: router, router-1 .. router-<K-1>, "
+                      "each certificate naming the --router-host addresses; default 1)")
     init.add_argument("--days", type=int, default=365, help="identities' validity, days")
-    add = sub.add_parser("add", help="a new UAV in an existing fleet")
-    add.add_argument("--uav", type=int, required=True)
+    add = sub.add_parser("add", help="a new UAV (or a linked router) in an existing fleet")
+    what = add.add_mutually_exclusive_group(required=True)
+    what.add_argument("--uav", type=int)
+    what.add_argument("--router", type=int, metavar="K",
+                      help="a linked router's identity, router-<K> (K >= 1)")
+    add.add_argument("--router-host", action="append", default=[], metavar="HOST",
+                     help="with --router: an address its clients and the other routers dial "
+                     "it at (repeatable; localhost and 127.0.0.1 always)")
     add.add_argument("--days", type=int, default=365)
     rev = sub.add_parser("revoke", help="remove an identity (a lost UAV) from the fleet")
     rev.add_argument("--identity", required=True, help="e.g. uav-3")
@@ -95,7 +105,7 @@ def _endpoints(fleet_root: Path, listen: list[str], connect: list[str],
 
 
 def run(args: argparse.Namespace) -> int:
-    from infoswarm.fleetkeys import Fleet, add_uav, init, revoke
+    from infoswarm.fleetkeys import Fleet, add_router, add_uav, init, revoke
     from protocol.security import write_zenoh_configs
 
     fleet = Fleet(args.fleet)
@@ -106,8 +116,12 @@ def run(args: argparse.Namespace) -> int:
     if args.action == "init":
         fleet, written = init(args.fleet, args.uavs, name=args.name,
                               router_hosts=("localhost", "127.0.0.1", *args.router_host),
-                              days=args.days, force=args.force)
+                              routers=args.routers, days=args.days, force=args.force)
         paths = written.paths
+    elif args.action == "add" and args.router is not None:
+        paths = add_router(fleet, args.router,
+                           hosts=("localhost", "127.0.0.1", *args.router_host),
+                           days=args.days, force=args.force).paths
     elif args.action == "add":
         paths = add_uav(fleet, args.uav, days=args.days, force=args.force).paths
     elif args.action == "revoke":

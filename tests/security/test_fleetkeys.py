@@ -176,3 +176,25 @@ def test_a_secured_demo_hosts_companions_with_their_own_keys_over_linked_routers
         assert s.zenoh.config_file == stack.fleet.zenoh_config(f"uav-{s.uav_id}")
         assert s.mavlink.signing_key_file == stack.fleet.fleet.mavlink_key_path(s.uav_id)
         assert s.zenoh.connect == (stack.router_endpoints[1],)
+
+
+def test_keys_add_router_writes_a_linked_routers_identity_and_config(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    root = tmp_path / "fleet"
+    assert main(["keys", "init", "--fleet", str(root), "--uavs", "0-1"]) == 0
+    assert main(["keys", "zenoh", "--fleet", str(root), "--listen", "tls/0.0.0.0:7447",
+                 "--connect", "tls/10.0.0.1:7447"]) == 0
+    assert not (root / "zenoh" / "router-1.json5").exists()
+    assert main(["keys", "add", "--fleet", str(root), "--router", "1",
+                 "--router-host", "10.0.0.2"]) == 0
+    out = capsys.readouterr().out
+    fleet = Fleet(root)
+    assert f"wrote {fleet.identity('router-1').key} (600)" in out
+    cfg = json.loads((root / "zenoh" / "router-1.json5").read_text().split("\n", 1)[1])
+    assert cfg["mode"] == "router" and cfg["connect"]["endpoints"] == ["tls/10.0.0.1:7447"]
+    assert cfg["transport"]["link"]["tls"]["listen_certificate"].endswith("router-1/cert.pem")
+    # both routers' ACLs now grant the link, the first's too
+    first = json.loads((root / "zenoh" / "router.json5").read_text().split("\n", 1)[1])
+    for c in (first, cfg):
+        ids = {s["id"] for s in c["access_control"]["subjects"]}
+        assert {"router", "router-1"} <= ids

@@ -205,3 +205,47 @@ def test_a_router_with_a_uav_certificate_has_only_that_uavs_rights(
         intruder.close()
         wire3.close()
         ground.close()
+
+
+def test_without_the_link_grants_nothing_crosses(routers: Routers, tmp_path: Path) -> None:
+    """Why the routers have grants at all: the ACL applies on a router-to-router link as on
+    a client's, so two default-deny routers whose ACLs name no router link up and pass
+    nothing between them."""
+    from protocol.security import router_config
+
+    a_end, b_end = (f"tls/127.0.0.1:{free_port()}" for _ in range(2))
+    demo = DemoFleet.make(tmp_path / "fleet", [3], [a_end, b_end])
+    fleet = demo.fleet
+    members = [i for i in fleet.identities() if not i.startswith("router")]
+    configs = []
+    for name, listen, connect in (("router", a_end, ()), ("router-1", b_end, (a_end,))):
+        path = tmp_path / f"{name}-nolink.json5"
+        path.write_text(json.dumps(router_config(fleet, [listen], identities=members,
+                                                 identity=name, connect=connect)))
+        configs.append(path)
+    a = routers.start("nolink-a", a_end, "--config", str(configs[0]))
+    b = routers.start("nolink-b", b_end, "--config", str(configs[1]))
+
+    def gcs_on(router: RouterProcess) -> tuple[Transport, list[float]]:
+        t = Transport.open(ZenohSettings(mode=ZenohMode.CLIENT, connect=(router.endpoint,),
+                                         config_file=demo.zenoh_config("gcs")), KEYS, GCS)
+        got: list[float] = []
+        t.subscribe(KEYS.all_states, UavState, lambda r: got.append(r.body.position[0]))
+        return t, got
+
+    (gcs_a, on_a), (gcs_b, on_b) = gcs_on(a), gcs_on(b)
+    uav3 = Transport.open(ZenohSettings(mode=ZenohMode.CLIENT, connect=(b_end,),
+                                        config_file=demo.zenoh_config("uav-3")),
+                          KEYS, uav_sender(3))
+    try:
+        # the link is up and refused whole: each router matched the other to no subject
+        a.log_shows(r"did not match any configured ACL subject. Default permission `Deny`")
+        b.log_shows(r"did not match any configured ACL subject. Default permission `Deny`")
+        # 20 states arrive at the ground on B (their own router), none at the ground on A
+        sent = iter(range(1, 1 << 20))
+        wait_for(lambda: len(on_b) >= 20, TIMEOUT, every=lambda: uav3.put_raw(
+            KEYS.state(3), _envelope("uav/3", _state(3, float(next(sent))))), poll_s=0.05)
+        assert on_a == []
+    finally:
+        for t in (uav3, gcs_b, gcs_a):
+            t.close()
