@@ -30,6 +30,9 @@ What zenoh-python 1.10.2 does, as measured on loopback (docs/security.md, "Measu
   ``... CertCommonName(uav-3) ... is unauthorized to Put (ingress) on <key>``); TLS
   refusals at WARN (``zenoh_link_tls``). ``infoswarm router --log-refusals`` shows the
   latter, ``--log-acl`` both (a line per message: tests and investigations only).
+- The ACL applies on a router-to-router link as on a client's link (the remote router is
+  matched by its certificate's common name): linked routers (``router``, ``router-<k>``)
+  pass each other nothing unless their identities are granted the link (:func:`_links`).
 - Zenoh 1.10.2's TLS has no certificate revocation list (``transport/link/tls`` has no such
   key): a lost identity is revoked by taking it out of the ACL (``infoswarm keys revoke``;
   it may still complete TLS, and then may do nothing), or by a new CA.
