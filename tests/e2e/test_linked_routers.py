@@ -1,7 +1,7 @@
 """The demo's fleet split over two linked routers, secured, flies as one (issue 11, item 5).
 
 Two ``infoswarm router`` processes (``router`` and ``router-1``, mutual TLS between them,
-the fleet's ACL on each), two fleet hosts of two companions each (every companion with its
+the fleet's ACL on each), two fleet hosts of three companions each (every companion with its
 own identity and MAVLink key), one per router; the ground service and the mock vehicles on
 router A. The mission must succeed, and what had to cross between the routers did: the
 companions on router B fly the plan the ground put on router A, acknowledge its commands,
@@ -38,23 +38,23 @@ def _states_per_s(records: list, uav: int, since: float) -> float:  # type: igno
 @pytest.mark.timeout(240)
 def test_a_secured_demo_over_two_linked_routers_flies_as_one(tmp_path: Path) -> None:
     out = tmp_path / "demo"
-    demo = DemoSettings(uavs=4, routers=2, companions_per_process=2, duration_s=10.0)
+    demo = DemoSettings(uavs=6, routers=2, companions_per_process=3, duration_s=10.0)
     groups = companion_groups(demo.uavs, demo.companions_per_process, demo.routers)
     on_b = set(groups[1])  # DemoStack.router_of: group k on router k mod 2
-    assert groups == [[0, 1], [2, 3]]
+    assert groups == [[0, 1, 2], [3, 4, 5]]
     with (tmp_path / "console.txt").open("w") as screen:
         result = run_demo(demo, out, live=False, console=Console(file=screen, width=160),
-                          overrides=["plan.allocation.threshold=-1000.0"])  # all 4 fly
+                          overrides=["plan.allocation.threshold=-1000.0"])  # all 6 fly
     said = (tmp_path / "console.txt").read_text()
     assert result.ok, result.reasons
-    assert "4 companions in 2 host processes of 2" in said
+    assert "6 companions in 2 host processes of 3" in said
     assert "each with its own identity and MAVLink key" in said
     assert "over 2 linked Zenoh routers (router-to-router mutual TLS" in said
     records = list(read_log(out / "mission.jsonl"))
     plans = [PlanMessage.model_validate(r.body) for r in records if r.kind is LogKind.PLAN]
     assert plans
     plan: Plan = plans[-1].plan
-    assert {s.uav_id for s in plan.slots} == {0, 1, 2, 3}
+    assert {s.uav_id for s in plan.slots} == set(range(6))
     # the companions on router B fly the plan the ground put on router A ...
     for uav in on_b:
         flown = {r.body.get("plan_id") for r in records
