@@ -50,6 +50,10 @@ def test_the_demo_chooses_hosts_by_size() -> None:
     assert len(groups) == 4 and sorted(i for g in groups for i in g) == list(range(48))
     assert [len(g) for g in companion_groups(13, None)] == [7, 6]
     assert companion_groups(4, 2) == [[0, 1], [2, 3]]
+    # split over routers: at least one process per router
+    assert companion_groups(12, None, min_groups=2) == [list(range(6)), list(range(6, 12))]
+    assert companion_groups(3, None, min_groups=4) == [[0], [1], [2]]
+    assert "each with its own identity" in describe(companion_groups(12, None), secured=True)
     assert "one per UAV" in describe(companion_groups(6, None))
     assert "4 host processes of 12" in describe(groups)
 
