@@ -45,7 +45,7 @@ def test_a_secured_demo_over_two_linked_routers_flies_as_one(tmp_path: Path) -> 
     with (tmp_path / "console.txt").open("w") as screen:
         result = run_demo(demo, out, live=False, console=Console(file=screen, width=160),
                           overrides=["plan.allocation.threshold=-1000.0"])  # all 6 fly
-    said = (tmp_path / "console.txt").read_text()
+    said = " ".join((tmp_path / "console.txt").read_text().split())  # unwrapped
     assert result.ok, result.reasons
     assert "6 companions in 2 host processes of 3" in said
     assert "each with its own identity and MAVLink key" in said
