@@ -62,22 +62,23 @@ def main() -> None:
                     help="keep each run's output under KEEP/<N> (default: a temporary folder)")
     ap.add_argument("--per-process", type=int, default=None,
                     help="companions per process (default: the demo's choice by size)")
-    ap.add_argument("--routers", type=int, default=1,
-                    help="linked Zenoh routers the fleet is split over (default 1)")
+    ap.add_argument("--routers", type=int, nargs="+", default=[1],
+                    help="linked Zenoh routers the fleet is split over (default 1); several "
+                    "values: each size flown with each, side by side")
     ap.add_argument("--insecure", action="store_true",
                     help="no TLS, ACL or MAVLink signing (default: secured, as the demo)")
     args = ap.parse_args()
-    print(f"routers {args.routers}, {'insecure' if args.insecure else 'secured'}")
+    print("insecure" if args.insecure else "secured")
     quiet = Console(file=open("/dev/null", "w"), width=120)  # noqa: SIM115
-    print(f"{'N':>3} {'ok':>3} {'mission s':>9} {'conv s':>7} {'gcs cpu %':>9} "
+    print(f"{'N':>3} {'rtr':>3} {'ok':>3} {'mission s':>9} {'conv s':>7} {'gcs cpu %':>9} "
           f"{'companion cpu %':>15} {'mock cpu %':>10} {'p50 ms':>7} {'p99 ms':>7} "
           f"{'late %':>7} {'intake/s':>8} {'procs':>5}  reasons")
-    for n in args.sizes:
+    for n, routers in ((n, k) for n in args.sizes for k in args.routers):
         with tempfile.TemporaryDirectory() as scratch:
-            tmp = scratch if args.keep is None else str(args.keep / str(n))
+            tmp = scratch if args.keep is None else str(args.keep / f"{n}-r{routers}")
             demo = DemoSettings(uavs=n, duration_s=args.duration,
                                 companions_per_process=args.per_process,
-                                routers=args.routers, secure=not args.insecure)
+                                routers=routers, secure=not args.insecure)
             out = Path(tmp) / "demo"
             r = run_demo(demo, out, live=False, console=quiet, overrides=[
                 "plan.allocation.threshold=-1000.0",
@@ -97,7 +98,7 @@ def main() -> None:
         p50 = s.state_interval_p50_ms or float("nan")
         p99 = s.state_interval_p99_ms or float("nan")
         late = 100 * (s.missed_ticks or 0.0)
-        print(f"{n:>3} {'yes' if r.ok else 'no':>3} {r.mission_s:>9.1f} {conv:>7} "
+        print(f"{n:>3} {routers:>3} {'yes' if r.ok else 'no':>3} {r.mission_s:>9.1f} {conv:>7} "
               f"{100 * r.gcs_cpu_s / span:>9.1f} {comp_pct:>15.1f} {mock_pct:>10.1f} "
               f"{p50:>7.1f} {p99:>7.1f} {late:>7.2f} {intake:>8.1f} {len(comp):>5}  "
               f"{'; '.join(r.reasons)}", flush=True)
