@@ -13,9 +13,31 @@ from pathlib import Path
 
 import pytest
 
+from protocol.encoding import encode
+from protocol.messages import Envelope, Header, UavState
 from protocol.testing import wait_for
 
 TIMEOUT = 15.0  # a loaded 2-core machine
+
+_boot = iter(range(1, 1 << 30))
+
+
+def forged_envelope(sender: str, body: object) -> bytes:
+    """A well-formed envelope claiming ``sender``: the receive rules would accept it."""
+    header = Header(schema_version=1, sender=sender, boot=f"{next(_boot):016x}", seq=0,
+                    stamp=time.time())
+    return encode(Envelope[type(body)](header=header, body=body))  # type: ignore[misc]
+
+
+def state_at(uav_id: int, x: float) -> UavState:
+    """UAV ``uav_id``'s state at ``x`` east (a value a test can recognise)."""
+    return UavState(uav_id=uav_id, position=(x, 2.0, 3.0), velocity=(0.0, 0.0, 0.0),
+                    yaw=0.0, stamp=time.time())
+
+
+def next_marker() -> float:
+    """A number no other call returned (to recognise one message among many)."""
+    return float(next(_boot))
 
 
 @dataclass

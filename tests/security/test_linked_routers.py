@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import re
-import time
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,14 +19,13 @@ import pytest
 
 from companion.testing import Ground, make_plan
 from companion.wire import MissionWire
-from protocol.encoding import encode
 from protocol.keys import GCS, OPERATOR, MissionKeys, uav_sender
-from protocol.messages import Ack, AckResult, CommandKind, Envelope, Header, UavState
+from protocol.messages import Ack, AckResult, CommandKind, UavState
 from protocol.security import DemoFleet
 from protocol.testing import free_port, wait_for
 from protocol.transport import Transport, ZenohMode, ZenohSettings
 
-from .conftest import TIMEOUT, RouterProcess, Routers
+from .conftest import TIMEOUT, RouterProcess, Routers, forged_envelope, next_marker, state_at
 
 KEYS = MissionKeys("link")
 
@@ -61,20 +59,6 @@ def linked(routers: Routers) -> Iterator[Linked]:
             t.close()
 
 
-_boot = iter(range(1, 1 << 30))
-
-
-def _envelope(sender: str, body: object) -> bytes:
-    header = Header(schema_version=1, sender=sender, boot=f"{next(_boot):016x}", seq=0,
-                    stamp=time.time())
-    return encode(Envelope[type(body)](header=header, body=body))  # type: ignore[misc]
-
-
-def _state(uav_id: int, x: float) -> UavState:
-    return UavState(uav_id=uav_id, position=(x, 2.0, 3.0), velocity=(0.0, 0.0, 0.0),
-                    yaw=0.0, stamp=time.time())
-
-
 def _heard(wire: MissionWire, uav_id: int, x: float) -> bool:
     got = wire.neighbour_states().get(uav_id)
     return got is not None and got.position[0] == x
@@ -100,9 +84,9 @@ def test_plan_commands_states_and_liveliness_cross(linked: Linked) -> None:
                  <= set(alive.alive()), TIMEOUT)
         # neighbour states both ways, and UAV 3's (on B) to the ground (on A)
         wait_for(lambda: _heard(wire4, 3, 3.5) and ground.states.get("3") is not None,
-                 TIMEOUT, every=lambda: wire3.publish_state(_state(3, 3.5)), poll_s=0.05)
+                 TIMEOUT, every=lambda: wire3.publish_state(state_at(3, 3.5)), poll_s=0.05)
         wait_for(lambda: _heard(wire3, 4, 4.5), TIMEOUT,
-                 every=lambda: wire4.publish_state(_state(4, 4.5)), poll_s=0.05)
+                 every=lambda: wire4.publish_state(state_at(4, 4.5)), poll_s=0.05)
         # a command from A to the UAV on B, its acknowledgement back
         cid = ground.send(CommandKind.HOLD, 3)
         cmd = wait_for(lambda: next((c for c in wire3.commands.drain()
@@ -140,14 +124,14 @@ def test_a_uav_on_a_linked_router_cannot_speak_for_another(linked: Linked) -> No
     wire4.follow_plan(make_plan([(0.0, 0.0, 4.0), (6.0, 0.0, 4.0)], [3, 4]))
     uav3 = linked.open(linked.b, "uav-3", uav_sender(3))
     try:
-        forged = _envelope("uav/4", _state(4, -99.0))
+        forged = forged_envelope("uav/4", state_at(4, -99.0))
         uav3.put_raw(KEYS.state(4), forged)
         uav3.put_raw(KEYS.command(4), b'{"forged": "command"}')
         # a genuine state of UAV 3 after the forgeries, on the same link, arrives on A
-        marker = float(next(_boot))
+        marker = next_marker()
         wait_for(lambda: _heard(wire4, 3, marker), TIMEOUT,
-                 every=lambda: uav3.put_raw(KEYS.state(3), _envelope("uav/3",
-                                                                     _state(3, marker))),
+                 every=lambda: uav3.put_raw(KEYS.state(3), forged_envelope("uav/3",
+                                                                     state_at(3, marker))),
                  poll_s=0.05)
         assert 4 not in wire4.neighbour_states()
         assert wire4.commands.drain() == []
@@ -186,15 +170,15 @@ def test_a_router_with_a_uav_certificate_has_only_that_uavs_rights(
     intruder = Transport.open(ZenohSettings(mode=ZenohMode.CLIENT, connect=(rogue_end,)),
                               KEYS, uav_sender(4))
     try:
-        land = _envelope(GCS, {"command_id": "rogue", "kind": "land"})
+        land = forged_envelope(GCS, {"command_id": "rogue", "kind": "land"})
         intruder.put_raw(KEYS.command_all, land)
         intruder.put_raw(KEYS.command(3), land)
-        intruder.put_raw(KEYS.state(3), _envelope("uav/3", _state(3, -7.0)))
+        intruder.put_raw(KEYS.state(3), forged_envelope("uav/3", state_at(3, -7.0)))
         # what uav-4 may put does cross (the link is up), after the forgeries
-        marker = float(next(_boot))
+        marker = next_marker()
         wait_for(lambda: _heard(wire3, 4, marker), TIMEOUT,
-                 every=lambda: intruder.put_raw(KEYS.state(4), _envelope(
-                     "uav/4", _state(4, marker))), poll_s=0.05)
+                 every=lambda: intruder.put_raw(KEYS.state(4), forged_envelope(
+                     "uav/4", state_at(4, marker))), poll_s=0.05)
         assert wire3.commands.drain() == []
         got3 = wire3.neighbour_states().get(3)
         assert got3 is None or got3.position[0] != -7.0
@@ -244,7 +228,7 @@ def test_without_the_link_grants_nothing_crosses(routers: Routers, tmp_path: Pat
         # 20 states arrive at the ground on B (their own router), none at the ground on A
         sent = iter(range(1, 1 << 20))
         wait_for(lambda: len(on_b) >= 20, TIMEOUT, every=lambda: uav3.put_raw(
-            KEYS.state(3), _envelope("uav/3", _state(3, float(next(sent))))), poll_s=0.05)
+            KEYS.state(3), forged_envelope("uav/3", state_at(3, float(next(sent))))), poll_s=0.05)
         assert on_a == []
     finally:
         for t in (uav3, gcs_b, gcs_a):

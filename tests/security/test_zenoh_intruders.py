@@ -29,15 +29,12 @@ from companion.testing import make_plan
 from companion.wire import MissionWire
 from infoswarm.fleetkeys import Fleet, init, issue, revoke
 from protocol.channels import BoundedQueue
-from protocol.encoding import encode
 from protocol.errors import TransportError
 from protocol.keys import GCS, OPERATOR, MissionKeys, uav_sender
 from protocol.messages import (
     Command,
     CommandKind,
     Detection,
-    Envelope,
-    Header,
     TargetEstimate,
     UavState,
     new_command_id,
@@ -46,6 +43,8 @@ from protocol.receive import Received
 from protocol.security import DemoFleet, write_zenoh_configs
 from protocol.testing import free_port, wait_for
 from protocol.transport import Transport, ZenohMode, ZenohSettings
+
+from .conftest import forged_envelope, next_marker, state_at
 
 KEYS = MissionKeys("sec")
 TIMEOUT = 15.0  # a loaded 2-core machine
@@ -209,26 +208,11 @@ def scene(net: Net) -> Iterator[Scene]:
         wire.close()
 
 
-_boot = iter(range(1, 1 << 30))
-
-
-def _envelope(sender: str, body: object) -> bytes:
-    """A well-formed envelope claiming ``sender``: the receive rules would accept it."""
-    header = Header(schema_version=1, sender=sender, boot=f"{next(_boot):016x}", seq=0,
-                    stamp=time.time())
-    return encode(Envelope[type(body)](header=header, body=body))  # type: ignore[misc]
-
-
-def _state(uav_id: int, x: float) -> UavState:
-    return UavState(uav_id=uav_id, position=(x, 2.0, 3.0), velocity=(0.0, 0.0, 0.0),
-                    yaw=0.0, stamp=time.time())
-
-
 def _legit_state_arrives(intruder: Transport, uav_id: int, scene: Scene) -> None:
     """Put a genuine state of ``uav_id`` until UAV 4's wire has it: everything the intruder
     put before on this link has been through the router by then."""
-    marker = float(next(_boot))
-    payload = _envelope(uav_sender(uav_id), _state(uav_id, marker))
+    marker = next_marker()
+    payload = forged_envelope(uav_sender(uav_id), state_at(uav_id, marker))
 
     def arrived() -> bool:
         got = scene.wire.neighbour_states().get(uav_id)
@@ -249,10 +233,10 @@ def test_a_valid_uav_cannot_speak_for_another_nor_for_the_ground(net: Net, scene
     scene.ground_states.drain()
     _commands(scene.wire)
     # forged to pass every receive rule: the sender written is the one the key wants
-    uav3.put_raw(KEYS.state(4), _envelope("uav/4", _state(4, -99.0)))
+    uav3.put_raw(KEYS.state(4), forged_envelope("uav/4", state_at(4, -99.0)))
     land = Command(command_id=new_command_id(), kind=CommandKind.LAND)
-    uav3.put_raw(KEYS.command_all, _envelope(GCS, land))
-    uav3.put_raw(KEYS.command(4), _envelope(GCS, land.model_copy(update={"uav_id": 4})))
+    uav3.put_raw(KEYS.command_all, forged_envelope(GCS, land))
+    uav3.put_raw(KEYS.command(4), forged_envelope(GCS, land.model_copy(update={"uav_id": 4})))
     uav3.put_raw(KEYS.plan, b'{"not": "even a plan"}')
     _legit_state_arrives(uav3, 3, scene)  # after the forgeries, on the same link
     assert _commands(scene.wire) == []
@@ -273,7 +257,7 @@ def test_a_valid_operator_cannot_put_a_plan_or_a_target(net: Net, scene: Scene) 
     _commands(scene.wire)
     op.put_raw(KEYS.plan, b'{"forged": "plan"}')
     op.put_raw(KEYS.target, b'{"forged": "target"}')
-    op.put_raw(KEYS.sim_truth, _envelope("sim", TargetEstimate(
+    op.put_raw(KEYS.sim_truth, forged_envelope("sim", TargetEstimate(
         position=(0.0, 0.0, 0.0), velocity=(0.0, 0.0, 0.0), stamp=time.time())))
     # an operator's command is its right: it arrives (after the forgeries, same link)
     hold = Command(command_id=new_command_id(), kind=CommandKind.HOLD, uav_id=4)
@@ -284,7 +268,7 @@ def test_a_valid_operator_cannot_put_a_plan_or_a_target(net: Net, scene: Scene) 
         return any(c.body.command_id == hold.command_id for c in got)
 
     wait_for(hold_arrived, TIMEOUT, every=lambda: op.put_raw(
-        KEYS.command(4), _envelope(OPERATOR, hold)), poll_s=0.1)
+        KEYS.command(4), forged_envelope(OPERATOR, hold)), poll_s=0.1)
     assert scene.wire.plan.version == plan_before
     assert scene.ground_targets.drain() == []
     assert {c.header.sender for c in got} == {OPERATOR}
@@ -298,8 +282,8 @@ def test_a_revoked_uav_joins_but_may_do_nothing(net: Net, scene: Scene) -> None:
     t = Transport.open(net.settings(lost), KEYS, uav_sender(5))
     net.opened.append(t)
     land = Command(command_id=new_command_id(), kind=CommandKind.LAND)
-    t.put_raw(KEYS.state(5), _envelope("uav/5", _state(5, 5.0)))
-    t.put_raw(KEYS.command_all, _envelope(GCS, land))
+    t.put_raw(KEYS.state(5), forged_envelope("uav/5", state_at(5, 5.0)))
+    t.put_raw(KEYS.command_all, forged_envelope(GCS, land))
     # TLS passed (its certificate is still the fleet CA's), and the router says it matched no
     # subject: default deny on everything of that session
     net.log_shows(rf"{t.zid} did not match any configured ACL subject. Default permission "
@@ -323,7 +307,7 @@ def test_the_grounds_swarm_picture_reaches_a_companion(net: Net, scene: Scene) -
     picture = SwarmPicturePublisher(gcs, 50.0)
 
     def put() -> None:
-        picture.note(_state(7, 1.5), time.time())
+        picture.note(state_at(7, 1.5), time.time())
         picture.publish_due(time.time())
 
     try:
