@@ -4,8 +4,8 @@ pymavlink's ``set_position_target_local_ned_send`` builds a message object of 16
 packs it through its generic header, CRC and signing steps, then writes it; on every
 control tick that costs several times the packing itself (docs/companion.md,
 "Benchmarks"). :func:`send_setpoint` packs the same SET_POSITION_TARGET_LOCAL_NED frame
-with two ``struct`` calls and the same CRC (fastcrc's CRC-16/MCRF4XX with the message's
-CRC_EXTRA, as pymavlink computes it), the same sequence number and counters, byte for
+with one ``struct`` call and the project's framing (:mod:`infoswarm.mavlink_frames`, the
+mock's too), the same sequence number and counters, byte for
 byte what pymavlink sends (tests/companion/test_setpoints.py). A signed link, or a
 parser with a send callback, goes through pymavlink as before.
 """
@@ -13,18 +13,15 @@ parser with a send callback, goes through pymavlink as before.
 from __future__ import annotations
 
 import os
-import struct
 from typing import Any
 
 os.environ.setdefault("MAVLINK20", "1")  # before pymavlink: it reads this on import
 from pymavlink.dialects.v20 import common as mav
 
+from infoswarm.mavlink_frames import frame_v2
+
 _MSG = mav.MAVLink_set_position_target_local_ned_message
 _PAYLOAD = _MSG.unpacker  # struct "<IfffffffffffHBBB": the fields in wire order
-_HEADER = struct.Struct("<BBBBBBBHB")  # magic, len, incompat, compat, seq, sys, comp, id
-_ID_LOW, _ID_HIGH = _MSG.id & 0xFFFF, _MSG.id >> 16
-_CRC_EXTRA = bytes([_MSG.crc_extra])
-_CRC = mav.x25crc
 
 
 def setpoint_frame(parser: Any, boot_ms: int, system: int, component: int, frame: int,
@@ -33,16 +30,8 @@ def setpoint_frame(parser: Any, boot_ms: int, system: int, component: int, frame
     and its source ids (the sequence number is not advanced here)."""
     payload: bytes = _PAYLOAD.pack(boot_ms, 0.0, 0.0, 0.0, vn, ve, vd, 0.0, 0.0, 0.0, yaw, 0.0,
                             type_mask, system, component, frame)
-    n = len(payload)
-    while n > 1 and payload[n - 1] == 0:  # MAVLink 2 drops the payload's trailing zeros
-        n -= 1
-    head = _HEADER.pack(mav.PROTOCOL_MARKER_V2, n, 0, 0, parser.seq, parser.srcSystem,
-                        parser.srcComponent, _ID_LOW, _ID_HIGH)
-    body = head + payload[:n]
-    crc = _CRC(body[1:])
-    crc.accumulate(_CRC_EXTRA)
-    checksum: int = crc.crc
-    return body + struct.pack("<H", checksum)
+    return frame_v2(parser.seq, parser.srcSystem, parser.srcComponent, _MSG.id,
+                    _MSG.crc_extra, payload)
 
 
 def send_setpoint(parser: Any, boot_ms: int, system: int, component: int, frame: int,

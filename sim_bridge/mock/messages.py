@@ -13,7 +13,6 @@ Pure functions and small stateful codecs, no sockets:
 from __future__ import annotations
 
 import math
-import struct
 from collections import Counter
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -22,6 +21,7 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from infoswarm.mavlink_frames import frame_v2, x25_crc
 from sim_bridge.mock.enums import (
     GpsFixType,
     MavBatteryFunction,
@@ -79,23 +79,6 @@ class Frame:
         return self.version == 2 and bool(self.raw[2] & IFLAG_SIGNED)
 
 
-_MCRF4XX = mavlink.mcrf4xx  # fastcrc's CRC-16/MCRF4XX when installed, else None
-
-
-def _crc(data: bytes) -> int:
-    """MAVLink's X.25 checksum (CRC-16/MCRF4XX)."""
-    if _MCRF4XX is not None:
-        fast: int = _MCRF4XX(data, 0xFFFF)
-        return fast
-    crc: int = mavlink.x25crc(data).crc
-    return crc
-
-
-_HEADER_V2 = struct.Struct("<BBBBBBBHB")
-_CRC = struct.Struct("<H")
-_EXTRA = [bytes((k,)) for k in range(256)]
-
-
 def _next_magic(data: bytes, start: int) -> int:
     """Index of the next MAVLink start marker at or after ``start`` (``len(data)`` if none)."""
     hits = [k for k in (data.find(MAGIC_V2, start), data.find(MAGIC_V1, start)) if k >= 0]
@@ -148,7 +131,7 @@ def parse_frames(data: bytes) -> tuple[list[Frame], Counter[Drop]]:
             continue
         end = i + header + plen
         stored = data[end] | data[end + 1] << 8
-        if _crc(data[i + 1 : end] + bytes([extra])) != stored:
+        if x25_crc(data[i + 1 : end] + bytes([extra])) != stored:
             drops[Drop.BAD_CRC] += 1
             i += 1
             continue
@@ -192,10 +175,7 @@ class Codec:
 
     def _frame(self, msgid: int, crc_extra: int, payload: bytes) -> bytes:
         """An unsigned MAVLink 2 frame (trailing zero bytes of the payload trimmed)."""
-        trimmed = payload.rstrip(b"\0") or payload[:1]  # at least one byte stays
-        body = _HEADER_V2.pack(MAGIC_V2, len(trimmed), 0, 0, self._mav.seq, self.sysid,
-                               self.compid, msgid & 0xFFFF, msgid >> 16) + trimmed
-        return body + _CRC.pack(_crc(body[1:] + _EXTRA[crc_extra]))
+        return frame_v2(self._mav.seq, self.sysid, self.compid, msgid, crc_extra, payload)
 
 
 # ---------------------------------------------------------------- telemetry builders
