@@ -123,8 +123,9 @@ def _planned_sorted(plan: Plan, exclude: int) -> tuple[dict[int, int], tuple[int
     if len(_PLANNED) >= _SLOT_MAPS_KEPT:
         _PLANNED.clear()
     others = planned_uavs(plan, exclude)
-    _PLANNED[(id(plan), exclude)] = (plan, others, tuple(sorted(others)))
-    return others, tuple(sorted(others))
+    ordered = tuple(sorted(others))
+    _PLANNED[(id(plan), exclude)] = (plan, others, ordered)
+    return others, ordered
 
 
 def formation_neighbours(

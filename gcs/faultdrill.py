@@ -35,7 +35,6 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from companion.settings import COMPANION_CONTROL
 from gcs.demo import Child, DemoSettings, DemoStack
 from gcs.demo_run import ground_settings, start_truth
 from gcs.mission import Phase
@@ -265,9 +264,9 @@ def run_drill(fault: Fault, inject: Inject, out: Path, *, uavs: int = 4,
             gcs_net.close()
             sim_net.close()
             mlog.close()
-    # the flight's d_sep is the companions' separation keeping's (the spec's 2 m); the
-    # ground plans its slots further apart (FLOWN_SLOT_SPACING_M, allocation.d_sep_m)
-    result.d_sep_m = COMPANION_CONTROL.d_sep_m
+    # judged as the demo's verdict judges it: the spec's d_sep (supervision.d_sep_m, 2 m),
+    # not the flown plan's wider slot spacing (FLOWN_SLOT_SPACING_M, allocation.d_sep_m)
+    result.d_sep_m = settings.supervision.d_sep_m
     _judge_log(result, [*logs, mlog.path], settings.phases.formation_tolerance_m)
     result.wall_s = time.monotonic() - wall0
     return result
