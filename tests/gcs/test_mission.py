@@ -266,6 +266,16 @@ def _in_columns(n: int, error: float | None, **kw: object) -> dict[int, UavView]
                  slot_error_m=error, **kw)
 
 
+def _spreading(s: MissionSettings) -> tuple[MissionMachine, float]:
+    """Two UAVs tracked for ``s.track_duration_s`` (10 s), then flying the landing
+    formation; the machine and the time the tracking began."""
+    m = MissionMachine(s, started=0.0)
+    t = fly_to_track(m, n=2)
+    m.step(t + 10, _in_columns(2, 0.3))
+    m.spread_ready(t + 10, spreading=True)
+    return m, t
+
+
 def test_the_land_waits_for_the_landing_columns() -> None:
     s = MissionSettings(uavs_expected=3, track_duration_s=30.0)
     m = MissionMachine(s, started=0.0)
@@ -286,10 +296,7 @@ def test_the_land_waits_for_the_landing_columns() -> None:
 
 def test_a_spread_that_takes_too_long_lands_anyway_and_says_so() -> None:
     s = MissionSettings(uavs_expected=2, track_duration_s=10.0)
-    m = MissionMachine(s, started=0.0)
-    t = fly_to_track(m, n=2)
-    m.step(t + 10, _in_columns(2, 0.3))
-    m.spread_ready(t + 10, spreading=True)
+    m, t = _spreading(s)
     limit = s.landing.timeout_s
     assert m.step(t + 10 + limit - 0.1, _in_columns(2, 2.0)) == []
     assert m.step(t + 10 + limit, _in_columns(2, 2.0)) == [SendCommand(CommandKind.LAND)]
@@ -298,10 +305,7 @@ def test_a_spread_that_takes_too_long_lands_anyway_and_says_so() -> None:
 
 def test_a_uav_that_stops_flying_the_spread_lands_everyone_at_once() -> None:
     s = MissionSettings(uavs_expected=2, track_duration_s=10.0)
-    m = MissionMachine(s, started=0.0)
-    t = fly_to_track(m, n=2)
-    m.step(t + 10, _in_columns(2, 0.3))
-    m.spread_ready(t + 10, spreading=True)
+    m, t = _spreading(s)
     holding = _in_columns(2, 2.0)
     holding[1] = replace(holding[1], lifecycle=Lifecycle.HOLDING)
     assert m.step(t + 11, holding) == [SendCommand(CommandKind.LAND)]
@@ -322,10 +326,7 @@ def test_the_operators_land_spreads_a_formation_but_not_a_hold() -> None:
 
 def test_a_hold_in_the_landing_formation_resumes_the_landing_not_the_tracking() -> None:
     s = MissionSettings(uavs_expected=2, track_duration_s=10.0)
-    m = MissionMachine(s, started=0.0)
-    t = fly_to_track(m, n=2)
-    m.step(t + 10, _in_columns(2, 0.3))
-    m.spread_ready(t + 10, spreading=True)
+    m, t = _spreading(s)
     assert m.operator(t + 11, OperatorWord.HOLD) == [SendCommand(CommandKind.HOLD)]
     assert m.step(t + 12, _in_columns(2, 0.2)) == []  # holding: no land command
     go = m.operator(t + 20, OperatorWord.RESUME)
