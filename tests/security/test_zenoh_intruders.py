@@ -44,7 +44,7 @@ from protocol.security import DemoFleet, write_zenoh_configs
 from protocol.testing import free_port, wait_for
 from protocol.transport import Transport, ZenohMode, ZenohSettings
 
-from .conftest import forged_envelope, next_marker, state_at
+from .conftest import RouterProcess, forged_envelope, next_marker, state_at
 
 KEYS = MissionKeys("sec")
 TIMEOUT = 15.0  # a loaded 2-core machine
@@ -55,7 +55,7 @@ class Net:
     root: Path
     fleet: DemoFleet
     endpoint: str
-    router_log: Path
+    router: RouterProcess
     opened: list[Transport]
 
     def settings(self, config: Path | None) -> ZenohSettings:
@@ -67,27 +67,7 @@ class Net:
         return t
 
     def log_shows(self, pattern: str, timeout: float = TIMEOUT) -> str:
-        rx = re.compile(pattern)
-
-        def found() -> str | None:
-            text = re.sub(r"\x1b\[[0-9;]*m", "", self.router_log.read_text(errors="replace"))
-            m = rx.search(text)
-            return m.group(0) if m else None
-
-        return wait_for(found, timeout, poll_s=0.05)
-
-
-def _wait_listening(endpoint: str, proc: subprocess.Popen[bytes], log: Path) -> None:
-    host, port = endpoint.split("/", 1)[1].rsplit(":", 1)
-    deadline = time.monotonic() + 30
-    while time.monotonic() < deadline:
-        assert proc.poll() is None, log.read_text()[-2000:]
-        try:
-            with socket.create_connection((host, int(port)), timeout=0.5):
-                return
-        except OSError:
-            time.sleep(0.05)
-    raise TimeoutError(f"router not listening on {endpoint}")
+        return self.router.log_shows(pattern, timeout)
 
 
 @pytest.fixture(scope="module")
@@ -113,19 +93,14 @@ def net(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Net]:
              str(demo.zenoh_config("router")), "--listen", endpoint, "--log-acl"],
             stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
         )
-    n = Net(root, demo, endpoint, log, [])
+    n = Net(root, demo, endpoint, RouterProcess(endpoint, log, proc), [])
     try:
-        _wait_listening(endpoint, proc, log)
+        n.router.wait_listening()
         yield n
     finally:
         for t in reversed(n.opened):
             t.close()
-        proc.terminate()
-        try:
-            proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait(timeout=5)
+        n.router.stop()
 
 
 def _client_config(root: Path, name: str, ca: Path, cert_dir: Path | None) -> Path:
