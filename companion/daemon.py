@@ -58,6 +58,7 @@ from companion.latency import percentiles
 from companion.lifecycle import AIRBORNE, Lifecycle, Phase, Transition
 from companion.link.base import FlightMode, LandedState, Telemetry, VehicleLink
 from companion.link.signing import signing_counters
+from companion.loop import run_companions
 from companion.modekeeping import OffboardAttempts
 from companion.sensing.publisher import DetectionPublisher
 from companion.settings import CompanionSettings, Flavour, LinkRegainedAction
@@ -158,24 +159,13 @@ class Companion:
     # ---- the loop -----------------------------------------------------------------------
 
     def run(self, stop: threading.Event) -> None:
-        """Tick on every new position, or 1.5 periods after the last tick without one.
+        """Tick until ``stop`` (:mod:`companion.loop`: on every new position, at the latest
+        1.5 periods after the last tick), then hand an airborne vehicle to its hold and
+        close. The link must be connected with ``receive_thread=False``: the loop reads."""
+        run_companions([self], stop, self._mono)
 
-        Positions come at the control rate (the link asks for them so), and a tick right on
-        a position keeps the latency from it to its setpoint small; ticks are never closer
-        than a quarter period, so a burst of positions cannot speed the stream up.
-        """
-        last_tick = self._mono()
-        while not stop.is_set():
-            self.link.wait_for_position(self._tick_fix_at, 1.5 * self.period)
-            early = last_tick + 0.25 * self.period - self._mono()
-            if early > 0:
-                time.sleep(early)
-            last_tick = self._mono()
-            self._guarded_step()
-        self.shutdown()
-
-    def _guarded_step(self) -> None:
-        """A tick whose failure is logged and counted, never the end of the daemon: a tick
+    def tick(self) -> None:
+        """One tick whose failure is logged and counted, never the end of the daemon: a tick
         that fails sends no setpoint, and the autopilot's own offboard timeout holds."""
         try:
             self.step()
@@ -184,14 +174,19 @@ class Companion:
             if self.counters["loop_errors"] <= 3:
                 log.exception("control tick failed (the first 3 are logged, all counted)")
 
-    def shutdown(self, timeout_s: float = 3.0) -> None:
-        """Hand an airborne vehicle to its hold (streaming until it is), then close."""
+    def begin_stop(self) -> None:
+        """The companion is stopping: an airborne vehicle in formation is handed to its hold
+        (the loop keeps ticking, streaming, until it is: :attr:`stopped`)."""
         if self.lifecycle.phase is Phase.IN_FORMATION and self._link is LinkVerdict.UP:
             self._request(FlightMode.HOLD, "companion stopping")
-            deadline = self._mono() + timeout_s
-            while self.lifecycle.phase is Phase.IN_FORMATION and self._mono() < deadline:
-                self.link.wait_for_position(self._tick_fix_at, self.period)
-                self._guarded_step()
+
+    @property
+    def stopped(self) -> bool:
+        """No longer streaming to a vehicle in formation (after :meth:`begin_stop`)."""
+        return self.lifecycle.phase is not Phase.IN_FORMATION or self._link is not LinkVerdict.UP
+
+    def close(self) -> None:
+        """Close the command worker, the detector's seam, the wire and the link."""
         self.worker.close()
         if self.detections is not None:
             self.detections.close()

@@ -2,9 +2,11 @@
 2-core machine).
 
 Each companion is exactly the daemon a UAV runs (:class:`companion.daemon.Companion`),
-with its own MAVLink link to its own (mock) vehicle, its own Zenoh session, its own
-control loop thread (and the link's receive thread and command worker); they share only
-the interpreter. Secured (``infoswarm companions --fleet``), each has its own identity as
+with its own MAVLink link to its own (mock) vehicle, its own Zenoh session and its own
+command worker; they share the interpreter and the loop thread that ticks them
+(:mod:`companion.loop`, the loop an aircraft's daemon runs for its one companion): it waits
+on every link at once, and runs the ticks of the companions whose positions came, one
+after another. Secured (``infoswarm companions --fleet``), each has its own identity as
 well: its session opens with ``uav-<id>``'s certificate, so the router's access-control
 list, which matches the certificate's common name, lets it speak only as its own UAV (one
 companion of a host is no more able to put on another's keys than a companion on another
@@ -14,22 +16,21 @@ pays a Python interpreter, its import and its cold caches per UAV (docs/companio
 tick costs ~85 us run warm and ~840 us after a 20 ms sleep), and a few processes of many
 companions keep the code hot.
 
-One companion that fails to start is reported and left out; the others fly on. A
-companion whose loop ends (it never does before ``stop`` unless it raises) does not stop
-the others.
+One companion that fails to start is reported and left out; the others fly on. A tick
+that fails is counted and logged by its own companion and does not stop the others.
 """
 
 from __future__ import annotations
 
 import logging
-import sys
 import threading
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from companion.cli import freeze_startup_objects
 from companion.daemon import Companion
 from companion.link.mavlink import MavlinkLink
+from companion.loop import run_companions
 from companion.sensing.wiring import open_detections
 from companion.settings import CompanionSettings
 from companion.wire import MissionWire
@@ -37,11 +38,6 @@ from protocol.keys import MissionKeys, uav_sender
 from protocol.transport import Transport
 
 log = logging.getLogger(__name__)
-
-SWITCH_INTERVAL_S = 0.001
-"""The interpreter's thread switch interval in a host (CPython's default is 5 ms): a loop
-woken by its position waits at most this long for the interpreter while another
-companion's tick runs."""
 
 
 def open_companion(settings: CompanionSettings) -> tuple[Companion, Transport]:
@@ -59,7 +55,7 @@ def open_companion(settings: CompanionSettings) -> tuple[Companion, Transport]:
         try:
             if settings.detections.enabled:
                 detections = open_detections(settings, transport)
-            link.connect()
+            link.connect(receive_thread=False)  # the loop reads (companion.loop)
         except Exception:
             if detections is not None:
                 detections.close()
@@ -76,12 +72,11 @@ class Hosted:
     uav_id: int
     companion: Companion
     transport: Transport
-    thread: threading.Thread | None = None
-    error: BaseException | None = field(default=None)
 
 
 class FleetHost:
-    """Companions of ``settings`` (one per UAV), each in its own threads, in this process."""
+    """Companions of ``settings`` (one per UAV), all ticked by one loop thread
+    (:func:`companion.loop.run_companions`), in this process."""
 
     def __init__(self, settings: Sequence[CompanionSettings]) -> None:
         ids = [s.uav_id for s in settings]
@@ -97,10 +92,11 @@ class FleetHost:
         self.settings = list(settings)
         self.hosted: list[Hosted] = []
         self.failed: dict[int, str] = {}
+        self.thread: threading.Thread | None = None
+        self.error: BaseException | None = None
 
     def start(self, stop: threading.Event) -> None:
-        """Open every companion and start its loop (a failing one is logged and skipped)."""
-        sys.setswitchinterval(SWITCH_INTERVAL_S)
+        """Open every companion and start the loop (a failing one is logged and skipped)."""
         for s in self.settings:
             try:
                 companion, transport = open_companion(s)
@@ -108,34 +104,29 @@ class FleetHost:
                 log.exception("companion of UAV %d did not start", s.uav_id)
                 self.failed[s.uav_id] = f"{type(exc).__name__}: {exc}"
                 continue
-            h = Hosted(s.uav_id, companion, transport)
-            h.thread = threading.Thread(
-                target=self._run, args=(h, stop), name=f"companion {s.uav_id}", daemon=True
-            )
-            self.hosted.append(h)
+            self.hosted.append(Hosted(s.uav_id, companion, transport))
         freeze_startup_objects()
-        for h in self.hosted:
-            assert h.thread is not None
-            h.thread.start()
+        self.thread = threading.Thread(target=self._run, args=(stop,), name="companions",
+                                       daemon=True)
+        self.thread.start()
 
-    @staticmethod
-    def _run(h: Hosted, stop: threading.Event) -> None:
-        try:
-            h.companion.run(stop)  # returns after its own shutdown (hold, close wire, link)
+    def _run(self, stop: threading.Event) -> None:
+        try:  # returns after every companion's shutdown (hold, close wire and link)
+            run_companions([h.companion for h in self.hosted], stop)
         except BaseException as exc:
-            h.error = exc
-            log.exception("companion of UAV %d ended", h.uav_id)
+            self.error = exc
+            log.exception("the companions' loop ended")
         finally:
-            h.transport.close()
+            for h in self.hosted:
+                h.transport.close()
 
     def join(self, timeout_s: float | None = None) -> None:
-        for h in self.hosted:
-            if h.thread is not None:
-                h.thread.join(timeout_s)
+        if self.thread is not None:
+            self.thread.join(timeout_s)
 
     def run(self, stop: threading.Event) -> int:
         """Start, wait for ``stop``, let every companion shut down; 0 if all flew."""
         self.start(stop)
         stop.wait()
         self.join(timeout_s=15.0)
-        return 1 if self.failed or any(h.error for h in self.hosted) else 0
+        return 1 if self.failed or self.error is not None else 0

@@ -257,7 +257,7 @@ class RunningCompanion:
         self.transport = network.client(uav_sender(settings.uav_id), clock)
         self.wire = MissionWire(self.transport, settings.uav_id)
         self.link = MavlinkLink(settings.mavlink, telemetry_hz=settings.control.rate_hz)
-        self.link.connect()
+        self.link.connect(receive_thread=False)  # the daemon's loop reads
         detections = (open_detections(settings, self.transport)
                       if settings.detections.enabled else None)
         self.daemon = Companion(settings, self.link, self.wire, detections=detections,

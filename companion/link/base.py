@@ -99,8 +99,19 @@ class CommandResult:
 class VehicleLink(Protocol):
     """One autopilot."""
 
-    def connect(self) -> None:
-        """Open the link and start receiving; returns at once (see wait_for_heartbeat)."""
+    def connect(self, *, receive_thread: bool = True) -> None:
+        """Open the link and start receiving; returns at once (see wait_for_heartbeat).
+        Without ``receive_thread`` the caller drives the reads (the next three)."""
+
+    def descriptor(self) -> tuple[int, int] | None:
+        """The file descriptor to wait on for reads, and its connection's serial number
+        (a reopened connection may get the same descriptor); None: none now."""
+
+    def read(self) -> bool:
+        """One read (the descriptor is readable), its messages handled; True: a new position."""
+
+    def housekeeping(self, now: float) -> float:
+        """The link's chores that are due (heartbeat, reopening); when they are due next."""
 
     def wait_for_heartbeat(self, timeout_s: float) -> bool:
         """Block until the autopilot's heartbeat is heard; False on timeout."""

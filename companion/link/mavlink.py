@@ -1,10 +1,11 @@
 """The pymavlink backend of :class:`~companion.link.base.VehicleLink` (PX4 and ArduPilot).
 
 - MAVLink 2 (``MAVLINK20`` is set before pymavlink is imported, as pymavlink asks).
-- One receive thread owns the connection's reads: it keeps the telemetry snapshot, wakes
-  the command waiting for a COMMAND_ACK and the loop waiting for a position, and sends
-  our HEARTBEAT (MAV_TYPE_ONBOARD_CONTROLLER) once a period. Writes from other threads go
-  through one lock.
+- One thread owns the connection's reads, the link's own or the caller's loop (a
+  companion's: :mod:`companion.loop`): it keeps the telemetry snapshot, wakes the command
+  waiting for a COMMAND_ACK and anyone waiting for a position, and sends our HEARTBEAT
+  (MAV_TYPE_ONBOARD_CONTROLLER) once a period. Writes from other threads go through one
+  lock.
 - Reconnection: a UDP server socket (``udpin:``) needs none, the link is back as soon as
   packets arrive again; TCP and serial connections are opened with pymavlink's
   ``autoreconnect``, and a socket error on receive reopens the connection with a backoff.
@@ -75,6 +76,7 @@ class LinkState(StrEnum):
     CLOSED = "closed"
 
 
+RECEIVE_WAIT_S = 0.05  # the longest wait of one read: a stop and the heartbeat are seen
 ATTITUDE_HZ = 10.0  # the yaw is needed only as a fallback (the law faces the target)
 
 
@@ -129,6 +131,11 @@ class MavlinkLink:
         self._acks: dict[int, tuple[int, int]] = {}  # command -> (result, serial)
         self._ack_serial = 0
         self._streams_requested = False
+        self._fixes = 0  # positions received
+        self._opened = 0  # connections opened
+        self._next_heartbeat = 0.0
+        self._backoff = 0.1  # before reopening a connection that failed
+        self._reopen_at: float | None = None
         self._started = clock()
         self.setpoints_sent = 0
         self.handler_errors = 0
@@ -144,17 +151,33 @@ class MavlinkLink:
     def state(self) -> LinkState:
         return self._state
 
-    def connect(self) -> None:
+    def connect(self, *, receive_thread: bool = True) -> None:
+        """Open the link and start receiving.
+
+        With ``receive_thread`` (the default) a thread of the link's own does every read from
+        now on. Without it the caller drives the reads (:meth:`read` and
+        :meth:`housekeeping`, as :mod:`companion.loop` does, or :meth:`service`), from one
+        thread, at least every heartbeat period; the waits (:meth:`wait_for_position`,
+        :meth:`wait_for_heartbeat`) then read in the caller's thread too. A command, which
+        waits in its own thread for its COMMAND_ACK, is answered through those reads.
+        """
         if self._state is LinkState.CLOSED:
             raise LinkClosedError("the link was closed; make a new one")
         if self._state is LinkState.OPEN:
             return
-        self._conn = self._open()
+        conn = self._open()
+        if not receive_thread and conn.fd is None:
+            conn.close()
+            raise LinkError(f"MAVLink {self._settings.url} has no descriptor to wait on: "
+                            "it needs its own receive thread")
+        self._conn = conn
         self._state = LinkState.OPEN
-        self._thread = threading.Thread(
-            target=self._receive_loop, name=f"mavlink {self._settings.url}", daemon=True
-        )
-        self._thread.start()
+        self._next_heartbeat = self._clock()
+        if receive_thread:
+            self._thread = threading.Thread(
+                target=self._receive_loop, name=f"mavlink {self._settings.url}", daemon=True
+            )
+            self._thread.start()
 
     def close(self) -> None:
         if self._state is LinkState.CLOSED:
@@ -181,68 +204,117 @@ class MavlinkLink:
             raise LinkError(f"cannot open MAVLink {s.url}: {exc}") from exc
         if self.signing is not None:
             self.signing.install(conn.mav)
+        self._opened += 1
         return conn
 
     # ---- receiving ----------------------------------------------------------------------
+    #
+    # Two ways to drive the reads: the link's own thread (connect(), the default), or the
+    # caller's loop (connect(receive_thread=False)): companion.loop waits on the link's
+    # descriptor with every other link it runs, calls read() when it is readable and
+    # housekeeping() when that is due. The thread runs the same two calls (service()).
 
     def _receive_loop(self) -> None:
-        next_heartbeat = self._clock()
-        backoff = 0.1
         while not self._stop.is_set():
-            now = self._clock()
-            if now >= next_heartbeat:
-                self._send_heartbeat()
-                next_heartbeat = now + self._settings.heartbeat_period_s
-            try:
-                self._receive(timeout_s=0.05)
-            except OSError as exc:
-                log.warning("MAVLink receive failed (%s); reopening in %.1f s", exc, backoff)
-                if self._stop.wait(backoff):
-                    break
-                backoff = min(2.0, backoff * 2)
-                self._reopen()
-                continue
-            backoff = 0.1
+            self.service(RECEIVE_WAIT_S)
 
-    def _receive(self, timeout_s: float) -> None:
-        """Wait up to ``timeout_s`` for bytes (any pymavlink transport), then handle every
-        message in them.
-
-        Blocks in ``select`` until the connection's descriptor is readable, then reads with
-        the connection's own ``recv`` (which also learns a UDP client's address): one read
-        per datagram, not a second one that finds nothing (and raises inside pymavlink).
-        A descriptor that went bad raises ``OSError`` here, which reopens the connection.
-        Parses with the connection's MAVLink object, without pymavlink's per-message
-        bookkeeping (``recv_match``), which costs more than the parsing on a 50 Hz link,
-        a read of whole frames frame by frame (:mod:`companion.link.datagrams`).
-        """
-        conn = self._conn
-        fd = conn.fd
-        if fd is not None:
-            readable, _, _ = select.select([fd], [], [], timeout_s)
-            if not readable:
-                return
-        data = conn.recv()
-        if not data:
-            if fd is None:  # a transport without a descriptor: pymavlink's own wait
-                conn.select(timeout_s)
+    def service(self, timeout_s: float) -> None:
+        """Up to ``timeout_s`` of the link's own work, in the calling thread: the heartbeat
+        or a reopening when due, then a wait for bytes and one read of them."""
+        if self._state is not LinkState.OPEN:
             return
         now = self._clock()
+        wait = max(0.0, min(timeout_s, self.housekeeping(now) - now))
+        descriptor = self.descriptor()
+        if descriptor is None:
+            if self._reopen_at is not None:  # reopening after a backoff
+                self._stop.wait(wait)
+            elif not self.read():  # a transport without a descriptor: pymavlink's own wait
+                self._conn.select(wait)
+            return
+        try:
+            readable, _, _ = select.select([descriptor[0]], [], [], wait)
+        except OSError as exc:  # the descriptor went bad
+            self._failed(exc, now)
+            return
+        if readable:
+            self.read()
+
+    def descriptor(self) -> tuple[int, int] | None:
+        """The connection's file descriptor to wait on, and how many times a connection was
+        opened (a reopened one may get the same number, and must be waited on anew); None
+        while it is being reopened, or for a transport without one."""
+        if self._state is not LinkState.OPEN or self._reopen_at is not None:
+            return None
+        fd = self._conn.fd
+        return None if fd is None else (int(fd), self._opened)
+
+    def housekeeping(self, now: float) -> float:
+        """Send the heartbeat and reopen a failed connection when they are due; returns
+        when to call this next."""
+        if self._state is not LinkState.OPEN:
+            return now + RECEIVE_WAIT_S
+        if self._reopen_at is not None:
+            if now < self._reopen_at:
+                return min(self._reopen_at, self._next_heartbeat)
+            self._reopen_at = None
+            self._reopen(now)
+        if now >= self._next_heartbeat:
+            self._next_heartbeat = now + self._settings.heartbeat_period_s
+            try:
+                self._send_heartbeat()
+            except OSError as exc:
+                self._failed(exc, now)
+        return self._next_heartbeat if self._reopen_at is None else min(
+            self._reopen_at, self._next_heartbeat)
+
+    def read(self) -> bool:
+        """One read of the connection (call it when its descriptor is readable: it does not
+        wait), and every message in it handled; True if a new position came.
+
+        Reads with the connection's own ``recv`` (which also learns a UDP client's address):
+        one read per datagram, not a second one that finds nothing (and raises inside
+        pymavlink). Parses with the connection's MAVLink object, without pymavlink's
+        per-message bookkeeping (``recv_match``), which costs more than the parsing on a
+        50 Hz link, a read of whole frames frame by frame (:mod:`companion.link.datagrams`).
+        A failed read reopens the connection after a backoff (0.1 s, doubling to 2 s).
+        """
+        if self._state is not LinkState.OPEN or self._reopen_at is not None:
+            return False
+        conn = self._conn
+        try:
+            data = conn.recv()
+        except OSError as exc:
+            self._failed(exc, self._clock())
+            return False
+        if not data:
+            return False
+        self._backoff = 0.1
+        now = self._clock()
+        fixes = self._fixes
         for msg in parse_read(conn.mav, data):  # whole frames decoded as they are
             try:
                 self._handle(msg, now)
-            except Exception:  # a malformed message must not end the receive thread
+            except Exception:  # a malformed message must not end the reads
                 self.handler_errors += 1
                 if self.handler_errors == 1:
                     log.exception("MAVLink message handler failed (logged once)")
+        return self._fixes != fixes
 
-    def _reopen(self) -> None:
+    def _failed(self, exc: OSError, now: float) -> None:
+        log.warning("MAVLink link failed (%s); reopening in %.1f s", exc, self._backoff)
+        self._reopen_at = now + self._backoff
+        self._backoff = min(2.0, self._backoff * 2)
+
+    def _reopen(self, now: float) -> None:
         with contextlib.suppress(OSError):
             self._conn.close()
         try:
             self._conn = self._open()
         except LinkError as exc:
             log.warning("%s", exc)
+            self._reopen_at = now + self._backoff
+            self._backoff = min(2.0, self._backoff * 2)
 
     def _handle(self, msg: Any, now: float) -> None:
         kind = msg.get_type()
@@ -274,6 +346,7 @@ class MavlinkLink:
                     received_at=now,
                     taken_at=self._boot_clock.taken_at(msg.time_boot_ms * 1e-3, now),
                 )
+                self._fixes += 1
                 self._position_cv.notify_all()
             elif kind == "ATTITUDE":
                 live.yaw_ned = float(msg.yaw)
@@ -324,6 +397,13 @@ class MavlinkLink:
 
     def _wait(self, cv: threading.Condition, done: Callable[[], bool], timeout_s: float) -> bool:
         deadline = self._clock() + timeout_s
+        if self._thread is None:  # the caller drives the reads: read while waiting
+            while not done():
+                left = deadline - self._clock()
+                if left <= 0 or self._state is not LinkState.OPEN:
+                    return False
+                self.service(min(left, RECEIVE_WAIT_S))
+            return True
         with self._lock:
             while not done():
                 left = deadline - self._clock()

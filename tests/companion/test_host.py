@@ -40,8 +40,8 @@ def test_companions_in_one_host_fly_independently(
     finally:
         stop.set()
         host.join(timeout_s=15.0)
-    assert all(h.thread is not None and not h.thread.is_alive() for h in host.hosted)
-    assert not any(h.error for h in host.hosted)
+    assert host.thread is not None and not host.thread.is_alive()
+    assert host.error is None
 
 
 def test_the_demo_chooses_hosts_by_size() -> None:

@@ -1,0 +1,134 @@
+"""The companion's loop: when a companion ticks, and the one thread that runs the ticks.
+
+A companion ticks (:meth:`companion.daemon.Companion.tick`) on every new position from its
+autopilot (the link asks for positions at the control rate, and a tick right on one keeps
+the latency from it to its setpoint small), never sooner than a quarter period after its
+last tick (a burst of positions cannot speed the stream up), and at the latest 1.5 periods
+after it (a silent autopilot still has its failsafes judged).
+
+:func:`run_companions` runs any number of companions so, in the calling thread. It waits in
+one ``select`` on every link's descriptor until the earliest tick or link chore is due,
+reads what arrived (each link its own datagrams, :meth:`MavlinkLink.read`), and ticks every
+companion that is due, in turn. An aircraft runs one (``Companion.run``). A fleet host for
+simulation (:mod:`companion.host`) runs a dozen in one thread: the thread wakes once for
+the positions that arrived together and runs their ticks back to back, with the code warm,
+instead of a dozen loop threads and a dozen receive threads that each wake, run cold and
+wait for the interpreter (docs/companion.md, "A fleet host's loop").
+
+On a stop, each companion hands an airborne vehicle to its hold, and the loop keeps ticking
+every one until none is still in formation (or ``STOP_TIMEOUT_S``), then closes them.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import selectors
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+from companion.link.base import VehicleLink
+
+log = logging.getLogger(__name__)
+
+EARLIEST = 0.25  # periods after a companion's last tick: the soonest it takes a position
+LATEST = 1.5  # periods after its last tick: it ticks without one
+WAKE_S = 0.05  # the longest wait: a stop is seen within it
+STOP_TIMEOUT_S = 3.0  # streaming after a stop until the vehicles hold, at most
+
+
+class Tickable(Protocol):
+    """What the loop needs of a companion."""
+
+    link: VehicleLink  # connected with receive_thread=False: this loop reads
+    period: float
+
+    def tick(self) -> None: ...
+
+    def begin_stop(self) -> None: ...
+
+    @property
+    def stopped(self) -> bool: ...
+
+    def close(self) -> None: ...
+
+
+@dataclass
+class _Driven:
+    companion: Tickable
+    link: VehicleLink
+    period: float
+    last_tick: float
+    fresh: bool = False  # a position came since the last tick
+    descriptor: tuple[int, int] | None = None  # registered for it: (fd, connection)
+
+    def due(self) -> float:
+        return self.last_tick + (EARLIEST if self.fresh else LATEST) * self.period
+
+
+def run_companions(
+    companions: Sequence[Tickable],
+    stop: threading.Event,
+    clock: Callable[[], float] = time.monotonic,
+) -> None:
+    """Run ``companions`` in this thread until ``stop``, then stop and close them all."""
+    now = clock()
+    driven = [_Driven(c, c.link, c.period, now) for c in companions]
+    with selectors.DefaultSelector() as selector:
+        _loop(driven, selector, stop.is_set, clock)
+        for d in driven:
+            _guarded(d.companion.begin_stop, "stopping")
+        deadline = clock() + STOP_TIMEOUT_S
+        _loop(driven, selector,
+              lambda: clock() >= deadline or all(d.companion.stopped for d in driven), clock)
+    for d in driven:
+        _guarded(d.companion.close, "closing")
+
+
+def _loop(
+    driven: list[_Driven], selector: selectors.BaseSelector, done: Callable[[], bool],
+    clock: Callable[[], float],
+) -> None:
+    while not done():
+        now = clock()
+        wake = now + WAKE_S
+        for d in driven:
+            wake = min(wake, d.link.housekeeping(now), d.due())
+            descriptor = d.link.descriptor()
+            if descriptor != d.descriptor:  # opened, reopened or failed: wait on what it has
+                _register(selector, d, descriptor)
+        for key, _ in selector.select(max(0.0, wake - clock())):
+            d = key.data
+            if d.link.read():
+                d.fresh = True
+        for d in driven:
+            now = clock()
+            if now >= d.due():
+                d.last_tick, d.fresh = now, False
+                d.companion.tick()
+
+
+def _register(
+    selector: selectors.BaseSelector, d: _Driven, descriptor: tuple[int, int] | None
+) -> None:
+    if d.descriptor is not None:
+        with contextlib.suppress(KeyError, ValueError, OSError):  # closed with its connection
+            selector.unregister(d.descriptor[0])
+    d.descriptor = None
+    if descriptor is not None:
+        try:
+            selector.register(descriptor[0], selectors.EVENT_READ, d)
+        except (KeyError, ValueError, OSError) as exc:  # tried again next round
+            log.warning("cannot wait on a MAVLink descriptor (%s)", exc)
+            return
+        d.descriptor = descriptor
+
+
+def _guarded(call: Callable[[], None], what: str) -> None:
+    try:
+        call()
+    except Exception:
+        log.exception("companion %s failed", what)

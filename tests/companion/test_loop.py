@@ -1,0 +1,144 @@
+"""companion.loop: when companions tick, several in one thread, over real MAVLink links."""
+
+from __future__ import annotations
+
+import socket
+import statistics
+import threading
+import time
+from collections.abc import Callable, Iterator
+from itertools import pairwise
+
+import pytest
+from pymavlink.dialects.v20 import common as mav  # after companion.link.mavlink: MAVLink 2
+
+from companion.link.mavlink import MavlinkLink
+from companion.loop import EARLIEST, LATEST, run_companions
+from companion.settings import MavlinkSettings
+from companion.testing import FleetFactory
+from protocol.testing import wait_for
+from sim_bridge.mock import free_port_block
+
+PERIOD = 0.02
+
+
+class Recorder:
+    """A companion as the loop sees it, recording each tick: when, and the newest position
+    its link had then. After a stop it asks for five more ticks."""
+
+    def __init__(self, link: MavlinkLink, period: float = PERIOD) -> None:
+        self.link = link
+        self.period = period
+        self.ticks: list[tuple[float, float]] = []  # (monotonic, fix received_at or -1)
+        self.stop_asked_at: int | None = None
+        self.closed = False
+
+    def tick(self) -> None:
+        fix = self.link.telemetry().fix
+        self.ticks.append((time.monotonic(), -1.0 if fix is None else fix.received_at))
+
+    def begin_stop(self) -> None:
+        self.stop_asked_at = len(self.ticks)
+
+    @property
+    def stopped(self) -> bool:
+        return self.stop_asked_at is not None and len(self.ticks) >= self.stop_asked_at + 5
+
+    def close(self) -> None:
+        self.closed = True
+        self.link.close()
+
+
+def _link(port: int) -> MavlinkLink:
+    link = MavlinkLink(MavlinkSettings(url=f"udpin:127.0.0.1:{port}"))
+    link.connect(receive_thread=False)
+    return link
+
+
+@pytest.fixture
+def running() -> Iterator[Callable[[list[Recorder]], threading.Event]]:
+    """``running(recorders)``: the loop on its own thread; stopped and joined at the end."""
+    started: list[tuple[threading.Event, threading.Thread]] = []
+
+    def start(recorders: list[Recorder]) -> threading.Event:
+        stop = threading.Event()
+        thread = threading.Thread(target=run_companions, args=(recorders, stop), daemon=True)
+        thread.start()
+        started.append((stop, thread))
+        return stop
+
+    try:
+        yield start
+    finally:
+        for stop, thread in started:
+            stop.set()
+            thread.join(10.0)
+            assert not thread.is_alive()
+
+
+def test_one_thread_ticks_each_companion_on_its_positions(
+    fleets: FleetFactory, running: Callable[[list[Recorder]], threading.Event]
+) -> None:
+    fleet = fleets(3)
+    recorders = [Recorder(_link(fleet.base_port + i)) for i in range(3)]
+    stop = running(recorders)
+    wait_for(lambda: all(r.link.telemetry().fix is not None for r in recorders), 10.0)
+    time.sleep(2.0)
+    stop.set()
+    wait_for(lambda: all(r.closed for r in recorders), 10.0)
+    for r in recorders:
+        on_fix = [(t, fix) for t, fix in r.ticks if fix > 0]
+        new = {fix for _, fix in on_fix}
+        # every position ticked once (the mock's come at 50 Hz), right after it came
+        assert len(new) >= 0.9 * len(on_fix) > 60
+        first_on: dict[float, float] = {}
+        for t, fix in on_fix:
+            first_on.setdefault(fix, t)
+        assert statistics.median(t - fix for fix, t in first_on.items()) < 0.005
+        gaps = [b[0] - a[0] for a, b in pairwise(r.ticks)]
+        assert min(gaps) >= EARLIEST * PERIOD - 1e-6
+        # stopped: the loop ticked it until it said so, then closed it
+        assert r.stop_asked_at is not None and len(r.ticks) >= r.stop_asked_at + 5
+
+
+def test_a_silent_link_ticks_every_one_and_a_half_periods(
+    running: Callable[[list[Recorder]], threading.Event]
+) -> None:
+    r = Recorder(_link(free_port_block(1)))  # nobody sends to it
+    running([r])
+    wait_for(lambda: len(r.ticks) >= 30, 5.0)
+    gaps = [b[0] - a[0] for a, b in pairwise(r.ticks)]
+    assert all(fix < 0 for _, fix in r.ticks)
+    assert min(gaps) >= LATEST * PERIOD - 1e-6
+    assert statistics.median(gaps) < LATEST * PERIOD + 0.005
+
+
+def test_a_burst_of_positions_cannot_speed_the_ticks_up(
+    running: Callable[[list[Recorder]], threading.Event]
+) -> None:
+    """An autopilot streaming positions at 500 Hz: the loop ticks at most every quarter
+    period, on the newest."""
+    port = free_port_block(1)
+    r = Recorder(_link(port))
+    running([r])
+    autopilot = mav.MAVLink(None, srcSystem=1, srcComponent=mav.MAV_COMP_ID_AUTOPILOT1)
+    sender = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        sender.sendto(autopilot.heartbeat_encode(
+            mav.MAV_TYPE_QUADROTOR, mav.MAV_AUTOPILOT_PX4, 0, 0, 0).pack(autopilot),
+            ("127.0.0.1", port))
+        end = time.monotonic() + 1.0
+        k = 0
+        while time.monotonic() < end:
+            position = autopilot.global_position_int_encode(
+                2 * k, 473977418, 85455938, 488000, 0, 0, 0, 0, 65535)
+            sender.sendto(position.pack(autopilot), ("127.0.0.1", port))
+            k += 1
+            time.sleep(0.002)
+    finally:
+        sender.close()
+    ticked = [(t, fix) for t, fix in r.ticks if fix > 0]
+    assert len(ticked) > 20
+    gaps = [b[0] - a[0] for a, b in pairwise(ticked)]
+    assert min(gaps) >= EARLIEST * PERIOD - 1e-6
+    assert len(ticked) < 1.2 / (EARLIEST * PERIOD)
