@@ -76,6 +76,7 @@ class LinkState(StrEnum):
     CLOSED = "closed"
 
 
+READS_AT_ONCE = 64  # datagrams per read(): about a second of the autopilot's stream at most
 RECEIVE_WAIT_S = 0.05  # the longest wait of one read: a stop and the heartbeat are seen
 ATTITUDE_HZ = 10.0  # the yaw is needed only as a fallback (the law faces the target)
 
@@ -269,36 +270,40 @@ class MavlinkLink:
             self._reopen_at, self._next_heartbeat)
 
     def read(self) -> bool:
-        """One read of the connection (call it when its descriptor is readable: it does not
-        wait), and every message in it handled; True if a new position came.
+        """Every datagram waiting on the connection (at most ``READS_AT_ONCE``; call it when
+        its descriptor is readable: it does not wait), each message handled; True if a new
+        position came.
 
-        Reads with the connection's own ``recv`` (which also learns a UDP client's address):
-        one read per datagram, not a second one that finds nothing (and raises inside
-        pymavlink). Parses with the connection's MAVLink object, without pymavlink's
-        per-message bookkeeping (``recv_match``), which costs more than the parsing on a
-        50 Hz link, a read of whole frames frame by frame (:mod:`companion.link.datagrams`).
-        A failed read reopens the connection after a backoff (0.1 s, doubling to 2 s).
+        All of them, not one: a loop that is late (a loaded host) finds several, and one
+        read per wake-up would fall behind the autopilot's stream for good, flying on older
+        and older positions. Reads with the connection's own ``recv`` (which also learns a
+        UDP client's address, and returns nothing once the socket is empty). Parses with
+        the connection's MAVLink object, without pymavlink's per-message bookkeeping
+        (``recv_match``), which costs more than the parsing on a 50 Hz link, a read of
+        whole frames frame by frame (:mod:`companion.link.datagrams`). A failed read
+        reopens the connection after a backoff (0.1 s, doubling to 2 s).
         """
         if self._state is not LinkState.OPEN or self._reopen_at is not None:
             return False
         conn = self._conn
-        try:
-            data = conn.recv()
-        except OSError as exc:
-            self._failed(exc, self._clock())
-            return False
-        if not data:
-            return False
-        self._backoff = 0.1
-        now = self._clock()
         fixes = self._fixes
-        for msg in parse_read(conn.mav, data):  # whole frames decoded as they are
+        for _ in range(READS_AT_ONCE):
             try:
-                self._handle(msg, now)
-            except Exception:  # a malformed message must not end the reads
-                self.handler_errors += 1
-                if self.handler_errors == 1:
-                    log.exception("MAVLink message handler failed (logged once)")
+                data = conn.recv()
+            except OSError as exc:
+                self._failed(exc, self._clock())
+                break
+            if not data:
+                break
+            self._backoff = 0.1
+            now = self._clock()
+            for msg in parse_read(conn.mav, data):  # whole frames decoded as they are
+                try:
+                    self._handle(msg, now)
+                except Exception:  # a malformed message must not end the reads
+                    self.handler_errors += 1
+                    if self.handler_errors == 1:
+                        log.exception("MAVLink message handler failed (logged once)")
         return self._fixes != fixes
 
     def _failed(self, exc: OSError, now: float) -> None:

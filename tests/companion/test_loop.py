@@ -26,16 +26,22 @@ class Recorder:
     """A companion as the loop sees it, recording each tick: when, and the newest position
     its link had then. After a stop it asks for five more ticks."""
 
-    def __init__(self, link: MavlinkLink, period: float = PERIOD) -> None:
+    def __init__(self, link: MavlinkLink, period: float = PERIOD, cost_s: float = 0.0) -> None:
         self.link = link
         self.period = period
+        self.cost_s = cost_s  # each tick takes this long
         self.ticks: list[tuple[float, float]] = []  # (monotonic, fix received_at or -1)
+        self.ages: list[float] = []  # how old the newest fix was at each tick (its own stamp)
         self.stop_asked_at: int | None = None
         self.closed = False
 
     def tick(self) -> None:
         fix = self.link.telemetry().fix
-        self.ticks.append((time.monotonic(), -1.0 if fix is None else fix.received_at))
+        now = time.monotonic()
+        self.ticks.append((now, -1.0 if fix is None else fix.received_at))
+        if fix is not None:
+            self.ages.append(now - fix.taken_at)
+        time.sleep(self.cost_s)
 
     def begin_stop(self) -> None:
         self.stop_asked_at = len(self.ticks)
@@ -99,6 +105,20 @@ def test_one_thread_ticks_each_companion_on_its_positions(
         assert min(gaps) >= EARLIEST * PERIOD - 1e-6
         # stopped: the loop ticked it until it said so, then closed it
         assert r.stop_asked_at is not None and len(r.ticks) >= r.stop_asked_at + 5
+
+
+def test_a_late_loop_catches_up_with_the_stream(
+    fleets: FleetFactory, running: Callable[[list[Recorder]], threading.Event]
+) -> None:
+    """Ticks slower than the autopilot's stream (a loaded host): each still flies on the
+    newest position, not on a backlog that grows."""
+    fleet = fleets(2)
+    recorders = [Recorder(_link(fleet.base_port + i), cost_s=0.02) for i in range(2)]
+    running(recorders)
+    wait_for(lambda: all(len(r.ages) > 100 for r in recorders), 20.0)
+    for r in recorders:
+        late = r.ages[50:]
+        assert statistics.median(late) < 0.06 and max(late) < 0.15, late
 
 
 def test_a_silent_link_ticks_every_one_and_a_half_periods(
