@@ -57,6 +57,15 @@ def configure(parser: argparse.ArgumentParser) -> None:
         "--set", action="append", default=[], metavar="KEY=VALUE",
         help="override a setting of every companion, e.g. --set mission=demo (repeatable)",
     )
+    parser.add_argument("--per-loop", type=_per_loop, default=None, metavar="N",
+                        help="companions ticked by one loop thread (default: one loop for "
+                        "all; companion.host.FleetHost)")
+
+
+def _per_loop(text: str) -> int:
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"--per-loop {text!r}: a whole number, at least 1")
+    return int(text)
 
 
 def host_settings(args: argparse.Namespace) -> list[CompanionSettings]:
@@ -94,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
         from companion.runtime import apply_zenoh_runtime
 
         apply_zenoh_runtime(settings[0].zenoh_runtime)  # before the first session opens
-    host = FleetHost(settings)
+    host = FleetHost(settings, per_loop=args.per_loop)
     print(f"companions of UAVs {', '.join(str(s.uav_id) for s in settings)} in one process"
           + (f", each with its own keys from {args.fleet}" if args.fleet else ", unsecured"),
           flush=True)

@@ -21,7 +21,7 @@ def test_companions_in_one_host_fly_independently(
     ground.feed_target(still((0.0, 0.0, 0.0)))
     settings = [companion_settings(i, fleet.base_port + i, network) for i in range(3)]
     bad = companion_settings(7, 1, network, mavlink={"url": "/dev/infoswarm-no-such-port"})
-    host = FleetHost([*settings, bad])
+    host = FleetHost([*settings, bad], per_loop=2)  # two loops: UAVs 0 and 2, and 1
     stop = threading.Event()
     try:
         host.start(stop)
@@ -40,8 +40,8 @@ def test_companions_in_one_host_fly_independently(
     finally:
         stop.set()
         host.join(timeout_s=15.0)
-    assert host.thread is not None and not host.thread.is_alive()
-    assert host.error is None
+    assert len(host.threads) == 2 and not any(t.is_alive() for t in host.threads)
+    assert not host.errors
 
 
 def test_the_demo_chooses_hosts_by_size() -> None:
