@@ -43,8 +43,12 @@ STOP_TIMEOUT_S = 3.0  # streaming after a stop until the vehicles hold, at most
 class Tickable(Protocol):
     """What the loop needs of a companion."""
 
-    link: VehicleLink  # connected with receive_thread=False: this loop reads
-    period: float
+    @property
+    def link(self) -> VehicleLink:
+        """Connected with ``receive_thread=False``: this loop reads it."""
+
+    @property
+    def period(self) -> float: ...
 
     def tick(self) -> None: ...
 

@@ -226,7 +226,7 @@ class MavlinkLink:
             return
         now = self._clock()
         wait = max(0.0, min(timeout_s, self.housekeeping(now) - now))
-        descriptor = self.descriptor()
+        descriptor = None if self._reopen_at is not None else self._descriptor()
         if descriptor is None:
             if self._reopen_at is not None:  # reopening after a backoff
                 self._stop.wait(wait)
@@ -245,8 +245,14 @@ class MavlinkLink:
         """The connection's file descriptor to wait on, and how many times a connection was
         opened (a reopened one may get the same number, and must be waited on anew); None
         while it is being reopened, or for a transport without one."""
+        if self._thread is not None:
+            raise LinkError(f"MAVLink {self._settings.url} reads on its own thread: connect it "
+                            "with receive_thread=False for a loop that reads it")
         if self._state is not LinkState.OPEN or self._reopen_at is not None:
             return None
+        return self._descriptor()
+
+    def _descriptor(self) -> tuple[int, int] | None:
         fd = self._conn.fd
         return None if fd is None else (int(fd), self._opened)
 

@@ -10,12 +10,13 @@ from collections.abc import Callable, Iterator
 from itertools import pairwise
 
 import pytest
-from pymavlink.dialects.v20 import common as mav  # after companion.link.mavlink: MAVLink 2
+from pymavlink.dialects.v20 import common as mav  # an autopilot's MAVLink 2 frames
 
 from companion.link.mavlink import MavlinkLink
 from companion.loop import EARLIEST, LATEST, run_companions
 from companion.settings import MavlinkSettings
 from companion.testing import FleetFactory
+from infoswarm.errors import LinkError
 from protocol.testing import wait_for
 from sim_bridge.mock import free_port_block
 
@@ -119,6 +120,16 @@ def test_a_late_loop_catches_up_with_the_stream(
     for r in recorders:
         late = r.ages[50:]
         assert statistics.median(late) < 0.06 and max(late) < 0.15, late
+
+
+def test_a_link_that_reads_on_its_own_thread_is_refused() -> None:
+    link = MavlinkLink(MavlinkSettings(url=f"udpin:127.0.0.1:{free_port_block(1)}"))
+    link.connect()  # its own receive thread: two readers of one socket would race
+    try:
+        with pytest.raises(LinkError, match="receive_thread=False"):
+            run_companions([Recorder(link)], threading.Event())
+    finally:
+        link.close()
 
 
 def test_a_silent_link_ticks_every_one_and_a_half_periods(
