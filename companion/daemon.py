@@ -1,7 +1,7 @@
 """The companion daemon: one UAV's control loop between Zenoh and its autopilot.
 
-Each tick (:meth:`Companion.step`), woken by a new position from the autopilot or at the
-latest one control period after the last tick:
+Each tick (:meth:`Companion.step`), on a new position from the autopilot or at the latest
+1.5 control periods after the last tick (:mod:`companion.loop`, which reads the link):
 
 1. take in the newest plan and target estimate, the neighbours' states that arrived, and
    the results of finished commands;
@@ -154,7 +154,6 @@ class Companion:
         self._status_due = 0.0
         self._last_fix_at = -1.0
         self._published_fix = -1.0
-        self._tick_fix_at = -1.0  # the fix the last tick used
 
     # ---- the loop -----------------------------------------------------------------------
 
@@ -197,7 +196,6 @@ class Companion:
         now, wall = self._mono(), self._wall()
         tel = self.link.telemetry()
         self._mode = tel.mode
-        self._tick_fix_at = tel.fix.received_at if tel.fix is not None else -1.0
         self._take_inputs()
         for done in self.worker.finished():
             self._job_done(done)

@@ -10,10 +10,11 @@ after it (a silent autopilot still has its failsafes judged).
 one ``select`` on every link's descriptor until the earliest tick or link chore is due,
 reads what arrived (each link its own datagrams, :meth:`MavlinkLink.read`), and ticks every
 companion that is due, in turn. An aircraft runs one (``Companion.run``). A fleet host for
-simulation (:mod:`companion.host`) runs a dozen in one thread: the thread wakes once for
-the positions that arrived together and runs their ticks back to back, with the code warm,
-instead of a dozen loop threads and a dozen receive threads that each wake, run cold and
-wait for the interpreter (docs/companion.md, "A fleet host's loop").
+simulation (:mod:`companion.host`) runs a dozen in one thread: the thread wakes for the
+positions that arrived together and runs their ticks back to back, instead of a dozen loop
+threads and a dozen receive threads that each wake and wait for the interpreter; the cost
+is that the last of them sends its setpoint a dozen ticks after its position (measured:
+docs/companion.md, "A fleet host's loop").
 
 On a stop, each companion hands an airborne vehicle to its hold, and the loop keeps ticking
 every one until none is still in formation (or ``STOP_TIMEOUT_S``), then closes them.

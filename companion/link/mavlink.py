@@ -221,7 +221,7 @@ class MavlinkLink:
 
     def service(self, timeout_s: float) -> None:
         """Up to ``timeout_s`` of the link's own work, in the calling thread: the heartbeat
-        or a reopening when due, then a wait for bytes and one read of them."""
+        or a reopening when due, then a wait for bytes and a read of all that waits."""
         if self._state is not LinkState.OPEN:
             return
         now = self._clock()
@@ -244,7 +244,8 @@ class MavlinkLink:
     def descriptor(self) -> tuple[int, int] | None:
         """The connection's file descriptor to wait on, and how many times a connection was
         opened (a reopened one may get the same number, and must be waited on anew); None
-        while it is being reopened, or for a transport without one."""
+        while it is being reopened, or for a transport without one. A link that reads on its
+        own thread raises :class:`LinkError`: two readers of one socket would race."""
         if self._thread is not None:
             raise LinkError(f"MAVLink {self._settings.url} reads on its own thread: connect it "
                             "with receive_thread=False for a loop that reads it")
@@ -312,7 +313,7 @@ class MavlinkLink:
                         log.exception("MAVLink message handler failed (logged once)")
         return self._fixes != fixes
 
-    def _failed(self, exc: OSError, now: float) -> None:
+    def _failed(self, exc: Exception, now: float) -> None:
         log.warning("MAVLink link failed (%s); reopening in %.1f s", exc, self._backoff)
         self._reopen_at = now + self._backoff
         self._backoff = min(2.0, self._backoff * 2)
@@ -323,9 +324,7 @@ class MavlinkLink:
         try:
             self._conn = self._open()
         except LinkError as exc:
-            log.warning("%s", exc)
-            self._reopen_at = now + self._backoff
-            self._backoff = min(2.0, self._backoff * 2)
+            self._failed(exc, now)
 
     def _handle(self, msg: Any, now: float) -> None:
         kind = msg.get_type()
