@@ -54,7 +54,7 @@ class GeodeticFix:
     relative_alt_m: float  # above home
     velocity_ned: Vec3  # m/s
     heading_ned: float | None  # rad, None when the autopilot does not know it
-    received_at: float  # monotonic seconds, on the link's receive thread
+    received_at: float  # monotonic seconds, when the link read it
     taken_at: float  # monotonic seconds the autopilot had this fix (its boot stamp, mapped)
 
 

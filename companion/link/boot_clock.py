@@ -1,7 +1,7 @@
 """When the autopilot took a message, on our clock: its boot-time stamp mapped (pure).
 
 A fix's ``time_boot_ms`` is when the autopilot's estimator had that position; the moment our
-receive thread sees it is later by the link's latency and whatever delayed the thread (a
+reading thread sees it is later by the link's latency and whatever delayed the thread (a
 loaded computer: tens of milliseconds). Where the fix is used for what it says at an instant
 (the pose a camera had at its exposure), the receive time is the wrong stamp: at 0.6 m/s a
 20 ms delay is 1.2 cm, more than the whole target estimate's error. The offset between the

@@ -83,7 +83,7 @@ ATTITUDE_HZ = 10.0  # the yaw is needed only as a fallback (the law faces the ta
 
 @dataclass
 class _Live:
-    """What the receive thread keeps (under the link's lock); frozen into Telemetry."""
+    """What the reading thread keeps (under the link's lock); frozen into Telemetry."""
 
     system_id: int | None = None
     heartbeat_at: float | None = None
@@ -119,7 +119,7 @@ class MavlinkLink:
         self._stop = threading.Event()
         self._send_lock = threading.Lock()
         self._command_lock = threading.Lock()
-        # The receive thread writes _live under _lock; telemetry() copies it into an immutable
+        # The reading thread writes _live under _lock; telemetry() copies it into an immutable
         # Telemetry (cached until the next change). Waiters sleep on one of two conditions, so
         # that the control loop wakes on positions only, not on every message.
         self._lock = threading.Lock()
