@@ -9,7 +9,8 @@ after it (a silent autopilot still has its failsafes judged).
 :func:`run_companions` runs any number of companions so, in the calling thread. It waits in
 one ``select`` on every link's descriptor until the earliest tick or link chore is due,
 reads what arrived (each link its own datagrams, :meth:`MavlinkLink.read`), and ticks every
-companion that is due, in turn. An aircraft runs one (``Companion.run``). A fleet host for
+companion that is due, in turn, reading again between ticks when the round has taken long
+(``REREAD_S``). An aircraft runs one (``Companion.run``). A fleet host for
 simulation (:mod:`companion.host`) runs a dozen in one thread: the thread wakes for the
 positions that arrived together and runs their ticks back to back, instead of a dozen loop
 threads and a dozen receive threads that each wake and wait for the interpreter; the cost
@@ -39,6 +40,11 @@ EARLIEST = 0.25  # periods after a companion's last tick: the soonest it takes a
 LATEST = 1.5  # periods after its last tick: it ticks without one
 WAKE_S = 0.05  # the longest wait: a stop is seen within it
 STOP_TIMEOUT_S = 3.0  # streaming after a stop until the vehicles hold, at most
+REREAD_S = 0.005
+"""Within a round of ticks longer than this, the links are read again before the next tick:
+a companion judges its autopilot (heard or lost, its newest position) on what has arrived,
+not on what had arrived before the other companions' ticks (a host of a dozen takes 10-20 ms
+a round on a loaded machine; a stalled tick, seconds)."""
 
 
 class Tickable(Protocol):
@@ -105,15 +111,24 @@ def _loop(
             descriptor = d.link.descriptor()
             if descriptor != d.descriptor:  # opened, reopened or failed: wait on what it has
                 _register(selector, d, descriptor)
-        for key, _ in selector.select(max(0.0, wake - clock())):
-            d = key.data
-            if d.link.read():
-                d.fresh = True
+        _read(selector, max(0.0, wake - clock()))
+        read_at = clock()
         for d in driven:
             now = clock()
+            if now - read_at > REREAD_S:  # a long round: take in what came during it
+                _read(selector, 0.0)
+                read_at = now = clock()
             if now >= d.due():
                 d.last_tick, d.fresh = now, False
                 d.companion.tick()
+
+
+def _read(selector: selectors.BaseSelector, timeout_s: float) -> None:
+    """Wait up to ``timeout_s`` for a readable link, then read every readable one."""
+    for key, _ in selector.select(timeout_s):
+        d: _Driven = key.data
+        if d.link.read():
+            d.fresh = True
 
 
 def _register(

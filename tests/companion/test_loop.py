@@ -35,6 +35,8 @@ class Recorder:
         self.cost_s = cost_s  # each tick takes this long
         self.ticks: list[tuple[float, float]] = []  # (monotonic, fix received_at or -1)
         self.ages: list[float] = []  # how old the newest fix was at each tick (its own stamp)
+        self.heard: list[float] = []  # how long ago the autopilot was last heard, per tick
+        self.stall_s = 0.0  # the next tick takes this long, once
         self.stop_asked_at: int | None = None
         self.closed = False
 
@@ -42,9 +44,13 @@ class Recorder:
         fix = self.link.telemetry().fix
         now = time.monotonic()
         self.ticks.append((now, -1.0 if fix is None else fix.received_at))
+        tel = self.link.telemetry()
         if fix is not None:
             self.ages.append(now - fix.taken_at)
-        time.sleep(self.cost_s)
+        if tel.heard_at is not None:
+            self.heard.append(now - tel.heard_at)
+        time.sleep(self.cost_s + self.stall_s)
+        self.stall_s = 0.0
 
     def begin_stop(self) -> None:
         self.stop_asked_at = len(self.ticks)
@@ -132,6 +138,22 @@ def test_a_late_loop_catches_up_with_the_stream(
     for r in recorders:
         late = r.ages[50:]  # one read per wake-up: over a second behind by now, and growing
         assert statistics.median(late) < 0.1 and max(late) < 0.5, late
+
+
+def test_a_stalled_tick_does_not_make_the_next_companion_judge_stale_reads(
+    fleets: FleetFactory, running: Callable[[list[Recorder]], threading.Event]
+) -> None:
+    """One companion's tick stalls 2 s (longer than a link is given before it counts as
+    lost): the next in the same loop still sees its autopilot as just heard."""
+    fleet = fleets(2)
+    first, second = (Recorder(_link(fleet.base_port + i)) for i in range(2))
+    running([first, second])
+    wait_for(lambda: len(second.heard) > 20, 10.0)
+    before = len(second.heard)
+    first.stall_s = 2.0
+    wait_for(lambda: len(second.heard) > before + 20, 10.0)
+    after_stall = second.heard[before:]
+    assert max(after_stall) < 0.2, max(after_stall)
 
 
 def test_a_link_that_reads_on_its_own_thread_is_refused() -> None:
