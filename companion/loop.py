@@ -40,11 +40,14 @@ EARLIEST = 0.25  # periods after a companion's last tick: the soonest it takes a
 LATEST = 1.5  # periods after its last tick: it ticks without one
 WAKE_S = 0.05  # the longest wait: a stop is seen within it
 STOP_TIMEOUT_S = 3.0  # streaming after a stop until the vehicles hold, at most
-REREAD_S = 0.005
+REREAD_S = 0.1
 """Within a round of ticks longer than this, the links are read again before the next tick:
-a companion judges its autopilot (heard or lost, its newest position) on what has arrived,
-not on what had arrived before the other companions' ticks (a host of a dozen takes 10-20 ms
-a round on a loaded machine; a stalled tick, seconds)."""
+a companion judges its autopilot (heard or lost, its position stale or not) on what has
+arrived, not on what had arrived before a stalled companion's tick. Far longer than a
+normal round (a host of 12 takes 10-20 ms on a loaded machine), where reading again cost
+more than it gave: at 24 UAVs, re-reading after 5 ms measured a median 23.8 % of the
+intervals late and the formation in 39.5 s over 4 runs, against 20.4 % and 24.4 s without
+(docs/companion.md, "A fleet host's loop")."""
 
 
 class Tickable(Protocol):
