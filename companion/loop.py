@@ -88,18 +88,22 @@ def run_companions(
     stop: threading.Event,
     clock: Callable[[], float] = time.monotonic,
 ) -> None:
-    """Run ``companions`` in this thread until ``stop``, then stop and close them all."""
+    """Run ``companions`` in this thread until ``stop``, then stop and close them all (closed
+    as well if the loop fails, which it raises)."""
     now = clock()
     driven = [_Driven(c, c.link, c.period, now) for c in companions]
-    with selectors.DefaultSelector() as selector:
-        _loop(driven, selector, stop.is_set, clock)
+    try:
+        with selectors.DefaultSelector() as selector:
+            _loop(driven, selector, stop.is_set, clock)
+            for d in driven:
+                _guarded(d.companion.begin_stop, "stopping")
+            deadline = clock() + STOP_TIMEOUT_S
+            _loop(driven, selector,
+                  lambda: clock() >= deadline or all(d.companion.stopped for d in driven),
+                  clock)
+    finally:  # also when the loop itself failed: no worker, link or session left open
         for d in driven:
-            _guarded(d.companion.begin_stop, "stopping")
-        deadline = clock() + STOP_TIMEOUT_S
-        _loop(driven, selector,
-              lambda: clock() >= deadline or all(d.companion.stopped for d in driven), clock)
-    for d in driven:
-        _guarded(d.companion.close, "closing")
+            _guarded(d.companion.close, "closing")
 
 
 def _loop(

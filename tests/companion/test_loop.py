@@ -159,9 +159,11 @@ def test_a_stalled_tick_does_not_make_the_next_companion_judge_stale_reads(
 def test_a_link_that_reads_on_its_own_thread_is_refused() -> None:
     link = MavlinkLink(MavlinkSettings(url=f"udpin:127.0.0.1:{free_port_block(1)}"))
     link.connect()  # its own receive thread: two readers of one socket would race
+    recorder = Recorder(link)
     try:
         with pytest.raises(LinkError, match="receive_thread=False"):
-            run_companions([Recorder(link)], threading.Event())
+            run_companions([recorder], threading.Event())
+        assert recorder.closed  # the loop failed, and still closed what it ran
     finally:
         link.close()
 
