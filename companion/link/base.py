@@ -108,7 +108,8 @@ class VehicleLink(Protocol):
         (a reopened connection may get the same descriptor); None: none now."""
 
     def read(self) -> bool:
-        """One read (the descriptor is readable), its messages handled; True: a new position."""
+        """Everything waiting (the descriptor is readable), its messages handled; True: a
+        new position came."""
 
     def housekeeping(self, now: float) -> float:
         """The link's chores that are due (heartbeat, reopening); when they are due next."""

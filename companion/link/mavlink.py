@@ -157,10 +157,10 @@ class MavlinkLink:
 
         With ``receive_thread`` (the default) a thread of the link's own does every read from
         now on. Without it the caller drives the reads (:meth:`read` and
-        :meth:`housekeeping`, as :mod:`companion.loop` does, or :meth:`service`), from one
-        thread, at least every heartbeat period; the waits (:meth:`wait_for_position`,
-        :meth:`wait_for_heartbeat`) then read in the caller's thread too. A command, which
-        waits in its own thread for its COMMAND_ACK, is answered through those reads.
+        :meth:`housekeeping`, as :mod:`companion.loop` does), from one thread, at least every
+        heartbeat period, and waits in its own loop (:meth:`wait_for_position` and
+        :meth:`wait_for_heartbeat` refuse). A command, which waits in its own thread for its
+        COMMAND_ACK, is answered through those reads.
         """
         if self._state is LinkState.CLOSED:
             raise LinkClosedError("the link was closed; make a new one")
@@ -226,11 +226,12 @@ class MavlinkLink:
             return
         now = self._clock()
         wait = max(0.0, min(timeout_s, self.housekeeping(now) - now))
-        descriptor = None if self._reopen_at is not None else self._descriptor()
-        if descriptor is None:
-            if self._reopen_at is not None:  # reopening after a backoff
-                self._stop.wait(wait)
-            elif not self.read():  # a transport without a descriptor: pymavlink's own wait
+        if self._reopen_at is not None:  # reopening after a backoff
+            self._stop.wait(wait)
+            return
+        descriptor = self._descriptor()
+        if descriptor is None:  # a transport without one: pymavlink's own wait
+            if not self.read():
                 self._conn.select(wait)
             return
         try:
@@ -262,19 +263,18 @@ class MavlinkLink:
         when to call this next."""
         if self._state is not LinkState.OPEN:
             return now + RECEIVE_WAIT_S
-        if self._reopen_at is not None:
-            if now < self._reopen_at:
-                return min(self._reopen_at, self._next_heartbeat)
+        if self._reopen_at is not None and now >= self._reopen_at:
             self._reopen_at = None
             self._reopen(now)
-        if now >= self._next_heartbeat:
+        if self._reopen_at is None and now >= self._next_heartbeat:
             self._next_heartbeat = now + self._settings.heartbeat_period_s
             try:
                 self._send_heartbeat()
             except OSError as exc:
                 self._failed(exc, now)
-        return self._next_heartbeat if self._reopen_at is None else min(
-            self._reopen_at, self._next_heartbeat)
+        if self._reopen_at is None:
+            return self._next_heartbeat
+        return min(self._reopen_at, self._next_heartbeat)
 
     def read(self) -> bool:
         """Every datagram waiting on the connection (at most ``READS_AT_ONCE``; call it when
@@ -406,14 +406,10 @@ class MavlinkLink:
             return tel
 
     def _wait(self, cv: threading.Condition, done: Callable[[], bool], timeout_s: float) -> bool:
+        if self._thread is None and self._state is LinkState.OPEN:
+            raise LinkError(f"MAVLink {self._settings.url} is read by its caller's loop "
+                            "(receive_thread=False): nothing here would wake this wait")
         deadline = self._clock() + timeout_s
-        if self._thread is None:  # the caller drives the reads: read while waiting
-            while not done():
-                left = deadline - self._clock()
-                if left <= 0 or self._state is not LinkState.OPEN:
-                    return False
-                self.service(min(left, RECEIVE_WAIT_S))
-            return True
         with self._lock:
             while not done():
                 left = deadline - self._clock()

@@ -168,6 +168,15 @@ def test_a_link_that_reads_on_its_own_thread_is_refused() -> None:
         link.close()
 
 
+def test_a_link_the_loop_reads_refuses_to_be_waited_on() -> None:
+    link = _link(free_port_block(1))  # receive_thread=False: nothing else reads it
+    try:
+        with pytest.raises(LinkError, match="caller's loop"):
+            link.wait_for_position(-1.0, 0.1)
+    finally:
+        link.close()
+
+
 def test_a_silent_link_ticks_every_one_and_a_half_periods(
     running: Callable[[list[Recorder]], threading.Event]
 ) -> None:
