@@ -12,9 +12,9 @@ the router's access-control list, which matches the certificate's common name, l
 speak only as its own UAV (one companion of a host is no more able to put on another's keys
 than a companion on another aircraft), and it signs MAVLink with its own UAV's key. Nothing
 here is for an aircraft, which runs one ``infoswarm companion`` per UAV: on one machine,
-one process per companion pays a Python interpreter, its import and its cold caches per UAV
-(docs/companion.md: a tick costs ~85 us run warm and ~840 us after a 20 ms sleep), and a
-few processes of many companions keep the code hot.
+one process per companion pays a Python interpreter, its import and its threads per UAV:
+measured, a companion costs about 7 % of a core alone and 3.2-3.6 % in a host of 12
+(README, "Speed of the whole").
 
 One companion that fails to start is reported and left out; the others fly on. A tick
 that fails is counted and logged by its own companion and does not stop the others.
