@@ -50,8 +50,9 @@ class NeighbourFeed:
             transport.keys.swarm, SwarmPicture, capacity=PICTURE_RING
         )
         self._direct: dict[int, DrainedSubscription[UavState]] = {}
+        # one set of rules for every neighbour's stream: a tick's states judged together
+        self._rules = transport.rules(UavState, name=f"{transport.sender} neighbour states")
         self._states: dict[int, UavState] = {}
-        self._closed_drops: Counter[str] = Counter()
         self.intake: Counter[str] = Counter()  # messages taken in: states, pictures
 
     @property
@@ -70,14 +71,11 @@ class NeighbourFeed:
                 if uav is not None and uav != self._uav_id:
                     wanted.add(uav)
         for uav in set(self._direct) - wanted:
-            sub = self._direct.pop(uav)
-            for cause, n in sub.rules.dropped.items():
-                self._closed_drops[cause.value] += n
-            sub.close()
+            self._direct.pop(uav).close()
         keys = self._transport.keys
         for uav in sorted(wanted - set(self._direct)):
             self._direct[uav] = self._transport.subscribe_drained(
-                keys.state(uav), UavState, capacity=DIRECT_RING
+                keys.state(uav), UavState, capacity=DIRECT_RING, rules=self._rules
             )
         log.debug("neighbour states directly from %s", sorted(self._direct))
 
@@ -85,14 +83,14 @@ class NeighbourFeed:
         """The newest state of every other UAV heard (directly or in the picture), after
         taking in what arrived since the last call."""
         states, own = self._states, self._uav_id
+        arrived = [a for sub in self._direct.values() for a in sub.take()]
         taken = 0
-        for sub in self._direct.values():
-            for msg in sub.drain():
-                taken += 1
-                s = msg.body
-                old = states.get(s.uav_id)
-                if old is None or s.stamp >= old.stamp:
-                    states[s.uav_id] = s
+        for msg in self._rules.accept_many(arrived):
+            taken += 1
+            s = msg.body
+            old = states.get(s.uav_id)
+            if old is None or s.stamp >= old.stamp:
+                states[s.uav_id] = s
         pictures = self._picture.drain()
         if pictures:
             self.intake["pictures"] += len(pictures)
@@ -108,10 +106,8 @@ class NeighbourFeed:
 
     def dropped(self) -> dict[str, int]:
         """Refused by the receive rules, per cause (``state.<cause>``, ``swarm.<cause>``)."""
-        out: Counter[str] = Counter({f"state.{c}": n for c, n in self._closed_drops.items()})
-        for sub in self._direct.values():
-            for cause, n in sub.rules.dropped.items():
-                out[f"state.{cause.value}"] += n
+        out: Counter[str] = Counter(
+            {f"state.{cause.value}": n for cause, n in self._rules.dropped.items()})
         for cause, n in self._picture.rules.dropped.items():
             out[f"swarm.{cause.value}"] += n
         return {k: n for k, n in out.items() if n}

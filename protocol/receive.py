@@ -43,7 +43,7 @@ import logging
 import threading
 import time
 from collections import OrderedDict
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import Generic, TypeVar
@@ -60,6 +60,9 @@ B = TypeVar("B", bound=BaseModel)
 
 Clock = Callable[[], float]
 """Returns the current UNIX time in seconds (``time.time`` outside tests)."""
+
+Arrival = tuple[str, bytes | bytearray, float | None]
+"""What arrived: the key, the payload, and the router's stamp on the sample if any."""
 
 
 _log = logging.getLogger(__name__)
@@ -192,23 +195,59 @@ class ReceiveRules(Generic[B]):
         """The message on ``key`` if it passes every rule, else ``None`` (counted).
         ``router_stamp``: the router's clock on the sample, if it has one; it feeds the
         mission clock (:mod:`protocol.clocks`) before the message is judged by it."""
-        if router_stamp is not None and self._mission is not None:
-            self._mission.observe(router_stamp)
-        verdict = self._judge(key, payload)
-        if isinstance(verdict, Received):
-            return verdict
-        cause, detail = verdict
+        got = self.accept_many(((key, payload, router_stamp),))
+        return got[0] if got else None
+
+    def accept_many(self, arrived: Sequence[Arrival]) -> list[Received[B]]:
+        """The messages of ``arrived`` that pass every rule, in order (the others counted),
+        each judged exactly as :meth:`accept` would, as taken in at one instant: the
+        mission clock is fed once, with the newest router stamp (the smallest difference
+        of the batch, which is all it keeps of the others), the receiver's clock is read
+        once, and the replay check takes its lock once. A consumer that drains a ring per
+        tick (the neighbours' states) pays these once per tick, not once per message."""
+        if not arrived:
+            return []
+        mission = self._mission
+        if mission is not None:
+            newest = max((s for _, _, s in arrived if s is not None), default=None)
+            if newest is not None:
+                mission.observe(newest)
+        now = self._clock()
+        judged: list[Received[B]] = []
+        drops: list[tuple[str, Verdict]] = []
+        for key, payload, _ in arrived:
+            verdict = self._judge(key, payload, now)
+            if isinstance(verdict, Received):
+                judged.append(verdict)
+            else:
+                drops.append((key, verdict))
+        out: list[Received[B]] = []
         with self._lock:
-            self._dropped[cause] += 1
-            first = self._dropped[cause] == 1
-        if first:
+            if judged:
+                self._forget_old_streams(now)
+                for received in judged:
+                    if self._advance(received.key, received.header, now):
+                        out.append(received)
+                    else:
+                        drops.append((received.key, (
+                            DropCause.REPLAYED,
+                            f"seq {received.header.seq} from {received.header.sender}")))
+                self._accepted += len(out)
+            firsts = []
+            for key, (cause, detail) in drops:
+                self._dropped[cause] += 1
+                if self._dropped[cause] == 1:
+                    firsts.append((key, cause, detail))
+        for key, cause, detail in firsts:
             self._logger.warning(
                 "%s: dropped a message on %s: %s (%s); further %s drops are only counted",
                 self._name, key, cause.value, detail, cause.value,
             )
-        return None
+        return out
 
-    def _judge(self, key: str, payload: bytes | bytearray) -> Received[B] | tuple[DropCause, str]:
+    def _judge(self, key: str, payload: bytes | bytearray,
+               now: float) -> Received[B] | Verdict:
+        """Every rule but the replay check, at the receiver's clock ``now``."""
         settings = self.settings
         if len(payload) > settings.max_payload_bytes:
             return DropCause.TOO_LARGE, f"{len(payload)} bytes"
@@ -238,7 +277,6 @@ class ReceiveRules(Generic[B]):
         problem = _sender_problem(where, sender, envelope.body, self._names_uav, allowed)
         if problem:
             return DropCause.WRONG_SENDER, problem
-        now = self._clock()
         if header.stamp - now > settings.max_future_s:
             return DropCause.FUTURE, f"{header.stamp - now:.3f} s ahead"
         if now - header.stamp > settings.max_age_s:
@@ -247,21 +285,21 @@ class ReceiveRules(Generic[B]):
             verdict = self._check(envelope.body, header, now)
             if verdict is not None:
                 return verdict
-        with self._lock:
-            if not self._advance(key, header, now):
-                return DropCause.REPLAYED, f"seq {header.seq} from {header.sender}"
-            self._accepted += 1
         return Received(key=key, header=header, body=envelope.body, received_at=now)
 
-    def _advance(self, key: str, header: Header, now: float) -> bool:
-        """Record ``header`` on its stream; False if it is not newer (lock held)."""
+    def _forget_old_streams(self, now: float) -> None:
+        """Forget the streams whose replays would be stale anyway (lock held)."""
         streams = self._streams
         horizon = self.settings.max_age_s + self.settings.max_future_s
-        while streams:  # forget streams whose replays would be stale anyway
+        while streams:
             oldest = next(iter(streams.values()))
             if now - oldest.last_heard <= horizon:
                 break
             streams.popitem(last=False)
+
+    def _advance(self, key: str, header: Header, now: float) -> bool:
+        """Record ``header`` on its stream; False if it is not newer (lock held)."""
+        streams = self._streams
         stream_id = (key, header.sender, header.boot)
         stream = streams.get(stream_id)
         if stream is not None:

@@ -46,7 +46,7 @@ from protocol.envelopes import HeaderStream
 from protocol.errors import InvalidKeyError, TransportError
 from protocol.keys import KeyKind, MissionKeys, ParsedKey, check_sender, sender_allowed
 from protocol.messages import BODY_OF_KIND, Envelope, PlanMessage
-from protocol.receive import BodyCheck, Clock, Received, ReceiveRules, ReceiveSettings
+from protocol.receive import Arrival, BodyCheck, Clock, Received, ReceiveRules, ReceiveSettings
 
 B = TypeVar("B", bound=BaseModel)
 
@@ -662,11 +662,17 @@ class DrainedSubscription(_Declared, Generic[B]):
         arrival order (the others are dropped and counted by ``rules``). Takes at most
         ``capacity`` samples, so a flood cannot keep the caller here; never blocks nor
         raises: once the session is closed, nothing more arrives (as with a callback)."""
+        return self.rules.accept_many(self.take())
+
+    def take(self) -> list[Arrival]:
+        """What arrived since the last take, unjudged, in arrival order (at most
+        ``capacity``): for a consumer that judges several subscriptions' samples together
+        with one ``ReceiveRules.accept_many`` (:mod:`companion.neighbours`)."""
         subscriber = self._entity
         if subscriber is None or self._ended:
             return []
-        accept = self.rules.accept
-        out: list[Received[B]] = []
+        put = zenoh.SampleKind.PUT
+        out: list[Arrival] = []
         for _ in range(self.capacity):
             try:
                 sample = subscriber.try_recv()
@@ -676,12 +682,9 @@ class DrainedSubscription(_Declared, Generic[B]):
                 break
             if sample is None:
                 break
-            if sample.kind != zenoh.SampleKind.PUT:
+            if sample.kind != put:
                 continue
-            received = accept(str(sample.key_expr), sample.payload.to_bytes(),
-                              _router_stamp(sample))
-            if received is not None:
-                out.append(received)
+            out.append((str(sample.key_expr), sample.payload.to_bytes(), _router_stamp(sample)))
         return out
 
 

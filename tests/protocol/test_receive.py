@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import logging
 from typing import Any
 
@@ -9,6 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from protocol.clocks import MissionClock
 from protocol.encoding import encode
 from protocol.keys import MissionKeys
 from protocol.messages import Envelope, Header, UavState
@@ -213,3 +215,49 @@ def test_senders_are_judged_per_key_and_sender_however_often_each_comes() -> Non
         verdicts.append(r.accept(others, message(seq=seq, sender="uav/2")) is not None)
     assert verdicts == [True, False, False] * 6
     assert r.accepted == 6 and r.dropped[DropCause.WRONG_SENDER] == 12
+
+
+def _delivery(boot: str, seq: int, kind: str) -> tuple[str, bytes]:
+    if kind == "garbage":
+        return KEY, b'{"header":' + bytes([48 + seq % 10])
+    if kind == "stale":
+        return KEY, message(seq=seq, boot=boot, stamp=NOW - 5.0)
+    if kind == "intruder":
+        return KEY, message(seq=seq, boot=boot, sender="uav/3")
+    if kind == "elsewhere":  # another UAV's key, by its own UAV
+        return KEYS.state(4), message(seq=seq, boot=boot, sender="uav/4", uav_id=4)
+    return KEY, message(seq=seq, boot=boot)
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(st.lists(st.tuples(st.sampled_from(["a" * 16, "b" * 16]), st.integers(0, 12),
+                          st.sampled_from(["ok", "ok", "ok", "stale", "garbage", "intruder",
+                                           "elsewhere"])), max_size=40),
+       st.lists(st.integers(0, 40), max_size=8))
+def test_a_batch_is_judged_as_its_messages_one_by_one(
+        deliveries: list[tuple[str, int, str]], cuts: list[int]) -> None:
+    one, many = rules(), rules()
+    arrived = [_delivery(*d) for d in deliveries]
+    singly = [r for key, payload in arrived if (r := one.accept(key, payload)) is not None]
+    bounds = sorted({0, len(arrived), *(c for c in cuts if c <= len(arrived))})
+    batched = []
+    for a, b in itertools.pairwise(bounds):
+        batched += many.accept_many([(key, payload, None) for key, payload in arrived[a:b]])
+    assert [(r.key, r.header.boot, r.header.seq) for r in batched] == [
+        (r.key, r.header.boot, r.header.seq) for r in singly]
+    assert many.dropped == one.dropped and many.accepted == one.accepted
+
+
+def test_a_batch_feeds_the_mission_clock_what_its_samples_would_one_by_one() -> None:
+    local = Clock(NOW)
+    each, batch = MissionClock(local), MissionClock(local)
+    r = ReceiveRules(KEYS, UavState, clock=batch, mission_clock=batch)
+    for k, router_delays in enumerate(([0.004, 0.001, 0.007], [0.003], [0.009, 0.002])):
+        local.now = NOW + k
+        stamps = [local.now - 0.25 - d for d in router_delays]  # the router 0.25 s behind
+        for s in stamps:
+            each.observe(s)
+        r.accept_many([(KEY, message(seq=10 * k + i, stamp=s - 0.01), s)
+                       for i, s in enumerate(stamps)])
+        assert batch.offset_s == each.offset_s == pytest.approx(0.251)
+    assert r.accepted == 6
