@@ -11,7 +11,8 @@ Definitions (sampled on the states the ground service received, at the control r
 - time to converge: from the start of the ``formation`` phase to the first frame where
   every assigned UAV's slot error is within the tolerance;
 - worst slot error while tracking: the largest slot error over the ``track`` phase;
-- minimum separation: the smallest distance between two UAVs in any frame of the flight;
+- minimum separation: the smallest distance between two UAVs at one instant of the flight
+  (at each reported state, the others' positions interpolated between theirs);
 - E_total: ``sum_i integral |a_i|^2 dt`` with ``a_i`` the finite difference of the
   velocities the UAV reported (the acceleration it really got, spec "Flight control").
 """
@@ -35,6 +36,7 @@ from gcs.perception_summary import PerceptionFigures, perception_figures
 
 Array = npt.NDArray[np.float64]
 FRAME_S = 0.1  # states are gathered into frames of this length to compare UAVs in time
+SEPARATION_GAP_S = 0.5  # no position is interpolated across a longer silence
 
 
 @dataclass
@@ -196,7 +198,7 @@ def summarize_flight(f: Flight, tolerance_m: float = 0.5) -> MissionSummary:
         )
     s.e_total = _energy(f)
     _loop_timing(s, f)
-    s.min_separation_m = _min_separation(f)
+    s.min_separation_m = min_separation(f)
     times, errors, _ = f.slot_errors()
     formation, track = f.phase_window("formation"), f.phase_window("track")
     if formation is not None and len(times):
@@ -240,13 +242,36 @@ def _energy(f: Flight) -> float:
     return energy
 
 
-def _min_separation(f: Flight) -> float | None:
+def min_separation(f: Flight) -> float | None:
+    """The smallest distance between two UAVs at the same instant: at each state a UAV
+    reported, the others' positions interpolated linearly between theirs (never across a
+    silence longer than ``SEPARATION_GAP_S``).
+
+    Distances between two tracks that are linear between their states are smallest at a
+    state of one of them or within a step of both; the latter is at most
+    ``(v_rel dt)^2 / 8d`` below (0.1 mm at 2 m/s relative, 20 ms steps, 2 m). Not the
+    frames' last positions: two states in one frame can be most of a frame apart in time,
+    and a pair flying past each other then looks up to a metre closer or further than it
+    ever was (measured, 48 UAVs with late loops: 1.84 m between positions 69 ms apart,
+    2.16 m at one instant). Not a grid either: on a 20 ms grid the same flight gave
+    2.21 m, on a 1 ms grid 2.16 m."""
+    tracks = [(np.array([st[0] for st in seq]), np.array([st[1] for st in seq]))
+              for seq in f.states.values() if len(seq) > 1]
     best = math.inf
-    for frame in f.frames().values():
-        if len(frame) < 2:
-            continue
-        p = np.array(list(frame.values()))
-        d = np.linalg.norm(p[:, None, :] - p[None, :, :], axis=2)
-        d[np.diag_indices(len(p))] = np.inf
-        best = min(best, float(d.min()))
+    for j, (tj, pj) in enumerate(tracks):
+        for k, (tk, pk) in enumerate(tracks):
+            if k == j:
+                continue
+            i = np.searchsorted(tk, tj, side="right")  # tk[i - 1] <= t < tk[i]
+            inside = (i > 0) & (i < tk.size)
+            i, t = i[inside], tj[inside]
+            a, b = tk[i - 1], tk[i]
+            near = b - a <= SEPARATION_GAP_S
+            if not near.any():
+                continue
+            i, t, a, b = i[near], t[near], a[near], b[near]
+            w = ((t - a) / np.where(b > a, b - a, 1.0))[:, None]
+            there = pk[i - 1] + w * (pk[i] - pk[i - 1])
+            here = pj[np.flatnonzero(inside)[near]]
+            best = min(best, float(np.linalg.norm(there - here, axis=1).min()))
     return None if math.isinf(best) else best

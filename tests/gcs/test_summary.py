@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from gcs.missionlog import LogKind, MissionLog, ReadStats, read_log
-from gcs.summary import summarize
+from gcs.summary import Flight, min_separation, summarize
 
 OFFSETS = {1: np.array([6.0, 0.0, 0.0]), 2: np.array([-6.0, 0.0, 0.0])}
 V_T = np.array([0.5, 0.3, 0.0])
@@ -64,3 +64,42 @@ def test_summary_of_a_known_flight(tmp_path: Path) -> None:
     assert s.landed_disarmed == {1: True, 2: True}
     again = summarize(read_log(path))
     assert again == s
+
+
+def _flight(tracks: dict[int, list[tuple[float, np.ndarray]]]) -> Flight:
+    f = Flight()
+    for uav, states in tracks.items():
+        f.states[uav] = [(t, p, np.zeros(3)) for t, p in states]
+    return f
+
+
+def test_separation_is_taken_at_one_instant_not_across_a_late_loops_frame() -> None:
+    # two UAVs 2.2 m apart in line, both flying at 5 m/s along x (a formation following its
+    # target); the leading UAV's loop is late: one state per 0.1 s frame, 5 ms into it. The
+    # last positions of a frame are then 75 ms or more apart: 2.2 - 5 * 0.075 = 1.825 m or
+    # less, under d_sep (2 m), never flown.
+    late_lead = [(t, np.array([5.0 * t + 2.2, 0.0, 10.0])) for t in np.arange(0.005, 10.0, 0.1)]
+    follower = [(t, np.array([5.0 * t, 0.0, 10.0])) for t in np.arange(0.0, 10.0, 0.02)]
+    f = _flight({1: late_lead, 2: follower})
+    frames = [fr for fr in f.frames().values() if len(fr) == 2]
+    assert min(float(np.linalg.norm(fr[1] - fr[2])) for fr in frames) <= 1.825 + 1e-9
+    assert min_separation(f) == pytest.approx(2.2, abs=1e-9)
+
+
+def test_a_close_pass_between_two_states_is_found() -> None:
+    # head-on at 5 m/s each, 1.0 m apart sideways; they pass at t = 5.005 s, between states
+    # (UAV 1 reports on even 10 ms steps, UAV 2 on odd ones): the closest approach is 1.0 m
+    one = [(t, np.array([5.0 * (t - 5.005), 0.0, 10.0])) for t in np.arange(0.0, 10.0, 0.02)]
+    two = [(t, np.array([-5.0 * (t - 5.005), 1.0, 10.0])) for t in np.arange(0.01, 10.0, 0.02)]
+    got = min_separation(_flight({1: one, 2: two}))
+    # at a state 5 ms from the pass: sqrt(1 + (10 m/s * 5 ms)^2), 1.25 mm above the closest
+    assert got == pytest.approx(math.hypot(1.0, 0.05), abs=1e-9)
+    assert 1.0 <= got < 1.0 + 0.002
+
+
+def test_separation_is_not_interpolated_across_a_silence() -> None:
+    # UAV 2 silent for 2 s while UAV 1 flies through where a straight line would put it
+    one = [(t, np.array([0.0, 5.0 * (t - 5.0), 10.0])) for t in np.arange(0.0, 10.0, 0.02)]
+    two = [(t, np.array([0.0, 20.0 if t < 5 else -20.0, 10.0]))
+           for t in (*np.arange(0.0, 4.0, 0.02), *np.arange(6.0, 10.0, 0.02))]
+    assert min_separation(_flight({1: one, 2: two})) > 9.9
