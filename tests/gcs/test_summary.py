@@ -93,7 +93,7 @@ def test_a_close_pass_between_two_states_is_found() -> None:
     two = [(t, np.array([-5.0 * (t - 5.005), 1.0, 10.0])) for t in np.arange(0.01, 10.0, 0.02)]
     got = min_separation(_flight({1: one, 2: two}))
     # at a state 5 ms from the pass: sqrt(1 + (10 m/s * 5 ms)^2), 1.25 mm above the closest
-    assert got == pytest.approx(math.hypot(1.0, 0.05), abs=1e-9)
+    assert got is not None and got == pytest.approx(math.hypot(1.0, 0.05), abs=1e-9)
     assert 1.0 <= got < 1.0 + 0.002
 
 
@@ -102,4 +102,5 @@ def test_separation_is_not_interpolated_across_a_silence() -> None:
     one = [(t, np.array([0.0, 5.0 * (t - 5.0), 10.0])) for t in np.arange(0.0, 10.0, 0.02)]
     two = [(t, np.array([0.0, 20.0 if t < 5 else -20.0, 10.0]))
            for t in (*np.arange(0.0, 4.0, 0.02), *np.arange(6.0, 10.0, 0.02))]
-    assert min_separation(_flight({1: one, 2: two})) > 9.9
+    got = min_separation(_flight({1: one, 2: two}))
+    assert got is not None and got > 9.9
