@@ -15,9 +15,10 @@ Usage: ``.venv/bin/python benchmarks/mock.py [--count 50] [--seconds 20] [--runs
 With ``--sensors`` each run is a pair, interleaved: the mock without sensors, then with a
 simulated sensor on every vehicle (``infoswarm mock --sensors``; one LiDAR per six vehicles,
 the demo's mix), the target's truth published on a Zenoh router in this process (moving
-with the vehicles, 12 m ahead of them, so that every sensor sees it) and each vehicle's
-detections received here on its UDP port; it prints the CPU of both, the detections per
-second, and the jitter of both.
+with the vehicles, 8 m ahead of them, so that every sensor sees it: the homes in a square
+0.5 m apart on flat ground, each vehicle within its camera's 15 m and 50 degrees) and each
+vehicle's detections received here on its UDP port; it prints the CPU of both, the
+detections per second and how many vehicles sent any, and the jitter of both.
 """
 
 from __future__ import annotations
@@ -79,11 +80,20 @@ class RunResult:
     setpoints_sent: int
     mock_report: str
     detections_per_s: float = 0.0
+    vehicles_seeing: int = 0
+
+
+HOME_SPACING_M = 0.5  # the mock's home_spacing_m with sensors: a square the target fills
+
+
+def homes_per_row(count: int) -> int:
+    """Homes per row of the square the vehicles start in (with sensors)."""
+    return math.ceil(math.sqrt(count))
 
 
 class _Truth:
-    """A Zenoh router and the target's truth on it, 12 m north of the line of vehicles,
-    moving north at the vehicles' 0.5 m/s once they stream (``start``)."""
+    """A Zenoh router and the target's truth on it, 8 m north of the front row of the
+    vehicles' square, moving north at the vehicles' 0.5 m/s once they stream (``start``)."""
 
     def __init__(self, count: int) -> None:
         from protocol.keys import SIM, MissionKeys
@@ -99,14 +109,14 @@ class _Truth:
         pub = sim.publisher(sim.keys.sim_truth, TargetEstimate, Qos.CONTROL)
         self.moving_since: float | None = None
         self._stop = threading.Event()
-        x = (count - 1) / 2.0  # homes 1 m apart (the mock's home_spacing_m, set below)
+        x = (homes_per_row(count) - 1) * HOME_SPACING_M / 2.0  # the front row's middle
 
         def loop() -> None:
             while not self._stop.wait(0.05):
                 now = time.time()
                 moved = 0.0 if self.moving_since is None else 0.5 * (now - self.moving_since)
                 v = 0.0 if self.moving_since is None else 0.5
-                pub.put(TargetEstimate(position=(x, 12.0 + moved, 3.5), velocity=(0.0, v, 0.0),
+                pub.put(TargetEstimate(position=(x, 8.0 + moved, 3.5), velocity=(0.0, v, 0.0),
                                        stamp=now))
 
         self._thread = threading.Thread(target=loop, daemon=True)
@@ -141,7 +151,8 @@ def run_once(count: int, seconds: float, rate: float, sensors: bool = False) -> 
         kinds = ["lidar" if i < max(1, count // 6) else "camera" for i in range(count)]
         cmd += ["--sensors", ",".join(kinds), "--detection-base-port", str(dbase),
                 "--zenoh-connect", truth.endpoint, "--mission", "bench",
-                "--set", "home_spacing_m=1.0"]
+                "--set", f"home_spacing_m={HOME_SPACING_M}", "--set", "home_alt_step_m=0.0",
+                "--set", f"home_per_row={homes_per_row(count)}"]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     sel = selectors.DefaultSelector()
     for i, s in enumerate(socks):
@@ -149,6 +160,7 @@ def run_once(count: int, seconds: float, rate: float, sensors: bool = False) -> 
     for i, d in enumerate(detections):
         sel.register(d, selectors.EVENT_READ, -1 - i)
     detected = 0
+    seeing: set[int] = set()  # vehicles whose sensor sent a detection
     vehicle_addr: list[tuple[str, int] | None] = [None] * count
     mavs = [mavlink.MAVLink(None, srcSystem=245, srcComponent=190) for _ in range(count)]
     setpoint = [
@@ -217,6 +229,7 @@ def run_once(count: int, seconds: float, rate: float, sensors: bool = False) -> 
                         except BlockingIOError:
                             break
                         detected += 1
+                        seeing.add(-1 - i)
                     continue
                 while True:
                     try:
@@ -259,6 +272,7 @@ def run_once(count: int, seconds: float, rate: float, sensors: bool = False) -> 
         setpoints_sent=sent,
         mock_report=mock_report,
         detections_per_s=detected / (wall1 - wall0),
+        vehicles_seeing=len(seeing),
     )
 
 
@@ -315,8 +329,8 @@ def compare_sensors(count: int, seconds: float, runs: int, rate: float) -> int:
         pairs.append((off, on))
         print(f"pair {k + 1}: off CPU {100 * off.cpu_core_share:.1f} %, jitter p99 "
               f"{off.jitter_p99_ms:.2f} ms | on CPU {100 * on.cpu_core_share:.1f} %, jitter p99 "
-              f"{on.jitter_p99_ms:.2f} ms, {on.detections_per_s:.0f} detections/s, "
-              f"offboard {on.in_offboard}/{count}")
+              f"{on.jitter_p99_ms:.2f} ms, {on.detections_per_s:.0f} detections/s from "
+              f"{on.vehicles_seeing}/{count} vehicles, offboard {on.in_offboard}/{count}")
         print(f"     mock: {on.mock_report}")
     med = statistics.median
     off_cpu = med(p[0].cpu_core_share for p in pairs)
