@@ -233,44 +233,41 @@ def setpoint_from_message(msg: Message, flavour: Flavour = Flavour.PX4) -> Setpo
     """
     mask = int(msg.type_mask)
     frame = int(msg.coordinate_frame)
-    pos = np.array(
-        [
-            np.nan if mask & bit else float(x)
-            for bit, x in zip(_POS_BITS, (msg.x, msg.y, msg.z), strict=True)
-        ]
-    )
-    vel = np.array(
-        [
-            np.nan if mask & bit else float(x)
-            for bit, x in zip(_VEL_BITS, (msg.vx, msg.vy, msg.vz), strict=True)
-        ]
-    )
+    # plain floats, not 3-element arrays, until the end: at 50 Hz per vehicle this parse is
+    # a sixth of a 48-vehicle mock's time (py-spy) with numpy on each axis
+    nan = math.nan
+    pos = [nan if mask & bit else float(x)
+           for bit, x in zip(_POS_BITS, (msg.x, msg.y, msg.z), strict=True)]
+    vel = [nan if mask & bit else float(x)
+           for bit, x in zip(_VEL_BITS, (msg.vx, msg.vy, msg.vz), strict=True)]
     yaw = None if mask & _YAW_IGNORE else float(msg.yaw)
     yaw_rate = None if mask & _YAW_RATE_IGNORE else float(msg.yaw_rate)
-    used_p = [not mask & b for b in _POS_BITS]
-    used_v = [not mask & b for b in _VEL_BITS]
-    if not any(used_p) and not any(used_v):
+    used_p = [x for bit, x in zip(_POS_BITS, pos, strict=True) if not mask & bit]
+    used_v = [x for bit, x in zip(_VEL_BITS, vel, strict=True) if not mask & bit]
+    if not used_p and not used_v:
         return Drop.UNSUPPORTED  # acceleration or yaw only: not flown by the mock
     body = frame in (MavFrame.BODY_NED, MavFrame.BODY_OFFSET_NED)
     if flavour is Flavour.PX4:
-        if frame not in (MavFrame.LOCAL_NED, MavFrame.BODY_NED) or (body and any(used_p)):
+        if frame not in (MavFrame.LOCAL_NED, MavFrame.BODY_NED) or (body and used_p):
             return Drop.UNSUPPORTED
     elif frame not in _ARDUPILOT_FRAMES:
         return Drop.UNSUPPORTED
-    values = [*pos[used_p], *vel[used_v]]
+    values = [*used_p, *used_v]
     if yaw is not None:
         values.append(yaw)
     if yaw_rate is not None:
         values.append(yaw_rate)
     if not all(math.isfinite(x) for x in values):
         return Drop.BAD_VALUE
-    if np.any(np.abs(pos[used_p]) > MAX_POSITION_M) or np.any(np.abs(vel[used_v]) > MAX_SPEED_M_S):
+    if any(abs(x) > MAX_POSITION_M for x in used_p) or any(
+            abs(x) > MAX_SPEED_M_S for x in used_v):
         return Drop.BAD_VALUE
     if yaw_rate is not None and abs(yaw_rate) > MAX_YAW_RATE:
         return Drop.BAD_VALUE
     offset = frame != MavFrame.LOCAL_NED
     return Setpoint(
-        position=pos, velocity=vel, yaw=yaw, yaw_rate=yaw_rate, body=body, offset=offset
+        position=np.array(pos), velocity=np.array(vel), yaw=yaw, yaw_rate=yaw_rate, body=body,
+        offset=offset,
     )
 
 

@@ -243,3 +243,45 @@ def test_ping_and_timesync_requests_are_answered() -> None:
     (sync,) = h.handle(mavlink.MAVLink_timesync_message(0, 555)).replies
     assert sync.ts1 == 555 and sync.tc1 == pytest.approx(1e9, rel=1e-6)  # 1 s after boot
     assert h.handle(mavlink.MAVLink_timesync_message(9, 555)).replies == []  # an answer
+
+
+@settings(max_examples=400, deadline=None)
+@given(
+    mask=st.integers(0, 0xFFFF),
+    frame=st.sampled_from([MavFrame.LOCAL_NED, MavFrame.BODY_NED, MavFrame.LOCAL_OFFSET_NED,
+                           MavFrame.BODY_OFFSET_NED, 0, 3]),
+    values=st.lists(_ANY_FLOAT, min_size=11, max_size=11),
+    flavour=st.sampled_from([Flavour.PX4, Flavour.ARDUPILOT]),
+)
+def test_a_setpoint_is_refused_exactly_by_its_rules(
+    mask: int, frame: int, values: list[float], flavour: Flavour
+) -> None:
+    # the rules of setpoint_from_message's docstring, written out once more, field by field
+    msg = mavlink.MAVLink_set_position_target_local_ned_message(0, 1, 1, frame, mask, *values)
+    f = [float(getattr(msg, k)) for k in ("x", "y", "z", "vx", "vy", "vz", "yaw", "yaw_rate")]
+    used = [not mask & (1 << bit) for bit in (0, 1, 2, 3, 4, 5, 10, 11)]
+    p_used, v_used = any(used[:3]), any(used[3:6])
+    body = frame in (MavFrame.BODY_NED, MavFrame.BODY_OFFSET_NED)
+    limits = [100_000.0] * 3 + [100.0] * 3 + [math.inf, 100.0]
+    if flavour is Flavour.PX4:
+        frame_ok = frame in (MavFrame.LOCAL_NED, MavFrame.BODY_NED) and not (body and p_used)
+    else:
+        frame_ok = frame in (MavFrame.LOCAL_NED, MavFrame.LOCAL_OFFSET_NED, MavFrame.BODY_NED,
+                             MavFrame.BODY_OFFSET_NED)
+    if not (p_used or v_used) or not frame_ok:
+        expected: Drop | None = Drop.UNSUPPORTED
+    elif any(u and not (math.isfinite(x) and abs(x) <= lim)
+             for u, x, lim in zip(used, f, limits, strict=True)):
+        expected = Drop.BAD_VALUE
+    else:
+        expected = None
+    sp = setpoint_from_message(msg, flavour)
+    if expected is not None:
+        assert sp is expected
+        return
+    assert not isinstance(sp, Drop)
+    for axis, (u, x) in enumerate(zip(used[:6], f[:6], strict=True)):
+        got = (sp.position if axis < 3 else sp.velocity)[axis % 3]
+        assert (got == x) if u else math.isnan(got)
+    assert sp.yaw == (f[6] if used[6] else None)
+    assert sp.yaw_rate == (f[7] if used[7] else None)
