@@ -145,6 +145,8 @@ class Companion:
         self._asked_at: float | None = None
         self._mode_changed_at: float | None = None  # our last accepted mode change
         self._stream_since: float | None = None
+        self._setpoint_at: float | None = None  # our last setpoint sent (in formation)
+        self._stall: tuple[float, float] | None = None  # (ended at, s) of the last long stall
         self._offboard_engaged = False
         self._offboard_tries = self._new_offboard_tries()  # companion.modekeeping
         self._station: Vec3 | None = None
@@ -261,6 +263,7 @@ class Companion:
         self._status_due = 0.0  # publish the new phase on this tick
         if change.previous is Phase.IN_FORMATION:
             self._stream_since = None
+            self._setpoint_at = None  # a stream started later has no gap to this one
             self._offboard_engaged = False
             self._station = None
             if self._want is FlightMode.OFFBOARD:
@@ -443,7 +446,33 @@ class Companion:
             expected |= {self._want}  # on its way there at our request
         if pilot_took_over(now, tel.mode, expected, self._mode_changed_at,
                            self.settings.failsafe.mode_change_grace_s):
-            self._took_over(f"mode changed to {tel.mode} by another hand")
+            stall = self._stream_stall(now)
+            if stall is not None and tel.mode in _STOP_MODES and phase is Phase.IN_FORMATION:
+                self._autopilot_left_offboard(tel.mode, stall)
+            else:
+                self._took_over(f"mode changed to {tel.mode} by another hand")
+
+    def _stream_stall(self, now: float) -> float | None:
+        """How long our setpoint stream last stalled past the autopilot's own timeout, if
+        it is stalled now or it stalled within ``offboard_loss_window_s``; else None."""
+        fs = self.settings.failsafe
+        if self._setpoint_at is not None and now - self._setpoint_at >= (
+                fs.autopilot_offboard_timeout_s):
+            return now - self._setpoint_at
+        if self._stall is not None and now - self._stall[0] <= fs.offboard_loss_window_s:
+            return self._stall[1]
+        return None
+
+    def _autopilot_left_offboard(self, mode: FlightMode, stall_s: float) -> None:
+        """The autopilot's offboard-loss failsafe, after our stream stalled: it flies
+        ``mode`` now. Not a pilot's hand, so the ground's commands are still taken (it can
+        land the UAV); the companion streams no more and asks for no mode on its own."""
+        self.counters["offboard_losses"] += 1
+        why = (f"the autopilot left offboard for {mode}: our setpoints stalled {stall_s:.2f} s, "
+               f"past its {self.settings.failsafe.autopilot_offboard_timeout_s:g} s timeout")
+        log.warning("%s (its failsafe, not a pilot); the companion streams no more", why)
+        self._clear_want(why)
+        self._to(_PHASE_OF_MODE[mode], why)
 
     def _takeoff_reached(self, tel: Telemetry) -> bool:
         alt = self._takeoff_alt_m
@@ -613,6 +642,10 @@ class Companion:
         self.link.send_velocity_ned(enu_to_ned(guarded.velocity_enu),
                                     yaw_enu_to_ned(guarded.yaw_enu))
         sent = self._mono()
+        if self._setpoint_at is not None and (
+                sent - self._setpoint_at >= self.settings.failsafe.autopilot_offboard_timeout_s):
+            self._stall = (sent, sent - self._setpoint_at)  # the autopilot may have left
+        self._setpoint_at = sent
         self.counters["setpoints_sent"] += 1
         if own.fix_at > self._last_fix_at:
             self._last_fix_at = own.fix_at

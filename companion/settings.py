@@ -147,6 +147,17 @@ class FailsafeSettings(_Settings):
         description="after a mode change we asked for, a lagging heartbeat's old mode is not "
         "a takeover",
     )
+    autopilot_offboard_timeout_s: float = Field(
+        default=1.0, gt=0.0, le=30.0,
+        description="the autopilot's own setpoint timeout (PX4 COM_OF_LOSS_T, 1 s): after a "
+        "stall of our stream this long, a stop mode (Hold, Land, Return) is its failsafe, "
+        "not a pilot's hand",
+    )
+    offboard_loss_window_s: float = Field(
+        default=3.0, gt=0.0, le=30.0,
+        description="a stop mode seen this long after such a stall is still put down to it "
+        "(the heartbeat that reports the mode comes at 1 Hz, after the grace)",
+    )
 
 
 class DetectionSettings(_Settings):

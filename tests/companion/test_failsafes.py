@@ -9,6 +9,7 @@ the mission origin, to a slot 3 m above the target at the origin.
 
 from __future__ import annotations
 
+import threading
 import time
 from typing import Any
 
@@ -176,3 +177,29 @@ def test_own_position_stale_brakes_and_holds(
         assert any("own position stale" in r for r in reasons(c))
     finally:
         other.close()
+
+
+def test_a_stalled_stream_is_the_autopilots_failsafe_not_a_pilot(
+    network: Network, fleet: MockFleet, companions: list[RunningCompanion]
+) -> None:
+    # the companion's loop stalls 1.25 s (a loaded computer): the autopilot's own setpoint
+    # timeout (1 s) takes it out of offboard into Hold. That is no pilot's hand: the
+    # companion holds with it, and the ground can still land it.
+    ground, c = fly(network, fleet, companions)
+    real, stalled = c.daemon.step, threading.Event()
+
+    def stalling() -> None:  # after its tick, as a starved process: the loop reads first
+        real()
+        if not stalled.is_set():
+            stalled.set()
+            time.sleep(1.25)  # past the 1 s timeout
+
+    c.daemon.step = stalling  # type: ignore[method-assign]
+    assert fleet.wait_until(lambda f: mode(f) == "AUTO.LOITER", 4.0)
+    wait_for(lambda: c.daemon.lifecycle.phase is Phase.HOLDING, 3.0)
+    assert c.daemon.failsafe() is Failsafe.NONE
+    assert c.daemon.counters["offboard_losses"] == 1
+    assert c.daemon.counters["pilot_takeovers"] == 0
+    assert any("left offboard" in r and "stalled" in r for r in reasons(c))
+    assert ground.command(CommandKind.LAND, 0).result is AckResult.ACCEPTED
+    assert fleet.wait_until(lambda f: mode(f) == "AUTO.LAND", 3.0)
