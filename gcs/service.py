@@ -312,7 +312,7 @@ class GroundService:
         again now (the same plan_id, nothing re-planned) and, once its UAVs are heard (or
         after ``status_timeout_s + 2`` s), carry on in its phase (:meth:`_take_over`)."""
         now = self.clock()
-        self._publish_plan(point.plan.plan, now)
+        self._publish_plan(point.plan.plan)
         self._resume = (point, now)
 
     def _take_over(self, now: float) -> bool:
@@ -347,20 +347,21 @@ class GroundService:
             return
         self._waiting_for_target = None
         planned = self._plan_and_publish(uav_ids, now)
+        done = self.clock()  # planning takes seconds at 48 UAVs: the next phase starts now
         if isinstance(planned, str):
-            self._run(self.machine.plan_failed(now, planned))
+            self._run(self.machine.plan_failed(done, planned))
         else:
-            self._run(self.machine.plan_ready(now, planned))
+            self._run(self.machine.plan_ready(done, planned))
 
     def _replan(self, intent: Replan) -> None:
         """The fleet in flight changed: plan for the UAVs left (Alg. 1 capped by their
         sensors, then Alg. 2), assign by minimum travel from where they are, publish."""
-        now = self.clock()
-        planned = self._plan_and_publish(intent.uav_ids, now)
+        planned = self._plan_and_publish(intent.uav_ids, self.clock())
+        done = self.clock()
         if isinstance(planned, str):
-            self._run(self.machine.replan_failed(now, planned))
+            self._run(self.machine.replan_failed(done, planned))
         else:
-            self._run(self.machine.replan_ready(now, planned, intent.reason))
+            self._run(self.machine.replan_ready(done, planned, intent.reason))
 
     def _plan_and_publish(self, uav_ids: tuple[int, ...], now: float) -> tuple[int, ...] | str:
         """Plan for those of ``uav_ids`` online and publish: the UAVs given a slot, or why
@@ -373,7 +374,7 @@ class GroundService:
             plan = self._plan_for(online, est, now)
         except InfoswarmError as exc:
             return str(exc)
-        self._publish_plan(plan, now)
+        self._publish_plan(plan)
         return tuple(s.uav_id for s in plan.slots if s.uav_id is not None)
 
     def _plan_for(self, online: list[OnlineUav], est: TrackEstimate, now: float) -> Plan:
@@ -427,18 +428,19 @@ class GroundService:
         spread = None if self.plan is None else landing_plan(
             self.plan, self.settings.phases.landing)
         if spread is not None:
-            self._publish_plan(spread, now)
+            self._publish_plan(spread)
         self._run(self.machine.spread_ready(now, spread is not None))
 
-    def _publish_plan(self, plan: Plan, now: float) -> None:
+    def _publish_plan(self, plan: Plan) -> None:
         self.plan = plan
         msg = PlanMessage(plan=plan, origin=self.settings.origin)
         self.plan_server.set(msg)
-        self.log.write(now, LogKind.PLAN, msg)
-        # planning may take longer than the companions' target_fresh_s (1.3 s measured on a
-        # loaded machine): a fresh estimate goes out before the commands that follow, which
-        # a companion refuses on a stale one (issue 12, the fault matrix's re-plans)
+        # logged when published: planning takes seconds at 48 UAVs (its plan says when it
+        # was made). It may take longer than the companions' target_fresh_s (1.3 s measured
+        # on a loaded machine): a fresh estimate goes out before the commands that follow,
+        # which a companion refuses on a stale one (issue 12, the fault matrix's re-plans)
         after = self.clock()
+        self.log.write(after, LogKind.PLAN, msg)
         fresh = self.target.estimate(after)
         if fresh is not None:
             self._publish_target(after, fresh)
@@ -460,7 +462,7 @@ class GroundService:
             self._notice(Event(now, self.phase, f"re-planning failed: {exc}"))
             return
         self._notice(Event(now, self.phase, f"target {drift:.1f} m from the plan's: re-planned"))
-        self._publish_plan(plan, now)
+        self._publish_plan(plan)
         self.send(CommandKind.START_FORMATION, None)
 
     # ---- commands ----------------------------------------------------------------------

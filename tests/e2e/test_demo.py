@@ -38,6 +38,12 @@ def test_six_uav_demo_flies_converges_lands_and_replays(tmp_path: Path) -> None:
     assert len(s.uavs) >= 4
     # the landing formation was flown, reached, and each UAV came down in its own column
     records = list(read_log(out / "mission.jsonl"))
+    # the arm phase starts when the plan is out, not when its planning began (the plan's
+    # created_unix): at 48 UAVs planning takes seconds, which the arm phase's time is not
+    first_plan = next(r for r in records if r.kind is LogKind.PLAN)
+    arm = next(r for r in records if r.kind is LogKind.EVENT and r.body["phase"] == "arm")
+    assert arm.t > first_plan.body["plan"]["created_unix"]
+    assert first_plan.t > first_plan.body["plan"]["created_unix"]
     variants = [r.body["plan"]["variant"] for r in records if r.kind is LogKind.PLAN]
     assert variants[-1] == LANDING_VARIANT and variants.count(LANDING_VARIANT) == 1
     notices = [str(r.body["reason"]) for r in records if r.kind is LogKind.NOTICE]
