@@ -253,8 +253,8 @@ def min_separation(f: Flight) -> float | None:
     frames' last positions: two states in one frame can be most of a frame apart in time,
     and a pair flying past each other then looks up to a metre closer or further than it
     ever was (measured, 48 UAVs with late loops: 1.84 m between positions 69 ms apart,
-    2.16 m at one instant). Not a grid either: on a 20 ms grid the same flight gave
-    2.21 m, on a 1 ms grid 2.16 m."""
+    where the flight's closest pair at one instant was 2.16 m apart). Not a grid either: on
+    a 20 ms grid the same flight gave 2.21 m, on a 1 ms grid 2.16 m."""
     tracks = [(np.array([st[0] for st in seq]), np.array([st[1] for st in seq]))
               for seq in f.states.values() if len(seq) > 1]
     best = math.inf
