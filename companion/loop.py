@@ -73,14 +73,16 @@ class Tickable(Protocol):
 @dataclass
 class _Driven:
     companion: Tickable
-    link: VehicleLink
-    period: float
     last_tick: float
     fresh: bool = False  # a position came since the last tick
     descriptor: tuple[int, int] | None = None  # registered for it: (fd, connection)
 
     def due(self) -> float:
-        return self.last_tick + (EARLIEST if self.fresh else LATEST) * self.period
+        return self.last_tick + (EARLIEST if self.fresh else LATEST) * self.companion.period
+
+    @property
+    def link(self) -> VehicleLink:
+        return self.companion.link
 
 
 def run_companions(
@@ -91,7 +93,7 @@ def run_companions(
     """Run ``companions`` in this thread until ``stop``, then stop and close them all (closed
     as well if the loop fails, which it raises)."""
     now = clock()
-    driven = [_Driven(c, c.link, c.period, now) for c in companions]
+    driven = [_Driven(c, now) for c in companions]
     try:
         with selectors.DefaultSelector() as selector:
             _loop(driven, selector, stop.is_set, clock)
