@@ -46,12 +46,16 @@ class NeighbourFeed:
     def __init__(self, transport: Transport, uav_id: int) -> None:
         self._transport = transport
         self._uav_id = uav_id
+        # both decoded once per process: a fleet host's companions take in the same ones
         self._picture = transport.subscribe_drained(
-            transport.keys.swarm, SwarmPicture, capacity=PICTURE_RING
+            transport.keys.swarm, SwarmPicture, capacity=PICTURE_RING,
+            rules=transport.rules(SwarmPicture, name=f"{transport.sender} {transport.keys.swarm}",
+                                  shared=True),
         )
         self._direct: dict[int, DrainedSubscription[UavState]] = {}
         # one set of rules for every neighbour's stream: a tick's states judged together
-        self._rules = transport.rules(UavState, name=f"{transport.sender} neighbour states")
+        self._rules = transport.rules(UavState, name=f"{transport.sender} neighbour states",
+                                      shared=True)
         self._states: dict[int, UavState] = {}
         self.intake: Counter[str] = Counter()  # messages taken in: states, pictures
 

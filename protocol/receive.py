@@ -57,6 +57,7 @@ from protocol.keys import MissionKeys, ParsedKey, sender_allowed
 from protocol.messages import SCHEMA_VERSION, Envelope, Header
 
 B = TypeVar("B", bound=BaseModel)
+E = TypeVar("E", bound=BaseModel)
 
 Clock = Callable[[], float]
 """Returns the current UNIX time in seconds (``time.time`` outside tests)."""
@@ -129,6 +130,52 @@ class Received(Generic[B]):
         return self.received_at - self.header.stamp
 
 
+class SharedDecodes:
+    """Envelopes this process has decoded, by their exact bytes: for the receivers of one
+    process that each take in the same message (a fleet host's companions: a neighbour's
+    state reaches every companion of the host whose graph it is in, and the swarm picture
+    reaches them all), so that it is parsed and validated once, not once per receiver.
+
+    Only a successful decode is kept (a refused payload is parsed again by each receiver,
+    which counts it); every other rule, the replay check included, still runs for each
+    receiver. Kept envelopes are shared between receivers, so this is only for body types
+    whose decoded values are immutable (frozen models of tuples, as ``UavState`` and
+    ``SwarmPicture``). Bounded: when ``capacity`` envelopes are kept, they are all
+    forgotten (the receivers of one message take it in within a few control periods, far
+    fewer messages than that). Thread-safe. In a process with one receiver per message (a
+    UAV's own daemon) it only adds a hash and a dictionary look-up to each message."""
+
+    def __init__(self, capacity: int = 1024) -> None:
+        if capacity < 1:
+            raise ValueError(f"capacity must be at least 1, not {capacity}")
+        self.capacity = capacity
+        self._kept: dict[tuple[type[BaseModel], bytes], BaseModel] = {}
+        self._lock = threading.Lock()
+        self.hits = 0
+        self.misses = 0
+
+    def decode(self, envelope_type: type[E], payload: bytes | bytearray) -> E:
+        """``envelope_type.model_validate_json(payload)``, parsed once per distinct payload;
+        raises its ``ValidationError`` (nothing kept)."""
+        key = (envelope_type, bytes(payload))
+        with self._lock:
+            kept = self._kept.get(key)
+            if kept is not None:
+                self.hits += 1
+                return kept  # type: ignore[return-value]
+        decoded = envelope_type.model_validate_json(payload)
+        with self._lock:
+            self.misses += 1
+            if len(self._kept) >= self.capacity:
+                self._kept.clear()
+            self._kept[key] = decoded
+        return decoded
+
+
+SHARED_DECODES = SharedDecodes()
+"""The process's own: :meth:`protocol.transport.Transport.rules` with ``shared=True``."""
+
+
 @dataclass(slots=True)
 class _Stream:
     last_seq: int
@@ -139,7 +186,9 @@ class ReceiveRules(Generic[B]):
     """Decode, validate and filter the messages of one body type (thread-safe).
 
     ``name`` prefixes the log lines (e.g. ``"companion 3 target"``); ``check`` is the body
-    type's own plausibility rule, if it has one (:data:`BodyCheck`).
+    type's own plausibility rule, if it has one (:data:`BodyCheck`); ``decodes``: envelopes
+    decoded by the process's other receivers (:class:`SharedDecodes`), for an immutable
+    body type that several receivers of the process take in.
     """
 
     def __init__(
@@ -153,8 +202,10 @@ class ReceiveRules(Generic[B]):
         logger: logging.Logger = _log,
         mission_clock: MissionClock | None = None,
         check: BodyCheck[B] | None = None,
+        decodes: SharedDecodes | None = None,
     ) -> None:
         self.keys = keys
+        self._decodes = decodes
         self._check = check
         self.body_type = body_type
         self.settings = settings or ReceiveSettings()
@@ -260,7 +311,8 @@ class ReceiveRules(Generic[B]):
             if len(self._parsed) < _MAX_PARSED_KEYS:
                 self._parsed[key] = where
         try:
-            envelope = self._envelope.model_validate_json(payload)
+            envelope = (self._envelope.model_validate_json(payload) if self._decodes is None
+                        else self._decodes.decode(self._envelope, payload))
         except ValidationError as exc:
             version = peek_schema_version(payload)
             if version is not None and version != SCHEMA_VERSION:

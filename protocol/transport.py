@@ -46,7 +46,15 @@ from protocol.envelopes import HeaderStream
 from protocol.errors import InvalidKeyError, TransportError
 from protocol.keys import KeyKind, MissionKeys, ParsedKey, check_sender, sender_allowed
 from protocol.messages import BODY_OF_KIND, Envelope, PlanMessage
-from protocol.receive import Arrival, BodyCheck, Clock, Received, ReceiveRules, ReceiveSettings
+from protocol.receive import (
+    SHARED_DECODES,
+    Arrival,
+    BodyCheck,
+    Clock,
+    Received,
+    ReceiveRules,
+    ReceiveSettings,
+)
 
 B = TypeVar("B", bound=BaseModel)
 
@@ -372,13 +380,17 @@ class Transport(_ClosedOnExit):
     # ---- subscribing -------------------------------------------------------------------
 
     def rules(
-        self, body_type: type[B], name: str = "", check: BodyCheck[B] | None = None
+        self, body_type: type[B], name: str = "", check: BodyCheck[B] | None = None,
+        *, shared: bool = False,
     ) -> ReceiveRules[B]:
         """Receive rules for ``body_type`` with this transport's settings and clock, and the
-        body's own ``check`` if it has one (:func:`protocol.detection_rules.detection_check`)."""
+        body's own ``check`` if it has one (:func:`protocol.detection_rules.detection_check`).
+        ``shared``: decode through the process's :data:`~protocol.receive.SHARED_DECODES`,
+        for an immutable body that several receivers of this process take in (the
+        neighbour states and the swarm picture in a fleet host)."""
         return ReceiveRules(
             self.keys, body_type, self.receive, clock=self._clock, name=name, check=check,
-            mission_clock=self._clock,
+            mission_clock=self._clock, decodes=SHARED_DECODES if shared else None,
         )
 
     def subscribe(

@@ -128,3 +128,32 @@ def test_states_and_the_picture_cross_two_linked_routers(net: LoopbackNet) -> No
     finally:
         picture.close()
         feed.close()
+
+
+def test_companions_of_one_process_decode_a_neighbours_state_once(net: LoopbackNet) -> None:
+    """Two companions of one process (a fleet host) with a common graph neighbour: each
+    takes its states in through its own session and its own receive rules, and both hold
+    the one decoded state (protocol.receive.SharedDecodes)."""
+    net.listener(None, ZenohMode.ROUTER)
+    three = net.connector(uav_sender(3), ZenohMode.CLIENT)
+    pub = three.publisher(KEYS.state(3), UavState, Qos.STREAM)
+    chain = make_plan([(0.0, 0.0, 0.0), (3.0, 0.0, 0.0), (6.0, 0.0, 0.0)], [2, 3, 4],
+                      complete=False)  # 2 - 3 - 4
+    feeds = [NeighbourFeed(net.connector(uav_sender(u), ZenohMode.CLIENT), u) for u in (2, 4)]
+    try:
+        for feed in feeds:
+            feed.follow(chain)
+        wait_for(lambda: all(3 in f.states() for f in feeds), 5.0,
+                 every=lambda: pub.put(_state(3, 1.0)))
+        time.sleep(0.2)  # what was still on its way lands
+        for f in feeds:
+            f.states()
+        last = _state(3, 5.0)
+        pub.put(last)
+        wait_for(lambda: all(f.states()[3].position[0] == 5.0 for f in feeds), 5.0)
+        a, b = (f.states()[3] for f in feeds)
+        assert a == last and b is a
+        assert all(f.intake["states"] >= 2 for f in feeds)
+    finally:
+        for feed in feeds:
+            feed.close()

@@ -14,7 +14,7 @@ from protocol.clocks import MissionClock
 from protocol.encoding import encode
 from protocol.keys import MissionKeys
 from protocol.messages import Envelope, Header, UavState
-from protocol.receive import DropCause, ReceiveRules, ReceiveSettings
+from protocol.receive import DropCause, ReceiveRules, ReceiveSettings, SharedDecodes
 
 KEYS = MissionKeys("test")
 NOW = 1_765_000_000.0
@@ -261,3 +261,66 @@ def test_a_batch_feeds_the_mission_clock_what_its_samples_would_one_by_one() -> 
                        for i, s in enumerate(stamps)])
         assert batch.offset_s == each.offset_s == pytest.approx(0.251)
     assert r.accepted == 6
+
+
+def shared_rules(decodes: SharedDecodes, clock: Clock | None = None) -> ReceiveRules[UavState]:
+    return ReceiveRules(KEYS, UavState, clock=clock or Clock(), decodes=decodes)
+
+
+def test_receivers_sharing_decodes_parse_a_message_once_and_judge_it_each() -> None:
+    decodes = SharedDecodes()
+    a, b = shared_rules(decodes), shared_rules(decodes)
+    first = message(seq=1)
+    got_a, got_b = a.accept(KEY, first), b.accept(KEY, bytes(first))  # equal, not the same
+    assert got_a is not None and got_b is not None
+    assert got_b.body is got_a.body and got_b.header is got_a.header
+    assert (decodes.misses, decodes.hits) == (1, 1)
+    # every rule but the parse is still each receiver's own: a replay to one, not the other
+    assert a.accept(KEY, first) is None and a.dropped[DropCause.REPLAYED] == 1
+    c = shared_rules(decodes, Clock(NOW + 5.0))  # and the clock: stale to a later receiver
+    assert c.accept(KEY, first) is None and c.dropped[DropCause.STALE] == 1
+    assert decodes.hits == 3
+    # a sender that may not say it on this key is refused however it was decoded
+    assert b.accept(KEYS.state(4), first) is None and b.dropped[DropCause.WRONG_SENDER] == 1
+
+
+def test_a_refused_payload_is_not_kept_and_each_receiver_counts_it() -> None:
+    decodes = SharedDecodes()
+    a, b = shared_rules(decodes), shared_rules(decodes)
+    garbage = message(seq=1).replace(b'"seq":1', b'"seq":-1')
+    assert a.accept(KEY, garbage) is None and b.accept(KEY, garbage) is None
+    assert only_drop(a) is only_drop(b) is DropCause.INVALID
+    assert (decodes.hits, decodes.misses) == (0, 0)
+
+
+def test_shared_decodes_are_bounded() -> None:
+    decodes = SharedDecodes(capacity=4)
+    r = shared_rules(decodes)
+    for seq in range(10):
+        assert r.accept(KEY, message(seq=seq)) is not None
+        assert len(decodes._kept) <= 4
+    assert decodes.misses == 10 and decodes.hits == 0
+    with pytest.raises(ValueError, match="at least 1"):
+        SharedDecodes(capacity=0)
+
+
+@settings(max_examples=100, deadline=None, derandomize=True)
+@given(st.lists(st.tuples(st.sampled_from(["a" * 16, "b" * 16]), st.integers(0, 12),
+                          st.sampled_from(["ok", "ok", "ok", "stale", "garbage", "intruder",
+                                           "elsewhere"])), max_size=40),
+       st.integers(1, 8))
+def test_receivers_sharing_decodes_judge_as_receivers_alone(
+        deliveries: list[tuple[str, int, str]], capacity: int) -> None:
+    """Three receivers take in the same stream, in turn: with decodes shared (of any
+    capacity) each accepts and drops exactly what it would alone."""
+    arrived = [_delivery(*d) for d in deliveries]
+    decodes = SharedDecodes(capacity)
+    alone, shared = [rules() for _ in range(3)], [shared_rules(decodes) for _ in range(3)]
+    for key, payload in arrived:
+        for r0, r1 in zip(alone, shared, strict=True):
+            g0, g1 = r0.accept(key, payload), r1.accept(key, payload)
+            assert (g0 is None) == (g1 is None)
+            if g0 is not None and g1 is not None:
+                assert (g1.header, g1.body) == (g0.header, g0.body)
+    for r0, r1 in zip(alone, shared, strict=True):
+        assert r1.dropped == r0.dropped and r1.accepted == r0.accepted
