@@ -1,6 +1,8 @@
 """Measurement functions, their Jacobians and the Fisher information (paper Sec. III-B).
 
-Every function is vectorised over UAVs: positions are ``(n, 3)`` ENU arrays, yaws ``(n,)``.
+Every function is vectorised over UAVs: positions are ``(n, 3)`` ENU arrays, yaws ``(n,)``;
+one UAV's ``(3,)`` position with a float yaw gives the unbatched shapes (``(2,)``, ``(2, 3)``),
+at about half the cost of a batch of one (the tracker linearises one detection at a time).
 Jacobians are taken with respect to the *target* position, as in the paper, and evaluated
 wherever the caller puts the target (the planner uses the predicted target; tests move it
 off the optical axis to check the Jacobians against central finite differences).
@@ -55,7 +57,7 @@ def _camera_axes(yaw: Array) -> tuple[Array, Array, Array]:
 
 
 def _camera_frame(
-    target: Array, uav: Array, yaw: Array
+    target: Array, uav: Array, yaw: Array | float
 ) -> tuple[Array, Array, Array, Array, Array]:
     """The target in the camera frame ``(X, Y, Z)`` = (right, down, axis) components of
     ``p_t - p_i`` (the rows of :func:`_camera_axes`, written out), and ``cos, sin`` of yaw."""
@@ -68,7 +70,11 @@ def _camera_frame(
 def camera_measurement(target: Array, uav: Array, yaw: Array, cam: CameraSettings) -> Array:
     """Pixel ``(u, v)`` of the target, shape ``(n, 2)``."""
     x, y, z, _, _ = _camera_frame(target, uav, yaw)
-    out = np.empty((*z.shape, 2))
+    return _pixels(x, y, z, cam)
+
+
+def _pixels(x: Array, y: Array, z: Array, cam: CameraSettings) -> Array:
+    out = np.empty((*np.shape(z), 2))
     out[..., 0] = cam.fx * x / z + cam.width_px / 2
     out[..., 1] = cam.fy * y / z + cam.height_px / 2
     return out
@@ -84,9 +90,23 @@ def camera_depth(target: Array, uav: Array, yaw: Array) -> Array:
 def camera_jacobian(target: Array, uav: Array, yaw: Array, cam: CameraSettings) -> Array:
     """d(u, v) / d p_target, shape ``(n, 2, 3)``: ``du = fx (right Z - axis X) / Z^2``,
     ``dv = fy (down Z - axis Y) / Z^2``."""
+    return _pixels_jacobian(*_camera_frame(target, uav, yaw), cam)
+
+
+def camera_model(
+    target: Array, uav: Array, yaw: Array | float, cam: CameraSettings
+) -> tuple[Array, Array]:
+    """:func:`camera_measurement` and :func:`camera_jacobian` at once, from one camera
+    frame (the tracker's linearisation needs both)."""
     x, y, z, c, s = _camera_frame(target, uav, yaw)
+    return _pixels(x, y, z, cam), _pixels_jacobian(x, y, z, c, s, cam)
+
+
+def _pixels_jacobian(
+    x: Array, y: Array, z: Array, c: Array, s: Array, cam: CameraSettings
+) -> Array:
     fu, fv = cam.fx / z**2, cam.fy / z**2
-    out = np.empty((*z.shape, 2, 3))
+    out = np.empty((*np.shape(z), 2, 3))
     out[..., 0, 0] = fu * (s * z - c * x)
     out[..., 0, 1] = fu * (-c * z - s * x)
     out[..., 0, 2] = 0.0
@@ -109,9 +129,12 @@ def lidar_measurement(target: Array, uav: Array, yaw: Array) -> Array:
     the sensor's yaw axis, counter-clockwise, wrapped to [-pi, pi)); elevation
     ``atan2(rel_z, |rel_xy|)`` above the horizontal (pitch 0). Metres and radians."""
     rel = target - uav
-    rx, ry, rz = rel[..., 0], rel[..., 1], rel[..., 2]
+    return _range_bearing(rel[..., 0], rel[..., 1], rel[..., 2], yaw)
+
+
+def _range_bearing(rx: Array, ry: Array, rz: Array, yaw: Array | float) -> Array:
     dxy2 = rx * rx + ry * ry
-    out = np.empty((*rx.shape, 3))
+    out = np.empty((*np.shape(rx), 3))
     out[..., 0] = np.sqrt(dxy2 + rz * rz)
     out[..., 1] = wrap_angle(np.arctan2(ry, rx) - yaw)
     out[..., 2] = np.arctan2(rz, np.sqrt(dxy2))
@@ -126,12 +149,22 @@ def lidar_jacobian(target: Array, uav: Array) -> Array:
     not enter. With respect to the sensor's position the Jacobian is the negative of this
     one (the measurement depends on ``p_t - p_i`` only), and likewise for the camera."""
     rel = target - uav
+    return _range_bearing_jacobian(rel[..., 0], rel[..., 1], rel[..., 2])
+
+
+def lidar_model(target: Array, uav: Array, yaw: Array | float) -> tuple[Array, Array]:
+    """:func:`lidar_measurement` and :func:`lidar_jacobian` at once, from one offset."""
+    rel = target - uav
     rx, ry, rz = rel[..., 0], rel[..., 1], rel[..., 2]
+    return _range_bearing(rx, ry, rz, yaw), _range_bearing_jacobian(rx, ry, rz)
+
+
+def _range_bearing_jacobian(rx: Array, ry: Array, rz: Array) -> Array:
     dxy2 = rx**2 + ry**2
     dxy = np.sqrt(dxy2)
     d2 = dxy2 + rz**2
     d = np.sqrt(d2)
-    out = np.empty((*rx.shape, 3, 3))
+    out = np.empty((*np.shape(rx), 3, 3))
     out[..., 0, 0], out[..., 0, 1], out[..., 0, 2] = rx / d, ry / d, rz / d
     out[..., 1, 0], out[..., 1, 1], out[..., 1, 2] = -ry / dxy2, rx / dxy2, 0.0
     e = -rz / (dxy * d2)

@@ -23,13 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from gcs.planning.sensors import (
-    camera_jacobian,
-    camera_measurement,
-    lidar_jacobian,
-    lidar_measurement,
-    wrap_angle,
-)
+from gcs.planning.sensors import camera_model, lidar_model, wrap_angle
 from gcs.planning.settings import CameraSettings
 from infoswarm.domain.detection import Detection, LidarMeasurement
 
@@ -58,27 +52,23 @@ class Linearised:
 def linearise(det: Detection, target: Array, cam: CameraSettings) -> Linearised | None:
     """Residual, Jacobian and effective noise of ``det`` about ``target`` (3,); ``None`` if
     the geometry is degenerate there (camera: target not in front; LiDAR: straight above
-    or below, where the azimuth is undefined)."""
+    or below, where the azimuth is undefined). One detection, unbatched: the sensor model
+    on ``(3,)`` positions (:mod:`gcs.planning.sensors`)."""
     pose = det.pose
-    uav = np.array([pose.position])
-    tgt = target.reshape(1, 3)
-    rel = target - uav[0]
+    uav = np.array(pose.position)
+    rel = target - uav
     m = det.measurement
     if isinstance(m, LidarMeasurement):
         if rel[0] * rel[0] + rel[1] * rel[1] < 1e-12:
             return None
-        yaw = np.array([pose.yaw_rad])
-        h = lidar_measurement(tgt, uav, yaw)[0]
-        j = lidar_jacobian(tgt, uav)[0]
+        h, j = lidar_model(target, uav, pose.yaw_rad)
         nu = m.vector() - h
         nu[1] = wrap_angle(nu[1])
     else:
         c, s = math.cos(pose.yaw_rad), math.sin(pose.yaw_rad)
         if c * rel[0] + s * rel[1] < MIN_DEPTH_M:
             return None
-        yaw = np.array([pose.yaw_rad])
-        h = camera_measurement(tgt, uav, yaw, cam)[0]
-        j = camera_jacobian(tgt, uav, yaw, cam)[0]
+        h, j = camera_model(target, uav, pose.yaw_rad, cam)
         nu = m.vector() - h
     r = m.noise()
     s2 = pose.position_sigma_m**2
@@ -102,8 +92,19 @@ def innovation(p: Array, obs: Linearised) -> tuple[Array, Array, float]:
     """``P H^T`` (6, m), ``S^-1`` (m, m) and the squared Mahalanobis distance of the
     residual ``nu^T S^-1 nu``."""
     pht = p[:, :3] @ obs.jacobian.T
-    sinv: Array = np.linalg.inv(obs.jacobian @ pht[:3] + obs.noise).astype(np.float64, copy=False)
+    sinv = _inverse(obs.jacobian @ pht[:3] + obs.noise)
     return pht, sinv, float(obs.residual @ sinv @ obs.residual)
+
+
+def _inverse(s: Array) -> Array:
+    """``S^-1`` of an innovation covariance (symmetric positive definite): a camera's 2x2
+    in closed form (half the time of ``np.linalg.inv``), a LiDAR's 3x3 by numpy."""
+    if s.shape == (2, 2):
+        (a, b), (c, d) = s.tolist()
+        det = a * d - b * c
+        return np.array([[d / det, -b / det], [-c / det, a / det]])
+    out: Array = np.linalg.inv(s).astype(np.float64, copy=False)
+    return out
 
 
 def update(x: Array, p: Array, obs: Linearised, pht: Array, sinv: Array) -> tuple[Array, Array]:

@@ -14,10 +14,12 @@ from gcs.planning.sensors import (
     LIDAR,
     camera_jacobian,
     camera_measurement,
+    camera_model,
     facing_yaw,
     fisher,
     lidar_jacobian,
     lidar_measurement,
+    lidar_model,
     logdet,
     prior_information,
     whitened_jacobians,
@@ -67,6 +69,31 @@ def test_lidar_jacobian_matches_finite_differences() -> None:
     numeric = central_difference(lambda t: lidar_measurement(t, uav, yaw), target, wrap_row=1)
     analytic = lidar_jacobian(target, uav)
     np.testing.assert_allclose(analytic, numeric, rtol=1e-6, atol=1e-9)
+
+
+def test_one_uav_unbatched_and_both_at_once_are_the_batched_functions() -> None:
+    """What the tracker calls (one detection: ``(3,)`` positions, a float yaw, h and J at
+    once) is, row for row, the batched measurement and Jacobian the planner uses."""
+    rng = np.random.default_rng(3)
+    cam = CameraSettings()
+    uav = random_uavs(rng, 20)
+    target = rng.normal(0.0, 0.5, (20, 3))
+    yaw = facing_yaw(uav) + rng.normal(0.0, 0.1, 20)
+    batched = {
+        "camera": (camera_measurement(target, uav, yaw, cam),
+                   camera_jacobian(target, uav, yaw, cam)),
+        "lidar": (lidar_measurement(target, uav, yaw), lidar_jacobian(target, uav)),
+    }
+    for i in range(20):
+        one = {"camera": camera_model(target[i], uav[i], float(yaw[i]), cam),
+               "lidar": lidar_model(target[i], uav[i], float(yaw[i]))}
+        for kind, (h, j) in one.items():
+            assert h.shape == batched[kind][0].shape[1:] and j.shape == batched[kind][1].shape[1:]
+            np.testing.assert_allclose(h, batched[kind][0][i], rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(j, batched[kind][1][i], rtol=1e-12, atol=1e-15)
+    both = camera_model(target, uav, yaw, cam)  # and batched, both at once
+    np.testing.assert_array_equal(both[0], batched["camera"][0])
+    np.testing.assert_array_equal(both[1], batched["camera"][1])
 
 
 def test_lidar_reads_in_its_own_frame() -> None:
