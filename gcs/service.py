@@ -38,7 +38,6 @@ from gcs.mission import (
 )
 from gcs.missionlog import LogKind, MissionLog
 from gcs.picture import SwarmPicturePublisher
-from gcs.planner_thread import PlannerThread
 from gcs.planning import PlanningResult, PlanSettings, plan_formation
 from gcs.planning.planner import draw_plan
 from gcs.resume import ResumePoint
@@ -136,7 +135,6 @@ class GroundService:
         self._closers: list[Callable[[], None]] = []
         self.phase_listeners: list[Callable[[Phase], None]] = []
         self.supervisor = Supervisor(settings.supervision)  # who left the formation
-        self.planner = PlannerThread(settings.planner_nice)
         self._resume: tuple[ResumePoint, float] | None = None  # a mission to take over
 
     # ---- wiring ------------------------------------------------------------------------
@@ -172,7 +170,6 @@ class GroundService:
             except InfoswarmError:
                 log.debug("closing a declaration failed", exc_info=True)
         self._closers.clear()
-        self.planner.close()
 
     def _on_state(self, msg: Received[UavState]) -> None:
         self.fleet.on_state(msg.body, msg.received_at)
@@ -403,11 +400,10 @@ class GroundService:
         if replan:  # in flight the report's 100 hemispherical baselines (half the planning
             # time: 1.2 s of a re-plan on the loaded machine) are not planned again
             formation = capped.formation.model_copy(update={"hemispherical_draws": 1})
-            result = self.planner.run(
-                plan_formation, capped.model_copy(update={"formation": formation}),
-                created_unix=now)
+            result = plan_formation(capped.model_copy(update={"formation": formation}),
+                                    created_unix=now)
         else:
-            result = self.planner.run(plan_formation, capped, created_unix=now)
+            result = plan_formation(capped, created_unix=now)
             self.planning = (capped, result)  # the mission's first plan: the plan report's
         chosen = result.plan if self.settings.fly_draw is None else draw_plan(
             result, self.settings.fly_draw, created_unix=now)

@@ -99,13 +99,6 @@ class GroundSettings(_Settings):
         "per axis) the prediction assumes; the fusion takes each detection's own",
     )
     loop_hz: float = Field(default=10.0, gt=0.0, le=100.0, description="mission loop rate")
-    planner_nice: int = Field(
-        default=10, ge=0, le=19,
-        description="the planner's thread runs this many nice steps below the service "
-        "(Linux: per thread; 0: at the service's priority): the first plan of 48 slots takes "
-        "about 12 s of a core, which the flight software on the same computer needs first "
-        "(gcs/planner_thread.py)",
-    )
     swarm_hz: float = Field(
         default=10.0, gt=0.0, le=50.0,
         description="rate of the swarm picture (every UAV's newest state, for the companions' "
