@@ -18,10 +18,13 @@ Measured (issue 11), the demo at 24 and at 48 UAVs on the 2-core machine (one ru
 insecure): a camera's vertical residual is the model's 2.45 px at both, its horizontal one
 3.1 px at 24 and 6.2 px at 48; a LiDAR's range and elevation are the model's at both, its
 azimuth 2.6 and 3.8 mrad against 2.5. The excess is only in the directions a heading
-error moves (about 1.4 mrad of heading per detection at 24, 3-4 at 48; the camera's
+error moves (about 1-1.4 mrad of heading per detection at 24, 3-4 at 48; the camera's
 1372 px focal length makes 1 mrad 1.4 px), and the minimum over the shifts is at 0 to
 -20 ms and broad: at 48 each detection's pose has a heading error of its own, not a shift
-of the stamps common to all. Not yet found where it comes from.
+of the stamps common to all. Not yet found where it comes from. Not from the fixes a late
+loop skips (the pose history took only each tick's newest fix): with every fix in the
+history, the next 48-UAV run (a worse one: it never converged) gave 7.7 px and 4.4 mrad
+(reverted: not shown to help).
 """
 
 from __future__ import annotations
