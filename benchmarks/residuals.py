@@ -42,8 +42,16 @@ import numpy as np
 import numpy.typing as npt
 
 from gcs.missionlog import LogKind, read_log
-from gcs.planning.sensors import camera_measurement, lidar_measurement, wrap_angle
+from gcs.planning.sensors import (
+    camera_measurement,
+    camera_noise,
+    lidar_measurement,
+    lidar_noise,
+    wrap_angle,
+)
 from gcs.planning.settings import CameraSettings, LidarSettings
+from infoswarm.domain.detection import Detection
+from protocol.messages import TargetEstimate
 
 Array = npt.NDArray[np.float64]
 
@@ -57,18 +65,19 @@ def main() -> None:
     ap.add_argument("--shifts-ms", type=float, nargs=3, default=[-100.0, 100.0, 20.0],
                     metavar=("FROM", "TO", "STEP"))
     args = ap.parse_args()
-    truth: list[tuple[float, list[float], list[float]]] = []
-    dets: dict[str, list[dict[str, object]]] = {"camera": [], "lidar": []}
+    truth: list[TargetEstimate] = []
+    dets: dict[str, list[Detection]] = {"camera": [], "lidar": []}
     for rec in read_log(args.log):
         if rec.kind is LogKind.TRUTH:
-            truth.append((rec.body["stamp"], rec.body["position"], rec.body["velocity"]))
+            truth.append(TargetEstimate.model_validate(rec.body))
         elif rec.kind is LogKind.DETECTION:
-            dets[rec.body["measurement"]["kind"]].append(rec.body)
+            det = Detection.model_validate(rec.body)
+            dets[det.measurement.kind].append(det)
     if not truth:
         sys.exit(f"{args.log}: no truth records (a mission flown against the simulator has them)")
-    truth.sort()
-    ts = np.array([t[0] for t in truth])
-    tp, tv = np.array([t[1] for t in truth]), np.array([t[2] for t in truth])
+    truth.sort(key=lambda e: e.stamp)
+    ts = np.array([e.stamp for e in truth])
+    tp, tv = np.array([e.position for e in truth]), np.array([e.velocity for e in truth])
 
     def target(t: Array) -> Array:
         i = np.clip(np.searchsorted(ts, t) - 1, 0, len(ts) - 1)
@@ -76,25 +85,16 @@ def main() -> None:
         return out
 
     cam, lidar = CameraSettings(), LidarSettings()
-    deg2 = np.radians(1.0) ** 2
-    sigma = {
-        "camera": np.sqrt([cam.noise_u_px2, cam.noise_v_px2]),
-        "lidar": np.sqrt([lidar.noise_range_m2, lidar.noise_azimuth_deg2 * deg2,
-                          lidar.noise_elevation_deg2 * deg2]),
-    }
+    sigma = {"camera": np.sqrt(np.diag(camera_noise(cam))),
+             "lidar": np.sqrt(np.diag(lidar_noise(lidar)))}
     shifts = np.arange(args.shifts_ms[0], args.shifts_ms[1] + 1e-9, args.shifts_ms[2])
     for kind, found in dets.items():
         if not found:
             continue
-        t = np.array([d["exposure_unix"] for d in found], dtype=np.float64)
-        pos = np.array([d["pose"]["position"] for d in found], dtype=np.float64)  # type: ignore[index]
-        yaw = np.array([d["pose"]["yaw_rad"] for d in found], dtype=np.float64)  # type: ignore[index]
-        m = [d["measurement"] for d in found]
-        if kind == "camera":
-            z = np.array([[x["u_px"], x["v_px"]] for x in m], dtype=np.float64)  # type: ignore[index]
-        else:
-            z = np.array([[x["range_m"], x["azimuth_rad"], x["elevation_rad"]] for x in m],  # type: ignore[index]
-                         dtype=np.float64)
+        t = np.array([d.exposure_unix for d in found])
+        pos = np.array([d.pose.position for d in found])
+        yaw = np.array([d.pose.yaw_rad for d in found])
+        z = np.array([d.measurement.vector() for d in found])
         names = COMPONENTS[kind]
         print(f"{kind}: {len(found)} detections; model sigma "
               + ", ".join(f"{n} {s:.4g}" for n, s in zip(names, sigma[kind], strict=True)))
