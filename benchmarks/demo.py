@@ -67,6 +67,9 @@ def main() -> None:
                     "values: each size flown with each, side by side")
     ap.add_argument("--insecure", action="store_true",
                     help="no TLS, ACL or MAVLink signing (default: secured, as the demo)")
+    ap.add_argument("--exposure-log", action="store_true",
+                    help="the mock writes each exposure's true pose (with --keep: "
+                    "KEEP/<N>/demo/exposures.csv, for benchmarks/residuals.py --exposures)")
     args = ap.parse_args()
     print("insecure" if args.insecure else "secured")
     quiet = Console(file=open("/dev/null", "w"), width=120)  # noqa: SIM115
@@ -78,7 +81,8 @@ def main() -> None:
             tmp = scratch if args.keep is None else str(args.keep / f"{n}-r{routers}")
             demo = DemoSettings(uavs=n, duration_s=args.duration,
                                 companions_per_process=args.per_process,
-                                routers=routers, secure=not args.insecure)
+                                routers=routers, secure=not args.insecure,
+                                exposure_log=args.exposure_log)
             out = Path(tmp) / "demo"
             r = run_demo(demo, out, live=False, console=quiet, overrides=[
                 "plan.allocation.threshold=-1000.0",

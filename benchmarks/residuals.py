@@ -1,6 +1,7 @@
 """How well each detection of a flown mission fits the truth: residuals against the sensor model.
 
     .venv/bin/python benchmarks/residuals.py out/demo/mission.jsonl [--shifts-ms -100 100 20]
+        [--exposures out/demo/exposures.csv]
 
 For every detection the mission log holds (``detection`` records: the measurement and the
 pose the companion gave it) and the simulator's target truth (``truth`` records,
@@ -13,6 +14,13 @@ overconfident (NEES above its bound). It does so with the truth taken at the exp
 0, an error that varies from detection to detection as a minimum that stays high.
 Residuals over 50 px or 1 m / 0.2 rad (a clutter detection, a swap) are left out and
 counted.
+
+With ``--exposures`` (the mock's log of every exposure's true pose: ``infoswarm mock
+--exposure-log``, ``benchmarks/demo.py --exposure-log``) it also matches each detection to
+its exposure and prints the error of the pose the companion gave it (position, heading,
+and the time shift of the history that a heading error of that size would mean, from the
+true yaw rate), and the residuals once more with the true pose: at the model's sigma when
+the pose is what is wrong.
 
 Measured (issue 11), the demo at 24 and at 48 UAVs on the 2-core machine (one run each,
 insecure): a camera's vertical residual is the model's 2.45 px at both, its horizontal one
@@ -31,6 +39,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 # Run as a file, this folder comes first on sys.path, and benchmarks/protocol.py would shadow
@@ -64,6 +73,8 @@ def main() -> None:
     ap.add_argument("log", type=Path, help="a mission log (mission.jsonl)")
     ap.add_argument("--shifts-ms", type=float, nargs=3, default=[-100.0, 100.0, 20.0],
                     metavar=("FROM", "TO", "STEP"))
+    ap.add_argument("--exposures", type=Path, default=None, metavar="CSV",
+                    help="the mock's exposure log (true poses), to measure the poses' error")
     args = ap.parse_args()
     truth: list[TargetEstimate] = []
     dets: dict[str, list[Detection]] = {"camera": [], "lidar": []}
@@ -110,6 +121,70 @@ def main() -> None:
             print(f"  truth {shift:+6.0f} ms from the exposure: rms "
                   + ", ".join(f"{n} {v:.4g}" for n, v in zip(names, rms, strict=True))
                   + f"  ({(~ok).sum()} left out)")
+        if args.exposures is not None:
+            pose_errors(kind, found, z, target, np.loadtxt(args.exposures, delimiter=",",
+                                                           skiprows=1, ndmin=2), cam)
+
+
+def pose_errors(kind: str, found: list[Detection], z: Array, target: Callable[[Array], Array],
+                exposures: Array, cam: CameraSettings) -> None:
+    """Each detection's pose against the true pose of its exposure (the nearest one of its
+    vehicle within 5 ms), and the residuals with the true pose."""
+    t_det = np.array([d.exposure_unix for d in found])
+    uav = np.array([d.uav_id for d in found])
+    idx = np.full(len(found), -1)
+    rate = np.full(len(found), np.nan)  # the true yaw rate about the exposure, rad/s
+    for vehicle in np.unique(uav):
+        rows = np.flatnonzero(exposures[:, 1] == vehicle)
+        if len(rows) < 2:
+            continue
+        te = exposures[rows, 0]
+        mine = np.flatnonzero(uav == vehicle)
+        j = np.clip(np.searchsorted(te, t_det[mine]), 1, len(te) - 1)
+        j -= np.abs(te[j - 1] - t_det[mine]) < np.abs(te[j] - t_det[mine])
+        near = np.abs(te[j] - t_det[mine]) < 5e-3
+        idx[mine[near]] = rows[j[near]]
+        lo, hi = np.maximum(j - 1, 0), np.minimum(j + 1, len(te) - 1)
+        dyaw = wrap_angle(exposures[rows[hi], 5] - exposures[rows[lo], 5])
+        rate[mine] = dyaw / np.maximum(te[hi] - te[lo], 1e-6)
+    ok = idx >= 0
+    print(f"  poses: {ok.sum()} of {len(found)} detections matched to an exposure")
+    if not ok.any():
+        return
+    true = exposures[idx[ok]]
+    dt = t_det[ok] - true[:, 0]
+    pos = np.array([d.pose.position for d in found])[ok]
+    yaw = np.array([d.pose.yaw_rad for d in found])[ok]
+    dp = pos - true[:, 2:5]
+    dyaw = wrap_angle(yaw - true[:, 5])
+    w = rate[ok]
+    # the shift s of the pose's time that best explains the heading error: dyaw ~ -w s
+    moving = np.abs(w) > 0.01
+    shift = float(-np.sum(dyaw[moving] * w[moving]) / np.sum(w[moving] ** 2)) if moving.any() \
+        else float("nan")
+    explained = 1.0 - float(np.mean((dyaw[moving] + w[moving] * shift) ** 2)
+                            / np.mean(dyaw[moving] ** 2)) if moving.any() else float("nan")
+    print(f"    stamp - exposure: median {1e3 * np.median(dt):+.3f} ms, "
+          f"max |.| {1e3 * np.max(np.abs(dt)):.3f} ms")
+    print("    position error rms: " + ", ".join(
+        f"{n} {v:.3f} m" for n, v in zip(("east", "north", "up"),
+                                          np.sqrt(np.mean(dp ** 2, axis=0)), strict=True)))
+    print(f"    heading error: rms {1e3 * np.sqrt(np.mean(dyaw ** 2)):.2f} mrad, mean "
+          f"{1e3 * np.mean(dyaw):+.2f} mrad, p99 |.| {1e3 * np.quantile(np.abs(dyaw), 0.99):.2f}"
+          f" mrad; true yaw rate rms {np.sqrt(np.mean(w ** 2)):.3f} rad/s")
+    print(f"    as a time shift of the pose: {1e3 * shift:+.1f} ms explains "
+          f"{100 * explained:.0f} % of the heading error's square ({moving.sum()} turning)")
+    at = target(true[:, 0])
+    if kind == "camera":
+        r = z[ok] - camera_measurement(at, true[:, 2:5], true[:, 5], cam)
+    else:
+        r = z[ok] - lidar_measurement(at, true[:, 2:5], true[:, 5])
+        r[:, 1] = wrap_angle(r[:, 1])
+    good = np.all(np.abs(r) < OUTLIER[kind], axis=1)
+    rms = np.sqrt(np.mean(r[good] ** 2, axis=0))
+    print("    with the true pose: rms " + ", ".join(
+        f"{n} {v:.4g}" for n, v in zip(COMPONENTS[kind], rms, strict=True))
+        + f"  ({(~good).sum()} left out)")
 
 
 if __name__ == "__main__":

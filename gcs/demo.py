@@ -90,6 +90,11 @@ class DemoSettings(BaseModel):
         "`infoswarm demo --insecure`)",
     )
 
+    exposure_log: bool = Field(
+        default=False, description="the mock writes each exposure's true pose to "
+        "<out>/exposures.csv (a diagnostic: `benchmarks/residuals.py --exposures`)",
+    )
+
     def sensor_of(self, i: int) -> Sensor:
         n_lidar = self.lidars if self.lidars is not None else max(1, self.uavs // 6)
         return Sensor.LIDAR if i < n_lidar else Sensor.CAMERA
@@ -247,7 +252,8 @@ class DemoStack:
             return []
         return ["--sensors", ",".join(s.sensor_of(i).value for i in range(s.uavs)),
                 "--detection-base-port", str(self.detection_base),
-                "--zenoh-connect", self.router_endpoint, "--mission", s.mission]
+                "--zenoh-connect", self.router_endpoint, "--mission", s.mission,
+                *(["--exposure-log", str(self.out / "exposures.csv")] if s.exposure_log else [])]
 
     def companion_argv(self, i: int) -> list[str]:
         s = self.settings

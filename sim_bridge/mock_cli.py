@@ -69,6 +69,9 @@ def configure(parser: argparse.ArgumentParser) -> None:
                          help="the simulator's Zenoh config: its TLS identity "
                          "(<fleet>/zenoh/sim.json5, `infoswarm keys`)")
     sensing.add_argument("--mission", default="default", help="mission name (keys' prefix)")
+    sensing.add_argument("--exposure-log", type=Path, default=None, metavar="FILE",
+                         help="write each exposure's true pose to FILE (CSV; a diagnostic for "
+                         "benchmarks/residuals.py --exposures)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -200,16 +203,20 @@ def _start_sensors(
 ) -> tuple[Transport, SensorDriver]:
     from protocol.keys import MissionKeys
     from protocol.transport import Transport, ZenohMode, ZenohSettings
-    from sim_bridge.sensing.driver import Assignment, attach
+    from sim_bridge.sensing.driver import Assignment, ExposureLog, attach
 
     zenoh = ZenohSettings(mode=ZenohMode.CLIENT, connect=(args.zenoh_connect,),
                           config_file=args.zenoh_config)
     transport = Transport.open(zenoh, MissionKeys(args.mission), None)
+    exposures: ExposureLog | None = None
     try:
         assignments = [Assignment(i, s, args.detection_base_port + i)
                        for i, s in enumerate(sensors)]
-        driver, _ = attach(fleet, assignments, settings.sensing, transport)
+        exposures = None if args.exposure_log is None else ExposureLog(args.exposure_log)
+        driver, _ = attach(fleet, assignments, settings.sensing, transport, exposures)
     except BaseException:
+        if exposures is not None:
+            exposures.close()
         transport.close()
         raise
     print(f"simulated sensors: {', '.join(s.value for s in sensors)}; detections to "

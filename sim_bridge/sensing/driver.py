@@ -12,6 +12,10 @@ uses, so a companion cannot tell the simulated sensor from a real one.
 The exposure is stamped with the wall time the step's state is of (``MockFleet.step_unix``:
 on time, however late a loaded machine runs the step; the vehicle's telemetry of that step
 carries the same instant as its boot time, so the companion's pose history brackets it).
+
+With an :class:`ExposureLog`, every exposure's true pose is written down (a diagnostic:
+``benchmarks/residuals.py --exposures`` compares it with the pose each detection was
+given, which separates an error of the pose from one of the measurement).
 """
 
 from __future__ import annotations
@@ -22,6 +26,8 @@ import socket
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from pathlib import Path
+from typing import TextIO
 
 import numpy as np
 import numpy.typing as npt
@@ -53,6 +59,26 @@ class Assignment:
     port: int
 
 
+class ExposureLog:
+    """Each exposure's vehicle and true pose (ENU m, ENU yaw), a CSV line each (``HEADER``)."""
+
+    HEADER = "exposure_unix,vehicle,east_m,north_m,up_m,yaw_rad"
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._file: TextIO = path.open("w", encoding="ascii", buffering=1 << 16)
+        self._file.write(self.HEADER + "\n")
+        self.written = 0
+
+    def write(self, t: float, vehicle: int, position: Array, yaw: float) -> None:
+        self._file.write(f"{t:.6f},{vehicle},{position[0]:.4f},{position[1]:.4f},"
+                         f"{position[2]:.4f},{yaw:.6f}\n")
+        self.written += 1
+
+    def close(self) -> None:
+        self._file.close()
+
+
 @dataclass
 class _Carried:
     assignment: Assignment
@@ -72,8 +98,10 @@ class SensorDriver:
         *,
         wall: Callable[[], float] = time.time,
         host: str = LOCALHOST,
+        exposures: ExposureLog | None = None,
     ) -> None:
         self.vehicles = vehicles
+        self.exposures = exposures
         self.settings = settings
         self._truth = truth
         self._wall = wall
@@ -150,6 +178,8 @@ class SensorDriver:
                 if target is None:
                     self.no_target_ticks += 1
             position, yaw = self.true_pose(self.vehicles[c.assignment.index])
+            if self.exposures is not None:
+                self.exposures.write(now, c.assignment.index, position, yaw)
             for m in c.sensor.expose(target, position, yaw):
                 self._send(DetectorDatagram(v=1, exposure_unix=now, measurement=m),
                            c.assignment.port)
@@ -173,6 +203,8 @@ class SensorDriver:
 
     def close(self) -> None:
         self._sock.close()
+        if self.exposures is not None:
+            self.exposures.close()
 
 
 class TruthFeed:
@@ -194,13 +226,13 @@ class TruthFeed:
 
 def attach(
     fleet: MockFleet, assignments: Sequence[Assignment], settings: SensingSettings,
-    transport: Transport,
+    transport: Transport, exposures: ExposureLog | None = None,
 ) -> tuple[SensorDriver, TruthFeed]:
     """Sensors on ``fleet``'s vehicles, stepped by its loop, the truth from ``transport``
     (close both after the fleet)."""
     feed = TruthFeed(transport)
     driver = SensorDriver(fleet.vehicles, assignments, settings, feed,
-                          wall=lambda: fleet.step_unix)
+                          wall=lambda: fleet.step_unix, exposures=exposures)
     with fleet.lock:
         fleet.step_hooks.append(driver.tick)
     return driver, feed

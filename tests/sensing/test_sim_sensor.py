@@ -4,6 +4,7 @@ probability and clutter rates within their binomial and Poisson bounds, the expo
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -200,5 +201,42 @@ def test_the_drivers_true_pose_is_the_geodetic_chain() -> None:
             want = pymap3d.geodetic2enu(lat, lon, alt, o.lat_deg, o.lon_deg, o.alt_m)
             np.testing.assert_allclose(got, want, atol=1e-3)
         driver.close()
+    finally:
+        fleet.close()
+
+
+def test_the_exposure_log_holds_each_exposures_true_pose(tmp_path: Path) -> None:
+    """The diagnostic log: one line per exposure, the vehicle, the time the measurement was
+    stamped with and the true pose it was measured from."""
+    from sim_bridge.mock import MockFleet
+    from sim_bridge.sensing.driver import Assignment, ExposureLog, SensorDriver
+    from sim_bridge.sensing.settings import SensingSettings
+
+    fleet = MockFleet(count=2, base_port=0)
+    try:
+        clock = [1000.0]
+        log = ExposureLog(tmp_path / "exposures.csv")
+        driver = SensorDriver(fleet.vehicles, [Assignment(0, Sensor.CAMERA, 9),
+                                               Assignment(1, Sensor.LIDAR, 9)],
+                              SensingSettings(), lambda: None, wall=lambda: clock[0],
+                              host="127.0.0.1", exposures=log)
+        fleet.vehicles[1].position = np.array([4.0, -3.0, -10.0])
+        fleet.vehicles[1].yaw = 2.5
+        poses = {i: driver.true_pose(v) for i, v in enumerate(fleet.vehicles)}
+        for k in range(31):  # 1 s at 30 Hz: the camera exposes 31 times, the LiDAR 11
+            clock[0] = 1000.0 + k / 30.0
+            driver.tick()
+        driver.close()
+        rows = np.loadtxt(log.path, delimiter=",", skiprows=1)
+        assert log.path.read_text().splitlines()[0] == ExposureLog.HEADER
+        assert log.written == len(rows) == 31 + 11
+        for vehicle, count in ((0, 31), (1, 11)):
+            mine = rows[rows[:, 1] == vehicle]
+            assert len(mine) == count
+            position, yaw = poses[vehicle]
+            np.testing.assert_allclose(mine[:, 2:5], np.tile(position, (count, 1)), atol=1e-4)
+            np.testing.assert_allclose(mine[:, 5], yaw, atol=1e-6)
+        np.testing.assert_allclose(rows[rows[:, 1] == 0, 0], 1000.0 + np.arange(31) / 30.0,
+                                   atol=1e-6)
     finally:
         fleet.close()
