@@ -140,11 +140,12 @@ def run(args: argparse.Namespace) -> int:
             transport.close()
     dropped = sum(sum(e.drops.values()) for e in fleet.endpoints)
     wall = time.monotonic() - started
-    from sim_bridge.mock.fleet import MAX_LAG_S
+    from sim_bridge.mock.fleet import MAX_LAG_PERIODS
 
     print(
         f"stopped after {fleet.time:.1f} s simulated in {wall:.1f} s "
-        f"({fleet.overruns} times skipped ahead, over {MAX_LAG_S:g} s behind schedule); "
+        f"({fleet.overruns} times skipped ahead, {MAX_LAG_PERIODS} step or more behind "
+        "schedule); "
         f"{dropped} malformed or refused inputs"
     )
     for i, e in enumerate(fleet.endpoints):

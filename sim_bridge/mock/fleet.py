@@ -43,15 +43,21 @@ from sim_bridge.mock.signing import signing_timestamp
 from sim_bridge.mock.vehicle import Event, LandedState, Vehicle, step_all
 
 T = TypeVar("T")
-MAX_LAG_S = 0.25
-"""Wall seconds behind schedule after which the loop stops running its steps one by one
-(each with its telemetry) and skips ahead: the physics takes the missed steps at once, and
-the telemetry and the sensors go on from the step that is due now. The vehicles' clocks
-(``time_boot_ms``) never fall behind the wall, as an autopilot's do not: a companion maps
-them to its own clock once (:mod:`companion.link.boot_clock`), and a boot clock that slowed
-whenever this machine was busy would shift every pose it looks up by the lag (measured at
-24 UAVs before: poses up to 0.35 s ahead of the exposures, 1.2 m at 5 m/s, and the target
-track ran away)."""
+MAX_LAG_PERIODS = 1
+"""Periods behind schedule at which the loop stops stepping on and skips ahead: the physics
+takes the missed steps at once, and the telemetry and the sensors go on from the step that
+is due now. The vehicles' clocks (``time_boot_ms``) never fall behind the wall, as an
+autopilot's do not: a companion maps them to its own clock once
+(:mod:`companion.link.boot_clock`), and a boot clock that slowed whenever this machine was
+busy would shift every pose it looks up by the lag (measured at 24 UAVs before: poses up to
+0.35 s ahead of the exposures, 1.2 m at 5 m/s, and the target track ran away). Nor is a
+message sent long after the instant it is stamped with, as a real autopilot's is not: the
+loop used to run late steps one by one until it was 0.25 s behind, and at 48 UAVs (a mock
+always a little behind, in a saw-tooth of 0 to 0.25 s) every message then arrived
+tens of milliseconds after its stamp, the companions' boot clocks (the smallest offset over
+5 s) put every fix that much late, and each detection's heading was that of 20-40 ms
+before its exposure (8 mrad rms at 0.2 rad/s of yaw; ``benchmarks/residuals.py
+--exposures``)."""
 Direction = Literal["both", "inbound", "outbound"]
 
 
@@ -361,7 +367,7 @@ class MockFleet:
                     now = time.monotonic()
                     if now >= next_wall:
                         late = now - next_wall
-                        skip = int(late // period) if late > MAX_LAG_S else 0
+                        skip = int(late // period) if late >= MAX_LAG_PERIODS * period else 0
                         k += 1 + skip
                         next_wall += skip * period
                         # the state after this step is of next_wall, however late it runs:

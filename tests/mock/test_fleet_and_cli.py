@@ -249,7 +249,7 @@ def test_a_stalled_step_skips_ahead_and_the_boot_clock_keeps_to_the_wall() -> No
             if msg is not None:
                 offsets.append(time.monotonic() - msg.time_boot_ms / 1000.0)
         wall = time.monotonic() - t_start
-        assert fleet.overruns == 2
+        assert fleet.overruns >= 2
         # simulated time kept up with the wall (within a few steps), the stalls included
         assert fleet.time == pytest.approx(wall, abs=0.15)
         # the offset boot -> wall: its smallest value before the stalls is its smallest
@@ -257,3 +257,33 @@ def test_a_stalled_step_skips_ahead_and_the_boot_clock_keeps_to_the_wall() -> No
         early, late = min(offsets[:20]), min(offsets[-50:])
         assert abs(late - early) < 0.03
     fleet.close()
+
+
+def test_a_late_step_is_caught_up_at_once_not_step_by_step() -> None:
+    """A stall of a tenth of a second, shorter than any timeout: the step after it takes
+    the missed steps at once and the loop is back on schedule, rather than running late
+    steps one by one (each sending telemetry long after the instant it is stamped with,
+    which a companion's boot clock would take for link latency and put every fix late)."""
+    stalls = {40: 0.15, 90: 0.15}
+    fleet = MockFleet(count=1, base_port=0)
+
+    def busy() -> None:
+        time.sleep(stalls.pop(fleet.steps, 0.0))
+
+    fleet.step_hooks.append(busy)
+    fleet.start_thread()
+    try:
+        assert fleet.wait_until(lambda f: f.steps > 150, timeout=10.0)
+    finally:
+        fleet.close()
+    period = 1.0 / fleet.settings.physics_rate_hz
+    late = [x > 2 * period for x in fleet.tick_lateness]
+    runs, run = [], 0
+    for x in late:
+        run = run + 1 if x else 0
+        runs.append(run)
+    assert sum(late) >= 2  # both stalls were seen
+    # each stall makes one late step (two if the machine is loaded just then); stepping on
+    # late would make some seven in a row (0.15 s / 20 ms)
+    assert max(runs) <= 2, late
+    assert fleet.time == pytest.approx(fleet.steps / fleet.settings.physics_rate_hz)
