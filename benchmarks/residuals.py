@@ -23,16 +23,14 @@ true yaw rate), and the residuals once more with the true pose: at the model's s
 the pose is what is wrong.
 
 Measured (issue 11), the demo at 24 and at 48 UAVs on the 2-core machine (one run each,
-insecure): a camera's vertical residual is the model's 2.45 px at both, its horizontal one
-3.1 px at 24 and 6.2 px at 48; a LiDAR's range and elevation are the model's at both, its
-azimuth 2.6 and 3.8 mrad against 2.5. The excess is only in the directions a heading
-error moves (about 1-1.4 mrad of heading per detection at 24, 3-4 at 48; the camera's
-1372 px focal length makes 1 mrad 1.4 px), and the minimum over the shifts is at 0 to
--20 ms and broad: at 48 each detection's pose has a heading error of its own, not a shift
-of the stamps common to all. Not yet found where it comes from. Not from the fixes a late
-loop skips (the pose history took only each tick's newest fix): with every fix in the
-history, the next 48-UAV run (a worse one: it never converged) gave 7.7 px and 4.4 mrad
-(reverted: not shown to help).
+insecure): a camera's vertical residual was the model's 2.45 px at both, its horizontal one
+3.1 px at 24 and 6.2-8.4 px at 48; a LiDAR's range and elevation the model's at both, its
+azimuth 2.6 and 3.8-4.9 mrad against 2.5. With ``--exposures`` the cause showed: with the
+true pose every residual is the model's, and the poses' heading was 7.2-7.5 mrad rms off,
+that of 20-40 ms before the exposure. The mock, always behind at 48, ran its late steps one
+by one, so every message arrived tens of ms after its stamp, and the companions' boot clock
+took that for link latency. A late step now catches up at once (``sim_bridge.mock.fleet``):
+2.0 mrad, 3.5-3.6 px.
 """
 
 from __future__ import annotations

@@ -132,9 +132,32 @@ def test_world_priority_sets_the_nice_value_or_says_why_not() -> None:
         "os.setuid(65534) if os.getuid() == 0 else None; print(w(3))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                         check=True, timeout=30).stdout.splitlines()
-    assert out[0].startswith("world priority: nice 7;") and out[1] == "7"
+                         check=True, timeout=30, start_new_session=True).stdout.splitlines()
+    assert out[0].startswith("world priority: nice 7") and out[1] == "7"
     assert "nice 3 refused" in out[2] and "run at nice 7" in out[2]
+
+
+def test_world_priority_sets_its_scheduling_groups_nice_when_it_leads_its_session() -> None:
+    """With Linux's autogroup the processor is shared between sessions' groups first: a
+    process alone in its session (as the demo starts the mock) sets its group's nice value
+    too; one that shares its session (started from a shell) leaves the group as it is."""
+    from sim_bridge.mock_cli import AUTOGROUP, AUTOGROUP_ENABLED
+
+    if not (AUTOGROUP.exists() and AUTOGROUP_ENABLED.read_text().strip() == "1"):
+        pytest.skip("this kernel has no autogroup: a process's nice value is what counts")
+    code = (
+        "from pathlib import Path; from sim_bridge.mock_cli import world_priority as w; "
+        "print(w(5)); print(Path('/proc/self/autogroup').read_text().split()[-1])"
+    )
+    alone = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                           check=True, timeout=30, start_new_session=True).stdout.splitlines()
+    assert alone[0].startswith("world priority: nice 5 and its scheduling group's;"), alone
+    assert alone[1] == "5"
+    ours = AUTOGROUP.read_text().split()[-1]
+    shared = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                            check=True, timeout=30).stdout.splitlines()
+    assert "scheduling group left as it is" in shared[0], shared
+    assert shared[1] == ours == AUTOGROUP.read_text().split()[-1]
 
 
 @pytest.mark.slow
