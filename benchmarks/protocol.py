@@ -26,7 +26,7 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 # This script is named like the package it measures: run as a file, its own folder comes
 # first on sys.path and would shadow the package. Take it off before importing.
@@ -87,7 +87,8 @@ def sample_plan(m: int) -> PlanMessage:
 def envelope(body: BaseModel, sender: str, seq: int = 1) -> Envelope[Any]:
     header = Header(schema_version=1, sender=sender, boot="0123456789abcdef", seq=seq,
                     stamp=time.time())
-    return Envelope[type(body)](header=header, body=body)  # type: ignore[misc]
+    model: Any = Envelope[type(body)]  # type: ignore[misc]  # parametrised at run time
+    return cast(Envelope[Any], model(header=header, body=body))
 
 
 def encodings(message: Envelope[Any], n: int) -> list[tuple[str, float, float, float, float, int]]:

@@ -181,7 +181,10 @@ class SensorDriver:
             if self.exposures is not None:
                 self.exposures.write(now, c.assignment.index, position, yaw)
             for m in c.sensor.expose(target, position, yaw):
-                self._send(DetectorDatagram(v=1, exposure_unix=now, measurement=m),
+                # built of checked parts (the sensor's reports; a finite wall time), so not
+                # validated again: the companion validates what it receives
+                self._send(DetectorDatagram.model_construct(v=1, exposure_unix=now,
+                                                            measurement=m),
                            c.assignment.port)
 
     def _send(self, datagram: DetectorDatagram, port: int) -> None:

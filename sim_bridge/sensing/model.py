@@ -70,28 +70,25 @@ class SimulatedSensorSettings(BaseModel):
         return self.camera_rate_hz if sensor is Sensor.CAMERA else self.lidar_rate_hz
 
 
-def _one(x: Array) -> Array:
-    return np.asarray(x, dtype=np.float64).reshape(1, 3)
-
-
 def true_measurement(
     sensor: Sensor, target: Array, position: Array, yaw: float,
     camera: CameraSettings, lidar: LidarSettings,
 ) -> Array | None:
-    """The noiseless measurement of the target if it is in the sensor's view, else None."""
-    t, p, y = _one(target), _one(position), np.array([yaw])
-    rel = t[0] - p[0]
-    distance = float(np.linalg.norm(rel))
+    """The noiseless measurement of the target if it is in the sensor's view, else None
+    (one target and one pose, ``(3,)`` each: the planner's functions take them unbatched)."""
+    t = np.asarray(target, dtype=np.float64).reshape(3)
+    p = np.asarray(position, dtype=np.float64).reshape(3)
     if sensor is Sensor.CAMERA:
-        if distance > camera.range_max_m:
+        dx, dy, dz = (float(x) for x in t - p)
+        if dx * dx + dy * dy + dz * dz > camera.range_max_m**2:
             return None
-        if float(rel[0] * math.cos(yaw) + rel[1] * math.sin(yaw)) <= 0.0:
+        if dx * math.cos(yaw) + dy * math.sin(yaw) <= 0.0:
             return None  # behind the image plane (or in it)
-        uv: Array = camera_measurement(t, p, y, camera)[0]
+        uv: Array = camera_measurement(t, p, yaw, camera)  # type: ignore[arg-type]
         if not (0.0 <= uv[0] <= camera.width_px and 0.0 <= uv[1] <= camera.height_px):
             return None
         return uv
-    rae: Array = lidar_measurement(t, p, y)[0]
+    rae: Array = lidar_measurement(t, p, yaw)  # type: ignore[arg-type]
     if (rae[0] > lidar.range_max_m or not rae[0] > 0.0
             or abs(rae[1]) > math.radians(lidar.hfov_deg) / 2
             or abs(rae[2]) > math.radians(lidar.vfov_deg) / 2):
@@ -113,7 +110,14 @@ class SimulatedSensor:
         q = camera_noise(self.camera) if self.sensor is Sensor.CAMERA else lidar_noise(self.lidar)
         self.noise: Array = q
         self._sigma: Array = np.sqrt(np.diag(q))
-        self._cov = tuple(tuple(float(x) for x in row) for row in q)
+        cov = tuple(tuple(float(x) for x in row) for row in q)
+        # validated once (the covariance is the sensor's own, the same in every report);
+        # each report is a copy with its values, which _measurement has checked
+        self._template: Measurement = (
+            CameraMeasurement(u_px=0.0, v_px=0.0, covariance=cov)
+            if self.sensor is Sensor.CAMERA else
+            LidarMeasurement(range_m=1.0, azimuth_rad=0.0, elevation_rad=0.0,
+                             covariance=cov))
         self.counts: Counter[str] = Counter()
         self._clutter_per_exposure = (
             self.settings.clutter_rate_per_s / self.settings.rate_hz(self.sensor)
@@ -139,7 +143,10 @@ class SimulatedSensor:
                     out.append(m)
             else:
                 self.counts["missed"] += 1
-        for _ in range(int(self.rng.poisson(self._clutter_per_exposure))):
+        # numpy's Poisson of mean 0 returns 0 without a draw: skipping it keeps the stream
+        clutter_n = int(self.rng.poisson(self._clutter_per_exposure)) \
+            if self._clutter_per_exposure > 0.0 else 0
+        for _ in range(clutter_n):
             clutter = self._measurement(self._clutter())
             if clutter is not None:
                 self.counts["clutter"] += 1
@@ -158,19 +165,23 @@ class SimulatedSensor:
         return np.array([max(r, 1e-6), rng.uniform(-h, h), el])
 
     def _measurement(self, z: Array) -> Measurement | None:
+        """The report of ``z``, or None for one a detector cannot make. Every value is
+        checked here, finite included (a NaN fails each comparison), so the report is a
+        copy of the validated template: pydantic's validation of the covariance was half
+        the simulated sensors' cost at 48 UAVs (the companion validates every datagram it
+        receives, as from any detector)."""
         if self.sensor is Sensor.CAMERA:
             u, v = float(z[0]), float(z[1])
             if not (0.0 <= u <= self.camera.width_px and 0.0 <= v <= self.camera.height_px):
                 return None
-            return CameraMeasurement(u_px=u, v_px=v, covariance=self._cov)
+            return self._template.model_copy(update={"u_px": u, "v_px": v})
         r, az, el = float(z[0]), float(z[1]), float(z[2])
-        if not r > 0.0:
+        if not (0.0 < r < math.inf and math.isfinite(az) and math.isfinite(el)):
             return None
         az = (az + math.pi) % (2 * math.pi) - math.pi
         el = min(max(el, -math.pi / 2), math.pi / 2)
-        return LidarMeasurement(
-            range_m=r, azimuth_rad=az, elevation_rad=el, covariance=self._cov
-        )
+        return self._template.model_copy(
+            update={"range_m": r, "azimuth_rad": az, "elevation_rad": el})
 
 
 @dataclass

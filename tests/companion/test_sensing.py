@@ -120,7 +120,12 @@ def send_all(sock: socket.socket, port: int, payloads: list[bytes]) -> None:
 
 def drain(src: UdpDetectionSource, expected: int) -> list[SensedMeasurement]:
     got: list[SensedMeasurement] = []
-    wait_for(lambda: got.extend(src.poll()) or src.received >= expected, timeout=10.0)
+
+    def all_in() -> bool:
+        got.extend(src.poll())
+        return src.received >= expected
+
+    wait_for(all_in, timeout=10.0)
     return got
 
 

@@ -206,17 +206,20 @@ def test_ardupilot_offset_and_body_frames() -> None:
     # BODY_OFFSET_NED: 10 m forward of the vehicle = 10 m east
     pos_mask = 0b0000_1101_1111_1000
     assert h.handle(_sp(pos_mask, MavFrame.BODY_OFFSET_NED, x=10.0, y=0.0, z=0.0)).dropped is None
+    assert v._guided_target is not None
     np.testing.assert_allclose(
         v._guided_target.position, start + np.array([0.0, 10.0, 0.0]), atol=1e-9
     )
     # LOCAL_OFFSET_NED: 3 m north of the vehicle, NED axes
     assert h.handle(_sp(pos_mask, MavFrame.LOCAL_OFFSET_NED, x=3.0, y=0.0, z=0.0)).dropped is None
+    assert v._guided_target is not None
     np.testing.assert_allclose(
         v._guided_target.position, start + np.array([3.0, 0.0, 0.0]), atol=1e-9
     )
     # BODY_NED velocity forward = east; the unused vertical stays unused
     mask = VEL_MASK | 0b100000 | 0b0100_0000_0000  # also ignore vz and yaw
     assert h.handle(_sp(mask, MavFrame.BODY_NED, vx=2.0, vy=0.0)).dropped is None
+    assert v._guided_target is not None
     target = v._guided_target.velocity
     np.testing.assert_allclose(target[:2], [0.0, 2.0], atol=1e-9)
     assert math.isnan(target[2])
