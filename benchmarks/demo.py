@@ -70,7 +70,12 @@ def main() -> None:
     ap.add_argument("--exposure-log", action="store_true",
                     help="the mock writes each exposure's true pose (with --keep: "
                     "KEEP/<N>/demo/exposures.csv, for benchmarks/residuals.py --exposures)")
+    ap.add_argument("--world-priority", default="demo", metavar="NICE|none",
+                    help="the mock's nice value (default: the demo's, "
+                    f"{DemoSettings().world_priority}; none: the demo's own)")
     args = ap.parse_args()
+    world = {} if args.world_priority == "demo" else {
+        "world_priority": None if args.world_priority == "none" else int(args.world_priority)}
     print("insecure" if args.insecure else "secured")
     quiet = Console(file=open("/dev/null", "w"), width=120)  # noqa: SIM115
     print(f"{'N':>3} {'rtr':>3} {'ok':>3} {'mission s':>9} {'conv s':>7} {'gcs cpu %':>9} "
@@ -82,7 +87,7 @@ def main() -> None:
             demo = DemoSettings(uavs=n, duration_s=args.duration,
                                 companions_per_process=args.per_process,
                                 routers=routers, secure=not args.insecure,
-                                exposure_log=args.exposure_log)
+                                exposure_log=args.exposure_log, **world)
             out = Path(tmp) / "demo"
             r = run_demo(demo, out, live=False, console=quiet, overrides=[
                 "plan.allocation.threshold=-1000.0",

@@ -78,11 +78,13 @@ class DemoSettings(BaseModel):
         "send their detections to their companions' local detector ports (docs/perception.md)",
     )
     world_priority: int | None = Field(
-        default=-10, ge=-20, le=19, description="the mock vehicles' nice value (None: the "
-        "demo's own): on one machine the simulated aircraft run first and keep their clock, "
-        "as real ones would on their own processors, and what is late is the software under "
-        "test (`infoswarm mock --world-priority`; refused without the privilege, and said so "
-        "in logs/mock.log)",
+        default=None, ge=-20, le=19, description="the mock vehicles' nice value, and their "
+        "scheduling group's (None: the demo's own): the simulated aircraft run first and keep "
+        "their clock, and what is late is the software under test (`infoswarm mock "
+        "--world-priority`; refused without the privilege, and said so in logs/mock.log). Off "
+        "by default: at 48 UAVs on 2 cores, -10 (in effect once the group's nice was set too) "
+        "starved the companions and no run of four converged, against two of two without; at "
+        "24 the same either way (docs/mock.md)",
     )
     secure: bool = Field(
         default=True, description="mutual TLS, the fleet's ACL on the router and MAVLink "
