@@ -188,7 +188,8 @@ def _group_nice(nice: int) -> str:
     group's nice value, and only then between a group's threads by theirs: a process's own
     nice value is worth nothing against a process of another session. The demo starts each
     child in a session of its own, so the mock's nice of -10 used to leave it one share in
-    seven at 48 UAVs (0.3 of a core of the 0.8 it needs: it ran 130 ms behind its clock).
+    seven at 48 UAVs (0.30 of a core; given its group's nice it took 0.43, and without it
+    ran 130 ms behind its clock).
     A process that leads its own session sets its group's nice value too; one that does
     not leaves its session's group as it is (it would move the shell it was started from)."""
     import os
