@@ -213,7 +213,7 @@ class Companion:
             self._stream(now, wall, own)
             self._publish_state(now, wall, own)
         if self.detections is not None:
-            self.detections.on_tick(wall, now, tel, own, self.origin)
+            self.detections.on_tick(wall, now, tel, own)
         if now >= self._status_due:
             self._publish_status(now, tel)
 
