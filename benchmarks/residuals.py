@@ -30,9 +30,10 @@ true pose every residual is the model's, and the poses' heading was 7.2-7.5 mrad
 that of 20-40 ms before the exposure. The mock, always behind at 48, ran its late steps one
 by one, so every message arrived tens of ms after its stamp, and the companions' boot clock
 took that for link latency. A late step now catches up at once (``sim_bridge.mock.fleet``):
-2.0 mrad, 3.5-3.6 px. The rest was the fixes a late tick skipped (the pose history took
-only each tick's newest); with every fix in it (``companion.sensing.publisher``): 0.57-0.73
-mrad, 2.57-2.61 px, LiDAR azimuth 2.48-2.52 mrad (two 48-UAV runs each, alternated).
+2.0 mrad, 3.5-3.6 px. The rest was the fixes a late tick skips (the pose history takes
+only each tick's newest): with every fix in it, 0.57-0.73 mrad, 2.57-2.61 px, LiDAR azimuth
+2.48-2.52 mrad (two 48-UAV runs each, alternated), but with neighbour-stale failsafes at 48
+for a cause not found, so it is not in (docs/perception.md).
 """
 
 from __future__ import annotations
