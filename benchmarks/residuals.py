@@ -100,6 +100,8 @@ def main() -> None:
     sigma = {"camera": np.sqrt(np.diag(camera_noise(cam))),
              "lidar": np.sqrt(np.diag(lidar_noise(lidar)))}
     shifts = np.arange(args.shifts_ms[0], args.shifts_ms[1] + 1e-9, args.shifts_ms[2])
+    exposures = None if args.exposures is None else np.loadtxt(
+        args.exposures, delimiter=",", skiprows=1, ndmin=2)
     for kind, found in dets.items():
         if not found:
             continue
@@ -111,30 +113,34 @@ def main() -> None:
         print(f"{kind}: {len(found)} detections; model sigma "
               + ", ".join(f"{n} {s:.4g}" for n, s in zip(names, sigma[kind], strict=True)))
         for shift in shifts:
-            at = target(t + shift * 1e-3)
-            if kind == "camera":
-                r = z - camera_measurement(at, pos, yaw, cam)
-            else:
-                r = z - lidar_measurement(at, pos, yaw)
-                r[:, 1] = wrap_angle(r[:, 1])
-            ok = np.all(np.abs(r) < OUTLIER[kind], axis=1)
-            rms = np.sqrt(np.mean(r[ok] ** 2, axis=0))
-            print(f"  truth {shift:+6.0f} ms from the exposure: rms "
-                  + ", ".join(f"{n} {v:.4g}" for n, v in zip(names, rms, strict=True))
-                  + f"  ({(~ok).sum()} left out)")
-        if args.exposures is not None:
-            pose_errors(kind, found, z, target, np.loadtxt(args.exposures, delimiter=",",
-                                                           skiprows=1, ndmin=2), cam)
+            print(f"  truth {shift:+6.0f} ms from the exposure: "
+                  + residuals(kind, z, target(t + shift * 1e-3), pos, yaw, cam))
+        if exposures is not None:
+            uav = np.array([d.uav_id for d in found])
+            pose_errors(kind, t, uav, pos, yaw, z, target, exposures, cam)
 
 
-def pose_errors(kind: str, found: list[Detection], z: Array, target: Callable[[Array], Array],
-                exposures: Array, cam: CameraSettings) -> None:
+def residuals(kind: str, z: Array, at: Array, pos: Array, yaw: Array,
+              cam: CameraSettings) -> str:
+    """The rms of ``z`` against the model at target ``at`` seen from ``pos``, ``yaw``, per
+    component, outliers left out and counted: a line's text."""
+    if kind == "camera":
+        r = z - camera_measurement(at, pos, yaw, cam)
+    else:
+        r = z - lidar_measurement(at, pos, yaw)
+        r[:, 1] = wrap_angle(r[:, 1])
+    ok = np.all(np.abs(r) < OUTLIER[kind], axis=1)
+    rms = np.sqrt(np.mean(r[ok] ** 2, axis=0))
+    return ("rms " + ", ".join(f"{n} {v:.4g}" for n, v in zip(COMPONENTS[kind], rms, strict=True))
+            + f"  ({(~ok).sum()} left out)")
+
+
+def pose_errors(kind: str, t_det: Array, uav: Array, pos_det: Array, yaw_det: Array, z: Array,
+                target: Callable[[Array], Array], exposures: Array, cam: CameraSettings) -> None:
     """Each detection's pose against the true pose of its exposure (the nearest one of its
     vehicle within 5 ms), and the residuals with the true pose."""
-    t_det = np.array([d.exposure_unix for d in found])
-    uav = np.array([d.uav_id for d in found])
-    idx = np.full(len(found), -1)
-    rate = np.full(len(found), np.nan)  # the true yaw rate about the exposure, rad/s
+    idx = np.full(len(t_det), -1)
+    rate = np.full(len(t_det), np.nan)  # the true yaw rate about the exposure, rad/s
     for vehicle in np.unique(uav):
         rows = np.flatnonzero(exposures[:, 1] == vehicle)
         if len(rows) < 2:
@@ -149,15 +155,13 @@ def pose_errors(kind: str, found: list[Detection], z: Array, target: Callable[[A
         dyaw = wrap_angle(exposures[rows[hi], 5] - exposures[rows[lo], 5])
         rate[mine] = dyaw / np.maximum(te[hi] - te[lo], 1e-6)
     ok = idx >= 0
-    print(f"  poses: {ok.sum()} of {len(found)} detections matched to an exposure")
+    print(f"  poses: {ok.sum()} of {len(t_det)} detections matched to an exposure")
     if not ok.any():
         return
     true = exposures[idx[ok]]
     dt = t_det[ok] - true[:, 0]
-    pos = np.array([d.pose.position for d in found])[ok]
-    yaw = np.array([d.pose.yaw_rad for d in found])[ok]
-    dp = pos - true[:, 2:5]
-    dyaw = wrap_angle(yaw - true[:, 5])
+    dp = pos_det[ok] - true[:, 2:5]
+    dyaw = wrap_angle(yaw_det[ok] - true[:, 5])
     w = rate[ok]
     # the shift s of the pose's time that best explains the heading error: dyaw ~ -w s
     moving = np.abs(w) > 0.01
@@ -175,18 +179,8 @@ def pose_errors(kind: str, found: list[Detection], z: Array, target: Callable[[A
           f" mrad; true yaw rate rms {np.sqrt(np.mean(w ** 2)):.3f} rad/s")
     print(f"    as a time shift of the pose: {1e3 * shift:+.1f} ms explains "
           f"{100 * explained:.0f} % of the heading error's square ({moving.sum()} turning)")
-    at = target(true[:, 0])
-    if kind == "camera":
-        r = z[ok] - camera_measurement(at, true[:, 2:5], true[:, 5], cam)
-    else:
-        r = z[ok] - lidar_measurement(at, true[:, 2:5], true[:, 5])
-        r[:, 1] = wrap_angle(r[:, 1])
-    good = np.all(np.abs(r) < OUTLIER[kind], axis=1)
-    rms = np.sqrt(np.mean(r[good] ** 2, axis=0))
-    print("    with the true pose: rms " + ", ".join(
-        f"{n} {v:.4g}" for n, v in zip(COMPONENTS[kind], rms, strict=True))
-        + f"  ({(~good).sum()} left out)")
-
+    print("    with the true pose: "
+          + residuals(kind, z[ok], target(true[:, 0]), true[:, 2:5], true[:, 5], cam))
 
 if __name__ == "__main__":
     main()
