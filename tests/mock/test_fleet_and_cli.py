@@ -145,19 +145,21 @@ def test_world_priority_sets_its_scheduling_groups_nice_when_it_leads_its_sessio
 
     if not (AUTOGROUP.exists() and AUTOGROUP_ENABLED.read_text().strip() == "1"):
         pytest.skip("this kernel has no autogroup: a process's nice value is what counts")
+    # A session that was never given a group of its own (a container's, CI's) is in the
+    # kernel's default group, whose /proc/self/autogroup reads empty: its "nice" is "".
     code = (
         "from pathlib import Path; from sim_bridge.mock_cli import world_priority as w; "
-        "print(w(5)); print(Path('/proc/self/autogroup').read_text().split()[-1])"
+        "print(w(5)); print(' '.join(Path('/proc/self/autogroup').read_text().split()[-1:]))"
     )
     alone = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                            check=True, timeout=30, start_new_session=True).stdout.splitlines()
     assert alone[0].startswith("world priority: nice 5 and its scheduling group's;"), alone
     assert alone[1] == "5"
-    ours = AUTOGROUP.read_text().split()[-1]
+    ours = " ".join(AUTOGROUP.read_text().split()[-1:])
     shared = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                            check=True, timeout=30).stdout.splitlines()
+                            check=True, timeout=30).stdout.split("\n")
     assert "scheduling group left as it is" in shared[0], shared
-    assert shared[1] == ours == AUTOGROUP.read_text().split()[-1]
+    assert shared[1] == ours == " ".join(AUTOGROUP.read_text().split()[-1:])
 
 
 @pytest.mark.slow
