@@ -11,7 +11,8 @@ timing seen from the ground (intervals between each UAV's state messages, from t
 formation phase on: median, p99, and the share over 1.5 control periods), and the
 messages a companion takes in per second from the other UAVs (its graph neighbours'
 states and the swarm picture: the ``intake.*`` counters of its status, from the
-formation phase on, mean over the companions). ``--routers K`` splits the fleet over K
+formation phase on, mean over the companions), and the share of those sent to them that
+they missed (lost on the way: sequence numbers skipped). ``--routers K`` splits the fleet over K
 linked Zenoh routers (the companion processes spread over them, at least one each; the
 ground service and the mock vehicles on the first); secured unless ``--insecure``.
 """
@@ -35,22 +36,27 @@ from gcs.demo_run import run_demo
 from gcs.missionlog import LogKind, read_log
 
 
-def intake_per_s(log: Path, since: float | None) -> float:
+def intake_per_s(log: Path, since: float | None) -> tuple[float, float]:
     """Mean over the UAVs of (states + pictures taken in) per second, between the first
-    status at or after ``since`` and the last."""
-    first: dict[int, tuple[float, int]] = {}
-    last: dict[int, tuple[float, int]] = {}
+    status at or after ``since`` and the last; and the share (%) of the messages sent to
+    them in that time that they missed (``intake.missed``: lost on the way)."""
+    first: dict[int, tuple[float, int, int]] = {}
+    last: dict[int, tuple[float, int, int]] = {}
     for rec in read_log(log):
         if rec.kind is not LogKind.STATUS or (since is not None and rec.t < since):
             continue
         c = rec.body.get("counters", {})
         n = int(c.get("intake.states", 0)) + int(c.get("intake.pictures", 0))
         uav = int(rec.body["uav_id"])
-        first.setdefault(uav, (rec.t, n))
-        last[uav] = (rec.t, n)
-    rates = [(last[u][1] - first[u][1]) / (last[u][0] - first[u][0])
-             for u in first if last[u][0] - first[u][0] > 1.0]
-    return sum(rates) / len(rates) if rates else float("nan")
+        first.setdefault(uav, (rec.t, n, int(c.get("intake.missed", 0))))
+        last[uav] = (rec.t, n, int(c.get("intake.missed", 0)))
+    spans = [u for u in first if last[u][0] - first[u][0] > 1.0]
+    if not spans:
+        return float("nan"), float("nan")
+    rates = [(last[u][1] - first[u][1]) / (last[u][0] - first[u][0]) for u in spans]
+    taken = sum(last[u][1] - first[u][1] for u in spans)
+    missed = sum(last[u][2] - first[u][2] for u in spans)
+    return sum(rates) / len(rates), 100 * missed / max(taken + missed, 1)
 
 
 def main() -> None:
@@ -80,7 +86,7 @@ def main() -> None:
     quiet = Console(file=open("/dev/null", "w"), width=120)  # noqa: SIM115
     print(f"{'N':>3} {'rtr':>3} {'ok':>3} {'mission s':>9} {'conv s':>7} {'gcs cpu %':>9} "
           f"{'companion cpu %':>15} {'mock cpu %':>10} {'p50 ms':>7} {'p99 ms':>7} "
-          f"{'late %':>7} {'intake/s':>8} {'procs':>5}  reasons")
+          f"{'late %':>7} {'intake/s':>8} {'missed %':>8} {'procs':>5}  reasons")
     for n, routers in ((n, k) for n in args.sizes for k in args.routers):
         with tempfile.TemporaryDirectory() as scratch:
             tmp = scratch if args.keep is None else str(args.keep / f"{n}-r{routers}")
@@ -97,7 +103,8 @@ def main() -> None:
             s = r.summary
             assert s is not None
             formation = [t for t, name, _ in s.phases if name == "formation"]
-            intake = intake_per_s(out / "mission.jsonl", formation[0] if formation else None)
+            intake, missed = intake_per_s(out / "mission.jsonl",
+                                          formation[0] if formation else None)
         assert s is not None
         span = max(r.mission_s, 1e-9)
         comp = [v for k, v in r.child_cpu_s.items() if k.startswith("companion")]
@@ -109,7 +116,7 @@ def main() -> None:
         late = 100 * (s.missed_ticks or 0.0)
         print(f"{n:>3} {routers:>3} {'yes' if r.ok else 'no':>3} {r.mission_s:>9.1f} {conv:>7} "
               f"{100 * r.gcs_cpu_s / span:>9.1f} {comp_pct:>15.1f} {mock_pct:>10.1f} "
-              f"{p50:>7.1f} {p99:>7.1f} {late:>7.2f} {intake:>8.1f} {len(comp):>5}  "
+              f"{p50:>7.1f} {p99:>7.1f} {late:>7.2f} {intake:>8.1f} {missed:>8.2f} {len(comp):>5}  "
               f"{'; '.join(r.reasons)}", flush=True)
 
 

@@ -108,6 +108,12 @@ class NeighbourFeed:
             self.intake["states"] += taken
         return MappingProxyType(states)
 
+    @property
+    def missed(self) -> int:
+        """Neighbour states and pictures sent but never taken in
+        (:attr:`protocol.receive.ReceiveRules.missed`)."""
+        return self._rules.missed + self._picture.rules.missed
+
     def dropped(self) -> dict[str, int]:
         """Refused by the receive rules, per cause (``state.<cause>``, ``swarm.<cause>``)."""
         out: Counter[str] = Counter(

@@ -125,8 +125,10 @@ class MissionWire:
         return self.neighbours.states()
 
     def intake(self) -> dict[str, int]:
-        """Messages the neighbour feed took in so far (``intake.states``, ``.pictures``)."""
-        return {f"intake.{k}": n for k, n in self.neighbours.intake.items()}
+        """Messages the neighbour feed took in so far (``intake.states``, ``.pictures``),
+        and those it missed (``intake.missed``: sent, never taken in)."""
+        return {**{f"intake.{k}": n for k, n in self.neighbours.intake.items()},
+                "intake.missed": self.neighbours.missed}
 
     def fetch_plan(self, timeout_s: float) -> bool:
         """Ask the plan queryable once; True if a plan is known now."""

@@ -221,12 +221,21 @@ class ReceiveRules(Generic[B]):
         self._allowed: dict[tuple[str, str], bool] = {}  # (key, sender): may it publish there
         self._names_uav = "uav_id" in body_type.model_fields  # the body says whose it is
         self._accepted = 0
+        self._missed = 0
 
     # ---- counters ----------------------------------------------------------------------
 
     @property
     def accepted(self) -> int:
         return self._accepted
+
+    @property
+    def missed(self) -> int:
+        """Messages a stream's sequence numbers say were sent between two it accepted, and
+        that were not accepted: lost on the way (dropped by a sender's or a router's queue
+        under congestion, or by a ring that was not drained in time), or refused here (and
+        counted in :attr:`dropped` as well)."""
+        return self._missed
 
     @property
     def dropped(self) -> Mapping[DropCause, int]:
@@ -357,6 +366,7 @@ class ReceiveRules(Generic[B]):
         if stream is not None:
             if header.seq <= stream.last_seq:
                 return False
+            self._missed += header.seq - stream.last_seq - 1
             stream.last_seq = header.seq
             stream.last_heard = now
             streams.move_to_end(stream_id)

@@ -8,7 +8,7 @@ from collections.abc import Iterator
 
 import pytest
 
-from companion.neighbours import NeighbourFeed
+from companion.neighbours import DIRECT_RING, NeighbourFeed
 from companion.testing import make_plan
 from gcs.picture import SwarmPicturePublisher
 from protocol.keys import GCS, MissionKeys, uav_sender
@@ -67,6 +67,17 @@ def test_graph_neighbours_directly_the_others_from_the_picture(net: LoopbackNet)
         feed.states()
         assert 4 not in feed.states()  # not a neighbour, and no picture yet
         assert feed.intake["states"] - before["states"] == 40  # 1's and 3's, never 4's
+        assert feed.missed == 0
+
+        # more of 1's states than its ring holds between two drains: the overflow is missed
+        taken0 = feed.intake["states"]
+        for i in range(150):
+            pubs[1].put(_state(1, 100.0 + i))
+        time.sleep(0.5)
+        pubs[1].put(_state(1, 999.0))  # once: on loopback every put arrives (above)
+        wait_for(lambda: feed.states()[1].position[0] == 999.0, 5.0)
+        assert feed.missed >= 150 - DIRECT_RING
+        assert feed.intake["states"] - taken0 + feed.missed == 151  # each one or the other
 
         # the ground's picture brings UAV 4 (and its own state is never taken from it)
         picture = SwarmPicturePublisher(ground, rate_hz=10.0)

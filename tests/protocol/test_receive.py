@@ -107,6 +107,23 @@ def test_replays_and_reorderings_are_refused_per_stream() -> None:
     assert status_rules.accept(KEYS.state(2), message(seq=9)) is not None
 
 
+def test_the_messages_a_stream_skipped_are_counted_as_missed() -> None:
+    """A gap in a stream's sequence numbers is what was sent and not taken in: lost on the
+    way, or refused here; neither a copy, a late one nor a restarted sender is a gap."""
+    r = rules()
+    for seq in (3, 4, 7, 7, 5, 8):  # 5 and 6 missed; the copy of 7 and the late 5 refused
+        r.accept(KEY, message(seq=seq))
+    assert r.missed == 2 and r.dropped[DropCause.REPLAYED] == 2
+    assert r.accept(KEY, message(seq=9, stamp=NOW - 5.0)) is None  # stale: refused ...
+    assert r.accept(KEY, message(seq=10)) is not None
+    assert r.missed == 3  # ... so missed by the stream as well
+    assert r.accept(KEY, message(seq=0, boot="fedcba9876543210")) is not None
+    assert r.accept(KEY, message(seq=12)) is not None  # the first boot's stream goes on
+    assert r.missed == 4
+    assert r.accept(KEYS.state(3), message(seq=50, sender="uav/3", uav_id=3)) is not None
+    assert r.missed == 4  # a stream's first message is no gap
+
+
 def test_a_restarted_sender_is_accepted_at_once() -> None:
     r = rules()
     assert r.accept(KEY, message(seq=1000)) is not None
