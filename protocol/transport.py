@@ -140,9 +140,9 @@ class ZenohSettings(BaseModel):
 
 
 class Qos(StrEnum):
-    """How a publisher's messages travel (both over Zenoh's reliable links).
+    """How a publisher's messages travel (all over Zenoh's reliable links).
 
-    Neither ever blocks the sender on the network: under congestion Zenoh drops a message
+    None ever blocks the sender on the network: under congestion Zenoh drops a message
     after waiting at most ``wait_before_drop`` (1 ms by default) for room in its queue,
     where ``BLOCK`` could stall a 50 Hz loop for up to ``wait_before_close`` (5 s). What
     is lost is recovered above: a state is replaced 20 ms later, a command is
@@ -151,8 +151,20 @@ class Qos(StrEnum):
 
     STREAM = "stream"
     """States, status, the target: priority DATA, express (no batching delay)."""
+    BULK = "bulk"
+    """Detections: priority DATA_LOW, batched. Each carries its exposure's stamp, so a
+    millisecond in a batch costs the fusion nothing, and on every queue of the way (the
+    sender's, the router's) they yield to the states that the neighbours' controllers and
+    failsafes run on."""
     CONTROL = "control"
     """Plan, commands, acks: priority INTERACTIVE_HIGH, its own queue ahead of the states."""
+
+
+_QOS: dict[Qos, tuple[zenoh.Priority, bool]] = {  # priority, express
+    Qos.CONTROL: (zenoh.Priority.INTERACTIVE_HIGH, False),
+    Qos.STREAM: (zenoh.Priority.DATA, True),
+    Qos.BULK: (zenoh.Priority.DATA_LOW, False),
+}
 
 
 class SessionState(StrEnum):
@@ -357,14 +369,14 @@ class Transport(_ClosedOnExit):
         if not sender_allowed(where, self.sender):
             raise ProtocolError(f"{self.sender!r} may not publish on {key!r}")
         session = self._require_open("declare publisher")
-        stream = qos is Qos.STREAM
+        priority, express = _QOS[qos]
         with _zenoh_errors("declare publisher"):
             zpub = session.declare_publisher(
                 key,
                 encoding=ENCODING,
                 congestion_control=zenoh.CongestionControl.DROP,
-                priority=zenoh.Priority.DATA if stream else zenoh.Priority.INTERACTIVE_HIGH,
-                express=stream,
+                priority=priority,
+                express=express,
             )
         headers = self._headers.setdefault(
             key, HeaderStream(self.sender, self.boot, self._clock)

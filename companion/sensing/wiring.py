@@ -12,15 +12,16 @@ from protocol.transport import Qos, Transport
 def open_detections(settings: CompanionSettings, transport: Transport) -> DetectionPublisher:
     """The publisher of ``settings.detections`` on this UAV's detection key.
 
-    Detections go out as a stream (dropped under congestion rather than queued: the control
-    loop publishes them and must never block on the network)."""
+    Detections go out in bulk (``Qos.BULK``: behind the states on every queue, and dropped
+    under congestion rather than queued: the control loop publishes them and must never
+    block on the network)."""
     d = settings.detections
     source = UdpDetectionSource(
         d.udp_port, d.limits, max_datagram_bytes=d.max_datagram_bytes, max_per_poll=d.max_per_tick
     )
     try:
         pub = transport.publisher(
-            transport.keys.detection(settings.uav_id), Detection, Qos.STREAM
+            transport.keys.detection(settings.uav_id), Detection, Qos.BULK
         )
     except BaseException:
         source.close()

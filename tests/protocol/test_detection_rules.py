@@ -204,7 +204,7 @@ def test_on_zenoh_only_plausible_detections_reach_the_ground() -> None:
         rules_ = ground.rules(Detection, "ground detections", check=detection_check(LIMITS))
         got: list[Received[Detection]] = []
         ground.subscribe(KEYS.all_detections, Detection, got.append, rules=rules_)
-        pub = uav.publisher(KEY, Detection, Qos.STREAM)
+        pub = uav.publisher(KEY, Detection, Qos.BULK)
 
         def fresh(u: float) -> Detection:
             return Detection.model_validate(camera_body(exposure=time.time() - 0.02, u=u))

@@ -78,6 +78,33 @@ def test_published_states_reach_a_subscriber_in_order(net: Net) -> None:
     assert sub.rules.dropped_total == 0
 
 
+def test_each_qos_goes_out_with_its_priority_and_batching(net: Net) -> None:
+    """What a subscriber's sample says of how it travelled: detections (BULK) behind the
+    states (STREAM) behind the plan and commands (CONTROL), and only the states express."""
+    import json
+
+    import zenoh
+
+    from protocol.transport import zenoh_config
+
+    uav = net.listener(uav_sender(4))
+    raw = zenoh.open(zenoh_config(ZenohSettings(mode=ZenohMode.PEER, connect=(net.endpoint,))))
+    seen: dict[float, tuple[zenoh.Priority, bool]] = {}
+    try:
+        sub = raw.declare_subscriber(KEYS.state(4), lambda s: seen.setdefault(
+            json.loads(s.payload.to_bytes())["body"]["position"][0], (s.priority, s.express)))
+        pubs = {x: uav.publisher(KEYS.state(4), UavState, qos)
+                for x, qos in ((1.0, Qos.CONTROL), (2.0, Qos.STREAM), (3.0, Qos.BULK))}
+        wait_for(lambda: len(seen) == 3,
+                 every=lambda: [p.put(state(4, x=x)) for x, p in pubs.items()])
+        sub.undeclare()
+    finally:
+        raw.close()
+    assert seen == {1.0: (zenoh.Priority.INTERACTIVE_HIGH, False),
+                    2.0: (zenoh.Priority.DATA, True),
+                    3.0: (zenoh.Priority.DATA_LOW, False)}
+
+
 def test_latest_value_keeps_only_the_newest_target(net: Net) -> None:
     gcs = net.listener(GCS)
     uav = net.connector(uav_sender(2))
