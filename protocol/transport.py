@@ -150,14 +150,15 @@ class Qos(StrEnum):
     """
 
     STREAM = "stream"
-    """States, status, the target: priority DATA, express (no batching delay)."""
+    """States, status, the swarm picture: priority DATA, express (no batching delay)."""
     BULK = "bulk"
     """Detections: priority DATA_LOW, batched. Each carries its exposure's stamp, so a
     millisecond in a batch costs the fusion nothing, and on every queue of the way (the
     sender's, the router's) they yield to the states that the neighbours' controllers and
     failsafes run on."""
     CONTROL = "control"
-    """Plan, commands, acks: priority INTERACTIVE_HIGH, its own queue ahead of the states."""
+    """Plan, commands, acks, the target estimate (every controller steers on it):
+    priority INTERACTIVE_HIGH, its own queue ahead of the states."""
 
 
 _QOS: dict[Qos, tuple[zenoh.Priority, bool]] = {  # priority, express
