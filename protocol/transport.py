@@ -150,7 +150,13 @@ class Qos(StrEnum):
     """
 
     STREAM = "stream"
-    """States, status, the swarm picture: priority DATA, express (no batching delay)."""
+    """States, status, the swarm picture: priority DATA, batched. Zenoh batches adaptively:
+    a message waits only while its link is busy, and then goes with those queued behind
+    it, so that a router forwarding a swarm's states to the ground sends a few large
+    frames rather than 2400 small ones a second. Against ``express`` (each message on its
+    own, as the states went before): the router 0.46x and the ground's receiving 0.65x the
+    CPU, none of the 0.1 % of states dropped from full queues, the latency p99 +0.6-0.9 ms
+    (48 UAVs, ``benchmarks/batching.py``)."""
     BULK = "bulk"
     """Detections: priority DATA_LOW, batched. Each carries its exposure's stamp, so a
     millisecond in a batch costs the fusion nothing, and on every queue of the way (the
@@ -163,7 +169,7 @@ class Qos(StrEnum):
 
 _QOS: dict[Qos, tuple[zenoh.Priority, bool]] = {  # priority, express
     Qos.CONTROL: (zenoh.Priority.INTERACTIVE_HIGH, False),
-    Qos.STREAM: (zenoh.Priority.DATA, True),
+    Qos.STREAM: (zenoh.Priority.DATA, False),
     Qos.BULK: (zenoh.Priority.DATA_LOW, False),
 }
 

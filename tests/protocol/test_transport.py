@@ -80,7 +80,8 @@ def test_published_states_reach_a_subscriber_in_order(net: Net) -> None:
 
 def test_each_qos_goes_out_with_its_priority_and_batching(net: Net) -> None:
     """What a subscriber's sample says of how it travelled: detections (BULK) behind the
-    states (STREAM) behind the plan and commands (CONTROL), and only the states express."""
+    states (STREAM) behind the plan and commands (CONTROL), none express (every class
+    batched by Zenoh when its link is busy)."""
     import json
 
     import zenoh
@@ -101,7 +102,7 @@ def test_each_qos_goes_out_with_its_priority_and_batching(net: Net) -> None:
     finally:
         raw.close()
     assert seen == {1.0: (zenoh.Priority.INTERACTIVE_HIGH, False),
-                    2.0: (zenoh.Priority.DATA, True),
+                    2.0: (zenoh.Priority.DATA, False),
                     3.0: (zenoh.Priority.DATA_LOW, False)}
 
 
