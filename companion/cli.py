@@ -13,12 +13,13 @@ SIGINT hand an airborne vehicle to its hold, then close the link and the Zenoh s
 from __future__ import annotations
 
 import argparse
-import gc
 import logging
 import signal
 import threading
 from pathlib import Path
 from types import FrameType
+
+from infoswarm.startup import freeze_startup_objects
 
 log = logging.getLogger(__name__)
 
@@ -50,15 +51,6 @@ def _overrides(args: argparse.Namespace) -> list[str]:
     if getattr(args, "detection_port", None) is not None:
         out += ["detections.enabled=true", f"detections.udp_port={args.detection_port}"]
     return out
-
-
-def freeze_startup_objects() -> None:
-    """Move everything allocated so far (modules, settings, the sessions' objects: about
-    200 000) out of the garbage collector's reach: the 50 Hz loop allocates and frees
-    small objects, and each of the collector's older-generation passes would walk them
-    all again (docs/companion.md, "Where the CPU goes")."""
-    gc.collect()
-    gc.freeze()
 
 
 def run(args: argparse.Namespace) -> int:

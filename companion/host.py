@@ -28,13 +28,13 @@ import threading
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from companion.cli import freeze_startup_objects
 from companion.daemon import Companion
 from companion.link.mavlink import MavlinkLink
 from companion.loop import run_companions
 from companion.sensing.wiring import open_detections
 from companion.settings import CompanionSettings
 from companion.wire import MissionWire
+from infoswarm.startup import freeze_startup_objects
 from protocol.keys import MissionKeys, uav_sender
 from protocol.transport import Transport
 

@@ -28,6 +28,7 @@ from gcs.perception_summary import perception_rows
 from gcs.service import GroundService
 from gcs.settings import GroundSettings
 from gcs.summary import MissionSummary, summarize
+from infoswarm.startup import freeze_startup_objects
 from protocol.keys import GCS, MissionKeys
 from protocol.transport import Transport
 
@@ -100,6 +101,7 @@ def run_mission(
     ``observers`` see the service after each tick (read-only, e.g. the web console)."""
     console = console or Console()
     period = 1.0 / service.settings.loop_hz
+    freeze_startup_objects()  # at 48 UAVs a full pass in flight had paused the ground 0.2-0.3 s
     deadline = time.monotonic() + timeout_s
     with interrupts_handled() as intr, logs_above_live(console, live):
         view = Live(render(service.snapshot()), console=console, refresh_per_second=4,
