@@ -10,6 +10,6 @@ def freeze_startup_objects() -> None:
     200 000 in a companion, more in the ground service with the planner's libraries) out of
     the garbage collector's reach: a loop allocates and frees small objects, and each of
     the collector's oldest-generation passes would walk them all again
-    (docs/companion.md, "Where the CPU goes"; the ground's, docs/mission.md)."""
+    (docs/companion.md, "Where the CPU goes")."""
     gc.collect()
     gc.freeze()
