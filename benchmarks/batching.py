@@ -23,7 +23,6 @@ hosts (fractions of one core, ``/proc/<pid>/stat``). Compare within a round.
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import subprocess
 import sys
@@ -34,6 +33,7 @@ from pathlib import Path
 if sys.path and Path(sys.path[0]).resolve() == Path(__file__).resolve().parent:
     sys.path.pop(0)
 
+from infoswarm.procstat import cpu_seconds
 from protocol.keys import GCS, MissionKeys, uav_sender
 from protocol.messages import UavState
 from protocol.receive import Received
@@ -42,11 +42,6 @@ from protocol.transport import _QOS, Qos, Transport, ZenohMode, ZenohSettings
 
 KEYS = MissionKeys("batching")
 PERIOD_S = 0.02
-
-
-def cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def host(endpoint: str, first: int, count: int, seconds: float, express: bool) -> None:
@@ -90,35 +85,34 @@ def run(uavs: int, hosts: int, seconds: float, express: bool) -> dict[str, float
 
     try:
         time.sleep(1.0)
-        ground = Transport.open(ZenohSettings(mode=ZenohMode.CLIENT, connect=(endpoint,)),
-                                KEYS, GCS)
-        sub = ground.subscribe(KEYS.all_states, UavState, on_state)
-        per = uavs // hosts
-        warm = 3.0
-        for h in range(hosts):
-            first = h * per
-            count = per if h < hosts - 1 else uavs - first
-            children.append(subprocess.Popen(
-                [sys.executable, __file__, "--host", endpoint, str(first), str(count),
-                 str(seconds + warm + 2.0), "1" if express else "0"]))
-        time.sleep(warm)
-        with lock:
-            lat.clear()
-        missed0 = sub.rules.missed
-        c0 = time.process_time()
-        r0, h0 = cpu_seconds(router.pid), sum(cpu_seconds(c.pid) for c in children)
-        w0 = time.monotonic()
-        time.sleep(seconds)
-        span = time.monotonic() - w0
-        ground_cpu = (time.process_time() - c0) / span
-        router_cpu = (cpu_seconds(router.pid) - r0) / span
-        hosts_cpu = (sum(cpu_seconds(c.pid) for c in children) - h0) / span
-        with lock:
-            got = sorted(lat)
-        missed = sub.rules.missed - missed0
-        for c in children:
-            c.wait(timeout=30)
-        ground.close()
+        with Transport.open(ZenohSettings(mode=ZenohMode.CLIENT, connect=(endpoint,)),
+                            KEYS, GCS) as ground:
+            sub = ground.subscribe(KEYS.all_states, UavState, on_state)
+            per = uavs // hosts
+            warm = 3.0
+            for h in range(hosts):
+                first = h * per
+                count = per if h < hosts - 1 else uavs - first
+                children.append(subprocess.Popen(
+                    [sys.executable, __file__, "--host", endpoint, str(first), str(count),
+                     str(seconds + warm + 2.0), "1" if express else "0"]))
+            time.sleep(warm)
+            with lock:
+                lat.clear()
+            missed0 = sub.rules.missed
+            c0 = time.process_time()
+            r0, h0 = cpu_seconds(router.pid), sum(cpu_seconds(c.pid) for c in children)
+            w0 = time.monotonic()
+            time.sleep(seconds)
+            span = time.monotonic() - w0
+            ground_cpu = (time.process_time() - c0) / span
+            router_cpu = (cpu_seconds(router.pid) - r0) / span
+            hosts_cpu = (sum(cpu_seconds(c.pid) for c in children) - h0) / span
+            with lock:
+                got = sorted(lat)
+            missed = sub.rules.missed - missed0
+            for c in children:
+                c.wait(timeout=30)
     finally:
         for c in children:
             if c.poll() is None:

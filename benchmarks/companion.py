@@ -43,6 +43,7 @@ from pathlib import Path
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).parent.resolve()]
 
 from companion.testing import ORIGIN, Network, make_plan, still  # noqa: E402
+from infoswarm.procstat import cpu_seconds, stat_cpu_seconds  # noqa: E402
 from protocol.keys import uav_sender  # noqa: E402
 from protocol.messages import AckResult, CommandKind, Lifecycle, UavState  # noqa: E402
 from protocol.security import DemoFleet  # noqa: E402
@@ -56,23 +57,15 @@ CPU_TARGET = 3.0  # % of one core, issue 11
 OFFSETS = [(0.0, 0.0, 4.0), *[(6.0 * k, 8.0, 4.0) for k in range(1, 6)]]
 
 
-def cpu_seconds(pid: int) -> float:
-    """User + system CPU time of a process so far (Linux)."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
 def thread_cpu(pid: int) -> dict[str, float]:
     """CPU seconds per OS thread of a process (name from comm, tid appended)."""
     out: dict[str, float] = {}
-    tick = os.sysconf("SC_CLK_TCK")
     for task in Path(f"/proc/{pid}/task").iterdir():
         try:
             name = (task / "comm").read_text().strip()
-            fields = (task / "stat").read_text().rsplit(")", 1)[1].split()
+            out[f"{name}/{task.name}"] = stat_cpu_seconds(task / "stat")
         except OSError:
             continue
-        out[f"{name}/{task.name}"] = (int(fields[11]) + int(fields[12])) / tick
     return out
 
 

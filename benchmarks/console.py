@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import re
 import statistics
 import subprocess
@@ -49,9 +48,8 @@ from gcs.fleet import UavRecord  # noqa: E402
 from gcs.mission import Event, Phase  # noqa: E402
 from gcs.planning.settings import PlanSettings  # noqa: E402
 from infoswarm.domain.plan import Plan, PlanFigures, Sensor, Slot  # noqa: E402
+from infoswarm.procstat import cpu_seconds  # noqa: E402
 from protocol.messages import GeodeticOrigin, Lifecycle, UavState, UavStatus  # noqa: E402
-
-TICK = 1.0 / (os.sysconf("SC_CLK_TCK"))
 
 
 def synthetic_plan(n: int) -> Plan:
@@ -156,11 +154,6 @@ def bench_page(args: argparse.Namespace) -> int:
     ok = script_ms <= 10.0
     print("  PASS" if ok else "  FAIL")
     return 0 if ok else 1
-
-
-def cpu_seconds(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) * TICK
 
 
 def bench_cpu(args: argparse.Namespace) -> int:

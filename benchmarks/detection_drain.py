@@ -34,6 +34,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 
 from companion.sensing.datagram import DetectorDatagram  # noqa: E402
 from companion.sensing.source import UdpDetectionSource  # noqa: E402
+from infoswarm.procstat import cpu_seconds  # noqa: E402
 from protocol.detection_rules import DetectionLimits  # noqa: E402
 
 VARIANTS = ("none", "loop", "thread")
@@ -88,7 +89,7 @@ def run(variant: str, seconds: float) -> tuple[float, int]:
     port_file.unlink()
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     time.sleep(1.0)
-    cpu0, t0 = _cpu(proc.pid), time.monotonic()
+    cpu0, t0 = cpu_seconds(proc.pid), time.monotonic()
     next_at = t0
     while time.monotonic() - t0 < seconds:
         if port:
@@ -98,15 +99,10 @@ def run(variant: str, seconds: float) -> tuple[float, int]:
             sock.sendto(json.dumps(d).encode(), ("127.0.0.1", port))
         next_at += 1.0 / 30.0
         time.sleep(max(0.0, next_at - time.monotonic()))
-    cpu = (_cpu(proc.pid) - cpu0) / (time.monotonic() - t0) * 100.0
+    cpu = (cpu_seconds(proc.pid) - cpu0) / (time.monotonic() - t0) * 100.0
     out, _ = proc.communicate(timeout=30)
     sock.close()
     return cpu, int(out.strip() or 0)
-
-
-def _cpu(pid: int) -> float:
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def main() -> int:

@@ -42,6 +42,7 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 import numpy as np  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink  # noqa: E402
 
+from infoswarm.procstat import cpu_seconds  # noqa: E402
 from sim_bridge.mock.fleet import free_port_block  # noqa: E402
 
 LOCAL_POSITION_NED = 32
@@ -61,12 +62,6 @@ def _msgids(datagram: bytes) -> list[tuple[int, int, int]]:
         out.append((msgid, i, end))
         i = end
     return out
-
-
-def _cpu_seconds(pid: int) -> float:
-    with open(f"/proc/{pid}/stat") as fh:
-        fields = fh.read().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 @dataclass
@@ -193,7 +188,7 @@ def run_once(count: int, seconds: float, rate: float, sensors: bool = False) -> 
             if el >= t_end:
                 break
             if cpu0 is None and el >= measure_from:
-                cpu0, wall0 = _cpu_seconds(proc.pid), now
+                cpu0, wall0 = cpu_seconds(proc.pid), now
                 detected = 0
             for phase, at in phase_times.items():
                 if phase not in done and el >= at:
@@ -243,7 +238,7 @@ def run_once(count: int, seconds: float, rate: float, sensors: bool = False) -> 
                             arrivals[i].append(stamp)
                         elif msgid == HEARTBEAT:
                             modes[i] = int.from_bytes(data[a + 10 : a + 14], "little")
-        cpu1, wall1 = _cpu_seconds(proc.pid), time.monotonic()
+        cpu1, wall1 = cpu_seconds(proc.pid), time.monotonic()
     finally:
         proc.terminate()
         try:

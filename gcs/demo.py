@@ -27,6 +27,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from gcs.demo_hosts import companion_groups, die_with_parent, mock_layout_args
 from infoswarm.domain.plan import Sensor
+from infoswarm.procstat import cpu_seconds
 from protocol.keys import SIM, MissionKeys
 from protocol.security import DemoFleet
 from protocol.testing import free_port
@@ -175,15 +176,12 @@ class DemoStack:
 
     def cpu_seconds(self) -> dict[str, float]:
         """CPU time (user + system) each running child has used so far (Linux /proc)."""
-        tick = os.sysconf("SC_CLK_TCK")
         out: dict[str, float] = {}
         for name, child in self.children.items():
             try:
-                fields = Path(f"/proc/{child.proc.pid}/stat").read_text().rsplit(")", 1)[1]
+                out[name] = cpu_seconds(child.proc.pid)
             except OSError:
                 continue
-            parts = fields.split()
-            out[name] = (int(parts[11]) + int(parts[12])) / tick  # utime, stime
         return out
 
     def client_settings(self, identity: str = "gcs") -> ZenohSettings:
