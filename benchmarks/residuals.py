@@ -182,5 +182,6 @@ def pose_errors(kind: str, t_det: Array, uav: Array, pos_det: Array, yaw_det: Ar
     print("    with the true pose: "
           + residuals(kind, z[ok], target(true[:, 0]), true[:, 2:5], true[:, 5], cam))
 
+
 if __name__ == "__main__":
     main()
