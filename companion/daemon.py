@@ -32,7 +32,7 @@ from collections.abc import Callable, Mapping
 from pydantic import ValidationError
 
 from companion.commands import CommandWorker, Job, JobDone, JobKind
-from companion.control import ControlParams, SlotGeometry, control_step
+from companion.control import ControlParams, OthersScreen, SlotGeometry, control_step
 from companion.failsafe import (
     Failsafe,
     GroundVerdict,
@@ -675,10 +675,11 @@ class Companion:
             self.counters["neighbour_stale_ticks"] += 1
         else:
             self._active.discard(Failsafe.NEIGHBOUR_STALE)
+        kinematics = own.kinematics()
+        screen = OthersScreen(kinematics, self._geometry, self.params)
         sp = control_step(
-            own.kinematics(), neighbour_kinematics(flown, self._plan, wall),
-            self._geometry,
-            target, self.period, self.params,
+            kinematics, neighbour_kinematics(flown, self._plan, wall, screen),
+            self._geometry, target, self.period, self.params,
         )
         return sp.velocity, sp.yaw
 

@@ -10,7 +10,13 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from companion.control import NeighbourKinematics, SlotGeometry, TargetPrediction, UavKinematics
+from companion.control import (
+    NeighbourKinematics,
+    OthersScreen,
+    SlotGeometry,
+    TargetPrediction,
+    UavKinematics,
+)
 from companion.frames import GeodeticOrigin, geodetic_to_enu, ned_to_enu, yaw_ned_to_enu
 from companion.link.base import Telemetry
 from infoswarm.domain.plan import Plan
@@ -79,25 +85,24 @@ def slots_by_uav(plan: Plan) -> Mapping[int, int]:
 
 
 def neighbour_kinematics(
-    fresh: Mapping[int, UavState], plan: Plan, now: float
+    fresh: Mapping[int, UavState], plan: Plan, now: float, screen: OthersScreen | None = None
 ) -> list[NeighbourKinematics]:
     """The fresh states of other UAVs, predicted to ``now``. One that holds a slot in
     ``plan`` has that slot's index; one that does not (planned out by a re-plan, or of no
     plan) an index past the plan's slots, ``len(plan.slots) + uav_id``: the law keeps clear
-    of it (separation) without flying formation with it."""
+    of it (separation) without flying formation with it. With ``screen``, only those that
+    can change the control step (:class:`companion.control.OthersScreen`): the graph
+    neighbours and those near enough to matter, not the far side of a large swarm."""
     out: list[NeighbourKinematics] = []
     slots = slots_by_uav(plan)
+    beyond = len(plan.slots)
     for uav_id, state in fresh.items():
         slot = slots.get(uav_id)
-        index = slot if slot is not None else len(plan.slots) + uav_id
-        dt = max(0.0, now - state.stamp)
-        out.append(
-            NeighbourKinematics(
-                slot=index,
-                position=_ahead(state.position, state.velocity, dt),
-                velocity=state.velocity,
-            )
-        )
+        index = slot if slot is not None else beyond + uav_id
+        position = _ahead(state.position, state.velocity, max(0.0, now - state.stamp))
+        if screen is not None and not screen.needed(index, position, state.velocity):
+            continue
+        out.append(NeighbourKinematics(slot=index, position=position, velocity=state.velocity))
     return out
 
 

@@ -12,7 +12,7 @@ clock. The public face::
 """
 
 from companion.control.batched import BatchedSetpoints, FormationArrays, control_step_batched
-from companion.control.law import control_step, face_target_yaw
+from companion.control.law import OthersScreen, control_step, face_target_yaw
 from companion.control.lyapunov import lyapunov
 from companion.control.settings import PRESETS, ControlSettings, Damping, Law, preset
 from companion.control.types import (
@@ -34,6 +34,7 @@ __all__ = [
     "FormationArrays",
     "Law",
     "NeighbourKinematics",
+    "OthersScreen",
     "Setpoint",
     "SetpointStatus",
     "SlotGeometry",

@@ -138,6 +138,58 @@ def _separation_push(
     return (sx, sy, sz)
 
 
+class OthersScreen:
+    """Which other UAVs can change this UAV's :func:`control_step` at all, decided before
+    their kinematics are built (a companion hears every UAV of the swarm, and most of a
+    large swarm is far away: issue 11).
+
+    Kept: every graph neighbour of the slot (the formation sum), every UAV with a
+    non-finite state (the law drops and counts it), and every UAV whose distance is less
+    than the largest separation zone it could open at their relative speed ``w``:
+    ``d_sep + buffer + w t_react + w^2 / (2 a_max)``. The law's zone takes the closing
+    speed, the part of the relative velocity along the line between them, which is at most
+    ``w``: a UAV left out is outside its zone, and the step is the same without it (a test
+    holds the two equal). Without separation keeping, only the formation's own are kept.
+    """
+
+    __slots__ = ("_base", "_formation", "_p", "_react", "_separation", "_slot", "_two_a",
+                 "_v")
+
+    MARGIN = 1e-9
+    """Relative and absolute (m) slack on the bound, far beyond rounding: a UAV at its
+    zone's edge is kept."""
+
+    def __init__(self, own: UavKinematics, geometry: SlotGeometry,
+                 params: ControlParams) -> None:
+        m = len(geometry.offsets)
+        self._slot = geometry.slot
+        self._formation = frozenset(j for j in geometry.neighbours if 0 <= j < m)
+        self._p, self._v = own.position, own.velocity
+        self._separation = params.separation
+        self._base, self._react = params.zone_base, params.reaction_s
+        self._two_a = 2.0 * params.a_brake
+
+    def needed(self, slot: int, position: Vec3, velocity: Vec3) -> bool:
+        """Whether the UAV in ``slot`` (past the plan's slots: none) at ``position``,
+        ``velocity`` can enter the step."""
+        if slot == self._slot:
+            return False  # the law skips our own state
+        if slot in self._formation:
+            return True
+        if not math.isfinite(position[0] + position[1] + position[2]
+                             + velocity[0] + velocity[1] + velocity[2]):
+            return True  # dropped and counted by the law: the step's status says so
+        if not self._separation:
+            return False
+        p, v = self._p, self._v
+        rx, ry, rz = p[0] - position[0], p[1] - position[1], p[2] - position[2]
+        wx, wy, wz = velocity[0] - v[0], velocity[1] - v[1], velocity[2] - v[2]
+        w2 = wx * wx + wy * wy + wz * wz
+        reach = self._base + math.sqrt(w2) * self._react + w2 / self._two_a
+        reach += self.MARGIN * reach + self.MARGIN
+        return not rx * rx + ry * ry + rz * rz >= reach * reach  # NaN (own state): kept
+
+
 def control_step(
     own: UavKinematics,
     others: Sequence[NeighbourKinematics],
