@@ -12,9 +12,11 @@ formation phase on: median, p99, and the share over 1.5 control periods), and th
 messages a companion takes in per second from the other UAVs (its graph neighbours'
 states and the swarm picture: the ``intake.*`` counters of its status, from the
 formation phase on, mean over the companions), and the share of those sent to them that
-they missed (lost on the way: sequence numbers skipped). ``--routers K`` splits the fleet over K
-linked Zenoh routers (the companion processes spread over them, at least one each; the
-ground service and the mock vehicles on the first); secured unless ``--insecure``.
+they missed (lost on the way: sequence numbers skipped), and the share of the states
+sent to the ground that it missed (``gcs miss %``, :meth:`GroundService.intake`).
+``--routers K`` splits the fleet over K linked Zenoh routers (the companion processes
+spread over them, at least one each; the ground service and the mock vehicles on the
+first); secured unless ``--insecure``.
 """
 
 from __future__ import annotations
@@ -34,6 +36,7 @@ from rich.console import Console
 from gcs.demo import DemoSettings
 from gcs.demo_run import run_demo
 from gcs.missionlog import LogKind, read_log
+from gcs.summary import missed_share
 
 
 def intake_per_s(log: Path, since: float | None) -> tuple[float, float]:
@@ -86,7 +89,7 @@ def main() -> None:
     quiet = Console(file=open("/dev/null", "w"), width=120)  # noqa: SIM115
     print(f"{'N':>3} {'rtr':>3} {'ok':>3} {'mission s':>9} {'conv s':>7} {'gcs cpu %':>9} "
           f"{'companion cpu %':>15} {'mock cpu %':>10} {'p50 ms':>7} {'p99 ms':>7} "
-          f"{'late %':>7} {'intake/s':>8} {'missed %':>8} {'procs':>5}  reasons")
+          f"{'late %':>7} {'intake/s':>8} {'missed %':>8} {'gcs miss %':>10} {'procs':>5}  reasons")
     for n, routers in ((n, k) for n in args.sizes for k in args.routers):
         with tempfile.TemporaryDirectory() as scratch:
             tmp = scratch if args.keep is None else str(args.keep / f"{n}-r{routers}")
@@ -114,9 +117,12 @@ def main() -> None:
         p50 = s.state_interval_p50_ms or float("nan")
         p99 = s.state_interval_p99_ms or float("nan")
         late = 100 * (s.missed_ticks or 0.0)
+        ground_missed = missed_share(s.ground_intake, "states")
+        gcs_miss = float("nan") if ground_missed is None else 100 * ground_missed
         print(f"{n:>3} {routers:>3} {'yes' if r.ok else 'no':>3} {r.mission_s:>9.1f} {conv:>7} "
               f"{100 * r.gcs_cpu_s / span:>9.1f} {comp_pct:>15.1f} {mock_pct:>10.1f} "
-              f"{p50:>7.1f} {p99:>7.1f} {late:>7.2f} {intake:>8.1f} {missed:>8.2f} {len(comp):>5}  "
+              f"{p50:>7.1f} {p99:>7.1f} {late:>7.2f} {intake:>8.1f} {missed:>8.2f} "
+              f"{gcs_miss:>10.2f} {len(comp):>5}  "
               f"{'; '.join(r.reasons)}", flush=True)
 
 

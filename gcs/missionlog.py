@@ -36,6 +36,7 @@ class LogKind(StrEnum):
     DETECTION = "detection"  # one UAV's measurement of the target, as the ground received it
     TRACK = "track"  # the fused track: stamp, position, velocity, position covariance, status
     SUMMARY = "summary"
+    INTAKE = "intake"  # what the ground took in, per stream: accepted, missed, dropped per cause
 
 
 STREAMED = frozenset({LogKind.STATE, LogKind.DETECTION, LogKind.TRACK, LogKind.TARGET,

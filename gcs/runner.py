@@ -15,6 +15,7 @@ from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
 from types import FrameType
+from typing import Any
 
 from rich.console import Console
 from rich.live import Live
@@ -23,11 +24,11 @@ from rich.table import Table
 
 from gcs.live_view import render
 from gcs.mission import OperatorWord, Phase
-from gcs.missionlog import MissionLog, read_log
+from gcs.missionlog import LogKind, MissionLog, read_log
 from gcs.perception_summary import perception_rows
 from gcs.service import GroundService
 from gcs.settings import GroundSettings
-from gcs.summary import MissionSummary, summarize
+from gcs.summary import MissionSummary, missed_share, summarize
 from infoswarm.startup import freeze_startup_objects
 from protocol.keys import GCS, MissionKeys
 from protocol.transport import Transport
@@ -125,7 +126,9 @@ def run_mission(
 
 
 def close_out(service: GroundService, log: MissionLog, out: Path) -> MissionSummary:
-    """Write the summary (computed from the log, as ``infoswarm report`` does)."""
+    """Write the summary (computed from the log, as ``infoswarm report`` does), with what
+    the ground took in (its last record in the log)."""
+    log.write(service.clock(), LogKind.INTAKE, service.intake())
     log.close()
     summary = summarize(read_log(log.path), service.settings.phases.formation_tolerance_m)
     (out / "summary.json").write_text(json.dumps(summary.to_dict(), indent=2) + "\n")
@@ -168,11 +171,28 @@ def summary_rows(s: MissionSummary) -> list[tuple[str, str]]:
          f"{s.state_interval_p50_ms:.1f} / {s.state_interval_p99_ms:.1f} ms"),
         ("intervals over 1.5 periods", "-" if s.missed_ticks is None
          else f"{100 * s.missed_ticks:.2f}%"),
+        ("taken in by the ground", _intake_text(s.ground_intake)),
         ("failsafes seen", ", ".join(s.failsafes_seen) or "none"),
         ("landed and disarmed", ", ".join(f"{u}: {'yes' if ok else 'NO'}"
                                            for u, ok in s.landed_disarmed.items()) or "-"),
     ]
     return rows + perception_rows(s.perception)
+
+
+def _intake_text(intake: dict[str, dict[str, Any]]) -> str:
+    """``states 120000 (0.01 % missed), detections 40000 (...), 3 dropped: ...``."""
+    parts = []
+    for name in ("states", "detections", "statuses"):
+        got = intake.get(name)
+        if not got:
+            continue
+        share = missed_share(intake, name)
+        dropped = sum(got.get("dropped", {}).values())
+        parts.append(f"{name} {got['accepted']} ({100 * (share or 0.0):.2f} % missed"
+                     + (f", {dropped} dropped: " + ", ".join(
+                         f"{c} {n}" for c, n in got["dropped"].items()) if dropped else "")
+                     + ")")
+    return "; ".join(parts) or "-"
 
 
 def print_outcome(console: Console, s: MissionSummary, what: str = "mission") -> int:

@@ -133,6 +133,7 @@ class GroundService:
         self.notices: list[Event] = []  # the machine's and the service's, in order
         self._last_target_pub = -math.inf
         self._closers: list[Callable[[], None]] = []
+        self._streams: dict[str, Subscription[Any]] = {}  # by name, for intake()
         self.phase_listeners: list[Callable[[Phase], None]] = []
         self.supervisor = Supervisor(settings.supervision)  # who left the formation
         self._resume: tuple[ResumePoint, float] | None = None  # a mission to take over
@@ -149,19 +150,28 @@ class GroundService:
         self.detection_rules = t.rules(Detection, "gcs detections", check=detection_check(
             DetectionLimits.from_sensors(self.settings.plan.sensors.camera,
                                          self.settings.plan.sensors.lidar)))
+        self._streams = {
+            "states": t.subscribe(keys.all_states, UavState, self._on_state),
+            "statuses": t.subscribe(keys.all_statuses, UavStatus, self._on_status),
+            "acks": t.subscribe(keys.all_acks, Ack, self._on_ack),
+            "commands": t.subscribe(keys.command_all, Command, self._on_command),
+            "detections": t.subscribe(keys.all_detections, Detection, self._on_detection,
+                                      rules=self.detection_rules),
+            "truth": t.subscribe(keys.sim_truth, TargetEstimate, self._on_truth),
+            "track": t.subscribe(keys.track, TargetEstimate, self._on_track),
+        }
         subs: list[Subscription[Any] | AliveWatch] = [
-            t.subscribe(keys.all_states, UavState, self._on_state),
-            t.subscribe(keys.all_statuses, UavStatus, self._on_status),
-            t.subscribe(keys.all_acks, Ack, self._on_ack),
-            t.subscribe(keys.command_all, Command, self._on_command),
-            t.subscribe(keys.all_detections, Detection, self._on_detection,
-                        rules=self.detection_rules),
-            t.subscribe(keys.sim_truth, TargetEstimate, self._on_truth),
-            t.subscribe(keys.track, TargetEstimate, self._on_track),
-            t.watch_alive(keys.all_alive_uavs, self._on_alive),
-        ]
+            *self._streams.values(), t.watch_alive(keys.all_alive_uavs, self._on_alive)]
         t.declare_alive(keys.alive_gcs)
         self._closers += [s.close for s in subs] + [self.plan_server.close, self.picture.close]
+
+    def intake(self) -> dict[str, dict[str, Any]]:
+        """What the ground took in so far, per stream: ``accepted``, ``missed`` (sent and
+        never accepted: lost on the way or refused, :attr:`ReceiveRules.missed`) and
+        ``dropped`` per cause (non-zero only)."""
+        return {name: {"accepted": sub.rules.accepted, "missed": sub.rules.missed,
+                       "dropped": {c.value: n for c, n in sub.rules.dropped.items() if n}}
+                for name, sub in self._streams.items()}
 
     def close(self) -> None:
         for close in reversed(self._closers):

@@ -55,6 +55,7 @@ class Flight:
     phases: list[tuple[float, str, str]] = field(default_factory=list)
     notices: list[str] = field(default_factory=list)
     departures: list[tuple[float, str]] = field(default_factory=list)  # gcs.supervision
+    intake: dict[str, dict[str, Any]] = field(default_factory=dict)  # the ground's, last record
     t0: float | None = None
     t_end: float = 0.0
 
@@ -122,6 +123,8 @@ def collect(records: Iterable[LogRecord]) -> Flight:
                 f.failsafes.add(f"uav {b['uav_id']}: {b['failsafe']}")
         elif rec.kind is LogKind.EVENT:
             f.phases.append((rec.t, str(b["phase"]), str(b["reason"])))
+        elif rec.kind is LogKind.INTAKE:
+            f.intake = b
         elif rec.kind is LogKind.NOTICE:
             f.notices.append(str(b["reason"]))
             if "left_formation" in b:
@@ -153,6 +156,7 @@ class MissionSummary:
     state_interval_p50_ms: float | None = None
     state_interval_p99_ms: float | None = None
     missed_ticks: float | None = None  # fraction of state intervals over 1.5 periods
+    ground_intake: dict[str, dict[str, Any]] = field(default_factory=dict)  # GroundService.intake
     perception: PerceptionFigures = field(default_factory=PerceptionFigures)
 
     def to_dict(self) -> dict[str, Any]:
@@ -197,6 +201,7 @@ def summarize_flight(f: Flight, tolerance_m: float = 0.5) -> MissionSummary:
             st is not None and not st["armed"] and st["lifecycle"] in ("landed", "ready")
         )
     s.e_total = _energy(f)
+    s.ground_intake = f.intake
     _loop_timing(s, f)
     s.min_separation_m = min_separation(f)
     times, errors, _ = f.slot_errors()
@@ -230,6 +235,17 @@ def _loop_timing(s: MissionSummary, f: Flight, period_s: float = 0.02) -> None:
     s.state_interval_p50_ms = float(np.percentile(d, 50) * 1e3)
     s.state_interval_p99_ms = float(np.percentile(d, 99) * 1e3)
     s.missed_ticks = float(np.mean(d > 1.5 * period_s))
+
+
+def missed_share(intake: dict[str, dict[str, Any]], stream: str) -> float | None:
+    """The share of ``stream``'s messages sent to the ground that it never accepted (lost
+    on the way or refused: their sequence numbers skipped), from
+    :meth:`gcs.service.GroundService.intake`; None without a record of it."""
+    got = intake.get(stream)
+    if not got:
+        return None
+    accepted, missed = int(got.get("accepted", 0)), int(got.get("missed", 0))
+    return missed / (accepted + missed) if accepted + missed else None
 
 
 def _energy(f: Flight) -> float:

@@ -55,6 +55,14 @@ def test_six_uav_demo_flies_converges_lands_and_replays(tmp_path: Path) -> None:
     ground = [last[u] for u in s.uavs]
     apart = min(math.dist(a, b) for a, b in itertools.combinations(ground, 2))
     assert apart >= 7.0 - 2 * 1.0, apart  # the clearance, less each one's tolerance
+    # what the ground took in, as its receive rules counted it: every state it accepted is
+    # in the log, and hardly any was lost on the way
+    intake = s.ground_intake
+    states = sum(1 for r in records if r.kind is LogKind.STATE)
+    assert intake["states"]["accepted"] == states > 0, intake["states"]
+    assert intake["states"]["missed"] <= 0.01 * states and not intake["states"]["dropped"]
+    logged = sum(1 for r in records if r.kind is LogKind.DETECTION)
+    assert intake["detections"]["accepted"] >= logged > 0  # the fusion drops the too-late
     for name in ("mission.jsonl", "summary.json", "summary.md", "trajectories.png",
                  "slot_errors.png", "plan/plan.json", "plan/report.md",
                  "plan/coverage_rose.png"):

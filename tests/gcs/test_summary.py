@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from gcs.missionlog import LogKind, MissionLog, ReadStats, read_log
-from gcs.summary import Flight, min_separation, summarize
+from gcs.runner import summary_rows
+from gcs.summary import Flight, min_separation, missed_share, summarize
 
 OFFSETS = {1: np.array([6.0, 0.0, 0.0]), 2: np.array([-6.0, 0.0, 0.0])}
 V_T = np.array([0.5, 0.3, 0.0])
@@ -104,3 +105,21 @@ def test_separation_is_not_interpolated_across_a_silence() -> None:
            for t in (*np.arange(0.0, 4.0, 0.02), *np.arange(6.0, 10.0, 0.02))]
     got = min_separation(_flight({1: one, 2: two}))
     assert got is not None and got > 9.9
+
+
+def test_the_grounds_intake_is_read_from_its_last_record(tmp_path: Path) -> None:
+    path = tmp_path / "m.jsonl"
+    with MissionLog(path) as log:
+        log.write(0.0, LogKind.INTAKE, {"states": {"accepted": 5, "missed": 5, "dropped": {}}})
+        log.write(9.0, LogKind.INTAKE, {
+            "states": {"accepted": 997, "missed": 3, "dropped": {"stale": 2}},
+            "detections": {"accepted": 0, "missed": 0, "dropped": {}}})
+    s = summarize(read_log(path))
+    assert s.ground_intake["states"]["accepted"] == 997
+    assert missed_share(s.ground_intake, "states") == pytest.approx(0.003)
+    assert missed_share(s.ground_intake, "detections") is None  # none sent: no share
+    assert missed_share(s.ground_intake, "acks") is None  # no record of it
+    row = dict(summary_rows(s))["taken in by the ground"]
+    assert row.startswith("states 997 (0.30 % missed, 2 dropped: stale 2)"), row
+    assert summarize([]).ground_intake == {}
+    assert dict(summary_rows(summarize([])))["taken in by the ground"] == "-"
