@@ -93,15 +93,15 @@ def neighbour_kinematics(
     of it (separation) without flying formation with it. With ``screen``, only those that
     can change the control step (:class:`companion.control.OthersScreen`): the graph
     neighbours and those near enough to matter, not the far side of a large swarm."""
-    out: list[NeighbourKinematics] = []
     slots = slots_by_uav(plan)
     beyond = len(plan.slots)
+    if screen is not None:
+        return screen.select(fresh, slots, beyond, now)
+    out: list[NeighbourKinematics] = []
     for uav_id, state in fresh.items():
         slot = slots.get(uav_id)
         index = slot if slot is not None else beyond + uav_id
         position = _ahead(state.position, state.velocity, max(0.0, now - state.stamp))
-        if screen is not None and not screen.needed(index, position, state.velocity):
-            continue
         out.append(NeighbourKinematics(slot=index, position=position, velocity=state.velocity))
     return out
 

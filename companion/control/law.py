@@ -34,11 +34,12 @@ UAV at once (the simulator's path); a test holds the two to 1e-12.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 from companion.control.settings import Law
 from companion.control.types import (
     ControlParams,
+    HeardState,
     NeighbourKinematics,
     Setpoint,
     SetpointStatus,
@@ -150,6 +151,7 @@ class OthersScreen:
     speed, the part of the relative velocity along the line between them, which is at most
     ``w``: a UAV left out is outside its zone, and the step is the same without it (a test
     holds the two equal). Without separation keeping, only the formation's own are kept.
+    Our own slot is left out too (the law skips it).
     """
 
     __slots__ = ("_base", "_formation", "_p", "_react", "_separation", "_slot", "_two_a",
@@ -169,25 +171,40 @@ class OthersScreen:
         self._base, self._react = params.zone_base, params.reaction_s
         self._two_a = 2.0 * params.a_brake
 
-    def needed(self, slot: int, position: Vec3, velocity: Vec3) -> bool:
-        """Whether the UAV in ``slot`` (past the plan's slots: none) at ``position``,
-        ``velocity`` can enter the step."""
-        if slot == self._slot:
-            return False  # the law skips our own state
-        if slot in self._formation:
-            return True
-        if not math.isfinite(position[0] + position[1] + position[2]
-                             + velocity[0] + velocity[1] + velocity[2]):
-            return True  # dropped and counted by the law: the step's status says so
-        if not self._separation:
-            return False
-        p, v = self._p, self._v
-        rx, ry, rz = p[0] - position[0], p[1] - position[1], p[2] - position[2]
-        wx, wy, wz = velocity[0] - v[0], velocity[1] - v[1], velocity[2] - v[2]
-        w2 = wx * wx + wy * wy + wz * wz
-        reach = self._base + math.sqrt(w2) * self._react + w2 / self._two_a
-        reach += self.MARGIN * reach + self.MARGIN
-        return not rx * rx + ry * ry + rz * rz >= reach * reach  # NaN (own state): kept
+    def select(self, heard: Mapping[int, HeardState], slots: Mapping[int, int], beyond: int,
+               now: float) -> list[NeighbourKinematics]:
+        """The UAVs of ``heard`` (by id) that can change the step, each predicted to ``now``
+        at its velocity (``p + v max(0, now - stamp)``), in the order of ``heard``. One in
+        ``slots`` (id -> slot index) has its slot; another the index ``beyond + id``, past
+        the plan's slots (kept clear of, never flown with). One pass, in plain floats: at
+        48 UAVs this runs on 47 states every tick."""
+        own_slot, formation, separation = self._slot, self._formation, self._separation
+        px, py, pz = self._p
+        vx, vy, vz = self._v
+        base, react, two_a, margin = self._base, self._react, self._two_a, self.MARGIN
+        isfinite, sqrt = math.isfinite, math.sqrt
+        out: list[NeighbourKinematics] = []
+        for uav_id, state in heard.items():
+            slot = slots.get(uav_id)
+            index = beyond + uav_id if slot is None else slot
+            if index == own_slot:
+                continue
+            (x, y, z), velocity = state.position, state.velocity
+            ux, uy, uz = velocity
+            dt = max(0.0, now - state.stamp)
+            x, y, z = x + ux * dt, y + uy * dt, z + uz * dt
+            if index not in formation and isfinite(x + y + z + ux + uy + uz):
+                if not separation:
+                    continue
+                rx, ry, rz = px - x, py - y, pz - z
+                wx, wy, wz = ux - vx, uy - vy, uz - vz
+                w2 = wx * wx + wy * wy + wz * wz
+                reach = base + sqrt(w2) * react + w2 / two_a
+                reach += margin * reach + margin
+                if rx * rx + ry * ry + rz * rz >= reach * reach:  # NaN (own state): kept
+                    continue
+            out.append(NeighbourKinematics(index, (x, y, z), velocity))
+        return out
 
 
 def control_step(

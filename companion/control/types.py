@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import StrEnum
+from typing import Protocol
 
 from companion.control.settings import ControlSettings, Damping, Law
 from infoswarm.domain.plan import Plan
@@ -33,6 +34,20 @@ class NeighbourKinematics:
     slot: int
     position: Vec3  # m
     velocity: Vec3  # m/s
+
+
+class HeardState(Protocol):
+    """Another UAV's state as heard (``protocol.messages.UavState`` is one): position and
+    velocity in the mission's ENU frame, and the mission time it was taken."""
+
+    @property
+    def position(self) -> Vec3: ...
+
+    @property
+    def velocity(self) -> Vec3: ...
+
+    @property
+    def stamp(self) -> float: ...
 
 
 @dataclass(frozen=True, slots=True)
