@@ -180,7 +180,8 @@ def summary_rows(s: MissionSummary) -> list[tuple[str, str]]:
 
 
 def _intake_text(intake: dict[str, dict[str, Any]]) -> str:
-    """``states 120000 (0.01 % missed), detections 40000 (...), 3 dropped: ...``."""
+    """E.g. ``states 120000 (0.01 % missed); detections 40000 (0.00 % missed, 3 dropped:
+    stale 3); statuses 900 (0.00 % missed)``."""
     parts = []
     for name in ("states", "detections", "statuses"):
         got = intake.get(name)
