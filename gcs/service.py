@@ -41,6 +41,7 @@ from gcs.picture import SwarmPicturePublisher
 from gcs.planning import PlanningResult, PlanSettings, plan_formation
 from gcs.planning.planner import draw_plan
 from gcs.resume import ResumePoint
+from gcs.separation import SeparationWatch
 from gcs.settings import GroundSettings
 from gcs.supervision import Supervisor, notice_body, observed
 from gcs.target_feed import TargetFeed, TrackStatus, estimate_message
@@ -136,6 +137,9 @@ class GroundService:
         self._streams: dict[str, Subscription[Any]] = {}  # by name, for intake()
         self.phase_listeners: list[Callable[[Phase], None]] = []
         self.supervisor = Supervisor(settings.supervision)  # who left the formation
+        sup = settings.supervision
+        self.separation = SeparationWatch(sup.d_sep_m, sup.separation_clear_m,
+                                          sup.separation_state_age_s)  # who came too close
         self._resume: tuple[ResumePoint, float] | None = None  # a mission to take over
 
     # ---- wiring ------------------------------------------------------------------------
@@ -316,6 +320,11 @@ class GroundService:
         for dep in self.supervisor.observe(now, self.phase, self.machine.uav_ids, seen):
             text = dep.text if dep.back_at is None else f"UAV {dep.uav_id} back in formation"
             self._notice(Event(now, self.phase, text), notice_body(dep))
+        states = [r.state for r in self.fleet.snapshot().values() if r.state is not None]
+        for breach in self.separation.observe(now, states):
+            self._notice(Event(now, self.phase, breach.text), {"separation": {
+                "uavs": list(breach.pair), "distance_m": breach.distance_m,
+                "closest_m": breach.closest_m, "ended": breach.ended}})
 
     def resume_from(self, point: ResumePoint) -> None:
         """Take over the mission of a ground service that died (gcs.resume): serve its plan

@@ -75,6 +75,18 @@ class SupervisionSettings(BaseModel):
         description="the demo's verdict fails when the worst slot error while tracking "
         "exceeds this (issue 12: 'a few metres')",
     )
+    separation_clear_m: float = Field(
+        default=0.5, ge=0.0, le=50.0,
+        description="two UAVs that came closer than d_sep_m are apart again once they are "
+        "d_sep_m plus this apart (chosen: a pair hovering about d_sep is one breach, not one "
+        "a tick; gcs.separation)",
+    )
+    separation_state_age_s: float = Field(
+        default=0.25, gt=0.0, le=5.0,
+        description="the separation watch compares two UAVs only when both newest states are "
+        "at most this old (chosen: over 10 periods of 50 Hz, carried forward at their "
+        "velocities; an older state says little of where a UAV is; gcs.separation)",
+    )
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,7 @@ from gcs.settings import GroundSettings
 from gcs.summary import summarize
 from gcs.supervision import SupervisionSettings
 from protocol.keys import GCS, uav_sender
-from protocol.messages import Lifecycle, UavStatus
+from protocol.messages import Lifecycle, UavState, UavStatus
 from protocol.testing import wait_for
 
 REPORT_WITHIN_S = 2.0  # issue 12's target
@@ -32,6 +32,7 @@ class FakeUav:
         self.wire = MissionWire(network.client(uav_sender(uav_id)), uav_id)
         self.uav_id = uav_id
         self.lifecycle, self.mode = Lifecycle.IN_FORMATION, "offboard"
+        self.x: float | None = None  # where it says it is (x, 0, 10), with its status
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, daemon=True)
         self._thread.start()
@@ -40,9 +41,13 @@ class FakeUav:
         self.wire.publish_status(UavStatus(
             uav_id=self.uav_id, lifecycle=self.lifecycle, mode=self.mode, armed=True,
             link_age_s=0.01))
+        if self.x is not None:
+            self.wire.publish_state(UavState(
+                uav_id=self.uav_id, position=(self.x, 0.0, 10.0), velocity=(0.0, 0.0, 0.0),
+                yaw=0.0, stamp=self.wire.clock()))
 
     def _loop(self) -> None:
-        while not self._stop.wait(0.2):
+        while not self._stop.wait(0.05):
             self.publish()
 
     def close(self) -> None:
@@ -169,3 +174,48 @@ def test_a_restarted_ground_service_takes_the_mission_over_from_its_log(
         for u in uavs:
             u.close()
         mlog.close()
+
+
+def test_two_uavs_closer_than_d_sep_are_told_at_once_and_when_apart_again(
+    network: Network, tmp_path: Path
+) -> None:
+    settings = GroundSettings(mission=KEYS.mission, key_root=KEYS.root,
+                              zenoh=network.client_settings)
+    mlog = MissionLog(tmp_path / "mission.jsonl")
+    service = GroundService(settings, network.client(GCS), mlog)
+    uavs = [FakeUav(network, 1), FakeUav(network, 2)]
+    uavs[0].x, uavs[1].x = 0.0, 5.0
+    period = 1.0 / settings.loop_hz
+
+    def tick() -> None:
+        service.tick()
+        time.sleep(period)
+
+    def told(text: str) -> bool:
+        return any(text in n.reason for n in service.notices)
+
+    try:
+        service.start()
+        wait_for(lambda: all(r.state is not None for r in service.fleet.snapshot().values())
+                 and len(service.fleet.snapshot()) == 2, 15.0, every=tick)
+        for _ in range(5):
+            tick()
+        assert not told("apart")  # 5 m: nothing to tell
+        uavs[1].x = 1.2
+        close_at = time.monotonic()
+        wait_for(lambda: told("UAVs 1 and 2 are 1.20 m apart (d_sep 2 m)"), 2.0, every=tick)
+        assert time.monotonic() - close_at < 1.0
+        uavs[1].x = 2.2  # over d_sep, within its 0.5 m clearance: the same breach
+        for _ in range(5):
+            tick()
+        uavs[1].x = 6.0
+        wait_for(lambda: told("UAVs 1 and 2 are apart again"), 2.0, every=tick)
+    finally:
+        service.close()
+        for u in uavs:
+            u.close()
+        mlog.close()
+    notices = [n.reason for n in service.notices if "UAVs 1 and 2" in n.reason]
+    assert len(notices) == 2 and "they came 1.20 m apart" in notices[1], notices
+    assert sum("UAVs 1 and 2 are 1.20 m apart" in n for n in summarize(
+        read_log(mlog.path)).notices) == 1
