@@ -7,7 +7,8 @@ in the summary (which finds the closest approach afterwards, from the log:
 :func:`gcs.summary.min_separation`). At each of its ticks the ground hands the newest state
 of every UAV to :meth:`SeparationWatch.observe`; each state no older than
 ``max_age_s`` is carried to the tick's time at its velocity, and every pair of those closer
-than ``d_sep_m`` is a breach. A breach is reported once when it starts, and once when it
+than ``d_sep_m`` is a breach, unless neither is armed (two aircraft parked close together
+are not one). A breach is reported once when it starts, and once when it
 ends (the pair ``d_sep_m + clear_m`` apart), with the closest distance seen in between; a
 pair whose states go old stays in breach until it is seen apart. The clock is the
 caller's.
@@ -15,7 +16,7 @@ caller's.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Container, Iterable
 from dataclasses import dataclass
 
 import numpy as np
@@ -48,10 +49,12 @@ class SeparationWatch:
     def __init__(self, d_sep_m: float, clear_m: float, max_age_s: float) -> None:
         self.d_sep_m, self.clear_m, self.max_age_s = d_sep_m, clear_m, max_age_s
         self._open: dict[tuple[int, int], float] = {}  # pair -> closest so far
-        self.breaches: list[Breach] = []  # every one that started, for the summary
+        self.breaches: list[Breach] = []  # every one that started (the log has them too)
 
-    def observe(self, now: float, states: Iterable[UavState]) -> list[Breach]:
-        """The breaches that started or ended at ``now`` (mission time)."""
+    def observe(self, now: float, states: Iterable[UavState],
+                armed: Container[int] | None = None) -> list[Breach]:
+        """The breaches that started or ended at ``now`` (mission time); ``armed``: the
+        UAVs armed now (None: every one counts as armed)."""
         fresh = [s for s in states if abs(now - s.stamp) <= self.max_age_s]
         out: list[Breach] = []
         if len(fresh) < 2 and not self._open:
@@ -65,6 +68,8 @@ class SeparationWatch:
         index = {u: k for k, u in enumerate(ids)}
         for j, k in zip(*np.nonzero(np.triu(d < self.d_sep_m, 1)), strict=True):
             pair = (min(ids[j], ids[k]), max(ids[j], ids[k]))
+            if armed is not None and pair[0] not in armed and pair[1] not in armed:
+                continue
             dist = float(d[j, k])
             if pair in self._open:
                 self._open[pair] = min(self._open[pair], dist)

@@ -320,8 +320,10 @@ class GroundService:
         for dep in self.supervisor.observe(now, self.phase, self.machine.uav_ids, seen):
             text = dep.text if dep.back_at is None else f"UAV {dep.uav_id} back in formation"
             self._notice(Event(now, self.phase, text), notice_body(dep))
-        states = [r.state for r in self.fleet.snapshot().values() if r.state is not None]
-        for breach in self.separation.observe(now, states):
+        records = self.fleet.snapshot().values()
+        states = [r.state for r in records if r.state is not None]
+        armed = {r.uav_id for r in records if r.status is not None and r.status.armed}
+        for breach in self.separation.observe(now, states, armed):
             self._notice(Event(now, self.phase, breach.text), {"separation": {
                 "uavs": list(breach.pair), "distance_m": breach.distance_m,
                 "closest_m": breach.closest_m, "ended": breach.ended}})

@@ -49,3 +49,10 @@ def test_a_breach_stays_open_while_a_state_is_too_old_to_judge() -> None:
     assert watch.observe(1.1, [state(1, 0.0, 1.1), state(2, 2.2, 1.1)]) == []  # 2.2 < 2.5
     ended = watch.observe(1.2, [state(1, 0.0, 1.2), state(2, 9.0, 1.2)])
     assert [b.ended for b in ended] == [True] and ended[0].closest_m == 1.0
+
+
+def test_two_aircraft_parked_close_together_are_no_breach() -> None:
+    watch = SeparationWatch(d_sep_m=2.0, clear_m=0.5, max_age_s=0.25)
+    parked = [state(1, 0.0, 0.0), state(2, 1.5, 0.0)]
+    assert watch.observe(0.0, parked, armed=set()) == []
+    assert [b.pair for b in watch.observe(0.1, parked, armed={2})] == [(1, 2)]  # one arms
