@@ -316,13 +316,13 @@ class GroundService:
         log.warning("%s", ev.reason)
 
     def _supervise(self, now: float, views: Mapping[int, UavView]) -> None:
-        seen = observed(views, self.fleet.snapshot(), now)
+        records = self.fleet.snapshot()
+        seen = observed(views, records, now)
         for dep in self.supervisor.observe(now, self.phase, self.machine.uav_ids, seen):
             text = dep.text if dep.back_at is None else f"UAV {dep.uav_id} back in formation"
             self._notice(Event(now, self.phase, text), notice_body(dep))
-        records = self.fleet.snapshot().values()
-        states = [r.state for r in records if r.state is not None]
-        armed = {r.uav_id for r in records if r.status is not None and r.status.armed}
+        states = [r.state for r in records.values() if r.state is not None]
+        armed = {r.uav_id for r in records.values() if r.status is not None and r.status.armed}
         for breach in self.separation.observe(now, states, armed):
             self._notice(Event(now, self.phase, breach.text), {"separation": {
                 "uavs": list(breach.pair), "distance_m": breach.distance_m,

@@ -163,9 +163,10 @@ class OthersScreen:
 
     def __init__(self, own: UavKinematics, geometry: SlotGeometry,
                  params: ControlParams) -> None:
-        m = len(geometry.offsets)
         self._slot = geometry.slot
-        self._formation = frozenset(j for j in geometry.neighbours if 0 <= j < m)
+        # an index there outside the plan's slots (a plan has none) keeps a UAV the law then
+        # only separates from: kept needlessly, still exact
+        self._formation = geometry.neighbours
         self._p, self._v = own.position, own.velocity
         self._separation = params.separation
         self._base, self._react = params.zone_base, params.reaction_s
