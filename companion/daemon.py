@@ -33,6 +33,7 @@ from pydantic import ValidationError
 
 from companion.commands import CommandWorker, Job, JobDone, JobKind
 from companion.control import ControlParams, OthersScreen, SlotGeometry, control_step
+from companion.control.silent import silent_obstacles
 from companion.failsafe import (
     Failsafe,
     GroundVerdict,
@@ -677,10 +678,16 @@ class Companion:
             self._active.discard(Failsafe.NEIGHBOUR_STALE)
         kinematics = own.kinematics()
         screen = OthersScreen(kinematics, self._geometry, self.params)
-        sp = control_step(
-            kinematics, neighbour_kinematics(flown, self._plan, wall, screen),
-            self._geometry, target, self.period, self.params,
-        )
+        others = neighbour_kinematics(flown, self._plan, wall, screen)
+        if self.params.separation:  # the silent ones are still in the air: kept clear of
+            silent = silent_obstacles(
+                self._neighbours, flown, self.settings.uav_id, len(self._plan.slots), wall,
+                stale_s, self.settings.failsafe.autopilot_offboard_timeout_s,
+                self.params.a_brake)
+            if silent:
+                self.counters["silent_obstacle_ticks"] += 1
+                others += silent
+        sp = control_step(kinematics, others, self._geometry, target, self.period, self.params)
         return sp.velocity, sp.yaw
 
     # ---- publishing ---------------------------------------------------------------------

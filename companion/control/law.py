@@ -25,7 +25,9 @@ law is untouched (and its Lyapunov function holds).
 
 Separation keeping: for every other UAV at distance ``r`` closing at ``v_c`` (m/s), the
 zone is ``d_sep + buffer + v_c t_react + v_c^2 / (2 a_max)`` (reaction plus braking
-distance); inside it the UAV is pushed away (see :func:`_separation_push`).
+distance), plus the other's ``clearance`` (0 but for a silent UAV, whose place is known only
+within it: :mod:`companion.control.silent`); inside it the UAV is pushed away (see
+:func:`_separation_push`).
 
 :func:`companion.control.batched.control_step_batched` is the same law on arrays for every
 UAV at once (the simulator's path); a test holds the two to 1e-12.
@@ -219,10 +221,12 @@ def control_step(
     """One control update of the UAV in slot ``geometry.slot``.
 
     ``others`` are the fresh states of the other UAVs (any order; stale ones left out by
-    the caller): those in ``geometry.neighbours`` enter the formation sum, all of them the
-    separation keeping. ``dt`` is the time to the next setpoint, s; it is cut to
-    ``[0, dt_max]``. Never raises on bad numbers: a non-finite own state or target gives a
-    HOLD setpoint (zero velocity); a non-finite neighbour is dropped and counted.
+    the caller, or given as the obstacles of :func:`companion.control.silent.silent_obstacles`
+    past the plan's slots): those in ``geometry.neighbours`` enter the formation sum, all of
+    them the separation keeping, each zone widened by its ``clearance``. ``dt`` is the time
+    to the next setpoint, s; it is cut to ``[0, dt_max]``. Never raises on bad numbers: a
+    non-finite own state or target gives a HOLD setpoint (zero velocity); a non-finite
+    neighbour is dropped and counted.
     """
     p, v, t = own.position, own.velocity, target
     if not (_finite(p) and _finite(v) and _finite(t.position) and _finite(t.velocity)):
@@ -273,7 +277,7 @@ def control_step(
                 nx, ny, nz = rx / r, ry / r, rz / r
             vc = (vj[0] - v[0]) * nx + (vj[1] - v[1]) * ny + (vj[2] - v[2]) * nz
             vc = max(vc, 0.0)
-            zone = base + vc * react + vc * vc / two_a
+            zone = base + nb.clearance + vc * react + vc * vc / two_a
             if r < zone:
                 inside.append((nx, ny, nz, zone - r))
         if j not in neighbours or not 0 <= j < m:

@@ -29,11 +29,14 @@ class UavKinematics:
 
 @dataclass(frozen=True, slots=True)
 class NeighbourKinematics:
-    """Another UAV's fresh state; ``slot`` is its index in the plan."""
+    """Another UAV's fresh state; ``slot`` is its index in the plan. ``clearance`` widens
+    its separation zone by that much (m): a silent UAV, known only to be somewhere within
+    that distance of ``position`` (:mod:`companion.control.silent`)."""
 
     slot: int
     position: Vec3  # m
     velocity: Vec3  # m/s
+    clearance: float = 0.0  # m
 
 
 class HeardState(Protocol):
