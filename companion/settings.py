@@ -149,9 +149,10 @@ class FailsafeSettings(_Settings):
     )
     autopilot_offboard_timeout_s: float = Field(
         default=1.0, gt=0.0, le=30.0,
-        description="the autopilot's own setpoint timeout (PX4 COM_OF_LOSS_T, 1 s): after a "
-        "stall of our stream this long, a stop mode (Hold, Land, Return) is its failsafe, "
-        "not a pilot's hand",
+        description="the autopilot's own setpoint timeout (PX4 COM_OF_LOSS_T, 1 s; ArduPilot "
+        "Copter's GUID_TIMEOUT, 3 s): after a stall of our stream this long, a stop mode "
+        "(Hold, Land, Return) is its failsafe, not a pilot's hand; and a silent UAV is kept "
+        "clear of as far as its last velocity flies it this long (companion.control.silent)",
     )
     offboard_loss_window_s: float = Field(
         default=3.0, gt=0.0, le=30.0,
