@@ -68,7 +68,6 @@ from protocol.receive import Received
 from protocol.transport import (
     AliveChange,
     AliveWatch,
-    DrainedSubscription,
     Publisher,
     Qos,
     Subscription,
@@ -86,10 +85,6 @@ OPERATOR_WORDS = {
 }
 
 
-STATE_RING = 8192
-"""The UAVs' states Zenoh keeps between two ticks of the ground (drained by the loop, as a
-companion drains its neighbours': no Python thread woken 2400 times a second at 48 UAVs):
-3.4 s of 48 UAVs at 50 Hz."""
 RESEND_S = 0.5  # a command is put again (same id) this often until every UAV answered
 
 
@@ -139,8 +134,7 @@ class GroundService:
         self.notices: list[Event] = []  # the machine's and the service's, in order
         self._last_target_pub = -math.inf
         self._closers: list[Callable[[], None]] = []
-        self._streams: dict[str, Subscription[Any] | DrainedSubscription[Any]] = {}  # intake()
-        self._states: DrainedSubscription[UavState] | None = None  # taken in by tick()
+        self._streams: dict[str, Subscription[Any]] = {}  # by name, for intake()
         self.phase_listeners: list[Callable[[Phase], None]] = []
         self.supervisor = Supervisor(settings.supervision)  # who left the formation
         sup = settings.supervision
@@ -160,9 +154,8 @@ class GroundService:
         self.detection_rules = t.rules(Detection, "gcs detections", check=detection_check(
             DetectionLimits.from_sensors(self.settings.plan.sensors.camera,
                                          self.settings.plan.sensors.lidar)))
-        self._states = t.subscribe_drained(keys.all_states, UavState, capacity=STATE_RING)
         self._streams = {
-            "states": self._states,
+            "states": t.subscribe(keys.all_states, UavState, self._on_state),
             "statuses": t.subscribe(keys.all_statuses, UavStatus, self._on_status),
             "acks": t.subscribe(keys.all_acks, Ack, self._on_ack),
             "commands": t.subscribe(keys.command_all, Command, self._on_command),
@@ -171,7 +164,7 @@ class GroundService:
             "truth": t.subscribe(keys.sim_truth, TargetEstimate, self._on_truth),
             "track": t.subscribe(keys.track, TargetEstimate, self._on_track),
         }
-        subs: list[Subscription[Any] | DrainedSubscription[Any] | AliveWatch] = [
+        subs: list[Subscription[Any] | AliveWatch] = [
             *self._streams.values(), t.watch_alive(keys.all_alive_uavs, self._on_alive)]
         t.declare_alive(keys.alive_gcs)
         self._closers += [s.close for s in subs] + [self.plan_server.close, self.picture.close]
@@ -242,9 +235,6 @@ class GroundService:
         self._run(self.machine.operator(self.clock(), word))
 
     def tick(self) -> None:
-        if self._states is not None:
-            for msg in self._states.drain():
-                self._on_state(msg)
         now = self.clock()
         self.target.advance(now)
         est = self.target.estimate(now)
