@@ -68,7 +68,6 @@ from protocol.receive import Received
 from protocol.transport import (
     AliveChange,
     AliveWatch,
-    DrainedSubscription,
     Publisher,
     Qos,
     Subscription,
@@ -86,9 +85,6 @@ OPERATOR_WORDS = {
 }
 
 
-DETECTION_RING = 4096
-"""Detections Zenoh keeps between two ticks of the ground, which drains them (3 s of 48
-UAVs' 1300 a second)."""
 RESEND_S = 0.5  # a command is put again (same id) this often until every UAV answered
 
 
@@ -138,8 +134,7 @@ class GroundService:
         self.notices: list[Event] = []  # the machine's and the service's, in order
         self._last_target_pub = -math.inf
         self._closers: list[Callable[[], None]] = []
-        self._streams: dict[str, Subscription[Any] | DrainedSubscription[Any]] = {}  # intake()
-        self._detections: DrainedSubscription[Detection] | None = None  # fused by tick()
+        self._streams: dict[str, Subscription[Any]] = {}  # by name, for intake()
         self.phase_listeners: list[Callable[[Phase], None]] = []
         self.supervisor = Supervisor(settings.supervision)  # who left the formation
         sup = settings.supervision
@@ -159,18 +154,17 @@ class GroundService:
         self.detection_rules = t.rules(Detection, "gcs detections", check=detection_check(
             DetectionLimits.from_sensors(self.settings.plan.sensors.camera,
                                          self.settings.plan.sensors.lidar)))
-        self._detections = t.subscribe_drained(keys.all_detections, Detection,
-                                               capacity=DETECTION_RING, rules=self.detection_rules)
         self._streams = {
             "states": t.subscribe(keys.all_states, UavState, self._on_state),
             "statuses": t.subscribe(keys.all_statuses, UavStatus, self._on_status),
             "acks": t.subscribe(keys.all_acks, Ack, self._on_ack),
             "commands": t.subscribe(keys.command_all, Command, self._on_command),
-            "detections": self._detections,
+            "detections": t.subscribe(keys.all_detections, Detection, self._on_detection,
+                                      rules=self.detection_rules),
             "truth": t.subscribe(keys.sim_truth, TargetEstimate, self._on_truth),
             "track": t.subscribe(keys.track, TargetEstimate, self._on_track),
         }
-        subs: list[Subscription[Any] | DrainedSubscription[Any] | AliveWatch] = [
+        subs: list[Subscription[Any] | AliveWatch] = [
             *self._streams.values(), t.watch_alive(keys.all_alive_uavs, self._on_alive)]
         t.declare_alive(keys.alive_gcs)
         self._closers += [s.close for s in subs] + [self.plan_server.close, self.picture.close]
@@ -210,22 +204,9 @@ class GroundService:
             self.log.write(msg.received_at, LogKind.COMMAND,
                            {**msg.body.model_dump(mode="json"), "sender": OPERATOR})
 
-    def _take_detections(self) -> None:
-        """Fuse the detections that arrived since the last tick, in exposure order.
-
-        Drained here rather than by a callback: at 48 UAVs on the 2-core machine the ground's
-        detection callback thread fell 0.1-2 s behind what had reached its session (the
-        router had passed them in 2-14 ms), and the fusion refused 27-60 % of them as older
-        than its reorder window; the ground's own backlog is not a late detection. Sorted
-        by exposure, a tick's detections commit in order, so only one that reached this
-        session after the window is late."""
-        if self._detections is None:
-            return
-        arrived = self._detections.drain()
-        arrived.sort(key=lambda m: m.body.exposure_unix)
-        for msg in arrived:
-            if self.target.on_detection(msg.body, msg.received_at):
-                self.log.write(msg.received_at, LogKind.DETECTION, msg.body)
+    def _on_detection(self, msg: Received[Detection]) -> None:
+        if self.target.on_detection(msg.body, msg.received_at):
+            self.log.write(msg.received_at, LogKind.DETECTION, msg.body)
 
     def _on_truth(self, msg: Received[TargetEstimate]) -> None:
         self.target.on_truth(msg.body)
@@ -254,7 +235,6 @@ class GroundService:
         self._run(self.machine.operator(self.clock(), word))
 
     def tick(self) -> None:
-        self._take_detections()
         now = self.clock()
         self.target.advance(now)
         est = self.target.estimate(now)

@@ -111,7 +111,7 @@ class TargetFeed:
         return self._s.source
 
     def on_detection(self, det: Detection, received_at: float) -> bool:
-        """One UAV's detection (the ground's loop); False if the fusion dropped it as late."""
+        """One UAV's detection (Zenoh's thread); False if the fusion dropped it as late."""
         if self._s.source is not TargetSource.DETECTIONS:
             return False
         with self._lock:
