@@ -679,7 +679,8 @@ class Companion:
         kinematics = own.kinematics()
         screen = OthersScreen(kinematics, self._geometry, self.params)
         others = neighbour_kinematics(flown, self._plan, wall, screen)
-        if self.params.separation:  # the silent ones are still in the air: kept clear of
+        if self.params.separation and len(flown) < len(self._neighbours):
+            # a UAV heard is silent (flown holds the fresh ones): in the air still, kept clear of
             silent = silent_obstacles(
                 self._neighbours, flown, self.settings.uav_id, len(self._plan.slots), wall,
                 stale_s, self.settings.failsafe.autopilot_offboard_timeout_s,
