@@ -5,8 +5,8 @@ failsafe), but the aircraft it came from is still in the air: its companion may 
 (the autopilot flies the last setpoint until its own timeout, PX4's COM_OF_LOSS_T, and then
 brakes and hovers in Hold), be starved of the processor, or be cut off from the network
 (its own failsafes keep station, then hold). Before, such a UAV left every other UAV's
-separation keeping with its last fresh state (docs/mission.md, "Not handled": a UAV
-re-planned without a partitioned one flew to 0.16 m of it, found by the fault matrix).
+separation keeping with its last fresh state (``tests/companion/test_silent_neighbour.py``:
+a vehicle flew to 0.47 m of where another was last heard hovering).
 
 :func:`silent_obstacles` keeps it as a stationary obstacle on the segment of its possible
 positions: from where it was last heard to where it stops if it flew its last velocity
@@ -14,7 +14,8 @@ positions: from where it was last heard to where it stops if it flew its last ve
 ``p + v coast_s + v |v| / (2 a_brake)``. The obstacle is the segment's midpoint, with the
 half-length as its ``clearance`` (the separation zone starts that much farther out), at
 zero velocity (the law's closing speed is then this UAV's own). Kept until the UAV is
-heard again: a hovering vehicle does not go away by itself.
+heard again: a hovering vehicle does not go away by itself (one that lands by its own
+failsafe is kept clear of all the same, at the cost of a detour).
 
 Pure: times are given, never read.
 """
