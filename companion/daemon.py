@@ -687,7 +687,7 @@ class Companion:
                 self.params.a_brake)
             if silent:
                 self.counters["silent_obstacle_ticks"] += 1
-                others += silent
+                others += [o for o in silent if screen.keeps_still(o.position, o.clearance)]
         sp = control_step(kinematics, others, self._geometry, target, self.period, self.params)
         return sp.velocity, sp.yaw
 

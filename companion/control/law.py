@@ -174,6 +174,21 @@ class OthersScreen:
         self._base, self._react = params.zone_base, params.reaction_s
         self._two_a = 2.0 * params.a_brake
 
+    def keeps_still(self, position: Vec3, clearance: float) -> bool:
+        """Whether a still obstacle at ``position`` whose zone is widened by ``clearance``
+        (a silent UAV, :mod:`companion.control.silent`) can change the step: nearer than
+        its zone's reach at this UAV's own speed, which bounds the closing speed on a still
+        one. Never in the formation (its index is past the plan's slots), so without
+        separation keeping, never."""
+        if not self._separation:
+            return False
+        vx, vy, vz = self._v
+        w2 = vx * vx + vy * vy + vz * vz
+        reach = self._base + clearance + math.sqrt(w2) * self._react + w2 / self._two_a
+        reach += self.MARGIN * reach + self.MARGIN
+        rx, ry, rz = self._p[0] - position[0], self._p[1] - position[1], self._p[2] - position[2]
+        return not rx * rx + ry * ry + rz * rz >= reach * reach  # NaN: kept
+
     def select(self, heard: Mapping[int, HeardState], slots: Mapping[int, int], beyond: int,
                now: float) -> list[NeighbourKinematics]:
         """The UAVs of ``heard`` (by id) that can change the step, each predicted to ``now``

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from companion.control import ControlParams, NeighbourKinematics, control_step
+from companion.control import ControlParams, NeighbourKinematics, OthersScreen, control_step
 from companion.control.silent import silent_obstacles, stop_segment
 from companion.control.types import TargetPrediction, UavKinematics
 from companion.inputs import slot_geometry
@@ -117,3 +117,40 @@ def test_a_uav_flying_past_a_silent_one_keeps_d_sep(v: tuple[float, float, float
     last = state(7, (7.0, 0.0, 5.0), v, 50.0)
     assert fly_past(last, keep_clear=False) < 1.0  # as before: straight through it
     assert fly_past(last, keep_clear=True) >= COMPANION_CONTROL.d_sep_m
+
+
+def test_the_screen_leaves_out_only_silent_uavs_that_change_no_step() -> None:
+    """``OthersScreen.keeps_still``: the step on the obstacles it keeps equals, bit for bit,
+    the step on all of them (drawn swarms of silent UAVs about a moving UAV), and its bound
+    is the zone's own: an obstacle 1 mm inside its reach is kept and changes the step, one
+    1 mm outside is left out."""
+    plan = make_plan([(0.0, 0.0, 5.0), (20.0, 0.0, 5.0)], [0, 1])
+    geometry = slot_geometry(plan, 1)
+    assert geometry is not None
+    rng = np.random.default_rng(12)
+    kept_some = left_some = 0
+    for _ in range(1000):
+        own = UavKinematics(tuple(rng.uniform(-5, 5, 3)), tuple(rng.uniform(-4, 4, 3)))
+        screen = OthersScreen(own, geometry, PARAMS)
+        obstacles = [NeighbourKinematics(2 + k, tuple(np.asarray(own.position)
+                                                      + rng.uniform(-12, 12, 3)),
+                                         (0.0, 0.0, 0.0), float(rng.uniform(0, 3)))
+                     for k in range(6)]
+        kept = [o for o in obstacles if screen.keeps_still(o.position, o.clearance)]
+        kept_some += len(kept)
+        left_some += len(obstacles) - len(kept)
+        every = control_step(own, obstacles, geometry, STILL, 0.02, PARAMS)
+        some = control_step(own, kept, geometry, STILL, 0.02, PARAMS)
+        assert some == every
+    assert kept_some > 100 and left_some > 100  # both sides drawn
+
+    own = UavKinematics((0.0, 0.0, 5.0), (2.0, 0.0, 0.0))
+    screen = OthersScreen(own, geometry, PARAMS)
+    w, c = 2.0, 1.0
+    reach = PARAMS.zone_base + c + w * PARAMS.reaction_s + w * w / (2 * PARAMS.a_brake)
+    alone = control_step(own, [], geometry, STILL, 0.02, PARAMS)
+    inside = NeighbourKinematics(9, (reach - 1e-3, 0.0, 5.0), (0.0, 0.0, 0.0), c)
+    outside = NeighbourKinematics(9, (reach + 1e-3, 0.0, 5.0), (0.0, 0.0, 0.0), c)
+    assert screen.keeps_still(inside.position, c)
+    assert control_step(own, [inside], geometry, STILL, 0.02, PARAMS) != alone
+    assert not screen.keeps_still(outside.position, c)
