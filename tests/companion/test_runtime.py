@@ -28,16 +28,24 @@ def test_a_companion_defaults_to_one_worker() -> None:
 
 
 def test_zenoh_runs_on_one_worker_with_the_setting() -> None:
-    # a fresh process: Zenoh reads the variable when its first session opens
+    # a fresh process: Zenoh reads the variable when its first session opens. A new thread
+    # bears its parent's name ("python") until it has run far enough to name itself, which
+    # on a loaded machine can be after the listing: list until only the main thread is
+    # still "python" (10 s at most)
     code = (
-        "import os, json, threading, zenoh\n"
+        "import os, json, threading, time, zenoh\n"
         "from companion.runtime import apply_zenoh_runtime, ONE_WORKER\n"
         "apply_zenoh_runtime(ONE_WORKER)\n"
         "c = zenoh.Config(); c.insert_json5('scouting/multicast/enabled', 'false')\n"
         "c.insert_json5('listen/endpoints', json.dumps(['tcp/127.0.0.1:0']))\n"
         "s = zenoh.open(c); pub = s.declare_publisher('a/b'); pub.put(b'x')\n"
-        "names = sorted(open(f'/proc/self/task/{t}/comm').read().strip()\n"
-        "               for t in os.listdir('/proc/self/task'))\n"
+        "deadline = time.monotonic() + 10.0\n"
+        "while True:\n"
+        "    names = sorted(open(f'/proc/self/task/{t}/comm').read().strip()\n"
+        "                   for t in os.listdir('/proc/self/task'))\n"
+        "    if names.count('python') <= 1 or time.monotonic() > deadline:\n"
+        "        break\n"
+        "    time.sleep(0.01)\n"
         "print(json.dumps(names)); s.close()\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
