@@ -109,5 +109,6 @@ class FleetRegistry:
                 at_altitude=armed and lifecycle in AIRBORNE_STEADY,
                 slot_error_m=error,
                 plannable=rec.sensor is not None and rec.state is not None,
+                position=None if rec.state is None else rec.state.position,
             )
         return out

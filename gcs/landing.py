@@ -21,6 +21,7 @@ keeping), so nothing new reaches an autopilot.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import numpy as np
 import numpy.typing as npt
@@ -30,6 +31,7 @@ from scipy.optimize import linear_sum_assignment
 from infoswarm.domain.plan import Plan
 
 Array = npt.NDArray[np.float64]
+Vec3 = tuple[float, float, float]
 
 LANDING_VARIANT = "landing"
 """The ``variant`` of a landing formation's plan (the summary keeps the flown formation's
@@ -58,6 +60,12 @@ class LandingSettings(BaseModel):
     timeout_s: float = Field(
         default=30.0, gt=0.0, le=600.0,
         description="the landing formation not reached by then: land anyway, with a notice, s",
+    )
+    stacked_m: float = Field(
+        default=2.0, gt=0.0, le=50.0,
+        description="landing without the landing formation, a UAV this close across to a "
+        "lower one (or one landed) holds instead: it would come down on it, m (chosen: "
+        "d_sep)",
     )
 
 
@@ -128,3 +136,18 @@ def landing_plan(plan: Plan, settings: LandingSettings) -> Plan | None:
         "plan_id": f"{plan.plan_id[:59]}-land", "variant": LANDING_VARIANT,
         "slots": tuple(slots),
     })
+
+
+def stacked_holds(flying: Mapping[int, Vec3], landed: Mapping[int, Vec3],
+                  across_m: float) -> list[int]:
+    """The UAVs of ``flying`` (id -> ENU position) that must not land straight down: closer
+    than ``across_m`` horizontally to a UAV below them (flying, landing or held: a held one
+    stays where it is) or to one ``landed`` already. The others land together, no two of
+    them that close across. Ascending ids."""
+    below: list[Vec3] = list(landed.values())
+    held: list[int] = []
+    for uav, p in sorted(flying.items(), key=lambda kv: (kv[1][2], kv[0])):  # lowest first
+        if any(math.hypot(p[0] - q[0], p[1] - q[1]) < across_m for q in below):
+            held.append(uav)
+        below.append(p)
+    return sorted(held)

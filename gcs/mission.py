@@ -25,7 +25,7 @@ from enum import StrEnum
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from gcs.fleet_change import FleetChangeSettings, FleetChangeWatch, Presence
-from gcs.landing import LandingSettings
+from gcs.landing import LandingSettings, stacked_holds
 from protocol.messages import CommandKind, Lifecycle
 
 
@@ -101,6 +101,7 @@ class UavView:
     at_altitude: bool = False
     slot_error_m: float | None = None
     plannable: bool = True  # its sensor and position are known: it can be given a slot
+    position: tuple[float, float, float] | None = None  # ENU m, its newest state's
 
 
 @dataclass(frozen=True)
@@ -166,6 +167,7 @@ class MissionMachine:
     _spreading: bool = False  # flying the landing formation; the land command not yet sent
     _land_sent_at: float = 0.0
     _held_spreading: bool = False  # the operator held the swarm in its landing formation
+    held_over: tuple[int, ...] = ()  # held instead of landed: over a UAV below them
     _fleet_change: FleetChangeWatch = field(init=False)
 
     def __post_init__(self) -> None:
@@ -387,7 +389,10 @@ class MissionMachine:
                 self._go(now, Phase.DONE, "every UAV landed and disarmed")
             elif now - max(self.since, self._land_sent_at) >= s.land_timeout_s:
                 missing = sorted(set(self.uav_ids) - {u.uav_id for u in down})
-                self.failure = f"UAVs {missing} not seen landed and disarmed in time"
+                held = [u for u in missing if u in self.held_over]
+                self.failure = (f"UAVs {held} held over a UAV below them, not landed"
+                                if held == missing else
+                                f"UAVs {missing} not seen landed and disarmed in time")
                 self._go(now, Phase.FAILED, self.failure)
             return []
         return []
@@ -406,13 +411,35 @@ class MissionMachine:
         self._spreading, self._land_sent_at = False, now
         if reached:
             self._notice(now, f"in landing columns after {spent:.1f} s: landing")
-        elif away:
+            return [SendCommand(CommandKind.LAND)]
+        if away:
             self._notice(now, "a UAV is not flying the landing formation: landing now")
         else:
             worst = max((e for e in errors if e is not None), default=math.nan)
             self._notice(now, f"landing formation not reached in {land.timeout_s:.0f} s "
                          f"(worst {worst:.1f} m from its column): landing anyway")
-        return [SendCommand(CommandKind.LAND)]
+        return self._land_unspread(now, ours)
+
+    def _land_unspread(self, now: float, ours: list[UavView]) -> list[Intent]:
+        """Land from where the UAVs are, each straight down, but none onto another: one
+        stacked over a lower UAV (or a landed one) holds, and the operator is told to
+        land it by hand (:func:`gcs.landing.stacked_holds`). Without every flying UAV's
+        position, all land."""
+        flying = [u for u in ours if not u.landed]
+        if any(u.position is None for u in flying):
+            return [SendCommand(CommandKind.LAND)]
+        held = stacked_holds(
+            {u.uav_id: u.position for u in flying if u.position is not None},
+            {u.uav_id: u.position for u in ours if u.landed and u.position is not None},
+            self.settings.landing.stacked_m)
+        if not held:
+            return [SendCommand(CommandKind.LAND)]
+        self.held_over = tuple(held)
+        self._notice(now, f"UAVs {held} hold instead of landing: each is within "
+                     f"{self.settings.landing.stacked_m:g} m across of a UAV below it; "
+                     "land them by hand")
+        return [SendCommand(CommandKind.HOLD if u in held else CommandKind.LAND, u)
+                for u in self.uav_ids]
 
     def _watch_losses(self, now: float, fleet: Mapping[int, UavView]) -> None:
         for uid in self.uav_ids:

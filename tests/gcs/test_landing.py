@@ -18,6 +18,7 @@ from gcs.landing import (
     landing_offsets,
     landing_plan,
     ring_points,
+    stacked_holds,
 )
 from gcs.planning import plan_formation
 from gcs.settings import FLOWN_PLAN, FLOWN_SLOT_SPACING_M
@@ -101,3 +102,35 @@ def test_the_planners_dense_formations_get_landing_columns(uavs: int) -> None:
     # no UAV is sent far: the rings start at the formation's own radius
     travel = np.linalg.norm(spread[:, :2] - plan.offsets()[:, :2], axis=1)
     assert travel.max() < 4 * LandingSettings().clearance_m
+
+
+def test_stacked_uavs_that_cannot_spread_do_not_land_onto_each_other() -> None:
+    """Landing straight down without the landing formation (a total hold): the lowest of
+    a stack lands, the UAVs over it (or over a landed one, or over a held one: it stays)
+    hold; side by side at d_sep or more across, all land."""
+    flying = {13: (20.8, 35.3, 0.7), 22: (20.9, 35.3, 4.2),  # the demo's 0.46 m pair
+              5: (30.0, 0.0, 6.0), 6: (32.5, 0.0, 4.0),  # 2.5 m across: both land
+              7: (50.0, 0.0, 3.0), 8: (51.5, 0.0, 6.0), 9: (53.0, 0.0, 9.0)}  # a staircase
+    landed = {1: (70.0, 0.0, 0.0)}
+    flying[2] = (70.5, 0.5, 5.0)  # over a landed one
+    assert stacked_holds(flying, landed, 2.0) == [2, 8, 9, 22]
+    # 9 is 3 m across from 7, but 1.5 m from the held 8, which stays where it is
+    assert stacked_holds({7: flying[7], 8: flying[8], 9: flying[9]}, {}, 2.0) == [8, 9]
+    flying.pop(8)
+    assert stacked_holds({7: flying[7], 9: flying[9]}, {}, 2.0) == []
+
+
+@given(st.lists(st.tuples(st.floats(-20, 20), st.floats(-20, 20), st.floats(0, 30)),
+                min_size=1, max_size=30), st.floats(0.5, 5.0))
+@settings(max_examples=200, deadline=None)
+def test_the_uavs_that_land_are_never_over_another(points: list[tuple[float, float, float]],
+                                                   across: float) -> None:
+    flying = dict(enumerate(points))
+    held = set(stacked_holds(flying, {}, across))
+    landing = [p for u, p in flying.items() if u not in held]
+    for a, b in itertools.combinations(landing, 2):
+        assert math.hypot(a[0] - b[0], a[1] - b[1]) >= across  # none comes down on another
+    for u in held:  # and each held one has a reason: a UAV below it, that close across
+        p = flying[u]
+        assert any(math.hypot(p[0] - q[0], p[1] - q[1]) < across and (q[2], v) < (p[2], u)
+                   for v, q in flying.items() if v != u)

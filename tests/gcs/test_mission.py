@@ -311,6 +311,29 @@ def test_a_uav_that_stops_flying_the_spread_lands_everyone_at_once() -> None:
     assert m.step(t + 11, holding) == [SendCommand(CommandKind.LAND)]
 
 
+def test_a_total_hold_lands_no_uav_onto_another() -> None:
+    """Every UAV holding, the landing formation cannot be flown: the UAVs land from where
+    they are, but one stacked over a lower one holds, the operator is told, and the
+    mission fails saying so (the 48-UAV run that landed UAV 22 onto UAV 13, 0.46 m)."""
+    s = MissionSettings(uavs_expected=3, track_duration_s=10.0)
+    m = MissionMachine(s, started=0.0)
+    t = fly_to_track(m, n=3)
+    m.step(t + 10, _in_columns(3, 0.3))
+    m.spread_ready(t + 10, spreading=True)
+    where = {0: (0.0, 0.0, 3.0), 1: (0.1, 0.0, 5.5), 2: (6.0, 0.0, 4.0)}
+    holding = {i: replace(u, lifecycle=Lifecycle.HOLDING, position=where[i])
+               for i, u in _in_columns(3, 2.0).items()}
+    assert m.step(t + 11, holding) == [SendCommand(CommandKind.LAND, 0),
+                                       SendCommand(CommandKind.HOLD, 1),
+                                       SendCommand(CommandKind.LAND, 2)]
+    assert "UAVs [1] hold instead of landing" in m.notices[-1].reason
+    down = fleet(3, landed=True)
+    down[1] = holding[1]
+    m.step(t + 11 + s.land_timeout_s + 1, down)
+    assert m.phase is Phase.FAILED
+    assert m.failure == "UAVs [1] held over a UAV below them, not landed"
+
+
 def test_the_operators_land_spreads_a_formation_but_not_a_hold() -> None:
     m = MissionMachine(MissionSettings(uavs_expected=2), started=0.0)
     t = fly_to_track(m, n=2)
