@@ -33,6 +33,7 @@ from pydantic import ValidationError
 
 from companion.commands import CommandWorker, Job, JobDone, JobKind
 from companion.control import ControlParams, OthersScreen, SlotGeometry, control_step
+from companion.control.column import landing_blockers
 from companion.control.silent import silent_obstacles
 from companion.failsafe import (
     Failsafe,
@@ -381,7 +382,8 @@ class Companion:
         if action is LinkRegainedAction.RESUME and self._interrupted is Phase.IN_FORMATION:
             self._start_formation(now, "link back: resuming the formation", None)
         elif action is LinkRegainedAction.LAND:
-            self._request(FlightMode.LAND, "link back: landing (operator's rule)")
+            self._land("link back: landing (operator's rule)", self._wall(),
+                       own_state(tel, self.origin))
         else:
             self._request(FlightMode.HOLD, "link back: holding (operator's rule)")
 
@@ -509,7 +511,7 @@ class Companion:
             log.warning("command %s %s refused: %s", cmd.kind, cmd.command_id, refusal)
             self._ack(cmd.command_id, AckResult.REFUSED, refusal)
             return
-        self._run_command(cmd, now)
+        self._run_command(cmd, now, wall, own)
 
     def _refusal(self, cmd: Command, wall: float, own: OwnState | None) -> str:
         """Why ``cmd`` cannot be done now ('' if it can)."""
@@ -552,7 +554,7 @@ class Companion:
             return f"not flying ({phase})"
         return ""
 
-    def _run_command(self, cmd: Command, now: float) -> None:
+    def _run_command(self, cmd: Command, now: float, wall: float, own: OwnState | None) -> None:
         kind, phase, cid = cmd.kind, self.lifecycle.phase, cmd.command_id
         if kind is not CommandKind.START_FORMATION:
             self._asked_at = now
@@ -578,18 +580,50 @@ class Companion:
         elif kind is CommandKind.RETURN:
             self._stop_with(FlightMode.RETURN, f"command {cid}", cid)
         elif phase in AIRBORNE or phase is Phase.FAILSAFE:  # land, abort: brake, then land
-            self._stop_with(FlightMode.LAND, f"command {cid} ({kind})", cid)
+            self._land(f"command {cid} ({kind})", wall, own, cid)
         elif phase in (Phase.ARMED, Phase.LANDED):
             self.worker.submit(Job(JobKind.DISARM, command_id=cid))
         else:
             self._ack(cid, AckResult.ACCEPTED)  # already on the ground and disarmed
 
-    def _stop_with(self, mode: FlightMode, reason: str, command_id: str) -> None:
+    def _stop_with(self, mode: FlightMode, reason: str, command_id: str | None) -> None:
         if self.lifecycle.phase is _PHASE_OF_MODE[mode] and self._mode is mode and (
                 self._want is None):
-            self._ack(command_id, AckResult.ACCEPTED)
+            if command_id is not None:
+                self._ack(command_id, AckResult.ACCEPTED)
             return
         self._request(mode, reason, command_id)
+
+    def _land(self, reason: str, wall: float, own: OwnState | None,
+              command_id: str | None = None) -> None:
+        """Land straight down, unless a UAV heard is below in this one's column
+        (:mod:`companion.control.column`): then hold where it is, and say which (a command
+        is refused with it). Already landing, or without its own position: land."""
+        blocked = "" if FlightMode.LAND in (self._mode, self._want) else self._column(wall, own)
+        if not blocked:
+            self._stop_with(FlightMode.LAND, reason, command_id)
+            return
+        hold = self._want is not FlightMode.HOLD and not (
+            self.lifecycle.phase is Phase.HOLDING and self._mode is FlightMode.HOLD)
+        if hold or command_id is not None:  # a failsafe asks every tick: counted once
+            self.counters["land_column_blocked"] += 1
+        if command_id is not None:
+            self._ack(command_id, AckResult.REFUSED, f"{blocked}: holding instead")
+        if hold:
+            log.warning("%s: %s: holding instead", reason, blocked)
+            self._request(FlightMode.HOLD, f"{reason}: {blocked}")
+
+    def _column(self, wall: float, own: OwnState | None) -> str:
+        """Who is below this UAV in its landing column ('' if nobody it knows of)."""
+        if own is None:
+            return ""
+        f = self.settings.failsafe
+        below = landing_blockers(
+            self.settings.uav_id, own.position, self._neighbours, wall, f.land_column_m,
+            f.neighbour_stale_s, f.autopilot_offboard_timeout_s, self.params.a_brake)
+        if not below:
+            return ""
+        return "landing column blocked by " + ", ".join(b.describe() for b in below[:3])
 
     # ---- failsafes ----------------------------------------------------------------------
 
@@ -609,7 +643,7 @@ class Companion:
             elif ground is GroundVerdict.HOLD and phase is Phase.IN_FORMATION:
                 self._request(FlightMode.HOLD, "ground service gone")
             elif ground is GroundVerdict.LAND:
-                self._request(FlightMode.LAND, "ground service gone")
+                self._land("ground service gone", wall, own)
             elif ground is GroundVerdict.RETURN:
                 self._request(FlightMode.RETURN, "ground service gone")
         stale = phase is Phase.IN_FORMATION and self._position_stale(now, own)

@@ -154,6 +154,13 @@ class FailsafeSettings(_Settings):
         "(Hold, Land, Return) is its failsafe, not a pilot's hand; and a silent UAV is kept "
         "clear of as far as its last velocity flies it this long (companion.control.silent)",
     )
+    land_column_m: float = Field(
+        default=2.0, gt=0.0, le=50.0,
+        description="a land (the operator's, an abort, a failsafe's) is not flown straight "
+        "down onto a UAV heard below that is closer than this across: the UAV holds instead "
+        "and says which one, m (chosen: d_sep, as the ground's [gcs.phases.landing] "
+        "stacked_m; companion.control.column)",
+    )
     offboard_loss_window_s: float = Field(
         default=3.0, gt=0.0, le=30.0,
         description="a stop mode seen this long after such a stall is still put down to it "

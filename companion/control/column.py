@@ -1,0 +1,86 @@
+"""Whether a UAV may land straight down: no UAV it knows of below it in its column.
+
+An autopilot lands straight down from where it is (PX4's LAND, ArduPilot's LAND). The
+mission's own landing spreads the formation into columns first (:mod:`gcs.landing`), but a
+land can come by other ways: the operator's land or abort (straight to the companions, the
+ground service only hears it), a failed mission, the ground-lost failsafe. From a dense
+formation, or after the swarm held where it was, the upper UAV of a stacked pair would come
+down on the lower one (a 48-UAV run landed one 0.11 m across and 2 m above another).
+
+So the companion checks its column before it lands: :func:`landing_blockers` names every
+UAV it has heard (the graph's neighbours at the control rate, the others in the ground's
+swarm picture, the landed ones too: a companion publishes its state on the ground) that
+is *below* it and closer than ``across_m`` horizontally. A UAV silent for longer than
+``stale_s`` counts with every place it can be in (the stop segment of
+:mod:`companion.control.silent`: it is that much wider). "Below" orders by height, then by
+id, as the ground's :func:`gcs.landing.stacked_holds` does, so that of a stacked pair
+exactly one holds, whichever of the two decides first; and with the same positions the
+UAVs that hold are exactly those the ground would hold.
+
+Pure: times are given, never read.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+from companion.control.silent import stop_segment
+from companion.control.types import HeardState, Vec3
+
+
+@dataclass(frozen=True, slots=True)
+class Blocker:
+    """A UAV below, in the column: how far across (from the nearest place it can be) and
+    how far below (its lowest place), m."""
+
+    uav_id: int
+    across_m: float
+    below_m: float
+
+    def describe(self) -> str:
+        return f"UAV {self.uav_id} {self.across_m:.1f} m across and {self.below_m:.1f} m below"
+
+
+def landing_blockers(
+    own: int,
+    position: Vec3,
+    heard: Mapping[int, HeardState],
+    now: float,
+    across_m: float,
+    stale_s: float,
+    coast_s: float,
+    a_brake: float,
+) -> list[Blocker]:
+    """The UAVs of ``heard`` (by id, the newest state of each) that UAV ``own`` at
+    ``position`` would land onto: lower than it (at equal height, a lower id) and closer
+    than ``across_m`` across. A state older than ``stale_s`` at ``now`` stands for its stop
+    segment (``coast_s``, ``a_brake``: :func:`companion.control.silent.stop_segment`); a
+    state that is not finite is left out. Nearest across first."""
+    x, y, z = position
+    out: list[Blocker] = []
+    for uav, state in heard.items():
+        if uav == own:
+            continue
+        ends: tuple[Vec3, ...] = (state.position,) if now - state.stamp <= stale_s else (
+            stop_segment(state, coast_s, a_brake))
+        if not all(math.isfinite(c) for end in ends for c in end):
+            continue
+        lowest = min(end[2] for end in ends)
+        if (lowest, uav) >= (z, own):
+            continue
+        across = _across_segment((x, y), ends[0], ends[-1])
+        if across < across_m:
+            out.append(Blocker(uav, across, z - lowest))
+    return sorted(out, key=lambda b: (b.across_m, b.uav_id))
+
+
+def _across_segment(p: tuple[float, float], a: Vec3, b: Vec3) -> float:
+    """The horizontal distance from ``p`` to the segment ``a``-``b`` seen from above."""
+    ax, ay, bx, by = a[0], a[1], b[0], b[1]
+    dx, dy = bx - ax, by - ay
+    length2 = dx * dx + dy * dy
+    t = 0.0 if length2 == 0.0 else min(1.0, max(0.0, ((p[0] - ax) * dx + (p[1] - ay) * dy)
+                                               / length2))
+    return math.hypot(p[0] - (ax + t * dx), p[1] - (ay + t * dy))

@@ -1,0 +1,78 @@
+"""A companion does not land its vehicle onto a UAV it hears below it (companion.control.column),
+for real: a mock vehicle holding 4 m over the place where UAV 7 stands on the ground, in
+the ground's swarm picture, refuses the abort, says why and holds; once UAV 7 is heard
+elsewhere, the land is flown."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+from companion.lifecycle import Phase
+from companion.testing import (
+    FleetFactory,
+    Network,
+    RunningCompanion,
+    companion_settings,
+    make_plan,
+    still,
+)
+from gcs.picture import SwarmPicturePublisher
+from protocol.messages import AckResult, CommandKind, Lifecycle, UavState
+from protocol.testing import wait_for
+
+
+def test_a_companion_holds_instead_of_landing_onto_a_uav_below(
+    network: Network, fleets: FleetFactory, companions: list[RunningCompanion]
+) -> None:
+    fleet = fleets(1)
+    ground = network.ground()
+    ground.set_plan(make_plan([(8.0, 0.0, 4.0)], [0]))
+    ground.feed_target(still((0.0, 0.0, 0.0)))
+    c = RunningCompanion(companion_settings(0, fleet.base_port, network), network)
+    companions.append(c)
+    wait_for(lambda: (s := ground.status(0)) is not None and s.lifecycle is Lifecycle.READY, 10)
+    assert ground.command(CommandKind.TAKEOFF, 0, altitude_m=4.0).result is AckResult.ACCEPTED
+    wait_for(lambda: c.daemon.lifecycle.phase is Phase.HOLDING, 15.0)
+
+    def altitude() -> float:
+        return -fleet.truth(0).position_ned[2]
+
+    # UAV 7 stands on the ground 0.5 m east of UAV 0's column (UAV 0's home is the origin)
+    where = [(0.5, 0.0, 0.0)]
+    picture = SwarmPicturePublisher(ground.transport, rate_hz=10.0)
+    stop = threading.Event()
+
+    def publish() -> None:
+        while not stop.wait(0.05):
+            now = time.time()
+            picture.note(UavState(uav_id=7, position=where[0], velocity=(0.0, 0.0, 0.0),
+                                  yaw=0.0, stamp=now), now)
+            picture.publish_due(now)
+
+    feeder = threading.Thread(target=publish, daemon=True)
+    feeder.start()
+    try:
+        wait_for(lambda: 7 in c.daemon._neighbours, 5.0)
+        abort = ground.command(CommandKind.ABORT, 0)
+        assert abort.result is AckResult.REFUSED
+        assert abort.reason == ("landing column blocked by UAV 7 0.5 m across and "
+                                f"{altitude():.1f} m below: holding instead")
+        land = ground.command(CommandKind.LAND, 0)  # asked again: the same answer
+        assert land.result is AckResult.REFUSED and "UAV 7" in land.reason
+        time.sleep(2.0)  # what must NOT happen: a descent
+        assert fleet.truth(0).mode_name == "AUTO.LOITER"
+        assert altitude() > 3.5
+        assert c.daemon.lifecycle.phase is Phase.HOLDING
+        wait_for(lambda: (s := ground.status(0)) is not None
+                 and s.counters.get("land_column_blocked") == 2, 3.0)
+
+        where[0] = (5.0, 0.0, 0.0)  # UAV 7 heard at its own home: the column is clear
+        wait_for(lambda: abs(c.daemon._neighbours[7].position[0] - 5.0) < 1e-9, 3.0)
+        assert ground.command(CommandKind.LAND, 0).result is AckResult.ACCEPTED
+        assert fleet.wait_until(lambda f: f.truth(0).mode_name == "AUTO.LAND", 3.0)
+        wait_for(lambda: altitude() < 3.0, 10.0)
+    finally:
+        stop.set()
+        feeder.join(2.0)
+        picture.close()

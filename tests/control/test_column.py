@@ -1,0 +1,106 @@
+"""A companion lands straight down only when no UAV it has heard is below it in its column
+(companion.control.column): the operator's land, an abort and the failsafes' land reach the
+companions without the ground's landing formation."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from companion.control.column import landing_blockers
+from companion.control.silent import stop_segment
+from gcs.landing import stacked_holds
+from protocol.messages import UavState
+
+ACROSS, STALE, COAST, BRAKE = 2.0, 0.5, 1.0, 3.0
+NOW = 1000.0
+
+
+def state(uav: int, p: tuple[float, float, float],
+          v: tuple[float, float, float] = (0.0, 0.0, 0.0), age: float = 0.0) -> UavState:
+    return UavState(uav_id=uav, position=p, velocity=v, yaw=0.0, stamp=NOW - age)
+
+
+@dataclass(frozen=True)
+class Heard:  # a state the wire would not let through (it checks finiteness)
+    uav_id: int
+    position: tuple[float, float, float]
+    velocity: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    stamp: float = NOW
+
+
+def blockers(own: int, p: tuple[float, float, float], *heard: UavState | Heard) -> list[int]:
+    found = landing_blockers(own, p, {s.uav_id: s for s in heard}, NOW, ACROSS, STALE,
+                             COAST, BRAKE)
+    return [b.uav_id for b in found]
+
+
+def test_a_uav_over_a_landed_one_is_blocked_and_told_by_how_much() -> None:
+    found = landing_blockers(22, (0.3, 0.4, 6.0), {13: state(13, (0.0, 0.0, 0.0))}, NOW,
+                             ACROSS, STALE, COAST, BRAKE)
+    assert len(found) == 1
+    assert found[0].uav_id == 13
+    assert math.isclose(found[0].across_m, 0.5) and math.isclose(found[0].below_m, 6.0)
+    assert found[0].describe() == "UAV 13 0.5 m across and 6.0 m below"
+
+
+def test_only_below_and_closer_than_the_bound_across() -> None:
+    me = (0.0, 0.0, 5.0)
+    assert blockers(1, me, state(2, (ACROSS, 0.0, 2.0))) == []  # exactly at the bound
+    assert blockers(1, me, state(2, (ACROSS - 1e-3, 0.0, 2.0))) == [2]
+    assert blockers(1, me, state(2, (0.0, 0.0, 8.0))) == []  # above: it is the one blocked
+    assert blockers(1, me, state(1, (0.0, 0.0, 0.0))) == []  # its own state
+    assert blockers(1, me, Heard(2, (math.nan, 0.0, 0.0))) == []  # says nothing of where
+
+
+def test_of_a_pair_at_one_height_exactly_one_holds() -> None:
+    """Each decides alone, from the other's state: the lower id lands, the higher holds."""
+    a, b = (0.0, 0.0, 5.0), (1.0, 0.0, 5.0)
+    assert blockers(3, a, state(4, b)) == []
+    assert blockers(4, b, state(3, a)) == [3]
+
+
+def test_a_silent_uav_counts_with_every_place_it_can_be() -> None:
+    """Heard 1 s ago 6 m away, flying toward this column at 4 m/s: fresh it would not
+    block, but its stop segment (coast, then brake) crosses the column."""
+    me, there, toward = (0.0, 0.0, 8.0), (6.0, 0.0, 3.0), (-4.0, 0.0, 0.0)
+    assert blockers(1, me, state(2, there, toward)) == []
+    assert blockers(1, me, state(2, there, toward, age=1.0)) == [2]
+    start, end = stop_segment(state(2, there, toward), COAST, BRAKE)
+    assert end[0] < start[0] - (6.0 - ACROSS)  # the segment does reach into the column
+    assert blockers(1, me, state(2, there, (4.0, 0.0, 0.0), age=1.0)) == []  # flying away
+
+
+def test_nearest_across_first() -> None:
+    found = landing_blockers(9, (0.0, 0.0, 9.0), {
+        1: state(1, (1.5, 0.0, 0.0)), 2: state(2, (0.2, 0.0, 3.0)), 3: state(3, (0.0, 1.0, 6.0)),
+    }, NOW, ACROSS, STALE, COAST, BRAKE)
+    assert [b.uav_id for b in found] == [2, 3, 1]
+
+
+_place = st.tuples(st.floats(-8, 8), st.floats(-8, 8), st.floats(1, 20))
+
+
+@given(flying=st.lists(_place, min_size=1, max_size=12),
+       landed=st.lists(st.tuples(st.floats(-8, 8), st.floats(-8, 8)), max_size=4))
+@settings(max_examples=200, deadline=None)
+def test_the_uavs_that_hold_are_those_the_ground_would_hold(
+        flying: list[tuple[float, float, float]], landed: list[tuple[float, float]]) -> None:
+    """An independent implementation, the ground's :func:`gcs.landing.stacked_holds`, from
+    the same positions: every UAV deciding alone holds exactly when the ground would hold
+    it (the landed ones, ids after the flying ones, publish their state on the ground)."""
+    up = {i: p for i, p in enumerate(flying)}
+    down = {len(flying) + j: (x, y, 0.0) for j, (x, y) in enumerate(landed)}
+    heard = {i: state(i, p) for i, p in {**up, **down}.items()}
+    holds = sorted(i for i, p in up.items()
+                   if landing_blockers(i, p, heard, NOW, ACROSS, STALE, COAST, BRAKE))
+    assert holds == stacked_holds(up, down, ACROSS)
+    # and the ones that land are apart across: none comes down on another
+    go = [np.array(p[:2]) for i, p in up.items() if i not in holds]
+    for k, a in enumerate(go):
+        for b in go[k + 1:]:
+            assert np.linalg.norm(a - b) >= ACROSS
