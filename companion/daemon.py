@@ -49,6 +49,7 @@ from companion.frames import GeodeticOrigin, enu_to_ned, yaw_enu_to_ned
 from companion.guard import guard_setpoint
 from companion.inputs import (
     OwnState,
+    fixed_target,
     formation_neighbours,
     neighbour_kinematics,
     own_state,
@@ -545,7 +546,8 @@ class Companion:
                 carried = self.settings.sensor
                 return f"slot {self._geometry.slot} wants a {wanted}, this UAV carries a {carried}"
             stamp = self._target.stamp if self._target is not None else None
-            if self._target_watch.verdict(wall, stamp) is not TargetVerdict.FRESH:
+            fresh = self._target_watch.verdict(wall, stamp) is TargetVerdict.FRESH
+            if not (fresh or self._plan.anchored):  # an anchored plan needs no estimate
                 return "no fresh target estimate"
             if own is None:
                 return "no position from the autopilot"
@@ -651,7 +653,7 @@ class Companion:
             self._request(FlightMode.HOLD, "own position stale")
         stamp = self._target.stamp if self._target is not None else None
         target = self._target_watch.verdict(wall, stamp)
-        if target is TargetVerdict.FRESH:
+        if target is TargetVerdict.FRESH or (self._plan is not None and self._plan.anchored):
             self._active.discard(Failsafe.TARGET_LOST)
         elif phase is Phase.IN_FORMATION:
             self._active.add(Failsafe.TARGET_LOST)
@@ -698,9 +700,12 @@ class Companion:
         if self._station is not None:
             gain = self.settings.limits.station_gain_per_s
             return station_velocity(own.position, self._station, gain), own.yaw
-        if self._target is None:
+        if self._plan.anchored:  # about a fixed point (the landing formation): no estimate
+            target = fixed_target(self._plan)
+        elif self._target is None:
             return zero, own.yaw
-        target = predict_target(self._target, wall)
+        else:
+            target = predict_target(self._target, wall)
         stale_s = self.settings.failsafe.neighbour_stale_s
         flown, missing = formation_neighbours(
             self._plan, self.settings.uav_id, self._neighbours, wall, stale_s)

@@ -58,6 +58,11 @@ def _ahead(p: Vec3, v: Vec3, dt: float) -> Vec3:
     return (p[0] + v[0] * dt, p[1] + v[1] * dt, p[2] + v[2] * dt)
 
 
+def fixed_target(plan: Plan) -> TargetPrediction:
+    """An anchored plan's target: its own fixed point, at rest."""
+    return TargetPrediction(position=plan.target, velocity=(0.0, 0.0, 0.0))
+
+
 def predict_target(estimate: TargetEstimate, now: float) -> TargetPrediction:
     """The estimate carried to ``now`` (UNIX s) at constant velocity."""
     dt = max(0.0, now - estimate.stamp)

@@ -86,7 +86,10 @@ class FleetRegistry:
     def views(
         self, now: float, plan: Plan | None, target_at: npt.NDArray[np.float64] | None
     ) -> dict[int, UavView]:
-        """The mission's view of each UAV; slot errors about ``target_at`` (ENU, m)."""
+        """The mission's view of each UAV; slot errors about ``target_at`` (ENU, m), or
+        about the plan's own target if it is anchored (the landing formation)."""
+        if plan is not None and plan.anchored:
+            target_at = np.asarray(plan.target, dtype=np.float64)
         slots = {} if plan is None else {
             s.uav_id: np.asarray(s.offset) for s in plan.slots if s.uav_id is not None
         }

@@ -122,9 +122,14 @@ def landing_offsets(offsets: Array, clearance_m: float) -> Array | None:
     return out
 
 
-def landing_plan(plan: Plan, settings: LandingSettings) -> Plan | None:
+def landing_plan(plan: Plan, settings: LandingSettings, anchor: Vec3) -> Plan | None:
     """``plan`` with its slots moved to the landing formation (same indices, UAVs, graph,
-    leader and figures), or None when no spread is needed or wanted."""
+    leader and figures) about the fixed point ``anchor`` (ENU, m: the target estimate when
+    the landing begins), or None when no spread is needed or wanted.
+
+    The landing plan is *anchored*: the companions fly it about ``anchor`` without a target
+    estimate, so that a swarm that lost the target (every UAV holding in the target-lost
+    failsafe) can still spread before it lands."""
     if not settings.spread:
         return None
     spread = landing_offsets(plan.offsets(), settings.clearance_m)
@@ -134,7 +139,7 @@ def landing_plan(plan: Plan, settings: LandingSettings) -> Plan | None:
              for s in plan.slots]
     return plan.model_copy(update={
         "plan_id": f"{plan.plan_id[:59]}-land", "variant": LANDING_VARIANT,
-        "slots": tuple(slots),
+        "slots": tuple(slots), "target": tuple(float(x) for x in anchor), "anchored": True,
     })
 
 

@@ -382,7 +382,7 @@ class MissionMachine:
                 return [*intents, *self._land(now, f"tracked for {s.track_duration_s:.0f} s")]
             return intents
         if self.phase is Phase.LAND and self._spreading:
-            return self._spread_step(now, ours)
+            return self._spread_step(now, ours, fleet)
         if self.phase in (Phase.LAND, Phase.RETURN):
             down = [u for u in self._ours(fleet) if u.landed and not u.armed]
             if len(down) == len(self.uav_ids):
@@ -397,17 +397,22 @@ class MissionMachine:
             return []
         return []
 
-    def _spread_step(self, now: float, ours: list[UavView]) -> list[Intent]:
+    def _spread_step(self, now: float, ours: list[UavView],
+                     fleet: Mapping[int, UavView]) -> list[Intent]:
         """Flying the landing formation: land when every UAV is in its column (or the
-        time is up, or a UAV cannot fly it)."""
+        time is up, or a UAV cannot fly it). The landing formation is anchored (flown
+        about a fixed point, without a target estimate: :func:`gcs.landing.landing_plan`),
+        so a UAV holding, in the target-lost failsafe say, is told to join it."""
         land = self.settings.landing
         errors = [u.slot_error_m for u in ours]
         reached = all(e is not None and e <= land.tolerance_m for e in errors)
         away = len(ours) < len(self.uav_ids) or any(
-            u.lifecycle is not Lifecycle.IN_FORMATION for u in ours)
+            u.lifecycle not in (Lifecycle.IN_FORMATION, Lifecycle.HOLDING)
+            or (u.lifecycle is Lifecycle.HOLDING and u.uav_id in self.no_rejoin)
+            for u in ours)
         spent = now - self._land_sent_at
         if not (reached or away or spent >= land.timeout_s):
-            return []
+            return self._rejoin(now, fleet)
         self._spreading, self._land_sent_at = False, now
         if reached:
             self._notice(now, f"in landing columns after {spent:.1f} s: landing")

@@ -125,6 +125,7 @@ class GroundService:
         self.plan: Plan | None = None
         self.planning: tuple[PlanSettings, PlanningResult] | None = None  # the first planning
         self.estimate: TrackEstimate | None = None
+        self.last_estimate: TrackEstimate | None = None  # the newest there was (a landing's anchor)
         self.pending: list[PendingCommand] = []
         self._acks: BoundedQueue[Received[Ack]] = BoundedQueue(1024)
         self._operator: BoundedQueue[Received[Command]] = BoundedQueue(64)
@@ -240,6 +241,8 @@ class GroundService:
         est = self.target.estimate(now)
         self._follow_track(now, self.target.status(now))
         self.estimate = est
+        if est is not None:
+            self.last_estimate = est
         if est is not None and now - self._last_target_pub >= 1.0 / self.settings.target.publish_hz:
             self._publish_target(now, est)
         self.picture.publish_due(now)
@@ -446,8 +449,11 @@ class GroundService:
     def _spread_to_land(self) -> None:
         """Publish the landing formation (gcs.landing) when the formation needs one."""
         now = self.clock()
+        last = self.last_estimate  # the target may be lost: the landing does not need it
+        anchor = None if last is None else (
+            float(last.position[0]), float(last.position[1]), float(last.position[2]))
         spread = None if self.plan is None else landing_plan(
-            self.plan, self.settings.phases.landing)
+            self.plan, self.settings.phases.landing, anchor or self.plan.target)
         if spread is not None:
             self._publish_plan(spread)
         self._run(self.machine.spread_ready(now, spread is not None))

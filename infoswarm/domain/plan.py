@@ -91,6 +91,11 @@ class Plan(_Frozen):
     variant: str = Field(min_length=1, description="which formation, e.g. 'refined'")
     ground: bool = Field(default=False, description="ground target: no UAV below its plane")
     target: Vec3 = Field(description="target position the plan was made about, ENU, metres")
+    anchored: bool = Field(
+        default=False,
+        description="the slots are about `target` itself, a fixed point, not about the target "
+        "estimate: flown without one (the landing formation, gcs.landing)",
+    )
     slots: tuple[Slot, ...] = Field(min_length=1)
     edges: tuple[tuple[int, int], ...] = Field(
         description="undirected communication graph, each edge (i, j) with i < j"

@@ -47,6 +47,13 @@ def test_views_derive_mission_facts(plan_of_two: Plan) -> None:
     assert views[8].landed and not views[8].armed and not views[8].at_altitude
     assert views[8].slot_error_m == pytest.approx(np.linalg.norm([6.0, 0.0, 10.0]))
 
+    # an anchored plan (the landing formation) is about its own fixed target: the slot
+    # errors do not follow the estimate, nor need one
+    anchored = plan_of_two.model_copy(update={"anchored": True, "target": (1.0, 0.0, 10.0)})
+    for target_at in (np.array([30.0, 0.0, 10.0]), None):
+        views = reg.views(0.5, anchored, target_at)
+        assert views[7].slot_error_m == pytest.approx(np.hypot(1.0, 0.5))
+
 
 @pytest.fixture
 def plan_of_two() -> Plan:

@@ -42,7 +42,7 @@ def test_a_formation_with_columns_apart_needs_no_spread() -> None:
     o = np.array([[6.0, 0.0, 1.0], [0.0, 6.0, -1.0], [-6.0, 0.0, 0.0]])
     assert landing_offsets(o, 4.0) is None
     plan = make_plan([tuple(r) for r in o], [3, 4, 5])
-    assert landing_plan(plan, LandingSettings()) is None
+    assert landing_plan(plan, LandingSettings(), (1.0, 2.0, 0.0)) is None
 
 
 def test_stacked_slots_land_down_columns_of_their_own() -> None:
@@ -92,8 +92,11 @@ def test_the_planners_dense_formations_get_landing_columns(uavs: int) -> None:
     for k, slot in enumerate(dumped["slots"]):
         slot["uav_id"] = 100 + k
     plan = type(plan).model_validate(dumped)
-    land = landing_plan(plan, LandingSettings())
+    anchor = (3.0, -4.0, 0.5)  # the target estimate when the landing begins
+    land = landing_plan(plan, LandingSettings(), anchor)
     assert land is not None and land.variant == LANDING_VARIANT
+    # flown about that fixed point, without a target estimate (a swarm that lost it)
+    assert land.anchored and not plan.anchored and land.target == anchor
     spread = land.offsets()
     assert closest_columns_m(spread) >= LandingSettings().clearance_m - 1e-9
     np.testing.assert_allclose(spread[:, 2], plan.offsets()[:, 2])

@@ -303,18 +303,39 @@ def test_a_spread_that_takes_too_long_lands_anyway_and_says_so() -> None:
     assert "not reached" in m.notices[-1].reason
 
 
-def test_a_uav_that_stops_flying_the_spread_lands_everyone_at_once() -> None:
+def test_a_uav_that_cannot_fly_the_spread_lands_everyone_at_once() -> None:
     s = MissionSettings(uavs_expected=2, track_duration_s=10.0)
     m, t = _spreading(s)
-    holding = _in_columns(2, 2.0)
+    taken = _in_columns(2, 2.0)
+    taken[1] = replace(taken[1], lifecycle=Lifecycle.FAILSAFE)  # a pilot has it, say
+    assert m.step(t + 11, taken) == [SendCommand(CommandKind.LAND)]
+    assert "not flying the landing formation" in m.notices[-1].reason
+
+
+def test_a_holding_uav_is_told_to_join_the_spread() -> None:
+    """The landing formation is flown about a fixed point (no target estimate needed): a
+    UAV holding, in the target-lost failsafe say, is told to join it, again every
+    rejoin_interval_s, and the land waits for it; one whose autopilot refused offboard
+    for good cannot join: every UAV lands at once."""
+    s = MissionSettings(uavs_expected=2, track_duration_s=10.0)
+    m, t = _spreading(s)
+    holding = _in_columns(2, 6.0)
     holding[1] = replace(holding[1], lifecycle=Lifecycle.HOLDING)
-    assert m.step(t + 11, holding) == [SendCommand(CommandKind.LAND)]
+    assert m.step(t + 11, holding) == [SendCommand(CommandKind.START_FORMATION, 1)]
+    assert m.step(t + 12, holding) == []
+    assert m.step(t + 11 + s.rejoin_interval_s, holding) == [
+        SendCommand(CommandKind.START_FORMATION, 1)]
+    assert m.step(t + 16, _in_columns(2, 0.5)) == [SendCommand(CommandKind.LAND)]
+    m2, t = _spreading(s)
+    m2.no_rejoin.add(1)
+    assert m2.step(t + 11, holding) == [SendCommand(CommandKind.LAND)]
 
 
 def test_a_total_hold_lands_no_uav_onto_another() -> None:
-    """Every UAV holding, the landing formation cannot be flown: the UAVs land from where
-    they are, but one stacked over a lower one holds, the operator is told, and the
-    mission fails saying so (the 48-UAV run that landed UAV 22 onto UAV 13, 0.46 m)."""
+    """Every UAV holding and none joining the landing formation in its time: the UAVs
+    land from where they are, but one stacked over a lower one holds, the operator is
+    told, and the mission fails saying so (the 48-UAV run that landed UAV 22 onto UAV 13,
+    0.46 m)."""
     s = MissionSettings(uavs_expected=3, track_duration_s=10.0)
     m = MissionMachine(s, started=0.0)
     t = fly_to_track(m, n=3)
@@ -323,13 +344,16 @@ def test_a_total_hold_lands_no_uav_onto_another() -> None:
     where = {0: (0.0, 0.0, 3.0), 1: (0.1, 0.0, 5.5), 2: (6.0, 0.0, 4.0)}
     holding = {i: replace(u, lifecycle=Lifecycle.HOLDING, position=where[i])
                for i, u in _in_columns(3, 2.0).items()}
-    assert m.step(t + 11, holding) == [SendCommand(CommandKind.LAND, 0),
-                                       SendCommand(CommandKind.HOLD, 1),
-                                       SendCommand(CommandKind.LAND, 2)]
+    assert m.step(t + 11, holding) == [SendCommand(CommandKind.START_FORMATION, u)
+                                       for u in (0, 1, 2)]
+    end = t + 10 + s.landing.timeout_s
+    assert m.step(end, holding) == [SendCommand(CommandKind.LAND, 0),
+                                    SendCommand(CommandKind.HOLD, 1),
+                                    SendCommand(CommandKind.LAND, 2)]
     assert "UAVs [1] hold instead of landing" in m.notices[-1].reason
     down = fleet(3, landed=True)
     down[1] = holding[1]
-    m.step(t + 11 + s.land_timeout_s + 1, down)
+    m.step(end + s.land_timeout_s + 1, down)
     assert m.phase is Phase.FAILED
     assert m.failure == "UAVs [1] held over a UAV below them, not landed"
 
