@@ -7,6 +7,13 @@ keys directly, :mod:`companion.neighbours`) and the others' only for separation 
 which a state 100 ms old predicted at its velocity serves (the error is ``a t^2 / 2``, 1.5 cm
 at 3 m/s^2). The ground service hears every state anyway; one picture per period is one
 message per companion per period whatever the swarm's size.
+
+A UAV that went silent stays in the picture with its last state (its old stamp says how
+old): its aircraft is still somewhere, hovering in its autopilot's hold or standing on the
+ground, and a companion keeps clear of it (:mod:`companion.control.silent`) and does not
+land onto it (:mod:`companion.control.column`). So a companion that starts, or restarts,
+after a UAV went silent learns of it too; before, the picture left out a UAV unheard for 2 s,
+and only the companions that had heard it kept clear of it.
 """
 
 from __future__ import annotations
@@ -16,15 +23,11 @@ import math
 from protocol.messages import SwarmPicture, UavState
 from protocol.transport import Publisher, Qos, Transport
 
-PICTURE_MAX_AGE_S = 2.0
-"""A UAV last heard longer ago than this is left out of the picture (a companion would
-find its state stale anyway: neighbour_stale_s is 0.5 s)."""
-
 
 class SwarmPicturePublisher:
     """Keeps the newest state per UAV (:meth:`note`, from the state subscription's thread)
     and publishes them together at most every ``1 / rate_hz`` (:meth:`publish_due`, from
-    the service's loop)."""
+    the service's loop), every UAV heard since the service started, silent ones too."""
 
     def __init__(self, transport: Transport, rate_hz: float) -> None:
         if not rate_hz > 0.0:
@@ -33,23 +36,23 @@ class SwarmPicturePublisher:
         self._pub: Publisher[SwarmPicture] = transport.publisher(
             transport.keys.swarm, SwarmPicture, Qos.STREAM
         )
-        self._newest: dict[int, tuple[float, UavState]] = {}  # uav -> (received at, state)
+        self._newest: dict[int, UavState] = {}
         self._last = -math.inf
         self.published = 0
 
-    def note(self, state: UavState, received_at: float) -> None:
-        """The newest state of its UAV (a dict store: safe from another thread)."""
-        self._newest[state.uav_id] = (received_at, state)
+    def note(self, state: UavState) -> None:
+        """A state heard: kept if it is its UAV's newest (one thread notes, another
+        publishes: dict stores and a copy)."""
+        old = self._newest.get(state.uav_id)
+        if old is None or state.stamp >= old.stamp:
+            self._newest[state.uav_id] = state
 
     def publish_due(self, now: float) -> bool:
         """Publish the picture if a period has passed since the last; True if it did."""
         if now - self._last < self._period * 0.95:  # a loop a little early still counts
             return False
         self._last = now
-        states = tuple(
-            s for at, s in sorted(self._newest.copy().values(), key=lambda x: x[1].uav_id)
-            if now - at <= PICTURE_MAX_AGE_S
-        )
+        states = tuple(sorted(self._newest.copy().values(), key=lambda s: s.uav_id))
         if not states:
             return False
         self._pub.put(SwarmPicture(states=states))

@@ -188,7 +188,7 @@ class GroundService:
 
     def _on_state(self, msg: Received[UavState]) -> None:
         self.fleet.on_state(msg.body, msg.received_at)
-        self.picture.note(msg.body, msg.received_at)
+        self.picture.note(msg.body)
         self.log.write(msg.received_at, LogKind.STATE, msg.body)
 
     def _on_status(self, msg: Received[UavStatus]) -> None:

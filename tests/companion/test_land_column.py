@@ -47,7 +47,7 @@ def test_a_companion_holds_instead_of_landing_onto_a_uav_below(
         while not stop.wait(0.05):
             now = time.time()
             picture.note(UavState(uav_id=7, position=where[0], velocity=(0.0, 0.0, 0.0),
-                                  yaw=0.0, stamp=now), now)
+                                  yaw=0.0, stamp=now))
             picture.publish_due(now)
 
     feeder = threading.Thread(target=publish, daemon=True)

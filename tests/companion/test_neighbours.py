@@ -82,14 +82,14 @@ def test_graph_neighbours_directly_the_others_from_the_picture(net: LoopbackNet)
         # the ground's picture brings UAV 4 (and its own state is never taken from it)
         picture = SwarmPicturePublisher(ground, rate_hz=10.0)
         for u in (1, 2, 3, 4):
-            picture.note(_state(u, 10.0 * u), time.time())
+            picture.note(_state(u, 10.0 * u))
         wait_for(lambda: 4 in feed.states(), 5.0, every=lambda: picture.publish_due(time.time()))
         assert feed.states()[4].position[0] == 40.0
         assert feed.intake["pictures"] >= 1
 
         # a newer direct state wins over an older one in the picture, and vice versa
         old = time.time() - 1.0
-        picture.note(_state(1, 99.0, stamp=old), time.time())
+        picture.note(_state(1, 99.0, stamp=old))
         pubs[1].put(_state(1, 7.0))
         wait_for(lambda: feed.states()[1].position[0] == 7.0, 5.0)
         picture._last = float("-inf")
@@ -132,7 +132,7 @@ def test_states_and_the_picture_cross_two_linked_routers(net: LoopbackNet) -> No
     try:
         feed.follow(chain)
         wait_for(lambda: 1 in feed.states(), 10.0, every=lambda: pub.put(_state(1, 1.0)))
-        picture.note(_state(3, 30.0), time.time())
+        picture.note(_state(3, 30.0))
         wait_for(lambda: 3 in feed.states(), 10.0,
                  every=lambda: picture.publish_due(time.time()))
         assert feed.states()[3].position[0] == 30.0

@@ -1,11 +1,14 @@
 """A UAV that went silent is kept clear of, for real: a companion flying its mock vehicle
 to its slot past the place where another UAV was last heard (once, in the ground's swarm
-picture) keeps d_sep from it (companion.control.silent). Before, the state left the
-separation keeping when it went stale, and the vehicle flew through that place."""
+picture, before this companion started) keeps d_sep from it (companion.control.silent).
+Before, the state left the separation keeping when it went stale, and the vehicle flew
+through that place; and the picture left out a UAV unheard for 2 s, so a companion that
+started later never learnt of it (gcs.picture)."""
 
 from __future__ import annotations
 
 import math
+import threading
 import time
 
 from companion.lifecycle import Phase
@@ -32,19 +35,30 @@ def test_a_companion_keeps_clear_of_where_a_silent_uav_was(
     ground = network.ground()
     ground.set_plan(make_plan([SLOT], [0]))
     ground.feed_target(still((0.0, 0.0, 0.0)))
-    c = RunningCompanion(companion_settings(0, fleet.base_port, network), network)
-    companions.append(c)
-    wait_for(lambda: (s := ground.status(0)) is not None and s.lifecycle is Lifecycle.READY, 10)
 
-    # UAV 7 is heard hovering there in the ground's picture, then never again
+    # UAV 7 was heard once, hovering there, 2.5 s before this companion starts, and never
+    # again: the ground's picture still carries it, with its old stamp (gcs.picture)
     picture = SwarmPicturePublisher(ground.transport, rate_hz=10.0)
-    try:
-        def publish() -> None:
-            picture.note(UavState(uav_id=7, position=SILENT_AT, velocity=(0.0, 0.0, 0.0),
-                                  yaw=0.0, stamp=time.time()), time.time())
+    picture.note(UavState(uav_id=7, position=SILENT_AT, velocity=(0.0, 0.0, 0.0), yaw=0.0,
+                          stamp=time.time()))
+    stop = threading.Event()
+
+    def publish() -> None:
+        while not stop.wait(0.05):
             picture.publish_due(time.time())
-        wait_for(lambda: 7 in c.daemon._neighbours, 5.0, every=publish)
+
+    feeder = threading.Thread(target=publish, daemon=True)
+    feeder.start()
+    try:
+        time.sleep(2.5)
+        c = RunningCompanion(companion_settings(0, fleet.base_port, network), network)
+        companions.append(c)
+        wait_for(lambda: (s := ground.status(0)) is not None
+                 and s.lifecycle is Lifecycle.READY, 10)
+        wait_for(lambda: 7 in c.daemon._neighbours, 5.0)
     finally:
+        stop.set()
+        feeder.join(2.0)
         picture.close()
 
     assert ground.command(CommandKind.ARM, 0).result is AckResult.ACCEPTED

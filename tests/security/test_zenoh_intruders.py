@@ -282,7 +282,7 @@ def test_the_grounds_swarm_picture_reaches_a_companion(net: Net, scene: Scene) -
     picture = SwarmPicturePublisher(gcs, 50.0)
 
     def put() -> None:
-        picture.note(state_at(7, 1.5), time.time())
+        picture.note(state_at(7, 1.5))
         picture.publish_due(time.time())
 
     try:
