@@ -68,6 +68,7 @@ from companion.settings import CompanionSettings, Flavour, LinkRegainedAction
 from companion.wire import MissionWire
 from infoswarm.domain.plan import Plan
 from protocol.messages import (
+    LAND_COLUMN_BLOCKED,
     Ack,
     AckResult,
     Command,
@@ -625,7 +626,7 @@ class Companion:
             f.neighbour_stale_s, f.autopilot_offboard_timeout_s, self.params.a_brake)
         if not below:
             return ""
-        return "landing column blocked by " + ", ".join(b.describe() for b in below[:3])
+        return f"{LAND_COLUMN_BLOCKED} by " + ", ".join(b.describe() for b in below[:3])
 
     # ---- failsafes ----------------------------------------------------------------------
 

@@ -390,9 +390,10 @@ class MissionMachine:
             elif now - max(self.since, self._land_sent_at) >= s.land_timeout_s:
                 missing = sorted(set(self.uav_ids) - {u.uav_id for u in down})
                 held = [u for u in missing if u in self.held_over]
-                self.failure = (f"UAVs {held} held over a UAV below them, not landed"
-                                if held == missing else
-                                f"UAVs {missing} not seen landed and disarmed in time")
+                others = [u for u in missing if u not in self.held_over]
+                self.failure = "; ".join(
+                    ([f"UAVs {others} not seen landed and disarmed in time"] if others else [])
+                    + ([f"UAVs {held} held over a UAV below them, not landed"] if held else []))
                 self._go(now, Phase.FAILED, self.failure)
             return []
         return []
@@ -439,12 +440,19 @@ class MissionMachine:
             self.settings.landing.stacked_m)
         if not held:
             return [SendCommand(CommandKind.LAND)]
-        self.held_over = tuple(held)
+        self.held_over = tuple(sorted({*self.held_over, *held}))
         self._notice(now, f"UAVs {held} hold instead of landing: each is within "
                      f"{self.settings.landing.stacked_m:g} m across of a UAV below it; "
                      "land them by hand")
         return [SendCommand(CommandKind.HOLD if u in held else CommandKind.LAND, u)
                 for u in self.uav_ids]
+
+    def held_by_companion(self, uav_id: int) -> None:
+        """UAV ``uav_id`` refused a land: a UAV below it in its column, it holds instead
+        (``companion.control.column``). If it is still not down at the landing's timeout,
+        the mission fails saying so."""
+        if uav_id not in self.held_over:
+            self.held_over = tuple(sorted({*self.held_over, uav_id}))
 
     def _watch_losses(self, now: float, fleet: Mapping[int, UavView]) -> None:
         for uid in self.uav_ids:

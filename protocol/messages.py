@@ -216,6 +216,11 @@ class AckResult(StrEnum):
     FAILED = "failed"
 
 
+LAND_COLUMN_BLOCKED = "landing column blocked"
+"""How a companion's refusal of a land or abort begins when it holds instead of landing onto
+a UAV below it (``companion.control.column``): the ground tells the operator so."""
+
+
 class Ack(_Message):
     """A UAV's answer to one command."""
 

@@ -358,6 +358,24 @@ def test_a_total_hold_lands_no_uav_onto_another() -> None:
     assert m.failure == "UAVs [1] held over a UAV below them, not landed"
 
 
+def test_a_uav_that_refused_to_land_onto_another_is_named_in_the_failure() -> None:
+    """A companion refused the land (a UAV below it in its column: it holds instead,
+    companion.control.column); the others are down at the landing's timeout."""
+    m = MissionMachine(MissionSettings(uavs_expected=3), started=0.0)
+    t = fly_to_track(m, n=3)
+    m.operator(t + 1, OperatorWord.HOLD)
+    assert m.operator(t + 2, OperatorWord.LAND) == [SendCommand(CommandKind.LAND)]
+    m.held_by_companion(2)
+    m.held_by_companion(2)  # the land re-sent, refused again
+    down = fleet(3, landed=True)
+    down[0] = replace(down[0], landed=False, armed=True)
+    down[2] = replace(down[2], landed=False, armed=True, lifecycle=Lifecycle.HOLDING)
+    m.step(t + 2 + m.settings.land_timeout_s + 1, down)
+    assert m.phase is Phase.FAILED
+    assert m.failure == ("UAVs [0] not seen landed and disarmed in time; "
+                         "UAVs [2] held over a UAV below them, not landed")
+
+
 def test_the_operators_land_spreads_a_formation_but_not_a_hold() -> None:
     m = MissionMachine(MissionSettings(uavs_expected=2), started=0.0)
     t = fly_to_track(m, n=2)

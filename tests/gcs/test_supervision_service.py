@@ -219,3 +219,34 @@ def test_two_uavs_closer_than_d_sep_are_told_at_once_and_when_apart_again(
     assert len(notices) == 2 and "they came 1.20 m apart" in notices[1], notices
     assert sum("UAVs 1 and 2 are 1.20 m apart" in n for n in summarize(
         read_log(mlog.path)).notices) == 1
+
+
+def test_a_uav_that_refuses_to_land_onto_another_is_known_to_the_mission(
+    network: Network, tmp_path: Path
+) -> None:
+    """A companion's refusal of a land because a UAV is below it in its column
+    (companion.control.column), of an operator's command the ground did not send: the
+    mission counts it as held over, and a failure at the landing's timeout names it."""
+    from protocol.messages import LAND_COLUMN_BLOCKED, Ack, AckResult, new_command_id
+
+    settings = GroundSettings(mission=KEYS.mission, key_root=KEYS.root,
+                              zenoh=network.client_settings)
+    mlog = MissionLog(tmp_path / "mission.jsonl")
+    service = GroundService(settings, network.client(GCS), mlog)
+    uav = FakeUav(network, 2)
+    try:
+        service.start()
+        refusal = Ack(command_id=new_command_id(), uav_id=2, result=AckResult.REFUSED,
+                      reason=f"{LAND_COLUMN_BLOCKED} by UAV 1 0.1 m across and 2.1 m below: "
+                      "holding instead")
+
+        def tick() -> None:
+            uav.wire.publish_ack(refusal)
+            service.tick()
+            time.sleep(0.05)
+
+        wait_for(lambda: service.machine.held_over == (2,), 10.0, every=tick)
+    finally:
+        service.close()
+        uav.close()
+        mlog.close()
