@@ -76,6 +76,7 @@ class _Driven:
     last_tick: float
     fresh: bool = False  # a position came since the last tick
     descriptor: tuple[int, int] | None = None  # registered for it: (fd, connection)
+    refused: tuple[int, int] | None = None  # the selector refused it: said once, tried again
 
     def due(self) -> float:
         return self.last_tick + (EARLIEST if self.fresh else LATEST) * self.companion.period
@@ -151,9 +152,12 @@ def _register(
         try:
             selector.register(descriptor[0], selectors.EVENT_READ, d)
         except (KeyError, ValueError, OSError) as exc:  # tried again next round
-            log.warning("cannot wait on a MAVLink descriptor (%s)", exc)
+            if descriptor != d.refused:  # logged once, not every round
+                d.refused = descriptor
+                log.warning("cannot wait on MAVLink descriptor %d (%s): tried again every "
+                            "round, logged once", descriptor[0], exc)
             return
-        d.descriptor = descriptor
+        d.descriptor, d.refused = descriptor, None
 
 
 def _guarded(call: Callable[[], None], what: str) -> None:

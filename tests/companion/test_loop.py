@@ -216,3 +216,26 @@ def test_a_burst_of_positions_cannot_speed_the_ticks_up(
     ticked = [(t, fix) for t, fix in r.ticks if fix > 0]
     assert len(ticked) > 20
     assert _within_rate(ticked, EARLIEST)  # one tick per position: 2.5 times more
+
+
+def test_a_descriptor_the_selector_refuses_is_logged_once_and_tried_again(
+    running: Callable[[list[Recorder]], threading.Event], caplog: pytest.LogCaptureFixture
+) -> None:
+    """A link whose descriptor cannot be waited on (no such open file, here): the loop still
+    ticks it every 1.5 periods, tries the descriptor again every round, and says so once
+    (it said so every round, tens of lines a second)."""
+    fd = 999_999  # no such open file: epoll refuses it (EBADF)
+
+    class Unwaitable(MavlinkLink):
+        def descriptor(self) -> tuple[int, int] | None:
+            return (fd, 1)
+
+    link = Unwaitable(MavlinkSettings(url=f"udpin:127.0.0.1:{free_port_block(1)}"))
+    link.connect(receive_thread=False)
+    r = Recorder(link)
+    with caplog.at_level("WARNING", logger="companion.loop"):
+        running([r])
+        wait_for(lambda: len(r.ticks) >= 30, 5.0)
+    said = [m for m in caplog.messages if "cannot wait on" in m]
+    assert len(said) == 1, said
+    assert _within_rate(r.ticks, LATEST)
