@@ -9,14 +9,15 @@ lifecycle transitions and autopilot commands (architecture page, "Failsafes"):
   estimate for a short time, then hold.
 - :class:`GroundWatch`: the ground service's liveliness lost: keep station, then hold,
   then land or return (configurable).
-- :func:`fresh_neighbours`: a neighbour's state stale: leave it out of the control sum.
+- a neighbour's state stale: left out of the control sum, by
+  :func:`companion.inputs.formation_neighbours` (one pass over the states heard).
 - :class:`LinkWatch`: the autopilot unheard: stop, report, resume on the operator's rule.
 - :func:`pilot_took_over`: the mode changed by another hand: stop commanding, never fight.
 """
 
 from __future__ import annotations
 
-from collections.abc import Collection, Mapping
+from collections.abc import Collection
 from dataclasses import dataclass
 from enum import StrEnum
 from typing import TypeVar
@@ -32,7 +33,6 @@ __all__ = [
     "LinkWatch",
     "TargetVerdict",
     "TargetWatch",
-    "fresh_neighbours",
     "pilot_took_over",
 ]
 
@@ -100,33 +100,6 @@ class GroundWatch:
         if s.ground_final_action is GroundLostAction.LAND:
             return GroundVerdict.LAND
         return GroundVerdict.RETURN
-
-
-# ---- neighbours -------------------------------------------------------------------------
-
-S = TypeVar("S")
-
-
-def fresh_neighbours(
-    now: float,
-    stamped: Mapping[int, tuple[float, S]],
-    wanted: Collection[int],
-    stale_s: float,
-) -> tuple[dict[int, S], tuple[int, ...]]:
-    """The wanted neighbours whose latest state is at most ``stale_s`` old, and the others.
-
-    ``stamped`` maps a UAV id to ``(stamp, state)``. Returns ``(fresh, missing)``: the fresh
-    states by id, and the wanted ids left out (stale or never heard), ascending.
-    """
-    fresh: dict[int, S] = {}
-    missing: list[int] = []
-    for uav in sorted(wanted):
-        entry = stamped.get(uav)
-        if entry is not None and now - entry[0] <= stale_s:
-            fresh[uav] = entry[1]
-        else:
-            missing.append(uav)
-    return fresh, tuple(missing)
 
 
 # ---- autopilot link ---------------------------------------------------------------------

@@ -90,25 +90,15 @@ def slots_by_uav(plan: Plan) -> Mapping[int, int]:
 
 
 def neighbour_kinematics(
-    fresh: Mapping[int, UavState], plan: Plan, now: float, screen: OthersScreen | None = None
+    fresh: Mapping[int, UavState], plan: Plan, now: float, screen: OthersScreen
 ) -> list[NeighbourKinematics]:
-    """The fresh states of other UAVs, predicted to ``now``. One that holds a slot in
-    ``plan`` has that slot's index; one that does not (planned out by a re-plan, or of no
-    plan) an index past the plan's slots, ``len(plan.slots) + uav_id``: the law keeps clear
-    of it (separation) without flying formation with it. With ``screen``, only those that
-    can change the control step (:class:`companion.control.OthersScreen`): the graph
-    neighbours and those near enough to matter, not the far side of a large swarm."""
-    slots = slots_by_uav(plan)
-    beyond = len(plan.slots)
-    if screen is not None:
-        return screen.select(fresh, slots, beyond, now)
-    out: list[NeighbourKinematics] = []
-    for uav_id, state in fresh.items():
-        slot = slots.get(uav_id)
-        index = slot if slot is not None else beyond + uav_id
-        position = _ahead(state.position, state.velocity, max(0.0, now - state.stamp))
-        out.append(NeighbourKinematics(slot=index, position=position, velocity=state.velocity))
-    return out
+    """The fresh states of the other UAVs that can change the control step
+    (:class:`companion.control.OthersScreen`: the graph neighbours and those near enough
+    to matter, not the far side of a large swarm), predicted to ``now``. One that holds a
+    slot in ``plan`` has that slot's index; one that does not (planned out by a re-plan,
+    or of no plan) an index past the plan's slots, ``len(plan.slots) + uav_id``: the law
+    keeps clear of it (separation) without flying formation with it."""
+    return screen.select(fresh, slots_by_uav(plan), len(plan.slots), now)
 
 
 def slot_geometry(plan: Plan, uav_id: int) -> SlotGeometry | None:
@@ -145,10 +135,10 @@ def formation_neighbours(
 
     The planned UAVs (every assigned slot but ``uav_id``'s) whose state is at most
     ``stale_s`` old at ``now``, and the fresh UAVs outside the plan (planned out by a
-    re-plan, holding: kept clear of), in one pass: :func:`companion.failsafe.fresh_neighbours`
-    over the planned UAVs and over the others, merged as the daemon merged them (the
-    strangers by id, then the planned by id). Returns ``(states by id, slots missing)``,
-    the slots of the planned UAVs whose state is stale or never heard, ascending by UAV id.
+    re-plan, holding: kept clear of), in one pass: the strangers by id, then the planned by
+    id (the order of the two passes it replaced, ``tests/companion/
+    test_formation_neighbours.py``). Returns ``(states by id, slots missing)``, the slots of
+    the planned UAVs whose state is stale or never heard, ascending by UAV id.
     """
     others, ordered = _planned_sorted(plan, uav_id)
     merged: dict[int, UavState] = {}

@@ -49,7 +49,6 @@ class SeparationWatch:
     def __init__(self, d_sep_m: float, clear_m: float, max_age_s: float) -> None:
         self.d_sep_m, self.clear_m, self.max_age_s = d_sep_m, clear_m, max_age_s
         self._open: dict[tuple[int, int], float] = {}  # pair -> closest so far
-        self.breaches: list[Breach] = []  # every one that started (the log has them too)
 
     def observe(self, now: float, states: Iterable[UavState],
                 armed: Container[int] | None = None) -> list[Breach]:
@@ -75,9 +74,7 @@ class SeparationWatch:
                 self._open[pair] = min(self._open[pair], dist)
             else:
                 self._open[pair] = dist
-                breach = Breach(pair, dist, dist, self.d_sep_m)
-                self.breaches.append(breach)
-                out.append(breach)
+                out.append(Breach(pair, dist, dist, self.d_sep_m))
         for pair, closest in list(self._open.items()):
             j, k = index.get(pair[0]), index.get(pair[1])
             if j is None or k is None:

@@ -11,7 +11,6 @@ from companion.failsafe import (
     LinkWatch,
     TargetVerdict,
     TargetWatch,
-    fresh_neighbours,
     pilot_took_over,
 )
 from companion.link.base import FlightMode
@@ -50,13 +49,6 @@ def test_ground_escalates_and_recovers(action: GroundLostAction, final: GroundVe
     assert watch.lost_since is None
     # a new loss starts a new count
     assert watch.update(30.0, alive=False) is GroundVerdict.KEEP_STATION
-
-
-def test_neighbours_fresh_stale_and_never_heard() -> None:
-    stamped = {1: (9.7, "a"), 2: (9.5, "b"), 5: (9.0, "not wanted")}
-    fresh, missing = fresh_neighbours(10.0, stamped, wanted=[3, 2, 1], stale_s=0.4)
-    assert fresh == {1: "a"}
-    assert missing == (2, 3)
 
 
 def test_link_never_up_lost() -> None:

@@ -1,13 +1,41 @@
-"""companion.inputs.formation_neighbours against the two fresh_neighbours passes it replaced."""
+"""companion.inputs.formation_neighbours against the two fresh_neighbours passes it replaced
+(kept here as the oracle)."""
 
 from __future__ import annotations
 
 import random
+from collections.abc import Collection, Mapping
+from typing import TypeVar
 
-from companion.failsafe import fresh_neighbours
 from companion.inputs import formation_neighbours, planned_uavs
 from companion.testing import make_plan
 from protocol.messages import UavState
+
+S = TypeVar("S")
+
+
+def fresh_neighbours(
+    now: float, stamped: Mapping[int, tuple[float, S]], wanted: Collection[int], stale_s: float,
+) -> tuple[dict[int, S], tuple[int, ...]]:
+    """The daemon's rule before: the wanted neighbours whose latest state (``stamped``: id
+    -> (stamp, state)) is at most ``stale_s`` old, and the wanted ids left out (stale or
+    never heard), ascending."""
+    fresh: dict[int, S] = {}
+    missing: list[int] = []
+    for uav in sorted(wanted):
+        entry = stamped.get(uav)
+        if entry is not None and now - entry[0] <= stale_s:
+            fresh[uav] = entry[1]
+        else:
+            missing.append(uav)
+    return fresh, tuple(missing)
+
+
+def test_the_oracle_on_fresh_stale_and_never_heard() -> None:
+    stamped = {1: (9.7, "a"), 2: (9.5, "b"), 5: (9.0, "not wanted")}
+    fresh, missing = fresh_neighbours(10.0, stamped, wanted=[3, 2, 1], stale_s=0.4)
+    assert fresh == {1: "a"}
+    assert missing == (2, 3)
 
 
 def _oracle(plan, uav_id, states, now, stale_s):  # type: ignore[no-untyped-def]

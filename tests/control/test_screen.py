@@ -4,8 +4,8 @@ A companion hears every UAV of the swarm (its graph neighbours directly, the oth
 the swarm picture), and the law's separation keeping looks at all of them; the screen
 leaves out those too far to open a zone, before their kinematics are built. These tests
 hold the step on what it selects equal, bit for bit, to the step on every state predicted
-the plain way (this file's own, as ``companion.inputs.neighbour_kinematics`` does without a
-screen), over drawn swarms, laws and settings, and check that the bound is the zone's own
+the plain way (this file's own: every state, each predicted at its velocity), over drawn
+swarms, laws and settings, and check that the bound is the zone's own
 (a UAV just inside it is kept, one just outside is not), so the screen cannot be loose or
 wrong without failing here.
 """

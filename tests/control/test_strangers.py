@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from companion.control import ControlParams, control_step
+from companion.control import ControlParams, OthersScreen, control_step
 from companion.control.types import TargetPrediction, UavKinematics
 from companion.inputs import neighbour_kinematics, slot_geometry
 from companion.settings import COMPANION_CONTROL
@@ -26,8 +26,8 @@ def test_a_uav_outside_the_plan_enters_the_separation_only() -> None:
     def step_with(x: float | None) -> float:
         fresh = {} if x is None else {7: UavState(
             uav_id=7, position=(x, 0.0, 5.0), velocity=(0.0, 0.0, 0.0), yaw=0.0, stamp=100.0)}
-        nbs = neighbour_kinematics(fresh, plan, 100.0)
-        if x is not None:
+        nbs = neighbour_kinematics(fresh, plan, 100.0, OthersScreen(own, geometry, params))
+        if x is not None and x < 10.0:
             assert [n.slot for n in nbs] == [2 + 7]  # past the plan's slots
             assert 9 not in geometry.neighbours
         sp = control_step(own, nbs, geometry, target, 0.02, params)

@@ -28,7 +28,6 @@ def test_a_pair_that_passes_too_close_is_one_breach_with_its_closest_distance() 
     assert end.closest_m < 0.05  # they passed through each other at t = 5 s
     assert end.distance_m >= 2.5 and 7.4 < t_out <= 7.6 + 1e-9  # apart by d_sep + clear
     assert "apart again" in end.text and watch.in_breach == frozenset()
-    assert watch.breaches == [start]
 
 
 def test_states_are_carried_to_the_tick_and_old_ones_are_not_compared() -> None:
