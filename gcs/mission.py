@@ -133,7 +133,16 @@ class SpreadToLand:
     (:mod:`gcs.landing`), then call ``spread_ready``."""
 
 
-Intent = MakePlan | Replan | SpreadToLand | SendCommand
+@dataclass(frozen=True)
+class Relocate:
+    """The UAVs that held over a lower one, every other UAV down: fly them to clear
+    columns (:func:`gcs.landing.clear_places`, an anchored plan), then call
+    ``relocate_ready``."""
+
+    uav_ids: tuple[int, ...]
+
+
+Intent = MakePlan | Replan | SpreadToLand | Relocate | SendCommand
 
 
 @dataclass(frozen=True)
@@ -168,6 +177,8 @@ class MissionMachine:
     _land_sent_at: float = 0.0
     _held_spreading: bool = False  # the operator held the swarm in its landing formation
     held_over: tuple[int, ...] = ()  # held instead of landed: over a UAV below them
+    _relocating: bool = False  # the held ones fly to clear columns; their land not yet sent
+    _relocation_asked: bool = False  # once per mission: a second hold is the operator's
     _fleet_change: FleetChangeWatch = field(init=False)
 
     def __post_init__(self) -> None:
@@ -383,10 +394,15 @@ class MissionMachine:
             return intents
         if self.phase is Phase.LAND and self._spreading:
             return self._spread_step(now, ours, fleet)
+        if self.phase is Phase.LAND and self._relocating:
+            return self._relocate_step(now, ours, fleet)
         if self.phase in (Phase.LAND, Phase.RETURN):
             down = [u for u in self._ours(fleet) if u.landed and not u.armed]
             if len(down) == len(self.uav_ids):
                 self._go(now, Phase.DONE, "every UAV landed and disarmed")
+            elif self._relocation_due(fleet):
+                self._relocation_asked = True
+                return [Relocate(self.held_over)]
             elif now - max(self.since, self._land_sent_at) >= s.land_timeout_s:
                 missing = sorted(set(self.uav_ids) - {u.uav_id for u in down})
                 held = [u for u in missing if u in self.held_over]
@@ -443,9 +459,61 @@ class MissionMachine:
         self.held_over = tuple(sorted({*self.held_over, *held}))
         self._notice(now, f"UAVs {held} hold instead of landing: each is within "
                      f"{self.settings.landing.stacked_m:g} m across of a UAV below it; "
-                     "land them by hand")
+                     "they move to clear columns once the others are down")
         return [SendCommand(CommandKind.HOLD if u in held else CommandKind.LAND, u)
                 for u in self.uav_ids]
+
+    def _relocation_due(self, fleet: Mapping[int, UavView]) -> bool:
+        """Landing, some UAVs held over a lower one, holding, and every other one down:
+        the held ones can move to clear columns without meeting a UAV still landing."""
+        if self.phase is not Phase.LAND or self._relocation_asked or not self.held_over:
+            return False
+        for uid in self.uav_ids:
+            u = fleet.get(uid)
+            if u is None or not u.online:
+                return False
+            if uid in self.held_over:
+                if not (u.lifecycle is Lifecycle.HOLDING and u.armed and not u.landed
+                        and u.position is not None):
+                    return False
+            elif not (u.landed and not u.armed):
+                return False
+        return True
+
+    def relocate_ready(self, now: float, moved: bool, why: str = "") -> list[Intent]:
+        """The service published the clear columns of the held UAVs (``moved``), or found
+        none (``why``): they fly there, or stay held for the operator."""
+        if self.phase is not Phase.LAND:
+            return []
+        held = list(self.held_over)
+        if not moved:
+            self._notice(now, f"UAVs {held} stay held: {why}; land them by hand")
+            return []
+        self._relocating, self._land_sent_at = True, now
+        self._rejoin_sent.update(dict.fromkeys(held, now))
+        self._notice(now, f"UAVs {held} fly to columns {self.settings.landing.clearance_m:g} m "
+                     "clear of every other UAV, then land")
+        return [SendCommand(CommandKind.START_FORMATION, u) for u in held]
+
+    def _relocate_step(self, now: float, ours: list[UavView],
+                       fleet: Mapping[int, UavView]) -> list[Intent]:
+        """The held UAVs fly to their clear columns: land them when there (or the time is
+        up, or one cannot fly there; the companion's own column check still holds)."""
+        land = self.settings.landing
+        moving = [u for u in ours if u.uav_id in self.held_over]
+        reached = bool(moving) and all(
+            u.slot_error_m is not None and u.slot_error_m <= land.tolerance_m for u in moving)
+        away = len(moving) < len(self.held_over) or any(
+            u.lifecycle not in (Lifecycle.IN_FORMATION, Lifecycle.HOLDING) for u in moving)
+        spent = now - self._land_sent_at
+        if not (reached or away or spent >= land.timeout_s):
+            return self._rejoin(now, fleet)
+        held, self.held_over = self.held_over, ()  # a refusal now names them again
+        self._relocating, self._land_sent_at = False, now
+        self._notice(now, f"UAVs {list(held)} in clear columns after {spent:.1f} s: landing"
+                     if reached else f"UAVs {list(held)} not in clear columns after "
+                     f"{spent:.1f} s: landing anyway (each checks its own column)")
+        return [SendCommand(CommandKind.LAND, u) for u in held]
 
     def held_by_companion(self, uav_id: int) -> None:
         """UAV ``uav_id`` refused a land: a UAV below it in its column, it holds instead

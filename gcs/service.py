@@ -23,16 +23,17 @@ import numpy as np
 
 from gcs.assignment import OnlineUav, assign_slots
 from gcs.fleet import FleetRegistry
-from gcs.landing import landing_plan
+from gcs.landing import clear_places, landing_plan, relocation_plan
 from gcs.live_view import LiveSnapshot
 from gcs.mission import (
     Event,
+    Intent,
     MakePlan,
     MissionMachine,
     OperatorWord,
     Phase,
+    Relocate,
     Replan,
-    SendCommand,
     SpreadToLand,
     UavView,
 )
@@ -290,7 +291,7 @@ class GroundService:
             self._notice(Event(now, self.phase, "target track lost: no accepted detection for "
                                f"{self.settings.fusion.lost_after_s:.1f} s"))
 
-    def _run(self, intents: list[MakePlan | Replan | SpreadToLand | SendCommand]) -> None:
+    def _run(self, intents: list[Intent]) -> None:
         for intent in intents:
             if isinstance(intent, MakePlan):
                 self._make_plan(intent.uav_ids)
@@ -298,6 +299,8 @@ class GroundService:
                 self._replan(intent)
             elif isinstance(intent, SpreadToLand):
                 self._spread_to_land()
+            elif isinstance(intent, Relocate):
+                self._relocate(intent.uav_ids)
             else:
                 self.send(intent.kind, intent.uav_id, intent.altitude_m)
         self._flush_events()
@@ -458,6 +461,30 @@ class GroundService:
         if spread is not None:
             self._publish_plan(spread)
         self._run(self.machine.spread_ready(now, spread is not None))
+
+    def _relocate(self, uav_ids: tuple[int, ...]) -> None:
+        """Publish clear columns for the held UAVs (gcs.landing.clear_places) as an
+        anchored plan, clear of every other UAV heard (landed or not, of the mission or
+        not)."""
+        now = self.clock()
+        clearance = self.settings.phases.landing.clearance_m
+        states = {u: rec.state for u, rec in self.fleet.snapshot().items()
+                  if rec.state is not None}
+        held = {u: states[u].position for u in uav_ids if u in states}
+        places = None if self.plan is None or len(held) < len(uav_ids) else clear_places(
+            held, [s.position for u, s in states.items() if u not in held], clearance)
+        if places is None:
+            why = f"no column {clearance:g} m clear of the others near them"
+            self._run(self.machine.relocate_ready(now, False, why))
+            return
+        assert self.plan is not None
+        try:
+            plan = relocation_plan(self.plan, places)
+        except ValueError as exc:  # a held UAV of no slot: its sensor is not known
+            self._run(self.machine.relocate_ready(now, False, str(exc)))
+            return
+        self._publish_plan(plan)
+        self._run(self.machine.relocate_ready(now, True))
 
     def _publish_plan(self, plan: Plan) -> None:
         self.plan = plan

@@ -14,9 +14,11 @@ from companion.testing import make_plan
 from gcs.landing import (
     LANDING_VARIANT,
     LandingSettings,
+    clear_places,
     closest_columns_m,
     landing_offsets,
     landing_plan,
+    relocation_plan,
     ring_points,
     stacked_holds,
 )
@@ -137,3 +139,66 @@ def test_the_uavs_that_land_are_never_over_another(points: list[tuple[float, flo
         p = flying[u]
         assert any(math.hypot(p[0] - q[0], p[1] - q[1]) < across and (q[2], v) < (p[2], u)
                    for v, q in flying.items() if v != u)
+
+
+def _across(a: tuple[float, ...], b: tuple[float, ...]) -> float:
+    return math.hypot(a[0] - b[0], a[1] - b[1])
+
+
+def test_a_held_uav_moves_to_the_nearest_clear_column_at_its_height() -> None:
+    """UAV 22 held 0.1 m across and 3.5 m above the landed UAV 13 (the 48-UAV run's pair);
+    UAV 5 held already clear stays where it is."""
+    landed = [(20.8, 35.3, 0.0)]
+    places = clear_places({22: (20.9, 35.3, 4.2), 5: (40.0, 0.0, 6.0)}, landed, 4.0)
+    assert places is not None
+    assert places[5] == (40.0, 0.0, 6.0)
+    assert places[22][2] == 4.2  # its own height
+    assert _across(places[22], landed[0]) >= 4.0
+    assert _across(places[22], (20.9, 35.3)) <= 4.0 + 0.1  # the first ring that is clear
+
+
+def test_two_held_over_one_landed_take_columns_clear_of_each_other() -> None:
+    places = clear_places({1: (0.0, 0.0, 4.0), 2: (0.2, 0.0, 6.0)}, [(0.0, 0.1, 0.0)], 4.0)
+    assert places is not None
+    assert _across(places[1], places[2]) >= 4.0
+    assert all(_across(p, (0.0, 0.1)) >= 4.0 for p in places.values())
+
+
+def test_no_clear_column_within_the_rings_is_none() -> None:
+    crowd = [(2.0 * i, 2.0 * j, 0.0) for i in range(-12, 13) for j in range(-12, 13)]
+    assert clear_places({1: (0.5, 0.5, 5.0)}, crowd, 4.0) is None
+
+
+@given(held=st.lists(st.tuples(st.floats(-10, 10), st.floats(-10, 10), st.floats(1, 20)),
+                     min_size=1, max_size=6),
+       others=st.lists(st.tuples(st.floats(-10, 10), st.floats(-10, 10), st.floats(0, 20)),
+                       max_size=8))
+@settings(max_examples=200, deadline=None)
+def test_clear_places_are_clear_near_and_at_their_height(
+        held: list[tuple[float, float, float]], others: list[tuple[float, float, float]]
+) -> None:
+    c = 4.0
+    start = dict(enumerate(held))
+    places = clear_places(start, others, c)
+    if places is None:
+        return
+    assert places.keys() == start.keys()
+    for u, p in places.items():
+        assert p[2] == start[u][2]
+        assert _across(p, start[u]) <= 8 * c / 2 + 1e-9  # within the rings
+        assert all(_across(p, q) >= c for q in others)
+        assert all(_across(p, places[v]) >= c for v in places if v != u)
+
+
+def test_the_relocation_plan_is_anchored_at_the_places_with_the_sensors_flown() -> None:
+    flown = make_plan([(6.0, 0.0, 4.0), (0.0, 6.0, 4.0), (-6.0, 0.0, 4.0)], [3, 7, 9])
+    flown = type(flown).model_validate({**flown.model_dump(), "slots": [
+        {**s.model_dump(), "sensor": "lidar" if s.uav_id == 9 else "camera"}
+        for s in flown.slots]})
+    plan = relocation_plan(flown, {9: (1.0, 2.0, 5.0), 3: (10.0, 0.0, 4.0)})
+    assert plan.anchored and plan.target == (0.0, 0.0, 0.0) and plan.variant == LANDING_VARIANT
+    assert [(s.uav_id, s.offset, s.sensor.value) for s in plan.slots] == [
+        (3, (10.0, 0.0, 4.0), "camera"), (9, (1.0, 2.0, 5.0), "lidar")]
+    assert plan.edges == ((0, 1),) and plan.leader == 0
+    with pytest.raises(ValueError, match="UAV 4 has no slot"):
+        relocation_plan(flown, {4: (0.0, 0.0, 5.0)})

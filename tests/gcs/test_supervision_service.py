@@ -3,6 +3,7 @@ without the ground's word is a notice within 2 s (issue 12), in the log and the 
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Iterator
@@ -31,19 +32,20 @@ class FakeUav:
     def __init__(self, network: Network, uav_id: int) -> None:
         self.wire = MissionWire(network.client(uav_sender(uav_id)), uav_id)
         self.uav_id = uav_id
-        self.lifecycle, self.mode = Lifecycle.IN_FORMATION, "offboard"
-        self.x: float | None = None  # where it says it is (x, 0, 10), with its status
+        self.lifecycle, self.mode, self.armed = Lifecycle.IN_FORMATION, "offboard", True
+        self.x: float | None = None  # where it says it is (x, 0, z), with its status
+        self.z = 10.0
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, daemon=True)
         self._thread.start()
 
     def publish(self) -> None:
         self.wire.publish_status(UavStatus(
-            uav_id=self.uav_id, lifecycle=self.lifecycle, mode=self.mode, armed=True,
+            uav_id=self.uav_id, lifecycle=self.lifecycle, mode=self.mode, armed=self.armed,
             link_age_s=0.01))
         if self.x is not None:
             self.wire.publish_state(UavState(
-                uav_id=self.uav_id, position=(self.x, 0.0, 10.0), velocity=(0.0, 0.0, 0.0),
+                uav_id=self.uav_id, position=(self.x, 0.0, self.z), velocity=(0.0, 0.0, 0.0),
                 yaw=0.0, stamp=self.wire.clock()))
 
     def _loop(self) -> None:
@@ -249,4 +251,49 @@ def test_a_uav_that_refuses_to_land_onto_another_is_known_to_the_mission(
     finally:
         service.close()
         uav.close()
+        mlog.close()
+
+
+def test_a_held_uav_is_given_a_clear_column_once_the_others_are_down(
+    network: Network, tmp_path: Path
+) -> None:
+    """Landing, UAV 2 held 0.1 m across and 5 m over the landed UAV 1: the service
+    publishes an anchored plan with UAV 2's slot at least the landing clearance across from
+    UAV 1, at UAV 2's height, and tells UAV 2 to fly it."""
+    from companion.testing import make_plan
+    from protocol.messages import CommandKind
+
+    settings = GroundSettings(mission=KEYS.mission, key_root=KEYS.root,
+                              zenoh=network.client_settings)
+    mlog = MissionLog(tmp_path / "mission.jsonl")
+    service = GroundService(settings, network.client(GCS), mlog)
+    uavs = [FakeUav(network, 1), FakeUav(network, 2)]
+    uavs[0].lifecycle, uavs[0].mode, uavs[0].armed = Lifecycle.LANDED, "land", False
+    uavs[0].x, uavs[0].z = 0.0, 0.0
+    uavs[1].lifecycle, uavs[1].mode = Lifecycle.HOLDING, "hold"
+    uavs[1].x, uavs[1].z = 0.1, 5.0
+    try:
+        service.start()
+        m = service.machine
+        service.plan = make_plan([(0.0, 0.0, 0.0), (0.1, 0.0, 5.0)], [1, 2], plan_id="flown")
+        m.uav_ids = m.members = (1, 2)
+        m.phase, m.since, m.held_over = Phase.LAND, time.time(), (2,)
+
+        def tick() -> None:
+            service.tick()
+            time.sleep(0.05)
+
+        wait_for(lambda: service.plan is not None
+                 and service.plan.plan_id == "flown-relocate", 15.0, every=tick)
+        (slot,) = service.plan.slots
+        clearance = settings.phases.landing.clearance_m
+        assert service.plan.anchored and slot.uav_id == 2
+        assert math.hypot(slot.offset[0], slot.offset[1]) >= clearance  # from UAV 1 at 0
+        assert slot.offset[2] == 5.0
+        wait_for(lambda: any(r.body.kind is CommandKind.START_FORMATION
+                             for r in uavs[1].wire.commands.drain()), 5.0, every=tick)
+    finally:
+        service.close()
+        for u in uavs:
+            u.close()
         mlog.close()
