@@ -1,0 +1,134 @@
+"""The operator's land of a dense formation, end to end: no UAV lands onto another.
+
+    flock /tmp/infoswarm-heavy.lock .venv/bin/python benchmarks/operator_land.py [--uavs 24]
+
+Runs ``infoswarm demo`` (insecure, every UAV planned, its web console on loopback) and,
+a few seconds into the tracking phase, gives the operator's ``land`` through the console
+(``POST /api/command``): it goes straight to the companions, so the swarm lands from its
+slots, without the ground's landing formation. At 24 UAVs the plan stacks slots closer
+than d_sep across (docs/mission.md). Each companion checks its own landing column
+(``companion.control.column``): the upper UAV of a stacked pair holds; once the others are
+down the ground moves the held ones to clear columns and lands them
+(``gcs.landing.clear_places``). Prints the mission's notices from the land on, the
+closest two UAVs came after it (states interpolated in time, as the summary does), the
+closest two touchdown points, and the demo's verdict. With ``--root`` another checkout
+runs instead (e.g. the code before the column check, for a side-by-side).
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import math
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+import urllib.request
+from pathlib import Path
+
+PORT = 8765
+
+
+def _records(path: Path) -> list[dict]:  # type: ignore[type-arg]
+    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+
+
+def _closest_after(records: list[dict], t_from: float) -> tuple[float, int, int]:  # type: ignore[type-arg]
+    """The closest two UAVs came after ``t_from``, each one's states interpolated at the
+    other's stamps (pairs of states at most 0.2 s apart)."""
+    tracks: dict[int, list[tuple[float, tuple[float, float, float]]]] = {}
+    for r in records:
+        if r["kind"] == "state" and r["t"] >= t_from:
+            b = r["body"]
+            tracks.setdefault(b["uav_id"], []).append((b["stamp"], tuple(b["position"])))
+    best = (math.inf, -1, -1)
+    for a, b in itertools.combinations(sorted(tracks), 2):
+        other = tracks[b]
+        k = 0
+        for t, p in tracks[a]:
+            while k + 1 < len(other) and other[k + 1][0] < t:
+                k += 1
+            if k + 1 >= len(other) or not other[k][0] <= t <= other[k + 1][0]:
+                continue
+            (t0, q0), (t1, q1) = other[k], other[k + 1]
+            if t1 - t0 > 0.2:
+                continue
+            w = (t - t0) / (t1 - t0) if t1 > t0 else 0.0
+            q = tuple(q0[i] + w * (q1[i] - q0[i]) for i in range(3))
+            d = math.dist(p, q)
+            if d < best[0]:
+                best = (d, a, b)
+    return best
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--uavs", type=int, default=24)
+    ap.add_argument("--root", type=Path, default=Path(__file__).resolve().parent.parent,
+                    help="the checkout whose code flies (default: this one)")
+    ap.add_argument("--out", type=Path, default=None, help="keep the demo's output here")
+    args = ap.parse_args()
+    out = args.out or Path(tempfile.mkdtemp(prefix="operator-land-"))
+    env = {**os.environ, "PYTHONPATH": str(args.root)}
+    demo = subprocess.Popen(
+        [sys.executable, "-m", "infoswarm.cli", "demo", "--uavs", str(args.uavs),
+         "--duration", "60", "--no-live", "--web", f"127.0.0.1:{PORT}", "--insecure",
+         "--out", str(out), "--set", "plan.allocation.threshold=-1000.0",
+         "--set", "phases.formation_timeout_s=60", "--set", "phases.connect_timeout_s=120.0"],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, cwd=args.root, env=env)
+    lines: list[str] = []
+    assert demo.stdout is not None
+    stdout = demo.stdout
+    threading.Thread(target=lambda: lines.extend(stdout), daemon=True).start()
+    start = time.monotonic()
+
+    def phases() -> list[str]:
+        log = out / "mission.jsonl"
+        if not log.exists():
+            return []
+        return [r["body"]["phase"] for r in _records(log) if r["kind"] == "event"]
+
+    token = None
+    while token is None and time.monotonic() - start < 120 and demo.poll() is None:
+        token = next((m.group(1) for line in lines
+                      if (m := re.search(r"#token=([A-Za-z0-9_\-]+)", line))), None)
+        time.sleep(0.5)
+    while "track" not in phases() and time.monotonic() - start < 400 and demo.poll() is None:
+        time.sleep(1.0)
+    if token is None or "track" not in phases():
+        print("the demo did not reach the tracking phase:\n" + "".join(lines[-20:]))
+        demo.kill()
+        return 1
+    time.sleep(5.0)
+    request = urllib.request.Request(
+        f"http://127.0.0.1:{PORT}/api/command", method="POST",
+        data=json.dumps({"action": "land", "uav": None, "confirm": True}).encode(),
+        headers={"Authorization": f"Bearer {token}", "Content-Type": "application/json"})
+    urllib.request.urlopen(request, timeout=30).read()
+    code = demo.wait(timeout=600)
+    records = _records(out / "mission.jsonl")
+    t0 = records[0]["t"]
+    landed_at = next(r["t"] for r in records if r["kind"] == "event"
+                     and r["body"]["reason"] == "land at the operator's word")
+    for r in records:
+        if r["kind"] in ("event", "notice") and r["t"] >= landed_at:
+            print(f"  {r['t'] - t0:6.1f} s  {r['kind']:6s}  {r['body']['reason'][:110]}")
+    last: dict[int, tuple[float, float, float]] = {}
+    for r in records:
+        if r["kind"] == "state":
+            last[r["body"]["uav_id"]] = tuple(r["body"]["position"])
+    d, a, b = _closest_after(records, landed_at)
+    touch = min((math.dist(last[i], last[j]), i, j) for i, j in itertools.combinations(last, 2))
+    print(f"closest after the land: {d:.2f} m (UAVs {a}, {b}); closest touchdown points: "
+          f"{touch[0]:.2f} m (UAVs {touch[1]}, {touch[2]}); d_sep 2 m")
+    print(f"demo exit {code} ({'succeeded' if code == 0 else 'failed'}); output in {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
