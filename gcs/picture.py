@@ -41,11 +41,10 @@ class SwarmPicturePublisher:
         self.published = 0
 
     def note(self, state: UavState) -> None:
-        """A state heard: kept if it is its UAV's newest (one thread notes, another
-        publishes: dict stores and a copy)."""
-        old = self._newest.get(state.uav_id)
-        if old is None or state.stamp >= old.stamp:
-            self._newest[state.uav_id] = state
+        """The state its UAV was last heard with (one thread notes, another publishes:
+        dict stores and a copy). The last received, not the newest stamp: a UAV whose
+        clock stepped back is still carried as it is now."""
+        self._newest[state.uav_id] = state
 
     def publish_due(self, now: float) -> bool:
         """Publish the picture if a period has passed since the last; True if it did."""

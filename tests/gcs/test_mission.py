@@ -379,8 +379,7 @@ def test_a_uav_that_refused_to_land_onto_another_is_named_in_the_failure() -> No
                          "UAVs [2] held over a UAV below them, not landed")
 
 
-def _held_over_landed(m: MissionMachine, t: float, error: float | None
-                      ) -> dict[int, UavView]:
+def _held_over_landed(error: float | None) -> dict[int, UavView]:
     """UAVs 0 and 1 down, UAV 2 holding over UAV 1 (its land refused by its companion)."""
     down = fleet(3, landed=True, lifecycle=Lifecycle.LANDED, position=(0.0, 0.0, 0.0))
     down[2] = UavView(uav_id=2, online=True, armed=True, landed=False,
@@ -389,23 +388,30 @@ def _held_over_landed(m: MissionMachine, t: float, error: float | None
     return down
 
 
-def test_a_uav_held_over_a_landed_one_flies_to_a_clear_column_and_lands() -> None:
-    """The operator's land in a hold went straight to the companions; UAV 2's refused
-    (a UAV below it in its column). Once the others are down, the mission moves it to a
-    clear column (an anchored plan: no target estimate needed) and lands it there."""
+def _operator_landed_with_2_held() -> tuple[MissionMachine, float]:
+    """Three UAVs tracked, held and landed by the operator; UAV 2's companion refused the
+    land (a UAV below it in its column). The machine and the time tracking began."""
     m = MissionMachine(MissionSettings(uavs_expected=3), started=0.0)
     t = fly_to_track(m, n=3)
     m.operator(t + 1, OperatorWord.HOLD)
     m.operator(t + 2, OperatorWord.LAND)
     m.held_by_companion(2)
+    return m, t
+
+
+def test_a_uav_held_over_a_landed_one_flies_to_a_clear_column_and_lands() -> None:
+    """The operator's land in a hold went straight to the companions; UAV 2's refused
+    (a UAV below it in its column). Once the others are down, the mission moves it to a
+    clear column (an anchored plan: no target estimate needed) and lands it there."""
+    m, t = _operator_landed_with_2_held()
     landing = fleet(3, armed=True, landed=False, lifecycle=Lifecycle.LANDING)
-    landing[2] = _held_over_landed(m, t, None)[2]
+    landing[2] = _held_over_landed(None)[2]
     assert m.step(t + 5, landing) == []  # the others still landing: nothing moves yet
-    assert m.step(t + 15, _held_over_landed(m, t, None)) == [Relocate((2,))]
-    assert m.step(t + 16, _held_over_landed(m, t, None)) == []  # asked once
+    assert m.step(t + 15, _held_over_landed(None)) == [Relocate((2,))]
+    assert m.step(t + 16, _held_over_landed(None)) == []  # asked once
     assert m.relocate_ready(t + 16, moved=True) == [SendCommand(CommandKind.START_FORMATION, 2)]
     assert "UAVs [2] fly to columns 4 m clear" in m.notices[-1].reason
-    flying = _held_over_landed(m, t, 3.0)
+    flying = _held_over_landed(3.0)
     flying[2] = replace(flying[2], lifecycle=Lifecycle.IN_FORMATION)
     assert m.step(t + 18, flying) == []
     flying[2] = replace(flying[2], slot_error_m=0.4)
@@ -417,27 +423,19 @@ def test_a_uav_held_over_a_landed_one_flies_to_a_clear_column_and_lands() -> Non
 
 
 def test_a_held_uav_that_cannot_be_moved_stays_held_and_is_named() -> None:
-    m = MissionMachine(MissionSettings(uavs_expected=3), started=0.0)
-    t = fly_to_track(m, n=3)
-    m.operator(t + 1, OperatorWord.HOLD)
-    m.operator(t + 2, OperatorWord.LAND)
-    m.held_by_companion(2)
-    assert m.step(t + 15, _held_over_landed(m, t, None)) == [Relocate((2,))]
+    m, t = _operator_landed_with_2_held()
+    assert m.step(t + 15, _held_over_landed(None)) == [Relocate((2,))]
     assert m.relocate_ready(t + 15, moved=False, why="no column 4 m clear") == []
     assert "UAVs [2] stay held: no column 4 m clear; land them by hand" in m.notices[-1].reason
-    m.step(t + 2 + m.settings.land_timeout_s + 1, _held_over_landed(m, t, None))
+    m.step(t + 2 + m.settings.land_timeout_s + 1, _held_over_landed(None))
     assert m.failure == "UAVs [2] held over a UAV below them, not landed"
 
 
 def test_a_relocation_not_reached_in_time_lands_anyway() -> None:
-    m = MissionMachine(MissionSettings(uavs_expected=3), started=0.0)
-    t = fly_to_track(m, n=3)
-    m.operator(t + 1, OperatorWord.HOLD)
-    m.operator(t + 2, OperatorWord.LAND)
-    m.held_by_companion(2)
-    m.step(t + 15, _held_over_landed(m, t, None))
+    m, t = _operator_landed_with_2_held()
+    m.step(t + 15, _held_over_landed(None))
     m.relocate_ready(t + 15, moved=True)
-    holding = _held_over_landed(m, t, 3.0)
+    holding = _held_over_landed(3.0)
     limit = m.settings.landing.timeout_s
     assert m.step(t + 15 + 2.5, holding) == [SendCommand(CommandKind.START_FORMATION, 2)]
     assert m.step(t + 15 + limit, holding) == [SendCommand(CommandKind.LAND, 2)]
