@@ -25,9 +25,10 @@ from protocol.transport import Publisher, Qos, Transport
 
 
 class SwarmPicturePublisher:
-    """Keeps the newest state per UAV (:meth:`note`, from the state subscription's thread)
-    and publishes them together at most every ``1 / rate_hz`` (:meth:`publish_due`, from
-    the service's loop), every UAV heard since the service started, silent ones too."""
+    """Keeps the last state heard from each UAV (:meth:`note`, from the state
+    subscription's thread) and publishes them together at most every ``1 / rate_hz``
+    (:meth:`publish_due`, from the service's loop): every UAV heard since the service
+    started, silent ones too."""
 
     def __init__(self, transport: Transport, rate_hz: float) -> None:
         if not rate_hz > 0.0:
