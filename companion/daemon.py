@@ -32,9 +32,8 @@ from collections.abc import Callable, Mapping
 from pydantic import ValidationError
 
 from companion.commands import CommandWorker, Job, JobDone, JobKind
-from companion.control import ControlParams, OthersScreen, SlotGeometry, control_step
+from companion.control import ControlParams, SlotGeometry
 from companion.control.column import landing_blockers
-from companion.control.silent import silent_obstacles
 from companion.failsafe import (
     Failsafe,
     GroundVerdict,
@@ -49,11 +48,7 @@ from companion.frames import GeodeticOrigin, enu_to_ned, yaw_enu_to_ned
 from companion.guard import guard_setpoint
 from companion.inputs import (
     OwnState,
-    fixed_target,
-    formation_neighbours,
-    neighbour_kinematics,
     own_state,
-    predict_target,
     slot_geometry,
     station_velocity,
 )
@@ -64,6 +59,7 @@ from companion.link.signing import signing_counters
 from companion.loop import run_companions
 from companion.modekeeping import OffboardAttempts
 from companion.sensing.publisher import DetectionPublisher
+from companion.setpoint import formation_step
 from companion.settings import CompanionSettings, Flavour, LinkRegainedAction
 from companion.wire import MissionWire
 from infoswarm.domain.plan import Plan
@@ -154,6 +150,7 @@ class Companion:
         self._offboard_engaged = False
         self._offboard_tries = self._new_offboard_tries()  # companion.modekeeping
         self._station: Vec3 | None = None
+        self._column_blocked = False  # a land held for a UAV below: said once, until clear
         self._takeoff_alt_m: float | None = None
         self._interrupted: Phase | None = None  # the phase a link loss interrupted
         self._acked: OrderedDict[str, Ack] = OrderedDict()
@@ -604,16 +601,17 @@ class Companion:
         is refused with it). Already landing, or without its own position: land."""
         blocked = "" if FlightMode.LAND in (self._mode, self._want) else self._column(wall, own)
         if not blocked:
+            self._column_blocked = False
             self._stop_with(FlightMode.LAND, reason, command_id)
             return
-        hold = self._want is not FlightMode.HOLD and not (
-            self.lifecycle.phase is Phase.HOLDING and self._mode is FlightMode.HOLD)
-        if hold or command_id is not None:  # a failsafe asks every tick: counted once
+        if command_id is not None or not self._column_blocked:  # a failsafe asks every tick
             self.counters["land_column_blocked"] += 1
+            log.warning("%s: %s: holding instead", reason, blocked)
+        self._column_blocked = True
         if command_id is not None:
             self._ack(command_id, AckResult.REFUSED, f"{blocked}: holding instead")
-        if hold:
-            log.warning("%s: %s: holding instead", reason, blocked)
+        if self._want is not FlightMode.HOLD and not (
+                self.lifecycle.phase is Phase.HOLDING and self._mode is FlightMode.HOLD):
             self._request(FlightMode.HOLD, f"{reason}: {blocked}")
 
     def _column(self, wall: float, own: OwnState | None) -> str:
@@ -701,35 +699,21 @@ class Companion:
         if self._station is not None:
             gain = self.settings.limits.station_gain_per_s
             return station_velocity(own.position, self._station, gain), own.yaw
-        if self._plan.anchored:  # about a fixed point (the landing formation): no estimate
-            target = fixed_target(self._plan)
-        elif self._target is None:
+        f = self.settings.failsafe
+        step = formation_step(
+            self.settings.uav_id, own, self._plan, self._geometry, self._target,
+            self._neighbours, wall, self.period, self.params, f.neighbour_stale_s,
+            f.autopilot_offboard_timeout_s)
+        if step is None:
             return zero, own.yaw
-        else:
-            target = predict_target(self._target, wall)
-        stale_s = self.settings.failsafe.neighbour_stale_s
-        flown, missing = formation_neighbours(
-            self._plan, self.settings.uav_id, self._neighbours, wall, stale_s)
-        graph = self._geometry.neighbours
-        if any(slot in graph for slot in missing):
+        if step.neighbour_stale:
             self._active.add(Failsafe.NEIGHBOUR_STALE)
             self.counters["neighbour_stale_ticks"] += 1
         else:
             self._active.discard(Failsafe.NEIGHBOUR_STALE)
-        kinematics = own.kinematics()
-        screen = OthersScreen(kinematics, self._geometry, self.params)
-        others = neighbour_kinematics(flown, self._plan, wall, screen)
-        if self.params.separation and len(flown) < len(self._neighbours):
-            # a UAV heard is silent (flown holds the fresh ones): in the air still, kept clear of
-            silent = silent_obstacles(
-                self._neighbours, flown, self.settings.uav_id, len(self._plan.slots), wall,
-                stale_s, self.settings.failsafe.autopilot_offboard_timeout_s,
-                self.params.a_brake)
-            if silent:
-                self.counters["silent_obstacle_ticks"] += 1
-                others += [o for o in silent if screen.keeps_still(o.position, o.clearance)]
-        sp = control_step(kinematics, others, self._geometry, target, self.period, self.params)
-        return sp.velocity, sp.yaw
+        if step.silent:
+            self.counters["silent_obstacle_ticks"] += 1
+        return step.velocity, step.yaw
 
     # ---- publishing ---------------------------------------------------------------------
 

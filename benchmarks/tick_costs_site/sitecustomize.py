@@ -33,8 +33,10 @@ if os.environ.get("TICK_COSTS_OUT"):
         ("protocol.transport", "DrainedSubscription", ["take"]),
         ("protocol.receive", "ReceiveRules", ["accept_many"]),
     ]
-    DAEMON_NAMES = ["own_state", "formation_neighbours", "neighbour_kinematics", "control_step",
-                    "guard_setpoint"]  # imported by name into companion.daemon
+    NAMES = {  # functions imported by name into these modules, wrapped there
+        "companion.daemon": ["own_state", "guard_setpoint"],
+        "companion.setpoint": ["formation_neighbours", "neighbour_kinematics", "control_step"],
+    }
     _costs: dict[str, list[float]] = {}
 
     def _wrap(name: str, f: Callable[..., Any]) -> Callable[..., Any]:
@@ -57,9 +59,10 @@ if os.environ.get("TICK_COSTS_OUT"):
             owner = getattr(m, owner_name) if owner_name else m
             for n in names:
                 setattr(owner, n, _wrap(f"{owner_name or module}.{n}", getattr(owner, n)))
-        daemon = importlib.import_module("companion.daemon")
-        for n in DAEMON_NAMES:
-            setattr(daemon, n, _wrap(n, getattr(daemon, n)))
+        for module, names in NAMES.items():
+            m = importlib.import_module(module)
+            for n in names:
+                setattr(m, n, _wrap(n, getattr(m, n)))
 
     def _dump() -> None:
         path = os.path.join(os.environ["TICK_COSTS_OUT"], f"{os.getpid()}.json")

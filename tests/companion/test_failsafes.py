@@ -101,6 +101,39 @@ def test_ground_gone_keeps_station_then_holds_then_lands(
     assert sum("ground service gone" in r for r in reasons(c)) == 2  # hold, then land
 
 
+def test_ground_gone_does_not_land_onto_a_uav_below(
+    network: Network, fleet: MockFleet, companions: list[RunningCompanion]
+) -> None:
+    """The ground-lost failsafe's land goes through the column check
+    (companion.control.column): UAV 7, heard once in the picture standing 0.3 m across from
+    this UAV's column, keeps it in Hold; it says so once, though the failsafe asks every
+    tick."""
+    from gcs.picture import SwarmPicturePublisher
+    from protocol.messages import UavState
+
+    ground, c = fly(network, fleet, companions, failsafe={
+        "ground_keep_station_s": 1.0, "ground_hold_s": 1.0, "ground_final_action": "land",
+        "target_extrapolate_s": 30.0})
+    assert fleet.wait_until(lambda f: -f.truth(0).position_ned[2] > 2.5, 10.0)
+    picture = SwarmPicturePublisher(ground.transport, rate_hz=10.0)
+
+    def publish() -> None:
+        picture.note(UavState(uav_id=7, position=(0.3, 0.0, 0.0), velocity=(0.0, 0.0, 0.0),
+                              yaw=0.0, stamp=time.time()))
+        picture.publish_due(time.time())
+
+    wait_for(lambda: 7 in c.daemon._neighbours, 5.0, every=publish)
+    picture.close()
+    ground.close()
+    ground.transport.close()
+    wait_for(lambda: c.daemon.failsafe() is Failsafe.GCS_LOST, 3.0)
+    assert fleet.wait_until(lambda f: mode(f) == "AUTO.LOITER", 3.0)
+    time.sleep(3.0)  # past the hold's 1 s: the land is asked for, every tick
+    assert mode(fleet) == "AUTO.LOITER" and -fleet.truth(0).position_ned[2] > 2.5
+    assert c.daemon.lifecycle.phase is Phase.HOLDING
+    assert c.daemon.counters["land_column_blocked"] == 1
+
+
 def test_link_cut_stops_reports_then_holds_when_back(
     network: Network, fleet: MockFleet, companions: list[RunningCompanion]
 ) -> None:

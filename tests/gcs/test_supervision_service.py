@@ -274,15 +274,21 @@ def test_a_held_uav_is_given_a_clear_column_once_the_others_are_down(
     uavs[1].x, uavs[1].z = 0.1, 5.0
     try:
         service.start()
-        m = service.machine
-        service.plan = make_plan([(0.0, 0.0, 0.0), (0.1, 0.0, 5.0)], [1, 2], plan_id="flown")
-        m.uav_ids = m.members = (1, 2)
-        m.phase, m.since, m.held_over = Phase.LAND, time.time(), (2,)
 
         def tick() -> None:
             service.tick()
             time.sleep(0.05)
 
+        def heard() -> bool:  # both online, with their statuses and states
+            views = service.fleet.views(time.time(), None, None)
+            return all(u in views and views[u].online and views[u].lifecycle is not None
+                       and views[u].position is not None for u in (1, 2))
+
+        wait_for(heard, 15.0, every=tick)
+        m = service.machine
+        service.plan = make_plan([(0.0, 0.0, 0.0), (0.1, 0.0, 5.0)], [1, 2], plan_id="flown")
+        m.uav_ids = m.members = (1, 2)
+        m.phase, m.since, m.held_over = Phase.LAND, time.time(), (2,)
         wait_for(lambda: service.plan is not None
                  and service.plan.plan_id == "flown-relocate", 15.0, every=tick)
         (slot,) = service.plan.slots
