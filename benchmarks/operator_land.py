@@ -10,7 +10,7 @@ than d_sep across (docs/mission.md). Each companion checks its own landing colum
 (``companion.control.column``): the upper UAV of a stacked pair holds; once the others are
 down the ground moves the held ones to clear columns and lands them
 (``gcs.landing.clear_places``). Prints the mission's notices from the land on, the
-closest two UAVs came after it (states interpolated in time, as the summary does), the
+closest two UAVs came after it (the summary's ``min_separation``), the
 closest two touchdown points, and the demo's verdict. With ``--root`` another checkout
 runs instead (e.g. the code before the column check, for a side-by-side).
 """
@@ -31,39 +31,19 @@ import time
 import urllib.request
 from pathlib import Path
 
+# Run as a file, this folder comes first on sys.path, and benchmarks/protocol.py and
+# benchmarks/companion.py would shadow the packages of those names.
+if sys.path and Path(sys.path[0] or ".").resolve() == Path(__file__).resolve().parent:
+    sys.path.pop(0)
+
+from gcs.missionlog import LogKind, LogRecord, read_log
+from gcs.summary import collect, min_separation
+
 PORT = 8765
 
 
-def _records(path: Path) -> list[dict]:  # type: ignore[type-arg]
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-
-
-def _closest_after(records: list[dict], t_from: float) -> tuple[float, int, int]:  # type: ignore[type-arg]
-    """The closest two UAVs came after ``t_from``, each one's states interpolated at the
-    other's stamps (pairs of states at most 0.2 s apart)."""
-    tracks: dict[int, list[tuple[float, tuple[float, float, float]]]] = {}
-    for r in records:
-        if r["kind"] == "state" and r["t"] >= t_from:
-            b = r["body"]
-            tracks.setdefault(b["uav_id"], []).append((b["stamp"], tuple(b["position"])))
-    best = (math.inf, -1, -1)
-    for a, b in itertools.combinations(sorted(tracks), 2):
-        other = tracks[b]
-        k = 0
-        for t, p in tracks[a]:
-            while k + 1 < len(other) and other[k + 1][0] < t:
-                k += 1
-            if k + 1 >= len(other) or not other[k][0] <= t <= other[k + 1][0]:
-                continue
-            (t0, q0), (t1, q1) = other[k], other[k + 1]
-            if t1 - t0 > 0.2:
-                continue
-            w = (t - t0) / (t1 - t0) if t1 > t0 else 0.0
-            q = tuple(q0[i] + w * (q1[i] - q0[i]) for i in range(3))
-            d = math.dist(p, q)
-            if d < best[0]:
-                best = (d, a, b)
-    return best
+def _records(path: Path) -> list[LogRecord]:
+    return list(read_log(path)) if path.exists() else []
 
 
 def main() -> int:
@@ -88,10 +68,8 @@ def main() -> int:
     start = time.monotonic()
 
     def phases() -> list[str]:
-        log = out / "mission.jsonl"
-        if not log.exists():
-            return []
-        return [r["body"]["phase"] for r in _records(log) if r["kind"] == "event"]
+        return [r.body["phase"] for r in _records(out / "mission.jsonl")
+                if r.kind is LogKind.EVENT]
 
     token = None
     while token is None and time.monotonic() - start < 120 and demo.poll() is None:
@@ -112,19 +90,18 @@ def main() -> int:
     urllib.request.urlopen(request, timeout=30).read()
     code = demo.wait(timeout=600)
     records = _records(out / "mission.jsonl")
-    t0 = records[0]["t"]
-    landed_at = next(r["t"] for r in records if r["kind"] == "event"
-                     and r["body"]["reason"] == "land at the operator's word")
+    t0 = records[0].t
+    landed_at = next(r.t for r in records if r.kind is LogKind.EVENT
+                     and r.body["reason"] == "land at the operator's word")
     for r in records:
-        if r["kind"] in ("event", "notice") and r["t"] >= landed_at:
-            print(f"  {r['t'] - t0:6.1f} s  {r['kind']:6s}  {r['body']['reason'][:110]}")
-    last: dict[int, tuple[float, float, float]] = {}
-    for r in records:
-        if r["kind"] == "state":
-            last[r["body"]["uav_id"]] = tuple(r["body"]["position"])
-    d, a, b = _closest_after(records, landed_at)
+        if r.kind in (LogKind.EVENT, LogKind.NOTICE) and r.t >= landed_at:
+            print(f"  {r.t - t0:6.1f} s  {r.kind.value:6s}  {r.body['reason'][:110]}")
+    after = collect(r for r in records if r.kind is not LogKind.STATE or r.t >= landed_at)
+    closest = min_separation(after)  # the summary's: states interpolated at one instant
+    last = {u: seq[-1][1] for u, seq in after.states.items() if seq}
     touch = min((math.dist(last[i], last[j]), i, j) for i, j in itertools.combinations(last, 2))
-    print(f"closest after the land: {d:.2f} m (UAVs {a}, {b}); closest touchdown points: "
+    shown = "none (fewer than two UAVs heard)" if closest is None else f"{closest:.2f} m"
+    print(f"closest after the land: {shown}; closest touchdown points: "
           f"{touch[0]:.2f} m (UAVs {touch[1]}, {touch[2]}); d_sep 2 m")
     print(f"demo exit {code} ({'succeeded' if code == 0 else 'failed'}); output in {out}")
     return 0

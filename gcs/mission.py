@@ -444,9 +444,10 @@ class MissionMachine:
 
     def _land_unspread(self, now: float, ours: list[UavView]) -> list[Intent]:
         """Land from where the UAVs are, each straight down, but none onto another: one
-        stacked over a lower UAV (or a landed one) holds, and the operator is told to
-        land it by hand (:func:`gcs.landing.stacked_holds`). Without every flying UAV's
-        position, all land."""
+        stacked over a lower UAV (or a landed one) holds (:func:`gcs.landing.stacked_holds`),
+        the operator is told, and it moves to a clear column once the others are down
+        (:meth:`_relocation_due`). Without every flying UAV's position, all land (each
+        companion still checks its own column)."""
         flying = [u for u in ours if not u.landed]
         if any(u.position is None for u in flying):
             return [SendCommand(CommandKind.LAND)]

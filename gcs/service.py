@@ -471,13 +471,17 @@ class GroundService:
         states = {u: rec.state for u, rec in self.fleet.snapshot().items()
                   if rec.state is not None}
         held = {u: states[u].position for u in uav_ids if u in states}
-        places = None if self.plan is None or len(held) < len(uav_ids) else clear_places(
+        if self.plan is None or len(held) < len(uav_ids):
+            unknown = sorted(set(uav_ids) - set(held))
+            why = "no plan" if self.plan is None else f"no position of UAVs {unknown}"
+            self._run(self.machine.relocate_ready(now, False, why))
+            return
+        places = clear_places(
             held, [s.position for u, s in states.items() if u not in held], clearance)
         if places is None:
             why = f"no column {clearance:g} m clear of the others near them"
             self._run(self.machine.relocate_ready(now, False, why))
             return
-        assert self.plan is not None
         try:
             plan = relocation_plan(self.plan, places)
         except ValueError as exc:  # a held UAV of no slot: its sensor is not known
