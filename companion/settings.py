@@ -161,6 +161,18 @@ class FailsafeSettings(_Settings):
         "and says which one, m (chosen: d_sep, as the ground's [gcs.phases.landing] "
         "stacked_m; companion.control.column)",
     )
+    land_clearance_m: float = Field(
+        default=4.0, gt=0.0, le=50.0,
+        description="with the ground service gone, a UAV whose land is blocked flies to the "
+        "nearest column at least this far across from every UAV it hears, and lands from "
+        "there, m (chosen: the ground's [gcs.phases.landing] clearance_m, 2 d_sep; "
+        "companion.control.column.clear_column)",
+    )
+    land_relocations: int = Field(
+        default=3, ge=0, le=20,
+        description="how many times a UAV whose land is blocked moves to a clear column "
+        "on its own (ground service gone) before it holds for the operator (0: never)",
+    )
     offboard_loss_window_s: float = Field(
         default=3.0, gt=0.0, le=30.0,
         description="a stop mode seen this long after such a stall is still put down to it "

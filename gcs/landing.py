@@ -21,21 +21,19 @@ keeping), so nothing new reaches an autopilot.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Iterator, Mapping
+from collections.abc import Iterable, Mapping
 
 import numpy as np
 import numpy.typing as npt
 from pydantic import BaseModel, ConfigDict, Field
 from scipy.optimize import linear_sum_assignment
 
-from infoswarm.domain.plan import Plan, Slot
+from infoswarm.columns import LANDING_VARIANT, ring_points_about
+from infoswarm.domain.plan import Plan
 
 Array = npt.NDArray[np.float64]
 Vec3 = tuple[float, float, float]
 
-LANDING_VARIANT = "landing"
-"""The ``variant`` of a landing formation's plan (the summary keeps the flown formation's
-slots apart from it)."""
 
 
 class LandingSettings(BaseModel):
@@ -173,42 +171,10 @@ def clear_places(held: Mapping[int, Vec3], others: Iterable[Vec3], clearance_m: 
     taken: list[tuple[float, float]] = [(q[0], q[1]) for q in others]
     out: dict[int, Vec3] = {}
     for uav, (x, y, z) in sorted(held.items(), key=lambda kv: (kv[1][2], kv[0])):
-        place = next((c for c in _ring_points_about(x, y, 0.5 * clearance_m, rings) if all(
+        place = next((c for c in ring_points_about(x, y, 0.5 * clearance_m, rings) if all(
             math.hypot(c[0] - q[0], c[1] - q[1]) >= clearance_m for q in taken)), None)
         if place is None:
             return None
         taken.append(place)
         out[uav] = (place[0], place[1], z)
     return out
-
-
-def _ring_points_about(x: float, y: float, step: float, rings: int
-                       ) -> Iterator[tuple[float, float]]:
-    """``(x, y)``, then rings about it of radius ``k step``, nearest first."""
-    yield x, y
-    for k in range(1, rings + 1):
-        r = k * step
-        n = max(6, math.ceil(2.0 * math.pi * r / step))
-        for i in range(n):
-            a = 2.0 * math.pi * i / n
-            yield x + r * math.cos(a), y + r * math.sin(a)
-
-
-def relocation_plan(plan: Plan, places: Mapping[int, Vec3]) -> Plan:
-    """An anchored plan (about the mission's origin) with one slot per UAV of ``places``,
-    at its place, with the sensor it carries in ``plan`` (a UAV of no slot there is
-    refused), a chain graph, the lowest id leading: flown as any plan, without a target
-    estimate (:func:`clear_places`)."""
-    uavs = sorted(places)
-    slots = []
-    for k, uav in enumerate(uavs):
-        flown = plan.slot_of_uav(uav)
-        if flown is None:
-            raise ValueError(f"UAV {uav} has no slot in plan {plan.plan_id}")
-        slots.append(Slot(index=k, sensor=flown.sensor, offset=places[uav], uav_id=uav))
-    return Plan(
-        plan_id=f"{plan.plan_id[:55]}-relocate", created_unix=plan.created_unix,
-        variant=LANDING_VARIANT, ground=plan.ground, target=(0.0, 0.0, 0.0), anchored=True,
-        slots=tuple(slots), edges=tuple((k, k + 1) for k in range(len(uavs) - 1)), leader=0,
-        figures=plan.figures,
-    )

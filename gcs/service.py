@@ -23,7 +23,7 @@ import numpy as np
 
 from gcs.assignment import OnlineUav, assign_slots
 from gcs.fleet import FleetRegistry
-from gcs.landing import clear_places, landing_plan, relocation_plan
+from gcs.landing import clear_places, landing_plan
 from gcs.live_view import LiveSnapshot
 from gcs.mission import (
     Event,
@@ -47,6 +47,7 @@ from gcs.settings import GroundSettings
 from gcs.supervision import Supervisor, notice_body, observed
 from gcs.target_feed import TargetFeed, TrackStatus, estimate_message
 from gcs.tracking import DetectionTracker, plan_steady_state
+from infoswarm.columns import relocation_plan
 from infoswarm.domain.detection import Detection
 from infoswarm.domain.estimate import TrackEstimate
 from infoswarm.domain.plan import Plan, Sensor

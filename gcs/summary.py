@@ -30,9 +30,9 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from gcs.landing import LANDING_VARIANT
 from gcs.missionlog import LogKind, LogRecord
 from gcs.perception_summary import PerceptionFigures, perception_figures
+from infoswarm.columns import LANDING_VARIANT
 
 Array = npt.NDArray[np.float64]
 FRAME_S = 0.1  # states are gathered into frames of this length to compare UAVs in time

@@ -17,6 +17,13 @@ id, as the ground's :func:`gcs.landing.stacked_holds` does, so that of a stacked
 exactly one holds, whichever of the two decides first; and with the same positions the
 UAVs that hold are exactly those the ground would hold.
 
+When no ground service is there to move a UAV that holds (the ground-lost failsafe's land),
+:func:`clear_column` finds it a column of its own, as the ground's ``clear_places`` does
+for the mission's landing: the nearest point at its own height, on the rings of
+:func:`infoswarm.columns.ring_points_about`, at least a clearance across from every UAV it
+has heard (a silent one from its whole stop segment). The companion flies there by the
+formation law (:func:`infoswarm.columns.relocation_plan`) and lands from there.
+
 Pure: times are given, never read.
 """
 
@@ -28,6 +35,7 @@ from dataclasses import dataclass
 
 from companion.control.silent import stop_segment
 from companion.control.types import HeardState, Vec3
+from infoswarm.columns import ring_points_about
 
 
 @dataclass(frozen=True, slots=True)
@@ -84,3 +92,36 @@ def _across_segment(p: tuple[float, float], a: Vec3, b: Vec3) -> float:
     t = 0.0 if length2 == 0.0 else min(1.0, max(0.0, ((p[0] - ax) * dx + (p[1] - ay) * dy)
                                                / length2))
     return math.hypot(p[0] - (ax + t * dx), p[1] - (ay + t * dy))
+
+
+def clear_column(
+    own: int,
+    position: Vec3,
+    heard: Mapping[int, HeardState],
+    now: float,
+    clearance_m: float,
+    stale_s: float,
+    coast_s: float,
+    a_brake: float,
+    rings: int = 8,
+) -> Vec3 | None:
+    """Where UAV ``own`` at ``position`` can land from, down a column of its own: the
+    nearest point at its own height, on rings about it (radius ``k c / 2``, ``k =
+    1..rings``, as the ground's ``gcs.landing.clear_places``), at least ``clearance_m``
+    across from every UAV of ``heard`` (below it or above: it flies among them, and must
+    not block another's column either); a state older than ``stale_s`` from its whole
+    stop segment (as :func:`landing_blockers`). None when no such point is within the
+    rings. A state that is not finite is left out."""
+    segments: list[tuple[Vec3, Vec3]] = []
+    for uav, state in heard.items():
+        if uav == own:
+            continue
+        ends = (state.position, state.position) if now - state.stamp <= stale_s else (
+            stop_segment(state, coast_s, a_brake))
+        if all(math.isfinite(c) for end in ends for c in end):
+            segments.append(ends)
+    x, y, z = position
+    for c in ring_points_about(x, y, 0.5 * clearance_m, rings):
+        if all(_across_segment(c, a, b) >= clearance_m for a, b in segments):
+            return c[0], c[1], z
+    return None

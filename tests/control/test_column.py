@@ -11,9 +11,9 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from companion.control.column import landing_blockers
+from companion.control.column import clear_column, landing_blockers
 from companion.control.silent import stop_segment
-from gcs.landing import stacked_holds
+from gcs.landing import clear_places, stacked_holds
 from protocol.messages import UavState
 
 ACROSS, STALE, COAST, BRAKE = 2.0, 0.5, 1.0, 3.0
@@ -104,3 +104,53 @@ def test_the_uavs_that_hold_are_those_the_ground_would_hold(
     for k, a in enumerate(go):
         for b in go[k + 1:]:
             assert np.linalg.norm(a - b) >= ACROSS
+
+
+CLEAR = 4.0
+
+
+def test_a_held_uav_finds_the_nearest_column_clear_of_the_one_below() -> None:
+    """The 48-UAV run's pair: UAV 13 landed, UAV 22 holding 0.11 m across and 2 m above.
+    The place is at 22's own height, 4 m across from 13, and no farther from 22 than the
+    first ring that clears it (radius 2 m steps: the second ring, 4 m, is the first)."""
+    heard = {13: state(13, (0.11, 0.0, 0.0))}
+    place = clear_column(22, (0.0, 0.0, 2.0), heard, NOW, CLEAR, STALE, COAST, BRAKE)
+    assert place is not None and place[2] == 2.0
+    assert math.hypot(place[0] - 0.11, place[1]) >= CLEAR
+    assert math.hypot(place[0], place[1]) <= 2 * 0.5 * CLEAR + 1e-9
+
+
+def test_the_place_is_clear_of_a_silent_uav_wherever_it_can_be() -> None:
+    """A UAV silent for 2 s that flew east at 2 m/s counts along its whole stop segment
+    (coast 1 s, then braking at 3 m/s^2: 2.67 m east of its last state)."""
+    heard = {5: state(5, (1.0, 0.0, 3.0), v=(2.0, 0.0, 0.0), age=2.0)}
+    place = clear_column(0, (0.0, 0.0, 3.0), heard, NOW, CLEAR, STALE, COAST, BRAKE)
+    assert place is not None
+    a, b = stop_segment(heard[5], COAST, BRAKE)
+    for t in np.linspace(0.0, 1.0, 21):
+        x, y = a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])
+        assert math.hypot(place[0] - x, place[1] - y) >= CLEAR - 1e-9
+
+
+def test_boxed_in_there_is_no_place() -> None:
+    """Landed UAVs every 3 m out to 18 m: no point within 4 m of none, out to the last ring
+    (8 rings of 2 m: 16 m)."""
+    grid = [(3.0 * x, 3.0 * y) for x in range(-6, 7) for y in range(-6, 7)]
+    heard = {i: state(i, (x, y, 0.0)) for i, (x, y) in enumerate(grid)}
+    assert clear_column(999, (0.0, 0.0, 5.0), heard, NOW, CLEAR, STALE, COAST, BRAKE) is None
+
+
+@given(others=st.lists(_place, max_size=12), own=_place)
+@settings(max_examples=200, deadline=None)
+def test_a_companion_alone_picks_the_place_the_ground_would(
+        others: list[tuple[float, float, float]], own: tuple[float, float, float]) -> None:
+    """With every state fresh, the companion's own choice is the ground's for one held UAV
+    (:func:`gcs.landing.clear_places`, written for the mission's landing): the same rings,
+    the same clearance, the same first clear point, or none for both."""
+    heard = {i + 1: state(i + 1, p) for i, p in enumerate(others)}
+    mine = clear_column(0, own, heard, NOW, CLEAR, STALE, COAST, BRAKE)
+    ground = clear_places({0: own}, others, CLEAR)
+    assert mine == (None if ground is None else ground[0])
+    if mine is not None:
+        assert mine[2] == own[2]
+        assert all(math.hypot(mine[0] - q[0], mine[1] - q[1]) >= CLEAR for q in others)

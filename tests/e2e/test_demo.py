@@ -14,8 +14,8 @@ from rich.console import Console
 
 from gcs.demo import DemoSettings
 from gcs.demo_run import run_demo
-from gcs.landing import LANDING_VARIANT
 from gcs.missionlog import LogKind, read_log
+from infoswarm.columns import LANDING_VARIANT
 
 
 @pytest.mark.slow

@@ -12,18 +12,17 @@ from hypothesis import strategies as st
 
 from companion.testing import make_plan
 from gcs.landing import (
-    LANDING_VARIANT,
     LandingSettings,
     clear_places,
     closest_columns_m,
     landing_offsets,
     landing_plan,
-    relocation_plan,
     ring_points,
     stacked_holds,
 )
 from gcs.planning import plan_formation
 from gcs.settings import FLOWN_PLAN, FLOWN_SLOT_SPACING_M
+from infoswarm.columns import LANDING_VARIANT, relocation_plan
 
 
 def pairwise_min(xy: np.ndarray) -> float:
