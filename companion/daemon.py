@@ -24,7 +24,6 @@ streaming, so a slow COMMAND_ACK never stops the setpoints.
 from __future__ import annotations
 
 import logging
-import math
 import threading
 import time
 from collections import Counter, OrderedDict, deque
@@ -34,7 +33,6 @@ from pydantic import ValidationError
 
 from companion.commands import CommandWorker, Job, JobDone, JobKind
 from companion.control import ControlParams, SlotGeometry
-from companion.control.column import clear_column, landing_blockers
 from companion.failsafe import (
     Failsafe,
     GroundVerdict,
@@ -53,6 +51,7 @@ from companion.inputs import (
     slot_geometry,
     station_velocity,
 )
+from companion.landing import LandingColumn
 from companion.latency import percentiles
 from companion.lifecycle import AIRBORNE, Lifecycle, Phase, Transition
 from companion.link.base import FlightMode, LandedState, Telemetry, VehicleLink
@@ -63,10 +62,8 @@ from companion.sensing.publisher import DetectionPublisher
 from companion.setpoint import formation_step
 from companion.settings import CompanionSettings, Flavour, LinkRegainedAction
 from companion.wire import MissionWire
-from infoswarm.columns import relocation_plan
 from infoswarm.domain.plan import Plan
 from protocol.messages import (
-    LAND_COLUMN_BLOCKED,
     Ack,
     AckResult,
     Command,
@@ -93,7 +90,6 @@ _FAILSAFE_ORDER = (
 MODE_RETRY_S = 1.0  # a refused or unanswered mode request is asked again after this
 AIRBORNE_ALT_M = 1.0  # above home: airborne, when the autopilot does not say
 TAKEOFF_REACHED_M = 0.5  # the takeoff is done within this of its altitude
-ARRIVED_M = 0.5  # at a clear landing column within this across (the spec's formation tolerance)
 ACKS_KEPT = 128  # answered command ids remembered (a repeated command gets the same ack)
 LATENCY_WINDOW = 500  # 10 s at 50 Hz
 
@@ -153,9 +149,7 @@ class Companion:
         self._offboard_engaged = False
         self._offboard_tries = self._new_offboard_tries()  # companion.modekeeping
         self._station: Vec3 | None = None
-        self._column_blocked = False  # a land held for a UAV below: said once, until clear
-        self._relocation: Vec3 | None = None  # ground gone, land held: the clear column flown to
-        self._relocations = 0  # how many times it has flown to one
+        self._column = LandingColumn(settings.uav_id, fs, self.params.a_brake)
         self._takeoff_alt_m: float | None = None
         self._interrupted: Phase | None = None  # the phase a link loss interrupted
         self._acked: OrderedDict[str, Ack] = OrderedDict()
@@ -245,7 +239,7 @@ class Companion:
                 if self.lifecycle.phase is Phase.IN_FORMATION:  # every position just jumped
                     self._request(FlightMode.HOLD, "mission origin changed in flight")
         self._plan = plan
-        self._relocation = None  # the ground's plan, not the UAV's own way to a column
+        self._column.place = None  # the ground's plan, not the UAV's own way to a column
         self.wire.follow_plan(plan)
         self._geometry = slot_geometry(plan, self.settings.uav_id)
         log.info("plan %s adopted: slot %s", plan.plan_id,
@@ -603,73 +597,48 @@ class Companion:
     def _land(self, reason: str, wall: float, own: OwnState | None,
               command_id: str | None = None) -> None:
         """Land straight down, unless a UAV heard is below in this one's column
-        (:mod:`companion.control.column`): then hold where it is, and say which (a command
-        is refused with it). Already landing, or without its own position: land."""
-        blocked = "" if FlightMode.LAND in (self._mode, self._want) else self._column(wall, own)
+        (:mod:`companion.landing`): then hold where it is, and say which (a command is
+        refused with it). Already landing, or without its own position: land."""
+        blocked = "" if FlightMode.LAND in (self._mode, self._want) else (
+            self._column.blocked_by(None if own is None else own.position, self._neighbours,
+                                    wall))
         if not blocked:
-            self._column_blocked = False
+            self._column.held = False
             self._stop_with(FlightMode.LAND, reason, command_id)
             return
-        if command_id is not None or not self._column_blocked:  # a failsafe asks every tick
+        if command_id is not None or not self._column.held:  # a failsafe asks every tick
             self.counters["land_column_blocked"] += 1
             log.warning("%s: %s: holding instead", reason, blocked)
-        self._column_blocked = True
+        self._column.held = True
         if command_id is not None:
             self._ack(command_id, AckResult.REFUSED, f"{blocked}: holding instead")
         if self._want is not FlightMode.HOLD and not (
                 self.lifecycle.phase is Phase.HOLDING and self._mode is FlightMode.HOLD):
             self._request(FlightMode.HOLD, f"{reason}: {blocked}")
 
-    def _column(self, wall: float, own: OwnState | None) -> str:
-        """Who is below this UAV in its landing column ('' if nobody it knows of)."""
-        if own is None:
-            return ""
-        f = self.settings.failsafe
-        below = landing_blockers(
-            self.settings.uav_id, own.position, self._neighbours, wall, f.land_column_m,
-            f.neighbour_stale_s, f.autopilot_offboard_timeout_s, self.params.a_brake)
-        if not below:
-            return ""
-        return f"{LAND_COLUMN_BLOCKED} by " + ", ".join(b.describe() for b in below[:3])
-
     def _land_without_ground(self, now: float, wall: float, own: OwnState | None) -> None:
-        """The ground-lost failsafe's land: down this UAV's column if it is clear. If it is
-        not, no ground service is there to move it: once holding, it flies to the nearest
-        clear column (:func:`companion.control.column.clear_column`) by the formation law,
-        about a plan of its own (its present subscriptions kept), and lands from there
-        (:meth:`_land_when_relocated`), at most ``land_relocations`` times."""
-        if self._relocation is not None and self.lifecycle.phase is Phase.IN_FORMATION:
+        """The ground-lost failsafe's land: down this UAV's column if it is clear; if not,
+        once holding, to a clear column of its own (:meth:`LandingColumn.relocation`, its
+        present subscriptions kept), landed from on arrival (:meth:`_land_when_relocated`)."""
+        if self._column.place is not None and self.lifecycle.phase is Phase.IN_FORMATION:
             return  # on the way there
         self._land("ground service gone", wall, own)
-        f = self.settings.failsafe
-        plan = self._plan
-        if not (self._column_blocked and own is not None and plan is not None
-                and self._relocations < f.land_relocations
-                and plan.slot_of_uav(self.settings.uav_id) is not None
-                and self.lifecycle.phase is Phase.HOLDING and self._mode is FlightMode.HOLD):
+        if not (self._column.held and own is not None and self.lifecycle.phase is Phase.HOLDING
+                and self._mode is FlightMode.HOLD):
             return
-        place = clear_column(
-            self.settings.uav_id, own.position, self._neighbours, wall, f.land_clearance_m,
-            f.neighbour_stale_s, f.autopilot_offboard_timeout_s, self.params.a_brake)
-        if place is None:
-            return  # boxed in: it holds, and its refusal has said why
-        self._relocations += 1
+        plan = self._column.relocation(self._plan, own.position, self._neighbours, wall)
+        if plan is None or self._column.place is None:
+            return  # no attempt left or boxed in: it holds, and its refusal said why
         self.counters["land_relocations"] += 1
-        own_plan = relocation_plan(plan, {self.settings.uav_id: place})
         log.warning("ground service gone, landing column blocked: flying to a clear column "
-                    "at (%.1f, %.1f) to land from", place[0], place[1])
-        self._plan, self._geometry = own_plan, slot_geometry(own_plan, self.settings.uav_id)
-        self._relocation = place
+                    "at (%.1f, %.1f) to land from", *self._column.place[:2])
+        self._plan, self._geometry = plan, slot_geometry(plan, self.settings.uav_id)
         self._start_formation(now, "ground service gone: to a clear landing column", None)
 
     def _land_when_relocated(self, wall: float, own: OwnState | None) -> None:
-        """Land once at the clear column flown to (within the formation's tolerance across;
-        the column is checked again)."""
-        place = self._relocation
-        if place is None or own is None or self.lifecycle.phase is not Phase.IN_FORMATION:
-            return
-        if math.hypot(own.position[0] - place[0], own.position[1] - place[1]) <= ARRIVED_M:
-            self._relocation = None
+        """Land at the clear column flown to, once there (the column checked again)."""
+        if (own is not None and self.lifecycle.phase is Phase.IN_FORMATION
+                and self._column.arrived(own.position)):
             self._land("at a clear landing column", wall, own)
 
     # ---- failsafes ----------------------------------------------------------------------

@@ -1,0 +1,80 @@
+"""A companion's landing column: whether it may land straight down, and, when it may not
+and no ground service will move it, where it goes to land instead (no I/O, no clock).
+
+The daemon asks :meth:`LandingColumn.blocked_by` before every land (a command, an abort, a
+failsafe): a UAV heard below this one, too close across (:func:`companion.control.column.
+landing_blockers`), makes it hold instead. With the ground there, the ground moves a held
+UAV in the mission's landing (``gcs.landing.clear_places``). Without it, a UAV holding
+over another would hover until its battery ran low and its autopilot landed it there all
+the same, so :meth:`LandingColumn.relocation` gives it a column of its own
+(:func:`companion.control.column.clear_column`) as a one-slot anchored plan
+(:func:`infoswarm.columns.relocation_plan`) for the formation law to fly; the daemon lands
+it once :meth:`LandingColumn.arrived`, the column checked again.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+from companion.control.column import clear_column, landing_blockers
+from companion.control.types import HeardState, Vec3
+from companion.settings import FailsafeSettings
+from infoswarm.columns import relocation_plan
+from infoswarm.domain.plan import Plan
+from protocol.messages import LAND_COLUMN_BLOCKED
+
+ARRIVED_M = 0.5
+"""At the clear column within this across: the spec's formation tolerance."""
+
+
+class LandingColumn:
+    """One UAV's column checks and its own relocations (the state between ticks)."""
+
+    def __init__(self, uav_id: int, settings: FailsafeSettings, a_brake: float) -> None:
+        self.uav_id = uav_id
+        self.settings = settings
+        self.a_brake = a_brake
+        self.held = False  # a land was held for a UAV below, and the column is not yet clear
+        self.place: Vec3 | None = None  # the clear column being flown to
+        self.relocations = 0  # how many times it has flown to one
+
+    def blocked_by(self, position: Vec3 | None, heard: Mapping[int, HeardState],
+                   now: float) -> str:
+        """Who is below this UAV in its column, for the refusal ('' if nobody it knows
+        of, or without its own position: then it lands)."""
+        if position is None:
+            return ""
+        f = self.settings
+        below = landing_blockers(self.uav_id, position, heard, now, f.land_column_m,
+                                 f.neighbour_stale_s, f.autopilot_offboard_timeout_s,
+                                 self.a_brake)
+        if not below:
+            return ""
+        return f"{LAND_COLUMN_BLOCKED} by " + ", ".join(b.describe() for b in below[:3])
+
+    def relocation(self, plan: Plan | None, position: Vec3, heard: Mapping[int, HeardState],
+                   now: float) -> Plan | None:
+        """The plan that flies this held UAV to the nearest clear column, or None: no
+        attempt left (``land_relocations``), no slot in ``plan`` (its sensor is not known),
+        or no clear column within the rings (it holds)."""
+        f = self.settings
+        if (plan is None or self.relocations >= f.land_relocations
+                or plan.slot_of_uav(self.uav_id) is None):
+            return None
+        place = clear_column(self.uav_id, position, heard, now, f.land_clearance_m,
+                             f.neighbour_stale_s, f.autopilot_offboard_timeout_s, self.a_brake)
+        if place is None:
+            return None
+        self.relocations += 1
+        self.place = place
+        return relocation_plan(plan, {self.uav_id: place})
+
+    def arrived(self, position: Vec3) -> bool:
+        """At the column flown to (and no longer flying to it), within ``ARRIVED_M``."""
+        place = self.place
+        if place is None or math.hypot(position[0] - place[0],
+                                       position[1] - place[1]) > ARRIVED_M:
+            return False
+        self.place = None
+        return True

@@ -1,0 +1,53 @@
+"""A companion's own landing column (companion.landing): the refusal's words, the plan that
+moves a held UAV when no ground service will, its bound, and the arrival."""
+
+from __future__ import annotations
+
+import math
+
+from companion.landing import ARRIVED_M, LandingColumn
+from companion.settings import FailsafeSettings
+from companion.testing import make_plan
+from protocol.messages import LAND_COLUMN_BLOCKED, UavState
+
+NOW = 1000.0
+BELOW = {13: UavState(uav_id=13, position=(0.1, 0.0, 0.0), velocity=(0.0, 0.0, 0.0), yaw=0.0,
+                      stamp=NOW)}
+
+
+def column(**failsafe: float) -> LandingColumn:
+    return LandingColumn(22, FailsafeSettings(**failsafe), a_brake=3.0)
+
+
+def test_the_refusal_names_the_uav_below_and_a_clear_column_says_nothing() -> None:
+    c = column()
+    said = c.blocked_by((0.0, 0.0, 2.0), BELOW, NOW)
+    assert said.startswith(LAND_COLUMN_BLOCKED) and "UAV 13 0.1 m across and 2.0 m below" in said
+    assert c.blocked_by((3.0, 0.0, 2.0), BELOW, NOW) == ""
+    assert c.blocked_by(None, BELOW, NOW) == ""  # no own position: it lands as asked
+
+
+def test_a_held_uav_gets_a_one_slot_plan_to_a_clear_column_a_bounded_number_of_times() -> None:
+    flown = make_plan([(0.0, 0.0, 2.0), (0.0, 5.0, 0.0)], [22, 13])
+    c = column(land_relocations=2, land_clearance_m=4.0)
+    for attempt in (1, 2):
+        plan = c.relocation(flown, (0.0, 0.0, 2.0), BELOW, NOW)
+        assert plan is not None and plan.anchored and len(plan.slots) == 1
+        slot = plan.slots[0]
+        assert slot.uav_id == 22 and slot.sensor is flown.slots[0].sensor
+        assert c.place is not None and slot.offset == c.place
+        assert math.hypot(c.place[0] - 0.1, c.place[1]) >= 4.0 and c.place[2] == 2.0
+        assert c.relocations == attempt
+    assert c.relocation(flown, (0.0, 0.0, 2.0), BELOW, NOW) is None  # the bound
+    no_slot = make_plan([(0.0, 0.0, 2.0)], [5])
+    assert column().relocation(no_slot, (0.0, 0.0, 2.0), BELOW, NOW) is None
+    assert column().relocation(None, (0.0, 0.0, 2.0), BELOW, NOW) is None
+
+
+def test_arrival_is_within_the_tolerance_across_and_ends_the_move() -> None:
+    c = column()
+    assert not c.arrived((0.0, 0.0, 2.0))  # going nowhere
+    c.place = (4.0, 0.0, 2.0)
+    assert not c.arrived((4.0 - 1.1 * ARRIVED_M, 0.0, 2.0))
+    assert c.arrived((4.0 - 0.9 * ARRIVED_M, 0.0, 7.0))  # across only
+    assert c.place is None and not c.arrived((4.0, 0.0, 2.0))
