@@ -578,7 +578,7 @@ class Companion:
         elif kind is CommandKind.HOLD:
             self._stop_with(FlightMode.HOLD, f"command {cid}", cid)
         elif kind is CommandKind.RETURN:
-            self._stop_with(FlightMode.RETURN, f"command {cid}", cid)
+            self._return(f"command {cid}", wall, own, cid)
         elif phase in AIRBORNE or phase is Phase.FAILSAFE:  # land, abort: brake, then land
             self._land(f"command {cid} ({kind})", wall, own, cid)
         elif phase in (Phase.ARMED, Phase.LANDED):
@@ -602,12 +602,28 @@ class Companion:
         blocked = "" if FlightMode.LAND in (self._mode, self._want) else (
             self._column.blocked_by(None if own is None else own.position, self._neighbours,
                                     wall))
+        self._stop_unless(FlightMode.LAND, blocked, reason, command_id)
+
+    def _return(self, reason: str, wall: float, own: OwnState | None,
+                command_id: str | None = None) -> None:
+        """Return (the autopilot's RTL: up to its return altitude, home, down), unless a
+        UAV heard shares this one's column, above or below: then hold, and say which."""
+        blocked = "" if FlightMode.RETURN in (self._mode, self._want) else (
+            self._column.return_blocked_by(None if own is None else own.position,
+                                           self._neighbours, wall))
+        self._stop_unless(FlightMode.RETURN, blocked, reason, command_id)
+
+    def _stop_unless(self, mode: FlightMode, blocked: str, reason: str,
+                     command_id: str | None) -> None:
+        """``mode`` (land, return) if ``blocked`` is '', else hold where it is: said and
+        counted once until the column clears (a failsafe asks every tick), a command refused
+        with it."""
         if not blocked:
             self._column.held = False
-            self._stop_with(FlightMode.LAND, reason, command_id)
+            self._stop_with(mode, reason, command_id)
             return
-        if command_id is not None or not self._column.held:  # a failsafe asks every tick
-            self.counters["land_column_blocked"] += 1
+        if command_id is not None or not self._column.held:
+            self.counters[f"{'land' if mode is FlightMode.LAND else 'return'}_column_blocked"] += 1
             log.warning("%s: %s: holding instead", reason, blocked)
         self._column.held = True
         if command_id is not None:
@@ -616,30 +632,34 @@ class Companion:
                 self.lifecycle.phase is Phase.HOLDING and self._mode is FlightMode.HOLD):
             self._request(FlightMode.HOLD, f"{reason}: {blocked}")
 
-    def _land_without_ground(self, now: float, wall: float, own: OwnState | None) -> None:
-        """The ground-lost failsafe's land: down this UAV's column if it is clear; if not,
-        once holding, to a clear column of its own (:meth:`LandingColumn.relocation`, its
-        present subscriptions kept), landed from on arrival (:meth:`_land_when_relocated`)."""
+    def _stop_without_ground(self, mode: FlightMode, now: float, wall: float,
+                             own: OwnState | None) -> None:
+        """The ground-lost failsafe's land or return: from this UAV's column if it is
+        clear; if not, once holding, from a clear column of its own
+        (:meth:`LandingColumn.relocation`, its present subscriptions kept), on arrival
+        (:meth:`_stop_when_relocated`)."""
         if self._column.place is not None and self.lifecycle.phase is Phase.IN_FORMATION:
             return  # on the way there
-        self._land("ground service gone", wall, own)
+        stop = self._land if mode is FlightMode.LAND else self._return
+        stop("ground service gone", wall, own)
         if not (self._column.held and own is not None and self.lifecycle.phase is Phase.HOLDING
                 and self._mode is FlightMode.HOLD):
             return
-        plan = self._column.relocation(self._plan, own.position, self._neighbours, wall)
+        plan = self._column.relocation(self._plan, own.position, self._neighbours, wall, mode)
         if plan is None or self._column.place is None:
             return  # no attempt left or boxed in: it holds, and its refusal said why
-        self.counters["land_relocations"] += 1
-        log.warning("ground service gone, landing column blocked: flying to a clear column "
-                    "at (%.1f, %.1f) to land from", *self._column.place[:2])
+        self.counters["column_relocations"] += 1
+        log.warning("ground service gone, column blocked: flying to a clear column at "
+                    "(%.1f, %.1f) to %s from", *self._column.place[:2], mode)
         self._plan, self._geometry = plan, slot_geometry(plan, self.settings.uav_id)
-        self._start_formation(now, "ground service gone: to a clear landing column", None)
+        self._start_formation(now, "ground service gone: to a clear column", None)
 
-    def _land_when_relocated(self, wall: float, own: OwnState | None) -> None:
-        """Land at the clear column flown to, once there (the column checked again)."""
+    def _stop_when_relocated(self, wall: float, own: OwnState | None) -> None:
+        """Land or return from the clear column flown to, once there (checked again)."""
         if (own is not None and self.lifecycle.phase is Phase.IN_FORMATION
                 and self._column.arrived(own.position)):
-            self._land("at a clear landing column", wall, own)
+            stop = self._land if self._column.then is FlightMode.LAND else self._return
+            stop("at a clear column", wall, own)
 
     # ---- failsafes ----------------------------------------------------------------------
 
@@ -659,10 +679,10 @@ class Companion:
             elif ground is GroundVerdict.HOLD and phase is Phase.IN_FORMATION:
                 self._request(FlightMode.HOLD, "ground service gone")
             elif ground is GroundVerdict.LAND:
-                self._land_without_ground(now, wall, own)
+                self._stop_without_ground(FlightMode.LAND, now, wall, own)
             elif ground is GroundVerdict.RETURN:
-                self._request(FlightMode.RETURN, "ground service gone")
-        self._land_when_relocated(wall, own)
+                self._stop_without_ground(FlightMode.RETURN, now, wall, own)
+        self._stop_when_relocated(wall, own)
         stale = phase is Phase.IN_FORMATION and self._position_stale(now, own)
         if stale and ours and self._want not in _STOP_MODES:
             self._request(FlightMode.HOLD, "own position stale")

@@ -1,5 +1,6 @@
-"""A companion's landing column: whether it may land straight down, and, when it may not
-and no ground service will move it, where it goes to land instead (no I/O, no clock).
+"""A companion's column: whether it may land straight down or climb straight up into its
+return, and, when it may not and no ground service will move it, where it goes to do so
+instead (no I/O, no clock).
 
 The daemon asks :meth:`LandingColumn.blocked_by` before every land (a command, an abort, a
 failsafe): a UAV heard below this one, too close across (:func:`companion.control.column.
@@ -10,6 +11,12 @@ the same, so :meth:`LandingColumn.relocation` gives it a column of its own
 (:func:`companion.control.column.clear_column`) as a one-slot anchored plan
 (:func:`infoswarm.columns.relocation_plan`) for the formation law to fly; the daemon lands
 it once :meth:`LandingColumn.arrived`, the column checked again.
+
+A return (the autopilot's RTL) climbs straight up to the return altitude before it flies
+home: :meth:`LandingColumn.return_blocked_by` names every UAV heard in the column, above or
+below (the lower one of a stacked pair climbs into the upper, and both end at one altitude
+in one place; a landed one counts too, as a state does not say it is on the ground). The
+ground-lost failsafe's return moves to a clear column as its land does.
 """
 
 from __future__ import annotations
@@ -17,12 +24,13 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
-from companion.control.column import clear_column, landing_blockers
+from companion.control.column import Blocker, clear_column, column_sharers, landing_blockers
 from companion.control.types import HeardState, Vec3
+from companion.link.base import FlightMode
 from companion.settings import FailsafeSettings
 from infoswarm.columns import relocation_plan
 from infoswarm.domain.plan import Plan
-from protocol.messages import LAND_COLUMN_BLOCKED
+from protocol.messages import LAND_COLUMN_BLOCKED, RETURN_COLUMN_BLOCKED
 
 ARRIVED_M = 0.5
 """At the clear column within this across: the spec's formation tolerance."""
@@ -35,8 +43,9 @@ class LandingColumn:
         self.uav_id = uav_id
         self.settings = settings
         self.a_brake = a_brake
-        self.held = False  # a land was held for a UAV below, and the column is not yet clear
+        self.held = False  # a land or return was held, and the column is not yet clear
         self.place: Vec3 | None = None  # the clear column being flown to
+        self.then = FlightMode.LAND  # what it does there: land, or return
         self.relocations = 0  # how many times it has flown to one
 
     def blocked_by(self, position: Vec3 | None, heard: Mapping[int, HeardState],
@@ -46,28 +55,37 @@ class LandingColumn:
         if position is None:
             return ""
         f = self.settings
-        below = landing_blockers(self.uav_id, position, heard, now, f.land_column_m,
-                                 f.neighbour_stale_s, f.autopilot_offboard_timeout_s,
-                                 self.a_brake)
-        if not below:
+        return _said(LAND_COLUMN_BLOCKED, landing_blockers(
+            self.uav_id, position, heard, now, f.land_column_m, f.neighbour_stale_s,
+            f.autopilot_offboard_timeout_s, self.a_brake))
+
+    def return_blocked_by(self, position: Vec3 | None, heard: Mapping[int, HeardState],
+                          now: float) -> str:
+        """Who shares this UAV's column, above or below, for the refusal of a return (''
+        if nobody it knows of, or without its own position)."""
+        if position is None:
             return ""
-        return f"{LAND_COLUMN_BLOCKED} by " + ", ".join(b.describe() for b in below[:3])
+        f = self.settings
+        return _said(RETURN_COLUMN_BLOCKED, column_sharers(
+            self.uav_id, position, heard, now, f.land_column_m, f.neighbour_stale_s,
+            f.autopilot_offboard_timeout_s, self.a_brake))
 
     def relocation(self, plan: Plan | None, position: Vec3, heard: Mapping[int, HeardState],
-                   now: float) -> Plan | None:
-        """The plan that flies this held UAV to the nearest clear column, or None: no
-        attempt left (``land_relocations``), no slot in ``plan`` (its sensor is not known),
+                   now: float, then: FlightMode = FlightMode.LAND) -> Plan | None:
+        """The plan that flies this held UAV to the nearest clear column, to ``then`` (land
+        or return) from there, or None: no
+        attempt left (``column_relocations``), no slot in ``plan`` (its sensor is not known),
         or no clear column within the rings (it holds)."""
         f = self.settings
-        if (plan is None or self.relocations >= f.land_relocations
+        if (plan is None or self.relocations >= f.column_relocations
                 or plan.slot_of_uav(self.uav_id) is None):
             return None
-        place = clear_column(self.uav_id, position, heard, now, f.land_clearance_m,
+        place = clear_column(self.uav_id, position, heard, now, f.column_clearance_m,
                              f.neighbour_stale_s, f.autopilot_offboard_timeout_s, self.a_brake)
         if place is None:
             return None
         self.relocations += 1
-        self.place = place
+        self.place, self.then = place, then
         return relocation_plan(plan, {self.uav_id: place})
 
     def arrived(self, position: Vec3) -> bool:
@@ -78,3 +96,7 @@ class LandingColumn:
             return False
         self.place = None
         return True
+
+
+def _said(words: str, blockers: list[Blocker]) -> str:
+    return "" if not blockers else f"{words} by " + ", ".join(b.describe() for b in blockers[:3])

@@ -157,21 +157,22 @@ class FailsafeSettings(_Settings):
     land_column_m: float = Field(
         default=2.0, gt=0.0, le=50.0,
         description="a land (the operator's, an abort, a failsafe's) is not flown straight "
-        "down onto a UAV heard below that is closer than this across: the UAV holds instead "
-        "and says which one, m (chosen: d_sep, as the ground's [gcs.phases.landing] "
-        "stacked_m; companion.control.column)",
+        "down onto a UAV heard below that is closer than this across, nor a return straight "
+        "up with a UAV heard above or below that close: the UAV holds instead and says which "
+        "one, m (chosen: d_sep, as the ground's [gcs.phases.landing] stacked_m; "
+        "companion.control.column)",
     )
-    land_clearance_m: float = Field(
+    column_clearance_m: float = Field(
         default=4.0, gt=0.0, le=50.0,
-        description="with the ground service gone, a UAV whose land is blocked flies to the "
-        "nearest column at least this far across from every UAV it hears, and lands from "
-        "there, m (chosen: the ground's [gcs.phases.landing] clearance_m, 2 d_sep; "
-        "companion.control.column.clear_column)",
+        description="with the ground service gone, a UAV whose land or return is blocked "
+        "flies to the nearest column at least this far across from every UAV it hears, and "
+        "lands or returns from there, m (chosen: the ground's [gcs.phases.landing] "
+        "clearance_m, 2 d_sep; companion.control.column.clear_column)",
     )
-    land_relocations: int = Field(
+    column_relocations: int = Field(
         default=3, ge=0, le=20,
-        description="how many times a UAV whose land is blocked moves to a clear column "
-        "on its own (ground service gone) before it holds for the operator (0: never)",
+        description="how many times a UAV whose land or return is blocked moves to a clear "
+        "column on its own (ground service gone) before it holds for the operator (0: never)",
     )
     offboard_loss_window_s: float = Field(
         default=3.0, gt=0.0, le=30.0,

@@ -41,14 +41,16 @@ from infoswarm.columns import ring_points_about
 @dataclass(frozen=True, slots=True)
 class Blocker:
     """A UAV below, in the column: how far across (from the nearest place it can be) and
-    how far below (its lowest place), m."""
+    how far below (its lowest place; negative: above, its highest), m."""
 
     uav_id: int
     across_m: float
     below_m: float
 
     def describe(self) -> str:
-        return f"UAV {self.uav_id} {self.across_m:.1f} m across and {self.below_m:.1f} m below"
+        where = "below" if self.below_m >= 0.0 else "above"
+        height = abs(self.below_m)
+        return f"UAV {self.uav_id} {self.across_m:.1f} m across and {height:.1f} m {where}"
 
 
 def landing_blockers(
@@ -81,6 +83,38 @@ def landing_blockers(
         across = _across_segment((x, y), ends[0], ends[-1])
         if across < across_m:
             out.append(Blocker(uav, across, z - lowest))
+    return sorted(out, key=lambda b: (b.across_m, b.uav_id))
+
+
+def column_sharers(
+    own: int,
+    position: Vec3,
+    heard: Mapping[int, HeardState],
+    now: float,
+    across_m: float,
+    stale_s: float,
+    coast_s: float,
+    a_brake: float,
+) -> list[Blocker]:
+    """Every UAV of ``heard`` closer than ``across_m`` across to UAV ``own`` at
+    ``position``, above it or below: what a return meets. An autopilot's return climbs
+    straight up to its return altitude before it flies home, so the upper UAV of a stacked
+    pair is in the lower one's way, and the two of them end at one altitude in one place.
+    Stale states and the rest as :func:`landing_blockers`; ``below_m`` is negative for one
+    above. Nearest across first."""
+    x, y, z = position
+    out: list[Blocker] = []
+    for uav, state in heard.items():
+        if uav == own:
+            continue
+        ends: tuple[Vec3, ...] = (state.position,) if now - state.stamp <= stale_s else (
+            stop_segment(state, coast_s, a_brake))
+        if not all(math.isfinite(c) for end in ends for c in end):
+            continue
+        across = _across_segment((x, y), ends[0], ends[-1])
+        if across < across_m:
+            lowest, highest = min(e[2] for e in ends), max(e[2] for e in ends)
+            out.append(Blocker(uav, across, z - lowest if lowest < z else z - highest))
     return sorted(out, key=lambda b: (b.across_m, b.uav_id))
 
 

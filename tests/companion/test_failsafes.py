@@ -102,20 +102,22 @@ def test_ground_gone_keeps_station_then_holds_then_lands(
     assert sum("ground service gone" in r for r in reasons(c)) == 2  # hold, then land
 
 
-def test_ground_gone_does_not_land_onto_a_uav_below_but_beside_it(
-    network: Network, fleet: MockFleet, companions: list[RunningCompanion]
+@pytest.mark.parametrize(("action", "flown"), [("land", "AUTO.LAND"), ("return", "AUTO.RTL")])
+def test_ground_gone_does_not_land_or_return_over_a_uav_but_beside_it(
+    network: Network, fleet: MockFleet, companions: list[RunningCompanion], action: str,
+    flown: str,
 ) -> None:
-    """The ground-lost failsafe's land goes through the column check
+    """The ground-lost failsafe's land (or return) goes through the column check
     (companion.control.column): UAV 7, heard once in the picture standing 0.3 m across from
     this UAV's column, keeps it in Hold, said once though the failsafe asks every tick.
     With no ground service to move it, the companion then flies to a clear column of its
-    own (at least land_clearance_m across from UAV 7) and lands there."""
+    own (at least column_clearance_m across from UAV 7) and lands (returns) from there."""
     from gcs.picture import SwarmPicturePublisher
     from protocol.messages import UavState
 
     ground, c = fly(network, fleet, companions, failsafe={
-        "ground_keep_station_s": 1.0, "ground_hold_s": 1.0, "ground_final_action": "land",
-        "target_extrapolate_s": 30.0, "land_clearance_m": 4.0})
+        "ground_keep_station_s": 1.0, "ground_hold_s": 1.0, "ground_final_action": action,
+        "target_extrapolate_s": 30.0, "column_clearance_m": 4.0})
     assert fleet.wait_until(lambda f: -f.truth(0).position_ned[2] > 2.5, 10.0)
     picture = SwarmPicturePublisher(ground.transport, rate_hz=10.0)
     below = (0.3, 0.0)  # UAV 7, ENU (east, north) of the origin, vehicle 0's home
@@ -136,14 +138,16 @@ def test_ground_gone_does_not_land_onto_a_uav_below_but_beside_it(
     wait_for(lambda: c.daemon.failsafe() is Failsafe.GCS_LOST, 3.0)
     assert fleet.wait_until(lambda f: mode(f) == "AUTO.LOITER", 3.0)
     assert across() < 2.0  # held over UAV 7
-    wait_for(lambda: c.daemon.counters["land_relocations"] == 1, 5.0)
-    assert c.daemon.counters["land_column_blocked"] == 1  # said once
+    wait_for(lambda: c.daemon.counters["column_relocations"] == 1, 5.0)
+    assert c.daemon.counters[f"{action}_column_blocked"] == 1  # said once
     assert fleet.wait_until(lambda f: mode(f) == "OFFBOARD", 3.0)
-    assert fleet.wait_until(lambda f: mode(f) == "AUTO.LAND", 10.0)
-    landing_at = across()
-    assert landing_at >= 4.0 - 0.5, landing_at  # within the arrival tolerance of the column
-    assert fleet.wait_until(lambda f: -f.truth(0).position_ned[2] < 0.2, 15.0)
-    assert across() >= 3.5 and c.daemon.counters["land_relocations"] == 1
+    assert fleet.wait_until(lambda f: mode(f) == flown, 10.0)
+    from_there = across()
+    assert from_there >= 4.0 - 0.5, from_there  # within the arrival tolerance of the column
+    if action == "land":
+        assert fleet.wait_until(lambda f: -f.truth(0).position_ned[2] < 0.2, 15.0)
+        assert across() >= 3.5
+    assert c.daemon.counters["column_relocations"] == 1
 
 
 def test_link_cut_stops_reports_then_holds_when_back(

@@ -6,9 +6,10 @@ from __future__ import annotations
 import math
 
 from companion.landing import ARRIVED_M, LandingColumn
+from companion.link.base import FlightMode
 from companion.settings import FailsafeSettings
 from companion.testing import make_plan
-from protocol.messages import LAND_COLUMN_BLOCKED, UavState
+from protocol.messages import LAND_COLUMN_BLOCKED, RETURN_COLUMN_BLOCKED, UavState
 
 NOW = 1000.0
 BELOW = {13: UavState(uav_id=13, position=(0.1, 0.0, 0.0), velocity=(0.0, 0.0, 0.0), yaw=0.0,
@@ -25,11 +26,18 @@ def test_the_refusal_names_the_uav_below_and_a_clear_column_says_nothing() -> No
     assert said.startswith(LAND_COLUMN_BLOCKED) and "UAV 13 0.1 m across and 2.0 m below" in said
     assert c.blocked_by((3.0, 0.0, 2.0), BELOW, NOW) == ""
     assert c.blocked_by(None, BELOW, NOW) == ""  # no own position: it lands as asked
+    # a return meets UAV 13 too (it does not know 13 is on the ground), and one above
+    above = {**BELOW, 9: UavState(uav_id=9, position=(0.0, 0.3, 5.0), velocity=(0.0, 0.0, 0.0),
+                                  yaw=0.0, stamp=NOW)}
+    said = c.return_blocked_by((0.0, 0.0, 2.0), above, NOW)
+    assert said == (f"{RETURN_COLUMN_BLOCKED} by UAV 13 0.1 m across and 2.0 m below, "
+                    "UAV 9 0.3 m across and 3.0 m above")
+    assert c.return_blocked_by((6.0, 0.0, 2.0), above, NOW) == ""
 
 
 def test_a_held_uav_gets_a_one_slot_plan_to_a_clear_column_a_bounded_number_of_times() -> None:
     flown = make_plan([(0.0, 0.0, 2.0), (0.0, 5.0, 0.0)], [22, 13])
-    c = column(land_relocations=2, land_clearance_m=4.0)
+    c = column(column_relocations=2, column_clearance_m=4.0)
     for attempt in (1, 2):
         plan = c.relocation(flown, (0.0, 0.0, 2.0), BELOW, NOW)
         assert plan is not None and plan.anchored and len(plan.slots) == 1
@@ -38,7 +46,11 @@ def test_a_held_uav_gets_a_one_slot_plan_to_a_clear_column_a_bounded_number_of_t
         assert c.place is not None and slot.offset == c.place
         assert math.hypot(c.place[0] - 0.1, c.place[1]) >= 4.0 and c.place[2] == 2.0
         assert c.relocations == attempt
+    assert c.then is FlightMode.LAND
     assert c.relocation(flown, (0.0, 0.0, 2.0), BELOW, NOW) is None  # the bound
+    back = column()
+    assert back.relocation(flown, (0.0, 0.0, 2.0), BELOW, NOW, FlightMode.RETURN) is not None
+    assert back.then is FlightMode.RETURN
     no_slot = make_plan([(0.0, 0.0, 2.0)], [5])
     assert column().relocation(no_slot, (0.0, 0.0, 2.0), BELOW, NOW) is None
     assert column().relocation(None, (0.0, 0.0, 2.0), BELOW, NOW) is None

@@ -11,7 +11,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from companion.control.column import clear_column, landing_blockers
+from companion.control.column import clear_column, column_sharers, landing_blockers
 from companion.control.silent import stop_segment
 from gcs.landing import clear_places, stacked_holds
 from protocol.messages import UavState
@@ -154,3 +154,17 @@ def test_a_companion_alone_picks_the_place_the_ground_would(
     if mine is not None:
         assert mine[2] == own[2]
         assert all(math.hypot(mine[0] - q[0], mine[1] - q[1]) >= CLEAR for q in others)
+
+
+def test_a_return_meets_every_uav_in_the_column_above_or_below() -> None:
+    """The return climbs straight up: a UAV above in the column is in the way, one below
+    ends at the same return altitude in the same place; one 2 m or more across is not."""
+    heard = {1: state(1, (0.5, 0.0, 6.0)), 2: state(2, (0.0, 1.0, 1.0)),
+             3: state(3, (2.0, 0.0, 4.0)), 4: state(4, (0.0, 0.2, 4.0))}
+    found = column_sharers(0, (0.0, 0.0, 4.0), heard, NOW, ACROSS, STALE, COAST, BRAKE)
+    assert [b.uav_id for b in found] == [4, 1, 2]
+    by = {b.uav_id: b for b in found}
+    assert by[1].below_m == -2.0 and by[1].describe() == "UAV 1 0.5 m across and 2.0 m above"
+    assert by[2].below_m == 3.0 and by[2].describe().endswith("3.0 m below")
+    # a land meets only the lower ones of them (at one height, the lower id)
+    assert blockers(0, (0.0, 0.0, 4.0), *heard.values()) == [2]
