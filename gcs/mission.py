@@ -394,7 +394,7 @@ class MissionMachine:
             return intents
         if self.phase is Phase.LAND and self._spreading:
             return self._spread_step(now, ours, fleet)
-        if self.phase is Phase.LAND and self._relocating:
+        if self.phase in (Phase.LAND, Phase.RETURN) and self._relocating:
             return self._relocate_step(now, ours, fleet)
         if self.phase in (Phase.LAND, Phase.RETURN):
             down = [u for u in self._ours(fleet) if u.landed and not u.armed]
@@ -407,9 +407,11 @@ class MissionMachine:
                 missing = sorted(set(self.uav_ids) - {u.uav_id for u in down})
                 held = [u for u in missing if u in self.held_over]
                 others = [u for u in missing if u not in self.held_over]
+                why = ("held over a UAV below them, not landed" if self.phase is Phase.LAND
+                       else "held with a UAV in their column, not returned")
                 self.failure = "; ".join(
                     ([f"UAVs {others} not seen landed and disarmed in time"] if others else [])
-                    + ([f"UAVs {held} held over a UAV below them, not landed"] if held else []))
+                    + ([f"UAVs {held} {why}"] if held else []))
                 self._go(now, Phase.FAILED, self.failure)
             return []
         return []
@@ -465,9 +467,11 @@ class MissionMachine:
                 for u in self.uav_ids]
 
     def _relocation_due(self, fleet: Mapping[int, UavView]) -> bool:
-        """Landing, some UAVs held over a lower one, holding, and every other one down:
-        the held ones can move to clear columns without meeting a UAV still landing."""
-        if self.phase is not Phase.LAND or self._relocation_asked or not self.held_over:
+        """Landing (or returning), some UAVs held over a lower one (or with one in their
+        column), holding, and every other one down: the held ones can move to clear
+        columns without meeting a UAV still landing."""
+        if (self.phase not in (Phase.LAND, Phase.RETURN) or self._relocation_asked
+                or not self.held_over):
             return False
         for uid in self.uav_ids:
             u = fleet.get(uid)
@@ -484,7 +488,7 @@ class MissionMachine:
     def relocate_ready(self, now: float, moved: bool, why: str = "") -> list[Intent]:
         """The service published the clear columns of the held UAVs (``moved``), or found
         none (``why``): they fly there, or stay held for the operator."""
-        if self.phase is not Phase.LAND:
+        if self.phase not in (Phase.LAND, Phase.RETURN):
             return []
         held = list(self.held_over)
         if not moved:
@@ -492,14 +496,15 @@ class MissionMachine:
             return []
         self._relocating, self._land_sent_at = True, now
         self._rejoin_sent.update(dict.fromkeys(held, now))
+        then = "land" if self.phase is Phase.LAND else "return"
         self._notice(now, f"UAVs {held} fly to columns {self.settings.landing.clearance_m:g} m "
-                     "clear of every other UAV, then land")
+                     f"clear of every other UAV, then {then}")
         return [SendCommand(CommandKind.START_FORMATION, u) for u in held]
 
     def _relocate_step(self, now: float, ours: list[UavView],
                        fleet: Mapping[int, UavView]) -> list[Intent]:
-        """The held UAVs fly to their clear columns: land them when there (or the time is
-        up, or one cannot fly there; the companion's own column check still holds)."""
+        """The held UAVs fly to their clear columns: land (return) them when there (or the
+        time is up, or one cannot fly there; the companion's own column check still holds)."""
         land = self.settings.landing
         moving = [u for u in ours if u.uav_id in self.held_over]
         reached = bool(moving) and all(
@@ -511,15 +516,17 @@ class MissionMachine:
             return self._rejoin(now, fleet)
         held, self.held_over = self.held_over, ()  # a refusal now names them again
         self._relocating, self._land_sent_at = False, now
-        self._notice(now, f"UAVs {list(held)} in clear columns after {spent:.1f} s: landing"
+        kind, doing = ((CommandKind.LAND, "landing") if self.phase is Phase.LAND
+                       else (CommandKind.RETURN, "returning"))
+        self._notice(now, f"UAVs {list(held)} in clear columns after {spent:.1f} s: {doing}"
                      if reached else f"UAVs {list(held)} not in clear columns after "
-                     f"{spent:.1f} s: landing anyway (each checks its own column)")
-        return [SendCommand(CommandKind.LAND, u) for u in held]
+                     f"{spent:.1f} s: {doing} anyway (each checks its own column)")
+        return [SendCommand(kind, u) for u in held]
 
     def held_by_companion(self, uav_id: int) -> None:
-        """UAV ``uav_id`` refused a land: a UAV below it in its column, it holds instead
-        (``companion.control.column``). If it is still not down at the landing's timeout,
-        the mission fails saying so."""
+        """UAV ``uav_id`` refused a land (a UAV below it in its column) or a return (a UAV
+        in its column), it holds instead (``companion.control.column``). If it is still not
+        down at the landing's timeout, the mission fails saying so."""
         if uav_id not in self.held_over:
             self.held_over = tuple(sorted({*self.held_over, uav_id}))
 

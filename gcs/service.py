@@ -57,6 +57,7 @@ from protocol.detection_rules import DetectionLimits, detection_check
 from protocol.keys import GCS, OPERATOR
 from protocol.messages import (
     LAND_COLUMN_BLOCKED,
+    RETURN_COLUMN_BLOCKED,
     Ack,
     AckResult,
     Command,
@@ -552,7 +553,8 @@ class GroundService:
     def _collect_acks(self, now: float) -> None:
         by_id = {p.command.command_id: p for p in self.pending}
         for msg in self._acks.drain():
-            if msg.body.reason.startswith(LAND_COLUMN_BLOCKED):  # the operator's land too
+            if msg.body.reason.startswith((LAND_COLUMN_BLOCKED, RETURN_COLUMN_BLOCKED)):
+                # the operator's land or return too
                 self.machine.held_by_companion(msg.body.uav_id)
             p = by_id.get(msg.body.command_id)
             if p is None:

@@ -422,6 +422,35 @@ def test_a_uav_held_over_a_landed_one_flies_to_a_clear_column_and_lands() -> Non
     assert m.phase is Phase.DONE
 
 
+def test_a_uav_that_refused_to_return_flies_to_a_clear_column_and_returns() -> None:
+    """The operator's return went straight to the companions; UAV 2's refused (a UAV in
+    its column: the return's climb would meet it). Once the others are home and down, the
+    mission moves it to a clear column and sends it the return from there; held for good,
+    it is named in the failure."""
+    m = MissionMachine(MissionSettings(uavs_expected=3), started=0.0)
+    t = fly_to_track(m, n=3)
+    assert m.operator(t + 1, OperatorWord.RETURN) == [SendCommand(CommandKind.RETURN)]
+    m.held_by_companion(2)
+    assert m.step(t + 15, _held_over_landed(None)) == [Relocate((2,))]
+    assert m.relocate_ready(t + 15, moved=True) == [SendCommand(CommandKind.START_FORMATION, 2)]
+    assert m.notices[-1].reason.endswith("then return")
+    flying = _held_over_landed(0.3)
+    flying[2] = replace(flying[2], lifecycle=Lifecycle.IN_FORMATION)
+    assert m.step(t + 20, flying) == [SendCommand(CommandKind.RETURN, 2)]
+    assert "in clear columns after 5.0 s: returning" in m.notices[-1].reason
+    m.step(t + 30, fleet(3, landed=True))
+    assert m.phase is Phase.DONE
+
+    stuck = MissionMachine(MissionSettings(uavs_expected=3), started=0.0)
+    t = fly_to_track(stuck, n=3)
+    stuck.operator(t + 1, OperatorWord.RETURN)
+    stuck.held_by_companion(2)
+    stuck.step(t + 15, _held_over_landed(None))
+    stuck.relocate_ready(t + 15, moved=False, why="no column 4 m clear")
+    stuck.step(t + 1 + stuck.settings.land_timeout_s + 1, _held_over_landed(None))
+    assert stuck.failure == "UAVs [2] held with a UAV in their column, not returned"
+
+
 def test_a_held_uav_that_cannot_be_moved_stays_held_and_is_named() -> None:
     m, t = _operator_landed_with_2_held()
     assert m.step(t + 15, _held_over_landed(None)) == [Relocate((2,))]

@@ -223,13 +223,23 @@ def test_two_uavs_closer_than_d_sep_are_told_at_once_and_when_apart_again(
         read_log(mlog.path)).notices) == 1
 
 
+@pytest.mark.parametrize("refused", ["landing column blocked", "return column blocked"])
 def test_a_uav_that_refuses_to_land_onto_another_is_known_to_the_mission(
-    network: Network, tmp_path: Path
+    network: Network, tmp_path: Path, refused: str
 ) -> None:
-    """A companion's refusal of a land because a UAV is below it in its column
-    (companion.control.column), of an operator's command the ground did not send: the
-    mission counts it as held over, and a failure at the landing's timeout names it."""
-    from protocol.messages import LAND_COLUMN_BLOCKED, Ack, AckResult, new_command_id
+    """A companion's refusal of a land because a UAV is below it in its column (or of a
+    return, a UAV in its column: companion.control.column), of an operator's command the
+    ground did not send: the mission counts it as held over, and a failure at the
+    landing's timeout names it."""
+    from protocol.messages import (
+        LAND_COLUMN_BLOCKED,
+        RETURN_COLUMN_BLOCKED,
+        Ack,
+        AckResult,
+        new_command_id,
+    )
+
+    assert refused in (LAND_COLUMN_BLOCKED, RETURN_COLUMN_BLOCKED)
 
     settings = GroundSettings(mission=KEYS.mission, key_root=KEYS.root,
                               zenoh=network.client_settings)
@@ -239,7 +249,7 @@ def test_a_uav_that_refuses_to_land_onto_another_is_known_to_the_mission(
     try:
         service.start()
         refusal = Ack(command_id=new_command_id(), uav_id=2, result=AckResult.REFUSED,
-                      reason=f"{LAND_COLUMN_BLOCKED} by UAV 1 0.1 m across and 2.1 m below: "
+                      reason=f"{refused} by UAV 1 0.1 m across and 2.1 m below: "
                       "holding instead")
 
         def tick() -> None:
