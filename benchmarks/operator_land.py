@@ -1,6 +1,7 @@
 """The operator's land of a dense formation, end to end: no UAV lands onto another.
 
     flock /tmp/infoswarm-heavy.lock .venv/bin/python benchmarks/operator_land.py [--uavs 24]
+        [--word land|return]
 
 Runs ``infoswarm demo`` (insecure, every UAV planned, its web console on loopback) and,
 a few seconds into the tracking phase, gives the operator's ``land`` through the console
@@ -13,6 +14,13 @@ down the ground moves the held ones to clear columns and lands them
 closest two UAVs came after it (the summary's ``min_separation``), the
 closest two touchdown points, and the demo's verdict. With ``--root`` another checkout
 runs instead (e.g. the code before the column check, for a side-by-side).
+
+``--word return`` gives the operator's ``return`` instead: each autopilot's RTL climbs
+straight up to its return altitude, flies home and lands there. A companion refuses it
+while it hears a UAV above it in its column (of a stacked pair the upper one goes); the
+ground moves the held ones to
+clear columns once the others are home and returns them from there. The cruise home is not
+checked (docs/mission.md): the closest pass after the word measures it.
 """
 
 from __future__ import annotations
@@ -52,6 +60,8 @@ def main() -> int:
     ap.add_argument("--root", type=Path, default=Path(__file__).resolve().parent.parent,
                     help="the checkout whose code flies (default: this one)")
     ap.add_argument("--out", type=Path, default=None, help="keep the demo's output here")
+    ap.add_argument("--word", choices=("land", "return"), default="land",
+                    help="the operator's word, 5 s into tracking")
     args = ap.parse_args()
     out = args.out or Path(tempfile.mkdtemp(prefix="operator-land-"))
     env = {**os.environ, "PYTHONPATH": str(args.root)}
@@ -85,14 +95,14 @@ def main() -> int:
     time.sleep(5.0)
     request = urllib.request.Request(
         f"http://127.0.0.1:{PORT}/api/command", method="POST",
-        data=json.dumps({"action": "land", "uav": None, "confirm": True}).encode(),
+        data=json.dumps({"action": args.word, "uav": None, "confirm": True}).encode(),
         headers={"Authorization": f"Bearer {token}", "Content-Type": "application/json"})
     urllib.request.urlopen(request, timeout=30).read()
     code = demo.wait(timeout=600)
     records = _records(out / "mission.jsonl")
     t0 = records[0].t
     landed_at = next(r.t for r in records if r.kind is LogKind.EVENT
-                     and r.body["reason"] == "land at the operator's word")
+                     and r.body["reason"] == f"{args.word} at the operator's word")
     for r in records:
         if r.kind in (LogKind.EVENT, LogKind.NOTICE) and r.t >= landed_at:
             print(f"  {r.t - t0:6.1f} s  {r.kind.value:6s}  {r.body['reason'][:110]}")
@@ -101,7 +111,7 @@ def main() -> int:
     last = {u: seq[-1][1] for u, seq in after.states.items() if seq}
     touch = min((math.dist(last[i], last[j]), i, j) for i, j in itertools.combinations(last, 2))
     shown = "none (fewer than two UAVs heard)" if closest is None else f"{closest:.2f} m"
-    print(f"closest after the land: {shown}; closest touchdown points: "
+    print(f"closest after the {args.word}: {shown}; closest touchdown points: "
           f"{touch[0]:.2f} m (UAVs {touch[1]}, {touch[2]}); d_sep 2 m")
     print(f"demo exit {code} ({'succeeded' if code == 0 else 'failed'}); output in {out}")
     return 0

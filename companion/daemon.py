@@ -607,7 +607,7 @@ class Companion:
     def _return(self, reason: str, wall: float, own: OwnState | None,
                 command_id: str | None = None) -> None:
         """Return (the autopilot's RTL: up to its return altitude, home, down), unless a
-        UAV heard shares this one's column, above or below: then hold, and say which."""
+        UAV heard is above in this one's column: then hold, and say which."""
         blocked = "" if FlightMode.RETURN in (self._mode, self._want) else (
             self._column.return_blocked_by(None if own is None else own.position,
                                            self._neighbours, wall))

@@ -13,10 +13,9 @@ the same, so :meth:`LandingColumn.relocation` gives it a column of its own
 it once :meth:`LandingColumn.arrived`, the column checked again.
 
 A return (the autopilot's RTL) climbs straight up to the return altitude before it flies
-home: :meth:`LandingColumn.return_blocked_by` names every UAV heard in the column, above or
-below (the lower one of a stacked pair climbs into the upper, and both end at one altitude
-in one place; a landed one counts too, as a state does not say it is on the ground). The
-ground-lost failsafe's return moves to a clear column as its land does.
+home: :meth:`LandingColumn.return_blocked_by` names every UAV heard above it in its column
+(of a stacked pair the upper one goes, the lower one holds). The ground-lost failsafe's
+return moves to a clear column as its land does.
 """
 
 from __future__ import annotations
@@ -24,7 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
-from companion.control.column import Blocker, clear_column, column_sharers, landing_blockers
+from companion.control.column import Blocker, clear_column, landing_blockers, return_blockers
 from companion.control.types import HeardState, Vec3
 from companion.link.base import FlightMode
 from companion.settings import FailsafeSettings
@@ -61,12 +60,12 @@ class LandingColumn:
 
     def return_blocked_by(self, position: Vec3 | None, heard: Mapping[int, HeardState],
                           now: float) -> str:
-        """Who shares this UAV's column, above or below, for the refusal of a return (''
-        if nobody it knows of, or without its own position)."""
+        """Who is above this UAV in its column, for the refusal of a return ('' if nobody
+        it knows of, or without its own position)."""
         if position is None:
             return ""
         f = self.settings
-        return _said(RETURN_COLUMN_BLOCKED, column_sharers(
+        return _said(RETURN_COLUMN_BLOCKED, return_blockers(
             self.uav_id, position, heard, now, f.land_column_m, f.neighbour_stale_s,
             f.autopilot_offboard_timeout_s, self.a_brake))
 

@@ -158,7 +158,7 @@ class FailsafeSettings(_Settings):
         default=2.0, gt=0.0, le=50.0,
         description="a land (the operator's, an abort, a failsafe's) is not flown straight "
         "down onto a UAV heard below that is closer than this across, nor a return straight "
-        "up with a UAV heard above or below that close: the UAV holds instead and says which "
+        "up into a UAV heard above that close: the UAV holds instead and says which "
         "one, m (chosen: d_sep, as the ground's [gcs.phases.landing] stacked_m; "
         "companion.control.column)",
     )

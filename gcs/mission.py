@@ -74,6 +74,13 @@ class MissionSettings(BaseModel):
     )
     track_duration_s: float = Field(default=60.0, gt=0.0, description="the paper's horizon")
     land_timeout_s: float = Field(default=60.0, gt=0.0)
+    return_timeout_s: float = Field(
+        default=180.0, gt=0.0,
+        description="a return ends in this time, every UAV landed and disarmed, or the "
+        "mission fails, s (chosen: an autopilot's RTL climbs to its return altitude, PX4's "
+        "RTL_RETURN_ALT 60 m by default, flies home and descends slowly near the ground: "
+        "three times the land's 60 s)",
+    )
     rejoin_interval_s: float = Field(
         default=2.0, gt=0.0, description="how often a UAV that came back is told to rejoin"
     )
@@ -403,7 +410,8 @@ class MissionMachine:
             elif self._relocation_due(fleet):
                 self._relocation_asked = True
                 return [Relocate(self.held_over)]
-            elif now - max(self.since, self._land_sent_at) >= s.land_timeout_s:
+            elif now - max(self.since, self._land_sent_at) >= (
+                    s.land_timeout_s if self.phase is Phase.LAND else s.return_timeout_s):
                 missing = sorted(set(self.uav_ids) - {u.uav_id for u in down})
                 held = [u for u in missing if u in self.held_over]
                 others = [u for u in missing if u not in self.held_over]

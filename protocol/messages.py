@@ -222,7 +222,7 @@ a UAV below it (``companion.control.column``): the ground tells the operator so.
 
 RETURN_COLUMN_BLOCKED = "return column blocked"
 """How a companion's refusal of a return begins when it holds instead of climbing into a UAV
-above it, or to the altitude a UAV below it climbs to (``companion.control.column``)."""
+above it (``companion.control.column``)."""
 
 
 class Ack(_Message):

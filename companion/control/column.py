@@ -86,7 +86,7 @@ def landing_blockers(
     return sorted(out, key=lambda b: (b.across_m, b.uav_id))
 
 
-def column_sharers(
+def return_blockers(
     own: int,
     position: Vec3,
     heard: Mapping[int, HeardState],
@@ -96,12 +96,13 @@ def column_sharers(
     coast_s: float,
     a_brake: float,
 ) -> list[Blocker]:
-    """Every UAV of ``heard`` closer than ``across_m`` across to UAV ``own`` at
-    ``position``, above it or below: what a return meets. An autopilot's return climbs
-    straight up to its return altitude before it flies home, so the upper UAV of a stacked
-    pair is in the lower one's way, and the two of them end at one altitude in one place.
-    Stale states and the rest as :func:`landing_blockers`; ``below_m`` is negative for one
-    above. Nearest across first."""
+    """The UAVs of ``heard`` that UAV ``own`` at ``position`` would climb into on a return:
+    higher than it (at equal height, a higher id: the order of :func:`landing_blockers`
+    turned over) and closer than ``across_m`` across. An autopilot's return climbs straight
+    up to its return altitude before it flies home, so of a stacked pair the upper one may
+    go and the lower one holds (had it gone too, both would end at one altitude in one
+    place). Stale states and the rest as :func:`landing_blockers`; ``below_m`` is negative
+    (above, by its highest place). Nearest across first."""
     x, y, z = position
     out: list[Blocker] = []
     for uav, state in heard.items():
@@ -111,10 +112,12 @@ def column_sharers(
             stop_segment(state, coast_s, a_brake))
         if not all(math.isfinite(c) for end in ends for c in end):
             continue
+        highest = max(end[2] for end in ends)
+        if (highest, uav) <= (z, own):
+            continue
         across = _across_segment((x, y), ends[0], ends[-1])
         if across < across_m:
-            lowest, highest = min(e[2] for e in ends), max(e[2] for e in ends)
-            out.append(Blocker(uav, across, z - lowest if lowest < z else z - highest))
+            out.append(Blocker(uav, across, z - highest))
     return sorted(out, key=lambda b: (b.across_m, b.uav_id))
 
 

@@ -1,5 +1,5 @@
 """A companion does not land its vehicle onto a UAV it hears below it, nor climb into its
-return with a UAV above or below it (companion.control.column), for real: a mock vehicle
+return with a UAV above it (companion.control.column), for real: a mock vehicle
 holding 4 m up, UAV 7 in the ground's swarm picture 0.5 m across. It refuses the abort, the
 land or the return, says why and holds; once UAV 7 is heard elsewhere, the command is flown."""
 

@@ -26,12 +26,12 @@ def test_the_refusal_names_the_uav_below_and_a_clear_column_says_nothing() -> No
     assert said.startswith(LAND_COLUMN_BLOCKED) and "UAV 13 0.1 m across and 2.0 m below" in said
     assert c.blocked_by((3.0, 0.0, 2.0), BELOW, NOW) == ""
     assert c.blocked_by(None, BELOW, NOW) == ""  # no own position: it lands as asked
-    # a return meets UAV 13 too (it does not know 13 is on the ground), and one above
+    # a return meets the UAV above, not UAV 13 below
+    assert c.return_blocked_by((0.0, 0.0, 2.0), BELOW, NOW) == ""
     above = {**BELOW, 9: UavState(uav_id=9, position=(0.0, 0.3, 5.0), velocity=(0.0, 0.0, 0.0),
                                   yaw=0.0, stamp=NOW)}
     said = c.return_blocked_by((0.0, 0.0, 2.0), above, NOW)
-    assert said == (f"{RETURN_COLUMN_BLOCKED} by UAV 13 0.1 m across and 2.0 m below, "
-                    "UAV 9 0.3 m across and 3.0 m above")
+    assert said == f"{RETURN_COLUMN_BLOCKED} by UAV 9 0.3 m across and 3.0 m above"
     assert c.return_blocked_by((6.0, 0.0, 2.0), above, NOW) == ""
 
 

@@ -11,7 +11,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from companion.control.column import clear_column, column_sharers, landing_blockers
+from companion.control.column import clear_column, landing_blockers, return_blockers
 from companion.control.silent import stop_segment
 from gcs.landing import clear_places, stacked_holds
 from protocol.messages import UavState
@@ -156,15 +156,37 @@ def test_a_companion_alone_picks_the_place_the_ground_would(
         assert all(math.hypot(mine[0] - q[0], mine[1] - q[1]) >= CLEAR for q in others)
 
 
-def test_a_return_meets_every_uav_in_the_column_above_or_below() -> None:
-    """The return climbs straight up: a UAV above in the column is in the way, one below
-    ends at the same return altitude in the same place; one 2 m or more across is not."""
+def test_a_return_meets_the_uavs_above_in_the_column_and_a_land_those_below() -> None:
+    """The return climbs straight up: a UAV above in the column is in the way (at one
+    height, the higher id); one below is not (it holds: of a stacked pair the upper one
+    goes), nor one 2 m or more across. A land meets exactly the others."""
     heard = {1: state(1, (0.5, 0.0, 6.0)), 2: state(2, (0.0, 1.0, 1.0)),
-             3: state(3, (2.0, 0.0, 4.0)), 4: state(4, (0.0, 0.2, 4.0))}
-    found = column_sharers(0, (0.0, 0.0, 4.0), heard, NOW, ACROSS, STALE, COAST, BRAKE)
-    assert [b.uav_id for b in found] == [4, 1, 2]
+             3: state(3, (2.0, 0.0, 9.0)), 4: state(4, (0.0, 0.2, 4.0))}
+    found = return_blockers(0, (0.0, 0.0, 4.0), heard, NOW, ACROSS, STALE, COAST, BRAKE)
+    assert [b.uav_id for b in found] == [4, 1]
     by = {b.uav_id: b for b in found}
     assert by[1].below_m == -2.0 and by[1].describe() == "UAV 1 0.5 m across and 2.0 m above"
-    assert by[2].below_m == 3.0 and by[2].describe().endswith("3.0 m below")
-    # a land meets only the lower ones of them (at one height, the lower id)
     assert blockers(0, (0.0, 0.0, 4.0), *heard.values()) == [2]
+    # of UAV 4 and UAV 0 at one height, 4 (the higher id) may return, 0 may land
+    assert return_blockers(4, (0.0, 0.2, 4.0), {0: state(0, (0.0, 0.0, 4.0))}, NOW,
+                           ACROSS, STALE, COAST, BRAKE) == []
+
+
+_column_of = st.lists(st.tuples(st.floats(-0.7, 0.7), st.floats(-0.7, 0.7), st.floats(1, 20)),
+                      min_size=2, max_size=8)
+
+
+@given(stack=_column_of)
+@settings(max_examples=200, deadline=None)
+def test_of_a_stack_exactly_one_returns_and_exactly_one_lands(
+        stack: list[tuple[float, float, float]]) -> None:
+    """UAVs stacked less than 2 m across from one another: the top one alone may climb into its
+    return, the bottom one alone may land."""
+    heard = {i: state(i, p) for i, p in enumerate(stack)}
+    go_up = [i for i, p in enumerate(stack)
+             if not return_blockers(i, p, heard, NOW, ACROSS, STALE, COAST, BRAKE)]
+    go_down = [i for i, p in enumerate(stack)
+               if not landing_blockers(i, p, heard, NOW, ACROSS, STALE, COAST, BRAKE)]
+    top = max(range(len(stack)), key=lambda i: (stack[i][2], i))
+    bottom = min(range(len(stack)), key=lambda i: (stack[i][2], i))
+    assert go_up == [top] and go_down == [bottom]

@@ -448,6 +448,8 @@ def test_a_uav_that_refused_to_return_flies_to_a_clear_column_and_returns() -> N
     stuck.step(t + 15, _held_over_landed(None))
     stuck.relocate_ready(t + 15, moved=False, why="no column 4 m clear")
     stuck.step(t + 1 + stuck.settings.land_timeout_s + 1, _held_over_landed(None))
+    assert stuck.phase is Phase.RETURN  # an RTL takes longer than a land
+    stuck.step(t + 1 + stuck.settings.return_timeout_s + 1, _held_over_landed(None))
     assert stuck.failure == "UAVs [2] held with a UAV in their column, not returned"
 
 
