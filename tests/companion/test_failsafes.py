@@ -102,14 +102,16 @@ def test_ground_gone_keeps_station_then_holds_then_lands(
     assert sum("ground service gone" in r for r in reasons(c)) == 2  # hold, then land
 
 
-@pytest.mark.parametrize(("action", "flown"), [("land", "AUTO.LAND"), ("return", "AUTO.RTL")])
-def test_ground_gone_does_not_land_or_return_over_a_uav_but_beside_it(
+@pytest.mark.parametrize(("action", "flown", "height"),
+                         [("land", "AUTO.LAND", 0.0), ("return", "AUTO.RTL", 6.0)])
+def test_ground_gone_does_not_land_or_return_into_a_uav_but_beside_it(
     network: Network, fleet: MockFleet, companions: list[RunningCompanion], action: str,
-    flown: str,
+    flown: str, height: float,
 ) -> None:
     """The ground-lost failsafe's land (or return) goes through the column check
-    (companion.control.column): UAV 7, heard once in the picture standing 0.3 m across from
-    this UAV's column, keeps it in Hold, said once though the failsafe asks every tick.
+    (companion.control.column): UAV 7, heard once in the picture 0.3 m across from this
+    UAV's column, standing on the ground (hovering 3 m above it), keeps it in Hold, said
+    once though the failsafe asks every tick.
     With no ground service to move it, the companion then flies to a clear column of its
     own (at least column_clearance_m across from UAV 7) and lands (returns) from there."""
     from gcs.picture import SwarmPicturePublisher
@@ -120,10 +122,10 @@ def test_ground_gone_does_not_land_or_return_over_a_uav_but_beside_it(
         "target_extrapolate_s": 30.0, "column_clearance_m": 4.0})
     assert fleet.wait_until(lambda f: -f.truth(0).position_ned[2] > 2.5, 10.0)
     picture = SwarmPicturePublisher(ground.transport, rate_hz=10.0)
-    below = (0.3, 0.0)  # UAV 7, ENU (east, north) of the origin, vehicle 0's home
+    below = (0.3, 0.0)  # UAV 7 across, ENU (east, north) of the origin, vehicle 0's home
 
     def publish() -> None:
-        picture.note(UavState(uav_id=7, position=(*below, 0.0), velocity=(0.0, 0.0, 0.0),
+        picture.note(UavState(uav_id=7, position=(*below, height), velocity=(0.0, 0.0, 0.0),
                               yaw=0.0, stamp=time.time()))
         picture.publish_due(time.time())
 
