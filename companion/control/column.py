@@ -73,9 +73,8 @@ def landing_blockers(
     for uav, state in heard.items():
         if uav == own:
             continue
-        ends: tuple[Vec3, ...] = (state.position,) if now - state.stamp <= stale_s else (
-            stop_segment(state, coast_s, a_brake))
-        if not all(math.isfinite(c) for end in ends for c in end):
+        ends = _extent(state, now, stale_s, coast_s, a_brake)
+        if ends is None:
             continue
         lowest = min(end[2] for end in ends)
         if (lowest, uav) >= (z, own):
@@ -108,9 +107,8 @@ def return_blockers(
     for uav, state in heard.items():
         if uav == own:
             continue
-        ends: tuple[Vec3, ...] = (state.position,) if now - state.stamp <= stale_s else (
-            stop_segment(state, coast_s, a_brake))
-        if not all(math.isfinite(c) for end in ends for c in end):
+        ends = _extent(state, now, stale_s, coast_s, a_brake)
+        if ends is None:
             continue
         highest = max(end[2] for end in ends)
         if (highest, uav) <= (z, own):
@@ -119,6 +117,15 @@ def return_blockers(
         if across < across_m:
             out.append(Blocker(uav, across, z - highest))
     return sorted(out, key=lambda b: (b.across_m, b.uav_id))
+
+
+def _extent(state: HeardState, now: float, stale_s: float, coast_s: float, a_brake: float
+            ) -> tuple[Vec3, ...] | None:
+    """Where a heard UAV can be: its position, or over its stop segment once its state is
+    older than ``stale_s``; None if the state is not finite (it says nothing of where)."""
+    ends: tuple[Vec3, ...] = (state.position,) if now - state.stamp <= stale_s else (
+        stop_segment(state, coast_s, a_brake))
+    return ends if all(math.isfinite(c) for end in ends for c in end) else None
 
 
 def _across_segment(p: tuple[float, float], a: Vec3, b: Vec3) -> float:
@@ -153,10 +160,9 @@ def clear_column(
     for uav, state in heard.items():
         if uav == own:
             continue
-        ends = (state.position, state.position) if now - state.stamp <= stale_s else (
-            stop_segment(state, coast_s, a_brake))
-        if all(math.isfinite(c) for end in ends for c in end):
-            segments.append(ends)
+        ends = _extent(state, now, stale_s, coast_s, a_brake)
+        if ends is not None:
+            segments.append((ends[0], ends[-1]))
     x, y, z = position
     for c in ring_points_about(x, y, 0.5 * clearance_m, rings):
         if all(_across_segment(c, a, b) >= clearance_m for a, b in segments):
