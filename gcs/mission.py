@@ -493,21 +493,34 @@ class MissionMachine:
                 return False
         return True
 
-    def relocate_ready(self, now: float, moved: bool, why: str = "") -> list[Intent]:
+    def relocate_ready(self, now: float, moved: bool, why: str = "",
+                       in_place: tuple[int, ...] = ()) -> list[Intent]:
         """The service published the clear columns of the held UAVs (``moved``), or found
-        none (``why``): they fly there, or stay held for the operator."""
+        none (``why``): they fly there, or stay held for the operator. Those of
+        ``in_place`` are in a clear column already (the UAVs they held for are gone): they
+        land (return) from where they are."""
         if self.phase not in (Phase.LAND, Phase.RETURN):
             return []
         held = list(self.held_over)
         if not moved:
             self._notice(now, f"UAVs {held} stay held: {why}; land them by hand")
             return []
-        self._relocating, self._land_sent_at = True, now
-        self._rejoin_sent.update(dict.fromkeys(held, now))
-        then = "land" if self.phase is Phase.LAND else "return"
-        self._notice(now, f"UAVs {held} fly to columns {self.settings.landing.clearance_m:g} m "
+        kind, then = ((CommandKind.LAND, "land") if self.phase is Phase.LAND
+                      else (CommandKind.RETURN, "return"))
+        there = [u for u in held if u in in_place]
+        out: list[Intent] = [SendCommand(kind, u) for u in there]
+        if there:
+            self._notice(now, f"UAVs {there} are in clear columns where they hold: {then}")
+        move = [u for u in held if u not in in_place]
+        self.held_over = tuple(move)  # a refusal now names them again
+        self._land_sent_at = now
+        if not move:
+            return out
+        self._relocating = True
+        self._rejoin_sent.update(dict.fromkeys(move, now))
+        self._notice(now, f"UAVs {move} fly to columns {self.settings.landing.clearance_m:g} m "
                      f"clear of every other UAV, then {then}")
-        return [SendCommand(CommandKind.START_FORMATION, u) for u in held]
+        return [*out, *(SendCommand(CommandKind.START_FORMATION, u) for u in move)]
 
     def _relocate_step(self, now: float, ours: list[UavView],
                        fleet: Mapping[int, UavView]) -> list[Intent]:

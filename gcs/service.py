@@ -490,7 +490,9 @@ class GroundService:
             self._run(self.machine.relocate_ready(now, False, str(exc)))
             return
         self._publish_plan(plan)
-        self._run(self.machine.relocate_ready(now, True))
+        in_place = tuple(u for u, q in places.items()  # clear where it is: ring point 0
+                         if (q[0], q[1]) == (held[u][0], held[u][1]))
+        self._run(self.machine.relocate_ready(now, True, in_place=in_place))
 
     def _publish_plan(self, plan: Plan) -> None:
         self.plan = plan

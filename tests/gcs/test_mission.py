@@ -453,6 +453,20 @@ def test_a_uav_that_refused_to_return_flies_to_a_clear_column_and_returns() -> N
     assert stuck.failure == "UAVs [2] held with a UAV in their column, not returned"
 
 
+def test_a_held_uav_whose_column_cleared_lands_from_where_it_holds() -> None:
+    """The UAV it held for has gone (a return: home): its own column is the clear one, so
+    it is told to land (return) there, not to fly a plan it is already at (the companion
+    would have failed the start for the land that superseded it)."""
+    m, t = _operator_landed_with_2_held()
+    assert m.step(t + 15, _held_over_landed(None)) == [Relocate((2,))]
+    assert m.relocate_ready(t + 15, moved=True, in_place=(2,)) == [
+        SendCommand(CommandKind.LAND, 2)]
+    assert m.notices[-1].reason == "UAVs [2] are in clear columns where they hold: land"
+    assert m.step(t + 16, _held_over_landed(None)) == []  # nothing to fly
+    m.step(t + 20, fleet(3, landed=True))
+    assert m.phase is Phase.DONE
+
+
 def test_a_held_uav_that_cannot_be_moved_stays_held_and_is_named() -> None:
     m, t = _operator_landed_with_2_held()
     assert m.step(t + 15, _held_over_landed(None)) == [Relocate((2,))]
