@@ -72,9 +72,9 @@ class LandingColumn:
     def relocation(self, plan: Plan | None, position: Vec3, heard: Mapping[int, HeardState],
                    now: float, then: FlightMode = FlightMode.LAND) -> Plan | None:
         """The plan that flies this held UAV to the nearest clear column, to ``then`` (land
-        or return) from there, or None: no
-        attempt left (``column_relocations``), no slot in ``plan`` (its sensor is not known),
-        or no clear column within the rings (it holds)."""
+        or return) from there (its id ends ``-own-<uav>``), or None: no attempt left
+        (``column_relocations``), no slot in ``plan`` (its sensor is not known), or no
+        clear column within the rings (it holds)."""
         f = self.settings
         if (plan is None or self.relocations >= f.column_relocations
                 or plan.slot_of_uav(self.uav_id) is None):
@@ -85,7 +85,7 @@ class LandingColumn:
             return None
         self.relocations += 1
         self.place, self.then = place, then
-        return relocation_plan(plan, {self.uav_id: place})
+        return relocation_plan(plan, {self.uav_id: place}, f"own-{self.uav_id}")
 
     def arrived(self, position: Vec3) -> bool:
         """At the column flown to (and no longer flying to it), within ``ARRIVED_M``."""

@@ -37,11 +37,12 @@ def ring_points_about(x: float, y: float, step: float, rings: int
             yield x + r * math.cos(a), y + r * math.sin(a)
 
 
-def relocation_plan(plan: Plan, places: Mapping[int, Vec3]) -> Plan:
+def relocation_plan(plan: Plan, places: Mapping[int, Vec3], name: str = "relocate") -> Plan:
     """An anchored plan (about the mission's origin) with one slot per UAV of ``places``,
     at its place, with the sensor it carries in ``plan`` (a UAV of no slot there is
     refused), a chain graph, the lowest id leading: flown as any plan, without a target
-    estimate."""
+    estimate. Its id is ``plan``'s with ``-<name>`` (the ground's and a companion's own
+    are told apart)."""
     uavs = sorted(places)
     slots = []
     for k, uav in enumerate(uavs):
@@ -50,7 +51,7 @@ def relocation_plan(plan: Plan, places: Mapping[int, Vec3]) -> Plan:
             raise ValueError(f"UAV {uav} has no slot in plan {plan.plan_id}")
         slots.append(Slot(index=k, sensor=flown.sensor, offset=places[uav], uav_id=uav))
     return Plan(
-        plan_id=f"{plan.plan_id[:55]}-relocate", created_unix=plan.created_unix,
+        plan_id=f"{plan.plan_id[:63 - len(name)]}-{name}", created_unix=plan.created_unix,
         variant=LANDING_VARIANT, ground=plan.ground, target=(0.0, 0.0, 0.0), anchored=True,
         slots=tuple(slots), edges=tuple((k, k + 1) for k in range(len(uavs) - 1)), leader=0,
         figures=plan.figures,

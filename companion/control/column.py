@@ -17,12 +17,13 @@ id, as the ground's :func:`gcs.landing.stacked_holds` does, so that of a stacked
 exactly one holds, whichever of the two decides first; and with the same positions the
 UAVs that hold are exactly those the ground would hold.
 
-When no ground service is there to move a UAV that holds (the ground-lost failsafe's land),
+When no ground service is there to move a UAV that holds (the ground-lost failsafe's land or
+return: :func:`return_blockers` is the climb's check),
 :func:`clear_column` finds it a column of its own, as the ground's ``clear_places`` does
 for the mission's landing: the nearest point at its own height, on the rings of
 :func:`infoswarm.columns.ring_points_about`, at least a clearance across from every UAV it
 has heard (a silent one from its whole stop segment). The companion flies there by the
-formation law (:func:`infoswarm.columns.relocation_plan`) and lands from there.
+formation law (:func:`infoswarm.columns.relocation_plan`) and lands (returns) from there.
 
 Pure: times are given, never read.
 """

@@ -41,6 +41,7 @@ def test_a_held_uav_gets_a_one_slot_plan_to_a_clear_column_a_bounded_number_of_t
     for attempt in (1, 2):
         plan = c.relocation(flown, (0.0, 0.0, 2.0), BELOW, NOW)
         assert plan is not None and plan.anchored and len(plan.slots) == 1
+        assert plan.plan_id == "p1-own-22"  # not the ground's "-relocate"
         slot = plan.slots[0]
         assert slot.uav_id == 22 and slot.sensor is flown.slots[0].sensor
         assert c.place is not None and slot.offset == c.place
