@@ -416,7 +416,7 @@ class MissionMachine:
                 held = [u for u in missing if u in self.held_over]
                 others = [u for u in missing if u not in self.held_over]
                 why = ("held over a UAV below them, not landed" if self.phase is Phase.LAND
-                       else "held with a UAV in their column, not returned")
+                       else "held under a UAV above them, not returned")
                 self.failure = "; ".join(
                     ([f"UAVs {others} not seen landed and disarmed in time"] if others else [])
                     + ([f"UAVs {held} {why}"] if held else []))
@@ -475,9 +475,9 @@ class MissionMachine:
                 for u in self.uav_ids]
 
     def _relocation_due(self, fleet: Mapping[int, UavView]) -> bool:
-        """Landing (or returning), some UAVs held over a lower one (or with one in their
-        column), holding, and every other one down: the held ones can move to clear
-        columns without meeting a UAV still landing."""
+        """Landing (or returning), some UAVs held over a lower one (under a higher one),
+        holding, and every other one down: the held ones can move to clear columns without
+        meeting a UAV still landing."""
         if (self.phase not in (Phase.LAND, Phase.RETURN) or self._relocation_asked
                 or not self.held_over):
             return False
@@ -546,8 +546,8 @@ class MissionMachine:
 
     def held_by_companion(self, uav_id: int) -> None:
         """UAV ``uav_id`` refused a land (a UAV below it in its column) or a return (a UAV
-        in its column), it holds instead (``companion.control.column``). If it is still not
-        down at the landing's timeout, the mission fails saying so."""
+        above it), it holds instead (``companion.control.column``). If it is still not down
+        at the landing's (return's) timeout, the mission fails saying so."""
         if uav_id not in self.held_over:
             self.held_over = tuple(sorted({*self.held_over, uav_id}))
 

@@ -450,7 +450,7 @@ def test_a_uav_that_refused_to_return_flies_to_a_clear_column_and_returns() -> N
     stuck.step(t + 1 + stuck.settings.land_timeout_s + 1, _held_over_landed(None))
     assert stuck.phase is Phase.RETURN  # an RTL takes longer than a land
     stuck.step(t + 1 + stuck.settings.return_timeout_s + 1, _held_over_landed(None))
-    assert stuck.failure == "UAVs [2] held with a UAV in their column, not returned"
+    assert stuck.failure == "UAVs [2] held under a UAV above them, not returned"
 
 
 def test_a_held_uav_whose_column_cleared_lands_from_where_it_holds() -> None:
