@@ -381,8 +381,8 @@ class Companion:
         if action is LinkRegainedAction.RESUME and self._interrupted is Phase.IN_FORMATION:
             self._start_formation(now, "link back: resuming the formation", None)
         elif action is LinkRegainedAction.LAND:
-            self._land("link back: landing (operator's rule)", self._wall(),
-                       own_state(tel, self.origin))
+            self._stop_checked(FlightMode.LAND, "link back: landing (operator's rule)",
+                               self._wall(), own_state(tel, self.origin))
         else:
             self._request(FlightMode.HOLD, "link back: holding (operator's rule)")
 
@@ -578,9 +578,9 @@ class Companion:
         elif kind is CommandKind.HOLD:
             self._stop_with(FlightMode.HOLD, f"command {cid}", cid)
         elif kind is CommandKind.RETURN:
-            self._return(f"command {cid}", wall, own, cid)
+            self._stop_checked(FlightMode.RETURN, f"command {cid}", wall, own, cid)
         elif phase in AIRBORNE or phase is Phase.FAILSAFE:  # land, abort: brake, then land
-            self._land(f"command {cid} ({kind})", wall, own, cid)
+            self._stop_checked(FlightMode.LAND, f"command {cid} ({kind})", wall, own, cid)
         elif phase in (Phase.ARMED, Phase.LANDED):
             self.worker.submit(Job(JobKind.DISARM, command_id=cid))
         else:
@@ -594,36 +594,21 @@ class Companion:
             return
         self._request(mode, reason, command_id)
 
-    def _land(self, reason: str, wall: float, own: OwnState | None,
-              command_id: str | None = None) -> None:
-        """Land straight down, unless a UAV heard is below in this one's column
-        (:mod:`companion.landing`): then hold where it is, and say which (a command is
-        refused with it). Already landing, or without its own position: land."""
-        blocked = "" if FlightMode.LAND in (self._mode, self._want) else (
-            self._column.blocked_by(None if own is None else own.position, self._neighbours,
-                                    wall))
-        self._stop_unless(FlightMode.LAND, blocked, reason, command_id)
-
-    def _return(self, reason: str, wall: float, own: OwnState | None,
-                command_id: str | None = None) -> None:
-        """Return (the autopilot's RTL: up to its return altitude, home, down), unless a
-        UAV heard is above in this one's column: then hold, and say which."""
-        blocked = "" if FlightMode.RETURN in (self._mode, self._want) else (
-            self._column.return_blocked_by(None if own is None else own.position,
-                                           self._neighbours, wall))
-        self._stop_unless(FlightMode.RETURN, blocked, reason, command_id)
-
-    def _stop_unless(self, mode: FlightMode, blocked: str, reason: str,
-                     command_id: str | None) -> None:
-        """``mode`` (land, return) if ``blocked`` is '', else hold where it is: said and
-        counted once until the column clears (a failsafe asks every tick), a command refused
-        with it."""
+    def _stop_checked(self, mode: FlightMode, reason: str, wall: float, own: OwnState | None,
+                      command_id: str | None = None) -> None:
+        """Land straight down, or return (the autopilot's RTL: up to its return altitude,
+        home, down), unless a UAV heard is in the way in this one's column, below it for a
+        land, above it for a return (:mod:`companion.landing`): then hold where it is, said
+        and counted once until the column clears (a failsafe asks every tick), a command
+        refused with it. Already doing so, or without its own position: as asked."""
+        blocked = "" if mode in (self._mode, self._want) else self._column.blocked_by(
+            mode, None if own is None else own.position, self._neighbours, wall)
         if not blocked:
             self._column.held = False
             self._stop_with(mode, reason, command_id)
             return
         if command_id is not None or not self._column.held:
-            self.counters[f"{'land' if mode is FlightMode.LAND else 'return'}_column_blocked"] += 1
+            self.counters[f"{mode}_column_blocked"] += 1
             log.warning("%s: %s: holding instead", reason, blocked)
         self._column.held = True
         if command_id is not None:
@@ -640,8 +625,7 @@ class Companion:
         (:meth:`_stop_when_relocated`)."""
         if self._column.place is not None and self.lifecycle.phase is Phase.IN_FORMATION:
             return  # on the way there
-        stop = self._land if mode is FlightMode.LAND else self._return
-        stop("ground service gone", wall, own)
+        self._stop_checked(mode, "ground service gone", wall, own)
         if not (self._column.held and own is not None and self.lifecycle.phase is Phase.HOLDING
                 and self._mode is FlightMode.HOLD):
             return
@@ -658,8 +642,7 @@ class Companion:
         """Land or return from the clear column flown to, once there (checked again)."""
         if (own is not None and self.lifecycle.phase is Phase.IN_FORMATION
                 and self._column.arrived(own.position)):
-            stop = self._land if self._column.then is FlightMode.LAND else self._return
-            stop("at a clear column", wall, own)
+            self._stop_checked(self._column.then, "at a clear column", wall, own)
 
     # ---- failsafes ----------------------------------------------------------------------
 

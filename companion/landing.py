@@ -3,17 +3,17 @@ return, and, when it may not and no ground service will move it, where it goes t
 instead (no I/O, no clock).
 
 The daemon asks :meth:`LandingColumn.blocked_by` before every land (a command, an abort, a
-failsafe): a UAV heard below this one, too close across (:func:`companion.control.column.
-landing_blockers`), makes it hold instead. With the ground there, the ground moves a held
-UAV in the mission's landing (``gcs.landing.clear_places``). Without it, a UAV holding
-over another would hover until its battery ran low and its autopilot landed it there all
-the same, so :meth:`LandingColumn.relocation` gives it a column of its own
-(:func:`companion.control.column.clear_column`) as a one-slot anchored plan
+failsafe) and every return: a UAV heard below this one, too close across, makes a land hold
+instead (:func:`companion.control.column.landing_blockers`). With the ground there, the
+ground moves a held UAV in the mission's landing (``gcs.landing.clear_places``). Without
+it, a UAV holding over another would hover until its battery ran low and its autopilot
+landed it there all the same, so :meth:`LandingColumn.relocation` gives it a column of its
+own (:func:`companion.control.column.clear_column`) as a one-slot anchored plan
 (:func:`infoswarm.columns.relocation_plan`) for the formation law to fly; the daemon lands
 it once :meth:`LandingColumn.arrived`, the column checked again.
 
 A return (the autopilot's RTL) climbs straight up to the return altitude before it flies
-home: :meth:`LandingColumn.return_blocked_by` names every UAV heard above it in its column
+home: for it :meth:`LandingColumn.blocked_by` names every UAV heard above it in its column
 (of a stacked pair the upper one goes, the lower one holds). The ground-lost failsafe's
 return moves to a clear column as its land does.
 """
@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 
-from companion.control.column import Blocker, clear_column, landing_blockers, return_blockers
+from companion.control.column import clear_column, landing_blockers, return_blockers
 from companion.control.types import HeardState, Vec3
 from companion.link.base import FlightMode
 from companion.settings import FailsafeSettings
@@ -47,27 +47,19 @@ class LandingColumn:
         self.then = FlightMode.LAND  # what it does there: land, or return
         self.relocations = 0  # how many times it has flown to one
 
-    def blocked_by(self, position: Vec3 | None, heard: Mapping[int, HeardState],
-                   now: float) -> str:
-        """Who is below this UAV in its column, for the refusal ('' if nobody it knows
-        of, or without its own position: then it lands)."""
+    def blocked_by(self, mode: FlightMode, position: Vec3 | None,
+                   heard: Mapping[int, HeardState], now: float) -> str:
+        """Who is in this UAV's way for ``mode``, for the refusal: below it for a land,
+        above it for a return's climb ('' if nobody it knows of, or without its own
+        position: then it goes as asked)."""
         if position is None:
             return ""
         f = self.settings
-        return _said(LAND_COLUMN_BLOCKED, landing_blockers(
-            self.uav_id, position, heard, now, f.land_column_m, f.neighbour_stale_s,
-            f.autopilot_offboard_timeout_s, self.a_brake))
-
-    def return_blocked_by(self, position: Vec3 | None, heard: Mapping[int, HeardState],
-                          now: float) -> str:
-        """Who is above this UAV in its column, for the refusal of a return ('' if nobody
-        it knows of, or without its own position)."""
-        if position is None:
-            return ""
-        f = self.settings
-        return _said(RETURN_COLUMN_BLOCKED, return_blockers(
-            self.uav_id, position, heard, now, f.land_column_m, f.neighbour_stale_s,
-            f.autopilot_offboard_timeout_s, self.a_brake))
+        words, find = ((LAND_COLUMN_BLOCKED, landing_blockers) if mode is FlightMode.LAND
+                       else (RETURN_COLUMN_BLOCKED, return_blockers))
+        found = find(self.uav_id, position, heard, now, f.land_column_m, f.neighbour_stale_s,
+                     f.autopilot_offboard_timeout_s, self.a_brake)
+        return "" if not found else f"{words} by " + ", ".join(b.describe() for b in found[:3])
 
     def relocation(self, plan: Plan | None, position: Vec3, heard: Mapping[int, HeardState],
                    now: float, then: FlightMode = FlightMode.LAND) -> Plan | None:
@@ -96,6 +88,3 @@ class LandingColumn:
         self.place = None
         return True
 
-
-def _said(words: str, blockers: list[Blocker]) -> str:
-    return "" if not blockers else f"{words} by " + ", ".join(b.describe() for b in blockers[:3])

@@ -41,8 +41,8 @@ from infoswarm.columns import ring_points_about
 
 @dataclass(frozen=True, slots=True)
 class Blocker:
-    """A UAV below, in the column: how far across (from the nearest place it can be) and
-    how far below (its lowest place; negative: above, its highest), m."""
+    """A UAV in the column: how far across (from the nearest place it can be) and how far
+    below (its lowest place; negative: above, by its highest), m."""
 
     uav_id: int
     across_m: float
@@ -69,21 +69,7 @@ def landing_blockers(
     than ``across_m`` across. A state older than ``stale_s`` at ``now`` stands for its stop
     segment (``coast_s``, ``a_brake``: :func:`companion.control.silent.stop_segment`); a
     state that is not finite is left out. Nearest across first."""
-    x, y, z = position
-    out: list[Blocker] = []
-    for uav, state in heard.items():
-        if uav == own:
-            continue
-        ends = _extent(state, now, stale_s, coast_s, a_brake)
-        if ends is None:
-            continue
-        lowest = min(end[2] for end in ends)
-        if (lowest, uav) >= (z, own):
-            continue
-        across = _across_segment((x, y), ends[0], ends[-1])
-        if across < across_m:
-            out.append(Blocker(uav, across, z - lowest))
-    return sorted(out, key=lambda b: (b.across_m, b.uav_id))
+    return _blockers(own, position, heard, now, across_m, stale_s, coast_s, a_brake, up=False)
 
 
 def return_blockers(
@@ -103,6 +89,14 @@ def return_blockers(
     go and the lower one holds (had it gone too, both would end at one altitude in one
     place). Stale states and the rest as :func:`landing_blockers`; ``below_m`` is negative
     (above, by its highest place). Nearest across first."""
+    return _blockers(own, position, heard, now, across_m, stale_s, coast_s, a_brake, up=True)
+
+
+def _blockers(own: int, position: Vec3, heard: Mapping[int, HeardState], now: float,
+              across_m: float, stale_s: float, coast_s: float, a_brake: float, up: bool
+              ) -> list[Blocker]:
+    """The UAVs in ``own``'s column, closer than ``across_m`` across: those below it (by
+    (lowest height, id)), or with ``up`` those above it (by (highest height, id))."""
     x, y, z = position
     out: list[Blocker] = []
     for uav, state in heard.items():
@@ -111,12 +105,12 @@ def return_blockers(
         ends = _extent(state, now, stale_s, coast_s, a_brake)
         if ends is None:
             continue
-        highest = max(end[2] for end in ends)
-        if (highest, uav) <= (z, own):
+        height = max(end[2] for end in ends) if up else min(end[2] for end in ends)
+        if ((height, uav) <= (z, own)) if up else ((height, uav) >= (z, own)):
             continue
         across = _across_segment((x, y), ends[0], ends[-1])
         if across < across_m:
-            out.append(Blocker(uav, across, z - highest))
+            out.append(Blocker(uav, across, z - height))
     return sorted(out, key=lambda b: (b.across_m, b.uav_id))
 
 

@@ -22,17 +22,17 @@ def column(**failsafe: float) -> LandingColumn:
 
 def test_the_refusal_names_the_uav_below_and_a_clear_column_says_nothing() -> None:
     c = column()
-    said = c.blocked_by((0.0, 0.0, 2.0), BELOW, NOW)
+    said = c.blocked_by(FlightMode.LAND, (0.0, 0.0, 2.0), BELOW, NOW)
     assert said.startswith(LAND_COLUMN_BLOCKED) and "UAV 13 0.1 m across and 2.0 m below" in said
-    assert c.blocked_by((3.0, 0.0, 2.0), BELOW, NOW) == ""
-    assert c.blocked_by(None, BELOW, NOW) == ""  # no own position: it lands as asked
+    assert c.blocked_by(FlightMode.LAND, (3.0, 0.0, 2.0), BELOW, NOW) == ""
+    assert c.blocked_by(FlightMode.LAND, None, BELOW, NOW) == ""  # no position: as asked
     # a return meets the UAV above, not UAV 13 below
-    assert c.return_blocked_by((0.0, 0.0, 2.0), BELOW, NOW) == ""
+    assert c.blocked_by(FlightMode.RETURN, (0.0, 0.0, 2.0), BELOW, NOW) == ""
     above = {**BELOW, 9: UavState(uav_id=9, position=(0.0, 0.3, 5.0), velocity=(0.0, 0.0, 0.0),
                                   yaw=0.0, stamp=NOW)}
-    said = c.return_blocked_by((0.0, 0.0, 2.0), above, NOW)
+    said = c.blocked_by(FlightMode.RETURN, (0.0, 0.0, 2.0), above, NOW)
     assert said == f"{RETURN_COLUMN_BLOCKED} by UAV 9 0.3 m across and 3.0 m above"
-    assert c.return_blocked_by((6.0, 0.0, 2.0), above, NOW) == ""
+    assert c.blocked_by(FlightMode.RETURN, (6.0, 0.0, 2.0), above, NOW) == ""
 
 
 def test_a_held_uav_gets_a_one_slot_plan_to_a_clear_column_a_bounded_number_of_times() -> None:
