@@ -53,7 +53,7 @@ from companion.inputs import (
 )
 from companion.landing import LandingColumn
 from companion.latency import percentiles
-from companion.lifecycle import AIRBORNE, Lifecycle, Phase, Transition
+from companion.lifecycle import AIRBORNE, ON_GROUND, Lifecycle, Phase, Transition
 from companion.link.base import FlightMode, LandedState, Telemetry, VehicleLink
 from companion.link.signing import signing_counters
 from companion.loop import run_companions
@@ -205,6 +205,8 @@ class Companion:
         if self._link is LinkVerdict.UP:
             self._follow_vehicle(now, tel)
         own = own_state(tel, self.origin)
+        if own is not None and self.lifecycle.phase in ON_GROUND:
+            self._column.on_ground(own.position)
         for received in self.wire.commands.drain():
             self._answer(received.body, now, wall, own)
         self._watch_failsafes(now, wall, own)
@@ -236,10 +238,11 @@ class Companion:
             if new != self.origin:
                 log.warning("mission origin set by the plan: %s (was %s)", new, self.origin)
                 self.origin = new
+                self._column.launch = None  # in the frame of the origin before
                 if self.lifecycle.phase is Phase.IN_FORMATION:  # every position just jumped
                     self._request(FlightMode.HOLD, "mission origin changed in flight")
         self._plan = plan
-        self._column.place = None  # the ground's plan, not the UAV's own way to a column
+        self._column.drop()  # the ground's plan, not the UAV's own way to a column or home
         self.wire.follow_plan(plan)
         self._geometry = slot_geometry(plan, self.settings.uav_id)
         log.info("plan %s adopted: slot %s", plan.plan_id,
@@ -578,7 +581,8 @@ class Companion:
         elif kind is CommandKind.HOLD:
             self._stop_with(FlightMode.HOLD, f"command {cid}", cid)
         elif kind is CommandKind.RETURN:
-            self._stop_checked(FlightMode.RETURN, f"command {cid}", wall, own, cid)
+            if not self._return_home(now, f"command {cid}", own, cid):
+                self._stop_checked(self._column.return_mode, f"command {cid}", wall, own, cid)
         elif phase in AIRBORNE or phase is Phase.FAILSAFE:  # land, abort: brake, then land
             self._stop_checked(FlightMode.LAND, f"command {cid} ({kind})", wall, own, cid)
         elif phase in (Phase.ARMED, Phase.LANDED):
@@ -617,6 +621,29 @@ class Companion:
                 self.lifecycle.phase is Phase.HOLDING and self._mode is FlightMode.HOLD):
             self._request(FlightMode.HOLD, f"{reason}: {blocked}")
 
+    def _return_home(self, now: float, reason: str, own: OwnState | None,
+                     command_id: str | None = None) -> bool:
+        """Fly home by the formation law (:meth:`LandingColumn.home_flight`), to land there
+        on arrival (:meth:`_stop_when_relocated`), or go on doing so: a command is answered
+        at once (the flight is the return under way). False when this return cannot (or
+        should not) be flown so: then it is the autopilot's, or, over home, the land."""
+        flying = self.lifecycle.phase is Phase.IN_FORMATION
+        if not (self._column.homing and flying):
+            plan = None if own is None else self._column.home_flight(self._plan, own.position)
+            if plan is None or self._column.place is None:
+                return False
+            self.counters["home_flights"] += 1
+            log.warning("%s: flying home by the formation law, to %.1f m over the launch "
+                        "point (%.1f, %.1f), to land there", reason,
+                        self.settings.failsafe.return_altitude_m, *self._column.place[:2])
+            self._plan, self._geometry = plan, slot_geometry(plan, self.settings.uav_id)
+            self._station = None  # the ground-lost failsafe's station gives way to home
+            if not (flying and self._offboard_engaged):
+                self._start_formation(now, f"{reason}: home", None)
+        if command_id is not None:
+            self._ack(command_id, AckResult.ACCEPTED)
+        return True
+
     def _stop_without_ground(self, mode: FlightMode, now: float, wall: float,
                              own: OwnState | None) -> None:
         """The ground-lost failsafe's land or return: from this UAV's column if it is
@@ -642,7 +669,8 @@ class Companion:
         """Land or return from the clear column flown to, once there (checked again)."""
         if (own is not None and self.lifecycle.phase is Phase.IN_FORMATION
                 and self._column.arrived(own.position)):
-            self._stop_checked(self._column.then, "at a clear column", wall, own)
+            where = "home" if self._column.homed else "at a clear column"
+            self._stop_checked(self._column.then, where, wall, own)
 
     # ---- failsafes ----------------------------------------------------------------------
 
@@ -657,14 +685,19 @@ class Companion:
             if Failsafe.GCS_LOST not in self._active:
                 log.warning("ground service gone: %s", ground)
             self._active.add(Failsafe.GCS_LOST)
-            if ground is GroundVerdict.KEEP_STATION and own is not None and self._station is None:
+            # flying its own way (home, to a clear column) it goes on: the way is its own
+            own_way = self._column.place is not None and phase is Phase.IN_FORMATION
+            if own_way and ground in (GroundVerdict.KEEP_STATION, GroundVerdict.HOLD):
+                pass
+            elif ground is GroundVerdict.KEEP_STATION and own is not None and self._station is None:
                 self._station = own.position
             elif ground is GroundVerdict.HOLD and phase is Phase.IN_FORMATION:
                 self._request(FlightMode.HOLD, "ground service gone")
             elif ground is GroundVerdict.LAND:
                 self._stop_without_ground(FlightMode.LAND, now, wall, own)
-            elif ground is GroundVerdict.RETURN:
-                self._stop_without_ground(FlightMode.RETURN, now, wall, own)
+            elif ground is GroundVerdict.RETURN and not self._return_home(
+                    now, "ground service gone", own):
+                self._stop_without_ground(self._column.return_mode, now, wall, own)
         self._stop_when_relocated(wall, own)
         stale = phase is Phase.IN_FORMATION and self._position_stale(now, own)
         if stale and ours and self._want not in _STOP_MODES:

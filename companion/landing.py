@@ -12,10 +12,17 @@ own (:func:`companion.control.column.clear_column`) as a one-slot anchored plan
 (:func:`infoswarm.columns.relocation_plan`) for the formation law to fly; the daemon lands
 it once :meth:`LandingColumn.arrived`, the column checked again.
 
-A return (the autopilot's RTL) climbs straight up to the return altitude before it flies
-home: for it :meth:`LandingColumn.blocked_by` names every UAV heard above it in its column
-(of a stacked pair the upper one goes, the lower one holds). The ground-lost failsafe's
-return moves to a clear column as its land does.
+A return flies home by the formation law (:meth:`LandingColumn.home_flight`, the setting
+``return_flight = "formation"``): a one-slot anchored plan to ``return_altitude_m`` over
+the UAV's launch point (where it last stood on the ground, :meth:`LandingColumn.on_ground`),
+flown with the separation keeping of every flight, then a land there, checked as any land.
+An autopilot's RTL would climb every UAV to one altitude and fly it straight home: the
+swarm's paths converge on the homes (the 24-UAV operator's return passed pairs 0.5 m apart;
+docs/mission.md). Where that is not possible (no launch point known, no slot to fly it
+with) or not wanted (``return_flight = "autopilot"``) the return is the autopilot's RTL,
+which climbs straight up first: for it :meth:`LandingColumn.blocked_by` names every UAV
+heard above it in its column (of a stacked pair the upper one goes, the lower one holds),
+and the ground-lost failsafe's RTL moves to a clear column as its land does.
 """
 
 from __future__ import annotations
@@ -26,7 +33,7 @@ from collections.abc import Mapping
 from companion.control.column import clear_column, landing_blockers, return_blockers
 from companion.control.types import HeardState, Vec3
 from companion.link.base import FlightMode
-from companion.settings import FailsafeSettings
+from companion.settings import FailsafeSettings, ReturnFlight
 from infoswarm.columns import relocation_plan
 from infoswarm.domain.plan import Plan
 from protocol.messages import LAND_COLUMN_BLOCKED, RETURN_COLUMN_BLOCKED
@@ -46,6 +53,41 @@ class LandingColumn:
         self.place: Vec3 | None = None  # the clear column being flown to
         self.then = FlightMode.LAND  # what it does there: land, or return
         self.relocations = 0  # how many times it has flown to one
+        self.launch: Vec3 | None = None  # where it last stood on the ground (ENU)
+        self.homing = False  # the place flown to is home (its return)
+        self.homed = False  # flown home since it took off: what is left of a return is a land
+
+    def on_ground(self, position: Vec3) -> None:
+        """The UAV stands here on the ground (ready, armed, landed): its launch point."""
+        self.launch, self.homed = position, False
+
+    def drop(self) -> None:
+        """A plan from the ground supersedes the UAV's own way (to a column, or home)."""
+        self.place, self.homing = None, False
+
+    @property
+    def return_mode(self) -> FlightMode:
+        """What a return asks of the autopilot where it cannot fly home by the formation
+        law: once home, the land that is left; else its RTL."""
+        return FlightMode.LAND if self.homed else FlightMode.RETURN
+
+    def home_flight(self, plan: Plan | None, position: Vec3) -> Plan | None:
+        """The plan that flies this UAV (at ``position``) home by the formation law, to
+        ``return_altitude_m`` over its launch point, to land there (its id ends
+        ``-home-<uav>``); None when the return is the autopilot's (``return_flight``), the
+        launch point is not known (a companion started in flight), this UAV has no slot in
+        ``plan`` (its sensor is not known), or it has flown home already (or is over its
+        launch point: :attr:`return_mode` is then the land)."""
+        f = self.settings
+        if (f.return_flight is not ReturnFlight.FORMATION or self.launch is None
+                or self.homed or plan is None or plan.slot_of_uav(self.uav_id) is None):
+            return None
+        x, y, z = self.launch
+        if math.hypot(position[0] - x, position[1] - y) <= ARRIVED_M:
+            self.homed = True
+            return None
+        self.place, self.then, self.homing = (x, y, z + f.return_altitude_m), FlightMode.LAND, True
+        return relocation_plan(plan, {self.uav_id: self.place}, f"home-{self.uav_id}")
 
     def blocked_by(self, mode: FlightMode, position: Vec3 | None,
                    heard: Mapping[int, HeardState], now: float) -> str:
@@ -76,15 +118,17 @@ class LandingColumn:
         if place is None:
             return None
         self.relocations += 1
-        self.place, self.then = place, then
+        self.place, self.then, self.homing = place, then, False
         return relocation_plan(plan, {self.uav_id: place}, f"own-{self.uav_id}")
 
     def arrived(self, position: Vec3) -> bool:
-        """At the column flown to (and no longer flying to it), within ``ARRIVED_M``."""
+        """At the column flown to, or home, (and no longer flying to it), within
+        ``ARRIVED_M`` across (it lands from whatever height it is at)."""
         place = self.place
         if place is None or math.hypot(position[0] - place[0],
                                        position[1] - place[1]) > ARRIVED_M:
             return False
-        self.place = None
+        self.homed = self.homed or self.homing
+        self.place, self.homing = None, False
         return True
 

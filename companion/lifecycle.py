@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from companion.errors import LifecycleError
 from protocol.messages import Lifecycle as Phase
 
-__all__ = ["AIRBORNE", "ALLOWED", "Lifecycle", "Phase", "Transition"]
+__all__ = ["AIRBORNE", "ALLOWED", "ON_GROUND", "Lifecycle", "Phase", "Transition"]
 
 log = logging.getLogger(__name__)
 
@@ -60,6 +60,9 @@ AIRBORNE: frozenset[Phase] = frozenset(
     {Phase.TAKING_OFF, Phase.IN_FORMATION, Phase.HOLDING, Phase.LANDING}
 )
 """Phases in which the vehicle is (or may be) off the ground."""
+
+ON_GROUND: frozenset[Phase] = frozenset({Phase.READY, Phase.ARMED, Phase.LANDED})
+"""Phases in which the vehicle stands on the ground (its launch point, for a return)."""
 
 
 @dataclass(frozen=True)

@@ -36,6 +36,11 @@ class GroundLostAction(StrEnum):
     RETURN = "return"
 
 
+class ReturnFlight(StrEnum):
+    FORMATION = "formation"  # home by the formation law, then land (companion.landing)
+    AUTOPILOT = "autopilot"  # the autopilot's own return (PX4 RTL, ArduPilot RTL)
+
+
 class LinkRegainedAction(StrEnum):
     HOLD = "hold"  # hand the vehicle to the autopilot's hold; the operator restarts
     LAND = "land"
@@ -173,6 +178,21 @@ class FailsafeSettings(_Settings):
         default=3, ge=0, le=20,
         description="how many times a UAV whose land or return is blocked moves to a clear "
         "column on its own (ground service gone) before it holds for the operator (0: never)",
+    )
+    return_flight: ReturnFlight = Field(
+        default=ReturnFlight.FORMATION,
+        description="how a return (the operator's, the ground-lost failsafe's) flies home: "
+        "'formation', by the formation law with its separation keeping to "
+        "return_altitude_m over the launch point, then a land there, checked; or "
+        "'autopilot', its own RTL (PX4, ArduPilot: every UAV climbs to one return altitude "
+        "and flies straight home, so a swarm's paths converge on the homes; docs/mission.md)",
+    )
+    return_altitude_m: float = Field(
+        default=5.0, ge=1.0, le=120.0,
+        description="a 'formation' return flies to this height over its launch point (where "
+        "the UAV last stood on the ground) before it lands, m (chosen: the mission's "
+        "take-off altitude, [gcs.phases] takeoff_altitude_m, where the swarm stood over its "
+        "launch points before the formation)",
     )
     offboard_loss_window_s: float = Field(
         default=3.0, gt=0.0, le=30.0,

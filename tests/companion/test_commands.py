@@ -59,14 +59,16 @@ def test_commands_take_off_return_and_abort(
     wrong = ground.command(CommandKind.START_FORMATION, 0, plan_id="p2")
     assert wrong.result is AckResult.REFUSED and "p3, not p2" in wrong.reason
 
+    # over its launch point a return is what is left of it, the land (companion.landing):
+    # no RTL climb to the autopilot's return altitude and back down
     rtl = ground.command(CommandKind.RETURN, 0)
     assert rtl.result is AckResult.ACCEPTED
-    assert fleet.wait_until(lambda f: f.truth(0).mode_name == "AUTO.RTL", 2.0)
+    assert fleet.wait_until(lambda f: f.truth(0).mode_name == "AUTO.LAND", 2.0)
     wait_for(lambda: c.daemon.lifecycle.phase is Phase.LANDING, 2.0)
 
     abort = ground.command(CommandKind.ABORT, 0)  # airborne: land where it is
     assert abort.result is AckResult.ACCEPTED
-    assert fleet.wait_until(lambda f: f.truth(0).mode_name == "AUTO.LAND", 2.0)
+    assert fleet.truth(0).mode_name == "AUTO.LAND"
     # arm, takeoff, return, abort accepted; the repeated arm answered again, not counted
     wait_for(lambda: (s := ground.status(0)) is not None
              and s.counters.get("acks_accepted") == 4 and s.counters["acks_refused"] == 4, 3.0)

@@ -119,7 +119,8 @@ def test_ground_gone_does_not_land_or_return_into_a_uav_but_beside_it(
 
     ground, c = fly(network, fleet, companions, failsafe={
         "ground_keep_station_s": 1.0, "ground_hold_s": 1.0, "ground_final_action": action,
-        "target_extrapolate_s": 30.0, "column_clearance_m": 4.0})
+        "target_extrapolate_s": 30.0, "column_clearance_m": 4.0,
+        "return_flight": "autopilot"})  # the return is the RTL, its climb checked
     assert fleet.wait_until(lambda f: -f.truth(0).position_ned[2] > 2.5, 10.0)
     picture = SwarmPicturePublisher(ground.transport, rate_hz=10.0)
     below = (0.3, 0.0)  # UAV 7 across, ENU (east, north) of the origin, vehicle 0's home

@@ -9,6 +9,7 @@ import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from typing import Any
 
 from companion.lifecycle import Phase
 from companion.testing import (
@@ -30,13 +31,14 @@ Vec3 = tuple[float, float, float]
 
 @contextmanager
 def holding_near_uav_7(network: Network, fleet: MockFleet, companions: list[RunningCompanion],
-                       where: list[Vec3]) -> Iterator[tuple[Ground, RunningCompanion]]:
+                       where: list[Vec3], **sections: Any
+                       ) -> Iterator[tuple[Ground, RunningCompanion]]:
     """UAV 0 holding 4 m over its home (the origin), UAV 7 in the picture at ``where[0]``
     (changed by the test) while the block runs."""
     ground = network.ground()
     ground.set_plan(make_plan([(8.0, 0.0, 4.0)], [0]))
     ground.feed_target(still((0.0, 0.0, 0.0)))
-    c = RunningCompanion(companion_settings(0, fleet.base_port, network), network)
+    c = RunningCompanion(companion_settings(0, fleet.base_port, network, **sections), network)
     companions.append(c)
     wait_for(lambda: (s := ground.status(0)) is not None and s.lifecycle is Lifecycle.READY, 10)
     assert ground.command(CommandKind.TAKEOFF, 0, altitude_m=4.0).result is AckResult.ACCEPTED
@@ -100,15 +102,17 @@ def test_a_companion_holds_instead_of_landing_onto_a_uav_below(
 def test_a_companion_holds_instead_of_climbing_into_a_uav_above(
     network: Network, fleets: FleetFactory, companions: list[RunningCompanion]
 ) -> None:
-    """The autopilot's return climbs straight up first: UAV 7 hovering 2 m above, 0.5 m
-    across, would be met (and a stacked pair ends at one altitude in one place)."""
+    """The autopilot's return (``return_flight = "autopilot"``) climbs straight up first:
+    UAV 7 hovering 2 m above, 0.5 m across, would be met (and a stacked pair ends at one
+    altitude in one place)."""
     fleet = fleets(1)
 
     def altitude() -> float:
         return -fleet.truth(0).position_ned[2]
 
     where: list[Vec3] = [(0.5, 0.0, 6.0)]
-    with holding_near_uav_7(network, fleet, companions, where) as (ground, c):
+    with holding_near_uav_7(network, fleet, companions, where,
+                            failsafe={"return_flight": "autopilot"}) as (ground, c):
         back = ground.command(CommandKind.RETURN, 0)
         assert back.result is AckResult.REFUSED
         assert back.reason.startswith("return column blocked by UAV 7 0.5 m across and ")

@@ -64,3 +64,41 @@ def test_arrival_is_within_the_tolerance_across_and_ends_the_move() -> None:
     assert not c.arrived((4.0 - 1.1 * ARRIVED_M, 0.0, 2.0))
     assert c.arrived((4.0 - 0.9 * ARRIVED_M, 0.0, 7.0))  # across only
     assert c.place is None and not c.arrived((4.0, 0.0, 2.0))
+
+
+def test_a_return_flies_home_over_the_launch_point_once_then_is_the_land() -> None:
+    """The return's own flight (``return_flight = "formation"``): a one-slot plan to
+    ``return_altitude_m`` over where the UAV last stood on the ground; flown once, what is
+    left of a return is the land. Without a launch point, a slot, or with the autopilot's
+    return chosen, no plan: the autopilot's RTL."""
+    flown = make_plan([(20.0, 0.0, 9.0), (0.0, 5.0, 0.0)], [22, 13])
+    c = column(return_altitude_m=6.0)
+    assert c.home_flight(flown, (20.0, 0.0, 9.0)) is None  # no launch point yet
+    assert c.return_mode is FlightMode.RETURN
+    c.on_ground((3.0, -4.0, 0.5))
+    plan = c.home_flight(flown, (20.0, 0.0, 9.0))
+    assert plan is not None and plan.anchored and plan.plan_id == "p1-home-22"
+    assert [s.uav_id for s in plan.slots] == [22] and plan.slots[0].offset == (3.0, -4.0, 6.5)
+    assert c.homing and c.place == (3.0, -4.0, 6.5) and c.then is FlightMode.LAND
+    assert not c.arrived((3.0 + 1.2 * ARRIVED_M, -4.0, 6.5))
+    assert c.arrived((3.0, -4.0 + 0.9 * ARRIVED_M, 8.0))  # across: it lands from there
+    assert c.homed and not c.homing and c.place is None
+    assert c.home_flight(flown, (3.0, -4.0, 6.5)) is None  # flown home already
+    assert c.return_mode is FlightMode.LAND
+    c.on_ground((3.1, -4.0, 0.5))  # landed: the next flight's launch point
+    assert not c.homed and c.home_flight(flown, (20.0, 0.0, 9.0)) is not None
+    c.drop()  # the ground's new plan supersedes it
+    assert c.place is None and not c.homing
+
+    over = column()
+    over.on_ground((0.0, 0.0, 0.0))
+    assert over.home_flight(flown, (0.2, 0.1, 4.0)) is None  # over home: land
+    assert over.homed and over.return_mode is FlightMode.LAND
+
+    rtl = column(return_flight="autopilot")
+    rtl.on_ground((0.0, 0.0, 0.0))
+    assert rtl.home_flight(flown, (20.0, 0.0, 9.0)) is None
+    assert rtl.return_mode is FlightMode.RETURN
+    no_slot = column()
+    no_slot.on_ground((0.0, 0.0, 0.0))
+    assert no_slot.home_flight(make_plan([(0.0, 0.0, 2.0)], [5]), (20.0, 0.0, 9.0)) is None
