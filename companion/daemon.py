@@ -629,7 +629,8 @@ class Companion:
         should not) be flown so: then it is the autopilot's, or, over home, the land."""
         flying = self.lifecycle.phase is Phase.IN_FORMATION
         if not (self._column.homing and flying):
-            plan = None if own is None else self._column.home_flight(self._plan, own.position)
+            plan = None if own is None else self._column.home_flight(
+                self._plan, own.position, own.velocity)
             if plan is None or self._column.place is None:
                 return False
             self.counters["home_flights"] += 1
@@ -668,7 +669,7 @@ class Companion:
     def _stop_when_relocated(self, wall: float, own: OwnState | None) -> None:
         """Land or return from the clear column flown to, once there (checked again)."""
         if (own is not None and self.lifecycle.phase is Phase.IN_FORMATION
-                and self._column.arrived(own.position)):
+                and self._column.arrived(own.position, own.velocity)):
             where = "home" if self._column.homed else "at a clear column"
             self._stop_checked(self._column.then, where, wall, own)
 

@@ -39,7 +39,18 @@ from infoswarm.domain.plan import Plan
 from protocol.messages import LAND_COLUMN_BLOCKED, RETURN_COLUMN_BLOCKED
 
 ARRIVED_M = 0.5
-"""At the clear column within this across: the spec's formation tolerance."""
+"""At the clear column (or home) within this across: the spec's formation tolerance."""
+
+ARRIVED_SPEED_M_S = 0.5
+"""... and slower than this: settled there, not passing through (chosen: a UAV that passed
+over its home at 4.8 m/s and was told to land there braked 3.4 m beyond it, into the next
+home's way, in the 24-UAV operator's return; at 0.5 m/s an autopilot's land stops within
+centimetres)."""
+
+
+def _settled(at: Vec3, velocity: Vec3, place: Vec3) -> bool:
+    return (math.hypot(at[0] - place[0], at[1] - place[1]) <= ARRIVED_M
+            and math.hypot(*velocity) < ARRIVED_SPEED_M_S)
 
 
 class LandingColumn:
@@ -71,19 +82,19 @@ class LandingColumn:
         law: once home, the land that is left; else its RTL."""
         return FlightMode.LAND if self.homed else FlightMode.RETURN
 
-    def home_flight(self, plan: Plan | None, position: Vec3) -> Plan | None:
+    def home_flight(self, plan: Plan | None, position: Vec3, velocity: Vec3) -> Plan | None:
         """The plan that flies this UAV (at ``position``) home by the formation law, to
         ``return_altitude_m`` over its launch point, to land there (its id ends
         ``-home-<uav>``); None when the return is the autopilot's (``return_flight``), the
         launch point is not known (a companion started in flight), this UAV has no slot in
-        ``plan`` (its sensor is not known), or it has flown home already (or is over its
-        launch point: :attr:`return_mode` is then the land)."""
+        ``plan`` (its sensor is not known), or it has flown home already (or is settled over
+        its launch point: :attr:`return_mode` is then the land)."""
         f = self.settings
         if (f.return_flight is not ReturnFlight.FORMATION or self.launch is None
                 or self.homed or plan is None or plan.slot_of_uav(self.uav_id) is None):
             return None
         x, y, z = self.launch
-        if math.hypot(position[0] - x, position[1] - y) <= ARRIVED_M:
+        if _settled(position, velocity, self.launch):
             self.homed = True
             return None
         self.place, self.then, self.homing = (x, y, z + f.return_altitude_m), FlightMode.LAND, True
@@ -121,12 +132,12 @@ class LandingColumn:
         self.place, self.then, self.homing = place, then, False
         return relocation_plan(plan, {self.uav_id: place}, f"own-{self.uav_id}")
 
-    def arrived(self, position: Vec3) -> bool:
-        """At the column flown to, or home, (and no longer flying to it), within
-        ``ARRIVED_M`` across (it lands from whatever height it is at)."""
+    def arrived(self, position: Vec3, velocity: Vec3) -> bool:
+        """At the column flown to, or home, (and no longer flying to it): within
+        ``ARRIVED_M`` across, slower than ``ARRIVED_SPEED_M_S`` (it lands from whatever
+        height it is at)."""
         place = self.place
-        if place is None or math.hypot(position[0] - place[0],
-                                       position[1] - place[1]) > ARRIVED_M:
+        if place is None or not _settled(position, velocity, place):
             return False
         self.homed = self.homed or self.homing
         self.place, self.homing = None, False

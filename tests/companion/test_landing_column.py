@@ -5,13 +5,14 @@ from __future__ import annotations
 
 import math
 
-from companion.landing import ARRIVED_M, LandingColumn
+from companion.landing import ARRIVED_M, ARRIVED_SPEED_M_S, LandingColumn
 from companion.link.base import FlightMode
 from companion.settings import FailsafeSettings
 from companion.testing import make_plan
 from protocol.messages import LAND_COLUMN_BLOCKED, RETURN_COLUMN_BLOCKED, UavState
 
 NOW = 1000.0
+STILL = (0.0, 0.0, 0.0)
 BELOW = {13: UavState(uav_id=13, position=(0.1, 0.0, 0.0), velocity=(0.0, 0.0, 0.0), yaw=0.0,
                       stamp=NOW)}
 
@@ -57,13 +58,16 @@ def test_a_held_uav_gets_a_one_slot_plan_to_a_clear_column_a_bounded_number_of_t
     assert column().relocation(None, (0.0, 0.0, 2.0), BELOW, NOW) is None
 
 
-def test_arrival_is_within_the_tolerance_across_and_ends_the_move() -> None:
+def test_arrival_is_within_the_tolerance_across_settled_and_ends_the_move() -> None:
     c = column()
-    assert not c.arrived((0.0, 0.0, 2.0))  # going nowhere
+    assert not c.arrived((0.0, 0.0, 2.0), STILL)  # going nowhere
     c.place = (4.0, 0.0, 2.0)
-    assert not c.arrived((4.0 - 1.1 * ARRIVED_M, 0.0, 2.0))
-    assert c.arrived((4.0 - 0.9 * ARRIVED_M, 0.0, 7.0))  # across only
-    assert c.place is None and not c.arrived((4.0, 0.0, 2.0))
+    assert not c.arrived((4.0 - 1.1 * ARRIVED_M, 0.0, 2.0), STILL)
+    # passing over it is not there: told to land, it would brake beyond it
+    assert not c.arrived((4.0, 0.0, 2.0), (1.1 * ARRIVED_SPEED_M_S, 0.0, 0.0))
+    assert not c.arrived((4.0, 0.0, 2.0), (0.0, 0.0, -1.1 * ARRIVED_SPEED_M_S))
+    assert c.arrived((4.0 - 0.9 * ARRIVED_M, 0.0, 7.0), (0.3, 0.0, 0.2))  # across only
+    assert c.place is None and not c.arrived((4.0, 0.0, 2.0), STILL)
 
 
 def test_a_return_flies_home_over_the_launch_point_once_then_is_the_land() -> None:
@@ -73,32 +77,36 @@ def test_a_return_flies_home_over_the_launch_point_once_then_is_the_land() -> No
     return chosen, no plan: the autopilot's RTL."""
     flown = make_plan([(20.0, 0.0, 9.0), (0.0, 5.0, 0.0)], [22, 13])
     c = column(return_altitude_m=6.0)
-    assert c.home_flight(flown, (20.0, 0.0, 9.0)) is None  # no launch point yet
+    assert c.home_flight(flown, (20.0, 0.0, 9.0), STILL) is None  # no launch point yet
     assert c.return_mode is FlightMode.RETURN
     c.on_ground((3.0, -4.0, 0.5))
-    plan = c.home_flight(flown, (20.0, 0.0, 9.0))
+    plan = c.home_flight(flown, (20.0, 0.0, 9.0), STILL)
     assert plan is not None and plan.anchored and plan.plan_id == "p1-home-22"
     assert [s.uav_id for s in plan.slots] == [22] and plan.slots[0].offset == (3.0, -4.0, 6.5)
     assert c.homing and c.place == (3.0, -4.0, 6.5) and c.then is FlightMode.LAND
-    assert not c.arrived((3.0 + 1.2 * ARRIVED_M, -4.0, 6.5))
-    assert c.arrived((3.0, -4.0 + 0.9 * ARRIVED_M, 8.0))  # across: it lands from there
+    assert not c.arrived((3.0 + 1.2 * ARRIVED_M, -4.0, 6.5), STILL)
+    assert not c.arrived((3.0, -4.0, 6.5), (0.0, -4.8, 0.0))  # passing over it
+    assert c.arrived((3.0, -4.0 + 0.9 * ARRIVED_M, 8.0), STILL)  # across: it lands from there
     assert c.homed and not c.homing and c.place is None
-    assert c.home_flight(flown, (3.0, -4.0, 6.5)) is None  # flown home already
+    assert c.home_flight(flown, (3.0, -4.0, 6.5), STILL) is None  # flown home already
     assert c.return_mode is FlightMode.LAND
     c.on_ground((3.1, -4.0, 0.5))  # landed: the next flight's launch point
-    assert not c.homed and c.home_flight(flown, (20.0, 0.0, 9.0)) is not None
+    assert not c.homed and c.home_flight(flown, (20.0, 0.0, 9.0), STILL) is not None
     c.drop()  # the ground's new plan supersedes it
     assert c.place is None and not c.homing
 
     over = column()
     over.on_ground((0.0, 0.0, 0.0))
-    assert over.home_flight(flown, (0.2, 0.1, 4.0)) is None  # over home: land
+    assert over.home_flight(flown, (0.2, 0.1, 4.0), (0.0, 3.0, 0.0)) is not None  # passing
+    over.drop()
+    assert over.home_flight(flown, (0.2, 0.1, 4.0), STILL) is None  # settled over home: land
     assert over.homed and over.return_mode is FlightMode.LAND
 
     rtl = column(return_flight="autopilot")
     rtl.on_ground((0.0, 0.0, 0.0))
-    assert rtl.home_flight(flown, (20.0, 0.0, 9.0)) is None
+    assert rtl.home_flight(flown, (20.0, 0.0, 9.0), STILL) is None
     assert rtl.return_mode is FlightMode.RETURN
     no_slot = column()
     no_slot.on_ground((0.0, 0.0, 0.0))
-    assert no_slot.home_flight(make_plan([(0.0, 0.0, 2.0)], [5]), (20.0, 0.0, 9.0)) is None
+    assert no_slot.home_flight(make_plan([(0.0, 0.0, 2.0)], [5]), (20.0, 0.0, 9.0),
+                               STILL) is None
