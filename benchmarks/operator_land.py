@@ -15,12 +15,12 @@ closest two UAVs came after it (the summary's ``min_separation``), the
 closest two touchdown points, and the demo's verdict. With ``--root`` another checkout
 runs instead (e.g. the code before the column check, for a side-by-side).
 
-``--word return`` gives the operator's ``return`` instead: each autopilot's RTL climbs
-straight up to its return altitude, flies home and lands there. A companion refuses it
-while it hears a UAV above it in its column (of a stacked pair the upper one goes); the
-ground moves the held ones to
-clear columns once the others are home and returns them from there. The cruise home is not
-checked (docs/mission.md): the closest pass after the word measures it.
+``--word return`` gives the operator's ``return`` instead: each companion flies home by
+the formation law, to 5 m over its launch point, separation keeping on, and lands there
+(``companion.landing``; ``return_flight = "formation"``, the default). The closest pass
+after the word measures the whole way home. ``--root`` a checkout before that
+(``d02ff15``) flies the autopilots' RTL: every UAV climbs to one return altitude and flies
+straight home, the paths converging on the homes.
 """
 
 from __future__ import annotations

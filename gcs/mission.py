@@ -77,9 +77,10 @@ class MissionSettings(BaseModel):
     return_timeout_s: float = Field(
         default=180.0, gt=0.0,
         description="a return ends in this time, every UAV landed and disarmed, or the "
-        "mission fails, s (chosen: an autopilot's RTL climbs to its return altitude, PX4's "
-        "RTL_RETURN_ALT 60 m by default, flies home and descends slowly near the ground: "
-        "three times the land's 60 s)",
+        "mission fails, s (chosen: a companion flies home by the formation law and lands, "
+        "34 s for 24 UAVs; one set to the autopilot's RTL climbs to its return altitude, "
+        "PX4's RTL_RETURN_ALT 60 m by default, flies home and descends slowly near the "
+        "ground: three times the land's 60 s)",
     )
     rejoin_interval_s: float = Field(
         default=2.0, gt=0.0, description="how often a UAV that came back is told to rejoin"
