@@ -58,6 +58,7 @@ from companion.link.base import FlightMode, LandedState, Telemetry, VehicleLink
 from companion.link.signing import signing_counters
 from companion.loop import run_companions
 from companion.modekeeping import OffboardAttempts
+from companion.refusals import CommandContext, refusal
 from companion.sensing.publisher import DetectionPublisher
 from companion.setpoint import formation_step
 from companion.settings import CompanionSettings, Flavour, LinkRegainedAction
@@ -508,54 +509,24 @@ class Companion:
         if repeat is not None:
             self.wire.publish_ack(repeat)  # the same answer; the command is not run twice
             return
-        refusal = self._refusal(cmd, wall, own)
-        if refusal:
-            log.warning("command %s %s refused: %s", cmd.kind, cmd.command_id, refusal)
-            self._ack(cmd.command_id, AckResult.REFUSED, refusal)
+        why = self._refusal(cmd, wall, own)
+        if why:
+            log.warning("command %s %s refused: %s", cmd.kind, cmd.command_id, why)
+            self._ack(cmd.command_id, AckResult.REFUSED, why)
             return
         self._run_command(cmd, now, wall, own)
 
     def _refusal(self, cmd: Command, wall: float, own: OwnState | None) -> str:
-        """Why ``cmd`` cannot be done now ('' if it can)."""
-        if self._pilot_has_it():
-            if cmd.kind is CommandKind.HOLD and self._mode is FlightMode.HOLD:
-                return ""  # the hand-back: the pilot selected Hold, the operator takes it
-            return f"a pilot has the vehicle ({self._mode}); hand back: select Hold, send hold"
-        if self._link is not LinkVerdict.UP:
-            return "the autopilot link is down"
-        phase = self.lifecycle.phase
-        kind = cmd.kind
-        if kind is CommandKind.ARM and phase not in (Phase.READY, Phase.ARMED):
-            return f"cannot arm in {phase}"
-        if kind is CommandKind.TAKEOFF and phase not in (Phase.READY, Phase.ARMED, Phase.LANDED):
-            return f"cannot take off in {phase}"
-        if kind is CommandKind.START_FORMATION:
-            if phase not in (Phase.ARMED, Phase.LANDED, Phase.TAKING_OFF, Phase.HOLDING,
-                             Phase.IN_FORMATION):
-                return f"cannot start the formation in {phase}"
-            ardupilot = self.settings.mavlink.flavour is Flavour.ARDUPILOT
-            if ardupilot and phase in (Phase.ARMED, Phase.LANDED):
-                return "ArduPilot flies GUIDED velocities in the air only: take off first"
-            if self._plan is None:
-                return "no plan received"
-            if cmd.plan_id is not None and cmd.plan_id != self._plan.plan_id:
-                return f"flying plan {self._plan.plan_id}, not {cmd.plan_id}"
-            if self._geometry is None:
-                return f"plan {self._plan.plan_id} has no slot for UAV {self.settings.uav_id}"
-            wanted = self._plan.slots[self._geometry.slot].sensor
-            if wanted is not self.settings.sensor:
-                carried = self.settings.sensor
-                return f"slot {self._geometry.slot} wants a {wanted}, this UAV carries a {carried}"
-            stamp = self._target.stamp if self._target is not None else None
-            fresh = self._target_watch.verdict(wall, stamp) is TargetVerdict.FRESH
-            if not (fresh or self._plan.anchored):  # an anchored plan needs no estimate
-                return "no fresh target estimate"
-            if own is None:
-                return "no position from the autopilot"
-        if kind in (CommandKind.HOLD, CommandKind.RETURN) and not (
-                phase in AIRBORNE or phase is Phase.FAILSAFE):
-            return f"not flying ({phase})"
-        return ""
+        """Why ``cmd`` cannot be done now ('' if it can): :func:`companion.refusals.refusal`."""
+        stamp = self._target.stamp if self._target is not None else None
+        return refusal(cmd, CommandContext(
+            uav_id=self.settings.uav_id, sensor=self.settings.sensor,
+            flavour=self.settings.mavlink.flavour, phase=self.lifecycle.phase,
+            mode=self._mode, pilot_has_it=self._pilot_has_it(),
+            link_up=self._link is LinkVerdict.UP, plan=self._plan,
+            slot=None if self._geometry is None else self._geometry.slot,
+            target_fresh=self._target_watch.verdict(wall, stamp) is TargetVerdict.FRESH,
+            has_position=own is not None))
 
     def _run_command(self, cmd: Command, now: float, wall: float, own: OwnState | None) -> None:
         kind, phase, cid = cmd.kind, self.lifecycle.phase, cmd.command_id
