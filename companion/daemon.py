@@ -509,12 +509,22 @@ class Companion:
         if repeat is not None:
             self.wire.publish_ack(repeat)  # the same answer; the command is not run twice
             return
+        if cmd.kind is CommandKind.START_FORMATION and self._column.place is not None:
+            self._back_to_ground_plan()
         why = self._refusal(cmd, wall, own)
         if why:
             log.warning("command %s %s refused: %s", cmd.kind, cmd.command_id, why)
             self._ack(cmd.command_id, AckResult.REFUSED, why)
             return
         self._run_command(cmd, now, wall, own)
+
+    def _back_to_ground_plan(self) -> None:
+        """A start (the ground's or the operator's word) while flying its own way (home, to a
+        clear column) means the ground's plan, the one the operator sees: back to it."""
+        received = self.wire.plan.get()
+        if received is not None:
+            log.info("start of the formation: back to the ground's plan from its own way")
+            self._adopt_plan(received.body.plan, received.body.origin)
 
     def _refusal(self, cmd: Command, wall: float, own: OwnState | None) -> str:
         """Why ``cmd`` cannot be done now ('' if it can): :func:`companion.refusals.refusal`."""

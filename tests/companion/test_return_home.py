@@ -130,3 +130,21 @@ def test_the_ground_lost_return_flies_home_the_same_way(
         assert fleet.wait_until(lambda f: f.truth(0).mode_name == "OFFBOARD", 3.0)
         landed_at_home(fleet, seen)
     assert c.daemon.counters["home_flights"] == 1  # flown once, though the failsafe asks on
+
+
+def test_a_start_after_a_held_return_flies_the_ground_plan_again(
+    network: Network, fleets: FleetFactory, companions: list[RunningCompanion]
+) -> None:
+    """The operator holds the return and resumes: the start means the ground's plan (the
+    one the operator sees), not the UAV's own way home."""
+    fleet = fleets(1)
+    ground, c = fly_to_slot(network, fleet, companions)
+    assert ground.command(CommandKind.RETURN, 0).result is AckResult.ACCEPTED
+    wait_for(lambda: math.dist(enu(fleet), SLOT) > 3.0, 10.0)  # on its way home
+    assert ground.command(CommandKind.HOLD, 0).result is AckResult.ACCEPTED
+    assert fleet.wait_until(lambda f: f.truth(0).mode_name == "AUTO.LOITER", 3.0)
+    resumed = ground.command(CommandKind.START_FORMATION, 0, plan_id="p1")
+    assert resumed.result is AckResult.ACCEPTED, resumed
+    assert c.daemon._plan is not None and c.daemon._plan.plan_id == "p1"
+    assert fleet.wait_until(lambda f: math.dist(enu(f), SLOT) < 1.0, 20.0)  # its slot again
+    assert fleet.truth(0).mode_name == "OFFBOARD"
