@@ -1,6 +1,6 @@
-"""A companion's column: whether it may land straight down or climb straight up into its
-return, and, when it may not and no ground service will move it, where it goes to do so
-instead (no I/O, no clock).
+"""A companion's column and its way home: whether it may land straight down or climb
+straight up into the autopilot's return, where it goes to do so instead when it may not and
+no ground service will move it, and the flight home that a return is (no I/O, no clock).
 
 The daemon asks :meth:`LandingColumn.blocked_by` before every land (a command, an abort, a
 failsafe) and every return: a UAV heard below this one, too close across, makes a land hold
@@ -54,7 +54,8 @@ def _settled(at: Vec3, velocity: Vec3, place: Vec3) -> bool:
 
 
 class LandingColumn:
-    """One UAV's column checks and its own relocations (the state between ticks)."""
+    """One UAV's column checks, its own relocations and its way home (the state between
+    ticks)."""
 
     def __init__(self, uav_id: int, settings: FailsafeSettings, a_brake: float) -> None:
         self.uav_id = uav_id
