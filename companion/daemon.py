@@ -765,7 +765,7 @@ class Companion:
             if self.counters["states_invalid"] == 1:
                 log.exception("own state out of the protocol's ranges (logged once)")
             return
-        self.wire.publish_state(state)
+        self.wire.publish_state(state, beacon=Failsafe.GCS_LOST in self._active)
 
     def failsafe(self) -> Failsafe:
         """The most severe failsafe active now."""

@@ -55,7 +55,7 @@ def open_companion(settings: CompanionSettings) -> tuple[Companion, Transport]:
         settings.zenoh, keys, uav_sender(settings.uav_id), receive=settings.receive
     )
     try:
-        wire = MissionWire(transport, settings.uav_id)
+        wire = MissionWire(transport, settings.uav_id, settings.rates.beacon_hz)
         link = MavlinkLink(settings.mavlink, telemetry_hz=settings.control.rate_hz)
         detections = None
         try:

@@ -15,21 +15,28 @@ as N k instead of N^2):
 stamp; the daemon judges freshness exactly as before (``neighbour_stale_s``), so the
 failsafes are unchanged: a graph neighbour whose direct states stop goes stale (its state in
 the picture is at most as new, and goes stale as well when the UAV is silent), and a
-follower with no fresh neighbour flies to its slot. The price: without the ground service
-the UAVs outside the graph are not heard, which is the ground-lost failsafe's case (keep
-station, then hold) anyway.
+follower with no fresh neighbour flies to its slot.
+
+Without the ground service the picture goes with it. So while the ground is gone every
+companion also puts its own state at a low rate on ``<p>/uav/<i>/beacon``
+(:meth:`NeighbourFeed.beacon_due`, ``rates.beacon_hz``, the picture's 10 Hz) and every
+companion takes in every beacon: the swarm makes its picture among itself, N (N - 1)
+messages at 10 Hz, only while the ground is gone (nothing is put while it is there). The
+ground-lost failsafe's flights (a relocation to a clear column, a return home) keep their
+distance from every UAV with it, not only from the graph neighbours.
 """
 
 from __future__ import annotations
 
 import logging
+import math
 from collections import Counter
 from collections.abc import Mapping
 from types import MappingProxyType
 
 from infoswarm.domain.plan import Plan
 from protocol.messages import SwarmPicture, UavState
-from protocol.transport import DrainedSubscription, Transport
+from protocol.transport import DrainedSubscription, Qos, Transport
 
 log = logging.getLogger(__name__)
 
@@ -37,15 +44,24 @@ DIRECT_RING = 64
 """States of one neighbour Zenoh keeps between two drains: 1.3 s at 50 Hz."""
 PICTURE_RING = 16
 """Swarm pictures kept between two drains (1.6 s at 10 Hz); only the newest matters."""
+BEACON_RING = 1024
+"""Beacons kept between two drains: 0.4 s of 255 UAVs' at 10 Hz."""
 
 
 class NeighbourFeed:
     """Direct subscriptions to the graph neighbours' states, and the swarm picture. One
     thread (the control loop) calls :meth:`follow`, :meth:`states` and :meth:`close`."""
 
-    def __init__(self, transport: Transport, uav_id: int) -> None:
+    def __init__(self, transport: Transport, uav_id: int, beacon_hz: float = 10.0) -> None:
         self._transport = transport
         self._uav_id = uav_id
+        self._beacon_period = 1.0 / beacon_hz
+        self._beacon_next = -math.inf
+        keys = transport.keys
+        self._beacon_pub = transport.publisher(keys.beacon(uav_id), UavState, Qos.STREAM)
+        self._beacons = transport.subscribe_drained(
+            keys.all_beacons, UavState, capacity=BEACON_RING,
+            rules=transport.rules(UavState, name=f"{transport.sender} beacons", shared=True))
         # both decoded once per process: a fleet host's companions take in the same ones
         self._picture = transport.subscribe_drained(
             transport.keys.swarm, SwarmPicture, capacity=PICTURE_RING,
@@ -106,13 +122,27 @@ class NeighbourFeed:
                     states[s.uav_id] = s
         if taken:
             self.intake["states"] += taken
+        beacons = self._beacons.drain()
+        if beacons:
+            self.intake["beacons"] += len(beacons)
+            for msg in beacons:
+                s = msg.body
+                old = states.get(s.uav_id)
+                if s.uav_id != own and (old is None or s.stamp > old.stamp):
+                    states[s.uav_id] = s
         return MappingProxyType(states)
+
+    def beacon_due(self, state: UavState) -> None:
+        """The ground is gone: put this UAV's ``state`` on its beacon, at ``beacon_hz``."""
+        if state.stamp >= self._beacon_next:
+            self._beacon_next = state.stamp + self._beacon_period
+            self._beacon_pub.put(state)
 
     @property
     def missed(self) -> int:
         """Neighbour states and pictures sent but never taken in
         (:attr:`protocol.receive.ReceiveRules.missed`)."""
-        return self._rules.missed + self._picture.rules.missed
+        return self._rules.missed + self._picture.rules.missed + self._beacons.rules.missed
 
     def dropped(self) -> dict[str, int]:
         """Refused by the receive rules, per cause (``state.<cause>``, ``swarm.<cause>``)."""
@@ -120,6 +150,8 @@ class NeighbourFeed:
             {f"state.{cause.value}": n for cause, n in self._rules.dropped.items()})
         for cause, n in self._picture.rules.dropped.items():
             out[f"swarm.{cause.value}"] += n
+        for cause, n in self._beacons.rules.dropped.items():
+            out[f"beacon.{cause.value}"] += n
         return {k: n for k, n in out.items() if n}
 
     def close(self) -> None:
@@ -127,3 +159,5 @@ class NeighbourFeed:
             sub.close()
         self._direct.clear()
         self._picture.close()
+        self._beacons.close()
+        self._beacon_pub.close()

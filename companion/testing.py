@@ -255,7 +255,7 @@ class RunningCompanion:
         """``clock``: the companion computer's wall clock (a test may set it off)."""
         self.settings = settings
         self.transport = network.client(uav_sender(settings.uav_id), clock)
-        self.wire = MissionWire(self.transport, settings.uav_id)
+        self.wire = MissionWire(self.transport, settings.uav_id, settings.rates.beacon_hz)
         self.link = MavlinkLink(settings.mavlink, telemetry_hz=settings.control.rate_hz)
         self.link.connect(receive_thread=False)  # the daemon's loop reads
         detections = (open_detections(settings, self.transport)

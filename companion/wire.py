@@ -66,7 +66,7 @@ class NewestOf(Generic[B]):
 class MissionWire:
     """Subscriptions, publishers and the liveliness token of one companion."""
 
-    def __init__(self, transport: Transport, uav_id: int) -> None:
+    def __init__(self, transport: Transport, uav_id: int, beacon_hz: float = 10.0) -> None:
         if transport.sender != uav_sender(uav_id):
             raise ValueError(f"the transport speaks as {transport.sender}, not UAV {uav_id}")
         self.transport = transport
@@ -76,7 +76,7 @@ class MissionWire:
         self.commands: BoundedQueue[Received[Command]] = BoundedQueue(COMMAND_QUEUE)
         self._ground_alive = threading.Event()
         own_state = keys.state(uav_id)
-        self.neighbours = NeighbourFeed(transport, uav_id)
+        self.neighbours = NeighbourFeed(transport, uav_id, beacon_hz)
         target = transport.subscribe_drained(keys.target, TargetEstimate, capacity=TARGET_RING)
         self.target = NewestOf(target)
         self._subs: dict[str, Subscription[Any] | DrainedSubscription[Any]] = {
@@ -125,7 +125,8 @@ class MissionWire:
         return self.neighbours.states()
 
     def intake(self) -> dict[str, int]:
-        """Messages the neighbour feed took in so far (``intake.states``, ``.pictures``),
+        """Messages the neighbour feed took in so far (``intake.states``, ``.pictures``,
+        ``.beacons``),
         and those it missed (``intake.missed``: sent, never taken in)."""
         return {**{f"intake.{k}": n for k, n in self.neighbours.intake.items()},
                 "intake.missed": self.neighbours.missed}
@@ -159,8 +160,12 @@ class MissionWire:
 
     # ---- what the daemon says -----------------------------------------------------------
 
-    def publish_state(self, state: UavState) -> None:
+    def publish_state(self, state: UavState, beacon: bool = False) -> None:
+        """This UAV's state to its neighbours and the ground; ``beacon`` (the ground is
+        gone): to every companion too, at a low rate (:meth:`NeighbourFeed.beacon_due`)."""
         self._state_pub.put(state)
+        if beacon:
+            self.neighbours.beacon_due(state)
 
     def publish_status(self, status: UavStatus) -> None:
         self._status_pub.put(status)

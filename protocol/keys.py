@@ -11,6 +11,9 @@ default), so two missions on one Zenoh network never hear each other::
     <p>/uav/<uav>/state      UavState         one UAV -> neighbours and ground (control rate)
     <p>/uav/<uav>/status     UavStatus        one UAV -> ground (1-2 Hz)
     <p>/uav/<uav>/detection  Detection        one UAV -> ground (each measurement of the target)
+    <p>/uav/<uav>/beacon     UavState         one UAV -> every UAV, at a low rate, only while
+                                              the ground service is gone (its swarm picture
+                                              with it)
     <p>/alive/gcs            liveliness token of the ground service
     <p>/alive/uav/<uav>      liveliness token of a companion
     <p>/sim/truth            TargetEstimate   simulator -> ground (the simulated target's truth)
@@ -54,6 +57,7 @@ class KeyKind(StrEnum):
     STATE = "state"
     STATUS = "status"
     DETECTION = "detection"
+    BEACON = "beacon"
     ALIVE_GCS = "alive_gcs"
     ALIVE_UAV = "alive_uav"
     SIM_TRUTH = "sim_truth"
@@ -151,6 +155,10 @@ class MissionKeys:
     def detection(self, uav_id: int) -> str:
         return f"{self.prefix}/uav/{check_uav_id(uav_id)}/detection"
 
+    def beacon(self, uav_id: int) -> str:
+        """One UAV's state at a low rate while the ground is gone (companion.neighbours)."""
+        return f"{self.prefix}/uav/{check_uav_id(uav_id)}/beacon"
+
     @property
     def alive_gcs(self) -> str:
         return f"{self.prefix}/alive/gcs"
@@ -176,6 +184,10 @@ class MissionKeys:
     @property
     def all_states(self) -> str:
         return f"{self.prefix}/uav/*/state"
+
+    @property
+    def all_beacons(self) -> str:
+        return f"{self.prefix}/uav/*/beacon"
 
     @property
     def all_statuses(self) -> str:
@@ -223,6 +235,8 @@ class MissionKeys:
                 return ParsedKey(KeyKind.STATUS, _parse_uav_chunk(uav))
             case ["uav", uav, "detection"]:
                 return ParsedKey(KeyKind.DETECTION, _parse_uav_chunk(uav))
+            case ["uav", uav, "beacon"]:
+                return ParsedKey(KeyKind.BEACON, _parse_uav_chunk(uav))
             case ["alive", "gcs"]:
                 return ParsedKey(KeyKind.ALIVE_GCS)
             case ["alive", "uav", uav]:
@@ -251,5 +265,5 @@ def sender_allowed(key: ParsedKey, sender: str) -> bool:
             return sender == SIM
         case KeyKind.TRACK:
             return sender == TRACKER
-        case _:  # ack, state, status, detection, alive_uav: the UAV's own keys
+        case _:  # ack, state, status, detection, beacon, alive_uav: the UAV's own keys
             return key.uav_id is not None and sender == f"uav/{key.uav_id}"

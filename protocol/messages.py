@@ -262,6 +262,7 @@ BODY_OF_KIND: dict[KeyKind, type[BaseModel]] = {
     KeyKind.COMMAND_ALL: Command,
     KeyKind.ACK: Ack,
     KeyKind.STATE: UavState,
+    KeyKind.BEACON: UavState,
     KeyKind.STATUS: UavStatus,
     KeyKind.DETECTION: Detection,
     KeyKind.SIM_TRUTH: TargetEstimate,

@@ -129,9 +129,10 @@ def grants(identity: str, root: str = "swarm") -> list[Grant]:
         n = int(identity[4:])
         return [
             *_writes([f"{p}/uav/{n}/state", f"{p}/uav/{n}/status",
-                      f"{p}/uav/{n}/detection", f"{p}/ack/{n}"], root),
+                      f"{p}/uav/{n}/detection", f"{p}/uav/{n}/beacon", f"{p}/ack/{n}"], root),
             Grant("ingress", ("liveliness_token",), (f"{p}/alive/uav/{n}",)),
-            *_reads([f"{p}/uav/*/state", f"{p}/target", f"{p}/plan", f"{p}/swarm",
+            *_reads([f"{p}/uav/*/state", f"{p}/uav/*/beacon", f"{p}/target", f"{p}/plan",
+                     f"{p}/swarm",
                      f"{p}/cmd/{n}", f"{p}/cmd/all"]),
             *_watches([f"{p}/alive/gcs"]),
             Grant("ingress", ("query",), (f"{p}/plan",)),

@@ -28,7 +28,8 @@ from companion.testing import (
     make_plan,
     still,
 )
-from protocol.messages import AckResult, CommandKind, Failsafe, Lifecycle, PlanMessage
+from protocol.keys import uav_sender
+from protocol.messages import AckResult, CommandKind, Failsafe, Lifecycle, PlanMessage, UavState
 from protocol.testing import wait_for
 from sim_bridge.mock import MockFleet
 
@@ -86,6 +87,11 @@ def test_ground_gone_keeps_station_then_holds_then_lands(
     ground, c = fly(network, fleet, companions, failsafe={
         "ground_keep_station_s": 1.0, "ground_hold_s": 1.0, "ground_final_action": "land",
         "target_extrapolate_s": 30.0})
+    other = network.client(uav_sender(5))  # another UAV: it hears the beacons
+    beacons: list[float] = []
+    other.subscribe(other.keys.all_beacons, UavState, lambda r: beacons.append(r.body.stamp))
+    time.sleep(1.0)
+    assert beacons == []  # the ground is there: its picture, no beacon
     ground.close()
     ground.transport.close()  # its liveliness token goes with its session
     wait_for(lambda: c.daemon.failsafe() is Failsafe.GCS_LOST, 3.0)
@@ -100,6 +106,11 @@ def test_ground_gone_keeps_station_then_holds_then_lands(
     assert 0.8 <= time.monotonic() - held <= 1.6  # hold 1 s
     wait_for(lambda: c.daemon.lifecycle.phase is Phase.LANDING, 1.0)
     assert sum("ground service gone" in r for r in reasons(c)) == 2  # hold, then land
+    # the ground gone, its picture with it: UAV 0's beacon at beacon_hz, landing too
+    span = beacons[-1] - beacons[0]
+    assert span > 1.5 and 0.7 * 10.0 * span <= len(beacons) - 1 <= 1.3 * 10.0 * span, (
+        len(beacons), span)
+    other.close()
 
 
 @pytest.mark.parametrize(("action", "flown", "height"),

@@ -168,3 +168,36 @@ def test_companions_of_one_process_decode_a_neighbours_state_once(net: LoopbackN
     finally:
         for feed in feeds:
             feed.close()
+
+
+def test_without_the_ground_the_uavs_make_their_picture_from_beacons(net: LoopbackNet) -> None:
+    """Each UAV's beacon (put only while the ground is gone, by the daemon) at beacon_hz,
+    rate-limited on the states' stamps; every other UAV takes it in (not a graph
+    neighbour either); a UAV ignores its own."""
+    net.listener(None, ZenohMode.ROUTER)
+    chain = make_plan([(0.0, 0.0, 0.0), (3.0, 0.0, 0.0), (6.0, 0.0, 0.0)], [2, 3, 4],
+                      complete=False)
+    me = NeighbourFeed(net.connector(uav_sender(2), ZenohMode.CLIENT), 2, beacon_hz=10.0)
+    far = NeighbourFeed(net.connector(uav_sender(4), ZenohMode.CLIENT), 4, beacon_hz=10.0)
+    try:
+        me.follow(chain)
+        far.follow(chain)
+        assert me.direct == {3} and 4 not in me.states()
+        wait_for(lambda: 4 in me.states(), 5.0,
+                 every=lambda: far.beacon_due(_state(4, 6.0, time.time())))
+        time.sleep(0.3)
+        me.states()
+        before = me.intake["beacons"]
+        t1 = time.time() + 0.5  # past the last beacon's period
+        for k in range(50):  # one second of 50 Hz states: ten beacons
+            far.beacon_due(_state(4, 7.0, t1 + 0.02 * k))
+        wait_for(lambda: me.intake["beacons"] - before >= 10, 5.0, every=me.states)
+        time.sleep(0.3)
+        me.states()
+        assert me.intake["beacons"] - before == 10
+        assert me.states()[4].position[0] == 7.0
+        assert 4 not in far.states()  # its own beacon is not another UAV
+        assert me.missed == 0 and not me.dropped()
+    finally:
+        me.close()
+        far.close()

@@ -29,6 +29,7 @@ def test_every_key_parses_back_to_its_kind_and_uav() -> None:
             KEYS.ack(uav): ParsedKey(KeyKind.ACK, uav),
             KEYS.state(uav): ParsedKey(KeyKind.STATE, uav),
             KEYS.status(uav): ParsedKey(KeyKind.STATUS, uav),
+            KEYS.beacon(uav): ParsedKey(KeyKind.BEACON, uav),
             KEYS.alive_uav(uav): ParsedKey(KeyKind.ALIVE_UAV, uav),
             KEYS.plan: ParsedKey(KeyKind.PLAN),
             KEYS.target: ParsedKey(KeyKind.TARGET),
@@ -44,6 +45,8 @@ def test_the_key_table_is_as_documented() -> None:
     assert KEYS.state(3) == "swarm/m-1/uav/3/state"
     assert KEYS.command(0) == "swarm/m-1/cmd/0"
     assert KEYS.all_states == "swarm/m-1/uav/*/state"
+    assert KEYS.beacon(7) == "swarm/m-1/uav/7/beacon"
+    assert KEYS.all_beacons == "swarm/m-1/uav/*/beacon"
     assert MissionKeys("x", root="fleet").plan == "fleet/x/plan"
 
 
@@ -75,6 +78,8 @@ def test_who_may_publish_where() -> None:
 
     assert allowed(KEYS.state(3), "uav/3") and not allowed(KEYS.state(3), "uav/4")
     assert not allowed(KEYS.state(3), GCS)
+    assert allowed(KEYS.beacon(3), "uav/3") and not allowed(KEYS.beacon(3), "uav/4")
+    assert not allowed(KEYS.beacon(3), GCS)
     assert allowed(KEYS.ack(3), "uav/3") and not allowed(KEYS.ack(3), OPERATOR)
     assert allowed(KEYS.plan, GCS) and not allowed(KEYS.plan, OPERATOR)
     assert not allowed(KEYS.target, "uav/1")

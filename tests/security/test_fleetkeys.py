@@ -98,7 +98,7 @@ def test_each_uav_may_put_only_on_its_own_keys() -> None:
     puts = {g.keys for g in grants("uav-3") if g.flow == "ingress" and "put" in g.messages}
     keys = {k for ks in puts for k in ks}
     assert keys == {"swarm/*/uav/3/state", "swarm/*/uav/3/status", "swarm/*/uav/3/detection",
-                    "swarm/*/ack/3"}
+                    "swarm/*/uav/3/beacon", "swarm/*/ack/3"}
     op = {k for g in grants("operator") if g.flow == "ingress" and "put" in g.messages
           for k in g.keys}
     assert op == {"swarm/*/cmd/*"}

@@ -25,6 +25,7 @@ from pathlib import Path
 
 import pytest
 
+from companion.neighbours import NeighbourFeed
 from companion.testing import make_plan
 from companion.wire import MissionWire
 from infoswarm.fleetkeys import Fleet, init, issue, revoke
@@ -291,6 +292,27 @@ def test_the_grounds_swarm_picture_reaches_a_companion(net: Net, scene: Scene) -
     finally:
         picture.close()
         gcs.close()
+
+
+def test_a_uavs_beacon_reaches_the_others_and_only_its_own(net: Net, scene: Scene) -> None:
+    """Without the ground (and its picture) the UAVs hear each other from their beacons
+    (companion/neighbours.py): UAV 3's reaches UAV 4 through the ACL; UAV 3 may not put
+    one for another UAV."""
+    uav3 = NeighbourFeed(net.open("uav-3", uav_sender(3)), 3)
+    try:
+        before = scene.wire.intake().get("intake.beacons", 0)
+        marker = next_marker()
+        wait_for(lambda: (s := scene.wire.neighbour_states().get(3)) is not None
+                 and s.position[0] == marker, TIMEOUT,
+                 every=lambda: uav3.beacon_due(state_at(3, marker)), poll_s=0.05)
+        assert scene.wire.intake()["intake.beacons"] > before
+        forged = net.open("uav-3", uav_sender(3))
+        forged.put_raw(KEYS.beacon(5), forged_envelope("uav/5", state_at(5, 3.0)))
+        net.log_shows(rf"CertCommonName\(uav-3\).*is unauthorized to Put \(ingress\) on "
+                      rf"{re.escape(KEYS.beacon(5))}\b")
+        assert 5 not in scene.wire.neighbour_states()
+    finally:
+        uav3.close()
 
 
 class _FleetNetwork:
