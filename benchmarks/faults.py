@@ -21,6 +21,7 @@ import signal
 import sys
 import tempfile
 from collections.abc import Callable
+from dataclasses import replace
 from pathlib import Path
 
 # Run as a file, this folder comes first on sys.path, and benchmarks/protocol.py and
@@ -130,6 +131,23 @@ ROWS: dict[str, tuple[Fault, Inject]] = {
         expect="its mission time is the router's clock less its measured offset (+2 s): "
         "nothing it sends is dropped as future, nothing it receives as stale"),
         _nothing),
+    "gcs-gone-land": (Fault(
+        "ground service killed for good (the default final action, land)", ground_gone=True,
+        recovers=False, companion_overrides=("failsafe.ground_hold_s=5.0",),
+        ground_overrides=("plan.allocation.threshold=-1000.0",),  # every UAV flies
+        expect="every companion: ground gone -> keep station 5 s, hold 5 s, then land where it "
+        "is, its column checked against every UAV it hears (their beacons, the ground's "
+        "picture gone)"),
+        _nothing),
+    "gcs-gone-return": (Fault(
+        "ground service killed for good, the final action return", ground_gone=True,
+        recovers=False, companion_overrides=("failsafe.ground_hold_s=5.0",
+                                             "failsafe.ground_final_action=return"),
+        ground_overrides=("plan.allocation.threshold=-1000.0",),
+        expect="every companion: ground gone -> keep station 5 s, hold 5 s, then home by the "
+        "formation law, keeping its distance from every UAV it hears (their beacons), and "
+        "land at its launch point"),
+        _nothing),
     "offboard": (Fault(
         "autopilots demand a 1 s stream before offboard",
         mock_sets=("flight.offboard_entry_lead_s=1.0",), duration_s=5.0, max_refusals=1,
@@ -145,6 +163,8 @@ def row_text(key: str, r: DrillResult) -> str:
     sep_f = "-" if r.fault_separation_m is None else f"{r.fault_separation_m:.2f}"
     back = "-" if r.recovered_s is None else f"{r.recovered_s:.1f}"
     outcome = "-" if s is None else s.outcome
+    if r.fault.ground_gone:  # no ground to end the mission: what the UAVs did
+        outcome = f"{sum(r.down.values())}/{len(r.down)}down"
     left = "0" if s is None or not s.left_formation else (
         f"{len(s.left_formation)}@{r.reported_s:.1f}" if r.reported_s is not None
         else str(len(s.left_formation)))
@@ -160,6 +180,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--rows", nargs="+", choices=list(ROWS), default=list(ROWS))
     ap.add_argument("--out", type=Path, default=None, help="keep each row's logs here")
+    ap.add_argument("--uavs", type=int, default=4, help="the swarm's size (default 4)")
+    ap.add_argument("--companion-set", action="append", default=[], metavar="KEY=VALUE",
+                    help="one more setting of every companion (e.g. rates.beacon_hz=0)")
     ap.add_argument("--sensors", action="store_true",
                     help="track on the simulated detections (default: the truth plus noise)")
     args = ap.parse_args()
@@ -172,7 +195,10 @@ def main() -> None:
     results = []
     for key in args.rows:
         fault, inject = ROWS[key]
-        r = run_drill(fault, inject, base / key, sensors=args.sensors)
+        if args.companion_set:
+            fault = replace(fault, companion_overrides=(*fault.companion_overrides,
+                                                        *args.companion_set))
+        r = run_drill(fault, inject, base / key, uavs=args.uavs, sensors=args.sensors)
         results.append((key, r))
         print(row_text(key, r), flush=True)
     print("\nload average at the end: " + " ".join(f"{x:.2f}" for x in os.getloadavg()))
@@ -182,6 +208,8 @@ def main() -> None:
         print(f"{key}: {r.fault.name}")
         print(f"  expected: {r.fault.expect}")
         what = [] if s is None else [*s.reasons(), *s.left_formation[1:3]]
+        if r.fault.ground_gone:  # no ground, no mission to end: what the UAVs did
+            what = [f"{sum(r.down.values())} of {len(r.down)} UAVs landed and disarmed"]
         if r.error:
             what.insert(0, r.error)
         print(f"  happened: {'; '.join(what) or 'as expected, no departure, mission done'}")

@@ -55,7 +55,7 @@ class NeighbourFeed:
     def __init__(self, transport: Transport, uav_id: int, beacon_hz: float = 10.0) -> None:
         self._transport = transport
         self._uav_id = uav_id
-        self._beacon_period = 1.0 / beacon_hz
+        self._beacon_period = 1.0 / beacon_hz if beacon_hz > 0 else math.inf  # 0: none
         self._beacon_next = -math.inf
         keys = transport.keys
         self._beacon_pub = transport.publisher(keys.beacon(uav_id), UavState, Qos.STREAM)
@@ -134,7 +134,7 @@ class NeighbourFeed:
 
     def beacon_due(self, state: UavState) -> None:
         """The ground is gone: put this UAV's ``state`` on its beacon, at ``beacon_hz``."""
-        if state.stamp >= self._beacon_next:
+        if state.stamp >= self._beacon_next and self._beacon_period < math.inf:
             self._beacon_next = state.stamp + self._beacon_period
             self._beacon_pub.put(state)
 

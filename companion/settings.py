@@ -98,10 +98,11 @@ class RateSettings(_Settings):
 
     status_hz: float = Field(default=2.0, ge=0.2, le=10.0, description="status (issue: 1-2 Hz)")
     beacon_hz: float = Field(
-        default=10.0, ge=1.0, le=50.0,
+        default=10.0, ge=0.0, le=50.0,
         description="while the ground service is gone, this UAV's state to every companion "
         "at this rate, Hz (chosen: the ground's swarm picture, [gcs] swarm_hz 10, which goes "
-        "with the ground; companion.neighbours)",
+        "with the ground; companion.neighbours); 0: none (a radio that cannot carry them: "
+        "without the ground a UAV then hears only its graph neighbours)",
     )
 
 

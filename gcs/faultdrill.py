@@ -42,7 +42,9 @@ from gcs.missionlog import LogKind, MissionLog, read_log
 from gcs.resume import resume_point
 from gcs.service import GroundService
 from gcs.summary import MissionSummary, collect, summarize_flight
-from protocol.keys import GCS
+from protocol.keys import GCS, OPERATOR
+from protocol.messages import Lifecycle, UavState, UavStatus
+from protocol.receive import Received
 from protocol.transport import Transport, ZenohMode, ZenohSettings
 from sim_bridge.mock.fleet import free_port_block
 from sim_bridge.netfault import DatagramCut, LinkFault
@@ -68,6 +70,9 @@ class Fault:
     clock_offset_s: float = 0.0  # the ground computer's clock off by this
     victim_clock_offset_s: float = 0.0  # the victim companion's computer's clock off by this
     restart_gcs: bool = False  # the ground service dies at the fault, a new one resumes
+    ground_gone: bool = False  # the ground service dies at the fault for good: an observer
+    # (sender operator, no liveliness token) logs the states and statuses from then on
+    companion_overrides: tuple[str, ...] = ()  # KEY=VALUE of every companion's settings
     ground_overrides: tuple[str, ...] = ()  # KEY=VALUE of the ground settings
     max_refusals: int | None = None  # the autopilot's refusals a UAV may see (None: any)
 
@@ -94,6 +99,7 @@ class DrillResult:
     log_ends_done: bool = False  # the last log ends with the mission done
     error: str | None = None
     wall_s: float = 0.0
+    down: dict[int, bool] = field(default_factory=dict)  # ground gone: uav -> landed, disarmed
 
     @property
     def log_complete(self) -> bool:
@@ -106,6 +112,9 @@ class DrillResult:
         if self.error is not None or s is None:
             return False
         sep_ok = self.min_separation_m is not None and self.min_separation_m >= self.d_sep_m
+        if self.fault.ground_gone:  # no mission to finish: every UAV down, none too close
+            return (sep_ok and self.inside_geofence and bool(self.down)
+                    and all(self.down.values()) and all(self.alive.values()))
         recovered = self.recovered_s is not None and self.recovered_s <= 10.0
         most = self.fault.max_refusals
         if most is not None and any(n > most for n in self.refusals.values()):
@@ -204,7 +213,8 @@ def run_drill(fault: Fault, inject: Inject, out: Path, *, uavs: int = 4,
     wall0 = time.monotonic()
     demo = DemoSettings(uavs=uavs, duration_s=track_s, mission="drill", seed=seed,
                         sensors=sensors,
-                        companion_overrides=("failsafe.neighbour_stale_s=0.5",))
+                        companion_overrides=("failsafe.neighbour_stale_s=0.5",
+                                             *fault.companion_overrides))
     victim = uavs - 1  # the highest id (its link is proxied before the fleet starts)
     mlog = MissionLog(out / "mission.jsonl")
     logs: list[Path] = []  # the logs of ground services that died
@@ -248,13 +258,22 @@ def run_drill(fault: Fault, inject: Inject, out: Path, *, uavs: int = 4,
                     raise RuntimeError("the log of the ground service gives no resume point")
                 service.resume_from(point)
                 loop = _Loop(service)
+            elif fault.ground_gone:
+                service.close()
+                gcs_net.close()
+                mlog.close()
+                logs.append(mlog.path)
+                mlog = MissionLog(out / "mission-observed.jsonl")
+                gcs_net = stack.transport_via(stack.router_endpoint, OPERATOR, time.time)
+                result.down = _observe_until_down(gcs_net, mlog, uavs, timeout_s=300.0)
             else:
                 loop.run_for(fault.duration_s)
             end()
             ended = time.monotonic()
-            if loop.until(lambda: _back(service), recover_within_s, fail=False):
-                result.recovered_s = time.monotonic() - ended
-            loop.until(lambda: service.finished, 200.0, fail=False)
+            if not fault.ground_gone:
+                if loop.until(lambda: _back(service), recover_within_s, fail=False):
+                    result.recovered_s = time.monotonic() - ended
+                loop.until(lambda: service.finished, 200.0, fail=False)
             result.alive = {n: c.alive() for n, c in stack.children.items()}
         except Exception as exc:  # a drill reports what broke, the matrix goes on
             result.error = f"{type(exc).__name__}: {exc}"
@@ -270,6 +289,36 @@ def run_drill(fault: Fault, inject: Inject, out: Path, *, uavs: int = 4,
     _judge_log(result, [*logs, mlog.path], settings.phases.formation_tolerance_m)
     result.wall_s = time.monotonic() - wall0
     return result
+
+
+def _observe_until_down(net: Transport, mlog: MissionLog, uavs: int, timeout_s: float
+                        ) -> dict[int, bool]:
+    """Log every UAV's states and statuses (as the ground's log has them) until all
+    ``uavs`` are landed and disarmed, or ``timeout_s``: a swarm without its ground. Whether
+    each is, as its last status said."""
+    keys = net.keys
+    down: dict[int, bool] = {}
+
+    def status(r: Received[UavStatus]) -> None:
+        mlog.write(r.received_at, LogKind.STATUS, r.body)
+        down[r.body.uav_id] = not r.body.armed and r.body.lifecycle in (
+            Lifecycle.LANDED, Lifecycle.READY)
+
+    def state(r: Received[UavState]) -> None:
+        mlog.write(r.received_at, LogKind.STATE, r.body)
+
+    states = net.subscribe(keys.all_states, UavState, state)
+    statuses = net.subscribe(keys.all_statuses, UavStatus, status)
+    deadline = time.monotonic() + timeout_s
+    try:
+        while time.monotonic() < deadline and not (
+                len(down) >= uavs and all(down.values())):
+            time.sleep(0.2)
+        time.sleep(1.0)  # the last states of the landed
+    finally:
+        states.close()
+        statuses.close()
+    return dict(down)
 
 
 class _Loop:

@@ -179,6 +179,7 @@ def test_without_the_ground_the_uavs_make_their_picture_from_beacons(net: Loopba
                       complete=False)
     me = NeighbourFeed(net.connector(uav_sender(2), ZenohMode.CLIENT), 2, beacon_hz=10.0)
     far = NeighbourFeed(net.connector(uav_sender(4), ZenohMode.CLIENT), 4, beacon_hz=10.0)
+    quiet = NeighbourFeed(net.connector(uav_sender(5), ZenohMode.CLIENT), 5, beacon_hz=0.0)
     try:
         me.follow(chain)
         far.follow(chain)
@@ -198,6 +199,11 @@ def test_without_the_ground_the_uavs_make_their_picture_from_beacons(net: Loopba
         assert me.states()[4].position[0] == 7.0
         assert 4 not in far.states()  # its own beacon is not another UAV
         assert me.missed == 0 and not me.dropped()
+        for k in range(20):  # beacon_hz = 0: none
+            quiet.beacon_due(_state(5, 9.0, time.time() + 0.2 * k))
+        time.sleep(0.3)
+        assert 5 not in me.states()
     finally:
         me.close()
         far.close()
+        quiet.close()
