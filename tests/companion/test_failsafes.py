@@ -108,7 +108,9 @@ def test_ground_gone_keeps_station_then_holds_then_lands(
     assert sum("ground service gone" in r for r in reasons(c)) == 2  # hold, then land
     # the ground gone, its picture with it: UAV 0's beacon at beacon_hz, landing too
     span = beacons[-1] - beacons[0]
-    assert span > 1.5 and 0.7 * 10.0 * span <= len(beacons) - 1 <= 1.3 * 10.0 * span, (
+    # about 10 Hz: rate-limited on the states' stamps (at most 10 a second), fewer only if a
+    # loaded machine makes the loop skip states
+    assert span > 1.5 and 0.5 * 10.0 * span <= len(beacons) - 1 <= 1.1 * 10.0 * span, (
         len(beacons), span)
     other.close()
 
