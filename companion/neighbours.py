@@ -49,8 +49,9 @@ BEACON_RING = 1024
 
 
 class NeighbourFeed:
-    """Direct subscriptions to the graph neighbours' states, and the swarm picture. One
-    thread (the control loop) calls :meth:`follow`, :meth:`states` and :meth:`close`."""
+    """Direct subscriptions to the graph neighbours' states, the swarm picture and every
+    UAV's beacon. One thread (the control loop) calls :meth:`follow`, :meth:`states`,
+    :meth:`beacon_due` and :meth:`close`."""
 
     def __init__(self, transport: Transport, uav_id: int, beacon_hz: float = 10.0) -> None:
         self._transport = transport
@@ -140,12 +141,13 @@ class NeighbourFeed:
 
     @property
     def missed(self) -> int:
-        """Neighbour states and pictures sent but never taken in
+        """Neighbour states, pictures and beacons sent but never taken in
         (:attr:`protocol.receive.ReceiveRules.missed`)."""
         return self._rules.missed + self._picture.rules.missed + self._beacons.rules.missed
 
     def dropped(self) -> dict[str, int]:
-        """Refused by the receive rules, per cause (``state.<cause>``, ``swarm.<cause>``)."""
+        """Refused by the receive rules, per cause (``state.<cause>``, ``swarm.<cause>``,
+        ``beacon.<cause>``)."""
         out: Counter[str] = Counter(
             {f"state.{cause.value}": n for cause, n in self._rules.dropped.items()})
         for cause, n in self._picture.rules.dropped.items():
