@@ -13,7 +13,8 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -84,6 +85,33 @@ def still(p: Vec3) -> TargetPath:
 
 def moving(p0: Vec3, v: Vec3) -> TargetPath:
     return lambda t: ((p0[0] + v[0] * t, p0[1] + v[1] * t, p0[2] + v[2] * t), v)
+
+
+@contextmanager
+def picture_of(transport: Transport, uav_id: int, where: list[Vec3]) -> Iterator[None]:
+    """The ground's swarm picture (``gcs.picture``, on the ground's ``transport``) holding
+    UAV ``uav_id`` hovering at ``where[0]`` (a test may change it), every 50 ms while the
+    block runs."""
+    from gcs.picture import SwarmPicturePublisher  # the ground's: only this helper needs it
+
+    picture = SwarmPicturePublisher(transport, rate_hz=10.0)
+    stop = threading.Event()
+
+    def publish() -> None:
+        while not stop.wait(0.05):
+            now = time.time()
+            picture.note(UavState(uav_id=uav_id, position=where[0], velocity=(0.0, 0.0, 0.0),
+                                  yaw=0.0, stamp=now))
+            picture.publish_due(now)
+
+    feeder = threading.Thread(target=publish, daemon=True)
+    feeder.start()
+    try:
+        yield
+    finally:
+        stop.set()
+        feeder.join(2.0)
+        picture.close()
 
 
 @dataclass

@@ -5,7 +5,6 @@ land or the return, says why and holds; once UAV 7 is heard elsewhere, the comma
 
 from __future__ import annotations
 
-import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -19,10 +18,10 @@ from companion.testing import (
     RunningCompanion,
     companion_settings,
     make_plan,
+    picture_of,
     still,
 )
-from gcs.picture import SwarmPicturePublisher
-from protocol.messages import AckResult, CommandKind, Lifecycle, UavState
+from protocol.messages import AckResult, CommandKind, Lifecycle
 from protocol.testing import wait_for
 from sim_bridge.mock import MockFleet
 
@@ -43,25 +42,9 @@ def holding_near_uav_7(network: Network, fleet: MockFleet, companions: list[Runn
     wait_for(lambda: (s := ground.status(0)) is not None and s.lifecycle is Lifecycle.READY, 10)
     assert ground.command(CommandKind.TAKEOFF, 0, altitude_m=4.0).result is AckResult.ACCEPTED
     wait_for(lambda: c.daemon.lifecycle.phase is Phase.HOLDING, 15.0)
-    picture = SwarmPicturePublisher(ground.transport, rate_hz=10.0)
-    stop = threading.Event()
-
-    def publish() -> None:
-        while not stop.wait(0.05):
-            now = time.time()
-            picture.note(UavState(uav_id=7, position=where[0], velocity=(0.0, 0.0, 0.0),
-                                  yaw=0.0, stamp=now))
-            picture.publish_due(now)
-
-    feeder = threading.Thread(target=publish, daemon=True)
-    feeder.start()
-    try:
+    with picture_of(ground.transport, 7, where):
         wait_for(lambda: 7 in c.daemon._neighbours, 5.0)
         yield ground, c
-    finally:
-        stop.set()
-        feeder.join(2.0)
-        picture.close()
 
 
 def moved_away(c: RunningCompanion, where: list[Vec3]) -> None:

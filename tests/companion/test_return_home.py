@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import math
 import threading
-import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
@@ -22,10 +21,10 @@ from companion.testing import (
     RunningCompanion,
     companion_settings,
     make_plan,
+    picture_of,
     still,
 )
-from gcs.picture import SwarmPicturePublisher
-from protocol.messages import AckResult, CommandKind, Lifecycle, UavState
+from protocol.messages import AckResult, CommandKind, Lifecycle
 from protocol.testing import wait_for
 from sim_bridge.mock import MockFleet
 
@@ -85,19 +84,7 @@ def test_a_commanded_return_flies_home_around_a_uav_and_lands_there(
     fleet = fleets(1)
     ground, c = fly_to_slot(network, fleet, companions)
     uav_7 = (6.0, 0.6, 4.5)  # hovering on the way home, a little aside of the straight line
-    picture = SwarmPicturePublisher(ground.transport, rate_hz=10.0)
-    stop = threading.Event()
-
-    def publish() -> None:
-        while not stop.wait(0.05):
-            now = time.time()
-            picture.note(UavState(uav_id=7, position=uav_7, velocity=(0.0, 0.0, 0.0), yaw=0.0,
-                                  stamp=now))
-            picture.publish_due(now)
-
-    feeder = threading.Thread(target=publish, daemon=True)
-    feeder.start()
-    try:
+    with picture_of(ground.transport, 7, [uav_7]):
         wait_for(lambda: 7 in c.daemon._neighbours, 5.0)
         with watched(fleet) as seen:
             back = ground.command(CommandKind.RETURN, 0)
@@ -107,10 +94,6 @@ def test_a_commanded_return_flies_home_around_a_uav_and_lands_there(
         closest = min(math.dist(p, uav_7) for p in seen)
         d_sep = c.settings.control.apf_d0_m
         assert closest >= 0.75 * d_sep, closest  # kept its distance (the law's, not exact)
-    finally:
-        stop.set()
-        feeder.join(2.0)
-        picture.close()
     assert c.daemon.counters["home_flights"] == 1
     assert c.daemon._plan is not None and c.daemon._plan.plan_id.endswith("-home-0")
     wait_for(lambda: c.daemon.lifecycle.phase in (Phase.LANDED, Phase.READY), 10.0)
