@@ -635,6 +635,13 @@ class Companion:
         if self._column.place is not None and self.lifecycle.phase is Phase.IN_FORMATION:
             return  # on the way there
         self._stop_checked(mode, "ground service gone", wall, own)
+        self._relocate_held(mode, "ground service gone", now, wall, own)
+
+    def _relocate_held(self, mode: FlightMode, why: str, now: float, wall: float,
+                       own: OwnState | None) -> None:
+        """Held in a blocked column, holding: fly to a clear column of its own
+        (:meth:`LandingColumn.relocation`), to ``mode`` from there on arrival
+        (:meth:`_stop_when_relocated`)."""
         if not (self._column.held and own is not None and self.lifecycle.phase is Phase.HOLDING
                 and self._mode is FlightMode.HOLD):
             return
@@ -642,10 +649,10 @@ class Companion:
         if plan is None or self._column.place is None:
             return  # no attempt left or boxed in: it holds, and its refusal said why
         self.counters["column_relocations"] += 1
-        log.warning("ground service gone, column blocked: flying to a clear column at "
-                    "(%.1f, %.1f) to %s from", *self._column.place[:2], mode)
+        log.warning("%s, column blocked: flying to a clear column at (%.1f, %.1f) to %s from",
+                    why, *self._column.place[:2], mode)
         self._plan, self._geometry = plan, slot_geometry(plan, self.settings.uav_id)
-        self._start_formation(now, "ground service gone: to a clear column", None)
+        self._start_formation(now, f"{why}: to a clear column", None)
 
     def _stop_when_relocated(self, wall: float, own: OwnState | None) -> None:
         """Land or return from the clear column flown to, once there (checked again)."""
@@ -681,6 +688,10 @@ class Companion:
                     now, "ground service gone", own):
                 self._stop_without_ground(self._column.return_mode, now, wall, own)
         self._stop_when_relocated(wall, own)
+        if self._column.held and self._column.homed and self._column.place is None:
+            # home, its land held (a UAV landed within land_column_m of its launch point):
+            # the return is its own way, so is the way round; the ground would wait for it
+            self._relocate_held(FlightMode.LAND, "home", now, wall, own)
         stale = phase is Phase.IN_FORMATION and self._position_stale(now, own)
         if stale and ours and self._want not in _STOP_MODES:
             self._request(FlightMode.HOLD, "own position stale")

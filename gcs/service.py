@@ -44,7 +44,7 @@ from gcs.planning.planner import draw_plan
 from gcs.resume import ResumePoint
 from gcs.separation import SeparationWatch
 from gcs.settings import GroundSettings
-from gcs.supervision import Supervisor, notice_body, observed
+from gcs.supervision import OwnWays, Supervisor, notice_body, observed
 from gcs.target_feed import TargetFeed, TrackStatus, estimate_message
 from gcs.tracking import DetectionTracker, plan_steady_state
 from infoswarm.columns import relocation_plan
@@ -142,6 +142,7 @@ class GroundService:
         self._streams: dict[str, Subscription[Any]] = {}  # by name, for intake()
         self.phase_listeners: list[Callable[[Phase], None]] = []
         self.supervisor = Supervisor(settings.supervision)  # who left the formation
+        self.own_ways = OwnWays()  # what a companion decided on its own, told
         sup = settings.supervision
         self.separation = SeparationWatch(sup.d_sep_m, sup.separation_clear_m,
                                           sup.separation_state_age_s)  # who came too close
@@ -330,6 +331,8 @@ class GroundService:
         for dep in self.supervisor.observe(now, self.phase, self.machine.uav_ids, seen):
             text = dep.text if dep.back_at is None else f"UAV {dep.uav_id} back in formation"
             self._notice(Event(now, self.phase, text), notice_body(dep))
+        for text in self.own_ways.observe(records):
+            self._notice(Event(now, self.phase, text))
         states = [r.state for r in records.values() if r.state is not None]
         armed = {r.uav_id for r in records.values() if r.status is not None and r.status.armed}
         for breach in self.separation.observe(now, states, armed):

@@ -222,3 +222,33 @@ def notice_body(dep: Departure) -> dict[str, object]:
     if dep.back_at is None:
         return {"uav_id": dep.uav_id, "left_formation": dep.why}
     return {"uav_id": dep.uav_id, "back_in_formation": True}
+
+
+OWN_WAYS: dict[str, str] = {
+    "column_relocations": "its column was blocked by a UAV below it: it flies to a clear "
+    "column of its own and lands (or returns) from there",
+}
+"""The companion's status counters that say it took a way of its own the ground did not
+ask for (:mod:`companion.landing`), with the words told to the operator when one rises."""
+
+
+@dataclass
+class OwnWays:
+    """Tells, once per rise, what a companion decided on its own (:data:`OWN_WAYS`)."""
+
+    _seen: dict[tuple[int, str], int] = field(default_factory=dict)
+
+    def observe(self, records: Mapping[int, UavRecord]) -> list[str]:
+        """The notices of every counter of :data:`OWN_WAYS` that rose since the last call
+        (a counter first seen above zero rose: a ground that starts late still tells)."""
+        out = []
+        for uid, rec in sorted(records.items()):
+            if rec.status is None:
+                continue
+            counters = rec.status.counters
+            for name, words in OWN_WAYS.items():
+                n = counters.get(name, 0)
+                if n > self._seen.get((uid, name), 0):
+                    out.append(f"UAV {uid}: {words} ({name} {n})")
+                self._seen[(uid, name)] = n
+        return out

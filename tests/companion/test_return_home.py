@@ -131,3 +131,26 @@ def test_a_start_after_a_held_return_flies_the_ground_plan_again(
     assert c.daemon._plan is not None and c.daemon._plan.plan_id == "p1"
     assert fleet.wait_until(lambda f: math.dist(enu(f), SLOT) < 1.0, 20.0)  # its slot again
     assert fleet.truth(0).mode_name == "OFFBOARD"
+
+
+def test_a_return_home_onto_a_landed_uav_lands_from_a_clear_column_near_it(
+    network: Network, fleets: FleetFactory, companions: list[RunningCompanion]
+) -> None:
+    """Home, its land is held by a UAV landed within ``land_column_m`` of its launch point:
+    with the ground there, as without it, it lands from a clear column of its own nearby,
+    not hold there until the ground's return timeout fails the mission."""
+    fleet = fleets(1)
+    ground, c = fly_to_slot(network, fleet, companions)
+    uav_7 = (1.2, 0.0, 0.0)  # landed 1.2 m from vehicle 0's launch point (the origin)
+    with picture_of(ground.transport, 7, [uav_7]):
+        wait_for(lambda: 7 in c.daemon._neighbours, 5.0)
+        assert ground.command(CommandKind.RETURN, 0).result is AckResult.ACCEPTED
+        wait_for(lambda: c.daemon.counters["land_column_blocked"] >= 1, 25.0)  # home, held
+        wait_for(lambda: c.daemon.counters["column_relocations"] == 1, 10.0)
+        assert fleet.wait_until(lambda f: f.truth(0).mode_name == "AUTO.LAND", 20.0)
+        assert fleet.wait_until(lambda f: -f.truth(0).position_ned[2] < 0.2, 15.0)
+        x, y, _ = enu(fleet)
+        f = c.settings.failsafe
+        assert math.hypot(x - uav_7[0], y - uav_7[1]) >= f.land_column_m  # clear of it
+        assert math.hypot(x, y) < f.column_clearance_m + 2.0  # by its home, not far away
+    wait_for(lambda: c.daemon.lifecycle.phase in (Phase.LANDED, Phase.READY), 10.0)

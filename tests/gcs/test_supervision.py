@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+from gcs.fleet import UavRecord
 from gcs.mission import Phase, UavView
 from gcs.summary import MissionSummary
-from gcs.supervision import Observed, SupervisionSettings, Supervisor
-from protocol.messages import Lifecycle
+from gcs.supervision import Observed, OwnWays, SupervisionSettings, Supervisor
+from protocol.messages import Lifecycle, UavStatus
 
 S = SupervisionSettings(slot_error_bound_m=3.0, slot_error_for_s=1.0, settle_s=5.0)
 
@@ -187,3 +188,24 @@ def test_a_state_stream_that_stops_is_silence_after_a_second() -> None:
     assert [d.back_at for d in back] == [1.2]
     # a registry that has heard no state yet says nothing of it
     assert sup.observe(1.3, Phase.TRACK, (1, 2), {1: aged(1, None), 2: aged(2, None)}) == []
+
+
+def record(uid: int, **counters: int) -> UavRecord:
+    return UavRecord(uav_id=uid, status=UavStatus(
+        uav_id=uid, lifecycle=Lifecycle.HOLDING, mode="hold", armed=True, link_age_s=0.1,
+        counters=counters))
+
+
+def test_a_companions_own_relocation_is_told_once_per_rise() -> None:
+    ways = OwnWays()
+    assert ways.observe({1: record(1), 2: record(2, land_column_blocked=1)}) == []
+    told = ways.observe({1: record(1, column_relocations=1), 2: record(2)})
+    assert len(told) == 1 and told[0].startswith("UAV 1: its column was blocked")
+    assert "column_relocations 1" in told[0]
+    assert ways.observe({1: record(1, column_relocations=1)}) == []  # said once
+    assert len(ways.observe({1: record(1, column_relocations=2)})) == 1  # again: said again
+    assert ways.observe({1: UavRecord(uav_id=1)}) == []  # no status: nothing
+
+
+def test_a_ground_that_starts_late_still_tells_a_relocation_already_made() -> None:
+    assert len(OwnWays().observe({3: record(3, column_relocations=1)})) == 1

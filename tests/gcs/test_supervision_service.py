@@ -35,6 +35,7 @@ class FakeUav:
         self.lifecycle, self.mode, self.armed = Lifecycle.IN_FORMATION, "offboard", True
         self.x: float | None = None  # where it says it is (x, 0, z), with its status
         self.z = 10.0
+        self.counters: dict[str, int] = {}
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, daemon=True)
         self._thread.start()
@@ -42,7 +43,7 @@ class FakeUav:
     def publish(self) -> None:
         self.wire.publish_status(UavStatus(
             uav_id=self.uav_id, lifecycle=self.lifecycle, mode=self.mode, armed=self.armed,
-            link_age_s=0.01))
+            link_age_s=0.01, counters=self.counters))
         if self.x is not None:
             self.wire.publish_state(UavState(
                 uav_id=self.uav_id, position=(self.x, 0.0, self.z), velocity=(0.0, 0.0, 0.0),
@@ -110,6 +111,41 @@ def test_a_uav_that_lands_while_tracking_is_reported_within_2_s(
     summary = summarize(read_log(mlog.path))
     assert len(summary.left_formation) == 1 and "UAV 2" in summary.left_formation[0]
     assert any("UAV 2 left the formation" in r for r in summary.reasons())
+
+
+def test_a_uavs_own_way_to_a_clear_column_is_told_to_the_operator(
+    network: Network, tmp_path: Path
+) -> None:
+    """Home from a return, its land blocked by a UAV landed beside its launch point, a
+    companion flies to a clear column of its own (companion.landing): the ground did not ask
+    for it and is told, from the companion's status counters."""
+    settings = GroundSettings(mission=KEYS.mission, key_root=KEYS.root,
+                              zenoh=network.client_settings)
+    mlog = MissionLog(tmp_path / "mission.jsonl")
+    service = GroundService(settings, network.client(GCS), mlog)
+    uav = FakeUav(network, 4)
+    try:
+        service.start()
+
+        def tick() -> None:
+            service.tick()
+            time.sleep(1.0 / settings.loop_hz)
+
+        wait_for(lambda: 4 in service.fleet.snapshot(), 15.0, every=tick)
+        for _ in range(5):
+            tick()
+        assert not any("clear column" in n.reason for n in service.notices)
+        uav.counters = {"land_column_blocked": 1, "column_relocations": 1}
+        wait_for(lambda: any("clear column" in n.reason for n in service.notices), 5.0,
+                 every=tick)
+        told = [n.reason for n in service.notices if "clear column" in n.reason]
+        assert len(told) == 1 and told[0].startswith("UAV 4: its column was blocked")
+    finally:
+        service.close()
+        uav.close()
+        mlog.close()
+    assert any("UAV 4: its column was blocked" in r.body.get("reason", "")
+               for r in read_log(mlog.path) if r.kind == "notice")
 
 
 def test_a_restarted_ground_service_takes_the_mission_over_from_its_log(
