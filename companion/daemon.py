@@ -52,16 +52,17 @@ from companion.inputs import (
     station_velocity,
 )
 from companion.landing import LandingColumn
-from companion.latency import percentiles
 from companion.lifecycle import AIRBORNE, ON_GROUND, Lifecycle, Phase, Transition
-from companion.link.base import FlightMode, LandedState, Telemetry, VehicleLink
+from companion.link.base import FlightMode, Telemetry, VehicleLink
 from companion.link.signing import signing_counters
 from companion.loop import run_companions
 from companion.modekeeping import OffboardAttempts
 from companion.refusals import CommandContext, refusal
 from companion.sensing.publisher import DetectionPublisher
 from companion.setpoint import formation_step
-from companion.settings import CompanionSettings, Flavour, LinkRegainedAction
+from companion.settings import CompanionSettings, LinkRegainedAction
+from companion.status import status_counters, uav_status, worst_failsafe
+from companion.vehicle import airborne, expected_modes, takeoff_reached
 from companion.wire import MissionWire
 from infoswarm.domain.plan import Plan
 from protocol.messages import (
@@ -71,7 +72,6 @@ from protocol.messages import (
     CommandKind,
     TargetEstimate,
     UavState,
-    UavStatus,
 )
 from protocol.messages import GeodeticOrigin as WireOrigin
 
@@ -84,13 +84,7 @@ _PHASE_OF_MODE = {
     FlightMode.LAND: Phase.LANDING,
     FlightMode.RETURN: Phase.LANDING,
 }
-_FAILSAFE_ORDER = (
-    Failsafe.PILOT_OVERRIDE, Failsafe.LINK_LOST, Failsafe.GCS_LOST, Failsafe.TARGET_LOST,
-    Failsafe.NEIGHBOUR_STALE,
-)
 MODE_RETRY_S = 1.0  # a refused or unanswered mode request is asked again after this
-AIRBORNE_ALT_M = 1.0  # above home: airborne, when the autopilot does not say
-TAKEOFF_REACHED_M = 0.5  # the takeoff is done within this of its altitude
 ACKS_KEPT = 128  # answered command ids remembered (a repeated command gets the same ack)
 LATENCY_WINDOW = 500  # 10 s at 50 Hz
 
@@ -390,32 +384,13 @@ class Companion:
         else:
             self._request(FlightMode.HOLD, "link back: holding (operator's rule)")
 
-    def _airborne(self, tel: Telemetry) -> bool:
-        if tel.landed is not LandedState.UNDEFINED:
-            return tel.landed is not LandedState.ON_GROUND
-        return tel.fix is not None and tel.fix.relative_alt_m > AIRBORNE_ALT_M
-
-    def _expected_modes(self) -> frozenset[FlightMode]:
-        phase = self.lifecycle.phase
-        if phase is Phase.IN_FORMATION:
-            return frozenset({FlightMode.OFFBOARD}) if self._offboard_engaged else frozenset()
-        if phase is Phase.HOLDING:
-            return frozenset({FlightMode.HOLD})
-        if phase is Phase.LANDING:
-            return frozenset({FlightMode.LAND, FlightMode.RETURN})
-        if phase is Phase.TAKING_OFF:
-            if self.settings.mavlink.flavour is Flavour.ARDUPILOT:
-                return frozenset({FlightMode.OFFBOARD})
-            return frozenset({FlightMode.TAKEOFF, FlightMode.HOLD})
-        return frozenset()
-
     def _follow_vehicle(self, now: float, tel: Telemetry) -> None:
         phase = self.lifecycle.phase
-        airborne = self._airborne(tel)
+        flying = airborne(tel)
         if phase is Phase.WAITING_FOR_LINK:
             if not tel.armed:
                 self._to(Phase.READY, "autopilot heard, disarmed")
-            elif not airborne:
+            elif not flying:
                 self._to(Phase.ARMED, "autopilot heard, armed on the ground")
             elif tel.mode is FlightMode.HOLD:
                 self._to(Phase.HOLDING, "autopilot heard, holding in the air")
@@ -426,19 +401,19 @@ class Companion:
         if tel.heartbeat_at is None or (asked is not None and tel.heartbeat_at < asked):
             return  # the heartbeat predates our last request: its armed and mode are no news
         if not tel.armed:
-            if phase in (Phase.ARMED, Phase.LANDED) or (phase in AIRBORNE and not airborne):
+            if phase in (Phase.ARMED, Phase.LANDED) or (phase in AIRBORNE and not flying):
                 self._to(Phase.LANDED if phase in AIRBORNE else Phase.READY, "disarmed")
                 self._to(Phase.READY, "disarmed")
-            elif phase is Phase.FAILSAFE and not airborne:
+            elif phase is Phase.FAILSAFE and not flying:
                 self._active.discard(Failsafe.PILOT_OVERRIDE)  # a flight ends a takeover
                 self._to(Phase.LANDED, "disarmed on the ground")
                 self._to(Phase.READY, "disarmed")
             return
         if phase is Phase.READY:
             self._to(Phase.ARMED, "armed")
-        elif phase is Phase.LANDING and not airborne:
+        elif phase is Phase.LANDING and not flying:
             self._to(Phase.LANDED, "on the ground")
-        elif phase is Phase.TAKING_OFF and self._takeoff_reached(tel):
+        elif phase is Phase.TAKING_OFF and takeoff_reached(self._takeoff_alt_m, tel):
             if tel.mode is FlightMode.HOLD:  # PX4 holds when its takeoff is done
                 self._to(Phase.HOLDING, "takeoff done")
             elif self._want is None:  # ArduPilot stays in GUIDED: hold once there
@@ -447,7 +422,8 @@ class Companion:
             return  # the pilot flies; hand-back: Hold selected, then a hold command
         if tel.mode is FlightMode.UNKNOWN:
             return
-        expected = self._expected_modes()
+        expected = expected_modes(self.lifecycle.phase, self._offboard_engaged,
+                                  self.settings.mavlink.flavour)
         if expected and self._want is not None:
             expected |= {self._want}  # on its way there at our request
         if pilot_took_over(now, tel.mode, expected, self._mode_changed_at,
@@ -479,11 +455,6 @@ class Companion:
         log.warning("%s (its failsafe, not a pilot); the companion streams no more", why)
         self._clear_want(why)
         self._to(_PHASE_OF_MODE[mode], why)
-
-    def _takeoff_reached(self, tel: Telemetry) -> bool:
-        alt = self._takeoff_alt_m
-        fix = tel.fix
-        return alt is not None and fix is not None and fix.relative_alt_m >= alt - TAKEOFF_REACHED_M
 
     def _took_over(self, why: str) -> None:
         self.counters["pilot_takeovers"] += 1
@@ -780,39 +751,19 @@ class Companion:
 
     def failsafe(self) -> Failsafe:
         """The most severe failsafe active now."""
-        for fs in _FAILSAFE_ORDER:
-            if fs in self._active:
-                return fs
-        return Failsafe.NONE
-
-    def _clock_offset(self) -> float | None:
-        clock = self.wire.transport.clock
-        return round(clock.offset_s, 4) if clock.calibrated else None
+        return worst_failsafe(self._active)
 
     def _publish_status(self, now: float, tel: Telemetry) -> None:
         self._status_due = now + 1.0 / self.settings.rates.status_hz
-        counters = dict(self.counters)
-        counters["transitions"] = self.lifecycle.transitions
-        counters["mavlink_messages"] = tel.messages
-        counters["mavlink_bad_data"] = tel.bad_data
-        counters.update(self.wire.dropped())
-        counters.update(self.wire.intake())
-        counters.update(signing_counters(self.link))
+        parts = [self.counters, {"transitions": self.lifecycle.transitions,
+                                 "mavlink_messages": tel.messages,
+                                 "mavlink_bad_data": tel.bad_data},
+                 self.wire.dropped(), self.wire.intake(), signing_counters(self.link)]
         if self.detections is not None:
-            counters.update(self.detections.counters())
-        if self.latency_s:
-            p50, p99 = percentiles(self.latency_s, (50.0, 99.0))
-            counters["latency_p50_us"] = max(0, round(p50 * 1e6))
-            counters["latency_p99_us"] = max(0, round(p99 * 1e6))
-        self.wire.publish_status(UavStatus(
-            uav_id=self.settings.uav_id,
-            sensor=self.settings.sensor,
-            lifecycle=self.lifecycle.phase,
-            mode=tel.mode.value,
-            armed=tel.armed,
-            link_age_s=None if tel.heard_at is None else max(0.0, now - tel.heard_at),
-            failsafe=self.failsafe(),
-            plan_id=self._plan.plan_id if self._plan is not None else None,
-            clock_offset_s=self._clock_offset(),
-            counters=dict(sorted(counters.items())[:64]),
-        ))
+            parts.append(self.detections.counters())
+        clock = self.wire.transport.clock
+        self.wire.publish_status(uav_status(
+            self.settings.uav_id, self.settings.sensor, self.lifecycle.phase, tel, now,
+            self._active, None if self._plan is None else self._plan.plan_id,
+            round(clock.offset_s, 4) if clock.calibrated else None,
+            status_counters(parts, self.latency_s)))
