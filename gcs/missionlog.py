@@ -37,6 +37,7 @@ class LogKind(StrEnum):
     TRACK = "track"  # the fused track: stamp, position, velocity, position covariance, status
     SUMMARY = "summary"
     INTAKE = "intake"  # what the ground took in, per stream: accepted, missed, dropped per cause
+    FUSION = "fusion"  # the fusion's counts so far (fused, late, gated, ...), once a second
 
 
 STREAMED = frozenset({LogKind.STATE, LogKind.DETECTION, LogKind.TRACK, LogKind.TARGET,

@@ -14,7 +14,12 @@ rate with the position covariance (``track``) and, in simulation, the target's t
   samples ``tau = 1`` and this is the textbook interval;
 - per UAV: the fraction of the phase in which it saw the target (the share of
   ``SEEN_BIN_S`` bins holding at least one of its detections) and its detections per second;
-- the track's losses (a ``track`` record whose status is ``lost``).
+- the track's losses (a ``track`` record whose status is ``lost``);
+- what became of the detections (the ``fusion`` records, the fusion's counts once a second,
+  differenced over the phase, so to within a second at its ends): fused, outside the gate,
+  and dropped as *late*, stamped before a detection already committed (one that reached the
+  ground more than the reorder window after its exposure, behind later ones); and the
+  latency of the fused ones, from exposure to the ground (the record's time).
 """
 
 from __future__ import annotations
@@ -62,6 +67,11 @@ class PerceptionFigures:
     nees_interval_verdict: tuple[float, float] | None = None  # the 99.9% one the verdict uses
     track_losses: int = 0
     uavs: dict[int, UavPerception] = field(default_factory=dict)
+    fusion: dict[str, int] | None = None  # the fusion's counts over the phase (None: no record)
+    late_share: float | None = None  # late / (late + committed) over the phase
+    reorder_window_s: float | None = None
+    latency_p50_ms: float | None = None  # the fused detections', exposure to the ground
+    latency_p99_ms: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -102,6 +112,8 @@ def perception_figures(records: Iterable[LogRecord]) -> PerceptionFigures:
     changes: list[tuple[float, str]] = []  # the track's status changes
     truth: list[tuple[float, Array]] = []
     detections: dict[int, list[float]] = defaultdict(list)
+    latencies: list[tuple[float, float]] = []  # (received, received - exposure)
+    fusion: list[tuple[float, dict[str, Any]]] = []
     phases: list[tuple[float, str]] = []
     predicted: float | None = None
     for rec in records:
@@ -115,6 +127,9 @@ def perception_figures(records: Iterable[LogRecord]) -> PerceptionFigures:
             truth.append((float(b["stamp"]), np.asarray(b["position"], dtype=float)))
         elif rec.kind is LogKind.DETECTION:
             detections[int(b["uav_id"])].append(float(b["exposure_unix"]))
+            latencies.append((rec.t, rec.t - float(b["exposure_unix"])))
+        elif rec.kind is LogKind.FUSION:
+            fusion.append((rec.t, b))
         elif rec.kind is LogKind.EVENT:
             phases.append((rec.t, str(b["phase"])))
         elif rec.kind is LogKind.PLAN:
@@ -131,6 +146,11 @@ def perception_figures(records: Iterable[LogRecord]) -> PerceptionFigures:
         return out
     last = max((x[0] for x in tracks), default=windows[0][0])
     _per_uav(out, detections, [(a, min(b, last)) for a, b in windows if a < last])
+    _fusion(out, fusion, windows)
+    fused_latency = [dt for t, dt in latencies if tracking(t)]
+    if fused_latency:
+        p50, p99 = np.percentile(fused_latency, [50.0, 99.0])
+        out.latency_p50_ms, out.latency_p99_ms = 1e3 * float(p50), 1e3 * float(p99)
     est = [x for x in tracks if tracking(x[0]) and x[3] == "tracking"]
     if not est or len(truth) < 2:
         return out
@@ -158,6 +178,35 @@ def _phase_windows(phases: list[tuple[float, str]], name: str) -> list[tuple[flo
     """Every stretch of the phase ``name`` (a re-plan sends the swarm back to formation)."""
     return [(t, phases[k + 1][0] if k + 1 < len(phases) else math.inf)
             for k, (t, phase) in enumerate(phases) if phase == name]
+
+
+FUSED = ("accepted", "started")  # the fusion's outcomes that put a detection into the track
+COMMITTED = (*FUSED, "gated", "unusable", "held")  # every outcome of a detection not late
+
+
+def _fusion(out: PerceptionFigures, records: list[tuple[float, dict[str, Any]]],
+            windows: list[tuple[float, float]]) -> None:
+    """The fusion's counts over ``windows``: each the last record at its end less the last
+    at its start (none before: zero)."""
+    if not records:
+        return
+    records.sort(key=lambda r: r[0])
+
+    def at(t: float) -> dict[str, Any]:
+        before = [b for u, b in records if u <= t]
+        return before[-1] if before else {}
+
+    names = ("late", "gated", "unusable", "started", "accepted", "held", "reordered")
+    counts = dict.fromkeys(names, 0)
+    for a, b in windows:
+        start, end = at(a), at(b)
+        for n in names:
+            counts[n] += int(end.get(n, 0)) - int(start.get(n, 0))
+    out.fusion = counts
+    out.reorder_window_s = records[-1][1].get("reorder_window_s")
+    offered = counts["late"] + sum(counts[n] for n in COMMITTED)
+    if offered:
+        out.late_share = counts["late"] / offered
 
 
 def _per_uav(out: PerceptionFigures, detections: dict[int, list[float]],
@@ -196,13 +245,29 @@ def perception_verdict(f: PerceptionFigures, rmse_factor: float = 1.5) -> list[s
     predicted = f.predicted_sigma_m
     if f.rmse_m is not None and predicted and f.rmse_m > rmse_factor * predicted:
         out.append(f"target RMSE {f.rmse_m * 100:.1f} cm is over {rmse_factor}x the plan's "
-                   f"predicted {predicted * 100:.1f} cm")
+                   f"predicted {predicted * 100:.1f} cm" + _late_words(f))
     if f.nees_interval_verdict is not None and f.nees_mean is not None:
         hi = f.nees_interval_verdict[1]
         if f.nees_mean > hi:
             out.append(f"the filter is overconfident: mean NEES {f.nees_mean:.2f} above "
                        f"its 99.9% bound {hi:.2f}")
     return out
+
+
+LATE_TOLD = 0.01
+"""A verdict on the RMSE says how many detections came too late to be fused from this share
+on (the plan's prediction counts every one of them)."""
+
+
+def _late_words(f: PerceptionFigures) -> str:
+    if f.late_share is None or f.late_share < LATE_TOLD:
+        return ""
+    window = "" if f.reorder_window_s is None else f" {f.reorder_window_s:g} s"
+    latency = ("" if f.latency_p50_ms is None else
+               f"; the fused ones took {f.latency_p50_ms:.0f} ms from exposure to the ground "
+               "(median)")
+    return (f" ({100 * f.late_share:.0f}% of the detections came later than the fusion's"
+            f"{window} reorder window and were dropped{latency})")
 
 
 def perception_rows(f: PerceptionFigures) -> list[tuple[str, str]]:
@@ -225,6 +290,14 @@ def perception_rows(f: PerceptionFigures) -> list[tuple[str, str]]:
         ("mean position NEES (95% interval)", nees),
         ("track lost while tracking", str(f.track_losses)),
     ]
+    if f.fusion is not None:
+        c = f.fusion
+        late = "" if f.late_share is None else f" ({100 * f.late_share:.1f}%)"
+        rows.append(("detections while tracking: fused / late / outside the gate",
+                     f"{sum(c[n] for n in FUSED)} / {c['late']}{late} / {c['gated']}"))
+    if f.latency_p50_ms is not None and f.latency_p99_ms is not None:
+        rows.append(("fused detections' latency, exposure to the ground: p50 / p99",
+                     f"{f.latency_p50_ms:.0f} / {f.latency_p99_ms:.0f} ms"))
     rows += [(f"UAV {u} saw the target", f"{100 * p.seen_fraction:.0f}% of the time, "
               f"{p.detections_per_s:.1f} detections/s") for u, p in f.uavs.items()]
     return rows

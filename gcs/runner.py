@@ -128,6 +128,7 @@ def run_mission(
 def close_out(service: GroundService, log: MissionLog, out: Path) -> MissionSummary:
     """Write the summary (computed from the log, as ``infoswarm report`` does), with what
     the ground took in (its last record in the log)."""
+    service.log_fusion(service.clock())
     log.write(service.clock(), LogKind.INTAKE, service.intake())
     log.close()
     summary = summarize(read_log(log.path), service.settings.phases.formation_tolerance_m)

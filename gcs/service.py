@@ -16,7 +16,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
@@ -45,7 +45,7 @@ from gcs.resume import ResumePoint
 from gcs.separation import SeparationWatch
 from gcs.settings import GroundSettings
 from gcs.supervision import OwnWays, Supervisor, notice_body, observed
-from gcs.target_feed import TargetFeed, TrackStatus, estimate_message
+from gcs.target_feed import TargetFeed, TargetSource, TrackStatus, estimate_message
 from gcs.tracking import DetectionTracker, plan_steady_state
 from infoswarm.columns import relocation_plan
 from infoswarm.domain.detection import Detection
@@ -90,6 +90,7 @@ OPERATOR_WORDS = {
 
 
 RESEND_S = 0.5  # a command is put again (same id) this often until every UAV answered
+FUSION_LOG_S = 1.0  # the fusion's counts logged this often (the summary takes a phase's from them)
 
 
 @dataclass
@@ -138,6 +139,7 @@ class GroundService:
         self._notices_logged = 0
         self.notices: list[Event] = []  # the machine's and the service's, in order
         self._last_target_pub = -math.inf
+        self._fusion_logged = -math.inf
         self._closers: list[Callable[[], None]] = []
         self._streams: dict[str, Subscription[Any]] = {}  # by name, for intake()
         self.phase_listeners: list[Callable[[Phase], None]] = []
@@ -251,6 +253,8 @@ class GroundService:
         if est is not None and now - self._last_target_pub >= 1.0 / self.settings.target.publish_hz:
             self._publish_target(now, est)
         self.picture.publish_due(now)
+        if now - self._fusion_logged >= FUSION_LOG_S:
+            self.log_fusion(now)
         for op in self._operator.drain():
             word = OPERATOR_WORDS.get(op.body.kind)
             if word is None or op.body.command_id in self._operator_seen:
@@ -267,6 +271,16 @@ class GroundService:
         self._run(self.machine.step(now, views))
         self._flush_events()
         self._supervise(now, views)
+
+    def log_fusion(self, now: float) -> None:
+        """The fusion's counts so far into the log (the summary takes the track phase's
+        from them: how many detections came too late to be fused), with its reorder window;
+        nothing unless the estimate is the swarm's own detections fused."""
+        self._fusion_logged = now
+        if self.target.source is TargetSource.DETECTIONS:
+            self.log.write(now, LogKind.FUSION, {
+                **asdict(self.target.counters()),
+                "reorder_window_s": self.settings.fusion.reorder_window_s})
 
     def _publish_target(self, now: float, est: TrackEstimate) -> None:
         msg = estimate_message(est)

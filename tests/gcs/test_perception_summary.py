@@ -9,7 +9,12 @@ import numpy as np
 import pytest
 
 from gcs.missionlog import LogKind, LogRecord
-from gcs.perception_summary import integrated_autocorrelation, perception_figures
+from gcs.perception_summary import (
+    integrated_autocorrelation,
+    perception_figures,
+    perception_rows,
+    perception_verdict,
+)
 from gcs.tracking.nees import nees_interval
 
 T0 = 1_765_000_000.0
@@ -132,3 +137,51 @@ def test_losses_count_over_every_track_stretch() -> None:
              LogRecord(end + 3, LogKind.EVENT, {"phase": "land", "reason": ""}),
              LogRecord(end + 4, LogKind.TRACK, {"stamp": end + 4, "status": "lost"})]
     assert perception_figures(recs).track_losses == 1  # the one while landing does not count
+
+
+def fusion(t: float, late: int, accepted: int, gated: int = 0) -> LogRecord:
+    return LogRecord(t, LogKind.FUSION, {"accepted": accepted, "started": 1, "late": late,
+                                          "gated": gated, "unusable": 0, "held": 2,
+                                          "reordered": 0, "lost": 0, "reorder_window_s": 0.2})
+
+
+def test_detections_dropped_late_are_counted_over_the_track_phase_and_told() -> None:
+    """The fusion's counts are differenced over the track phase (what came before it, in
+    the formation, is not its); a verdict on the RMSE says how many came too late."""
+    cov = np.eye(3) * 4e-4  # the filter's own sigma: consistent with the errors
+    e = np.full((400, 3), 0.02)  # 3.5 cm off: over 1.5x the predicted 1 cm
+    stamps = [T0 + 0.1 * k for k in range(200)]
+    recs = flight(e, cov, detections={1: stamps})
+    for r in recs:  # each detection received 150 ms after its exposure
+        if r.kind is LogKind.DETECTION:
+            r.body["exposure_unix"] = r.t - 0.150
+    recs += [fusion(T0 - 5.0, late=7, accepted=100),  # in the formation phase
+             fusion(T0 - 0.5, late=10, accepted=200),  # the last before tracking
+             fusion(T0 + 10.0, late=110, accepted=400, gated=5),
+             fusion(T0 + 30.0, late=999, accepted=999)]  # after the phase (landing)
+    recs.sort(key=lambda r: r.t)
+    f = perception_figures(recs)
+    assert f.fusion is not None
+    assert (f.fusion["late"], f.fusion["accepted"], f.fusion["gated"]) == (100, 200, 5)
+    assert f.late_share == pytest.approx(100 / (100 + 200 + 5))
+    assert f.latency_p50_ms == pytest.approx(150.0) and f.latency_p99_ms == pytest.approx(150.0)
+    [why] = perception_verdict(f)
+    assert why.startswith("target RMSE 3.5 cm is over 1.5x the plan's predicted 1.0 cm")
+    assert "33% of the detections came later than the fusion's 0.2 s reorder window" in why
+    assert "150 ms from exposure to the ground" in why
+    rows = dict(perception_rows(f))
+    assert rows["detections while tracking: fused / late / outside the gate"] == (
+        "200 / 100 (32.8%) / 5")
+    assert rows["fused detections' latency, exposure to the ground: p50 / p99"] == "150 / 150 ms"
+
+
+def test_no_late_detection_adds_nothing_to_the_verdict() -> None:
+    cov = np.eye(3) * 4e-4  # the filter's own sigma: consistent with the errors
+    recs = flight(np.full((400, 3), 0.02), cov)
+    recs += [fusion(T0 - 0.5, late=3, accepted=10), fusion(T0 + 10.0, late=3, accepted=400)]
+    recs.sort(key=lambda r: r.t)
+    f = perception_figures(recs)
+    assert f.late_share == 0.0
+    [why] = perception_verdict(f)
+    assert why.endswith("predicted 1.0 cm")
+    assert perception_figures(flight(np.full((400, 3), 0.02), cov)).fusion is None  # an old log
