@@ -15,7 +15,9 @@ it once :meth:`LandingColumn.arrived`, the column checked again.
 A return flies home by the formation law (:meth:`LandingColumn.home_flight`, the setting
 ``return_flight = "formation"``): a one-slot anchored plan to ``return_altitude_m`` over
 the UAV's launch point (where it last stood on the ground, :meth:`LandingColumn.on_ground`),
-flown with the separation keeping of every flight, then a land there, checked as any land.
+flown with the separation keeping of every flight, then a land there, checked as any land;
+held there (a UAV landed within ``land_column_m`` of the launch point), it lands from a
+clear column near it, the ground there or not: the flight home is the UAV's own way.
 An autopilot's RTL would climb every UAV to one altitude and fly it straight home: the
 swarm's paths converge on the homes (the 24-UAV operator's return passed pairs 0.5 m apart;
 docs/mission.md). Where that is not possible (no launch point known, no slot to fly it
