@@ -16,6 +16,7 @@ from rich.text import Text
 
 from gcs.fleet import UavRecord
 from gcs.mission import Event, Phase
+from gcs.perception_summary import LATE_TOLD
 from gcs.planning.comms import plan_sinr
 from gcs.planning.settings import CommsSettings
 from infoswarm.domain.plan import Plan
@@ -37,6 +38,7 @@ class LiveSnapshot:
     track_status: str = "none"  # gcs.target_feed.TrackStatus: none, cued, tracking, lost
     track_sigma_m: float | None = None  # the estimate's sqrt(trace P_pos), m
     truth_error_m: float | None = None  # |estimate - truth| now (simulation only), m
+    late_share: float | None = None  # of the last 10 s's detections, dropped as late
 
 
 def sinr_by_uav(snap: LiveSnapshot) -> dict[int, float]:
@@ -157,6 +159,8 @@ def track_line(snap: LiveSnapshot) -> str:
     text = f"   track {snap.track_status} sigma {cm(snap.track_sigma_m)} (plan {cm(predicted)})"
     if snap.truth_error_m is not None:
         text += f", error {cm(snap.truth_error_m)}"
+    if snap.late_share is not None and snap.late_share >= LATE_TOLD:
+        text += f", {100 * snap.late_share:.0f}% of detections too late to fuse"
     return text
 
 

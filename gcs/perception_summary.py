@@ -26,7 +26,7 @@ from __future__ import annotations
 
 import math
 from collections import defaultdict
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -204,9 +204,14 @@ def _fusion(out: PerceptionFigures, records: list[tuple[float, dict[str, Any]]],
             counts[n] += int(end.get(n, 0)) - int(start.get(n, 0))
     out.fusion = counts
     out.reorder_window_s = records[-1][1].get("reorder_window_s")
-    offered = counts["late"] + sum(counts[n] for n in COMMITTED)
-    if offered:
-        out.late_share = counts["late"] / offered
+    out.late_share = late_share(counts)
+
+
+def late_share(counts: Mapping[str, int]) -> float | None:
+    """Of the detections in the fusion's ``counts`` (differences over a span), the share
+    dropped as late; None without any."""
+    offered = counts.get("late", 0) + sum(counts.get(n, 0) for n in COMMITTED)
+    return counts.get("late", 0) / offered if offered else None
 
 
 def _per_uav(out: PerceptionFigures, detections: dict[int, list[float]],
@@ -255,8 +260,8 @@ def perception_verdict(f: PerceptionFigures, rmse_factor: float = 1.5) -> list[s
 
 
 LATE_TOLD = 0.01
-"""A verdict on the RMSE says how many detections came too late to be fused from this share
-on (the plan's prediction counts every one of them)."""
+"""From this share of detections too late to be fused on, a verdict on the RMSE says so (the
+plan's prediction counts every one of them), and the live view's track line shows it."""
 
 
 def _late_words(f: PerceptionFigures) -> str:

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections import deque
 from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -38,6 +39,7 @@ from gcs.mission import (
     UavView,
 )
 from gcs.missionlog import LogKind, MissionLog
+from gcs.perception_summary import late_share
 from gcs.picture import SwarmPicturePublisher
 from gcs.planning import PlanningResult, PlanSettings, plan_formation
 from gcs.planning.planner import draw_plan
@@ -90,6 +92,7 @@ OPERATOR_WORDS = {
 
 
 RESEND_S = 0.5  # a command is put again (same id) this often until every UAV answered
+LATE_SPAN_S = 10  # the live view's share of late detections is over this many counts
 FUSION_LOG_S = 1.0  # the fusion's counts logged this often (the summary takes a phase's from them)
 
 
@@ -140,6 +143,7 @@ class GroundService:
         self.notices: list[Event] = []  # the machine's and the service's, in order
         self._last_target_pub = -math.inf
         self._fusion_logged = -math.inf
+        self._fusion_seen: deque[tuple[float, dict[str, int]]] = deque(maxlen=LATE_SPAN_S + 1)
         self._closers: list[Callable[[], None]] = []
         self._streams: dict[str, Subscription[Any]] = {}  # by name, for intake()
         self.phase_listeners: list[Callable[[Phase], None]] = []
@@ -278,9 +282,18 @@ class GroundService:
         nothing unless the estimate is the swarm's own detections fused."""
         self._fusion_logged = now
         if self.target.source is TargetSource.DETECTIONS:
+            counts = asdict(self.target.counters())
+            self._fusion_seen.append((now, counts))
             self.log.write(now, LogKind.FUSION, {
-                **asdict(self.target.counters()),
-                "reorder_window_s": self.settings.fusion.reorder_window_s})
+                **counts, "reorder_window_s": self.settings.fusion.reorder_window_s})
+
+    def late_share(self) -> float | None:
+        """Of the detections of about the last ``LATE_SPAN_S`` seconds, the share the
+        fusion dropped as late (None: none, or no counts yet)."""
+        if len(self._fusion_seen) < 2:
+            return None
+        (_, old), (_, new) = self._fusion_seen[0], self._fusion_seen[-1]
+        return late_share({k: new[k] - old.get(k, 0) for k in new})
 
     def _publish_target(self, now: float, est: TrackEstimate) -> None:
         msg = estimate_message(est)
@@ -621,6 +634,7 @@ class GroundService:
             track_sigma_m=None if self.estimate is None else
             float(math.sqrt(np.trace(self.estimate.covariance[:3, :3]))),
             truth_error_m=self._truth_error(now),
+            late_share=self.late_share(),
         )
 
     def _truth_error(self, now: float) -> float | None:

@@ -79,3 +79,12 @@ def test_more_alarms_than_rows_shows_every_alarm() -> None:
     failsafes = {i: Failsafe.TARGET_LOST for i in range(0, 48, 2)}
     rows = _rows(_text(_snapshot(48, failsafes, set())))
     assert set(failsafes) <= set(rows) and len(rows) == len(failsafes)
+
+
+def test_detections_too_late_to_fuse_are_on_the_track_line_from_one_percent() -> None:
+    from dataclasses import replace
+
+    snap = replace(_snapshot(6, {}, set()), track_status="tracking", track_sigma_m=0.01)
+    assert "too late to fuse" not in _text(replace(snap, late_share=0.005))
+    assert "too late to fuse" not in _text(snap)  # no counts yet
+    assert "39% of detections too late to fuse" in _text(replace(snap, late_share=0.39))
