@@ -8,6 +8,7 @@ import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -59,6 +60,14 @@ class FakeUav:
         self.wire.close()
 
 
+def ground(network: Network, tmp_path: Path, **sections: Any) -> tuple[GroundService, MissionLog]:
+    """A ground service on ``network`` logging to ``tmp_path``, with settings ``sections``."""
+    settings = GroundSettings(mission=KEYS.mission, key_root=KEYS.root,
+                              zenoh=network.client_settings, **sections)
+    mlog = MissionLog(tmp_path / "mission.jsonl")
+    return GroundService(settings, network.client(GCS), mlog), mlog
+
+
 @pytest.fixture
 def network() -> Iterator[Network]:
     n = Network()
@@ -71,11 +80,8 @@ def network() -> Iterator[Network]:
 def test_a_uav_that_lands_while_tracking_is_reported_within_2_s(
     network: Network, tmp_path: Path
 ) -> None:
-    settings = GroundSettings(mission=KEYS.mission, key_root=KEYS.root,
-                              zenoh=network.client_settings,
-                              supervision=SupervisionSettings(settle_s=0.5))
-    mlog = MissionLog(tmp_path / "mission.jsonl")
-    service = GroundService(settings, network.client(GCS), mlog)
+    service, mlog = ground(network, tmp_path, supervision=SupervisionSettings(settle_s=0.5))
+    settings = service.settings
     uavs = [FakeUav(network, 1), FakeUav(network, 2)]
     try:
         service.start()
@@ -119,10 +125,8 @@ def test_a_uavs_own_way_to_a_clear_column_is_told_to_the_operator(
     """Home from a return, its land blocked by a UAV landed beside its launch point, a
     companion flies to a clear column of its own (companion.landing): the ground did not ask
     for it and is told, from the companion's status counters."""
-    settings = GroundSettings(mission=KEYS.mission, key_root=KEYS.root,
-                              zenoh=network.client_settings)
-    mlog = MissionLog(tmp_path / "mission.jsonl")
-    service = GroundService(settings, network.client(GCS), mlog)
+    service, mlog = ground(network, tmp_path)
+    settings = service.settings
     uav = FakeUav(network, 4)
     try:
         service.start()
@@ -171,10 +175,8 @@ def test_a_restarted_ground_service_takes_the_mission_over_from_its_log(
     assert point is not None and point.phase is Phase.TRACK and point.uav_ids == (1, 2)
     assert point.elapsed_s == 20.0 and point.converged
 
-    settings = GroundSettings(mission=KEYS.mission, key_root=KEYS.root,
-                              zenoh=network.client_settings)
-    mlog = MissionLog(tmp_path / "mission.jsonl")
-    service = GroundService(settings, network.client(GCS), mlog)
+    service, mlog = ground(network, tmp_path)
+    settings = service.settings
     uavs = [FakeUav(network, 1), FakeUav(network, 2)]
     uavs[1].lifecycle, uavs[1].mode = Lifecycle.HOLDING, "hold"  # its ground-lost failsafe
     sent: list[tuple[CommandKind, int | None, str | None]] = []
@@ -217,10 +219,8 @@ def test_a_restarted_ground_service_takes_the_mission_over_from_its_log(
 def test_two_uavs_closer_than_d_sep_are_told_at_once_and_when_apart_again(
     network: Network, tmp_path: Path
 ) -> None:
-    settings = GroundSettings(mission=KEYS.mission, key_root=KEYS.root,
-                              zenoh=network.client_settings)
-    mlog = MissionLog(tmp_path / "mission.jsonl")
-    service = GroundService(settings, network.client(GCS), mlog)
+    service, mlog = ground(network, tmp_path)
+    settings = service.settings
     uavs = [FakeUav(network, 1), FakeUav(network, 2)]
     uavs[0].x, uavs[1].x = 0.0, 5.0
     period = 1.0 / settings.loop_hz
@@ -277,10 +277,7 @@ def test_a_uav_that_refuses_to_land_onto_another_is_known_to_the_mission(
 
     assert refused in (LAND_COLUMN_BLOCKED, RETURN_COLUMN_BLOCKED)
 
-    settings = GroundSettings(mission=KEYS.mission, key_root=KEYS.root,
-                              zenoh=network.client_settings)
-    mlog = MissionLog(tmp_path / "mission.jsonl")
-    service = GroundService(settings, network.client(GCS), mlog)
+    service, mlog = ground(network, tmp_path)
     uav = FakeUav(network, 2)
     try:
         service.start()
@@ -309,10 +306,8 @@ def test_a_held_uav_is_given_a_clear_column_once_the_others_are_down(
     from companion.testing import make_plan
     from protocol.messages import CommandKind
 
-    settings = GroundSettings(mission=KEYS.mission, key_root=KEYS.root,
-                              zenoh=network.client_settings)
-    mlog = MissionLog(tmp_path / "mission.jsonl")
-    service = GroundService(settings, network.client(GCS), mlog)
+    service, mlog = ground(network, tmp_path)
+    settings = service.settings
     uavs = [FakeUav(network, 1), FakeUav(network, 2)]
     uavs[0].lifecycle, uavs[0].mode, uavs[0].armed = Lifecycle.LANDED, "land", False
     uavs[0].x, uavs[0].z = 0.0, 0.0
