@@ -92,8 +92,8 @@ OPERATOR_WORDS = {
 
 
 RESEND_S = 0.5  # a command is put again (same id) this often until every UAV answered
-LATE_SPAN_S = 10  # the live view's share of late detections is over this many counts
 FUSION_LOG_S = 1.0  # the fusion's counts logged this often (the summary takes a phase's from them)
+LATE_SPAN_S = 10.0  # the live view's share of late detections is over about this long
 
 
 @dataclass
@@ -143,7 +143,8 @@ class GroundService:
         self.notices: list[Event] = []  # the machine's and the service's, in order
         self._last_target_pub = -math.inf
         self._fusion_logged = -math.inf
-        self._fusion_seen: deque[tuple[float, dict[str, int]]] = deque(maxlen=LATE_SPAN_S + 1)
+        self._fusion_seen: deque[tuple[float, dict[str, int]]] = deque(
+            maxlen=round(LATE_SPAN_S / FUSION_LOG_S) + 1)
         self._closers: list[Callable[[], None]] = []
         self._streams: dict[str, Subscription[Any]] = {}  # by name, for intake()
         self.phase_listeners: list[Callable[[Phase], None]] = []
