@@ -112,6 +112,17 @@ class UavView:
     position: tuple[float, float, float] | None = None  # ENU m, its newest state's
 
 
+SAID_OF = 8  # a failure names what this many of the UAVs not down were doing, at most
+
+
+def _doing(view: UavView | None) -> str:
+    """What a UAV not down was doing, for a failure's words."""
+    if view is None or not view.online:
+        return "offline"
+    life = "lifecycle unknown" if view.lifecycle is None else view.lifecycle.value
+    return f"{life}, {'armed' if view.armed else 'disarmed'}"
+
+
 @dataclass(frozen=True)
 class MakePlan:
     """Plan for these UAVs, assign them slots, publish; then call ``plan_ready``."""
@@ -418,8 +429,11 @@ class MissionMachine:
                 others = [u for u in missing if u not in self.held_over]
                 why = ("held over a UAV below them, not landed" if self.phase is Phase.LAND
                        else "held under a UAV above them, not returned")
+                doing = "; ".join(f"{u}: {_doing(fleet.get(u))}" for u in others[:SAID_OF])
+                more = f"; {len(others) - SAID_OF} more" if len(others) > SAID_OF else ""
                 self.failure = "; ".join(
-                    ([f"UAVs {others} not seen landed and disarmed in time"] if others else [])
+                    ([f"UAVs {others} not seen landed and disarmed in time ({doing}{more})"]
+                     if others else [])
                     + ([f"UAVs {held} {why}"] if held else []))
                 self._go(now, Phase.FAILED, self.failure)
             return []

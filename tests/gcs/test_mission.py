@@ -375,8 +375,34 @@ def test_a_uav_that_refused_to_land_onto_another_is_named_in_the_failure() -> No
     down[2] = replace(down[2], landed=False, armed=True, lifecycle=Lifecycle.HOLDING)
     m.step(t + 2 + m.settings.land_timeout_s + 1, down)
     assert m.phase is Phase.FAILED
-    assert m.failure == ("UAVs [0] not seen landed and disarmed in time; "
+    assert m.failure == ("UAVs [0] not seen landed and disarmed in time "
+                         "(0: lifecycle unknown, armed); "
                          "UAVs [2] held over a UAV below them, not landed")
+
+
+def test_a_return_that_times_out_says_what_each_uav_left_up_was_doing() -> None:
+    """A UAV home from its return but holding (boxed in over a landed one, say) and one gone
+    silent: the operator reads which did what, not only that they were not seen down."""
+    m = MissionMachine(MissionSettings(uavs_expected=12), started=0.0)
+    t = fly_to_track(m, n=12)
+    m.operator(t + 1, OperatorWord.RETURN)
+    up = fleet(12, landed=True)
+    up[3] = replace(up[3], landed=False, armed=True, lifecycle=Lifecycle.HOLDING)
+    up[5] = replace(up[5], online=False, landed=False)
+    for u in range(6, 12):
+        up[u] = replace(up[u], landed=False, armed=True, lifecycle=Lifecycle.IN_FORMATION)
+    m.step(t + 1 + m.settings.return_timeout_s + 1, up)
+    assert m.phase is Phase.FAILED
+    assert m.failure == (
+        "UAVs [3, 5, 6, 7, 8, 9, 10, 11] not seen landed and disarmed in time (3: holding, "
+        "armed; 5: offline; 6: in_formation, armed; 7: in_formation, armed; 8: in_formation, "
+        "armed; 9: in_formation, armed; 10: in_formation, armed; 11: in_formation, armed)")
+    m2 = MissionMachine(MissionSettings(uavs_expected=12), started=0.0)
+    t = fly_to_track(m2, n=12)
+    m2.operator(t + 1, OperatorWord.RETURN)
+    up[2] = replace(up[2], landed=False, armed=True, lifecycle=Lifecycle.LANDING)
+    m2.step(t + 1 + m2.settings.return_timeout_s + 1, up)
+    assert (m2.failure or "").endswith("10: in_formation, armed; 1 more)")  # eight said
 
 
 def _held_over_landed(error: float | None) -> dict[int, UavView]:
