@@ -11,17 +11,8 @@ from typing import Any
 
 import pytest
 
-from companion.testing import FleetFactory, Network, RunningCompanion
+from companion.testing import FleetFactory, RunningCompanion
 from sim_bridge.mock import MockFleet, free_port_block
-
-
-@pytest.fixture
-def network() -> Iterator[Network]:
-    n = Network()
-    try:
-        yield n
-    finally:
-        n.close()
 
 
 @pytest.fixture

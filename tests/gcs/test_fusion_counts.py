@@ -5,7 +5,6 @@ its exposure (past the 0.2 s reorder window, behind later ones)."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -21,15 +20,6 @@ from infoswarm.domain.plan import Sensor
 from protocol.keys import GCS
 
 SIX = np.array([[6.0 * np.cos(a), 6.0 * np.sin(a), 2.0] for a in np.linspace(0, 5, 6)])
-
-
-@pytest.fixture
-def network() -> Iterator[Network]:
-    n = Network()
-    try:
-        yield n
-    finally:
-        n.close()
 
 
 def test_late_detections_are_counted_live_and_in_the_log(network: Network,

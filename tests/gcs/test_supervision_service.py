@@ -6,7 +6,6 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -66,15 +65,6 @@ def ground(network: Network, tmp_path: Path, **sections: Any) -> tuple[GroundSer
                               zenoh=network.client_settings, **sections)
     mlog = MissionLog(tmp_path / "mission.jsonl")
     return GroundService(settings, network.client(GCS), mlog), mlog
-
-
-@pytest.fixture
-def network() -> Iterator[Network]:
-    n = Network()
-    try:
-        yield n
-    finally:
-        n.close()
 
 
 def test_a_uav_that_lands_while_tracking_is_reported_within_2_s(
