@@ -625,12 +625,17 @@ class Companion:
         self._plan, self._geometry = plan, slot_geometry(plan, self.settings.uav_id)
         self._start_formation(now, f"{why}: to a clear column", None)
 
-    def _stop_when_relocated(self, wall: float, own: OwnState | None) -> None:
-        """Land or return from the clear column flown to, once there (checked again)."""
+    def _stop_when_relocated(self, now: float, wall: float, own: OwnState | None) -> None:
+        """Land or return from the clear column flown to, once there (checked again); home
+        with its land held (a UAV landed within ``land_column_m`` of its launch point), go
+        round by a clear column: the flight home is its own way, so is the way round, with
+        the ground there or not (the ground would wait for it until its return timeout)."""
         if (own is not None and self.lifecycle.phase is Phase.IN_FORMATION
                 and self._column.arrived(own.position, own.velocity)):
             where = "home" if self._column.homed else "at a clear column"
             self._stop_checked(self._column.then, where, wall, own)
+        if self._column.held and self._column.homed and self._column.place is None:
+            self._relocate_held(FlightMode.LAND, "home", now, wall, own)
 
     # ---- failsafes ----------------------------------------------------------------------
 
@@ -658,11 +663,7 @@ class Companion:
             elif ground is GroundVerdict.RETURN and not self._return_home(
                     now, "ground service gone", own):
                 self._stop_without_ground(self._column.return_mode, now, wall, own)
-        self._stop_when_relocated(wall, own)
-        if self._column.held and self._column.homed and self._column.place is None:
-            # home, its land held (a UAV landed within land_column_m of its launch point):
-            # the return is its own way, so is the way round; the ground would wait for it
-            self._relocate_held(FlightMode.LAND, "home", now, wall, own)
+        self._stop_when_relocated(now, wall, own)
         stale = phase is Phase.IN_FORMATION and self._position_stale(now, own)
         if stale and ours and self._want not in _STOP_MODES:
             self._request(FlightMode.HOLD, "own position stale")

@@ -25,7 +25,7 @@ rate with the position covariance (``track``) and, in simulation, the target's t
 from __future__ import annotations
 
 import math
-from collections import defaultdict
+from collections import Counter, defaultdict
 from collections.abc import Iterable, Mapping
 from dataclasses import asdict, dataclass, field
 from typing import Any
@@ -196,15 +196,19 @@ def _fusion(out: PerceptionFigures, records: list[tuple[float, dict[str, Any]]],
         before = [b for u, b in records if u <= t]
         return before[-1] if before else {}
 
-    names = ("late", "gated", "unusable", "started", "accepted", "held", "reordered")
-    counts = dict.fromkeys(names, 0)
+    counts: Counter[str] = Counter()
     for a, b in windows:
-        start, end = at(a), at(b)
-        for n in names:
-            counts[n] += int(end.get(n, 0)) - int(start.get(n, 0))
-    out.fusion = counts
+        counts.update(counts_between(at(a), at(b)))
+    out.fusion = {n: counts[n] for n in (*COMMITTED, "late", "reordered")}
     out.reorder_window_s = records[-1][1].get("reorder_window_s")
     out.late_share = late_share(counts)
+
+
+def counts_between(start: Mapping[str, Any], end: Mapping[str, Any]) -> dict[str, int]:
+    """The fusion's counts from ``start`` to ``end`` (two of its records; ``start`` may be
+    empty: from zero), every integer count of ``end``."""
+    return {k: v - int(start.get(k, 0)) for k, v in end.items()
+            if isinstance(v, int) and not isinstance(v, bool)}
 
 
 def late_share(counts: Mapping[str, int]) -> float | None:

@@ -39,7 +39,7 @@ from gcs.mission import (
     UavView,
 )
 from gcs.missionlog import LogKind, MissionLog
-from gcs.perception_summary import late_share
+from gcs.perception_summary import counts_between, late_share
 from gcs.picture import SwarmPicturePublisher
 from gcs.planning import PlanningResult, PlanSettings, plan_formation
 from gcs.planning.planner import draw_plan
@@ -143,7 +143,7 @@ class GroundService:
         self.notices: list[Event] = []  # the machine's and the service's, in order
         self._last_target_pub = -math.inf
         self._fusion_logged = -math.inf
-        self._fusion_seen: deque[tuple[float, dict[str, int]]] = deque(
+        self._fusion_seen: deque[dict[str, int]] = deque(  # the last counts logged
             maxlen=round(LATE_SPAN_S / FUSION_LOG_S) + 1)
         self._closers: list[Callable[[], None]] = []
         self._streams: dict[str, Subscription[Any]] = {}  # by name, for intake()
@@ -284,7 +284,7 @@ class GroundService:
         self._fusion_logged = now
         if self.target.source is TargetSource.DETECTIONS:
             counts = asdict(self.target.counters())
-            self._fusion_seen.append((now, counts))
+            self._fusion_seen.append(counts)
             self.log.write(now, LogKind.FUSION, {
                 **counts, "reorder_window_s": self.settings.fusion.reorder_window_s})
 
@@ -293,8 +293,7 @@ class GroundService:
         fusion dropped as late (None: none, or no counts yet)."""
         if len(self._fusion_seen) < 2:
             return None
-        (_, old), (_, new) = self._fusion_seen[0], self._fusion_seen[-1]
-        return late_share({k: new[k] - old.get(k, 0) for k in new})
+        return late_share(counts_between(self._fusion_seen[0], self._fusion_seen[-1]))
 
     def _publish_target(self, now: float, est: TrackEstimate) -> None:
         msg = estimate_message(est)
