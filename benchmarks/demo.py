@@ -13,7 +13,10 @@ messages a companion takes in per second from the other UAVs (its graph neighbou
 states and the swarm picture: the ``intake.*`` counters of its status, from the
 formation phase on, mean over the companions), and the share of those sent to them that
 they missed (lost on the way: sequence numbers skipped), and the share of the states
-sent to the ground that it missed (``gcs miss %``, :meth:`GroundService.intake`).
+sent to the ground that it missed (``gcs miss %``, :meth:`GroundService.intake`), and
+the share of the detections taken in while tracking that came later than the fusion's
+reorder window and were dropped (``det late %``, the summary's). ``--companion-nice 5
+none`` flies each size with the companions at nice 5 and at the demo's own, side by side.
 ``--routers K`` splits the fleet over K linked Zenoh routers (the companion processes
 spread over them, at least one each; the ground service and the mock vehicles on the
 first); secured unless ``--insecure``.
@@ -82,21 +85,32 @@ def main() -> None:
     ap.add_argument("--world-priority", default="demo", metavar="NICE|none",
                     help="the mock's nice value (default: the demo's, "
                     f"{DemoSettings().world_priority}; none: the demo's own)")
+    ap.add_argument("--companion-nice", nargs="+", default=["demo"], metavar="NICE|none",
+                    help="the companion processes' nice value (default: the demo's, "
+                    f"{DemoSettings().companion_nice}; none: the demo's own); several: each "
+                    "size flown with each, side by side")
     args = ap.parse_args()
+    nices = [{} if v == "demo" else {"companion_nice": None if v == "none" else int(v)}
+             for v in args.companion_nice]
     world = {} if args.world_priority == "demo" else {
         "world_priority": None if args.world_priority == "none" else int(args.world_priority)}
     print("insecure" if args.insecure else "secured")
     quiet = Console(file=open("/dev/null", "w"), width=120)  # noqa: SIM115
-    print(f"{'N':>3} {'rtr':>3} {'ok':>3} {'mission s':>9} {'conv s':>7} {'gcs cpu %':>9} "
-          f"{'companion cpu %':>15} {'mock cpu %':>10} {'p50 ms':>7} {'p99 ms':>7} "
-          f"{'late %':>7} {'intake/s':>8} {'missed %':>8} {'gcs miss %':>10} {'procs':>5}  reasons")
-    for n, routers in ((n, k) for n in args.sizes for k in args.routers):
+    print(f"{'N':>3} {'rtr':>3} {'nice':>4} {'ok':>3} {'mission s':>9} {'conv s':>7} "
+          f"{'gcs cpu %':>9} {'companion cpu %':>15} {'mock cpu %':>10} {'p50 ms':>7} "
+          f"{'p99 ms':>7} {'late %':>7} {'intake/s':>8} {'missed %':>8} {'gcs miss %':>10} "
+          f"{'det late %':>10} {'procs':>5}  reasons")
+    runs = ((n, k, v) for n in args.sizes for k in args.routers for v in nices)
+    for n, routers, nice in runs:
         with tempfile.TemporaryDirectory() as scratch:
-            tmp = scratch if args.keep is None else str(args.keep / f"{n}-r{routers}")
             demo = DemoSettings(uavs=n, duration_s=args.duration,
                                 companions_per_process=args.per_process,
                                 routers=routers, secure=not args.insecure,
-                                exposure_log=args.exposure_log, **world)
+                                exposure_log=args.exposure_log, **world, **nice)
+            label = "-" if demo.companion_nice is None else str(demo.companion_nice)
+            tmp = scratch if args.keep is None else str(
+                args.keep / f"{n}-r{routers}" if len(nices) == 1 else
+                args.keep / f"{n}-r{routers}-n{label}")
             out = Path(tmp) / "demo"
             r = run_demo(demo, out, live=False, console=quiet, overrides=[
                 "plan.allocation.threshold=-1000.0",
@@ -119,10 +133,13 @@ def main() -> None:
         late = 100 * (s.missed_ticks or 0.0)
         ground_missed = missed_share(s.ground_intake, "states")
         gcs_miss = float("nan") if ground_missed is None else 100 * ground_missed
-        print(f"{n:>3} {routers:>3} {'yes' if r.ok else 'no':>3} {r.mission_s:>9.1f} {conv:>7} "
+        det_late = s.perception.late_share
+        det = "-" if det_late is None else f"{100 * det_late:.1f}"
+        print(f"{n:>3} {routers:>3} {label:>4} {'yes' if r.ok else 'no':>3} "
+              f"{r.mission_s:>9.1f} {conv:>7} "
               f"{100 * r.gcs_cpu_s / span:>9.1f} {comp_pct:>15.1f} {mock_pct:>10.1f} "
               f"{p50:>7.1f} {p99:>7.1f} {late:>7.2f} {intake:>8.1f} {missed:>8.2f} "
-              f"{gcs_miss:>10.2f} {len(comp):>5}  "
+              f"{gcs_miss:>10.2f} {det:>10} {len(comp):>5}  "
               f"{'; '.join(r.reasons)}", flush=True)
 
 

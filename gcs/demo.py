@@ -25,9 +25,10 @@ from typing import IO
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from gcs.demo_hosts import companion_groups, die_with_parent, mock_layout_args
+from gcs.demo_hosts import companion_groups, die_with_parent, mock_layout_args, yield_to_ground
 from infoswarm.domain.plan import Sensor
 from infoswarm.procstat import cpu_seconds
+from infoswarm.scheduling import group_nice
 from protocol.keys import SIM, MissionKeys
 from protocol.security import DemoFleet
 from protocol.testing import free_port
@@ -86,6 +87,16 @@ class DemoSettings(BaseModel):
         "by default: at 48 UAVs on 2 cores, -10 (in effect once the group's nice was set too) "
         "starved the companions and no run of four converged, against two of two without; at "
         "24 the same either way (docs/mock.md)",
+    )
+    companion_nice: int | None = Field(
+        default=5, ge=0, le=19, description="the companion processes' nice value, and their "
+        "scheduling groups' (None: the demo's own): on one machine the ground service, which "
+        "every UAV's target estimate comes from, runs before the companions, as on a field "
+        "it has a computer of its own. Raising a nice value needs no privilege. Chosen, "
+        "measured at 48 UAVs on 2 cores: at the demo's own, the ground's thread of "
+        "detections fell 0.1-2 s behind, 39-78 % of them came too late to fuse and the "
+        "target RMSE failed the mission (docs/tracking.md); at 5, under 1 % late "
+        "(README, \"Speed of the whole\")",
     )
     secure: bool = Field(
         default=True, description="mutual TLS, the fleet's ACL on the router and MAVLink "
@@ -159,7 +170,9 @@ class DemoStack:
 
     # ---- processes ---------------------------------------------------------------------
 
-    def spawn(self, name: str, argv: list[str]) -> Child:
+    def spawn(self, name: str, argv: list[str], nice: int | None = None) -> Child:
+        """Start a child in a session of its own (at ``nice``, it and its scheduling group,
+        if given), its output to ``logs/<name>.log``."""
         old = self.children.get(name)
         if old is not None:
             if old.alive():
@@ -167,12 +180,32 @@ class DemoStack:
             old.log.close()
         log = (self.out / "logs" / f"{name}.log").open("ab")
         env = dict(os.environ, PYTHONUNBUFFERED="1")
+
+        def setup() -> None:  # in the child, after it made its session, before it runs
+            die_with_parent()
+            if nice is not None:
+                yield_to_ground(nice)
+
         proc = subprocess.Popen(argv, stdout=log, stderr=subprocess.STDOUT, env=env,
                                 stdin=subprocess.DEVNULL, start_new_session=True,
-                                preexec_fn=die_with_parent)
+                                preexec_fn=setup)
         child = Child(name, proc, log)
         self.children[name] = child
         return child
+
+    def companion_priority(self) -> str:
+        """What the companion processes run at, read back from them, in words ("" at the
+        demo's own)."""
+        if self.settings.companion_nice is None:
+            return ""
+        pids = [c.proc.pid for n, c in self.children.items()
+                if n.startswith("companion") and c.alive()]
+        nices = sorted({os.getpriority(os.PRIO_PROCESS, p) for p in pids})
+        groups = sorted({g for p in pids if (g := group_nice(p)) is not None})
+        said = "at nice " + "/".join(map(str, nices))
+        if groups:
+            said += ", their scheduling groups at " + "/".join(map(str, groups))
+        return f"{said}: the ground service runs first"
 
     def cpu_seconds(self) -> dict[str, float]:
         """CPU time (user + system) each running child has used so far (Linux /proc)."""
@@ -286,7 +319,8 @@ class DemoStack:
         ]
 
     def start_companion(self, i: int) -> Child:
-        return self.spawn(f"companion-{i}", self.companion_argv(i))
+        return self.spawn(f"companion-{i}", self.companion_argv(i),
+                          nice=self.settings.companion_nice)
 
     def start_fleet(self) -> None:
         self.start_router()
@@ -295,7 +329,8 @@ class DemoStack:
             if len(ids) == 1:
                 self.start_companion(ids[0])
             else:
-                self.spawn(f"companions-{ids[0]}-{ids[-1]}", self.host_argv(ids))
+                self.spawn(f"companions-{ids[0]}-{ids[-1]}", self.host_argv(ids),
+                           nice=self.settings.companion_nice)
 
     def kill(self, name: str, sig: int = signal.SIGKILL) -> None:
         child = self.children[name]

@@ -10,10 +10,14 @@ code warm. The choice is by size, and the demo says which it made.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import math
+import os
 import signal
 import sys
+
+from infoswarm.scheduling import set_group_nice
 
 ONE_PROCESS_EACH_UP_TO = 6
 """Swarms up to this size get one companion process per UAV (what an aircraft runs)."""
@@ -51,6 +55,16 @@ def die_with_parent() -> None:
     if sys.platform.startswith("linux"):
         libc = ctypes.CDLL(None, use_errno=True)
         libc.prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+
+
+def yield_to_ground(nice: int) -> None:
+    """In a companion child, before it runs (after it made its own session): run at
+    ``nice``, it and its scheduling group (:mod:`infoswarm.scheduling`), so that on the
+    demo's one machine the ground service (and the simulated world) run first. Raising a
+    nice value needs no privilege; the demo reads back what took effect and says so."""
+    with contextlib.suppress(OSError):  # refused only below the parent's own nice: left there
+        os.setpriority(os.PRIO_PROCESS, 0, nice)  # its threads, made later, inherit it
+    set_group_nice(nice)
 
 
 HOMES_PER_ROW = 8

@@ -121,10 +121,12 @@ def run_demo(demo: DemoSettings, out: Path, overrides: list[str] | None = None,
         with console.status(f"starting a router, {demo.uavs} mock vehicles and "
                             f"{demo.uavs} companions"):
             stack.start_fleet()
+        priority = stack.companion_priority()
         console.print(f"companions: {describe(stack.companion_groups, demo.secure)}"
                       + (f", over {demo.routers} linked Zenoh routers" + (
                           " (router-to-router mutual TLS, the fleet's ACL on each)"
-                          if demo.secure else "") if demo.routers > 1 else ""))
+                          if demo.secure else "") if demo.routers > 1 else "")
+                      + (f"; {priority}" if priority else ""))
         settings = ground_settings(demo, stack, overrides or [])
         (out / "ground_settings.json").write_text(settings.model_dump_json(indent=2))
         mlog = MissionLog(out / "mission.jsonl")

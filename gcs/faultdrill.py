@@ -158,11 +158,11 @@ class FaultStack(DemoStack):
         scheme = self.router_endpoint.split("/", 1)[0]
         return scheme + "/" + self.proxy(name).endpoint.split("/", 1)[1]
 
-    def spawn(self, name: str, argv: list[str]) -> Child:
+    def spawn(self, name: str, argv: list[str], nice: int | None = None) -> Child:
         """The demo's processes, the mock with the fault's settings (``mock_sets``)."""
         if name == "mock":
             argv = [*argv, *(a for kv in self.mock_sets for a in ("--set", kv))]
-        return super().spawn(name, argv)
+        return super().spawn(name, argv, nice)
 
     def companion_argv(self, i: int) -> list[str]:
         argv = super().companion_argv(i)

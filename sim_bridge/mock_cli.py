@@ -164,9 +164,13 @@ def run(args: argparse.Namespace) -> int:
 
 
 def world_priority(nice: int) -> str:
-    """Set this process's nice value (and its scheduling group's, see :func:`_group_nice`);
-    what happened, in a line."""
+    """Set this process's nice value (and its scheduling group's:
+    :func:`infoswarm.scheduling.set_group_nice`); what happened, in a line. At 48 UAVs the
+    mock's nice of -10 alone left it one share in seven (0.30 of a core; with its group's
+    nice it took 0.43, and without it ran 130 ms behind its clock)."""
     import os
+
+    from infoswarm.scheduling import set_group_nice
 
     try:
         os.setpriority(os.PRIO_PROCESS, 0, nice)
@@ -174,39 +178,8 @@ def world_priority(nice: int) -> str:
         return (f"world priority: nice {nice} refused ({exc.strerror}); the simulated "
                 f"aircraft run at nice {os.getpriority(os.PRIO_PROCESS, 0)} and may fall "
                 "behind their clock on a busy machine")
-    return (f"world priority: nice {nice}{_group_nice(nice)}; the simulated aircraft run "
+    return (f"world priority: nice {nice}{set_group_nice(nice)}; the simulated aircraft run "
             "before the software under test")
-
-
-AUTOGROUP = Path("/proc/self/autogroup")
-AUTOGROUP_ENABLED = Path("/proc/sys/kernel/sched_autogroup_enabled")
-
-
-def _group_nice(nice: int) -> str:
-    """Linux's autogroup (``CONFIG_SCHED_AUTOGROUP``, on in most distributions' kernels;
-    sched(7)) shares the processor first between sessions' groups, each weighted by its
-    group's nice value, and only then between a group's threads by theirs: a process's own
-    nice value is worth nothing against a process of another session. The demo starts each
-    child in a session of its own, so the mock's nice of -10 used to leave it one share in
-    seven at 48 UAVs (0.30 of a core; given its group's nice it took 0.43, and without it
-    ran 130 ms behind its clock).
-    A process that leads its own session sets its group's nice value too; one that does
-    not leaves its session's group as it is (it would move the shell it was started from)."""
-    import os
-
-    try:
-        if AUTOGROUP_ENABLED.read_text().strip() != "1" or not AUTOGROUP.exists():
-            return ""
-    except OSError:
-        return ""  # no autogroup in this kernel: the process's nice value is what counts
-    if os.getsid(0) != os.getpid():
-        return (" (its session's scheduling group left as it is: this process does not "
-                "lead its session)")
-    try:
-        AUTOGROUP.write_text(f"{nice}\n")
-    except OSError as exc:
-        return f" (its scheduling group's nice refused: {exc.strerror})"
-    return " and its scheduling group's"
 
 
 def _sensor_list(args: argparse.Namespace, problems: list[FieldProblem]) -> list[Sensor]:

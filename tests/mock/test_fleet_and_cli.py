@@ -141,7 +141,7 @@ def test_world_priority_sets_its_scheduling_groups_nice_when_it_leads_its_sessio
     """With Linux's autogroup the processor is shared between sessions' groups first: a
     process alone in its session (as the demo starts the mock) sets its group's nice value
     too; one that shares its session (started from a shell) leaves the group as it is."""
-    from sim_bridge.mock_cli import AUTOGROUP, AUTOGROUP_ENABLED
+    from infoswarm.scheduling import AUTOGROUP, AUTOGROUP_ENABLED
 
     if not (AUTOGROUP.exists() and AUTOGROUP_ENABLED.read_text().strip() == "1"):
         pytest.skip("this kernel has no autogroup: a process's nice value is what counts")
