@@ -93,10 +93,10 @@ class DemoSettings(BaseModel):
         "scheduling groups' (None: the demo's own): on one machine the ground service, which "
         "every UAV's target estimate comes from, runs before the companions, as on a field "
         "it has a computer of its own. Raising a nice value needs no privilege. Chosen, "
-        "measured at 48 UAVs on 2 cores: at the demo's own, the ground's thread of "
-        "detections fell 0.1-2 s behind, 39-78 % of them came too late to fuse and the "
-        "target RMSE failed the mission (docs/tracking.md); at 5, under 1 % late "
-        "(README, \"Speed of the whole\")",
+        "measured at 48 UAVs on 2 cores: at the demo's own the ground's thread of "
+        "detections falls behind, and 22.7-68.8 % of them came too late to fuse (three "
+        "runs; RMSE 2.5-4.9x the prediction); at 5, 0.2-15.5 % (six runs; 1.3-2.3x); at 6 and "
+        "24 UAVs the same either way (docs/tracking.md)",
     )
     secure: bool = Field(
         default=True, description="mutual TLS, the fleet's ACL on the router and MAVLink "

@@ -96,7 +96,7 @@ def integrated_autocorrelation(x: Array) -> float:
     return max(1.0, tau)
 
 
-def _interp_truth(
+def interp_truth(
     truth: list[tuple[float, Array]], t: Array
 ) -> tuple[Array, npt.NDArray[np.bool_]]:
     """Truth at times ``t`` (linear), and a mask of the times inside the truth's span."""
@@ -135,7 +135,7 @@ def perception_figures(records: Iterable[LogRecord]) -> PerceptionFigures:
         elif rec.kind is LogKind.PLAN:
             figs = b.get("plan", b).get("figures", {})
             predicted = figs.get("predicted_sigma_m", predicted)
-    windows = _phase_windows(phases, "track")
+    windows = phase_windows(phases, "track")
     out = PerceptionFigures(predicted_sigma_m=predicted, track_records=len(tracks))
 
     def tracking(t: float) -> bool:
@@ -156,7 +156,7 @@ def perception_figures(records: Iterable[LogRecord]) -> PerceptionFigures:
         return out
     truth.sort(key=lambda x: x[0])
     stamps = np.array([x[0] for x in est])
-    p_true, inside = _interp_truth(truth, stamps)
+    p_true, inside = interp_truth(truth, stamps)
     if not inside.any():
         return out
     e = np.array([x[1] for x in est])[inside] - p_true[inside]
@@ -174,7 +174,7 @@ def perception_figures(records: Iterable[LogRecord]) -> PerceptionFigures:
     return out
 
 
-def _phase_windows(phases: list[tuple[float, str]], name: str) -> list[tuple[float, float]]:
+def phase_windows(phases: list[tuple[float, str]], name: str) -> list[tuple[float, float]]:
     """Every stretch of the phase ``name`` (a re-plan sends the swarm back to formation)."""
     return [(t, phases[k + 1][0] if k + 1 < len(phases) else math.inf)
             for k, (t, phase) in enumerate(phases) if phase == name]
