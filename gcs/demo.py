@@ -200,6 +200,8 @@ class DemoStack:
             return ""
         pids = [c.proc.pid for n, c in self.children.items()
                 if n.startswith("companion") and c.alive()]
+        if not pids:
+            return ""
         nices = sorted({os.getpriority(os.PRIO_PROCESS, p) for p in pids})
         groups = sorted({g for p in pids if (g := group_nice(p)) is not None})
         said = "at nice " + "/".join(map(str, nices))
