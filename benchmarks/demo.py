@@ -15,8 +15,8 @@ formation phase on, mean over the companions), and the share of those sent to th
 they missed (lost on the way: sequence numbers skipped), and the share of the states
 sent to the ground that it missed (``gcs miss %``, :meth:`GroundService.intake`), and
 the share of the detections taken in while tracking that came later than the fusion's
-reorder window and were dropped (``det late %``, the summary's). ``--companion-nice 5
-none`` flies each size with the companions at nice 5 and at the demo's own, side by side.
+reorder window and were dropped (``det late %``, the summary's). ``--companion-nice 10
+none`` flies each size with the companions at nice 10 and at the demo's own, side by side.
 ``--routers K`` splits the fleet over K linked Zenoh routers (the companion processes
 spread over them, at least one each; the ground service and the mock vehicles on the
 first); secured unless ``--insecure``.

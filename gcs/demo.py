@@ -89,14 +89,15 @@ class DemoSettings(BaseModel):
         "24 the same either way (docs/mock.md)",
     )
     companion_nice: int | None = Field(
-        default=5, ge=0, le=19, description="the companion processes' nice value, and their "
+        default=10, ge=0, le=19, description="the companion processes' nice value, and their "
         "scheduling groups' (None: the demo's own): on one machine the ground service, which "
-        "every UAV's target estimate comes from, runs before the companions, as on a field "
-        "it has a computer of its own. Raising a nice value needs no privilege. Chosen, "
-        "measured at 48 UAVs on 2 cores: at the demo's own the ground's thread of "
-        "detections falls behind, and 22.7-68.8 % of them came too late to fuse (three "
-        "runs; RMSE 2.5-4.9x the prediction); at 5, 0.2-15.5 % (six runs; 1.3-2.3x); at 6 and "
-        "24 UAVs the same either way (docs/tracking.md)",
+        "every UAV's target estimate comes from, and the simulated aircraft run before the "
+        "companions, as on a field each has its own computer. Raising a nice value needs no "
+        "privilege. Chosen, measured at 48 UAVs on 2 cores (docs/tracking.md): at the demo's "
+        "own, 22.7-68.8 % of the detections came too late to fuse and no run of three "
+        "succeeded; at 5, 0.2-15.5 % and four of eight; at 10, 0.0-0.7 %, four of four, and "
+        "the loops less late (36-43 % of intervals against 49-68 % at 5); at 6 and 24 UAVs "
+        "the same either way",
     )
     secure: bool = Field(
         default=True, description="mutual TLS, the fleet's ACL on the router and MAVLink "

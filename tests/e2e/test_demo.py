@@ -33,7 +33,7 @@ def test_six_uav_demo_flies_converges_lands_and_replays(tmp_path: Path) -> None:
     assert result.ok, result.reasons
     # the companions yield to the ground on this one machine, and the operator is told
     told = (tmp_path / "console.txt").read_text()
-    assert "companions: 6 companion processes" in told and "at nice 5" in told, told
+    assert "companions: 6 companion processes" in told and "at nice 10" in told, told
     # every UAV of the plan within 0.5 m of its slot, at the time the report states
     assert s.time_to_converge_s is not None and s.time_to_converge_s < 120.0
     assert s.min_separation_m is not None and s.min_separation_m >= 2.0
