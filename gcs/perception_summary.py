@@ -279,8 +279,24 @@ def _late_words(f: PerceptionFigures) -> str:
             f"{window} reorder window and were dropped{latency})")
 
 
-def perception_rows(f: PerceptionFigures) -> list[tuple[str, str]]:
-    """The summary table's rows for the perception loop (none without a track)."""
+SEEN_TOLD = 0.9
+"""In a swarm summarised by sensor (:func:`perception_rows`), a UAV that saw the target
+less than this share of the track phase gets a row of its own: the plan keeps the target
+inside every field of view, 5 deg in (96-100 % at 48 UAVs, 2026-12-24)."""
+RATE_TOLD = 0.5
+"""... and one that sent less than this share of its sensor kind's median detections a
+second (its detector or its link dropped them)."""
+
+
+def perception_rows(f: PerceptionFigures, sensors: Mapping[int, str] | None = None,
+                    per_uav_up_to: int | None = None) -> list[tuple[str, str]]:
+    """The summary table's rows for the perception loop (none without a track).
+
+    Each UAV's sight of the target has a row; with more UAVs than ``per_uav_up_to``, a row
+    per sensor kind (``sensors``: uav -> kind) with the spread over its UAVs, and a row for
+    each UAV the operator should look at (under :data:`SEEN_TOLD` of the time, or under
+    :data:`RATE_TOLD` of its kind's median rate), the worst first, at most
+    ``per_uav_up_to``."""
     if f.track_records == 0:
         return []
 
@@ -307,6 +323,37 @@ def perception_rows(f: PerceptionFigures) -> list[tuple[str, str]]:
     if f.latency_p50_ms is not None and f.latency_p99_ms is not None:
         rows.append(("fused detections' latency, exposure to the ground: p50 / p99",
                      f"{f.latency_p50_ms:.0f} / {f.latency_p99_ms:.0f} ms"))
-    rows += [(f"UAV {u} saw the target", f"{100 * p.seen_fraction:.0f}% of the time, "
-              f"{p.detections_per_s:.1f} detections/s") for u, p in f.uavs.items()]
+    if per_uav_up_to is None or len(f.uavs) <= per_uav_up_to:
+        return rows + [_sight_row(u, p) for u, p in f.uavs.items()]
+    return rows + _sight_by_kind(f.uavs, sensors or {}, per_uav_up_to)
+
+
+def _sight_row(uav: int, p: UavPerception) -> tuple[str, str]:
+    return (f"UAV {uav} saw the target", f"{100 * p.seen_fraction:.0f}% of the time, "
+            f"{p.detections_per_s:.1f} detections/s")
+
+
+def _sight_by_kind(uavs: Mapping[int, UavPerception], sensors: Mapping[int, str],
+                   most: int) -> list[tuple[str, str]]:
+    """A row per sensor kind (``40 camera UAVs saw the target``: the range and median of
+    their shares of the time and of their rates), then the UAVs to look at."""
+    kinds: dict[str, list[int]] = defaultdict(list)
+    for u in uavs:
+        kinds[sensors.get(u, "unknown sensor")].append(u)
+    rows, told = [], []
+    for kind in sorted(kinds):
+        seen = np.array([uavs[u].seen_fraction for u in kinds[kind]]) * 100
+        rate = np.array([uavs[u].detections_per_s for u in kinds[kind]])
+        median_rate = float(np.median(rate))
+        rows.append((f"{len(seen)} {kind} UAVs saw the target",
+                     f"{seen.min():.0f}-{seen.max():.0f}% of the time (median "
+                     f"{np.median(seen):.0f}%), {rate.min():.1f}-{rate.max():.1f} "
+                     f"detections/s (median {median_rate:.1f})"))
+        told += [u for u in kinds[kind] if uavs[u].seen_fraction < SEEN_TOLD
+                 or uavs[u].detections_per_s < RATE_TOLD * median_rate]
+    told.sort(key=lambda u: (uavs[u].seen_fraction, uavs[u].detections_per_s))
+    rows += [_sight_row(u, uavs[u]) for u in told[:most]]
+    if len(told) > most:
+        rows.append(("more UAVs that saw the target little",
+                     ", ".join(str(u) for u in sorted(told[most:]))))
     return rows

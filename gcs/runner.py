@@ -10,7 +10,7 @@ import logging
 import signal
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager, nullcontext
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,7 +22,7 @@ from rich.live import Live
 from rich.logging import RichHandler
 from rich.table import Table
 
-from gcs.live_view import render
+from gcs.live_view import FULL_TABLE_UP_TO, render
 from gcs.mission import OperatorWord, Phase
 from gcs.missionlog import LogKind, MissionLog, read_log
 from gcs.perception_summary import perception_rows
@@ -156,11 +156,13 @@ def summary_rows(s: MissionSummary) -> list[tuple[str, str]]:
     def fmt(x: float | None, unit: str) -> str:
         return "-" if x is None else f"{x:.2f} {unit}"
 
+    many = len(s.uavs) > FULL_TABLE_UP_TO  # a swarm said in sums, as the live view does
     rows = [
         ("outcome", s.outcome),
         *([("why", s.failure)] if s.failure else []),
-        ("left the formation", "; ".join(s.left_formation) or "never"),
-        ("UAVs flown", ", ".join(str(u) for u in s.uavs) or "-"),
+        ("left the formation", _departures_text(s.left_formation, many)),
+        ("UAVs flown", (f"{len(s.uavs)}: {id_ranges(s.uavs)}" if many
+                        else ", ".join(str(u) for u in s.uavs)) or "-"),
         ("duration", fmt(s.duration_s, "s")),
         (f"time to converge (<= {s.tolerance_m} m)", fmt(s.time_to_converge_s, "s")),
         ("worst slot error while tracking", fmt(s.worst_tracking_error_m, "m")),
@@ -174,10 +176,47 @@ def summary_rows(s: MissionSummary) -> list[tuple[str, str]]:
          else f"{100 * s.missed_ticks:.2f}%"),
         ("taken in by the ground", _intake_text(s.ground_intake)),
         ("failsafes seen", ", ".join(s.failsafes_seen) or "none"),
-        ("landed and disarmed", ", ".join(f"{u}: {'yes' if ok else 'NO'}"
-                                           for u, ok in s.landed_disarmed.items()) or "-"),
+        ("landed and disarmed", _landed_text(s.landed_disarmed, many)),
     ]
-    return rows + perception_rows(s.perception)
+    return rows + perception_rows(s.perception, s.sensors, FULL_TABLE_UP_TO)
+
+
+DEPARTURES_LISTED = 5  # in a large swarm's summary; summary.json has them all
+
+
+def id_ranges(ids: Iterable[int]) -> str:
+    """``0-11, 13, 15-47``: the ids in order, each run of consecutive ones as a range."""
+    out: list[str] = []
+    run: list[int] = []
+    for u in sorted(ids):
+        if run and u != run[-1] + 1:
+            out.append(str(run[0]) if len(run) == 1 else f"{run[0]}-{run[-1]}")
+            run = []
+        run.append(u)
+    if run:
+        out.append(str(run[0]) if len(run) == 1 else f"{run[0]}-{run[-1]}")
+    return ", ".join(out)
+
+
+def _departures_text(departures: list[str], many: bool) -> str:
+    if not departures:
+        return "never"
+    if not many or len(departures) <= DEPARTURES_LISTED:
+        return "; ".join(departures)
+    return ("; ".join(departures[:DEPARTURES_LISTED])
+            + f"; and {len(departures) - DEPARTURES_LISTED} more (summary.json)")
+
+
+def _landed_text(landed: dict[int, bool], many: bool) -> str:
+    """Each UAV's yes or NO; in a large swarm ``all 48``, or ``46 of 48; NO: 3, 17``."""
+    if not landed:
+        return "-"
+    if not many:
+        return ", ".join(f"{u}: {'yes' if ok else 'NO'}" for u, ok in landed.items())
+    no = [u for u, ok in landed.items() if not ok]
+    if not no:
+        return f"all {len(landed)}"
+    return f"{len(landed) - len(no)} of {len(landed)}; NO: {', '.join(str(u) for u in no)}"
 
 
 def _intake_text(intake: dict[str, dict[str, Any]]) -> str:

@@ -138,6 +138,7 @@ def collect(records: Iterable[LogRecord]) -> Flight:
 @dataclass
 class MissionSummary:
     uavs: list[int] = field(default_factory=list)
+    sensors: dict[int, str] = field(default_factory=dict)  # uav -> "camera" | "lidar" (plan)
     plan_id: str | None = None
     phases: list[tuple[float, str, str]] = field(default_factory=list)
     outcome: str = "unknown"
@@ -182,6 +183,7 @@ def summarize(records: Iterable[LogRecord], tolerance_m: float = 0.5) -> Mission
 
 def summarize_flight(f: Flight, tolerance_m: float = 0.5) -> MissionSummary:
     s = MissionSummary(tolerance_m=tolerance_m, plan_id=f.plan_id, uavs=sorted(f.offsets),
+                       sensors={u: f.sensors[u] for u in sorted(f.sensors)},
                        phases=list(f.phases), notices=list(f.notices),
                        failsafes_seen=sorted(f.failsafes))
     s.duration_s = f.t_end - (f.t0 if f.t0 is not None else f.t_end)

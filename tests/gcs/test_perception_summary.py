@@ -10,6 +10,8 @@ import pytest
 
 from gcs.missionlog import LogKind, LogRecord
 from gcs.perception_summary import (
+    PerceptionFigures,
+    UavPerception,
     integrated_autocorrelation,
     perception_figures,
     perception_rows,
@@ -185,3 +187,30 @@ def test_no_late_detection_adds_nothing_to_the_verdict() -> None:
     [why] = perception_verdict(f)
     assert why.endswith("predicted 1.0 cm")
     assert perception_figures(flight(np.full((400, 3), 0.02), cov)).fusion is None  # an old log
+
+
+def test_a_large_swarms_sight_of_the_target_is_a_row_per_sensor_and_the_uavs_to_look_at(
+) -> None:
+    """40 cameras and 8 LiDARs: a row per kind with its spread; UAV 7 saw the target half
+    the time and UAV 30 at a third of the cameras' rate, so each has its row, the worst
+    first; within the size, a row per UAV as before."""
+    uavs = {u: UavPerception(1.0 if u != 7 else 0.5, 28.0 + 0.01 * u, 100) for u in range(40)}
+    uavs[30] = UavPerception(0.97, 9.0, 100)
+    uavs.update({u: UavPerception(0.99, 9.5, 100) for u in range(40, 48)})
+    sensors = {u: "camera" if u < 40 else "lidar" for u in range(48)}
+    f = PerceptionFigures(track_records=1, uavs=uavs)
+    rows = perception_rows(f, sensors, per_uav_up_to=12)
+    sight = [r for r in rows if "saw the target" in r[0]]
+    assert sight == [
+        ("40 camera UAVs saw the target",
+         "50-100% of the time (median 100%), 9.0-28.4 detections/s (median 28.2)"),
+        ("8 lidar UAVs saw the target",
+         "99-99% of the time (median 99%), 9.5-9.5 detections/s (median 9.5)"),
+        ("UAV 7 saw the target", "50% of the time, 28.1 detections/s"),
+        ("UAV 30 saw the target", "97% of the time, 9.0 detections/s"),
+    ]
+    capped = perception_rows(f, sensors, per_uav_up_to=1)
+    assert ("UAV 30 saw the target", "97% of the time, 9.0 detections/s") not in capped
+    assert dict(capped)["more UAVs that saw the target little"] == "30"
+    assert len([r for r in perception_rows(f) if "saw the target" in r[0]]) == 48
+    assert perception_rows(PerceptionFigures(track_records=0, uavs=uavs), sensors, 12) == []

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from gcs.missionlog import LogKind, MissionLog, ReadStats, read_log
-from gcs.runner import summary_rows
-from gcs.summary import Flight, min_separation, missed_share, summarize
+from gcs.runner import id_ranges, summary_rows
+from gcs.summary import Flight, MissionSummary, min_separation, missed_share, summarize
 
 OFFSETS = {1: np.array([6.0, 0.0, 0.0]), 2: np.array([-6.0, 0.0, 0.0])}
 V_T = np.array([0.5, 0.3, 0.0])
@@ -123,3 +123,34 @@ def test_the_grounds_intake_is_read_from_its_last_record(tmp_path: Path) -> None
     assert row.startswith("states 997 (0.30 % missed, 2 dropped: stale 2)"), row
     assert summarize([]).ground_intake == {}
     assert dict(summary_rows(summarize([])))["taken in by the ground"] == "-"
+
+
+def test_a_large_swarms_summary_is_said_in_sums_and_exceptions() -> None:
+    """Above the live view's row-per-UAV size, the summary's UAV lists become a count and
+    ranges, the landing a count with the UAVs that did not; a small swarm keeps its lists.
+    The sensors come from the flown plan (write_flight's: two cameras)."""
+    ids = [u for u in range(49) if u != 12]
+    s = MissionSummary(uavs=ids, landed_disarmed={u: u not in (3, 17) for u in ids},
+                       left_formation=[f"t+{k}.0 s UAV {k} left" for k in range(8)])
+    rows = dict(summary_rows(s))
+    assert rows["UAVs flown"] == "48: 0-11, 13-48"
+    assert rows["landed and disarmed"] == "46 of 48; NO: 3, 17"
+    assert rows["left the formation"] == (
+        "t+0.0 s UAV 0 left; t+1.0 s UAV 1 left; t+2.0 s UAV 2 left; t+3.0 s UAV 3 left; "
+        "t+4.0 s UAV 4 left; and 3 more (summary.json)")
+    s.landed_disarmed = dict.fromkeys(ids, True)
+    assert dict(summary_rows(s))["landed and disarmed"] == "all 48"
+    small = MissionSummary(uavs=[0, 1, 2], landed_disarmed={0: True, 1: False, 2: True},
+                           left_formation=[f"t+{k}.0 s UAV {k} left" for k in range(8)])
+    rows = dict(summary_rows(small))
+    assert rows["UAVs flown"] == "0, 1, 2"
+    assert rows["landed and disarmed"] == "0: yes, 1: NO, 2: yes"
+    assert rows["left the formation"].count("left") == 8
+    assert id_ranges([5, 1, 2, 3, 7, 9, 10]) == "1-3, 5, 7, 9-10"
+    assert id_ranges([]) == ""
+
+
+def test_the_summary_knows_each_uavs_sensor_from_the_plan(tmp_path: Path) -> None:
+    path = tmp_path / "m.jsonl"
+    write_flight(path)
+    assert summarize(read_log(path)).sensors == {1: "camera", 2: "camera"}
