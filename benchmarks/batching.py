@@ -38,7 +38,8 @@ from protocol.keys import GCS, MissionKeys, uav_sender
 from protocol.messages import UavState
 from protocol.receive import Received
 from protocol.testing import free_port
-from protocol.transport import _QOS, Qos, Transport, ZenohMode, ZenohSettings
+from protocol.transport import _QOS, Qos, Transport
+from protocol.zenoh_settings import ZenohMode, ZenohSettings
 
 KEYS = MissionKeys("batching")
 PERIOD_S = 0.02

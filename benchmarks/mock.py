@@ -94,7 +94,8 @@ class _Truth:
         from protocol.keys import SIM, MissionKeys
         from protocol.messages import TargetEstimate
         from protocol.testing import LoopbackNet
-        from protocol.transport import Qos, ZenohMode, ZenohSettings
+        from protocol.transport import Qos
+        from protocol.zenoh_settings import ZenohMode, ZenohSettings
 
         self.net = LoopbackNet(MissionKeys("bench"))
         self.net.listener(None, mode=ZenohMode.ROUTER)

@@ -41,7 +41,8 @@ from protocol.keys import GCS, MissionKeys, uav_sender
 from protocol.messages import Envelope, Header, PlanMessage, UavState
 from protocol.receive import Received, ReceiveRules
 from protocol.testing import LoopbackNet, wait_for
-from protocol.transport import Qos, Transport, ZenohSettings
+from protocol.transport import Qos, Transport
+from protocol.zenoh_settings import ZenohSettings
 
 KEYS = MissionKeys("bench")
 

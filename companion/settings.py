@@ -19,7 +19,7 @@ from infoswarm.domain.plan import Sensor
 from protocol.detection_rules import DetectionLimits
 from protocol.keys import check_name
 from protocol.receive import ReceiveSettings
-from protocol.transport import ZenohMode, ZenohSettings
+from protocol.zenoh_settings import ZenohMode, ZenohSettings
 
 
 class _Settings(BaseModel):

@@ -40,7 +40,8 @@ from protocol.messages import (
 from protocol.receive import Received
 from protocol.security import DemoFleet
 from protocol.testing import LoopbackNet, wait_for
-from protocol.transport import Qos, Transport, ZenohMode, ZenohSettings
+from protocol.transport import Qos, Transport
+from protocol.zenoh_settings import ZenohMode, ZenohSettings
 
 if TYPE_CHECKING:
     from sim_bridge.mock import MockFleet

@@ -32,7 +32,8 @@ from infoswarm.scheduling import group_nice
 from protocol.keys import SIM, MissionKeys
 from protocol.security import DemoFleet
 from protocol.testing import free_port
-from protocol.transport import Transport, ZenohMode, ZenohSettings
+from protocol.transport import Transport
+from protocol.zenoh_settings import ZenohMode, ZenohSettings
 from sim_bridge.mock.fleet import free_port_block
 
 

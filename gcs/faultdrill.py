@@ -45,7 +45,8 @@ from gcs.summary import MissionSummary, collect, summarize_flight
 from protocol.keys import GCS, OPERATOR
 from protocol.messages import Lifecycle, UavState, UavStatus
 from protocol.receive import Received
-from protocol.transport import Transport, ZenohMode, ZenohSettings
+from protocol.transport import Transport
+from protocol.zenoh_settings import ZenohMode, ZenohSettings
 from sim_bridge.mock.fleet import free_port_block
 from sim_bridge.netfault import DatagramCut, LinkFault
 

@@ -21,7 +21,7 @@ from infoswarm.config import deep_merge
 from protocol.keys import check_name
 from protocol.messages import GeodeticOrigin
 from protocol.receive import ReceiveSettings
-from protocol.transport import ZenohMode, ZenohSettings
+from protocol.zenoh_settings import ZenohMode, ZenohSettings
 
 MissionName = Annotated[str, AfterValidator(check_name)]
 

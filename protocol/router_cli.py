@@ -63,10 +63,9 @@ def run(args: argparse.Namespace) -> int:
         REFUSALS_LOG,
         AliveChange,
         Transport,
-        ZenohMode,
-        ZenohSettings,
         enable_zenoh_log,
     )
+    from protocol.zenoh_settings import ZenohMode, ZenohSettings
 
     toml_path: Path | None = args.config
     zenoh_path: Path | None = args.zenoh_config

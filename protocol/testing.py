@@ -15,7 +15,8 @@ from typing import TypeVar
 
 from protocol.keys import MissionKeys
 from protocol.receive import ReceiveSettings
-from protocol.transport import Transport, ZenohMode, ZenohSettings
+from protocol.transport import Transport
+from protocol.zenoh_settings import ZenohMode, ZenohSettings
 
 T = TypeVar("T")
 

@@ -208,7 +208,8 @@ def _start_sensors(
     fleet: MockFleet, settings: MockSettings, sensors: list[Sensor], args: argparse.Namespace
 ) -> tuple[Transport, SensorDriver]:
     from protocol.keys import MissionKeys
-    from protocol.transport import Transport, ZenohMode, ZenohSettings
+    from protocol.transport import Transport
+    from protocol.zenoh_settings import ZenohMode, ZenohSettings
     from sim_bridge.sensing.driver import Assignment, ExposureLog, attach
 
     zenoh = ZenohSettings(mode=ZenohMode.CLIENT, connect=(args.zenoh_connect,),

@@ -11,7 +11,8 @@ from pathlib import Path
 from rich.console import Console
 
 from gcs.console.settings import ConsoleSettings, parse_address
-from protocol.transport import Transport, ZenohMode, ZenohSettings
+from protocol.transport import Transport
+from protocol.zenoh_settings import ZenohMode, ZenohSettings
 
 WEB_HELP = ("serve the operator's web console on HOST:PORT (e.g. 127.0.0.1:8470; "
             "docs/console.md)")

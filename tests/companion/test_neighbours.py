@@ -14,7 +14,8 @@ from gcs.picture import SwarmPicturePublisher
 from protocol.keys import GCS, MissionKeys, uav_sender
 from protocol.messages import UavState
 from protocol.testing import LoopbackNet, free_port, wait_for
-from protocol.transport import Qos, ZenohMode, ZenohSettings
+from protocol.transport import Qos
+from protocol.zenoh_settings import ZenohMode, ZenohSettings
 
 KEYS = MissionKeys("nbr")
 

@@ -28,7 +28,8 @@ from protocol.messages import (
 )
 from protocol.receive import Received
 from protocol.testing import LoopbackNet
-from protocol.transport import Transport, ZenohMode
+from protocol.transport import Transport
+from protocol.zenoh_settings import ZenohMode
 
 KEYS = MissionKeys("console")
 TOKEN = "test-operator-token-0123456789"

@@ -7,7 +7,7 @@ import pytest
 from gcs.console.launch import operator_zenoh
 from gcs.console.settings import ConsoleSettings, is_loopback, parse_address
 from infoswarm.errors import SettingsError
-from protocol.transport import ZenohMode, ZenohSettings
+from protocol.zenoh_settings import ZenohMode, ZenohSettings
 
 
 @pytest.mark.parametrize(("text", "want"), [

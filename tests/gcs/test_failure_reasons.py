@@ -16,7 +16,7 @@ from companion.testing import KEYS
 from gcs.missionlog import LogKind, LogRecord
 from gcs.summary import summarize
 from protocol.testing import LoopbackNet
-from protocol.transport import ZenohMode
+from protocol.zenoh_settings import ZenohMode
 
 
 def test_a_failed_phase_is_the_summary_failure_and_a_stopped_loop_says_so() -> None:

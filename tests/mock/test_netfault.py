@@ -13,7 +13,7 @@ import pytest
 from companion.testing import KEYS
 from protocol.messages import UavStatus
 from protocol.testing import LoopbackNet, wait_for
-from protocol.transport import ZenohMode, ZenohSettings
+from protocol.zenoh_settings import ZenohMode, ZenohSettings
 from sim_bridge.netfault import DatagramCut, LinkFault, Shape
 
 

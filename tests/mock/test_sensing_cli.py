@@ -17,7 +17,8 @@ from infoswarm.domain.detection import CameraMeasurement
 from protocol.keys import SIM, MissionKeys
 from protocol.messages import TargetEstimate
 from protocol.testing import LoopbackNet
-from protocol.transport import Qos, ZenohMode, ZenohSettings
+from protocol.transport import Qos
+from protocol.zenoh_settings import ZenohMode, ZenohSettings
 from sim_bridge.mock import free_port_block
 
 

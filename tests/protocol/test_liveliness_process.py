@@ -20,7 +20,8 @@ import pytest
 from protocol.channels import BoundedQueue
 from protocol.keys import GCS, MissionKeys
 from protocol.testing import LoopbackNet
-from protocol.transport import AliveChange, AliveWatch, ZenohSettings
+from protocol.transport import AliveChange, AliveWatch
+from protocol.zenoh_settings import ZenohSettings
 
 KEYS = MissionKeys("test")
 LEASE_MS = 1000
@@ -28,7 +29,8 @@ LEASE_MS = 1000
 CHILD = textwrap.dedent("""
     import sys, time
     from protocol.keys import MissionKeys, uav_sender
-    from protocol.transport import Transport, ZenohSettings
+    from protocol.transport import Transport
+    from protocol.zenoh_settings import ZenohSettings
     keys = MissionKeys("test")
     settings = ZenohSettings(connect=(sys.argv[1],), lease_ms=int(sys.argv[2]))
     transport = Transport.open(settings, keys, uav_sender(9))

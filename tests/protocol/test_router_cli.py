@@ -20,7 +20,8 @@ from protocol.keys import GCS, MissionKeys, uav_sender
 from protocol.messages import UavState
 from protocol.receive import Received
 from protocol.testing import free_port, wait_for
-from protocol.transport import Qos, Transport, ZenohMode, ZenohSettings, zenoh_config
+from protocol.transport import Qos, Transport, zenoh_config
+from protocol.zenoh_settings import ZenohMode, ZenohSettings
 
 KEYS = MissionKeys("test")
 ROOT = Path(__file__).resolve().parents[2]

@@ -26,7 +26,8 @@ from protocol.messages import (
 )
 from protocol.receive import DropCause, Received
 from protocol.testing import LoopbackNet, free_port, wait_for
-from protocol.transport import AliveChange, Qos, Transport, ZenohMode, ZenohSettings
+from protocol.transport import AliveChange, Qos, Transport
+from protocol.zenoh_settings import ZenohMode, ZenohSettings
 
 KEYS = MissionKeys("test")
 Net = LoopbackNet

@@ -27,7 +27,8 @@ from protocol.messages import Envelope, Header, UavState
 from protocol.receive import Received
 from protocol.security import DemoFleet
 from protocol.testing import free_port, wait_for
-from protocol.transport import Transport, ZenohMode, ZenohSettings
+from protocol.transport import Transport
+from protocol.zenoh_settings import ZenohMode, ZenohSettings
 from sim_bridge.mock import free_port_block
 
 from .conftest import TIMEOUT, Routers

@@ -23,7 +23,8 @@ from protocol.keys import GCS, OPERATOR, MissionKeys, uav_sender
 from protocol.messages import Ack, AckResult, CommandKind, UavState
 from protocol.security import DemoFleet
 from protocol.testing import free_port, wait_for
-from protocol.transport import Transport, ZenohMode, ZenohSettings
+from protocol.transport import Transport
+from protocol.zenoh_settings import ZenohMode, ZenohSettings
 
 from .conftest import TIMEOUT, RouterProcess, Routers, forged_envelope, next_marker, state_at
 

@@ -43,7 +43,8 @@ from protocol.messages import (
 from protocol.receive import Received
 from protocol.security import DemoFleet, write_zenoh_configs
 from protocol.testing import free_port, wait_for
-from protocol.transport import Transport, ZenohMode, ZenohSettings
+from protocol.transport import Transport
+from protocol.zenoh_settings import ZenohMode, ZenohSettings
 
 from .conftest import RouterProcess, forged_envelope, next_marker, state_at
 
