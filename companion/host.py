@@ -14,7 +14,7 @@ than a companion on another aircraft), and it signs MAVLink with its own UAV's k
 here is for an aircraft, which runs one ``infoswarm companion`` per UAV: on one machine,
 one process per companion pays a Python interpreter, its import and its threads per UAV:
 measured, a companion costs about 7 % of a core alone and 3.2-3.6 % in a host of 12
-(README, "Speed of the whole").
+(docs/scale.md).
 
 One companion that fails to start is reported and left out; the others fly on. A tick
 that fails is counted and logged by its own companion and does not stop the others.

@@ -2,7 +2,7 @@
 process (``infoswarm companions``, :mod:`companion.host`) once the swarm is larger than
 one process per companion lets this machine fly.
 
-Measured on the 2-core machine (README, "Speed of the whole"): six companion processes
+Measured on the 2-core machine (docs/scale.md): six companion processes
 keep every 50 Hz loop on time, twelve do not (each costs 5-8 % of a core, most of it the
 cold caches of a process woken 50 times a second). A host of several companions keeps its
 code warm. The choice is by size, and the demo says which it made.
