@@ -19,14 +19,21 @@ reorder window and were dropped (``det late %``, the summary's). ``--companion-n
 none`` flies each size with the companions at nice 10 and at the demo's own, side by side.
 ``--routers K`` splits the fleet over K linked Zenoh routers (the companion processes
 spread over them, at least one each; the ground service and the mock vehicles on the
-first); secured unless ``--insecure``.
+first); secured unless ``--insecure``. Each row also has the target's RMSE over the plan's
+predicted sigma (``rmse x``; the verdict's bar is 1.5). ``--runs K`` flies every
+configuration K times, interleaved, and then says for each how many runs succeeded and the
+spread of its late intervals, late detections and RMSE: a verdict near the machine's edge
+(48 UAVs on two cores) moves from hour to hour, and one run says little.
 """
 
 from __future__ import annotations
 
 import argparse
+import math
+import statistics
 import sys
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 # Run as a file, this folder comes first on sys.path, and benchmarks/protocol.py and
@@ -71,7 +78,11 @@ def main() -> None:
     ap.add_argument("--duration", type=float, default=20.0, help="tracking seconds")
     ap.add_argument("--formation-timeout", type=float, default=90.0)
     ap.add_argument("--keep", type=Path, default=None,
-                    help="keep each run's output under KEEP/<N> (default: a temporary folder)")
+                    help="keep each run's output under KEEP/<N>-r<routers>[-n<nice>][-k<run>] "
+                    "(default: a temporary folder)")
+    ap.add_argument("--runs", type=int, default=1,
+                    help="fly each configuration this many times, the configurations "
+                    "interleaved run after run, then print each one's successes and spreads")
     ap.add_argument("--per-process", type=int, default=None,
                     help="companions per process (default: the demo's choice by size)")
     ap.add_argument("--routers", type=int, nargs="+", default=[1],
@@ -99,49 +110,88 @@ def main() -> None:
     print(f"{'N':>3} {'rtr':>3} {'nice':>4} {'ok':>3} {'mission s':>9} {'conv s':>7} "
           f"{'gcs cpu %':>9} {'companion cpu %':>15} {'mock cpu %':>10} {'p50 ms':>7} "
           f"{'p99 ms':>7} {'late %':>7} {'intake/s':>8} {'missed %':>8} {'gcs miss %':>10} "
-          f"{'det late %':>10} {'procs':>5}  reasons")
-    runs = ((n, k, v) for n in args.sizes for k in args.routers for v in nices)
-    for n, routers, nice in runs:
-        with tempfile.TemporaryDirectory() as scratch:
+          f"{'det late %':>10} {'rmse x':>6} {'procs':>5}  reasons")
+    configs = [(n, k, v) for n in args.sizes for k in args.routers for v in nices]
+    flown: dict[tuple[int, int, str], list[Flown]] = {}
+    for run in range(1, args.runs + 1):  # the configurations interleaved, run after run
+        for n, routers, nice in configs:
             demo = DemoSettings(uavs=n, duration_s=args.duration,
                                 companions_per_process=args.per_process,
                                 routers=routers, secure=not args.insecure,
                                 exposure_log=args.exposure_log, **world, **nice)
             label = "-" if demo.companion_nice is None else str(demo.companion_nice)
-            tmp = scratch if args.keep is None else str(
-                args.keep / f"{n}-r{routers}" if len(nices) == 1 else
-                args.keep / f"{n}-r{routers}-n{label}")
-            out = Path(tmp) / "demo"
-            r = run_demo(demo, out, live=False, console=quiet, overrides=[
-                "plan.allocation.threshold=-1000.0",
-                f"phases.formation_timeout_s={args.formation_timeout}",
-                "phases.connect_timeout_s=120.0",
-            ])
-            s = r.summary
-            assert s is not None
-            formation = [t for t, name, _ in s.phases if name == "formation"]
-            intake, missed = intake_per_s(out / "mission.jsonl",
-                                          formation[0] if formation else None)
-        assert s is not None
-        span = max(r.mission_s, 1e-9)
-        comp = [v for k, v in r.child_cpu_s.items() if k.startswith("companion")]
-        comp_pct = 100 * sum(comp) / n / span if comp else float("nan")  # per companion
-        mock_pct = 100 * r.child_cpu_s.get("mock", float("nan")) / span
-        conv = "-" if s.time_to_converge_s is None else f"{s.time_to_converge_s:.1f}"
-        p50 = s.state_interval_p50_ms or float("nan")
-        p99 = s.state_interval_p99_ms or float("nan")
-        late = 100 * (s.missed_ticks or 0.0)
-        ground_missed = missed_share(s.ground_intake, "states")
-        gcs_miss = float("nan") if ground_missed is None else 100 * ground_missed
-        det_late = s.perception.late_share
-        det = "-" if det_late is None else f"{100 * det_late:.1f}"
-        print(f"{n:>3} {routers:>3} {label:>4} {'yes' if r.ok else 'no':>3} "
-              f"{r.mission_s:>9.1f} {conv:>7} "
-              f"{100 * r.gcs_cpu_s / span:>9.1f} {comp_pct:>15.1f} {mock_pct:>10.1f} "
-              f"{p50:>7.1f} {p99:>7.1f} {late:>7.2f} {intake:>8.1f} {missed:>8.2f} "
-              f"{gcs_miss:>10.2f} {det:>10} {len(comp):>5}  "
-              f"{'; '.join(r.reasons)}", flush=True)
+            name = f"{n}-r{routers}" + ("" if len(nices) == 1 else f"-n{label}") + (
+                "" if args.runs == 1 else f"-k{run}")
+            f = fly(demo, args, quiet, None if args.keep is None else args.keep / name)
+            flown.setdefault((n, routers, label), []).append(f)
+            print(f"{n:>3} {routers:>3} {label:>4} {f.row}", flush=True)
+    if args.runs > 1:
+        print(f"over {args.runs} runs of each:")
+        for (n, routers, label), fs in flown.items():
+            ok = sum(f.ok for f in fs)
+            print(f"{n:>3} {routers:>3} {label:>4}  {ok} of {len(fs)} succeeded; late "
+                  f"{_spread([f.late for f in fs], '%')}; detections late "
+                  f"{_spread([f.det_late for f in fs], '%')}; RMSE / predicted "
+                  f"{_spread([f.rmse_x for f in fs], 'x')}")
 
+
+@dataclass(frozen=True)
+class Flown:
+    """One run's figures: the printed row, and those summed over runs."""
+
+    row: str
+    ok: bool
+    late: float  # % of the state intervals over 1.5 periods
+    det_late: float  # % of the detections too late to fuse (nan: no fusion record)
+    rmse_x: float  # target RMSE over the plan's prediction (nan: no track)
+
+
+def _spread(values: list[float], unit: str) -> str:
+    """``1.38-2.01x (median 1.84)``; ``-`` without a value."""
+    v = sorted(x for x in values if not math.isnan(x))
+    if not v:
+        return "-"
+    digits = 2 if unit == "x" else 1
+    return (f"{v[0]:.{digits}f}-{v[-1]:.{digits}f}{unit} "
+            f"(median {statistics.median(v):.{digits}f})")
+
+
+def fly(demo: DemoSettings, args: argparse.Namespace, quiet: Console,
+        keep: Path | None) -> Flown:
+    """One demo run, its output under ``keep`` (a temporary folder without)."""
+    with tempfile.TemporaryDirectory() as scratch:
+        out = Path(scratch if keep is None else keep) / "demo"
+        r = run_demo(demo, out, live=False, console=quiet, overrides=[
+            "plan.allocation.threshold=-1000.0",
+            f"phases.formation_timeout_s={args.formation_timeout}",
+            "phases.connect_timeout_s=120.0",
+        ])
+        s = r.summary
+        assert s is not None
+        formation = [t for t, name, _ in s.phases if name == "formation"]
+        intake, missed = intake_per_s(out / "mission.jsonl",
+                                      formation[0] if formation else None)
+    n = demo.uavs
+    span = max(r.mission_s, 1e-9)
+    comp = [v for k, v in r.child_cpu_s.items() if k.startswith("companion")]
+    comp_pct = 100 * sum(comp) / n / span if comp else float("nan")  # per companion
+    mock_pct = 100 * r.child_cpu_s.get("mock", float("nan")) / span
+    conv = "-" if s.time_to_converge_s is None else f"{s.time_to_converge_s:.1f}"
+    p50 = s.state_interval_p50_ms or float("nan")
+    p99 = s.state_interval_p99_ms or float("nan")
+    late = 100 * (s.missed_ticks or 0.0)
+    ground_missed = missed_share(s.ground_intake, "states")
+    gcs_miss = float("nan") if ground_missed is None else 100 * ground_missed
+    det_late = s.perception.late_share
+    det = "-" if det_late is None else f"{100 * det_late:.1f}"
+    rmse_x = s.perception.rmse_over_predicted
+    rmse = "-" if rmse_x is None else f"{rmse_x:.2f}"
+    row = (f"{'yes' if r.ok else 'no':>3} {r.mission_s:>9.1f} {conv:>7} "
+           f"{100 * r.gcs_cpu_s / span:>9.1f} {comp_pct:>15.1f} {mock_pct:>10.1f} "
+           f"{p50:>7.1f} {p99:>7.1f} {late:>7.2f} {intake:>8.1f} {missed:>8.2f} "
+           f"{gcs_miss:>10.2f} {det:>10} {rmse:>6} {len(comp):>5}  {'; '.join(r.reasons)}")
+    return Flown(row, r.ok, late, float("nan") if det_late is None else 100 * det_late,
+                 float("nan") if rmse_x is None else rmse_x)
 
 if __name__ == "__main__":
     main()
