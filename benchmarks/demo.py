@@ -101,6 +101,8 @@ def main() -> None:
                     f"{DemoSettings().companion_nice}; none: the demo's own); several: each "
                     "size flown with each, side by side")
     args = ap.parse_args()
+    if args.runs < 1:
+        ap.error(f"--runs {args.runs}: must be at least 1")
     nices = [{} if v == "demo" else {"companion_nice": None if v == "none" else int(v)}
              for v in args.companion_nice]
     world = {} if args.world_priority == "demo" else {
