@@ -139,7 +139,7 @@ def main() -> None:
 
 @dataclass(frozen=True)
 class Flown:
-    """One run's figures: the printed row, and those summed over runs."""
+    """One run's figures: its printed row, and those the spreads over runs are of."""
 
     row: str
     ok: bool

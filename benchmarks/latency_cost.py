@@ -45,9 +45,9 @@ from infoswarm.domain.detection import Detection
 
 def replay(feed: Sequence[tuple[float, Detection]], stamps: Sequence[float],
            truth: np.ndarray, settings: FusionSettings, camera: CameraSettings
-           ) -> tuple[float, float, int]:
+           ) -> tuple[float, float]:
     """RMSE and the filter's sigma at ``stamps`` (truth there: ``truth``) with each
-    detection of ``feed`` received at its time; and how many estimates."""
+    detection of ``feed`` received at its time."""
     tracker = DetectionTracker(settings, camera)
     ordered = sorted(feed, key=lambda x: x[0])
     i, errors, traces = 0, [], []
@@ -62,10 +62,9 @@ def replay(feed: Sequence[tuple[float, Detection]], stamps: Sequence[float],
         errors.append(est.position - truth[k])
         traces.append(float(np.trace(est.covariance[:3, :3])))
     if not errors:
-        return math.nan, math.nan, 0
+        return math.nan, math.nan
     e = np.array(errors)
-    return (math.sqrt(float(np.mean(np.sum(e**2, axis=1)))), math.sqrt(float(np.mean(traces))),
-            len(errors))
+    return math.sqrt(float(np.mean(np.sum(e**2, axis=1)))), math.sqrt(float(np.mean(traces)))
 
 
 def main() -> None:
@@ -107,7 +106,7 @@ def main() -> None:
     print(f"{'received':>12} {'RMSE cm':>8} {'x pred':>7} {'filter sigma cm':>16}")
 
     def row(label: str, feed: Sequence[tuple[float, Detection]]) -> None:
-        rmse, sigma, _ = replay(feed, list(at), p_true, settings, camera)
+        rmse, sigma = replay(feed, list(at), p_true, settings, camera)
         ratio = "-" if not predicted else f"{rmse / predicted:.2f}"
         print(f"{label:>12} {100 * rmse:>8.3f} {ratio:>7} {100 * sigma:>16.3f}", flush=True)
 

@@ -98,7 +98,8 @@ class DemoSettings(BaseModel):
         "own, 22.7-68.8 % of the detections came too late to fuse and no run of three "
         "succeeded; at 5, 0.2-15.5 % and four of eight; at 10, 0.0-0.7 %, four of four, and "
         "the loops less late (36-43 % of intervals against 49-68 % at 5); at 6 and 24 UAVs "
-        "the same either way",
+        "the same either way. On a slower hour at 10: 0.1-7.7 % and two of eleven "
+        "(docs/scale.md): 48 UAVs are at this machine's edge whatever the value",
     )
     secure: bool = Field(
         default=True, description="mutual TLS, the fleet's ACL on the router and MAVLink "
