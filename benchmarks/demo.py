@@ -103,6 +103,8 @@ def main() -> None:
     args = ap.parse_args()
     if args.runs < 1:
         ap.error(f"--runs {args.runs}: must be at least 1")
+    if args.keep is not None and args.keep.exists() and not args.keep.is_dir():
+        ap.error(f"--keep {args.keep}: exists and is not a folder")
     nices = [{} if v == "demo" else {"companion_nice": None if v == "none" else int(v)}
              for v in args.companion_nice]
     world = {} if args.world_priority == "demo" else {
