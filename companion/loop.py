@@ -10,7 +10,8 @@ after it (a silent autopilot still has its failsafes judged).
 one ``select`` on every link's descriptor until the earliest tick or link chore is due,
 reads what arrived (each link its own datagrams, :meth:`MavlinkLink.read`), and ticks every
 companion that is due, in turn, reading again between ticks when the round has taken long
-(``REREAD_S``). An aircraft runs one (``Companion.run``). A fleet host for
+(``REREAD_S``), and reading a companion's own link just before its tick when the round's
+read is older than ``FRESHEN_S``. An aircraft runs one (``Companion.run``). A fleet host for
 simulation (:mod:`companion.host`) runs a dozen in one thread: the thread wakes for the
 positions that arrived together and runs their ticks back to back, instead of a dozen loop
 threads and a dozen receive threads that each wake and wait for the interpreter; the cost
@@ -48,6 +49,20 @@ normal round (a host of 12 takes 10-20 ms on a loaded machine), where reading ag
 more than it gave: at 24 UAVs, re-reading after 5 ms measured a median 23.8 % of the
 intervals late and the formation in 39.5 s over 4 runs, against 20.4 % and 24.4 s without
 (docs/companion.md, "A fleet host's loop")."""
+
+
+FRESHEN_S = 0.001
+"""A companion ticked this long after the round's read of the links reads its own link first
+(one non-blocking read, a few microseconds when it is empty): a position that came during the
+ticks before it is in its tick. Its detections need it: a measurement is published with the
+pose of the fixes around its exposure, and the mock, like an autopilot and a detector of the
+same instant, sends the fix before the measurement, so a tick that polls the measurement
+without the fix holds it for its next tick. Measured at 48 UAVs (hosts of 12, one run each,
+take-off to landing): without this read, 30,236 times a measurement was held so, 12-19 ms
+newer than the newest fix read (or that and a multiple of the 20 ms period), and a
+detection left its companion 89 ms after its exposure (median; p90 168 ms); with it, 2,662
+times, and 56 ms (p90 128 ms); docs/companion.md, "A fleet host's loop". A companion alone
+(an aircraft's daemon) ticks within this of its read and never reads twice."""
 
 
 class Tickable(Protocol):
@@ -129,6 +144,8 @@ def _loop(
                 _read(selector, 0.0)
                 read_at = now = clock()
             if now >= d.due():
+                if now - read_at > FRESHEN_S and d.descriptor is not None:
+                    d.link.read()  # what came during the ticks before this one
                 d.last_tick, d.fresh = now, False
                 d.companion.tick()
 

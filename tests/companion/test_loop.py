@@ -156,6 +156,29 @@ def test_a_stalled_tick_does_not_make_the_next_companion_judge_stale_reads(
     assert max(after_stall) < 0.2, max(after_stall)
 
 
+def test_a_companion_ticks_on_the_position_that_came_during_the_ticks_before_it(
+    fleets: FleetFactory, running: Callable[[list[Recorder]], threading.Event]
+) -> None:
+    """The first companion's ticks take 45 ms (two of the autopilots' 20 ms periods): the
+    second, ticked after it in the same round, flies on a position read after the first's
+    tick began, not on the round's read before it (its detections are paired with it)."""
+    fleet = fleets(2)
+    first = Recorder(_link(fleet.base_port), cost_s=0.045)
+    second = Recorder(_link(fleet.base_port + 1))
+    running([first, second])
+    wait_for(lambda: len(second.ticks) > 40, 20.0)
+    starts = [t for t, _ in first.ticks]
+    fresher = judged = 0
+    for t, read_at in second.ticks[5:]:
+        before = [s for s in starts if s < t]
+        if not before or read_at < 0:
+            continue
+        judged += 1
+        fresher += read_at > before[-1]  # read after the first's latest tick began
+    assert judged > 20
+    assert fresher >= 0.8 * judged, (fresher, judged)
+
+
 def test_a_link_that_reads_on_its_own_thread_is_refused() -> None:
     link = MavlinkLink(MavlinkSettings(url=f"udpin:127.0.0.1:{free_port_block(1)}"))
     link.connect()  # its own receive thread: two readers of one socket would race
