@@ -210,7 +210,7 @@ class Companion:
             self._stream(now, wall, own)
             self._publish_state(now, wall, own)
         if self.detections is not None:
-            self.detections.on_tick(wall, now, tel, own)
+            self.detections.on_tick(wall, now, tel, own, self.origin)
         if now >= self._status_due:
             self._publish_status(now, tel)
 

@@ -73,6 +73,10 @@ class Telemetry:
     landed: LandedState
     messages: int  # messages received from the autopilot
     bad_data: int  # bytes pymavlink could not parse, in packets
+    recent_fixes: tuple[GeodeticFix, ...] = ()
+    """The last fixes received, oldest first, ``fix`` the last of them: a loop that runs
+    late sees several between two ticks, and what needs the pose at an instant (the
+    detection publisher's history) takes every one, not only the newest."""
 
     def heartbeat_age(self, now: float) -> float | None:
         return None if self.heartbeat_at is None else now - self.heartbeat_at

@@ -81,6 +81,11 @@ RECEIVE_WAIT_S = 0.05  # the longest wait of one read: a stop and the heartbeat 
 ATTITUDE_HZ = 10.0  # the yaw is needed only as a fallback (the law faces the target)
 
 
+RECENT_FIXES = 16
+"""Fixes a telemetry snapshot carries (``Telemetry.recent_fixes``): 0.3 s at 50 Hz, more
+than a late loop leaves between two ticks."""
+
+
 @dataclass
 class _Live:
     """What the reading thread keeps (under the link's lock); frozen into Telemetry."""
@@ -96,6 +101,7 @@ class _Live:
     landed: LandedState = LandedState.UNDEFINED
     messages: int = 0
     bad_data: int = 0
+    recent_fixes: tuple[GeodeticFix, ...] = ()
 
     def freeze(self) -> Telemetry:
         return Telemetry(**vars(self))
@@ -356,6 +362,7 @@ class MavlinkLink:
                     received_at=now,
                     taken_at=self._boot_clock.taken_at(msg.time_boot_ms * 1e-3, now),
                 )
+                live.recent_fixes = (*live.recent_fixes[1 - RECENT_FIXES:], live.fix)
                 self._fixes += 1
                 self._position_cv.notify_all()
             elif kind == "ATTITUDE":

@@ -1,6 +1,7 @@
 """The UAV's own pose over the last seconds, from its telemetry, at any exposure time.
 
-Each control tick adds the newest fix (ENU position, yaw, the wall time it was taken);
+Each control tick adds the fixes that came since the last (ENU position, yaw, the wall time
+each was taken);
 :meth:`PoseHistory.at` interpolates linearly between the two fixes around a time (the yaw
 along the shorter arc). It refuses, with the reason, a time
 
@@ -51,6 +52,11 @@ class PoseHistory:
 
     def __len__(self) -> int:
         return len(self._poses)
+
+    @property
+    def newest(self) -> float | None:
+        """The time of the newest fix kept (None before the first)."""
+        return self._times[-1] if self._times else None
 
     def add(self, t: float, position: Vec3, yaw: float) -> None:
         """A fix taken at ``t``; one not newer than the newest is ignored (the same fix

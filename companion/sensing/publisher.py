@@ -25,9 +25,9 @@ from collections.abc import Callable
 
 from pydantic import ValidationError
 
-from companion.frames import yaw_ned_to_enu
+from companion.frames import GeodeticOrigin, geodetic_to_enu, yaw_ned_to_enu
 from companion.inputs import OwnState
-from companion.link.base import Telemetry
+from companion.link.base import GeodeticFix, Telemetry
 from companion.sensing.pose import Pose, PoseHistory, PoseMiss
 from companion.sensing.source import DetectionSource, SensedMeasurement
 from infoswarm.domain.detection import Detection, SensorPose
@@ -75,7 +75,8 @@ class DetectionPublisher:
         self._pending: deque[SensedMeasurement] = deque(maxlen=max_pending)
         self._counts: Counter[str] = Counter()
 
-    def on_tick(self, wall: float, now: float, tel: Telemetry, own: OwnState | None) -> None:
+    def on_tick(self, wall: float, now: float, tel: Telemetry, own: OwnState | None,
+                origin: GeodeticOrigin) -> None:
         """The daemon's hook: one control tick at wall time ``wall`` (monotonic ``now``).
 
         The pose of a fix is its position and the heading of the same GLOBAL_POSITION_INT
@@ -83,13 +84,27 @@ class DetectionPublisher:
         needs no more), so its yaw can be 100 ms older than the position, which at 0.5
         rad/s is 70 px of a camera. Without a heading in the fix, ATTITUDE's yaw is used.
         The fix is stamped with the autopilot's own time of it (``taken_at``), not with
-        when it arrived: a loaded companion reads it tens of ms late."""
+        when it arrived: a loaded companion reads it tens of ms late. Every fix since the
+        last tick goes into the history (``tel.recent_fixes``, mapped about ``origin``),
+        not only the newest: a loop that runs late would otherwise interpolate across the
+        fixes it skipped (measured at 48 UAVs, loops 60 % late: the UAVs' heading strays
+        2.5 mrad rms from a straight line within 45 ms, and the detections' heading error
+        was 3-4 mrad; benchmarks/residuals.py)."""
         if own is None or tel.fix is None:
             self.tick(wall, None)
             return
-        heading = tel.fix.heading_ned
-        yaw = yaw_ned_to_enu(heading) if heading is not None else own.yaw
-        self.tick(wall, (wall - (now - own.taken_at), own.position, yaw))
+        newest = self.history.newest
+        for fix in tel.recent_fixes[:-1]:
+            t = wall - (now - fix.taken_at)
+            if newest is None or t > newest:  # not recorded at an earlier tick
+                self.history.add(t, geodetic_to_enu(fix.lat_deg, fix.lon_deg, fix.alt_m,
+                                                    origin), self._yaw(fix, own))
+        self.tick(wall, (wall - (now - own.taken_at), own.position, self._yaw(tel.fix, own)))
+
+    @staticmethod
+    def _yaw(fix: GeodeticFix, own: OwnState) -> float:
+        heading = fix.heading_ned
+        return yaw_ned_to_enu(heading) if heading is not None else own.yaw
 
     def tick(self, wall: float, fix: tuple[float, Vec3, float] | None) -> None:
         """One control tick at wall time ``wall``; ``fix`` the newest own fix as (wall time

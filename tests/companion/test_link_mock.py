@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Iterator
 
 import numpy as np
@@ -10,7 +11,7 @@ import pytest
 
 from companion.frames import GeodeticOrigin, geodetic_to_enu, ned_to_enu
 from companion.link.base import CommandOutcome, FlightMode, LandedState
-from companion.link.mavlink import TYPE_MASK_VELOCITY_YAW, MavlinkLink
+from companion.link.mavlink import RECENT_FIXES, TYPE_MASK_VELOCITY_YAW, MavlinkLink
 from companion.settings import Flavour, MavlinkSettings
 from companion.testing import FleetFactory
 from protocol.testing import wait_for
@@ -49,6 +50,13 @@ def test_telemetry_matches_the_vehicle(fleet_link: tuple[MockFleet, MavlinkLink]
     assert tel.fix is not None
     p = geodetic_to_enu(tel.fix.lat_deg, tel.fix.lon_deg, tel.fix.alt_m, origin)
     np.testing.assert_allclose(p, 0.0, atol=0.02)  # degE7 and mm quantisation: ~1 cm
+    # the snapshot keeps the last fixes, in the order they were taken, the newest last
+    time.sleep(0.5)
+    later = link.telemetry()
+    recent = later.recent_fixes
+    assert len(recent) == RECENT_FIXES and recent[-1] is later.fix
+    taken = [f.taken_at for f in recent]
+    assert taken == sorted(taken) and len(set(taken)) == len(taken)
 
 
 def test_commands_fly_the_vehicle_in_offboard(fleet_link: tuple[MockFleet, MavlinkLink]) -> None:

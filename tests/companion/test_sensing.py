@@ -13,6 +13,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from companion.frames import GeodeticOrigin, yaw_ned_to_enu
+from companion.inputs import own_state
+from companion.link.base import FlightMode, GeodeticFix, LandedState, Telemetry
 from companion.sensing.pose import Pose, PoseHistory, PoseMiss
 from companion.sensing.publisher import DetectionPublisher
 from companion.sensing.source import SensedMeasurement, UdpDetectionSource
@@ -264,3 +267,33 @@ def test_exposures_in_this_computers_clock_are_published_in_mission_time() -> No
     pub.tick(T0 + 0.021, (T0 + 0.02, (1.0, 0.0, 10.0), 0.0))
     assert len(out) == 1 and out[0].exposure_unix == pytest.approx(T0 + 0.01)
     assert pub.counters() == {"detections.published": 1}
+
+
+def test_every_fix_since_the_last_tick_enters_the_history() -> None:
+    """A late loop sees three fixes at one tick, the heading wiggling between them: the
+    pose at the middle one's instant is that fix, not the chord between its neighbours
+    (and fixes already recorded at an earlier tick are not taken again)."""
+    origin = GeodeticOrigin(47.397742, 8.545594, 488.0)
+    now, wall = 100.0, T0 + 100.0  # monotonic and wall clock at the tick
+
+    def fix(taken_at: float, north_m: float, heading_deg: float) -> GeodeticFix:
+        return GeodeticFix(lat_deg=origin.lat_deg + north_m / 111_194.9, lon_deg=origin.lon_deg,
+                           alt_m=origin.alt_m + 10.0, relative_alt_m=10.0,
+                           velocity_ned=(1.0, 0.0, 0.0), heading_ned=math.radians(heading_deg),
+                           received_at=now, taken_at=taken_at)
+
+    fixes = (fix(now - 0.05, 0.00, 0.0), fix(now - 0.03, 0.02, 1.0), fix(now - 0.01, 0.04, 0.0))
+    tel = Telemetry(system_id=1, heartbeat_at=now, heard_at=now, fix=fixes[-1], yaw_ned=0.0,
+                    mode=FlightMode.OFFBOARD, custom_mode=0, armed=True,
+                    landed=LandedState.IN_AIR, messages=3, bad_data=0, recent_fixes=fixes)
+    own = own_state(tel, origin)
+    assert own is not None
+    pub = DetectionPublisher(4, Sensor.CAMERA, ListSource(), lambda d: None)
+    pub.on_tick(wall, now, tel, own, origin)
+    assert len(pub.history) == 3
+    middle = pub.history.at(wall - 0.03)
+    assert isinstance(middle, Pose)
+    assert middle.yaw == pytest.approx(yaw_ned_to_enu(math.radians(1.0)), abs=1e-9)
+    assert middle.position[1] == pytest.approx(0.02, abs=1e-3)  # north, ENU y
+    pub.on_tick(wall + 0.02, now + 0.02, tel, own, origin)  # the same snapshot again
+    assert len(pub.history) == 3
