@@ -30,6 +30,7 @@ from enum import StrEnum
 from typing import Any
 
 from companion.errors import LinkClosedError
+from companion.link.arrival import ArrivalStamps
 from companion.link.base import (
     CommandOutcome,
     CommandResult,
@@ -130,6 +131,7 @@ class MavlinkLink:
         # that the control loop wakes on positions only, not on every message.
         self._lock = threading.Lock()
         self._boot_clock = BootClock()  # the fixes' own stamps on our clock
+        self._arrivals = ArrivalStamps()  # when a fix reached this computer (the kernel's)
         self._position_cv = threading.Condition(self._lock)
         self._event_cv = threading.Condition(self._lock)  # heartbeats, acks, closing
         self._live = _Live(system_id=settings.target_system)
@@ -211,6 +213,7 @@ class MavlinkLink:
             raise LinkError(f"cannot open MAVLink {s.url}: {exc}") from exc
         if self.signing is not None:
             self.signing.install(conn.mav)
+        self._arrivals.enable(conn.fd)
         self._opened += 1
         return conn
 
@@ -360,7 +363,8 @@ class MavlinkLink:
                     velocity_ned=(msg.vx * 1e-2, msg.vy * 1e-2, msg.vz * 1e-2),
                     heading_ned=None if msg.hdg == 65535 else math.radians(msg.hdg * 1e-2),
                     received_at=now,
-                    taken_at=self._boot_clock.taken_at(msg.time_boot_ms * 1e-3, now),
+                    taken_at=self._boot_clock.taken_at(  # mapped from its arrival
+                        msg.time_boot_ms * 1e-3, self._arrivals.arrived(self._conn.fd, now)),
                 )
                 live.recent_fixes = (*live.recent_fixes[1 - RECENT_FIXES:], live.fix)
                 self._fixes += 1
