@@ -7,7 +7,9 @@ loaded computer: tens of milliseconds). Where the fix is used for what it says a
 20 ms delay is 1.2 cm, more than the whole target estimate's error. The offset between the
 two clocks is estimated the usual way (PX4's and NTP's): the smallest ``received - boot``
 over a sliding window of recent messages, which is the true offset plus the smallest latency
-seen (sub-millisecond on a wired or loopback link). The window follows a slow drift between
+seen (sub-millisecond on a wired or loopback link). ``received`` is the datagram's arrival
+where the kernel stamps it (a UDP link, :mod:`companion.link.arrival`), so that a loop that
+reads late does not add its wait; else the read. The window follows a slow drift between
 the clocks; a boot time that goes back (the autopilot rebooted) starts afresh.
 """
 
