@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import statistics
 import sys
 import tempfile
@@ -105,6 +106,14 @@ def main() -> None:
         ap.error(f"--runs {args.runs}: must be at least 1")
     if args.keep is not None and args.keep.exists() and not args.keep.is_dir():
         ap.error(f"--keep {args.keep}: exists and is not a folder")
+    tree = Path(os.environ.get("PYTHONPATH", "").split(os.pathsep)[0] or ".").resolve()
+    if os.environ.get("PYTHONPATH") and tree.is_dir() and tree != Path.cwd().resolve():
+        # the demo's children run ``python -m``, which puts the working directory before
+        # PYTHONPATH: from another checkout they would fly its code, not this variant's
+        if args.keep is not None:
+            args.keep = args.keep.resolve()
+        os.chdir(tree)
+        print(f"children start in {tree} (PYTHONPATH), so that they run its code")
     nices = [{} if v == "demo" else {"companion_nice": None if v == "none" else int(v)}
              for v in args.companion_nice]
     world = {} if args.world_priority == "demo" else {
