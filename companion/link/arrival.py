@@ -37,11 +37,16 @@ _UNSUPPORTED = {errno.ENOTTY, errno.EINVAL, errno.EOPNOTSUPP, errno.EBADF}
 class ArrivalStamps:
     """The arrival time of the last datagram read from a descriptor, on the reader's clock.
 
-    ``wall`` is the real-time clock the kernel stamps with (``time.time``; a test may pass
-    another). After a refusal that says the descriptor cannot have stamps (not a socket, not
+    ``clock`` is the reader's (the link's monotonic clock), ``wall`` the real-time clock the
+    kernel stamps with (``time.time``); the two are read back to back when a stamp is
+    carried over, not at the read: a reader preempted between its read and the carrying
+    over (a busy computer: tens of milliseconds) would otherwise put the arrival that much
+    too early. After a refusal that says the descriptor cannot have stamps (not a socket, not
     supported), it stops asking for that descriptor."""
 
-    def __init__(self, wall: Callable[[], float] = time.time) -> None:
+    def __init__(self, clock: Callable[[], float] = time.monotonic,
+                 wall: Callable[[], float] = time.time) -> None:
+        self._clock = clock
         self._wall = wall
         self._refused: int | None = None  # a descriptor that has no stamps
         self.stamped = 0  # arrivals taken from the kernel
@@ -71,9 +76,11 @@ class ArrivalStamps:
                 self._refused = fd
             self.unstamped += 1
             return read_at
+        now = self._clock()
         waited = float(self._wall() - (sec + usec * 1e-6))
+        arrived = now - waited
         if not 0.0 <= waited <= MAX_WAIT_S:
             self.unstamped += 1
             return read_at
         self.stamped += 1
-        return read_at - waited
+        return min(arrived, read_at)  # (the two clocks' reads differ by microseconds)

@@ -131,7 +131,7 @@ class MavlinkLink:
         # that the control loop wakes on positions only, not on every message.
         self._lock = threading.Lock()
         self._boot_clock = BootClock()  # the fixes' own stamps on our clock
-        self._arrivals = ArrivalStamps()  # when a fix reached this computer (the kernel's)
+        self._arrivals = ArrivalStamps(clock)  # when a fix reached this computer (the kernel's)
         self._position_cv = threading.Condition(self._lock)
         self._event_cv = threading.Condition(self._lock)  # heartbeats, acks, closing
         self._live = _Live(system_id=settings.target_system)

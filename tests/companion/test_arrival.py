@@ -59,6 +59,25 @@ def test_a_datagram_left_waiting_arrived_when_it_was_sent(
     assert (stamps.stamped, stamps.unstamped) == (3, 0)
 
 
+def test_a_reader_preempted_after_its_read_still_gets_the_arrival(
+    pair: tuple[socket.socket, socket.socket],
+) -> None:
+    """The stamp is carried over to the reader's clock when it is asked for, however long
+    after the read that is (a busy computer runs the reader late between the two)."""
+    rx, tx = pair
+    stamps = ArrivalStamps()
+    stamps.enable(rx.fileno())
+    for _ in range(3):
+        sent = time.monotonic()
+        tx.send(b"fix")
+        time.sleep(0.01)
+        rx.recv(64)
+        read_at = time.monotonic()
+        time.sleep(WAIT_S)  # preempted between the read and the stamp's carrying over
+        arrived = stamps.arrived(rx.fileno(), read_at)
+        assert sent - 0.002 <= arrived <= sent + 0.008, (arrived - sent, read_at - sent)
+
+
 def test_without_a_stamp_the_read_time_is_the_arrival(
     pair: tuple[socket.socket, socket.socket],
 ) -> None:
