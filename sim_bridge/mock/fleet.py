@@ -392,6 +392,15 @@ class MockFleet:
         self._update_geodetic()
         for e in self.endpoints:
             e.pump(self.time)
+        # the vehicles' telemetry of a step leaves one after another (about 0.1 ms each): in
+        # a fixed order the last of 48 would always send 5-6 ms after the instant it is
+        # stamped with, which a companion's boot clock takes for its link's latency and so
+        # puts every fix of that vehicle as late (a real autopilot sends its own as it has
+        # it). Turned by one each step, each vehicle is first now and then, and the smallest
+        # delay a boot clock sees over its window is the loopback's.
+        n = len(self.endpoints)
+        first = self.steps % n if n else 0
+        for e in self.endpoints[first:] + self.endpoints[:first]:
             e.send_telemetry(self.time)
         for hook in self.step_hooks:
             hook()

@@ -13,6 +13,7 @@ from pathlib import Path
 import pymap3d
 import pytest
 from mock_client import Client
+from pymavlink.dialects.v20 import common as mav
 
 from infoswarm.cli import main
 from sim_bridge.mock import (
@@ -312,3 +313,29 @@ def test_a_late_step_is_caught_up_at_once_not_step_by_step() -> None:
     # late would make some seven in a row (0.15 s / 20 ms)
     assert max(runs) <= 2, late
     assert fleet.time == pytest.approx(fleet.steps / fleet.settings.physics_rate_hz)
+
+
+def test_each_vehicle_sends_its_telemetry_first_in_turn() -> None:
+    """The vehicles' telemetry of one step leaves one after another; the order turns by one
+    each step, so that no vehicle's fixes always arrive last, a fixed extra delay after the
+    instant they are stamped with (which a companion's boot clock would take for latency)."""
+    count = 4
+    with MockFleet.start(count=count, base_port=0) as fleet:
+        listener = mav.MAVLink(None)
+        with Client(0, url="udpin:127.0.0.1:0") as c:
+            sock = c.conn.port
+            ping = mav.MAVLink(None, srcSystem=245, srcComponent=190)
+            for i in range(count):  # speak to each, so that each sends here
+                sock.sendto(ping.heartbeat_encode(6, 8, 0, 0, 0).pack(ping), fleet.address(i))
+            firsts: dict[int, int] = {}  # time_boot_ms -> the vehicle heard first at it
+            deadline = time.monotonic() + 5.0
+            while len(firsts) < 4 * count and time.monotonic() < deadline:
+                sock.settimeout(0.5)
+                data = sock.recv(65536)
+                for msg in listener.parse_buffer(data) or []:
+                    if msg.get_type() == "GLOBAL_POSITION_INT":
+                        firsts.setdefault(msg.time_boot_ms, msg.get_srcSystem())
+    steps = sorted(firsts)[2:]  # after every vehicle had heard us
+    assert len(steps) >= 2 * count
+    window = [firsts[t] for t in steps[: 2 * count]]
+    assert set(window) == {fleet.sysid(i) for i in range(count)}, window
