@@ -245,8 +245,10 @@ class DetectionSettings(_Settings):
         description="a measurement newer than the newest fix waits this long for the next, s",
     )
     max_age_s: float = Field(
-        default=0.5, gt=0.0, le=60.0,
-        description="older exposures are dropped, s (the ground refuses them after 1 s)",
+        default=0.2, gt=0.0, le=60.0,
+        description="older exposures are dropped, s: the ground's reorder window (the spec's "
+        "0.2 s; widen the two together), past which the fusion drops a detection as late; "
+        "what a stalled loop would publish at once on waking only loads the ground",
     )
     max_ahead_s: float = Field(
         default=0.05, ge=0.0, le=5.0,

@@ -52,7 +52,7 @@ class DetectionPublisher:
         pose_history_s: float = 2.0,
         max_pose_gap_s: float = 0.2,
         pose_wait_s: float = 0.25,
-        max_age_s: float = 0.5,
+        max_age_s: float = 0.2,
         max_ahead_s: float = 0.05,
         max_pending: int = 256,
         close: Callable[[], None] | None = None,
@@ -94,11 +94,13 @@ class DetectionPublisher:
             self.tick(wall, None)
             return
         newest = self.history.newest
-        for fix in tel.recent_fixes[:-1]:
-            t = wall - (now - fix.taken_at)
-            if newest is None or t > newest:  # not recorded at an earlier tick
-                self.history.add(t, geodetic_to_enu(fix.lat_deg, fix.lon_deg, fix.alt_m,
-                                                    origin), self._yaw(fix, own))
+        recent = tel.recent_fixes
+        first = len(recent) - 1  # the fixes not recorded at an earlier tick: from the newest
+        while first > 0 and (newest is None or wall - (now - recent[first - 1].taken_at) > newest):
+            first -= 1  # back, usually one or two of the 16
+        for fix in recent[first:-1]:
+            self.history.add(wall - (now - fix.taken_at), geodetic_to_enu(
+                fix.lat_deg, fix.lon_deg, fix.alt_m, origin), self._yaw(fix, own))
         self.tick(wall, (wall - (now - own.taken_at), own.position, self._yaw(tel.fix, own)))
 
     @staticmethod
