@@ -41,41 +41,28 @@ def pair() -> Iterator[tuple[socket.socket, socket.socket]]:
         tx.close()
 
 
-def test_a_datagram_left_waiting_arrived_when_it_was_sent(
-    pair: tuple[socket.socket, socket.socket],
+@pytest.mark.parametrize(("in_socket_s", "after_read_s"), [(WAIT_S, 0.0), (0.01, WAIT_S)],
+                         ids=["left waiting in its socket", "reader preempted after its read"])
+def test_a_datagram_arrived_when_it_was_sent(
+    pair: tuple[socket.socket, socket.socket], in_socket_s: float, after_read_s: float,
 ) -> None:
+    """However long a datagram waited to be read, and however long after its read the
+    stamp is carried over to the reader's clock (a busy computer runs the reader late
+    between the two), its arrival is when it was sent."""
     rx, tx = pair
     stamps = ArrivalStamps()
     stamps.enable(rx.fileno())
     for _ in range(3):
         sent = time.monotonic()
         tx.send(b"fix")
-        time.sleep(WAIT_S)
+        time.sleep(in_socket_s)
         rx.recv(64)
         read_at = time.monotonic()
-        arrived = stamps.arrived(rx.fileno(), read_at)
-        assert sent - 0.002 <= arrived <= sent + 0.010, (arrived - sent, read_at - sent)
-        assert read_at - arrived >= WAIT_S - 0.002
-    assert (stamps.stamped, stamps.unstamped) == (3, 0)
-
-
-def test_a_reader_preempted_after_its_read_still_gets_the_arrival(
-    pair: tuple[socket.socket, socket.socket],
-) -> None:
-    """The stamp is carried over to the reader's clock when it is asked for, however long
-    after the read that is (a busy computer runs the reader late between the two)."""
-    rx, tx = pair
-    stamps = ArrivalStamps()
-    stamps.enable(rx.fileno())
-    for _ in range(3):
-        sent = time.monotonic()
-        tx.send(b"fix")
-        time.sleep(0.01)
-        rx.recv(64)
-        read_at = time.monotonic()
-        time.sleep(WAIT_S)  # preempted between the read and the stamp's carrying over
+        time.sleep(after_read_s)
         arrived = stamps.arrived(rx.fileno(), read_at)
         assert sent - 0.002 <= arrived <= sent + 0.008, (arrived - sent, read_at - sent)
+        assert read_at - arrived >= in_socket_s - 0.002
+    assert (stamps.stamped, stamps.unstamped) == (3, 0)
 
 
 def test_without_a_stamp_the_read_time_is_the_arrival(
