@@ -5,8 +5,9 @@ a window (:mod:`companion.link.boot_clock`), which is the true offset plus the s
 seen between the autopilot's send and our stamp. Stamped when the reading thread gets to the
 datagram, that delay includes how long the datagram waited in the socket for a busy
 computer: measured at 48 UAVs on the 2-core machine (hosts of 12 companions, their loops
-half of the time late), the mapped fixes were 2-6 ms late even at the window's minimum, and
-a detection's pose that much off (docs/perception.md, "The pose at the exposure"). The
+half of the time late), the detections' poses were those of 3.0-4.2 ms before their
+exposures, the fixes put that late (with the mock's then fixed send order, docs/mock.md),
+and 1.6-1.7 ms with this (docs/perception.md, "The pose at the exposure"). The
 kernel stamps each datagram as it arrives (Linux's ``SIOCGSTAMP``: the receive time of the
 last datagram read from a socket, on the real-time clock); that instant, carried over to the
 reader's clock, is what the mapping needs.

@@ -87,9 +87,10 @@ class DetectionPublisher:
         when it arrived: a loaded companion reads it tens of ms late. Every fix since the
         last tick goes into the history (``tel.recent_fixes``, mapped about ``origin``),
         not only the newest: a loop that runs late would otherwise interpolate across the
-        fixes it skipped (measured at 48 UAVs, loops 60 % late: the UAVs' heading strays
-        2.5 mrad rms from a straight line within 45 ms, and the detections' heading error
-        was 3-4 mrad; benchmarks/residuals.py)."""
+        fixes it skipped (measured at 48 UAVs, loops half of the time late: the detections'
+        heading error 2.22 mrad rms with the newest fix only, 0.48-0.72 with every fix,
+        0.23-0.29 with the fixes also mapped from their arrival; benchmarks/residuals.py,
+        docs/perception.md)."""
         if own is None or tel.fix is None:
             self.tick(wall, None)
             return

@@ -53,15 +53,16 @@ def test_a_datagram_arrived_when_it_was_sent(
     stamps = ArrivalStamps()
     stamps.enable(rx.fileno())
     for _ in range(3):
-        sent = time.monotonic()
+        before = time.monotonic()
         tx.send(b"fix")
+        after = time.monotonic()  # (a loaded machine may run this test late in between)
         time.sleep(in_socket_s)
         rx.recv(64)
         read_at = time.monotonic()
         time.sleep(after_read_s)
         arrived = stamps.arrived(rx.fileno(), read_at)
-        assert sent - 0.002 <= arrived <= sent + 0.008, (arrived - sent, read_at - sent)
-        assert read_at - arrived >= in_socket_s - 0.002
+        assert before - 0.001 <= arrived <= after + 0.001, (arrived - before, after - before)
+        assert read_at - arrived >= in_socket_s - 0.001
     assert (stamps.stamped, stamps.unstamped) == (3, 0)
 
 
@@ -106,16 +107,18 @@ def test_a_fix_read_late_is_mapped_to_its_arrival_not_its_read() -> None:
         wait_for(lambda: link.read() or link.telemetry().system_id == 1, 5.0)
         booted = time.monotonic() - 1.0  # the autopilot's boot, on our clock
         for _ in range(5):
-            sent = time.monotonic()
-            fix = autopilot.global_position_int_encode(round((sent - booted) * 1e3), 473977420,
+            taken = time.monotonic()
+            fix = autopilot.global_position_int_encode(round((taken - booted) * 1e3), 473977420,
                                                        85455940, 488_000, 10_000, 0, 0, 0, 0)
             tx.send(fix.pack(autopilot))
+            sent = time.monotonic()
             time.sleep(WAIT_S)
             assert link.read()  # a new position
             got = link.telemetry().fix
             assert got is not None
             assert got.received_at - got.taken_at >= WAIT_S - 0.002
-            assert abs(got.taken_at - sent) < 0.010
+            # between its boot stamp (1 ms steps) and its arrival, however late it was read
+            assert taken - 0.001 <= got.taken_at <= sent + 0.001, (got.taken_at - taken)
     finally:
         tx.close()
         link.close()
