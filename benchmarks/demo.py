@@ -206,5 +206,6 @@ def fly(demo: DemoSettings, args: argparse.Namespace, quiet: Console,
     return Flown(row, r.ok, late, float("nan") if det_late is None else 100 * det_late,
                  float("nan") if rmse_x is None else rmse_x)
 
+
 if __name__ == "__main__":
     main()

@@ -33,6 +33,7 @@ _TIMEVAL = struct.Struct("@ll")  # seconds, microseconds: C longs, as the kernel
 _BUFFER = bytes(_TIMEVAL.size)
 MAX_WAIT_S = 1.0  # longer in the socket than this: the real-time clock moved, not the data
 _UNSUPPORTED = {errno.ENOTTY, errno.EINVAL, errno.EOPNOTSUPP, errno.EBADF}
+_LINUX = sys.platform.startswith("linux")  # decided once, not on every fix
 
 
 class ArrivalStamps:
@@ -57,7 +58,7 @@ class ArrivalStamps:
         """Turn the kernel's stamping on for ``fd`` (a new connection), so that its first
         datagram is stamped too: the first ask does it, and says nothing yet."""
         self._refused = None  # a new connection may be another kind than the last
-        if fd is not None and sys.platform.startswith("linux"):
+        if fd is not None and _LINUX:
             try:
                 fcntl.ioctl(fd, SIOCGSTAMP, _BUFFER)
             except OSError as exc:
@@ -67,7 +68,7 @@ class ArrivalStamps:
     def arrived(self, fd: int | None, read_at: float) -> float:
         """When the datagram last read from ``fd`` arrived, on the clock that read
         ``read_at`` when it was read; ``read_at`` when the kernel has no stamp for it."""
-        if fd is None or fd == self._refused or not sys.platform.startswith("linux"):
+        if fd is None or fd == self._refused or not _LINUX:
             self.unstamped += 1
             return read_at
         try:
