@@ -102,27 +102,35 @@ class NeighbourFeed:
 
     def states(self) -> Mapping[int, UavState]:
         """The newest state of every other UAV heard (directly or in the picture), after
-        taking in what arrived since the last call."""
+        taking in what arrived since the last call: of each neighbour's states and of the
+        pictures only the newest is judged (``ReceiveRules.accept_newest``), so a companion
+        that fell behind does not pay for its backlog, and the more behind the more."""
         states, own = self._states, self._uav_id
         arrived = [a for sub in self._direct.values() for a in sub.take()]
-        taken = 0
-        for msg in self._rules.accept_many(arrived):
-            taken += 1
-            s = msg.body
-            old = states.get(s.uav_id)
-            if old is None or s.stamp >= old.stamp:
-                states[s.uav_id] = s
-        pictures = self._picture.drain()
+        if arrived:
+            rules = self._rules
+            before = rules.superseded
+            newest = rules.accept_newest(arrived)
+            for msg in newest:
+                s = msg.body
+                old = states.get(s.uav_id)
+                if old is None or s.stamp >= old.stamp:
+                    states[s.uav_id] = s
+            if taken := len(newest) + rules.superseded - before:
+                self.intake["states"] += taken
+        pictures = self._picture.take()
         if pictures:
-            self.intake["pictures"] += len(pictures)
-            for s in pictures[-1].body.states:  # the newest picture holds the newest states
+            rules = self._picture.rules
+            before = rules.superseded
+            newest_picture = rules.accept_newest(pictures)
+            if taken := len(newest_picture) + rules.superseded - before:
+                self.intake["pictures"] += taken
+            for s in newest_picture[-1].body.states if newest_picture else ():
                 if s.uav_id == own:
                     continue
                 old = states.get(s.uav_id)
                 if old is None or s.stamp > old.stamp:
                     states[s.uav_id] = s
-        if taken:
-            self.intake["states"] += taken
         beacons = self._beacons.drain()
         if beacons:
             self.intake["beacons"] += len(beacons)
@@ -144,6 +152,12 @@ class NeighbourFeed:
         """Neighbour states, pictures and beacons sent but never taken in
         (:attr:`protocol.receive.ReceiveRules.missed`)."""
         return self._rules.missed + self._picture.rules.missed + self._beacons.rules.missed
+
+    @property
+    def superseded(self) -> int:
+        """Neighbour states and pictures taken in and not judged: a newer one of the same
+        UAV (the same picture key) came with them (``ReceiveRules.accept_newest``)."""
+        return self._rules.superseded + self._picture.rules.superseded
 
     def dropped(self) -> dict[str, int]:
         """Refused by the receive rules, per cause (``state.<cause>``, ``swarm.<cause>``,

@@ -49,15 +49,17 @@ pushes a genuine estimate out unjudged only when more than this arrives in one t
 
 
 class NewestOf(Generic[B]):
-    """The newest message of a drained subscription; each :meth:`get` takes in (through
-    the receive rules) what arrived since the last. One thread reads it."""
+    """The newest message of a drained subscription; each :meth:`get` takes in what arrived
+    since the last, judging only the newest of it (``ReceiveRules.accept_newest``: the one
+    before it if it is refused). One thread reads it."""
 
     def __init__(self, subscription: DrainedSubscription[B]) -> None:
         self._subscription = subscription
         self._newest: Received[B] | None = None
 
     def get(self) -> Received[B] | None:
-        arrived = self._subscription.drain()
+        sub = self._subscription
+        arrived = sub.rules.accept_newest(sub.take())
         if arrived:
             self._newest = arrived[-1]
         return self._newest
@@ -126,10 +128,14 @@ class MissionWire:
 
     def intake(self) -> dict[str, int]:
         """Messages the neighbour feed took in so far (``intake.states``, ``.pictures``,
-        ``.beacons``),
-        and those it missed (``intake.missed``: sent, never taken in)."""
+        ``.beacons``), those it missed (``intake.missed``: sent, never taken in), and the
+        messages taken in but not judged because a newer one of the same key came with
+        them (``intake.superseded``: the neighbours' states and pictures, and the target
+        estimates; ``ReceiveRules.accept_newest``)."""
+        target = self._subs["target"].rules.superseded
         return {**{f"intake.{k}": n for k, n in self.neighbours.intake.items()},
-                "intake.missed": self.neighbours.missed}
+                "intake.missed": self.neighbours.missed,
+                "intake.superseded": self.neighbours.superseded + target}
 
     def fetch_plan(self, timeout_s: float) -> bool:
         """Ask the plan queryable once; True if a plan is known now."""

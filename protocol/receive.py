@@ -222,6 +222,7 @@ class ReceiveRules(Generic[B]):
         self._names_uav = "uav_id" in body_type.model_fields  # the body says whose it is
         self._accepted = 0
         self._missed = 0
+        self._superseded = 0
 
     # ---- counters ----------------------------------------------------------------------
 
@@ -236,6 +237,12 @@ class ReceiveRules(Generic[B]):
         under congestion, or by a ring that was not drained in time), or refused here (and
         counted in :attr:`dropped` as well)."""
         return self._missed
+
+    @property
+    def superseded(self) -> int:
+        """Messages :meth:`accept_newest` took in and did not judge: a newer one of the same
+        key came with them."""
+        return self._superseded
 
     @property
     def dropped(self) -> Mapping[DropCause, int]:
@@ -265,6 +272,42 @@ class ReceiveRules(Generic[B]):
         of the batch, which is all it keeps of the others), the receiver's clock is read
         once, and the replay check takes its lock once. A consumer that drains a ring per
         tick (the neighbours' states) pays these once per tick, not once per message."""
+        return [r for r in self._accept(arrived, None) if r is not None]
+
+    def accept_newest(self, arrived: Sequence[Arrival]) -> list[Received[B]]:
+        """Of each key's messages in ``arrived`` (in arrival order), the newest that passes
+        every rule, judged as :meth:`accept_many` does; the older ones are **superseded**:
+        not judged (nor decoded), counted in :attr:`superseded`, and not in :attr:`missed`.
+        If the newest is refused (counted), the one before it is judged, and so on. For a
+        consumer that uses only the newest message of each key (a neighbour's state, the
+        swarm picture, the target estimate): one that fell behind takes in one message per
+        key, not its backlog, so that catching up does not cost more the further behind it
+        is. One message per key, in the order the keys first arrived."""
+        if len(arrived) <= 1:
+            return self.accept_many(arrived)
+        by_key: dict[str, list[Arrival]] = {}
+        for a in arrived:
+            by_key.setdefault(a[0], []).append(a)
+        streams = list(by_key.values())
+        newest = self._accept([s[-1] for s in streams], [len(s) - 1 for s in streams])
+        out: list[Received[B]] = []
+        judged = len(streams)
+        for stream, got in zip(streams, newest, strict=True):
+            older = len(stream) - 1
+            while got is None and older > 0:  # the newest refused: the one before it
+                older -= 1
+                judged += 1
+                got = self._accept([stream[older]], [older])[0]
+            if got is not None:
+                out.append(got)
+        with self._lock:
+            self._superseded += len(arrived) - judged
+        return out
+
+    def _accept(self, arrived: Sequence[Arrival],
+                superseded: Sequence[int] | None) -> list[Received[B] | None]:
+        """Each of ``arrived`` judged (None: refused, counted); ``superseded``: for each, how
+        many messages of its key before it were not judged (not counted as missed)."""
         if not arrived:
             return []
         mission = self._mission
@@ -273,26 +316,29 @@ class ReceiveRules(Generic[B]):
             if newest is not None:
                 mission.observe(newest)
         now = self._clock()
-        judged: list[Received[B]] = []
+        results: list[Received[B] | None] = []
         drops: list[tuple[str, Verdict]] = []
         for key, payload, _ in arrived:
             verdict = self._judge(key, payload, now)
             if isinstance(verdict, Received):
-                judged.append(verdict)
+                results.append(verdict)
             else:
+                results.append(None)
                 drops.append((key, verdict))
-        out: list[Received[B]] = []
         with self._lock:
-            if judged:
+            if len(drops) < len(results):
                 self._forget_old_streams(now)
-                for received in judged:
-                    if self._advance(received.key, received.header, now):
-                        out.append(received)
+                for i, received in enumerate(results):
+                    if received is None:
+                        continue
+                    skipped = 0 if superseded is None else superseded[i]
+                    if self._advance(received.key, received.header, now, skipped):
+                        self._accepted += 1
                     else:
+                        results[i] = None
                         drops.append((received.key, (
                             DropCause.REPLAYED,
                             f"seq {received.header.seq} from {received.header.sender}")))
-                self._accepted += len(out)
             firsts = []
             for key, (cause, detail) in drops:
                 self._dropped[cause] += 1
@@ -303,7 +349,7 @@ class ReceiveRules(Generic[B]):
                 "%s: dropped a message on %s: %s (%s); further %s drops are only counted",
                 self._name, key, cause.value, detail, cause.value,
             )
-        return out
+        return results
 
     def _judge(self, key: str, payload: bytes | bytearray,
                now: float) -> Received[B] | Verdict:
@@ -358,15 +404,17 @@ class ReceiveRules(Generic[B]):
                 break
             streams.popitem(last=False)
 
-    def _advance(self, key: str, header: Header, now: float) -> bool:
-        """Record ``header`` on its stream; False if it is not newer (lock held)."""
+    def _advance(self, key: str, header: Header, now: float, superseded: int = 0) -> bool:
+        """Record ``header`` on its stream; False if it is not newer (lock held).
+        ``superseded``: messages of its key taken in before it and not judged, which its
+        sequence numbers skip without their having been lost."""
         streams = self._streams
         stream_id = (key, header.sender, header.boot)
         stream = streams.get(stream_id)
         if stream is not None:
             if header.seq <= stream.last_seq:
                 return False
-            self._missed += header.seq - stream.last_seq - 1
+            self._missed += max(0, header.seq - stream.last_seq - 1 - superseded)
             stream.last_seq = header.seq
             stream.last_heard = now
             streams.move_to_end(stream_id)

@@ -188,7 +188,10 @@ def test_fuzz_on_the_ground_moves_nothing(
         assert after.get(kind, 0) == before.get(kind, 0), kind
     assert not fleet.truth(0).armed
     dropped = c.wire.dropped()
-    assert sum(dropped.values()) >= 5 * 120 * 0.9  # some mutations stay valid (e.g. a yaw)
+    # some mutations stay valid (e.g. a yaw); a state or target estimate followed by a newer
+    # one of its key in the same tick is superseded, not judged (ReceiveRules.accept_newest)
+    superseded = c.wire.intake()["intake.superseded"]
+    assert sum(dropped.values()) + superseded >= 5 * 120 * 0.9
     assert c.daemon.counters["commands"] == 2  # the two genuine holds, both refused
     assert c.daemon.counters["acks_refused"] == 2
 

@@ -341,3 +341,66 @@ def test_receivers_sharing_decodes_judge_as_receivers_alone(
                 assert (g1.header, g1.body) == (g0.header, g0.body)
     for r0, r1 in zip(alone, shared, strict=True):
         assert r1.dropped == r0.dropped and r1.accepted == r0.accepted
+
+
+def test_of_a_backlog_only_each_keys_newest_is_judged_and_the_rest_is_not_missed() -> None:
+    """A consumer that fell behind takes in its backlog at the cost of one message a key:
+    the older ones are superseded, never decoded (the body check sees only the newest), and
+    not counted as missed; a gap past them still is."""
+    checked: list[tuple[int, float]] = []
+
+    def check(body: UavState, header: Header, now: float) -> None:
+        checked.append((body.uav_id, body.position[0]))
+
+    r = ReceiveRules(KEYS, UavState, clock=Clock(), check=check)
+    other = KEYS.state(3)
+    backlog = [a for s in range(20) for a in (  # the two keys' messages interleaved
+        (KEY, message(seq=s, x=float(s)), None),
+        (other, message(seq=100 + s, sender="uav/3", uav_id=3, x=100.0 + s), None))]
+    got = r.accept_newest(backlog)
+    assert sorted((m.key, m.header.seq) for m in got) == [(KEY, 19), (other, 119)]
+    assert sorted(checked) == [(2, 19.0), (3, 119.0)]
+    assert r.superseded == 38 and r.missed == 0 and r.accepted == 2 and r.dropped_total == 0
+    got = r.accept_newest([(KEY, message(seq=s), None) for s in (20, 21, 25)])
+    assert [m.header.seq for m in got] == [25]  # 20 and 21 superseded, 22-24 lost
+    assert r.superseded == 40 and r.missed == 3
+
+
+def test_a_refused_newest_gives_way_to_the_one_before_it() -> None:
+    r = rules()
+    intruder = (KEY, message(seq=9, sender="uav/3"), None)
+    arrived = [(KEY, message(seq=s), None) for s in range(5)]
+    got = r.accept_newest([*arrived, (KEY, b'{"header":', None), intruder])
+    assert [m.header.seq for m in got] == [4]  # the garbage and the intruder judged, refused
+    assert r.dropped[DropCause.INVALID] == 1 and r.dropped[DropCause.WRONG_SENDER] == 1
+    assert r.superseded == 4 and r.missed == 0
+
+
+@settings(max_examples=200, deadline=None, derandomize=True)
+@given(st.lists(st.lists(st.tuples(st.sampled_from(["a" * 16, "b" * 16]), st.integers(0, 12),
+                                   st.sampled_from(["ok", "ok", "ok", "stale", "garbage",
+                                                    "intruder", "elsewhere"])),
+                         max_size=12), max_size=5))
+def test_newest_of_each_key_matches_judging_each_key_back_from_its_newest(
+        batches: list[list[tuple[str, int, str]]]) -> None:
+    """``accept_newest`` against its definition, one message at a time with ``accept``: of
+    each key's arrivals, from the newest back, the first that the rules accept; everything
+    before that one superseded, everything judged counted as ``accept`` counts it."""
+    ref, newest = rules(), rules()
+    judged = total = 0
+    for batch in batches:
+        arrived = [(*_delivery(*d), None) for d in batch]
+        expected = []
+        for key in dict.fromkeys(a[0] for a in arrived):
+            for _, payload, _ in reversed([a for a in arrived if a[0] == key]):
+                judged += 1
+                if (m := ref.accept(key, payload)) is not None:
+                    expected.append(m)
+                    break
+        total += len(arrived)
+        got = newest.accept_newest(arrived)
+        assert [(m.key, m.header.boot, m.header.seq) for m in got] == [
+            (m.key, m.header.boot, m.header.seq) for m in expected]
+    assert newest.dropped == ref.dropped and newest.accepted == ref.accepted
+    assert newest.superseded == total - judged
+    assert newest.missed <= ref.missed  # the superseded are not missed
