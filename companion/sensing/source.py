@@ -5,6 +5,11 @@ non-blocking UDP socket on ``127.0.0.1:<port>`` that the companion's control loo
 each tick. A datagram is dropped and counted, never handed on, when it is
 
 ``oversized``    longer than ``max_datagram_bytes``,
+``stale_unread`` in the socket longer than ``max_wait_s`` by the kernel's receive stamp
+                 (:mod:`companion.link.arrival`): dropped unread, since its exposure came
+                 before its arrival and the publisher would drop it as older than its
+                 ``max_age_s`` after decoding it. So a companion that fell behind (a fleet
+                 host starved for half a second) does not decode a backlog it cannot use,
 ``malformed``    not a :class:`~companion.sensing.datagram.DetectorDatagram` (not JSON, a
                  field missing or out of range, NaN, a covariance that is not
                  positive-definite, an unknown field, another version),
@@ -18,7 +23,9 @@ each tick. A datagram is dropped and counted, never handed on, when it is
 from __future__ import annotations
 
 import logging
+import math
 import socket
+import time
 from collections import Counter
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -26,6 +33,7 @@ from typing import Protocol
 
 from pydantic import ValidationError
 
+from companion.link.arrival import ArrivalStamps
 from companion.sensing.datagram import DetectorDatagram
 from infoswarm.domain.detection import CameraMeasurement, LidarMeasurement
 from protocol.detection_rules import DetectionLimits, measurement_problem
@@ -60,11 +68,12 @@ class UdpDetectionSource:
 
     def __init__(
         self, port: int, limits: DetectionLimits, *, max_datagram_bytes: int = 1024,
-        max_per_poll: int = 64, host: str = LOCALHOST,
+        max_per_poll: int = 64, host: str = LOCALHOST, max_wait_s: float = math.inf,
     ) -> None:
         self.limits = limits
         self.max_datagram_bytes = max_datagram_bytes
         self.max_per_poll = max_per_poll
+        self.max_wait_s = max_wait_s
         self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self._sock.bind((host, port))
@@ -73,6 +82,10 @@ class UdpDetectionSource:
             self._sock.close()
             raise
         self.port: int = self._sock.getsockname()[1]
+        self._fd = self._sock.fileno()
+        self._stamps = ArrivalStamps(clock=time.time)  # arrivals on the local clock
+        if max_wait_s < math.inf:
+            self._stamps.enable(self._fd)
         self._dropped: Counter[str] = Counter()
         self.received = 0
 
@@ -91,6 +104,12 @@ class UdpDetectionSource:
             if len(data) > limit:
                 self._drop("oversized", f"more than {limit} bytes")
                 continue
+            if self.max_wait_s < math.inf:
+                now = time.time()
+                waited = now - self._stamps.arrived(self._fd, now)
+                if waited > self.max_wait_s:
+                    self._drop("stale_unread", f"{waited:.3f} s in the socket")
+                    continue
             try:
                 d = DetectorDatagram.model_validate_json(data)
             except ValidationError as exc:

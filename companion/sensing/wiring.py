@@ -17,7 +17,8 @@ def open_detections(settings: CompanionSettings, transport: Transport) -> Detect
     block on the network)."""
     d = settings.detections
     source = UdpDetectionSource(
-        d.udp_port, d.limits, max_datagram_bytes=d.max_datagram_bytes, max_per_poll=d.max_per_tick
+        d.udp_port, d.limits, max_datagram_bytes=d.max_datagram_bytes, max_per_poll=d.max_per_tick,
+        max_wait_s=d.max_age_s,  # older than that at the publisher anyway, unread
     )
     try:
         pub = transport.publisher(

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import socket
+import time
 from collections.abc import Iterator, Mapping
 from typing import Any
 
@@ -144,6 +145,24 @@ def test_valid_datagrams_come_out_in_order_and_bad_ones_are_counted(
     got = drain(source, len(payloads))
     assert [m.measurement.vector()[0] for m in got] == [100.0, 101.0, 102.0, 103.0, 104.0, 8.0]
     assert dict(source.dropped()) == {"malformed": 6, "implausible": 2, "oversized": 1}
+
+
+def test_a_datagram_that_waited_longer_than_its_use_is_dropped_unread(
+    sender: socket.socket,
+) -> None:
+    """By the kernel's arrival stamp: what sat in the socket over ``max_wait_s`` is counted
+    ``stale_unread`` and never decoded (a malformed one is not counted malformed); what came
+    since is read as ever."""
+    src = UdpDetectionSource(0, LIMITS, max_wait_s=0.5)  # long: the test may be starved too
+    try:
+        send_all(sender, src.port, [json.dumps(camera_datagram(u=100.0)).encode(), b"{"])
+        time.sleep(0.7)  # a companion that fell behind (under arrival.MAX_WAIT_S)
+        send_all(sender, src.port, [json.dumps(camera_datagram(u=101.0)).encode(), b"{"])
+        got = drain(src, 4)
+        assert [m.measurement.vector()[0] for m in got] == [101.0]
+        assert dict(src.dropped()) == {"stale_unread": 2, "malformed": 1}
+    finally:
+        src.close()
 
 
 @settings(max_examples=150, deadline=None, derandomize=True,
