@@ -108,22 +108,21 @@ class NeighbourFeed:
         states, own = self._states, self._uav_id
         arrived = [a for sub in self._direct.values() for a in sub.take()]
         if arrived:
-            rules = self._rules
-            before = rules.superseded
-            newest = rules.accept_newest(arrived)
+            before = self._rules.superseded
+            newest = self._rules.accept_newest(arrived)
             for msg in newest:
                 s = msg.body
                 old = states.get(s.uav_id)
                 if old is None or s.stamp >= old.stamp:
                     states[s.uav_id] = s
-            if taken := len(newest) + rules.superseded - before:
+            if taken := len(newest) + self._rules.superseded - before:
                 self.intake["states"] += taken
         pictures = self._picture.take()
         if pictures:
-            rules = self._picture.rules
-            before = rules.superseded
-            newest_picture = rules.accept_newest(pictures)
-            if taken := len(newest_picture) + rules.superseded - before:
+            picture_rules = self._picture.rules
+            before = picture_rules.superseded
+            newest_picture = picture_rules.accept_newest(pictures)
+            if taken := len(newest_picture) + picture_rules.superseded - before:
                 self.intake["pictures"] += taken
             for s in newest_picture[-1].body.states if newest_picture else ():
                 if s.uav_id == own:
