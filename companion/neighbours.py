@@ -103,8 +103,8 @@ class NeighbourFeed:
     def states(self) -> Mapping[int, UavState]:
         """The newest state of every other UAV heard (directly or in the picture), after
         taking in what arrived since the last call: of each neighbour's states and of the
-        pictures only the newest is judged (``ReceiveRules.accept_newest``), so a companion
-        that fell behind does not pay for its backlog, and the more behind the more."""
+        pictures only the newest is judged (``ReceiveRules.accept_newest``), so that a
+        companion that fell behind does not pay more for each tick the further behind it is."""
         states, own = self._states, self._uav_id
         arrived = [a for sub in self._direct.values() for a in sub.take()]
         if arrived:
