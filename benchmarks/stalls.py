@@ -25,6 +25,7 @@ message judged.
 from __future__ import annotations
 
 import argparse
+import bisect
 import functools
 import itertools
 import json
@@ -78,14 +79,7 @@ class Process:
 
     def _at(self, t: float) -> int:
         """The index of the last sample at or before ``t`` (0 if none)."""
-        lo, hi = 0, len(self.t) - 1
-        while lo < hi:
-            mid = (lo + hi + 1) // 2
-            if self.t[mid] <= t:
-                lo = mid
-            else:
-                hi = mid - 1
-        return lo
+        return max(bisect.bisect_right(self.t, t) - 1, 0)
 
     def window(self, a: float, b: float) -> dict[str, float]:
         """Over [a, b]: ticks and puts per second, and per thread group run and wait (% of
@@ -200,15 +194,15 @@ def main() -> None:
         on_state(service, msg)
 
     GroundService._on_state = recorded  # type: ignore[method-assign,assignment]
+    os.environ["PYTHONPATH"] = os.pathsep.join(  # the children inherit it (and STALLS_OUT)
+        [str(SITE), *filter(None, [os.environ.get("PYTHONPATH")])])
     for run in range(a.runs):
         arrivals.clear()
         with tempfile.TemporaryDirectory() as tmp:
             root = (a.keep / f"run{run + 1}") if a.keep else Path(tmp)
             samples = root / "samples"
             samples.mkdir(parents=True, exist_ok=True)
-            os.environ["STALLS_OUT"] = str(samples)  # the children inherit both
-            os.environ["PYTHONPATH"] = os.pathsep.join(
-                [str(SITE), *filter(None, [os.environ.get("PYTHONPATH")])])
+            os.environ["STALLS_OUT"] = str(samples)
             ground = Sampler(samples)
             ground.start(at_exit=False)
             t0 = time.monotonic()
