@@ -15,7 +15,9 @@ formation phase on, mean over the companions), and the share of those sent to th
 they missed (lost on the way: sequence numbers skipped), and the share of the states
 sent to the ground that it missed (``gcs miss %``, :meth:`GroundService.intake`), and
 the share of the detections taken in while tracking that came later than the fusion's
-reorder window and were dropped (``det late %``, the summary's). ``--companion-nice 10
+reorder window and were dropped (``det late %``, the summary's). Where companions share
+a host process, a second line gives the late share by a companion's place in its host's
+round (the k-th of every host, which its loop ticks k-th). ``--companion-nice 10
 none`` flies each size with the companions at nice 10 and at the demo's own, side by side.
 ``--routers K`` splits the fleet over K linked Zenoh routers (the companion processes
 spread over them, at least one each; the ground service and the mock vehicles on the
@@ -45,9 +47,12 @@ if sys.path and Path(sys.path[0] or ".").resolve() == Path(__file__).resolve().p
 from rich.console import Console
 
 from gcs.demo import DemoSettings
+from gcs.demo_hosts import companion_groups
 from gcs.demo_run import run_demo
 from gcs.missionlog import LogKind, read_log
-from gcs.summary import missed_share
+from gcs.summary import collect, missed_share, state_intervals
+
+PERIOD_S = 0.02  # the demo's control period (companion.control.rate_hz 50)
 
 
 def intake_per_s(log: Path, since: float | None) -> tuple[float, float]:
@@ -71,6 +76,29 @@ def intake_per_s(log: Path, since: float | None) -> tuple[float, float]:
     taken = sum(last[u][1] - first[u][1] for u in spans)
     missed = sum(last[u][2] - first[u][2] for u in spans)
     return sum(rates) / len(rates), 100 * missed / max(taken + missed, 1)
+
+
+def late_by_place(log: Path, groups: list[list[int]]) -> list[float]:
+    """The share (%) of state intervals over 1.5 periods, from the formation phase on, of
+    the companions at each place in their host's round (place k: the k-th UAV of every
+    host, which its host's loop ticks k-th); empty when every companion has its own
+    process."""
+    if max(len(g) for g in groups) < 2:
+        return []
+    gaps = state_intervals(collect(read_log(log)))
+    late = [0] * max(len(g) for g in groups)
+    seen = [0] * len(late)
+    for group in groups:
+        for k, uav in enumerate(group):
+            d = gaps.get(uav)
+            if d is not None:
+                late[k] += int((d > 1.5 * PERIOD_S).sum())
+                seen[k] += d.size
+    return [100 * a / b if b else float("nan") for a, b in zip(late, seen, strict=True)]
+
+
+def _places(shares: list[float]) -> str:
+    return " ".join(f"{v:.1f}" for v in shares)
 
 
 def main() -> None:
@@ -138,6 +166,9 @@ def main() -> None:
             f = fly(demo, args, quiet, None if args.keep is None else args.keep / name)
             flown.setdefault((n, routers, label), []).append(f)
             print(f"{n:>3} {routers:>3} {label:>4} {f.row}", flush=True)
+            if f.by_place:
+                print(f"    late % by place in a host's round: {_places(f.by_place)}",
+                      flush=True)
     if args.runs > 1:
         print(f"over {args.runs} runs of each:")
         for (n, routers, label), fs in flown.items():
@@ -146,6 +177,10 @@ def main() -> None:
                   f"{_spread([f.late for f in fs], '%')}; detections late "
                   f"{_spread([f.det_late for f in fs], '%')}; RMSE / predicted "
                   f"{_spread([f.rmse_x for f in fs], 'x')}")
+            if fs[0].by_place:
+                median = [statistics.median(p) for p in zip(*(f.by_place for f in fs),
+                                                            strict=True)]
+                print(f"    late % by place in a host's round, median: {_places(median)}")
 
 
 @dataclass(frozen=True)
@@ -157,6 +192,7 @@ class Flown:
     late: float  # % of the state intervals over 1.5 periods
     det_late: float  # % of the detections too late to fuse (nan: no fusion record)
     rmse_x: float  # target RMSE over the plan's prediction (nan: no track)
+    by_place: list[float]  # late %, by place in a host's round (late_by_place)
 
 
 def _spread(values: list[float], unit: str) -> str:
@@ -184,6 +220,8 @@ def fly(demo: DemoSettings, args: argparse.Namespace, quiet: Console,
         formation = [t for t, name, _ in s.phases if name == "formation"]
         intake, missed = intake_per_s(out / "mission.jsonl",
                                       formation[0] if formation else None)
+        by_place = late_by_place(out / "mission.jsonl", companion_groups(
+            demo.uavs, demo.companions_per_process, min_groups=demo.routers))
     n = demo.uavs
     span = max(r.mission_s, 1e-9)
     comp = [v for k, v in r.child_cpu_s.items() if k.startswith("companion")]
@@ -204,7 +242,7 @@ def fly(demo: DemoSettings, args: argparse.Namespace, quiet: Console,
            f"{p50:>7.1f} {p99:>7.1f} {late:>7.2f} {intake:>8.1f} {missed:>8.2f} "
            f"{gcs_miss:>10.2f} {det:>10} {rmse:>6} {len(comp):>5}  {'; '.join(r.reasons)}")
     return Flown(row, r.ok, late, float("nan") if det_late is None else 100 * det_late,
-                 float("nan") if rmse_x is None else rmse_x)
+                 float("nan") if rmse_x is None else rmse_x, by_place)
 
 
 if __name__ == "__main__":

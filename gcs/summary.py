@@ -220,20 +220,27 @@ def summarize_flight(f: Flight, tolerance_m: float = 0.5) -> MissionSummary:
     return s
 
 
+def state_intervals(f: Flight) -> dict[int, Array]:
+    """Each UAV's intervals (s) between consecutive state stamps, from the formation phase
+    on (empty without one)."""
+    start = f.phase_window("formation")
+    if start is None:
+        return {}
+    out = {}
+    for uav, seq in f.states.items():
+        stamps = np.array([st[0] for st in seq if st[0] >= start[0]])
+        if stamps.size > 1:
+            out[uav] = np.diff(stamps)
+    return out
+
+
 def _loop_timing(s: MissionSummary, f: Flight, period_s: float = 0.02) -> None:
     """How regularly the companions' 50 Hz loops published, seen from the ground: the
     intervals between consecutive state stamps of each UAV, from the formation phase on."""
-    start = f.phase_window("formation")
-    if start is None:
-        return
-    gaps = []
-    for seq in f.states.values():
-        stamps = np.array([st[0] for st in seq if st[0] >= start[0]])
-        if stamps.size > 1:
-            gaps.append(np.diff(stamps))
+    gaps = state_intervals(f)
     if not gaps:
         return
-    d = np.concatenate(gaps)
+    d = np.concatenate(list(gaps.values()))
     s.state_interval_p50_ms = float(np.percentile(d, 50) * 1e3)
     s.state_interval_p99_ms = float(np.percentile(d, 99) * 1e3)
     s.missed_ticks = float(np.mean(d > 1.5 * period_s))
