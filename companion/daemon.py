@@ -13,8 +13,14 @@ Each tick (:meth:`Companion.step`), on a new position from the autopilot or at t
 5. in ``in_formation``, compute the setpoint (the controller, or braking, or keeping
    station) and send it through the guard; the offboard (GUIDED) switch is asked for only
    after ``offboard_prestream_s`` of streaming, as PX4 requires;
-6. publish the UAV's state (every tick) and its status (``status_hz``, and on every
-   lifecycle transition).
+6. publish the UAV's state (on every new fix).
+
+Then, once every companion due in the loop's round has ticked (:meth:`Companion.report`; an
+aircraft's daemon runs it right after its one tick): publish the detections of the fixes
+taken in (:mod:`companion.sensing`) and the status (``status_hz``, and on every lifecycle
+transition). Neither feeds a setpoint or a state, so in a fleet host they wait for the
+round's ticks instead of delaying the later companions' (docs/companion.md, "A fleet
+host's loop").
 
 Mode changes are declarative: the daemon keeps the mode it wants the autopilot in
 (``_want``) and a worker thread asks for it (:mod:`companion.commands`) while the loop keeps
@@ -149,6 +155,7 @@ class Companion:
         self._interrupted: Phase | None = None  # the phase a link loss interrupted
         self._acked: OrderedDict[str, Ack] = OrderedDict()
         self._status_due = 0.0
+        self._ticked: tuple[Telemetry | None, OwnState | None] = (None, None)  # tel, own
         self._last_fix_at = -1.0
         self._published_fix = -1.0
 
@@ -163,8 +170,16 @@ class Companion:
     def tick(self) -> None:
         """One tick whose failure is logged and counted, never the end of the daemon: a tick
         that fails sends no setpoint, and the autopilot's own offboard timeout holds."""
+        self._guarded(self.step)
+
+    def report(self) -> None:
+        """After a tick, what it does not need first: the detections and the status
+        (:meth:`publish_reports`), its failure logged and counted as a tick's."""
+        self._guarded(self.publish_reports)
+
+    def _guarded(self, step: Callable[[], None]) -> None:
         try:
-            self.step()
+            step()
         except Exception:
             self.counters["loop_errors"] += 1
             if self.counters["loop_errors"] <= 3:
@@ -209,7 +224,18 @@ class Companion:
         if own is not None:
             self._stream(now, wall, own)
             self._publish_state(now, wall, own)
+        self._ticked = (tel, own)
+
+    def publish_reports(self) -> None:
+        """The detections measured up to now, each with the pose of the fixes about its
+        exposure (the link's newest telemetry: a fix read since the tick is in it), and the
+        status when due."""
+        now, wall = self._mono(), self._wall()
+        tel = self.link.telemetry()
         if self.detections is not None:
+            ticked, own = self._ticked
+            if tel is not ticked:  # a newer snapshot: positions came since the tick
+                own = own_state(tel, self.origin)
             self.detections.on_tick(wall, now, tel, own, self.origin)
         if now >= self._status_due:
             self._publish_status(now, tel)

@@ -11,7 +11,13 @@ one ``select`` on every link's descriptor until the earliest tick or link chore 
 reads what arrived (each link its own datagrams, :meth:`MavlinkLink.read`), and ticks every
 companion that is due, in turn, reading again between ticks when the round has taken long
 (``REREAD_S``), and reading a companion's own link just before its tick when the round's
-read is older than ``FRESHEN_S``. An aircraft runs one (``Companion.run``). A fleet host for
+read is older than ``FRESHEN_S``; then each ticked companion's report
+(:meth:`Tickable.report`: the parts of a tick that feed neither its setpoint nor its state,
+the detections and the status), again reading its own link first when the round's read is
+older than ``FRESHEN_S``, so that its detections have the fixes of their exposures. In a
+fleet host the later companions' ticks so do not wait for the earlier ones' detections, a
+seventh of a hosted tick (docs/companion.md, "Where a hosted companion's tick goes"). An
+aircraft runs one (``Companion.run``), which reports right after its tick. A fleet host for
 simulation (:mod:`companion.host`) runs a dozen in one thread: the thread wakes for the
 positions that arrived together and runs their ticks back to back, instead of a dozen loop
 threads and a dozen receive threads that each wake and wait for the interpreter; the cost
@@ -75,7 +81,11 @@ class Tickable(Protocol):
     @property
     def period(self) -> float: ...
 
-    def tick(self) -> None: ...
+    def tick(self) -> None:
+        """What feeds the setpoint and the state: the loop runs it first."""
+
+    def report(self) -> None:
+        """The rest of a tick (the detections, the status): after every tick of the round."""
 
     def begin_stop(self) -> None: ...
 
@@ -138,6 +148,7 @@ def _loop(
                 _register(selector, d, descriptor)
         _read(selector, max(0.0, wake - clock()))
         read_at = clock()
+        ticked = []
         for d in driven:
             now = clock()
             if now - read_at > REREAD_S:  # a long round: take in what came during it
@@ -148,6 +159,11 @@ def _loop(
                     d.link.read()  # what came during the ticks before this one
                 d.last_tick, d.fresh = now, False
                 d.companion.tick()
+                ticked.append(d)
+        for d in ticked:  # the rest of each tick, once the round's ticks are done
+            if clock() - read_at > FRESHEN_S and d.descriptor is not None and d.link.read():
+                d.fresh = True  # a position for its next tick, its pose for the detections
+            d.companion.report()
 
 
 def _read(selector: selectors.BaseSelector, timeout_s: float) -> None:

@@ -26,14 +26,18 @@ LATEST = 1.5 * PERIOD  # a tick without a position
 
 
 class Recorder:
-    """A companion as the loop sees it, recording each tick: when, and the newest position
-    its link had then. After a stop it asks for five more ticks."""
+    """A companion as the loop sees it, recording each tick and each report: when, and the
+    newest position its link had then. After a stop it asks for five more ticks."""
 
-    def __init__(self, link: MavlinkLink, period: float = PERIOD, cost_s: float = 0.0) -> None:
+    def __init__(self, link: MavlinkLink, period: float = PERIOD, cost_s: float = 0.0,
+                 events: list[tuple[str, int]] | None = None, name: int = 0) -> None:
         self.link = link
         self.period = period
         self.cost_s = cost_s  # each tick takes this long
+        self.events = events if events is not None else []  # ("tick" | "report", name)
+        self.name = name
         self.ticks: list[tuple[float, float]] = []  # (monotonic, fix received_at or -1)
+        self.reports: list[tuple[float, float]] = []  # the same, at each report
         self.ages: list[float] = []  # how old the newest fix was at each tick (its own stamp)
         self.heard: list[float] = []  # how long ago the autopilot was last heard, per tick
         self.stall_s = 0.0  # the next tick takes this long, once
@@ -51,6 +55,12 @@ class Recorder:
             self.heard.append(now - tel.heard_at)
         time.sleep(self.cost_s + self.stall_s)
         self.stall_s = 0.0
+        self.events.append(("tick", self.name))
+
+    def report(self) -> None:
+        fix = self.link.telemetry().fix
+        self.reports.append((time.monotonic(), -1.0 if fix is None else fix.received_at))
+        self.events.append(("report", self.name))
 
     def begin_stop(self) -> None:
         self.stop_asked_at = len(self.ticks)
@@ -177,6 +187,49 @@ def test_a_companion_ticks_on_the_position_that_came_during_the_ticks_before_it(
         fresher += read_at > before[-1]  # read after the first's latest tick began
     assert judged > 20
     assert fresher >= 0.8 * judged, (fresher, judged)
+
+
+def test_the_reports_wait_for_every_tick_of_the_round(
+    fleets: FleetFactory, running: Callable[[list[Recorder]], threading.Event]
+) -> None:
+    """Three companions whose positions come together: each round ticks them, then has them
+    report (detections, status), so that none's tick waits for another's report; every tick
+    is followed by its companion's report before its next tick."""
+    fleet = fleets(3)
+    events: list[tuple[str, int]] = []
+    recorders = [Recorder(_link(fleet.base_port + i), events=events, name=i)
+                 for i in range(3)]
+    stop = running(recorders)
+    wait_for(lambda: all(len(r.reports) > 100 for r in recorders), 20.0)
+    stop.set()
+    wait_for(lambda: all(r.closed for r in recorders), 10.0)
+    rounds: list[tuple[list[int], list[int]]] = []  # (ticked, reported) in order
+    for kind, name in events:
+        if kind == "tick" and (not rounds or rounds[-1][1]):
+            rounds.append(([], []))
+        rounds[-1][0 if kind == "tick" else 1].append(name)
+    assert all(ticked == reported for ticked, reported in rounds), rounds[:10]
+    # the loop wakes on the first position readable, so some rounds tick one companion
+    # (half of them, seen idle); a loop reporting within each tick would have none of two
+    together = sum(len(ticked) > 1 for ticked, _ in rounds)
+    assert together >= 0.1 * len(rounds), (together, len(rounds))
+
+
+def test_a_report_has_the_position_that_came_during_the_round(
+    fleets: FleetFactory, running: Callable[[list[Recorder]], threading.Event]
+) -> None:
+    """The second companion's ticks take 45 ms: the first, reporting after it, reads its
+    own link first, so its detections are paired with the fixes that came meanwhile."""
+    fleet = fleets(2)
+    first = Recorder(_link(fleet.base_port))
+    second = Recorder(_link(fleet.base_port + 1), cost_s=0.045)
+    running([first, second])
+    wait_for(lambda: len(first.reports) > 40, 20.0)
+    pairs = [(tick, report) for (_, tick), (_, report)
+             in zip(first.ticks[5:40], first.reports[5:40], strict=True) if tick > 0]
+    newer = sum(report > tick for tick, report in pairs)
+    assert len(pairs) > 20
+    assert newer >= 0.8 * len(pairs), (newer, len(pairs))
 
 
 def test_a_link_that_reads_on_its_own_thread_is_refused() -> None:
