@@ -32,6 +32,12 @@ SIOCGSTAMP = 0x8906  # linux/sockios.h: struct timeval of the last packet receiv
 _TIMEVAL = struct.Struct("@ll")  # seconds, microseconds: C longs, as the kernel's timeval
 _BUFFER = bytes(_TIMEVAL.size)
 MAX_WAIT_S = 1.0  # longer in the socket than this: the real-time clock moved, not the data
+TOGETHER_S = 0.0002
+"""The reader's clock and the real-time clock count as read at one instant when the reader's
+clock, read again after them, has moved at most this: a thread switch between the two reads
+(another thread's Python may hold the interpreter for its switch interval, 5 ms) would
+otherwise count as time the datagram waited. Read back to back they differ by a microsecond
+or two; up to three tries."""
 _UNSUPPORTED = {errno.ENOTTY, errno.EINVAL, errno.EOPNOTSUPP, errno.EBADF}
 _LINUX = sys.platform.startswith("linux")  # decided once, not on every fix
 
@@ -40,8 +46,8 @@ class ArrivalStamps:
     """The arrival time of the last datagram read from a descriptor, on the reader's clock.
 
     ``clock`` is the reader's (the link's monotonic clock), ``wall`` the real-time clock the
-    kernel stamps with (``time.time``); the two are read back to back when a stamp is
-    carried over, not at the read: a reader preempted between its read and the carrying
+    kernel stamps with (``time.time``); the two are read back to back (``TOGETHER_S``) when a
+    stamp is carried over, not at the read: a reader preempted between its read and the carrying
     over (a busy computer: tens of milliseconds) would otherwise put the arrival that much
     too early. After a refusal that says the descriptor cannot have stamps (not a socket, not
     supported), it stops asking for that descriptor."""
@@ -78,11 +84,20 @@ class ArrivalStamps:
                 self._refused = fd
             self.unstamped += 1
             return read_at
-        now = self._clock()
-        waited = float(self._wall() - (sec + usec * 1e-6))
+        now, wall = self._now()
+        waited = float(wall - (sec + usec * 1e-6))
         arrived = now - waited
         if not 0.0 <= waited <= MAX_WAIT_S:
             self.unstamped += 1
             return read_at
         self.stamped += 1
         return min(arrived, read_at)  # (the two clocks' reads differ by microseconds)
+
+    def _now(self) -> tuple[float, float]:
+        """The reader's clock and the real-time clock at one instant (``TOGETHER_S``)."""
+        for _ in range(3):
+            now = self._clock()
+            wall = self._wall()
+            if self._clock() - now <= TOGETHER_S:
+                break
+        return now, wall

@@ -66,6 +66,33 @@ def test_a_datagram_arrived_when_it_was_sent(
     assert (stamps.stamped, stamps.unstamped) == (3, 0)
 
 
+def test_a_thread_switch_between_the_clocks_is_not_counted_as_waiting(
+    pair: tuple[socket.socket, socket.socket],
+) -> None:
+    """The reader loses the interpreter for 5 ms between reading its clock and the real-time
+    clock (another thread's switch interval): the clocks are read again, and the arrival is
+    still when the datagram was sent, not 5 ms before."""
+    rx, tx = pair
+    switched = [True]
+
+    def wall() -> float:
+        if switched[0]:
+            switched[0] = False
+            time.sleep(0.005)
+        return time.time()
+
+    stamps = ArrivalStamps(wall=wall)
+    stamps.enable(rx.fileno())
+    before = time.monotonic()
+    tx.send(b"fix")
+    after = time.monotonic()
+    time.sleep(0.01)
+    rx.recv(64)
+    arrived = stamps.arrived(rx.fileno(), time.monotonic())
+    assert not switched[0]  # the switch happened, in the carrying over
+    assert before - 0.001 <= arrived <= after + 0.001, (arrived - before, after - before)
+
+
 def test_without_a_stamp_the_read_time_is_the_arrival(
     pair: tuple[socket.socket, socket.socket],
 ) -> None:
