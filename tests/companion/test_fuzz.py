@@ -170,6 +170,10 @@ def test_fuzz_on_the_ground_moves_nothing(
     for key, (pub, body) in keys.items():
         fuzz(ground, key, pub, body, rng, 120)
         pub.close()
+    # UAV 1's states are heard once the plan is adopted and its key declared (a loaded
+    # machine: a tick or two later): until a genuine one is taken in, the fuzz would not be
+    wait_for(lambda: c.wire.intake().get("intake.states", 0) > 0, 10.0,
+             every=lambda: other_pub.put(state.model_copy(update={"stamp": time.time()})))
     fuzz(other, other.keys.state(1), other_pub, state, rng, 120)
     # a well-formed command from a UAV, which may not command: refused by the receive rules
     rogue = Command(command_id=new_command_id(), kind=CommandKind.ARM, uav_id=0)
