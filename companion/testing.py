@@ -11,6 +11,7 @@ real daemon loop on a thread of this process. Whoever opens one closes it (``clo
 
 from __future__ import annotations
 
+import socket
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -337,3 +338,37 @@ def settle(
         if now > deadline:
             raise TimeoutError(f"error {e:.3f} not below {tol} for {hold_s} s in {timeout_s} s")
         time.sleep(0.02)
+
+
+@contextmanager
+def kernel_stamping(timeout_s: float = 10.0) -> Iterator[None]:
+    """Hold Linux's receive stamping on for the block, as it is on an aircraft's running
+    companion (:mod:`companion.link.arrival`): a socket of its own asks for stamps and waits
+    until a datagram left 20 ms in it is stamped at its arrival. The kernel turns stamping
+    on a moment after the first socket asks (``net_enable_timestamp`` defers it to a work
+    item while no other socket has it on), and a datagram of that moment is stamped when it
+    is asked for, as if read the instant it came: a test's first datagram would be. While
+    this socket holds it, a new socket's stamping is on at once."""
+    from companion.link.arrival import ArrivalStamps  # Linux only: the callers skip elsewhere
+
+    rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        rx.bind(("127.0.0.1", 0))
+        tx.connect(rx.getsockname())
+        stamps = ArrivalStamps()
+        stamps.enable(rx.fileno())
+        deadline = time.monotonic() + timeout_s
+        while True:
+            tx.send(b"probe")
+            time.sleep(0.02)
+            rx.recv(16)
+            read_at = time.monotonic()
+            if read_at - stamps.arrived(rx.fileno(), read_at) >= 0.015:
+                break
+            if read_at > deadline:
+                raise TimeoutError(f"the kernel did not stamp datagrams within {timeout_s} s")
+        yield
+    finally:
+        rx.close()
+        tx.close()

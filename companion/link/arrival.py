@@ -14,7 +14,11 @@ reader's clock, is what the mapping needs.
 
 Only a UDP socket has it (the link turns it on when it opens a connection: the first
 ``SIOCGSTAMP`` does); a serial or TCP link, another system, a datagram that came before
-stamping was on, falls back to the read time, as before. A stamp that would put the
+stamping was on, falls back to the read time, as before. Linux turns stamping on a moment
+after the first socket asks while no other has it on (``net_enable_timestamp`` defers it to a
+work item): a datagram of that moment is stamped when it is asked for, so its arrival is its
+read, which is again the fallback's value (tests hold stamping on first:
+``companion.testing.kernel_stamping``). A stamp that would put the
 arrival in the future or over ``MAX_WAIT_S`` before the read (the real-time clock stepped
 between the two) is not used either.
 """

@@ -11,8 +11,16 @@ from typing import Any
 
 import pytest
 
-from companion.testing import FleetFactory, RunningCompanion
+from companion.testing import FleetFactory, RunningCompanion, kernel_stamping
 from sim_bridge.mock import MockFleet, free_port_block
+
+
+@pytest.fixture(scope="session")
+def stamping() -> Iterator[None]:
+    """Linux's receive stamping on for the session (:func:`companion.testing.kernel_stamping`),
+    for the tests that hold datagrams in a socket and expect their arrival stamped."""
+    with kernel_stamping():
+        yield
 
 
 @pytest.fixture

@@ -20,8 +20,9 @@ from companion.settings import MavlinkSettings
 from protocol.testing import wait_for
 from sim_bridge.mock import free_port_block
 
-pytestmark = pytest.mark.skipif(not sys.platform.startswith("linux"),
-                                reason="SIOCGSTAMP is Linux's")
+pytestmark = [pytest.mark.skipif(not sys.platform.startswith("linux"),
+                                 reason="SIOCGSTAMP is Linux's"),
+              pytest.mark.usefixtures("stamping")]  # on before the first datagram
 
 WAIT_S = 0.06  # how long a datagram is left in its socket before it is read
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 import socket
+import sys
 import time
 from collections.abc import Iterator, Mapping
 from typing import Any
@@ -147,6 +148,8 @@ def test_valid_datagrams_come_out_in_order_and_bad_ones_are_counted(
     assert dict(source.dropped()) == {"malformed": 6, "implausible": 2, "oversized": 1}
 
 
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="SIOCGSTAMP is Linux's")
+@pytest.mark.usefixtures("stamping")  # on before the first datagram (companion.testing)
 def test_a_datagram_that_waited_longer_than_its_use_is_dropped_unread(
     sender: socket.socket,
 ) -> None:
