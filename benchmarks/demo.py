@@ -50,9 +50,7 @@ from gcs.demo import DemoSettings
 from gcs.demo_hosts import companion_groups
 from gcs.demo_run import run_demo
 from gcs.missionlog import LogKind, read_log
-from gcs.summary import collect, missed_share, state_intervals
-
-PERIOD_S = 0.02  # the demo's control period (companion.control.rate_hz 50)
+from gcs.summary import collect, late_intervals, missed_share, state_intervals
 
 
 def intake_per_s(log: Path, since: float | None) -> tuple[float, float]:
@@ -86,15 +84,15 @@ def late_by_place(log: Path, groups: list[list[int]]) -> list[float]:
     if max(len(g) for g in groups) < 2:
         return []
     gaps = state_intervals(collect(read_log(log)))
-    late = [0] * max(len(g) for g in groups)
-    seen = [0] * len(late)
+    over = [0] * max(len(g) for g in groups)
+    seen = [0] * len(over)
     for group in groups:
         for k, uav in enumerate(group):
             d = gaps.get(uav)
             if d is not None:
-                late[k] += int((d > 1.5 * PERIOD_S).sum())
+                over[k] += int(late_intervals(d).sum())
                 seen[k] += d.size
-    return [100 * a / b if b else float("nan") for a, b in zip(late, seen, strict=True)]
+    return [100 * a / b if b else float("nan") for a, b in zip(over, seen, strict=True)]
 
 
 def _places(shares: list[float]) -> str:

@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from companion.daemon import Companion
+from companion.link.arrival import ArrivalStamps
 from companion.link.mavlink import MavlinkLink
 from companion.sensing.wiring import open_detections
 from companion.settings import CompanionSettings
@@ -349,8 +350,6 @@ def kernel_stamping(timeout_s: float = 10.0) -> Iterator[None]:
     item while no other socket has it on), and a datagram of that moment is stamped when it
     is asked for, as if read the instant it came: a test's first datagram would be. While
     this socket holds it, a new socket's stamping is on at once."""
-    from companion.link.arrival import ArrivalStamps  # Linux only: the callers skip elsewhere
-
     rx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     tx = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     try:

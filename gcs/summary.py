@@ -234,7 +234,17 @@ def state_intervals(f: Flight) -> dict[int, Array]:
     return out
 
 
-def _loop_timing(s: MissionSummary, f: Flight, period_s: float = 0.02) -> None:
+CONTROL_PERIOD_S = 0.02  # the companions' control period (companion.control.rate_hz 50)
+
+
+def late_intervals(
+    intervals: Array, period_s: float = CONTROL_PERIOD_S
+) -> npt.NDArray[np.bool_]:
+    """Which state intervals are late: over 1.5 control periods (a fix that got no tick)."""
+    return intervals > 1.5 * period_s
+
+
+def _loop_timing(s: MissionSummary, f: Flight, period_s: float = CONTROL_PERIOD_S) -> None:
     """How regularly the companions' 50 Hz loops published, seen from the ground: the
     intervals between consecutive state stamps of each UAV, from the formation phase on."""
     gaps = state_intervals(f)
@@ -243,7 +253,7 @@ def _loop_timing(s: MissionSummary, f: Flight, period_s: float = 0.02) -> None:
     d = np.concatenate(list(gaps.values()))
     s.state_interval_p50_ms = float(np.percentile(d, 50) * 1e3)
     s.state_interval_p99_ms = float(np.percentile(d, 99) * 1e3)
-    s.missed_ticks = float(np.mean(d > 1.5 * period_s))
+    s.missed_ticks = float(np.mean(late_intervals(d, period_s)))
 
 
 def missed_share(intake: dict[str, dict[str, Any]], stream: str) -> float | None:
