@@ -14,10 +14,11 @@ companion that is due, in turn, reading again between ticks when the round has t
 read is older than ``FRESHEN_S``; then each ticked companion's report
 (:meth:`Tickable.report`: the parts of a tick that feed neither its setpoint nor its state,
 the detections and the status), again reading its own link first when the round's read is
-older than ``FRESHEN_S``, so that its detections have the fixes of their exposures. In a
-fleet host the later companions' ticks so do not wait for the earlier ones' detections, a
-seventh of a hosted tick (docs/companion.md, "Where a hosted companion's tick goes"). An
-aircraft runs one (``Companion.run``), which reports right after its tick. A fleet host for
+older than ``FRESHEN_S`` and other companions ticked in the round, so that its detections
+have the fixes of their exposures. In a fleet host the later companions' ticks so do not
+wait for the earlier ones' detections, a seventh of a hosted tick (docs/companion.md,
+"Where a hosted companion's tick goes"). An aircraft runs one (``Companion.run``), which
+reports right after its tick. A fleet host for
 simulation (:mod:`companion.host`) runs a dozen in one thread: the thread wakes for the
 positions that arrived together and runs their ticks back to back, instead of a dozen loop
 threads and a dozen receive threads that each wake and wait for the interpreter; the cost
@@ -68,7 +69,11 @@ take-off to landing): without this read, 30,236 times a measurement was held so,
 newer than the newest fix read (or that and a multiple of the 20 ms period), and a
 detection left its companion 89 ms after its exposure (median; p90 168 ms); with it, 2,662
 times, and 56 ms (p90 128 ms); docs/companion.md, "A fleet host's loop". A companion alone
-(an aircraft's daemon) ticks within this of its read and never reads twice."""
+in its round (always so for an aircraft's daemon) ticks right after the round's read and
+reports right after its tick, and reads its link once a round: its tick takes over a
+millisecond on a busy 2-core machine, and a second read after it found the socket empty
+in nearly every round (0.86 reads a tick more, each a failed ``recvfrom``; measured with
+``benchmarks/tick_costs_site``)."""
 
 
 class Tickable(Protocol):
@@ -160,8 +165,10 @@ def _loop(
                 d.last_tick, d.fresh = now, False
                 d.companion.tick()
                 ticked.append(d)
+        together = len(ticked) > 1  # alone, a report follows its own tick directly
         for d in ticked:  # the rest of each tick, once the round's ticks are done
-            if clock() - read_at > FRESHEN_S and d.descriptor is not None and d.link.read():
+            if (together and clock() - read_at > FRESHEN_S and d.descriptor is not None
+                    and d.link.read()):
                 d.fresh = True  # a position for its next tick, its pose for the detections
             d.companion.report()
 

@@ -315,3 +315,28 @@ def test_a_descriptor_the_selector_refuses_is_logged_once_and_tried_again(
     said = [m for m in caplog.messages if "cannot wait on" in m]
     assert len(said) == 1, said
     assert _within_rate(r.ticks, LATEST)
+
+
+def test_a_companion_alone_reads_its_link_once_a_round(
+    fleets: FleetFactory, running: Callable[[list[Recorder]], threading.Event]
+) -> None:
+    """A companion alone in its rounds (an aircraft's daemon), whose ticks take 3 ms (over
+    ``FRESHEN_S``): its report follows its tick with no read of the link between them, which
+    would find the socket empty; its ticks still come on its positions."""
+    fleet = fleets(1)
+    events: list[tuple[str, int]] = []
+    recorder = Recorder(_link(fleet.base_port), cost_s=0.003, events=events)
+    link_read = recorder.link.read
+
+    def read() -> bool:
+        events.append(("read", 0))
+        return link_read()
+
+    recorder.link.read = read  # type: ignore[method-assign]
+    running([recorder])
+    wait_for(lambda: len(recorder.reports) > 60, 20.0)
+    between = sum(1 for (a, _), (b, _) in pairwise(events[:-1]) if a == "tick" and b == "read")
+    ticks = sum(1 for kind, _ in events if kind == "tick")
+    assert ticks > 60
+    assert between == 0, (between, ticks)
+    assert sum(fix > 0 for _, fix in recorder.ticks) >= 0.9 * len(recorder.ticks)
