@@ -19,6 +19,14 @@ then with detections on (``[companion.detections]``) and a local detector (this 
 sending it 30 camera datagrams a second on its UDP port; it prints both and the
 difference (the cost of the sensor seam: receive, parse, judge, pose, publish).
 
+With ``--busy-cores`` every round runs the companion twice: on the machine as it is, then
+with every core kept from idling (one spinning process per core at nice 19, which takes only
+what nothing else wants); it prints both and their ratio. On this machine (a KVM guest on a
+shared host) the same work costs several times more after a sleep than back to back, and
+less so when the cores never idle: a core that idles is lent to the host's other guests,
+which leave its caches cold (docs/companion.md, "The machine's share"). The ratio says how
+much of the companion's figure is that, not the code.
+
 With ``--variant 'LABEL;KEY=VALUE;...'`` (repeatable) every round runs the companion once per
 variant, in order, each with those variables in its environment (e.g. ``PYTHONPATH=`` an
 older checkout, ``ZENOH_RUNTIME=...``): old and new code measured interleaved in one run,
@@ -28,6 +36,7 @@ then the medians per variant and the median of each variant's differences to the
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import socket
@@ -37,6 +46,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 # this file is named like the package it measures: keep its folder off the import path
@@ -45,7 +55,14 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__)
 from companion.testing import ORIGIN, Network, make_plan, still  # noqa: E402
 from infoswarm.procstat import cpu_seconds, stat_cpu_seconds  # noqa: E402
 from protocol.keys import uav_sender  # noqa: E402
-from protocol.messages import AckResult, CommandKind, Lifecycle, UavState  # noqa: E402
+from protocol.messages import (  # noqa: E402
+    AckResult,
+    CommandKind,
+    Envelope,
+    Header,
+    Lifecycle,
+    UavState,
+)
 from protocol.security import DemoFleet  # noqa: E402
 from protocol.testing import wait_for  # noqa: E402
 from protocol.transport import Qos  # noqa: E402
@@ -225,6 +242,76 @@ def compare_detections(runs: int, seconds: float, count: int) -> int:
     return 0
 
 
+@contextlib.contextmanager
+def cores_kept_busy() -> Iterator[None]:
+    """One process per core spinning at nice 19 for the block: no core idles, and nothing
+    that wants a core waits for them (nice 19 weighs 15 against nice 0's 1024)."""
+    spinners = [subprocess.Popen([sys.executable, "-c", "while True: pass"],
+                                 preexec_fn=lambda: os.nice(19))
+                for _ in range(os.cpu_count() or 1)]
+    try:
+        time.sleep(0.5)
+        yield
+    finally:
+        for p in spinners:
+            p.kill()
+            p.wait()
+
+
+def wake_cost_us(gap_s: float, samples: int) -> float:
+    """Median thread CPU (us) of a fixed piece of a tick's work, five neighbours' states
+    judged as far as their envelopes' validation, each time after sleeping ``gap_s``."""
+    envelope = Envelope[UavState]
+    payload = envelope(
+        header=Header(schema_version=1, sender=uav_sender(3), boot="0123456789abcdef", seq=5,
+                      stamp=time.time()),
+        body=UavState(uav_id=3, position=(1.5, 2.25, 4.0), velocity=(0.1, 0.2, 0.0), yaw=0.5,
+                      stamp=time.time())).model_dump_json().encode()
+    costs = []
+    for _ in range(samples):
+        if gap_s:
+            time.sleep(gap_s)
+        t = time.thread_time_ns()
+        for _ in range(5):
+            envelope.model_validate_json(payload)
+        costs.append(time.thread_time_ns() - t)
+    return statistics.median(costs) / 1000.0
+
+
+def print_wake_costs() -> None:
+    """The same work back to back and after sleeps, the machine as it is and kept busy."""
+    gaps = (0.0, 0.0005, 0.002, 0.02)
+    print("the same work (5 envelopes validated), thread CPU after a sleep of "
+          + ", ".join(f"{g * 1000:g} ms" for g in gaps) + " (medians):")
+    for label in ("the machine as it is", "its cores kept busy"):
+        with cores_kept_busy() if label != "the machine as it is" else contextlib.nullcontext():
+            costs = [wake_cost_us(g, 2000 if g == 0 else 150) for g in gaps]
+        print(f"  {label}: " + ", ".join(f"{c:.0f}" for c in costs) + " us")
+
+
+def compare_busy_cores(runs: int, seconds: float, count: int) -> int:
+    """Rounds of two runs, the machine as it is and its cores kept busy; medians, ratio."""
+    print_wake_costs()
+    pairs = []
+    for k in range(1, runs + 1):
+        idle = one_run(seconds, count)
+        with cores_kept_busy():
+            busy = one_run(seconds, count)
+        pairs.append((idle, busy))
+        print(f"round {k}: as it is CPU {idle[2]:.2f} %, p50 {idle[0]:.3f} ms | cores kept busy "
+              f"CPU {busy[2]:.2f} %, p50 {busy[0]:.3f} ms", flush=True)
+    med = statistics.median
+    print(f"\ncompanion at 50 Hz with {count} neighbours, {runs} rounds of {seconds:.0f} s "
+          f"(medians)")
+    for label, i in (("the machine as it is", 0), ("its cores kept busy", 1)):
+        print(f"  {label}: CPU {med(p[i][2] for p in pairs):.2f} % of one core, latency p50 "
+              f"{med(p[i][0] for p in pairs):.3f} ms, p99 {med(p[i][1] for p in pairs):.3f} ms")
+    print(f"  kept busy / as it is, median of the rounds: CPU "
+          f"{med(p[1][2] / p[0][2] for p in pairs):.2f}, latency p50 "
+          f"{med(p[1][0] / p[0][0] for p in pairs):.2f}")
+    return 0
+
+
 def parse_variant(spec: str) -> tuple[str, dict[str, str]]:
     """``'LABEL;KEY=VALUE;...'`` -> (label, environment)."""
     label, *assignments = spec.split(";")
@@ -269,7 +356,11 @@ def main() -> int:
                         help="compare detections off and on (interleaved pairs)")
     parser.add_argument("--variant", action="append", default=[], metavar="'LABEL;K=V;...'",
                         help="run each variant once per round, interleaved (repeatable)")
+    parser.add_argument("--busy-cores", action="store_true",
+                        help="each round: the machine as it is, then its cores kept busy")
     args = parser.parse_args()
+    if args.busy_cores:
+        return compare_busy_cores(args.runs, args.seconds, args.neighbours)
     if args.variant:
         return compare_variants(args.variant, args.runs, args.seconds, args.neighbours)
     if args.detections:
