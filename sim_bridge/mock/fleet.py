@@ -1,9 +1,11 @@
 """Many mock vehicles in one process: one loop, one thread, real time or faster.
 
 The loop steps every vehicle at ``physics_rate_hz`` of simulated time and paces the steps
-against the wall clock divided by ``speed``; between steps it waits on all sockets at
-once. Simulated time is the step count times the step, so a loaded machine slows the
-simulation down rather than making it jump.
+against the wall clock divided by ``speed``; between steps it sleeps, reading what every
+socket received a quarter period before the step and again at it (``READ_AHEAD``; handled
+at the fleet time of the last step, as on arrival), then steps. Simulated time is the step
+count times the step, so a loaded machine slows the simulation down rather than making it
+jump.
 
 For tests, :meth:`MockFleet.start` runs the loop in a background thread::
 
@@ -58,6 +60,9 @@ tens of milliseconds after its stamp, the companions' boot clocks (the smallest 
 5 s) put every fix that much late, and each detection's heading was that of 20-40 ms
 before its exposure (8 mrad rms at 0.2 rad/s of yaw; ``benchmarks/residuals.py
 --exposures``)."""
+READ_AHEAD = 0.25
+"""Periods before a step at which the loop reads its links the first time (it reads them again
+at the step): the step then waits only for what came in the last quarter period."""
 Direction = Literal["both", "inbound", "outbound"]
 
 
@@ -359,11 +364,20 @@ class MockFleet:
             k = 0
             while not self._stop.is_set():
                 next_wall = t0 + (k + 1) * period
-                events = selector.select(max(0.0, next_wall - time.monotonic()))
+                # what the links received, read twice a step: a quarter period before it (most
+                # of it), and at it (what came since); the vehicles act on it at the step
+                # either way. Waking for each datagram as it came cost more than the reading
+                # (739 wake-ups a second at 24 UAVs), and reading all of it at the step would
+                # send the step's telemetry that much after the instant it is stamped with.
+                for at in (next_wall - READ_AHEAD * period, next_wall):
+                    wait = at - time.monotonic()
+                    if wait > 0.0 and self._stop.wait(wait):
+                        return
+                    with self.lock:
+                        for key, _ in selector.select(0.0):
+                            endpoint: Endpoint = key.data
+                            endpoint.on_readable(self.time)
                 with self.lock:
-                    for key, _ in events:
-                        endpoint: Endpoint = key.data
-                        endpoint.on_readable(self.time)
                     now = time.monotonic()
                     if now >= next_wall:
                         late = now - next_wall

@@ -339,3 +339,38 @@ def test_each_vehicle_sends_its_telemetry_first_in_turn() -> None:
     assert len(steps) >= 2 * count
     heard_first = [firsts[t] for t in steps]  # (a loaded machine's skipped steps jump the turn)
     assert set(heard_first) == {fleet.sysid(i) for i in range(count)}, heard_first
+
+
+def test_the_loop_wakes_once_a_step_however_many_datagrams_come() -> None:
+    """Four vehicles each sent 500 heartbeats a second (2000 datagrams a second, as a swarm's
+    setpoints come): the loop reads them twice a step (a quarter period before it and at
+    it), so its thread wakes about twice a step, not once per datagram; every datagram is
+    still taken in. (Waking for each as it came: 5.5 wake-ups a step at 1000 a second.)"""
+    count, rate_hz, seconds = 4, 500.0, 1.0
+    with MockFleet.start(count=count, base_port=0) as fleet:
+        assert fleet._thread is not None and fleet._thread.native_id is not None
+        status = Path(f"/proc/self/task/{fleet._thread.native_id}/status")
+
+        def wakes() -> int:
+            line = next(x for x in status.read_text().splitlines()
+                        if x.startswith("voluntary_ctxt_switches"))
+            return int(line.split()[1])
+
+        ping = mav.MAVLink(None, srcSystem=245, srcComponent=190)
+        frame = ping.heartbeat_encode(6, 8, 0, 0, 0).pack(ping)
+        with Client(0, url="udpin:127.0.0.1:0") as c:
+            sock = c.conn.port
+            steps0, wakes0, sent = fleet.steps, wakes(), 0
+            start = time.monotonic()
+            while (elapsed := time.monotonic() - start) < seconds:
+                for i in range(count):
+                    sock.sendto(frame, fleet.address(i))
+                sent += count
+                time.sleep(max(0.0, sent / count / rate_hz - elapsed))
+            time.sleep(0.1)  # the last ones read at the next step
+            woke, steps = wakes() - wakes0, fleet.steps - steps0
+            received = sum(fleet.link(i).counters().received.get("HEARTBEAT", 0)
+                           for i in range(count))
+    assert sent >= 0.8 * count * rate_hz * seconds
+    assert woke <= 3 * steps, (woke, steps, sent)
+    assert received == sent
