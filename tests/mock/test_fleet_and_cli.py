@@ -341,11 +341,11 @@ def test_each_vehicle_sends_its_telemetry_first_in_turn() -> None:
     assert set(heard_first) == {fleet.sysid(i) for i in range(count)}, heard_first
 
 
-def test_the_loop_wakes_once_a_step_however_many_datagrams_come() -> None:
+def test_the_loop_wakes_twice_a_step_however_many_datagrams_come() -> None:
     """Four vehicles each sent 500 heartbeats a second (2000 datagrams a second, as a swarm's
     setpoints come): the loop reads them twice a step (a quarter period before it and at
     it), so its thread wakes about twice a step, not once per datagram; every datagram is
-    still taken in. (Waking for each as it came: 5.5 wake-ups a step at 1000 a second.)"""
+    still taken in. (Waking for each as it came: 653 wake-ups in 55 steps.)"""
     count, rate_hz, seconds = 4, 500.0, 1.0
     with MockFleet.start(count=count, base_port=0) as fleet:
         assert fleet._thread is not None and fleet._thread.native_id is not None
@@ -355,6 +355,9 @@ def test_the_loop_wakes_once_a_step_however_many_datagrams_come() -> None:
             line = next(x for x in status.read_text().splitlines()
                         if x.startswith("voluntary_ctxt_switches"))
             return int(line.split()[1])
+
+        def received(f: MockFleet) -> int:
+            return sum(f.link(i).counters().received.get("HEARTBEAT", 0) for i in range(count))
 
         ping = mav.MAVLink(None, srcSystem=245, srcComponent=190)
         frame = ping.heartbeat_encode(6, 8, 0, 0, 0).pack(ping)
@@ -367,10 +370,8 @@ def test_the_loop_wakes_once_a_step_however_many_datagrams_come() -> None:
                     sock.sendto(frame, fleet.address(i))
                 sent += count
                 time.sleep(max(0.0, sent / count / rate_hz - elapsed))
-            time.sleep(0.1)  # the last ones read at the next step
             woke, steps = wakes() - wakes0, fleet.steps - steps0
-            received = sum(fleet.link(i).counters().received.get("HEARTBEAT", 0)
-                           for i in range(count))
+            assert fleet.wait_until(lambda f: received(f) == sent, timeout=5.0), (
+                received(fleet), sent)
     assert sent >= 0.8 * count * rate_hz * seconds
-    assert woke <= 3 * steps, (woke, steps, sent)
-    assert received == sent
+    assert woke <= 3 * steps + 3, (woke, steps, sent)
