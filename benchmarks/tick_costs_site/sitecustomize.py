@@ -31,7 +31,12 @@ if os.environ.get("TICK_COSTS_OUT"):
         ("companion.link.mavlink", "MavlinkLink", ["read", "send_velocity_ned", "telemetry"]),
         ("protocol.transport", "Publisher", ["put"]),
         ("protocol.transport", "DrainedSubscription", ["take"]),
-        ("protocol.receive", "ReceiveRules", ["accept_many"]),
+        ("protocol.receive", "ReceiveRules", ["accept_many", "_judge"]),
+        ("companion.link.mavlink", "MavlinkLink", ["_handle"]),
+        # pymavlink's parts of a read: the datagram's recvfrom (the last, empty one of each
+        # read included) and a frame's decode
+        ("pymavlink.mavutil", "mavudp", ["recv"]),
+        ("pymavlink.dialects.v20.common", "MAVLink", ["decode"]),
     ]
     NAMES = {  # functions imported by name into these modules, wrapped there
         "companion.daemon": ["own_state", "guard_setpoint"],
