@@ -164,6 +164,10 @@ def test_fuzz_on_the_ground_moves_nothing(
     state = UavState(uav_id=1, position=(3.0, 0.0, 3.0), velocity=(0.0, 0.0, 0.0), yaw=0.0,
                      stamp=time.time())
     other_pub = other.publisher(other.keys.state(1), UavState)
+    # the link's own three stream requests (on the autopilot's first heartbeat) taken in by
+    # the vehicle, which reads its links a quarter period before each step and at it
+    assert fleet.wait_until(
+        lambda f: f.link(0).counters().received.get("COMMAND_LONG", 0) >= 3, timeout=5.0)
     before = dict(fleet.link(0).counters().received)
     rng = random.Random(SEED)
     keys = genuine_envelopes(ground, 0, make_plan([(0.0, 0.0, 3.0), (3.0, 0.0, 3.0)], [0, 1]))
