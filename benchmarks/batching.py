@@ -2,7 +2,7 @@
 side pays per message, and what batching costs in latency.
 
     .venv/bin/python benchmarks/batching.py [--uavs 48] [--hosts 4] [--seconds 10]
-        [--rounds 2]
+        [--rounds 2] [--drain-hz 10]
 
 ``--hosts`` child processes (fleet hosts) each open ``uavs / hosts`` client sessions, as
 many companions would, and put one ``UavState`` per session every 20 ms, one session
@@ -13,6 +13,11 @@ service does). Each round runs both variants one after the other: ``express`` (e
 state sent on its own, Zenoh's ``express``: how ``Qos.STREAM`` was declared before) and
 ``batched`` (Zenoh's adaptive batching, ``Qos.STREAM`` now: a message waits only while
 its link is busy, and then goes with the others queued behind it).
+
+A third variant, ``drained``, is batched states taken as the ground's mission loop would
+take them from a ring (``Transport.subscribe_drained``, drained at ``--drain-hz``, the
+ground's ``loop_hz``) instead of a callback per state on Zenoh's thread; its latency
+includes the wait in the ring (up to a drain period) and is not comparable.
 
 Prints per variant and round: states received per second and the share missed (sequence
 numbers skipped), the latency from the put to the receive rules' accept (p50, p99; one
@@ -38,7 +43,7 @@ from protocol.keys import GCS, MissionKeys, uav_sender
 from protocol.messages import UavState
 from protocol.receive import Received
 from protocol.testing import free_port
-from protocol.transport import _QOS, Qos, Transport
+from protocol.transport import _QOS, DrainedSubscription, Qos, Subscription, Transport
 from protocol.zenoh_settings import ZenohMode, ZenohSettings
 
 KEYS = MissionKeys("batching")
@@ -69,7 +74,11 @@ def host(endpoint: str, first: int, count: int, seconds: float, express: bool) -
             t.close()
 
 
-def run(uavs: int, hosts: int, seconds: float, express: bool) -> dict[str, float]:
+STATE_RING = 8192  # the drained variant's ring: 1.7 s of 48 UAVs' states
+
+
+def run(uavs: int, hosts: int, seconds: float, express: bool,
+        drain_hz: float | None = None) -> dict[str, float]:
     port = free_port()
     endpoint = f"tcp/127.0.0.1:{port}"
     router = subprocess.Popen(
@@ -88,7 +97,22 @@ def run(uavs: int, hosts: int, seconds: float, express: bool) -> dict[str, float
         time.sleep(1.0)
         with Transport.open(ZenohSettings(mode=ZenohMode.CLIENT, connect=(endpoint,)),
                             KEYS, GCS) as ground:
-            sub = ground.subscribe(KEYS.all_states, UavState, on_state)
+            sub: Subscription[UavState] | DrainedSubscription[UavState]
+            if drain_hz is None:
+                sub = ground.subscribe(KEYS.all_states, UavState, on_state)
+            else:
+                sub = ground.subscribe_drained(KEYS.all_states, UavState, capacity=STATE_RING)
+            drained = sub if isinstance(sub, DrainedSubscription) else None
+            period = 1.0 / (drain_hz or 10.0)
+
+            def wait(span: float) -> None:
+                """Sleep ``span`` s in steps of ``period``, draining after each step."""
+                end = time.monotonic() + span
+                while (left := end - time.monotonic()) > 0:
+                    time.sleep(min(period, left))
+                    if drained is not None:
+                        for r in drained.drain():
+                            on_state(r)
             per = uavs // hosts
             warm = 3.0
             for h in range(hosts):
@@ -97,14 +121,14 @@ def run(uavs: int, hosts: int, seconds: float, express: bool) -> dict[str, float
                 children.append(subprocess.Popen(
                     [sys.executable, __file__, "--host", endpoint, str(first), str(count),
                      str(seconds + warm + 2.0), "1" if express else "0"]))
-            time.sleep(warm)
+            wait(warm)
             with lock:
                 lat.clear()
             missed0 = sub.rules.missed
             c0 = time.process_time()
             r0, h0 = cpu_seconds(router.pid), sum(cpu_seconds(c.pid) for c in children)
             w0 = time.monotonic()
-            time.sleep(seconds)
+            wait(seconds)
             span = time.monotonic() - w0
             ground_cpu = (time.process_time() - c0) / span
             router_cpu = (cpu_seconds(router.pid) - r0) / span
@@ -136,24 +160,31 @@ def main() -> None:
     ap.add_argument("--hosts", type=int, default=4)
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--drain-hz", type=float, default=10.0,
+                    help="the drained variant's drain rate (the ground's loop_hz)")
     a = ap.parse_args()
     print(f"{a.uavs} UAVs' states at 50 Hz from {a.hosts} host processes through a router "
           f"to the ground; {a.seconds:.0f} s per run")
     print(f"{'round':>5} {'variant':>8} {'states/s':>8} {'missed %':>8} {'p50 ms':>7} "
           f"{'p99 ms':>7} {'ground cpu':>10} {'router cpu':>10} {'hosts cpu':>9}")
-    results: dict[str, list[dict[str, float]]] = {"express": [], "batched": []}
+    variants: tuple[tuple[str, bool, float | None], ...] = (
+        ("express", True, None), ("batched", False, None), ("drained", False, a.drain_hz))
+    results: dict[str, list[dict[str, float]]] = {name: [] for name, _, _ in variants}
     for r in range(1, a.rounds + 1):
-        for name, express in (("express", True), ("batched", False)):
-            m = run(a.uavs, a.hosts, a.seconds, express)
+        for name, express, drain_hz in variants:
+            m = run(a.uavs, a.hosts, a.seconds, express, drain_hz)
             results[name].append(m)
             print(f"{r:>5} {name:>8} {m['rate']:>8.0f} {m['missed']:>8.2f} {m['p50']:>7.2f} "
                   f"{m['p99']:>7.2f} {m['ground']:>10.3f} {m['router']:>10.3f} "
                   f"{m['hosts']:>9.3f}", flush=True)
-    for key in ("ground", "router", "hosts", "p99"):
-        ratio = [b[key] / e[key] for e, b in zip(results["express"], results["batched"],
-                                                  strict=True)]
-        print(f"batched / express, {key}: median {statistics.median(ratio):.2f} "
-              f"(rounds: {', '.join(f'{x:.2f}' for x in ratio)})")
+    pairs = [("batched", "express", ("ground", "router", "hosts", "p99")),
+             ("drained", "batched", ("ground", "router", "hosts"))]
+    for new_name, old_name, keys in pairs:
+        for key in keys:
+            ratio = [b[key] / e[key] for e, b in zip(results[old_name], results[new_name],
+                                                      strict=True)]
+            print(f"{new_name} / {old_name}, {key}: median {statistics.median(ratio):.2f} "
+                  f"(rounds: {', '.join(f'{x:.2f}' for x in ratio)})")
 
 
 if __name__ == "__main__":

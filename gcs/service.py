@@ -1,7 +1,8 @@
 """The ground service: the mission's state machine wired to Zenoh.
 
-One :class:`GroundService` per mission. Zenoh's threads feed the fleet registry, the
-tracker and two queues (acknowledgements, the operator's commands); the mission loop
+One :class:`GroundService` per mission. The intake's thread (:mod:`gcs.intake`) feeds the
+fleet registry with every UAV's states, Zenoh's threads the rest: the statuses, the tracker
+and two queues (acknowledgements, the operator's commands); the mission loop
 (:meth:`GroundService.tick`, at ``loop_hz``) publishes the target estimate, asks the
 state machine what to do, does it, and reports commands that nobody acknowledged in time.
 Every message seen or sent is written to the mission log.
@@ -24,6 +25,7 @@ import numpy as np
 
 from gcs.assignment import OnlineUav, assign_slots
 from gcs.fleet import FleetRegistry
+from gcs.intake import Intake
 from gcs.landing import clear_places, landing_plan
 from gcs.live_view import LiveSnapshot
 from gcs.mission import (
@@ -74,6 +76,7 @@ from protocol.receive import Received
 from protocol.transport import (
     AliveChange,
     AliveWatch,
+    DrainedSubscription,
     Publisher,
     Qos,
     Subscription,
@@ -81,6 +84,10 @@ from protocol.transport import (
 )
 
 log = logging.getLogger(__name__)
+
+STATE_RING = 8192
+"""Every UAV's states Zenoh keeps between two drains of the intake (:mod:`gcs.intake`):
+3.4 s of 48 UAVs' at 50 Hz, 1.6 s of 100 UAVs'."""
 
 OPERATOR_WORDS = {
     CommandKind.HOLD: OperatorWord.HOLD,
@@ -146,7 +153,7 @@ class GroundService:
         self._fusion_seen: deque[dict[str, int]] = deque(  # the last counts logged
             maxlen=round(LATE_SPAN_S / FUSION_LOG_S) + 1)
         self._closers: list[Callable[[], None]] = []
-        self._streams: dict[str, Subscription[Any]] = {}  # by name, for intake()
+        self._streams: dict[str, Subscription[Any] | DrainedSubscription[Any]] = {}  # intake()
         self.phase_listeners: list[Callable[[Phase], None]] = []
         self.supervisor = Supervisor(settings.supervision)  # who left the formation
         self.own_ways = OwnWays()  # what a companion decided on its own, told
@@ -167,8 +174,9 @@ class GroundService:
         self.detection_rules = t.rules(Detection, "gcs detections", check=detection_check(
             DetectionLimits.from_sensors(self.settings.plan.sensors.camera,
                                          self.settings.plan.sensors.lidar)))
+        states = t.subscribe_drained(keys.all_states, UavState, capacity=STATE_RING)
         self._streams = {
-            "states": t.subscribe(keys.all_states, UavState, self._on_state),
+            "states": states,
             "statuses": t.subscribe(keys.all_statuses, UavStatus, self._on_status),
             "acks": t.subscribe(keys.all_acks, Ack, self._on_ack),
             "commands": t.subscribe(keys.command_all, Command, self._on_command),
@@ -177,10 +185,13 @@ class GroundService:
             "truth": t.subscribe(keys.sim_truth, TargetEstimate, self._on_truth),
             "track": t.subscribe(keys.track, TargetEstimate, self._on_track),
         }
-        subs: list[Subscription[Any] | AliveWatch] = [
+        subs: list[Subscription[Any] | DrainedSubscription[Any] | AliveWatch] = [
             *self._streams.values(), t.watch_alive(keys.all_alive_uavs, self._on_alive)]
         t.declare_alive(keys.alive_gcs)
-        self._closers += [s.close for s in subs] + [self.plan_server.close, self.picture.close]
+        self._intake = Intake([(states, self._on_states)], 1.0 / self.settings.intake_hz)
+        self._intake.start()
+        self._closers += [s.close for s in subs] + [self.plan_server.close, self.picture.close,
+                                                    self._intake.close]
 
     def intake(self) -> dict[str, dict[str, Any]]:
         """What the ground took in so far, per stream: ``accepted``, ``missed`` (sent and
@@ -198,10 +209,11 @@ class GroundService:
                 log.debug("closing a declaration failed", exc_info=True)
         self._closers.clear()
 
-    def _on_state(self, msg: Received[UavState]) -> None:
-        self.fleet.on_state(msg.body, msg.received_at)
-        self.picture.note(msg.body)
-        self.log.write(msg.received_at, LogKind.STATE, msg.body)
+    def _on_states(self, msgs: list[Received[UavState]]) -> None:
+        for msg in msgs:
+            self.fleet.on_state(msg.body, msg.received_at)
+            self.picture.note(msg.body)
+            self.log.write(msg.received_at, LogKind.STATE, msg.body)
 
     def _on_status(self, msg: Received[UavStatus]) -> None:
         self.fleet.on_status(msg.body, msg.received_at)

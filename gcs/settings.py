@@ -99,6 +99,11 @@ class GroundSettings(_Settings):
         "per axis) the prediction assumes; the fusion takes each detection's own",
     )
     loop_hz: float = Field(default=10.0, gt=0.0, le=100.0, description="mission loop rate")
+    intake_hz: float = Field(
+        default=50.0, ge=1.0, le=200.0,
+        description="rate at which the ground drains every UAV's states (gcs.intake; chosen: "
+        "the companions' control rate, so a state waits at most one of their periods)",
+    )
     swarm_hz: float = Field(
         default=10.0, gt=0.0, le=50.0,
         description="rate of the swarm picture (every UAV's newest state, for the companions' "

@@ -1,0 +1,99 @@
+"""The ground's intake (gcs.intake): every UAV's states drained by one thread at its rate,
+over real Zenoh sessions on loopback."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Iterator
+
+import pytest
+
+from gcs.intake import Intake
+from protocol.keys import GCS, MissionKeys, uav_sender
+from protocol.messages import UavState
+from protocol.receive import Received
+from protocol.testing import LoopbackNet, wait_for
+from protocol.transport import Qos
+
+KEYS = MissionKeys("intake")
+
+
+@pytest.fixture
+def net() -> Iterator[LoopbackNet]:
+    n = LoopbackNet(KEYS)
+    try:
+        yield n
+    finally:
+        n.close_all()
+
+
+def state(uav_id: int, x: float) -> UavState:
+    return UavState(uav_id=uav_id, position=(x, 2.0, 10.0), velocity=(0.0, 0.0, 0.0),
+                    yaw=0.0, stamp=time.time())
+
+
+def test_the_intake_takes_every_state_in_rounds_at_its_rate(net: LoopbackNet) -> None:
+    ground = net.listener(GCS)
+    fleet = [net.connector(uav_sender(u)) for u in range(1, 7)]
+    sub = ground.subscribe_drained(KEYS.all_states, UavState, capacity=4096)
+    got: list[Received[UavState]] = []
+    calls: list[int] = []
+    threads: set[str] = set()
+
+    def sink(msgs: list[Received[UavState]]) -> None:
+        got.extend(msgs)
+        calls.append(len(msgs))
+        threads.add(threading.current_thread().name)
+
+    pubs = [t.publisher(KEYS.state(u), UavState, Qos.STREAM)
+            for u, t in enumerate(fleet, start=1)]
+    for p in pubs:
+        p.wait_matched(10.0)
+    intake = Intake([(sub, sink)], period_s=0.05, name="test intake")
+    intake.start()
+    t0 = time.monotonic()
+    wait_for(lambda: got, every=lambda: pubs[0].put(state(1, -1.0)))
+    before = len(got)
+    per_uav = 100
+    for i in range(per_uav):  # 600 states in about 0.5 s, 1200 a second
+        for u, p in enumerate(pubs, start=1):
+            p.put(state(u, float(i)))
+        time.sleep(0.005)
+    wait_for(lambda: sum(1 for r in got[before:] if r.body.position[0] >= 0.0) == 6 * per_uav)
+    elapsed = time.monotonic() - t0
+    intake.close()
+    assert intake.errors == 0
+    assert threads == {"test intake"}  # never on Zenoh's thread
+    for u in range(1, 7):  # each UAV's states complete and in order
+        xs = [r.body.position[0] for r in got if r.header.sender == uav_sender(u)
+              and r.body.position[0] >= 0.0]
+        assert xs == [float(i) for i in range(per_uav)]
+    # a round a period, however many states came: far fewer calls than states
+    assert intake.rounds <= elapsed / 0.05 + 3
+    assert len(calls) <= intake.rounds
+    assert len(got) / len(calls) >= 10
+
+
+def test_a_failing_sink_is_counted_and_the_intake_goes_on(net: LoopbackNet) -> None:
+    ground = net.listener(GCS)
+    uav = net.connector(uav_sender(2))
+    sub = ground.subscribe_drained(KEYS.all_states, UavState, capacity=256)
+    pub = uav.publisher(KEYS.state(2), UavState, Qos.STREAM)
+    got: list[float] = []
+
+    def sink(msgs: list[Received[UavState]]) -> None:
+        got.extend(r.body.position[0] for r in msgs)
+        if any(r.body.position[0] < 0.0 for r in msgs):
+            raise RuntimeError("a sink that fails on a negative x")
+
+    intake = Intake([(sub, sink)], period_s=0.02)
+    intake.start()
+    try:
+        wait_for(lambda: intake.errors >= 2, every=lambda: pub.put(state(2, -1.0)))
+        wait_for(lambda: got and got[-1] == 5.0, every=lambda: pub.put(state(2, 5.0)))
+    finally:
+        intake.close()
+    assert not intake.running  # closed: the thread has ended
+    with pytest.raises(ValueError, match="period_s"):
+        Intake([(sub, sink)], period_s=0.0)
