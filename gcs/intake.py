@@ -13,6 +13,12 @@ its receive time (the registry's state age) is the drain's: the mission loop (``
 before, each up to a period (20 ms) younger. The thread is its own, not the mission loop's,
 because the loop stops for seconds while it plans (5.6 s for 48 slots): drained there,
 those states would wait beyond the receive rules' ``max_age_s`` and be dropped as stale.
+
+The detections stay on their callback: the fused estimate is what the swarm flies on, and
+a drain at 50 Hz keeps a fixed phase to the swarm's own 50 Hz (the mock's steps, the
+companions' ticks), so every detection of a run waits about the same part of a period, up
+to all of it (tried: the fused latency p50 at 6 UAVs 26 and 20 ms against 8 and 8 ms, with
+no CPU to gain there; docs/scale.md, "the ground's intake").
 """
 
 from __future__ import annotations

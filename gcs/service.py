@@ -1,11 +1,10 @@
 """The ground service: the mission's state machine wired to Zenoh.
 
 One :class:`GroundService` per mission. The intake's thread (:mod:`gcs.intake`) feeds the
-fleet registry with every UAV's states and the tracker with their detections, Zenoh's
-threads the rest: the statuses and two queues (acknowledgements, the operator's commands);
-the mission loop (:meth:`GroundService.tick`, at ``loop_hz``) publishes the target
-estimate, asks the state machine what to do, does it, and reports commands that nobody
-acknowledged in time.
+fleet registry with every UAV's states, Zenoh's threads the rest: the statuses, the tracker
+and two queues (acknowledgements, the operator's commands); the mission loop
+(:meth:`GroundService.tick`, at ``loop_hz``) publishes the target estimate, asks the state
+machine what to do, does it, and reports commands that nobody acknowledged in time.
 Every message seen or sent is written to the mission log.
 
 Planning uses what is really there: the allocation is capped by the cameras and LiDARs
@@ -89,9 +88,6 @@ log = logging.getLogger(__name__)
 STATE_RING = 8192
 """Every UAV's states Zenoh keeps between two drains of the intake (:mod:`gcs.intake`):
 3.4 s of 48 UAVs' at 50 Hz, 1.6 s of 100 UAVs'."""
-DETECTION_RING = 8192
-"""Every UAV's detections kept between two drains: 5.7 s of 48 cameras' at 30 Hz
-(``sensing.camera_hz``; the LiDARs' ``lidar_hz`` is lower)."""
 
 OPERATOR_WORDS = {
     CommandKind.HOLD: OperatorWord.HOLD,
@@ -179,22 +175,20 @@ class GroundService:
             DetectionLimits.from_sensors(self.settings.plan.sensors.camera,
                                          self.settings.plan.sensors.lidar)))
         states = t.subscribe_drained(keys.all_states, UavState, capacity=STATE_RING)
-        detections = t.subscribe_drained(keys.all_detections, Detection,
-                                         capacity=DETECTION_RING, rules=self.detection_rules)
         self._streams = {
             "states": states,
             "statuses": t.subscribe(keys.all_statuses, UavStatus, self._on_status),
             "acks": t.subscribe(keys.all_acks, Ack, self._on_ack),
             "commands": t.subscribe(keys.command_all, Command, self._on_command),
-            "detections": detections,
+            "detections": t.subscribe(keys.all_detections, Detection, self._on_detection,
+                                      rules=self.detection_rules),
             "truth": t.subscribe(keys.sim_truth, TargetEstimate, self._on_truth),
             "track": t.subscribe(keys.track, TargetEstimate, self._on_track),
         }
         subs: list[Subscription[Any] | DrainedSubscription[Any] | AliveWatch] = [
             *self._streams.values(), t.watch_alive(keys.all_alive_uavs, self._on_alive)]
         t.declare_alive(keys.alive_gcs)
-        self._intake = Intake([(states, self._on_states), (detections, self._on_detections)],
-                              1.0 / self.settings.intake_hz)
+        self._intake = Intake([(states, self._on_states)], 1.0 / self.settings.intake_hz)
         self._intake.start()
         self._closers += [s.close for s in subs] + [self.plan_server.close, self.picture.close,
                                                     self._intake.close]
@@ -235,10 +229,9 @@ class GroundService:
             self.log.write(msg.received_at, LogKind.COMMAND,
                            {**msg.body.model_dump(mode="json"), "sender": OPERATOR})
 
-    def _on_detections(self, msgs: list[Received[Detection]]) -> None:
-        for msg in msgs:
-            if self.target.on_detection(msg.body, msg.received_at):
-                self.log.write(msg.received_at, LogKind.DETECTION, msg.body)
+    def _on_detection(self, msg: Received[Detection]) -> None:
+        if self.target.on_detection(msg.body, msg.received_at):
+            self.log.write(msg.received_at, LogKind.DETECTION, msg.body)
 
     def _on_truth(self, msg: Received[TargetEstimate]) -> None:
         self.target.on_truth(msg.body)
