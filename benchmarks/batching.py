@@ -2,7 +2,7 @@
 side pays per message, and what batching costs in latency.
 
     .venv/bin/python benchmarks/batching.py [--uavs 48] [--hosts 4] [--seconds 10]
-        [--rounds 2] [--drain-hz 10]
+        [--rounds 2] [--drain-hz 50]
 
 ``--hosts`` child processes (fleet hosts) each open ``uavs / hosts`` client sessions, as
 many companions would, and put one ``UavState`` per session every 20 ms, one session
@@ -14,10 +14,11 @@ state sent on its own, Zenoh's ``express``: how ``Qos.STREAM`` was declared befo
 ``batched`` (Zenoh's adaptive batching, ``Qos.STREAM`` now: a message waits only while
 its link is busy, and then goes with the others queued behind it).
 
-A third variant, ``drained``, is batched states taken as the ground's mission loop would
-take them from a ring (``Transport.subscribe_drained``, drained at ``--drain-hz``, the
-ground's ``loop_hz``) instead of a callback per state on Zenoh's thread; its latency
-includes the wait in the ring (up to a drain period) and is not comparable.
+A third variant, ``drained``, is batched states taken as the ground's intake takes them
+(:mod:`gcs.intake`): from a ring (``Transport.subscribe_drained``) drained at
+``--drain-hz`` (the ground's ``intake_hz``), here in the benchmark's main thread, instead
+of a callback per state on Zenoh's thread; its latency includes the wait in the ring (up
+to a drain period) and is not comparable.
 
 Prints per variant and round: states received per second and the share missed (sequence
 numbers skipped), the latency from the put to the receive rules' accept (p50, p99; one
@@ -74,7 +75,7 @@ def host(endpoint: str, first: int, count: int, seconds: float, express: bool) -
             t.close()
 
 
-STATE_RING = 8192  # the drained variant's ring: 1.7 s of 48 UAVs' states
+STATE_RING = 8192  # the drained variant's ring, the ground's (gcs.service.STATE_RING)
 
 
 def run(uavs: int, hosts: int, seconds: float, express: bool,
@@ -103,7 +104,7 @@ def run(uavs: int, hosts: int, seconds: float, express: bool,
             else:
                 sub = ground.subscribe_drained(KEYS.all_states, UavState, capacity=STATE_RING)
             drained = sub if isinstance(sub, DrainedSubscription) else None
-            period = 1.0 / (drain_hz or 10.0)
+            period = 1.0 / (drain_hz or 50.0)
 
             def wait(span: float) -> None:
                 """Sleep ``span`` s in steps of ``period``, draining after each step."""
@@ -160,8 +161,8 @@ def main() -> None:
     ap.add_argument("--hosts", type=int, default=4)
     ap.add_argument("--seconds", type=float, default=10.0)
     ap.add_argument("--rounds", type=int, default=2)
-    ap.add_argument("--drain-hz", type=float, default=10.0,
-                    help="the drained variant's drain rate (the ground's loop_hz)")
+    ap.add_argument("--drain-hz", type=float, default=50.0,
+                    help="the drained variant's drain rate (the ground's intake_hz)")
     a = ap.parse_args()
     print(f"{a.uavs} UAVs' states at 50 Hz from {a.hosts} host processes through a router "
           f"to the ground; {a.seconds:.0f} s per run")
