@@ -7,6 +7,8 @@ from collections.abc import Iterator
 import pytest
 
 from companion.testing import Network
+from protocol.keys import MissionKeys
+from protocol.testing import LoopbackNet
 
 
 @pytest.fixture
@@ -17,3 +19,14 @@ def network() -> Iterator[Network]:
         yield n
     finally:
         n.close()
+
+
+@pytest.fixture
+def net(request: pytest.FixtureRequest) -> Iterator[LoopbackNet]:
+    """Peer sessions on loopback with explicit endpoints (no router), under the test
+    module's ``KEYS`` (``MissionKeys("test")`` if it has none); closed even on failure."""
+    n = LoopbackNet(getattr(request.module, "KEYS", MissionKeys("test")))
+    try:
+        yield n
+    finally:
+        n.close_all()

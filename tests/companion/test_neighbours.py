@@ -4,9 +4,6 @@ from the ground's swarm picture, subscriptions following the plan."""
 from __future__ import annotations
 
 import time
-from collections.abc import Iterator
-
-import pytest
 
 from companion.neighbours import DIRECT_RING, NeighbourFeed
 from companion.testing import make_plan
@@ -18,15 +15,6 @@ from protocol.transport import Qos
 from protocol.zenoh_settings import ZenohMode, ZenohSettings
 
 KEYS = MissionKeys("nbr")
-
-
-@pytest.fixture
-def net() -> Iterator[LoopbackNet]:
-    n = LoopbackNet(KEYS)
-    try:
-        yield n
-    finally:
-        n.close_all()
 
 
 def _state(uav: int, x: float, stamp: float | None = None) -> UavState:

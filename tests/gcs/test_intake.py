@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import threading
 import time
-from collections.abc import Iterator
 
 import pytest
 
@@ -17,15 +16,6 @@ from protocol.testing import LoopbackNet, wait_for
 from protocol.transport import Qos
 
 KEYS = MissionKeys("intake")
-
-
-@pytest.fixture
-def net() -> Iterator[LoopbackNet]:
-    n = LoopbackNet(KEYS)
-    try:
-        yield n
-    finally:
-        n.close_all()
 
 
 def state(uav_id: int, x: float) -> UavState:
