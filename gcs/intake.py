@@ -1,4 +1,4 @@
-"""The ground's every-UAV streams taken in batches, on one thread at a fixed rate.
+"""Every UAV's states taken in by the ground in batches, on one thread at a fixed rate.
 
 Every UAV's state comes to the ground at 50 Hz: 2400 a second at 48 UAVs. Taken by a
 callback, Zenoh's thread calls into Python for every message (or every batch of the
@@ -26,7 +26,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from typing import Any
 
 from protocol.receive import Received
@@ -34,21 +34,21 @@ from protocol.transport import DrainedSubscription
 
 log = logging.getLogger(__name__)
 
-Sink = Callable[[list[Received[Any]]], None]
-
 
 class Intake:
-    """Drains ``feeds`` (a drained subscription and the sink of its messages, each) every
-    ``period_s`` on a thread of its own; :meth:`close` stops it. A sink's exception is
-    logged once and counted (:attr:`errors`), and the intake goes on."""
+    """Drains ``sub`` every ``period_s`` on a thread of its own and hands each round's
+    messages to ``sink``; :meth:`close` stops it. A sink's exception is logged once and
+    counted (:attr:`errors`), and the intake goes on."""
 
-    def __init__(self, feeds: Sequence[tuple[DrainedSubscription[Any], Sink]],
+    def __init__(self, sub: DrainedSubscription[Any],
+                 sink: Callable[[list[Received[Any]]], None],
                  period_s: float, name: str = "ground intake") -> None:
         if not period_s > 0.0:
             raise ValueError(f"period_s {period_s} must be > 0")
-        self._feeds = list(feeds)
+        self._sub = sub
+        self._sink = sink
         self.period_s = period_s
-        self.rounds = 0  # drains of every feed so far
+        self.rounds = 0  # drains so far
         self.errors = 0  # sink exceptions
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, name=name, daemon=True)
@@ -60,24 +60,19 @@ class Intake:
     def running(self) -> bool:
         return self._thread.is_alive()
 
-    def drain(self) -> int:
-        """One round: every feed drained and its messages given to its sink (the thread
-        calls it every period); the number of messages."""
-        taken = 0
-        for sub, sink in self._feeds:
-            msgs = sub.drain()
-            if not msgs:
-                continue
-            taken += len(msgs)
+    def drain(self) -> None:
+        """One round: the subscription drained and what came given to the sink (the thread
+        calls it every period)."""
+        msgs = self._sub.drain()
+        if msgs:
             try:
-                sink(msgs)
+                self._sink(msgs)
             except Exception:
                 self.errors += 1
                 if self.errors == 1:
-                    log.exception("%s: a sink of %s failed; further failures are counted",
-                                  self._thread.name, sub.key_expr)
+                    log.exception("%s: the sink of %s failed; further failures are counted",
+                                  self._thread.name, self._sub.key_expr)
         self.rounds += 1
-        return taken
 
     def close(self) -> None:
         """Stop the thread after its round (a last round takes what came)."""

@@ -188,8 +188,9 @@ class GroundService:
         subs: list[Subscription[Any] | DrainedSubscription[Any] | AliveWatch] = [
             *self._streams.values(), t.watch_alive(keys.all_alive_uavs, self._on_alive)]
         t.declare_alive(keys.alive_gcs)
-        self._intake = Intake([(states, self._on_states)], 1.0 / self.settings.intake_hz)
+        self._intake = Intake(states, self._on_states, 1.0 / self.settings.intake_hz)
         self._intake.start()
+        # closed in reverse: the intake's last round before its subscription is undeclared
         self._closers += [s.close for s in subs] + [self.plan_server.close, self.picture.close,
                                                     self._intake.close]
 

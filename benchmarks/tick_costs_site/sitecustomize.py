@@ -28,11 +28,11 @@ if os.environ.get("TICK_COSTS_OUT"):
         ("companion.wire", "NewestOf", ["get"]),
         ("companion.sensing.publisher", "DetectionPublisher", ["on_tick", "_judge", "_send"]),
         ("companion.sensing.source", "UdpDetectionSource", ["poll"]),
-        ("companion.link.mavlink", "MavlinkLink", ["read", "send_velocity_ned", "telemetry"]),
+        ("companion.link.mavlink", "MavlinkLink", ["read", "_handle", "send_velocity_ned",
+                                                   "telemetry"]),
         ("protocol.transport", "Publisher", ["put"]),
         ("protocol.transport", "DrainedSubscription", ["take"]),
         ("protocol.receive", "ReceiveRules", ["accept_many", "_judge"]),
-        ("companion.link.mavlink", "MavlinkLink", ["_handle"]),
         # pymavlink's parts of a read: the datagram's recvfrom (the last, empty one of each
         # read included) and a frame's decode
         ("pymavlink.mavutil", "mavudp", ["recv"]),

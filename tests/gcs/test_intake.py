@@ -40,7 +40,7 @@ def test_the_intake_takes_every_state_in_rounds_at_its_rate(net: LoopbackNet) ->
             for u, t in enumerate(fleet, start=1)]
     for p in pubs:
         p.wait_matched(10.0)
-    intake = Intake([(sub, sink)], period_s=0.05, name="test intake")
+    intake = Intake(sub, sink, period_s=0.05, name="test intake")
     intake.start()
     t0 = time.monotonic()
     wait_for(lambda: got, every=lambda: pubs[0].put(state(1, -1.0)))
@@ -77,7 +77,7 @@ def test_a_failing_sink_is_counted_and_the_intake_goes_on(net: LoopbackNet) -> N
         if any(r.body.position[0] < 0.0 for r in msgs):
             raise RuntimeError("a sink that fails on a negative x")
 
-    intake = Intake([(sub, sink)], period_s=0.02)
+    intake = Intake(sub, sink, period_s=0.02)
     intake.start()
     try:
         wait_for(lambda: intake.errors >= 2, every=lambda: pub.put(state(2, -1.0)))
@@ -86,4 +86,4 @@ def test_a_failing_sink_is_counted_and_the_intake_goes_on(net: LoopbackNet) -> N
         intake.close()
     assert not intake.running  # closed: the thread has ended
     with pytest.raises(ValueError, match="period_s"):
-        Intake([(sub, sink)], period_s=0.0)
+        Intake(sub, sink, period_s=0.0)
