@@ -38,7 +38,7 @@ from collections.abc import Callable, Mapping
 from pydantic import ValidationError
 
 from companion.commands import CommandWorker, Job, JobDone, JobKind
-from companion.control import ControlParams, ScreenMemory, SlotGeometry
+from companion.control import ControlParams, SlotGeometry
 from companion.failsafe import (
     Failsafe,
     GroundVerdict,
@@ -133,7 +133,6 @@ class Companion:
         self._plan: Plan | None = None
         self._plan_version = 0
         self._geometry: SlotGeometry | None = None
-        self._screen = ScreenMemory()  # the far UAVs left out, tick to tick
         self._target: TargetEstimate | None = None
         self._neighbours: Mapping[int, UavState] = {}
         self._mode = FlightMode.UNKNOWN  # the autopilot's, as of this tick
@@ -747,7 +746,7 @@ class Companion:
         step = formation_step(
             self.settings.uav_id, own, self._plan, self._geometry, self._target,
             self._neighbours, wall, self.period, self.params, f.neighbour_stale_s,
-            f.autopilot_offboard_timeout_s, self._screen)
+            f.autopilot_offboard_timeout_s)
         if step is None:
             return zero, own.yaw
         if step.neighbour_stale:
@@ -785,9 +784,7 @@ class Companion:
         self._status_due = now + 1.0 / self.settings.rates.status_hz
         parts = [self.counters, {"transitions": self.lifecycle.transitions,
                                  "mavlink_messages": tel.messages,
-                                 "mavlink_bad_data": tel.bad_data,
-                                 "screen_full": self._screen.full,
-                                 "screen_reused": self._screen.reused},
+                                 "mavlink_bad_data": tel.bad_data},
                  self.wire.dropped(), self.wire.intake(), signing_counters(self.link)]
         if self.detections is not None:
             parts.append(self.detections.counters())

@@ -13,7 +13,6 @@ from dataclasses import dataclass
 from companion.control import (
     NeighbourKinematics,
     OthersScreen,
-    ScreenMemory,
     SlotGeometry,
     TargetPrediction,
     UavKinematics,
@@ -91,18 +90,15 @@ def slots_by_uav(plan: Plan) -> Mapping[int, int]:
 
 
 def neighbour_kinematics(
-    fresh: Mapping[int, UavState], plan: Plan, now: float, screen: OthersScreen,
-    memory: ScreenMemory | None = None,
+    fresh: Mapping[int, UavState], plan: Plan, now: float, screen: OthersScreen
 ) -> list[NeighbourKinematics]:
     """The fresh states of the other UAVs that can change the control step
     (:class:`companion.control.OthersScreen`: the graph neighbours and those near enough
     to matter, not the far side of a large swarm), predicted to ``now``. One that holds a
     slot in ``plan`` has that slot's index; one that does not (planned out by a re-plan,
     or of no plan) an index past the plan's slots, ``len(plan.slots) + uav_id``: the law
-    keeps clear of it (separation) without flying formation with it. ``memory``: this
-    UAV's :class:`companion.control.ScreenMemory`, which spares the ticks between two
-    swarm pictures most of the far UAVs (the same result)."""
-    return screen.select(fresh, slots_by_uav(plan), len(plan.slots), now, memory)
+    keeps clear of it (separation) without flying formation with it."""
+    return screen.select(fresh, slots_by_uav(plan), len(plan.slots), now)
 
 
 def slot_geometry(plan: Plan, uav_id: int) -> SlotGeometry | None:

@@ -15,13 +15,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass
 
-from companion.control import (
-    ControlParams,
-    OthersScreen,
-    ScreenMemory,
-    SlotGeometry,
-    control_step,
-)
+from companion.control import ControlParams, OthersScreen, SlotGeometry, control_step
 from companion.control.silent import silent_obstacles
 from companion.inputs import (
     OwnState,
@@ -56,14 +50,12 @@ def formation_step(
     params: ControlParams,
     stale_s: float,
     coast_s: float,
-    memory: ScreenMemory | None = None,
 ) -> FormationStep | None:
     """One step of the formation law for UAV ``uav_id`` at ``now`` (UNIX s), or None when
     there is nothing to fly about (no target estimate, and the plan is not anchored).
     ``heard``: the newest state of every other UAV; ``stale_s``: older ones leave the
     control sum; ``coast_s``: how far a silent UAV's last velocity may still carry it (the
-    autopilot's own setpoint timeout); ``memory``: this UAV's screen memory, kept from tick
-    to tick (:class:`companion.control.ScreenMemory`)."""
+    autopilot's own setpoint timeout)."""
     if plan.anchored:  # about a fixed point (the landing formation): no estimate needed
         about = fixed_target(plan)
     elif target is None:
@@ -74,7 +66,7 @@ def formation_step(
     graph = geometry.neighbours
     kinematics = own.kinematics()
     screen = OthersScreen(kinematics, geometry, params)
-    others = neighbour_kinematics(flown, plan, now, screen, memory)
+    others = neighbour_kinematics(flown, plan, now, screen)
     silent = False
     if params.separation and len(flown) < len(heard):
         # a UAV heard is silent (flown holds the fresh ones): in the air still, kept clear of

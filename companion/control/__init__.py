@@ -12,9 +12,8 @@ clock. The public face::
 """
 
 from companion.control.batched import BatchedSetpoints, FormationArrays, control_step_batched
-from companion.control.law import control_step, face_target_yaw
+from companion.control.law import OthersScreen, control_step, face_target_yaw
 from companion.control.lyapunov import lyapunov
-from companion.control.screen import OthersScreen, ScreenMemory
 from companion.control.settings import PRESETS, ControlSettings, Damping, Law, preset
 from companion.control.types import (
     ControlParams,
@@ -36,7 +35,6 @@ __all__ = [
     "Law",
     "NeighbourKinematics",
     "OthersScreen",
-    "ScreenMemory",
     "Setpoint",
     "SetpointStatus",
     "SlotGeometry",

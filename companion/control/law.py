@@ -36,11 +36,12 @@ UAV at once (the simulator's path); a test holds the two to 1e-12.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 from companion.control.settings import Law
 from companion.control.types import (
     ControlParams,
+    HeardState,
     NeighbourKinematics,
     Setpoint,
     SetpointStatus,
@@ -138,6 +139,90 @@ def _separation_push(
         sy += push * ny + side * nx
         sz += push * nz
     return (sx, sy, sz)
+
+
+class OthersScreen:
+    """Which other UAVs can change this UAV's :func:`control_step` at all, decided before
+    their kinematics are built (a companion hears every UAV of the swarm, and most of a
+    large swarm is far away: issue 11).
+
+    Kept: every graph neighbour of the slot (the formation sum), every UAV with a
+    non-finite state (the law drops and counts it), and every UAV whose distance is less
+    than the largest separation zone it could open at their relative speed ``w``:
+    ``d_sep + buffer + w t_react + w^2 / (2 a_max)``. The law's zone takes the closing
+    speed, the part of the relative velocity along the line between them, which is at most
+    ``w``: a UAV left out is outside its zone, and the step is the same without it (a test
+    holds the two equal). Without separation keeping, only the formation's own are kept.
+    Our own slot is left out too (the law skips it).
+    """
+
+    __slots__ = ("_base", "_formation", "_p", "_react", "_separation", "_slot", "_two_a",
+                 "_v")
+
+    MARGIN = 1e-9
+    """Relative and absolute (m) slack on the bound, far beyond rounding: a UAV at its
+    zone's edge is kept."""
+
+    def __init__(self, own: UavKinematics, geometry: SlotGeometry,
+                 params: ControlParams) -> None:
+        self._slot = geometry.slot
+        # an index there outside the plan's slots (a plan has none) keeps a UAV the law then
+        # only separates from: kept needlessly, still exact
+        self._formation = geometry.neighbours
+        self._p, self._v = own.position, own.velocity
+        self._separation = params.separation
+        self._base, self._react = params.zone_base, params.reaction_s
+        self._two_a = 2.0 * params.a_brake
+
+    def keeps_still(self, position: Vec3, clearance: float) -> bool:
+        """Whether a still obstacle at ``position`` whose zone is widened by ``clearance``
+        (a silent UAV, :mod:`companion.control.silent`) can change the step: nearer than
+        its zone's reach at this UAV's own speed, which bounds the closing speed on a still
+        one. Never in the formation (its index is past the plan's slots), so without
+        separation keeping, never."""
+        if not self._separation:
+            return False
+        vx, vy, vz = self._v
+        w2 = vx * vx + vy * vy + vz * vz
+        reach = self._base + clearance + math.sqrt(w2) * self._react + w2 / self._two_a
+        reach += self.MARGIN * reach + self.MARGIN
+        rx, ry, rz = self._p[0] - position[0], self._p[1] - position[1], self._p[2] - position[2]
+        return not rx * rx + ry * ry + rz * rz >= reach * reach  # NaN: kept
+
+    def select(self, heard: Mapping[int, HeardState], slots: Mapping[int, int], beyond: int,
+               now: float) -> list[NeighbourKinematics]:
+        """The UAVs of ``heard`` (by id) that can change the step, each predicted to ``now``
+        at its velocity (``p + v max(0, now - stamp)``), in the order of ``heard``. One in
+        ``slots`` (id -> slot index) has its slot; another the index ``beyond + id``, past
+        the plan's slots (kept clear of, never flown with). One pass, in plain floats: at
+        48 UAVs this runs on 47 states every tick."""
+        own_slot, formation, separation = self._slot, self._formation, self._separation
+        px, py, pz = self._p
+        vx, vy, vz = self._v
+        base, react, two_a, margin = self._base, self._react, self._two_a, self.MARGIN
+        isfinite, sqrt = math.isfinite, math.sqrt
+        out: list[NeighbourKinematics] = []
+        for uav_id, state in heard.items():
+            slot = slots.get(uav_id)
+            index = beyond + uav_id if slot is None else slot
+            if index == own_slot:
+                continue
+            (x, y, z), velocity = state.position, state.velocity
+            ux, uy, uz = velocity
+            dt = max(0.0, now - state.stamp)
+            x, y, z = x + ux * dt, y + uy * dt, z + uz * dt
+            if index not in formation and isfinite(x + y + z + ux + uy + uz):
+                if not separation:
+                    continue
+                rx, ry, rz = px - x, py - y, pz - z
+                wx, wy, wz = ux - vx, uy - vy, uz - vz
+                w2 = wx * wx + wy * wy + wz * wz
+                reach = base + sqrt(w2) * react + w2 / two_a
+                reach += margin * reach + margin
+                if rx * rx + ry * ry + rz * rz >= reach * reach:  # NaN (own state): kept
+                    continue
+            out.append(NeighbourKinematics(index, (x, y, z), velocity))
+        return out
 
 
 def control_step(

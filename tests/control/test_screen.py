@@ -24,7 +24,6 @@ from companion.control import (
     Law,
     NeighbourKinematics,
     OthersScreen,
-    ScreenMemory,
     SlotGeometry,
     TargetPrediction,
     UavKinematics,
@@ -153,88 +152,3 @@ def test_graph_neighbours_and_broken_states_are_always_kept() -> None:
     quiet = OthersScreen(own, geometry, no_separation)
     assert not needed(quiet, 2, (0.1, 0.0, 10.0), still)  # nothing but the formation then
     assert needed(quiet, 1, far, still)
-
-
-# ---- the memory: the far UAVs skipped between two full screens ---------------------------
-
-
-def _fly(rng: random.Random, ticks: int, picture_every: int) -> tuple[int, int, int]:
-    """One UAV flown for ``ticks`` at 50 Hz through a drawn swarm: its velocity turned at up
-    to 3 m/s^2 (now and then a jump, as a new fix can bring), the graph neighbours' states
-    new every tick, the others' every ``picture_every`` ticks (the swarm picture) as new
-    objects, now and then one leaving (stale) or coming back, or a broken state. Every tick
-    the memory's selection must equal the plain one; returns (reused ticks, full ticks,
-    ticks on which a UAV came into reach, though its state was the same object as the tick
-    before)."""
-    own, heard, slots, beyond, geometry, _, params = _draw(rng)
-    memory = ScreenMemory()
-    p, v = own.position, own.velocity
-    truth = {uav: (h.position, h.velocity) for uav, h in heard.items()}
-    now, dt = NOW, 0.02
-    entered, kept_before, before = 0, set[int](), dict(heard)
-    for tick in range(ticks):
-        now += dt
-        jump = rng.random() < 0.01
-        a = _vec(rng, 40.0 if jump else 3.0)
-        v = (v[0] + a[0] * dt, v[1] + a[1] * dt, v[2] + a[2] * dt)
-        p = (p[0] + v[0] * dt, p[1] + v[1] * dt, p[2] + v[2] * dt)
-        for uav, (q, u) in truth.items():
-            truth[uav] = ((q[0] + u[0] * dt, q[1] + u[1] * dt, q[2] + u[2] * dt), u)
-        for uav, (q, u) in truth.items():
-            if slots.get(uav) in geometry.neighbours or tick % picture_every == 0:
-                heard[uav] = Heard(q, u, now - rng.choice([0.0, 0.01, 0.03]))
-        if rng.random() < 0.02 and heard:  # one goes stale, and leaves what is heard
-            heard.pop(rng.choice(list(heard)))
-        if rng.random() < 0.02:  # one comes back (or a stranger appears)
-            uav = rng.randrange(beyond + 2)
-            truth.setdefault(uav, (_vec(rng, 30.0), _vec(rng, 5.0)))
-            heard[uav] = Heard(*truth[uav], now)
-        if rng.random() < 0.005 and heard:
-            heard[rng.choice(list(heard))] = Heard((math.nan, 0.0, 0.0), (0.0, 0.0, 0.0), now)
-        screen = OthersScreen(UavKinematics(p, v), geometry, params)
-        remembered = screen.select(heard, slots, beyond, now, memory)
-        plain = screen.select(heard, slots, beyond, now)
-        assert [repr(n) for n in remembered] == [repr(n) for n in plain], tick
-        kept = {uav for uav in heard if any(n.slot == slots.get(uav, beyond + uav)
-                                             for n in plain)}
-        entered += any(heard[uav] is before.get(uav) for uav in kept - kept_before)
-        kept_before, before = kept, dict(heard)
-    return memory.reused, memory.full, entered
-
-
-def test_the_memory_selects_what_a_full_screen_would_every_tick() -> None:
-    rng = random.Random(5)
-    reused = full = entered = 0
-    for _ in range(120):
-        r, f, e = _fly(rng, 150, picture_every=5)
-        reused, full, entered = reused + r, full + f, entered + e
-    assert reused > full  # the memory is used, most ticks: not vacuous
-    assert entered > 50  # and UAVs came into reach by motion alone, which the bound must see
-
-
-@pytest.mark.parametrize(("own_speed", "its_speed"), [(5.0, 0.0), (0.0, 5.0), (2.0, 3.0)])
-def test_the_memory_screens_again_before_a_uav_can_come_into_reach(
-        own_speed: float, its_speed: float) -> None:
-    """Head-on at 5 m/s toward a UAV that starts outside its zone, whose state never changes
-    (this UAV flies at it, or it is predicted from its one state to come this way, or both),
-    the tick it comes into the zone it is kept: the memory's bound ran out first."""
-    params = ControlParams.from_settings(preset("default"))
-    geometry = SlotGeometry(slot=0, is_leader=True, offsets=((0.0, 0.0, 0.0),) * 3,
-                            neighbours=frozenset())
-    heard, slots = {7: Heard((30.0, 0.0, 10.0), (-its_speed, 0.0, 0.0))}, {7: 1}
-    memory = ScreenMemory()
-    gap, first, tick = 30.0, None, 0
-    while first is None or tick < first + 3:
-        now = NOW + 0.02 * tick
-        own = UavKinematics((own_speed * 0.02 * tick, 0.0, 10.0), (own_speed, 0.0, 0.0))
-        screen = OthersScreen(own, geometry, params)
-        remembered = screen.select(heard, slots, 5, now, memory)
-        assert remembered == screen.select(heard, slots, 5, now)
-        if remembered and first is None:
-            first = tick
-        tick += 1
-    w = own_speed + its_speed
-    zone = params.zone_base + w * params.reaction_s + w * w / (2.0 * params.a_brake)
-    assert first is not None and gap - 0.1 * first <= zone < gap - 0.1 * (first - 1)
-    assert memory.reused > 2 * memory.full  # and skipped it on most ticks before
-    # from then on it is kept, every tick (it is in reach): nothing is skipped
