@@ -8,7 +8,10 @@ For each size N it runs ``infoswarm demo`` with N mock vehicles and N companions
 in the plan: the greedy's stopping threshold is lowered so that all N fly) and prints the
 mission's wall time, the ground service's CPU, the companions' mean CPU, and the loop
 timing seen from the ground (intervals between each UAV's state messages, from the
-formation phase on: median, p99, and the share over 1.5 control periods), and the
+formation phase on: median, p99, and the share over 1.5 control periods), the states a
+second the median UAV sent while tracking (``track Hz``: its loop's rate, 50 when on time;
+a slow loop sends fewer intervals, so the late share from the formation on, landing
+included, weighs the slow phases less than the time they took), and the
 messages a companion takes in per second from the other UAVs (its graph neighbours'
 states and the swarm picture: the ``intake.*`` counters of its status, from the
 formation phase on, mean over the companions), and the share of those sent to them that
@@ -148,8 +151,8 @@ def main() -> None:
     quiet = Console(file=open("/dev/null", "w"), width=120)  # noqa: SIM115
     print(f"{'N':>3} {'rtr':>3} {'nice':>4} {'ok':>3} {'mission s':>9} {'conv s':>7} "
           f"{'gcs cpu %':>9} {'companion cpu %':>15} {'mock cpu %':>10} {'p50 ms':>7} "
-          f"{'p99 ms':>7} {'late %':>7} {'intake/s':>8} {'missed %':>8} {'gcs miss %':>10} "
-          f"{'det late %':>10} {'rmse x':>6} {'procs':>5}  reasons")
+          f"{'p99 ms':>7} {'late %':>7} {'track Hz':>8} {'intake/s':>8} {'missed %':>8} "
+          f"{'gcs miss %':>10} {'det late %':>10} {'rmse x':>6} {'procs':>5}  reasons")
     configs = [(n, k, v) for n in args.sizes for k in args.routers for v in nices]
     flown: dict[tuple[int, int, str], list[Flown]] = {}
     for run in range(1, args.runs + 1):  # the configurations interleaved, run after run
@@ -229,6 +232,7 @@ def fly(demo: DemoSettings, args: argparse.Namespace, quiet: Console,
     p50 = s.state_interval_p50_ms or float("nan")
     p99 = s.state_interval_p99_ms or float("nan")
     late = 100 * (s.missed_ticks or 0.0)
+    track_hz = s.loop_rate_hz.get("track", float("nan"))
     ground_missed = missed_share(s.ground_intake, "states")
     gcs_miss = float("nan") if ground_missed is None else 100 * ground_missed
     det_late = s.perception.late_share
@@ -237,7 +241,8 @@ def fly(demo: DemoSettings, args: argparse.Namespace, quiet: Console,
     rmse = "-" if rmse_x is None else f"{rmse_x:.2f}"
     row = (f"{'yes' if r.ok else 'no':>3} {r.mission_s:>9.1f} {conv:>7} "
            f"{100 * r.gcs_cpu_s / span:>9.1f} {comp_pct:>15.1f} {mock_pct:>10.1f} "
-           f"{p50:>7.1f} {p99:>7.1f} {late:>7.2f} {intake:>8.1f} {missed:>8.2f} "
+           f"{p50:>7.1f} {p99:>7.1f} {late:>7.2f} {track_hz:>8.1f} {intake:>8.1f} "
+           f"{missed:>8.2f} "
            f"{gcs_miss:>10.2f} {det:>10} {rmse:>6} {len(comp):>5}  {'; '.join(r.reasons)}")
     return Flown(row, r.ok, late, float("nan") if det_late is None else 100 * det_late,
                  float("nan") if rmse_x is None else rmse_x, by_place)

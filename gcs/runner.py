@@ -174,11 +174,20 @@ def summary_rows(s: MissionSummary) -> list[tuple[str, str]]:
          f"{s.state_interval_p50_ms:.1f} / {s.state_interval_p99_ms:.1f} ms"),
         ("intervals over 1.5 periods", "-" if s.missed_ticks is None
          else f"{100 * s.missed_ticks:.2f}%"),
+        ("states a second per UAV (the loops' rate, 50 Hz)", _rates_text(s.loop_rate_hz)),
         ("taken in by the ground", _intake_text(s.ground_intake)),
         ("failsafes seen", ", ".join(s.failsafes_seen) or "none"),
         ("landed and disarmed", _landed_text(s.landed_disarmed, many)),
     ]
     return rows + perception_rows(s.perception, s.sensors, FULL_TABLE_UP_TO)
+
+
+PHASE_WORDS = {"formation": "formation", "track": "tracking", "land": "landing"}
+
+
+def _rates_text(rates: dict[str, float]) -> str:
+    """``formation 49.6, tracking 49.5, landing 48.8`` (the median UAV's, per phase)."""
+    return ", ".join(f"{PHASE_WORDS.get(p, p)} {r:.1f}" for p, r in rates.items()) or "-"
 
 
 DEPARTURES_LISTED = 5  # in a large swarm's summary; summary.json has them all

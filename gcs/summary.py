@@ -14,7 +14,13 @@ Definitions (sampled on the states the ground service received, at the control r
 - minimum separation: the smallest distance between two UAVs at one instant of the flight
   (at each reported state, the others' positions interpolated between theirs);
 - E_total: ``sum_i integral |a_i|^2 dt`` with ``a_i`` the finite difference of the
-  velocities the UAV reported (the acceleration it really got, spec "Flight control").
+  velocities the UAV reported (the acceleration it really got, spec "Flight control");
+- the loops' rate in a phase: each UAV's states stamped in the phase over its length, the
+  median UAV's. Beside the share of late intervals it says how much of the time they
+  cover: a loop that runs slow sends fewer intervals, so its late ones weigh less in a
+  share over the whole flight than the time they took (at 48 UAVs on the demo's machine,
+  48 % of the intervals from the formation on were late, and the loops ticked at 14 and
+  12 Hz in the formation and tracking phases, 78 % of whose intervals were late).
 """
 
 from __future__ import annotations
@@ -157,6 +163,7 @@ class MissionSummary:
     state_interval_p50_ms: float | None = None
     state_interval_p99_ms: float | None = None
     missed_ticks: float | None = None  # fraction of state intervals over 1.5 periods
+    loop_rate_hz: dict[str, float] = field(default_factory=dict)  # phase -> the median UAV's
     ground_intake: dict[str, dict[str, Any]] = field(default_factory=dict)  # GroundService.intake
     perception: PerceptionFigures = field(default_factory=PerceptionFigures)
 
@@ -205,6 +212,7 @@ def summarize_flight(f: Flight, tolerance_m: float = 0.5) -> MissionSummary:
     s.e_total = _energy(f)
     s.ground_intake = f.intake
     _loop_timing(s, f)
+    s.loop_rate_hz = loop_rates(f)
     s.min_separation_m = min_separation(f)
     times, errors, _ = f.slot_errors()
     formation, track = f.phase_window("formation"), f.phase_window("track")
@@ -254,6 +262,29 @@ def _loop_timing(s: MissionSummary, f: Flight, period_s: float = CONTROL_PERIOD_
     s.state_interval_p50_ms = float(np.percentile(d, 50) * 1e3)
     s.state_interval_p99_ms = float(np.percentile(d, 99) * 1e3)
     s.missed_ticks = float(np.mean(late_intervals(d, period_s)))
+
+
+RATE_PHASES = ("formation", "track", "land")  # the phases flown with the control law
+
+
+def loop_rates(f: Flight) -> dict[str, float]:
+    """Per phase of ``RATE_PHASES`` flown, the states per second each UAV sent while in it
+    (every stretch of it: a re-plan goes back to formation), the median UAV's."""
+    out: dict[str, float] = {}
+    for name in RATE_PHASES:
+        windows = [(t, f.phases[k + 1][0] if k + 1 < len(f.phases) else f.t_end)
+                   for k, (t, phase, _) in enumerate(f.phases) if phase == name]
+        length = sum(b - a for a, b in windows)
+        if length <= 0.0 or not f.states:
+            continue
+        rates = []
+        for seq in f.states.values():
+            stamps = np.sort([st[0] for st in seq])
+            n = sum(int(np.searchsorted(stamps, b) - np.searchsorted(stamps, a))
+                    for a, b in windows)
+            rates.append(n / length)
+        out[name] = float(np.median(rates))
+    return out
 
 
 def missed_share(intake: dict[str, dict[str, Any]], stream: str) -> float | None:

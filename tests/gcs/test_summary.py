@@ -10,7 +10,16 @@ import pytest
 
 from gcs.missionlog import LogKind, MissionLog, ReadStats, read_log
 from gcs.runner import id_ranges, summary_rows
-from gcs.summary import Flight, MissionSummary, min_separation, missed_share, summarize
+from gcs.summary import (
+    Flight,
+    MissionSummary,
+    late_intervals,
+    loop_rates,
+    min_separation,
+    missed_share,
+    state_intervals,
+    summarize,
+)
 
 OFFSETS = {1: np.array([6.0, 0.0, 0.0]), 2: np.array([-6.0, 0.0, 0.0])}
 V_T = np.array([0.5, 0.3, 0.0])
@@ -154,3 +163,28 @@ def test_the_summary_knows_each_uavs_sensor_from_the_plan(tmp_path: Path) -> Non
     path = tmp_path / "m.jsonl"
     write_flight(path)
     assert summarize(read_log(path)).sensors == {1: "camera", 2: "camera"}
+
+
+def test_the_loops_rate_is_said_per_phase_and_weighs_time_not_intervals() -> None:
+    """Three UAVs at 50 Hz through the formation, at 12.5 Hz while tracking (one state in
+    four), 50 Hz again while landing, with a re-plan's second formation stretch: the rate per
+    phase is each stretch's states over its time. The tracking took 30 s of the 65 with
+    every interval late, yet it sent few intervals: 18 % of them are late."""
+    f = Flight()
+    f.phases = [(-1.0, "takeoff", ""), (0.0, "formation", ""), (10.0, "track", ""),
+                (30.0, "formation", "re-plan"), (35.0, "track", ""), (45.0, "land", ""),
+                (65.0, "done", "")]
+    f.t_end = 65.0
+    slow = [(10.0, 30.0), (35.0, 45.0)]
+    for uav in (1, 2, 3):
+        stamps = [k * 0.02 for k in range(int(65.0 / 0.02))]
+        kept = [t for k, t in enumerate(stamps)
+                if not any(a <= t < b for a, b in slow) or k % 4 == 0]
+        f.states[uav] = [(t, np.zeros(3), np.zeros(3)) for t in kept]
+    late = np.concatenate(list(state_intervals(f).values()))
+    assert late_intervals(late).mean() == pytest.approx(375 / 2125, abs=0.01)
+    rates = loop_rates(f)
+    assert rates == pytest.approx({"formation": 50.0, "track": 12.5, "land": 50.0}, abs=0.2)
+    s = MissionSummary(loop_rate_hz=rates)
+    assert dict(summary_rows(s))["states a second per UAV (the loops' rate, 50 Hz)"] == (
+        "formation 50.0, tracking 12.5, landing 50.0")
