@@ -2,7 +2,8 @@
 
 A UAV is *online* while its companion's liveliness token is up and its status is fresh.
 Its sensor comes from its status (the companion knows what it carries); its position from
-its state messages. :meth:`FleetRegistry.views` derives what the mission state machine
+its state messages, and the rate of its control loop from their stamps (a companion puts
+its state once a tick). :meth:`FleetRegistry.views` derives what the mission state machine
 needs (:class:`gcs.mission.UavView`); :meth:`FleetRegistry.online` what the planner and
 the slot assignment need (:class:`gcs.assignment.OnlineUav`).
 """
@@ -10,6 +11,7 @@ the slot assignment need (:class:`gcs.assignment.OnlineUav`).
 from __future__ import annotations
 
 import threading
+from collections import deque
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -17,11 +19,19 @@ import numpy.typing as npt
 
 from gcs.assignment import OnlineUav
 from gcs.mission import UavView
+from gcs.summary import CONTROL_PERIOD_S
 from infoswarm.domain.plan import Plan, Sensor
 from protocol.messages import Lifecycle, UavState, UavStatus
 
 AIRBORNE_STEADY = frozenset({Lifecycle.HOLDING, Lifecycle.IN_FORMATION})
 ON_GROUND = frozenset({Lifecycle.READY, Lifecycle.LANDED, Lifecycle.WAITING_FOR_LINK})
+
+RATE_WINDOW_S = 1.0
+"""A UAV's loop rate is the states it stamped over about this long, the newest last."""
+
+SLOW_LOOP_HZ = 0.9 / CONTROL_PERIOD_S
+"""Under this, 90 % of the control rate (45 Hz), the operator's views show a UAV's loop as
+slow: its ticks come late (a starved companion computer, or host of companions)."""
 
 
 @dataclass(frozen=True)
@@ -33,6 +43,7 @@ class UavRecord:
     state_rx: float | None = None  # when the ground service received it (its clock)
     status: UavStatus | None = None
     status_rx: float | None = None
+    loop_hz: float | None = None  # its states a second over the last RATE_WINDOW_S
 
     @property
     def sensor(self) -> Sensor | None:
@@ -52,6 +63,7 @@ class FleetRegistry:
         self.status_timeout_s = status_timeout_s
         self._lock = threading.Lock()
         self._uavs: dict[int, UavRecord] = {}
+        self._stamps: dict[int, deque[float]] = {}  # each UAV's last RATE_WINDOW_S of stamps
 
     def _update(self, uav_id: int, **changes: object) -> None:
         with self._lock:
@@ -62,7 +74,16 @@ class FleetRegistry:
         self._update(uav_id, alive=alive, alive_since=now if alive else None)
 
     def on_state(self, state: UavState, now: float) -> None:
-        self._update(state.uav_id, state=state, state_rx=now)
+        with self._lock:
+            stamps = self._stamps.setdefault(state.uav_id, deque())
+            if not stamps or state.stamp > stamps[-1]:
+                stamps.append(state.stamp)
+                while state.stamp - stamps[0] > RATE_WINDOW_S:
+                    stamps.popleft()
+            span = stamps[-1] - stamps[0]
+            rate = (len(stamps) - 1) / span if span > 0.5 * RATE_WINDOW_S else None
+            rec = self._uavs.get(state.uav_id) or UavRecord(state.uav_id)
+            self._uavs[state.uav_id] = replace(rec, state=state, state_rx=now, loop_hz=rate)
 
     def on_status(self, status: UavStatus, now: float) -> None:
         self._update(status.uav_id, status=status, status_rx=now)

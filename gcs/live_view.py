@@ -14,7 +14,7 @@ from rich.console import Group, RenderableType
 from rich.table import Table
 from rich.text import Text
 
-from gcs.fleet import UavRecord
+from gcs.fleet import SLOW_LOOP_HZ, UavRecord
 from gcs.mission import Event, Phase
 from gcs.perception_summary import LATE_TOLD
 from gcs.planning.comms import plan_sinr
@@ -69,6 +69,13 @@ def _skew(st: UavStatus | None) -> Text | str:
     return Text(f"{off:+.3f}", "yellow" if abs(off) > SKEW_WARN_S else "")
 
 
+def _loop(rec: UavRecord) -> Text | str:
+    """Its loop's rate, in yellow under ``SLOW_LOOP_HZ``."""
+    if rec.loop_hz is None:
+        return "-"
+    return Text(f"{rec.loop_hz:.0f}", "yellow" if rec.loop_hz < SLOW_LOOP_HZ else "")
+
+
 FULL_TABLE_UP_TO = 12
 """Swarms up to this size get a row per UAV; larger ones a summary line and the rows that
 need the operator: every UAV offline or in a failsafe, then the worst slot errors, up to
@@ -84,6 +91,7 @@ class _Row:
     lifecycle: str
     err: float | None  # m from its slot
     left: bool = False  # out of the formation (gcs.supervision)
+    loop_hz: float | None = None  # its states a second
 
     @property
     def alarm(self) -> bool:
@@ -116,11 +124,12 @@ def _rows(snap: LiveSnapshot) -> list[_Row]:
             "-" if st is None else st.mode,
             "-" if st is None else ("yes" if st.armed else "no"),
             "-" if st is None or st.link_age_s is None else f"{st.link_age_s:.2f}",
+            _loop(rec),
             "-" if err is None else f"{err:.2f}",
             f"{sinr[uid]:.1f}" if uid in sinr else "-",
             _skew(st),
             Text(failsafe, "red") if failsafe not in ("-", "none") else failsafe,
-        ), online, failsafe, lifecycle, err, left))
+        ), online, failsafe, lifecycle, err, left, rec.loop_hz))
     return out
 
 
@@ -146,6 +155,11 @@ def _summary(rows: list[_Row]) -> Text:
     line.append(f"   failsafe/offline {alarms}", "red" if alarms else "green")
     if errs:
         line.append(f"   slot error median {errs[len(errs) // 2]:.2f} m, max {errs[-1]:.2f} m")
+    rates = sorted(r.loop_hz for r in rows if r.loop_hz is not None and r.online)
+    if rates:
+        median = rates[len(rates) // 2]
+        line.append(f"   loops median {median:.0f} Hz, slowest {rates[0]:.0f}",
+                    "yellow" if median < SLOW_LOOP_HZ else "")
     return line
 
 
@@ -176,9 +190,9 @@ def render(snap: LiveSnapshot) -> RenderableType:
     rows = _rows(snap)
     shown = _shown(rows)
     table = Table(expand=False, header_style="bold")
-    numbers = ("link s", "err m", "SINR dB", "clock s")
-    for col in ("UAV", "sensor", "slot", "lifecycle", "mode", "armed", "link s", "err m",
-                "SINR dB", "clock s", "failsafe"):
+    numbers = ("link s", "loop Hz", "err m", "SINR dB", "clock s")
+    for col in ("UAV", "sensor", "slot", "lifecycle", "mode", "armed", "link s", "loop Hz",
+                "err m", "SINR dB", "clock s", "failsafe"):
         table.add_column(col, justify="right" if col in numbers else "left")
     for r in shown:
         table.add_row(*r.cells)

@@ -27,7 +27,7 @@ from pydantic import ValidationError
 
 from gcs.console.settings import ConsoleSettings
 from gcs.console.view import ConsoleInput, TargetView, build_frame
-from gcs.fleet import UavRecord
+from gcs.fleet import RATE_WINDOW_S, UavRecord
 from gcs.mission import Event, Phase
 from gcs.missionlog import LogKind, ReadStats, read_log
 from gcs.planning.settings import PlanSettings
@@ -50,6 +50,15 @@ class _Series:
     def at(self, t: float) -> tuple[float, dict[str, Any]] | None:
         k = bisect.bisect_right(self.t, t) - 1
         return None if k < 0 else (self.t[k], self.bodies[k])
+
+    def rate(self, t: float, window: float) -> float | None:
+        """Records a second over the ``window`` before ``t`` (the live registry's loop rate,
+        :attr:`gcs.fleet.UavRecord.loop_hz`, from the receive times); None before one."""
+        k = bisect.bisect_right(self.t, t)
+        j = bisect.bisect_right(self.t, t - window)
+        if j == 0 and (k == 0 or t - self.t[0] < window):
+            return None
+        return (k - j) / window
 
 
 @dataclass
@@ -145,7 +154,8 @@ class MissionReplay:
             if state is None and status is None:
                 continue
             uavs[uid] = UavRecord(uid, alive=True, state=state, state_rx=state_rx,
-                                  status=status, status_rx=status_rx)
+                                  status=status, status_rx=status_rx,
+                                  loop_hz=None if st is None else st.rate(t, RATE_WINDOW_S))
             online[uid] = status_rx is not None and t - status_rx <= STATUS_TIMEOUT_S
         k = bisect.bisect_right(self._plan_t, t) - 1
         pm = self._plans[k] if k >= 0 else None

@@ -13,8 +13,8 @@ Frame (``v`` 1), every position ENU metres in the mission frame::
      "target": {"p", "v", "cov_xy": [[xx, xy], [xy, yy]], "sigma_z"} | null,
      "truth": [x, y, z] | null,
      "uavs": [{"id", "sensor", "p", "yaw", "online", "lifecycle", "mode", "armed",
-               "link_age", "failsafe", "slot", "slot_p", "err", "sinr"}],
-     "links": [[uav_a, uav_b, sinr_db]], "sinr_floor_db",
+               "link_age", "loop", "failsafe", "slot", "slot_p", "err", "sinr"}],
+     "links": [[uav_a, uav_b, sinr_db]], "sinr_floor_db", "loop_told_hz",
      "fov": {"camera": [hfov_deg, range_m], "lidar": [...]},
      "plan": {"id", "variant", "planned": {...}, "achieved": {...} | null} | null,
      "events": [[t, phase, reason]], "notices": [[t, phase, reason]]}
@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
-from gcs.fleet import UavRecord
+from gcs.fleet import SLOW_LOOP_HZ, UavRecord
 from gcs.mission import Event
 from gcs.planning.comms import link_sinr, plan_sinr, received_power, squared_distances
 from gcs.planning.coverage import gamma, sensor_fov
@@ -177,6 +177,7 @@ def build_frame(inp: ConsoleInput, figures: bool = True) -> dict[str, Any]:
             "armed": None if status is None else status.armed,
             "link_age": None if status is None or status.link_age_s is None
             else round(status.link_age_s, 2),
+            "loop": None if rec.loop_hz is None else round(rec.loop_hz, 1),
             "failsafe": None if status is None else status.failsafe.value,
             "slot": None if slot is None else slot.index,
             "slot_p": slot_r.get(uid),
@@ -220,6 +221,7 @@ def build_frame(inp: ConsoleInput, figures: bool = True) -> dict[str, Any]:
         "uavs": uavs,
         "links": links,
         "sinr_floor_db": s.comms.sinr_min_db,
+        "loop_told_hz": SLOW_LOOP_HZ,  # a loop slower is shown as such
         "fov": {"camera": [cam.hfov_deg, cam.range_max_m],
                 "lidar": [lid.hfov_deg, lid.range_max_m]},
         "plan": plan_out,

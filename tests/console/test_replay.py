@@ -78,6 +78,8 @@ def test_the_frame_at_t_is_the_last_known_state(replay: MissionReplay) -> None:
     assert f["target"]["cov_xy"] == [[pytest.approx(0.04), 0.0], [0.0, pytest.approx(0.01)]]
     assert f["truth"] == [10.1, 20.0, 8.0]
     assert f["plan"]["planned"]["logdet_f"] is not None
+    assert u["loop"] == pytest.approx(10.0)  # its states a second, the 10 before T0 + 5.05
+    assert replay.seek(T0 + 0.5)["uavs"][0]["loop"] is None  # not a second of them yet
     trail = f["trails"]["0"]
     assert trail[0][0] == pytest.approx(0.1) and trail[-1][0] == pytest.approx(5.0)  # 5 s
 

@@ -41,7 +41,7 @@ def frame_with(plan: Plan, s: PlanSettings, positions: dict[int, np.ndarray],
                            lifecycle=Lifecycle.IN_FORMATION, mode="offboard", armed=True,
                            link_age_s=0.1)
         uavs[uid] = UavRecord(uid, alive=True, state=st, state_rx=1000.0, status=status,
-                              status_rx=1000.0)
+                              status_rx=1000.0, loop_hz=None if uid == 10 else 50.0 - uid / 7)
     inp = ConsoleInput(
         mode="live", mission="m", now=1010.0, started=1000.0, phase="track",
         origin=GeodeticOrigin(lat_deg=47.0, lon_deg=8.0, alt_m=400.0), plan=plan,
@@ -115,3 +115,14 @@ def test_the_frame_is_strict_json_with_the_estimate_and_bounded_notices(planned)
     assert len(back["notices"]) == 50 and back["notices"][-1][2] == "n79"
     assert back["origin"] == {"lat_deg": 47.0, "lon_deg": 8.0, "alt_m": 400.0}
     assert math.isclose(back["fov"]["camera"][0], s.sensors.camera.hfov_deg)
+
+
+def test_each_uavs_loop_rate_goes_out_with_the_rate_told_as_slow(planned) -> None:
+    s, result = planned
+    plan = assigned(result.plan)
+    positions = {10 + sl.index: TARGET + np.asarray(sl.offset) for sl in plan.slots}
+    f = frame_with(plan, s, positions)
+    loops = {u["id"]: u["loop"] for u in f["uavs"]}
+    assert loops[10] is None  # not heard long enough
+    assert loops[11] == pytest.approx(50.0 - 11 / 7, abs=0.05)
+    assert f["loop_told_hz"] == pytest.approx(45.0)

@@ -67,3 +67,25 @@ def plan_of_two() -> Plan:
         "figures": {"logdet_f": 0.0, "objective_j": 0.0, "gamma": 0.0,
                     "sinr_mean_db": 0.0, "sinr_min_db": 0.0, "sinr_floor_met": True},
     })
+
+
+def test_each_uavs_loop_rate_is_its_states_a_second() -> None:
+    """From the stamps: 50 a second, then a loop that ticks one fix in four; stamps that
+    come again or out of order are not counted; nothing until half a window is heard."""
+    reg = FleetRegistry()
+
+    def feed(uid: int, stamps: list[float]) -> None:
+        for t in stamps:
+            reg.on_state(UavState(uav_id=uid, position=(0.0, 0.0, 0.0),
+                                  velocity=(0.0, 0.0, 0.0), yaw=0.0, stamp=t), now=t)
+
+    feed(1, [k * 0.02 for k in range(20)])
+    assert reg.snapshot()[1].loop_hz is None  # 0.38 s heard
+    feed(1, [k * 0.02 for k in range(20, 150)])
+    assert reg.snapshot()[1].loop_hz == pytest.approx(50.0, rel=1e-6)
+    feed(1, [2.98, 2.5, 2.98])  # again and older: not counted
+    assert reg.snapshot()[1].loop_hz == pytest.approx(50.0, rel=1e-6)
+    feed(1, [3.0 + k * 0.08 for k in range(1, 30)])  # one fix in four
+    assert reg.snapshot()[1].loop_hz == pytest.approx(12.5, rel=1e-6)
+    feed(2, [k * 0.02 for k in range(100)])
+    assert reg.snapshot()[2].loop_hz == pytest.approx(50.0, rel=1e-6)  # each its own

@@ -88,3 +88,19 @@ def test_detections_too_late_to_fuse_are_on_the_track_line_from_one_percent() ->
     assert "too late to fuse" not in _text(replace(snap, late_share=0.005))
     assert "too late to fuse" not in _text(snap)  # no counts yet
     assert "39% of detections too late to fuse" in _text(replace(snap, late_share=0.39))
+
+
+def test_each_uavs_loop_rate_is_shown_and_a_slow_swarm_said_in_the_summary() -> None:
+    from dataclasses import replace
+
+    snap = _snapshot(6, {}, set())
+    snap = replace(snap, uavs={u: replace(r, loop_hz=49.6 if u else 12.4)
+                               for u, r in snap.uavs.items()})
+    text = _text(snap)
+    assert "loop Hz" in text
+    row0 = next(line for line in text.splitlines() if line.replace("│", " ").split()[:1] == ["0"])
+    assert " 12 " in row0.replace("│", " ")
+    big = _snapshot(48, {}, set())
+    slow = replace(big, uavs={u: replace(r, loop_hz=12.0 + 0.1 * u) for u, r in big.uavs.items()})
+    assert "loops median 14 Hz, slowest 12" in _text(slow)
+    assert "loops median" not in _text(big)  # no rates heard yet

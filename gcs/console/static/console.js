@@ -356,8 +356,8 @@
     }
   }
 
-  const COLS = ["id", "sensor", "slot", "lifecycle", "mode", "armed", "link_age", "err", "sinr",
-    "failsafe"];
+  const COLS = ["id", "sensor", "slot", "lifecycle", "mode", "armed", "link_age", "loop", "err",
+    "sinr", "failsafe"];
   const ACTION_LABELS = [["hold", "H", "hold"], ["resume", "R", "resume the formation"],
     ["land", "L", "land"], ["return", "RTL", "return to launch"], ["abort", "A", "abort"]];
 
@@ -371,15 +371,17 @@
       const cells = row.cells;
       const vals = [String(u.id), u.sensor || "-", u.slot === null ? "-" : String(u.slot),
         !u.online ? "offline" : u.lifecycle || "-", u.mode || "-",
-        u.armed === null ? "-" : u.armed ? "yes" : "no", fmt(u.link_age, 2), fmt(u.err, 2),
-        fmt(u.sinr, 1), u.failsafe || "-"];
+        u.armed === null ? "-" : u.armed ? "yes" : "no", fmt(u.link_age, 2), fmt(u.loop, 0),
+        fmt(u.err, 2), fmt(u.sinr, 1), u.failsafe || "-"];
       for (let i = 0; i < vals.length; i++) text(cells[i], vals[i]);
       const off = !u.online;
       if (row.classList.contains("offline") !== off) row.classList.toggle("offline", off);
       const fsBad = u.failsafe && u.failsafe !== "none";
-      if (cells[9].classList.contains("bad") !== !!fsBad) cells[9].classList.toggle("bad", !!fsBad);
+      if (cells[10].classList.contains("bad") !== !!fsBad) cells[10].classList.toggle("bad", !!fsBad);
       const sinrBad = u.sinr !== null && u.sinr < f.sinr_floor_db;
-      if (cells[8].classList.contains("bad") !== sinrBad) cells[8].classList.toggle("bad", sinrBad);
+      if (cells[9].classList.contains("bad") !== sinrBad) cells[9].classList.toggle("bad", sinrBad);
+      const slow = u.loop !== null && u.loop < f.loop_told_hz;
+      if (cells[7].classList.contains("slow") !== slow) cells[7].classList.toggle("slow", slow);
       const lc = u.lifecycle || "";
       if (row.dataset.lifecycle !== lc) row.dataset.lifecycle = lc;
     }
@@ -394,7 +396,7 @@
     row.dataset.uav = String(id);
     for (let i = 0; i < COLS.length; i++) {
       const td = document.createElement("td");
-      if (i >= 6 && i <= 8) td.className = "num";
+      if (i >= 6 && i <= 9) td.className = "num";
       row.appendChild(td);
     }
     const acts = document.createElement("td");
