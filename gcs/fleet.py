@@ -29,6 +29,10 @@ ON_GROUND = frozenset({Lifecycle.READY, Lifecycle.LANDED, Lifecycle.WAITING_FOR_
 RATE_WINDOW_S = 1.0
 """A UAV's loop rate is the states it stamped over about this long, the newest last."""
 
+LOOP_SILENT_S = 0.5
+"""A UAV heard from no state for this long (the companions' ``neighbour_stale_s``) has a
+loop rate of 0 here, whatever its last second was."""
+
 SLOW_LOOP_HZ = 0.9 / CONTROL_PERIOD_S
 """Under this, 90 % of the control rate (45 Hz), the operator's views show a UAV's loop as
 slow: its ticks come late (a starved companion computer, or host of companions)."""
@@ -54,6 +58,14 @@ class UavRecord:
 
     def state_age(self, now: float) -> float | None:
         return None if self.state_rx is None else now - self.state_rx
+
+    def loop_rate(self, now: float) -> float | None:
+        """Its loop's rate as seen at ``now``: ``loop_hz``, or 0 once its states stopped
+        for ``LOOP_SILENT_S``; None before a rate is known."""
+        age = self.state_age(now)
+        if self.loop_hz is None or age is None:
+            return None
+        return 0.0 if age > LOOP_SILENT_S else self.loop_hz
 
 
 class FleetRegistry:

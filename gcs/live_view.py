@@ -69,11 +69,11 @@ def _skew(st: UavStatus | None) -> Text | str:
     return Text(f"{off:+.3f}", "yellow" if abs(off) > SKEW_WARN_S else "")
 
 
-def _loop(rec: UavRecord) -> Text | str:
-    """Its loop's rate, in yellow under ``SLOW_LOOP_HZ``."""
-    if rec.loop_hz is None:
+def _loop(hz: float | None) -> Text | str:
+    """A loop's rate, in yellow under ``SLOW_LOOP_HZ``."""
+    if hz is None:
         return "-"
-    return Text(f"{rec.loop_hz:.0f}", "yellow" if rec.loop_hz < SLOW_LOOP_HZ else "")
+    return Text(f"{hz:.0f}", "yellow" if hz < SLOW_LOOP_HZ else "")
 
 
 FULL_TABLE_UP_TO = 12
@@ -115,6 +115,7 @@ def _rows(snap: LiveSnapshot) -> list[_Row]:
         failsafe = "-" if st is None else st.failsafe.value
         lifecycle = "offline" if not online else ("-" if st is None else st.lifecycle.value)
         left = uid in snap.left
+        loop_hz = rec.loop_rate(snap.now)
         out.append(_Row(uid, (
             str(uid),
             "-" if rec.sensor is None else rec.sensor.value,
@@ -124,12 +125,12 @@ def _rows(snap: LiveSnapshot) -> list[_Row]:
             "-" if st is None else st.mode,
             "-" if st is None else ("yes" if st.armed else "no"),
             "-" if st is None or st.link_age_s is None else f"{st.link_age_s:.2f}",
-            _loop(rec),
+            _loop(loop_hz),
             "-" if err is None else f"{err:.2f}",
             f"{sinr[uid]:.1f}" if uid in sinr else "-",
             _skew(st),
             Text(failsafe, "red") if failsafe not in ("-", "none") else failsafe,
-        ), online, failsafe, lifecycle, err, left, rec.loop_hz))
+        ), online, failsafe, lifecycle, err, left, loop_hz))
     return out
 
 

@@ -177,7 +177,7 @@ def build_frame(inp: ConsoleInput, figures: bool = True) -> dict[str, Any]:
             "armed": None if status is None else status.armed,
             "link_age": None if status is None or status.link_age_s is None
             else round(status.link_age_s, 2),
-            "loop": None if rec.loop_hz is None else round(rec.loop_hz, 1),
+            "loop": None if (hz := rec.loop_rate(inp.now)) is None else round(hz, 1),
             "failsafe": None if status is None else status.failsafe.value,
             "slot": None if slot is None else slot.index,
             "slot_p": slot_r.get(uid),

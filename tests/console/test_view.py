@@ -40,8 +40,9 @@ def frame_with(plan: Plan, s: PlanSettings, positions: dict[int, np.ndarray],
         status = UavStatus(uav_id=uid, sensor=plan.slots[uid - 10].sensor,
                            lifecycle=Lifecycle.IN_FORMATION, mode="offboard", armed=True,
                            link_age_s=0.1)
-        uavs[uid] = UavRecord(uid, alive=True, state=st, state_rx=1000.0, status=status,
-                              status_rx=1000.0, loop_hz=None if uid == 10 else 50.0 - uid / 7)
+        uavs[uid] = UavRecord(uid, alive=True, state=st, state_rx=1010.0 - (uid == 12),
+                              status=status, status_rx=1000.0,
+                              loop_hz=None if uid == 10 else 50.0 - uid / 7)
     inp = ConsoleInput(
         mode="live", mission="m", now=1010.0, started=1000.0, phase="track",
         origin=GeodeticOrigin(lat_deg=47.0, lon_deg=8.0, alt_m=400.0), plan=plan,
@@ -125,4 +126,5 @@ def test_each_uavs_loop_rate_goes_out_with_the_rate_told_as_slow(planned) -> Non
     loops = {u["id"]: u["loop"] for u in f["uavs"]}
     assert loops[10] is None  # not heard long enough
     assert loops[11] == pytest.approx(50.0 - 11 / 7, abs=0.05)
+    assert loops[12] == 0.0  # no state for a second: its loop is not running, as seen here
     assert f["loop_told_hz"] == pytest.approx(45.0)

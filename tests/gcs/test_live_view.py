@@ -94,13 +94,16 @@ def test_each_uavs_loop_rate_is_shown_and_a_slow_swarm_said_in_the_summary() -> 
     from dataclasses import replace
 
     snap = _snapshot(6, {}, set())
-    snap = replace(snap, uavs={u: replace(r, loop_hz=49.6 if u else 12.4)
+    snap = replace(snap, uavs={u: replace(r, loop_hz=49.6 if u else 12.4, state_rx=snap.now)
                                for u, r in snap.uavs.items()})
     text = _text(snap)
     assert "loop Hz" in text
     row0 = next(line for line in text.splitlines() if line.replace("│", " ").split()[:1] == ["0"])
     assert " 12 " in row0.replace("│", " ")
     big = _snapshot(48, {}, set())
-    slow = replace(big, uavs={u: replace(r, loop_hz=12.0 + 0.1 * u) for u, r in big.uavs.items()})
+    slow = replace(big, uavs={u: replace(r, loop_hz=12.0 + 0.1 * u, state_rx=big.now - 0.1)
+                              for u, r in big.uavs.items()})
     assert "loops median 14 Hz, slowest 12" in _text(slow)
+    silent = replace(slow, now=big.now + 1.0)  # no state for 1.1 s: every loop at 0
+    assert "loops median 0 Hz, slowest 0" in _text(silent)
     assert "loops median" not in _text(big)  # no rates heard yet
