@@ -14,11 +14,15 @@ before, each up to a period (20 ms) younger. The thread is its own, not the miss
 because the loop stops for seconds while it plans (5.6 s for 48 slots): drained there,
 those states would wait beyond the receive rules' ``max_age_s`` and be dropped as stale.
 
-The detections stay on their callback: the fused estimate is what the swarm flies on, and
+The detections cannot wait for a clock: the fused estimate is what the swarm flies on, and
 a drain at 50 Hz keeps a fixed phase to the swarm's own 50 Hz (the mock's steps, the
 companions' ticks), so every detection of a run waits about the same part of a period, up
 to all of it (tried: the fused latency p50 at 6 UAVs 26 and 20 ms against 8 and 8 ms, with
-no CPU to gain there; docs/scale.md, "the ground's intake").
+no CPU to gain there; docs/scale.md, "the ground's intake"). They come in bursts instead: a
+host of companions reports its round's detections together, and single companions tick on
+the mock's step. :class:`BurstIntake` waits in Zenoh's ring for the first message of a
+burst (the GIL released), lets the rest of it come for ``gather_s``, and hands on what came
+together: one wake-up a burst, each message at most ``gather_s`` later than by a callback.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ from __future__ import annotations
 import logging
 import threading
 import time
+from abc import ABC, abstractmethod
 from collections.abc import Callable
 from typing import Any
 
@@ -35,19 +40,14 @@ from protocol.transport import DrainedSubscription
 log = logging.getLogger(__name__)
 
 
-class Intake:
-    """Drains ``sub`` every ``period_s`` on a thread of its own and hands each round's
-    messages to ``sink``; :meth:`close` stops it. A sink's exception is logged once and
-    counted (:attr:`errors`), and the intake goes on."""
+class _Feeder(ABC):
+    """A thread that hands ``sub``'s messages to ``sink``; a sink's exception is logged
+    once and counted (:attr:`errors`), and it goes on."""
 
     def __init__(self, sub: DrainedSubscription[Any],
-                 sink: Callable[[list[Received[Any]]], None],
-                 period_s: float, name: str = "ground intake") -> None:
-        if not period_s > 0.0:
-            raise ValueError(f"period_s {period_s} must be > 0")
+                 sink: Callable[[list[Received[Any]]], None], name: str) -> None:
         self._sub = sub
         self._sink = sink
-        self.period_s = period_s
         self.rounds = 0  # drains so far
         self.errors = 0  # sink exceptions
         self._stop = threading.Event()
@@ -60,10 +60,7 @@ class Intake:
     def running(self) -> bool:
         return self._thread.is_alive()
 
-    def drain(self) -> None:
-        """One round: the subscription drained and what came given to the sink (the thread
-        calls it every period)."""
-        msgs = self._sub.drain()
+    def _hand(self, msgs: list[Received[Any]]) -> None:
         if msgs:
             try:
                 self._sink(msgs)
@@ -73,6 +70,27 @@ class Intake:
                     log.exception("%s: the sink of %s failed; further failures are counted",
                                   self._thread.name, self._sub.key_expr)
         self.rounds += 1
+
+    @abstractmethod
+    def _run(self) -> None: ...
+
+
+class Intake(_Feeder):
+    """Drains ``sub`` every ``period_s`` on a thread of its own and hands each round's
+    messages to ``sink``; :meth:`close` stops it."""
+
+    def __init__(self, sub: DrainedSubscription[Any],
+                 sink: Callable[[list[Received[Any]]], None],
+                 period_s: float, name: str = "ground intake") -> None:
+        if not period_s > 0.0:
+            raise ValueError(f"period_s {period_s} must be > 0")
+        super().__init__(sub, sink, name)
+        self.period_s = period_s
+
+    def drain(self) -> None:
+        """One round: the subscription drained and what came given to the sink (the thread
+        calls it every period)."""
+        self._hand(self._sub.drain())
 
     def close(self) -> None:
         """Stop the thread after its round (a last round takes what came)."""
@@ -91,3 +109,33 @@ class Intake:
             if self._stop.wait(next_at - now):
                 self.drain()
                 return
+
+
+class BurstIntake(_Feeder):
+    """Waits for ``sub``'s first message, takes what else comes in the next ``gather_s``,
+    and hands them to ``sink`` together, on a thread of its own. :meth:`close` undeclares
+    the subscription (which ends the wait) and stops the thread: the subscription is its
+    own to close."""
+
+    def __init__(self, sub: DrainedSubscription[Any],
+                 sink: Callable[[list[Received[Any]]], None],
+                 gather_s: float, name: str = "ground burst intake") -> None:
+        if not 0.0 <= gather_s <= 1.0:
+            raise ValueError(f"gather_s {gather_s} must be in [0, 1] s")
+        super().__init__(sub, sink, name)
+        self.gather_s = gather_s
+
+    def close(self) -> None:
+        self._stop.set()
+        self._sub.close()
+        if self._thread.is_alive():
+            self._thread.join(timeout=5.0)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            first = self._sub.wait()
+            if first is None:
+                return
+            if self.gather_s > 0.0:
+                time.sleep(self.gather_s)
+            self._hand(self._sub.drain([first]))

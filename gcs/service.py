@@ -25,7 +25,7 @@ import numpy as np
 
 from gcs.assignment import OnlineUav, assign_slots
 from gcs.fleet import FleetRegistry
-from gcs.intake import Intake
+from gcs.intake import BurstIntake, Intake
 from gcs.landing import clear_places, landing_plan
 from gcs.live_view import LiveSnapshot
 from gcs.mission import (
@@ -88,6 +88,10 @@ log = logging.getLogger(__name__)
 STATE_RING = 8192
 """Every UAV's states Zenoh keeps between two drains of the intake (:mod:`gcs.intake`):
 3.4 s of 48 UAVs' at 50 Hz, 1.6 s of 100 UAVs'."""
+
+DETECTION_RING = 4096
+"""Detections Zenoh keeps between two bursts' takes (:class:`gcs.intake.BurstIntake`): 3.5
+s of 48 UAVs' (40 cameras at 30 Hz, 8 LiDARs at 10 Hz)."""
 
 OPERATOR_WORDS = {
     CommandKind.HOLD: OperatorWord.HOLD,
@@ -175,13 +179,14 @@ class GroundService:
             DetectionLimits.from_sensors(self.settings.plan.sensors.camera,
                                          self.settings.plan.sensors.lidar)))
         states = t.subscribe_drained(keys.all_states, UavState, capacity=STATE_RING)
+        detections = t.subscribe_drained(keys.all_detections, Detection,
+                                         capacity=DETECTION_RING, rules=self.detection_rules)
         self._streams = {
             "states": states,
             "statuses": t.subscribe(keys.all_statuses, UavStatus, self._on_status),
             "acks": t.subscribe(keys.all_acks, Ack, self._on_ack),
             "commands": t.subscribe(keys.command_all, Command, self._on_command),
-            "detections": t.subscribe(keys.all_detections, Detection, self._on_detection,
-                                      rules=self.detection_rules),
+            "detections": detections,
             "truth": t.subscribe(keys.sim_truth, TargetEstimate, self._on_truth),
             "track": t.subscribe(keys.track, TargetEstimate, self._on_track),
         }
@@ -190,9 +195,13 @@ class GroundService:
         t.declare_alive(keys.alive_gcs)
         self._intake = Intake(states, self._on_states, 1.0 / self.settings.intake_hz)
         self._intake.start()
-        # closed in reverse: the intake's last round before its subscription is undeclared
+        self._detections = BurstIntake(detections, self._on_detections,
+                                       self.settings.detection_gather_s, "ground detections")
+        self._detections.start()
+        # closed in reverse: the intakes first (the states' takes a last round before its
+        # subscription is undeclared; the detections' undeclares its own, ending its wait)
         self._closers += [s.close for s in subs] + [self.plan_server.close, self.picture.close,
-                                                    self._intake.close]
+                                                    self._intake.close, self._detections.close]
 
     def intake(self) -> dict[str, dict[str, Any]]:
         """What the ground took in so far, per stream: ``accepted``, ``missed`` (sent and
@@ -230,9 +239,11 @@ class GroundService:
             self.log.write(msg.received_at, LogKind.COMMAND,
                            {**msg.body.model_dump(mode="json"), "sender": OPERATOR})
 
-    def _on_detection(self, msg: Received[Detection]) -> None:
-        if self.target.on_detection(msg.body, msg.received_at):
-            self.log.write(msg.received_at, LogKind.DETECTION, msg.body)
+    def _on_detections(self, msgs: list[Received[Detection]]) -> None:
+        for msg, fused in zip(msgs, self.target.on_detections(
+                [(m.body, m.received_at) for m in msgs]), strict=True):
+            if fused:
+                self.log.write(msg.received_at, LogKind.DETECTION, msg.body)
 
     def _on_truth(self, msg: Received[TargetEstimate]) -> None:
         self.target.on_truth(msg.body)

@@ -104,6 +104,13 @@ class GroundSettings(_Settings):
         description="rate at which the ground drains every UAV's states (gcs.intake; chosen: "
         "the companions' control rate, so a state waits at most one of their periods)",
     )
+    detection_gather_s: float = Field(
+        default=0.002, ge=0.0, le=0.05,
+        description="how long the ground lets a burst of detections come after its first "
+        "before it takes them in together (gcs.intake.BurstIntake; chosen: about the spread "
+        "of a host's reports after its round, 12 companions at ~150 us each; 0: each as it "
+        "wakes the thread)",
+    )
     swarm_hz: float = Field(
         default=10.0, gt=0.0, le=50.0,
         description="rate of the swarm picture (every UAV's newest state, for the companions' "

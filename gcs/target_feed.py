@@ -111,11 +111,17 @@ class TargetFeed:
         return self._s.source
 
     def on_detection(self, det: Detection, received_at: float) -> bool:
-        """One UAV's detection (Zenoh's thread); False if the fusion dropped it as late."""
+        """One UAV's detection; False if the fusion dropped it as late."""
+        return self.on_detections([(det, received_at)])[0]
+
+    def on_detections(self, batch: list[tuple[Detection, float]]) -> list[bool]:
+        """Detections taken in together, each with its receive time, in arrival order
+        (the ground's detections intake); per detection, False if the fusion dropped it as
+        late (or the estimate is not the fusion's)."""
         if self._s.source is not TargetSource.DETECTIONS:
-            return False
+            return [False] * len(batch)
         with self._lock:
-            return self._fusion.add(det, received_at)
+            return [self._fusion.add(det, at) for det, at in batch]
 
     def on_track(self, est: TargetEstimate) -> None:
         """An external tracker's estimate on ``<p>/track`` (Zenoh's thread)."""

@@ -28,7 +28,7 @@ import logging
 import secrets
 import threading
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from enum import StrEnum
@@ -601,36 +601,58 @@ def _router_stamp(sample: zenoh.Sample) -> float | None:
 
 class DrainedSubscription(_Declared, Generic[B]):
     """A subscriber whose samples wait in Zenoh's ring until :meth:`drain` takes them;
-    ``rules`` holds its counts. One consumer thread drains it."""
+    ``rules`` holds its counts. One consumer thread drains it (and may :meth:`wait` for the
+    first); another may :meth:`close` it meanwhile, which ends a wait."""
 
     def __init__(
         self, subscriber: Any, key_expr: str, rules: ReceiveRules[B], capacity: int
     ) -> None:
         self._entity = subscriber
+        # the ring itself: read through it, the subscriber stays free to be undeclared by
+        # another thread while this one waits or takes (PyO3 refuses a borrowed object)
+        self._ring = subscriber.handler
         self.key_expr = key_expr
         self.rules = rules
         self.capacity = capacity
         self._ended = False
 
-    def drain(self) -> list[Received[B]]:
-        """The messages that arrived since the last drain and pass the receive rules, in
-        arrival order (the others are dropped and counted by ``rules``). Takes at most
-        ``capacity`` samples, so a flood cannot keep the caller here; never blocks nor
-        raises: once the session is closed, nothing more arrives (as with a callback)."""
-        return self.rules.accept_many(self.take())
+    def drain(self, waited: Sequence[Arrival] = ()) -> list[Received[B]]:
+        """The messages that arrived since the last drain (after ``waited``, those
+        :meth:`wait` returned) and pass the receive rules, in arrival order (the others are
+        dropped and counted by ``rules``). Takes at most ``capacity`` samples, so a flood
+        cannot keep the caller here; never blocks nor raises: once the session is closed,
+        nothing more arrives (as with a callback)."""
+        return self.rules.accept_many([*waited, *self.take()])
+
+    def wait(self) -> Arrival | None:
+        """Block until a sample arrives and return it, unjudged (for :meth:`drain`); None
+        once the subscription or its session is closed. Zenoh's ring wakes this thread with
+        the GIL released: a consumer that gathers a burst after its first message is woken
+        once per burst, not once per message as a callback is."""
+        put = zenoh.SampleKind.PUT
+        while self._entity is not None and not self._ended:
+            try:
+                sample = self._ring.recv()
+            except zenoh.ZError as exc:  # undeclared, or the session closed
+                self._ended = True
+                _log.info("subscriber %s ended: %s", self.key_expr, exc)
+                return None
+            if sample.kind == put:
+                return (str(sample.key_expr), sample.payload.to_bytes(), _router_stamp(sample))
+        return None
 
     def take(self) -> list[Arrival]:
         """What arrived since the last take, unjudged, in arrival order (at most
         ``capacity``): for a consumer that judges several subscriptions' samples together
         with one ``ReceiveRules.accept_many`` (:mod:`companion.neighbours`)."""
-        subscriber = self._entity
-        if subscriber is None or self._ended:
+        if self._entity is None or self._ended:
             return []
+        ring = self._ring
         put = zenoh.SampleKind.PUT
         out: list[Arrival] = []
         for _ in range(self.capacity):
             try:
-                sample = subscriber.try_recv()
+                sample = ring.try_recv()
             except zenoh.ZError as exc:  # the session closed: its ring is gone
                 self._ended = True
                 _log.info("subscriber %s ended: %s", self.key_expr, exc)

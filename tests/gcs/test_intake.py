@@ -8,7 +8,7 @@ import time
 
 import pytest
 
-from gcs.intake import Intake
+from gcs.intake import BurstIntake, Intake
 from protocol.keys import GCS, MissionKeys, uav_sender
 from protocol.messages import UavState
 from protocol.receive import Received
@@ -87,3 +87,47 @@ def test_a_failing_sink_is_counted_and_the_intake_goes_on(net: LoopbackNet) -> N
     assert not intake.running  # closed: the thread has ended
     with pytest.raises(ValueError, match="period_s"):
         Intake(sub, sink, period_s=0.0)
+
+
+def test_the_burst_intake_is_woken_once_a_burst_and_ends_when_closed(net: LoopbackNet) -> None:
+    """Six UAVs put one message each at once, 40 times 40 ms apart: the burst intake hands
+    them on in about one call a burst (a callback makes six), every one in order, on its own
+    thread; closed while it waits, its thread ends at once."""
+    ground = net.listener(GCS)
+    fleet = [net.connector(uav_sender(u)) for u in range(1, 7)]
+    sub = ground.subscribe_drained(KEYS.all_states, UavState, capacity=1024)
+    got: list[Received[UavState]] = []
+    calls: list[int] = []
+    threads: set[str] = set()
+
+    def sink(msgs: list[Received[UavState]]) -> None:
+        got.extend(msgs)
+        calls.append(len(msgs))
+        threads.add(threading.current_thread().name)
+
+    pubs = [t.publisher(KEYS.state(u), UavState, Qos.STREAM)
+            for u, t in enumerate(fleet, start=1)]
+    for p in pubs:
+        p.wait_matched(10.0)
+    intake = BurstIntake(sub, sink, gather_s=0.005, name="test bursts")
+    intake.start()
+    wait_for(lambda: got, every=lambda: pubs[0].put(state(1, -1.0)))
+    before, bursts = len(calls), 40
+    for i in range(bursts):
+        for u, p in enumerate(pubs, start=1):
+            p.put(state(u, float(i)))
+        time.sleep(0.04)
+    wait_for(lambda: sum(1 for r in got if r.body.position[0] >= 0.0) == 6 * bursts)
+    assert threads == {"test bursts"}
+    for u in range(1, 7):
+        xs = [r.body.position[0] for r in got if r.header.sender == uav_sender(u)
+              and r.body.position[0] >= 0.0]
+        assert xs == [float(i) for i in range(bursts)]
+    assert len(calls) - before <= 2 * bursts  # about one a burst: not one a message (240)
+    assert sum(calls[before:]) / (len(calls) - before) >= 3.0  # most of a burst together
+    t0 = time.monotonic()
+    intake.close()  # nothing is coming: it is waiting
+    assert not intake.running and time.monotonic() - t0 < 1.0
+    assert intake.errors == 0
+    with pytest.raises(ValueError, match="gather_s"):
+        BurstIntake(sub, sink, gather_s=-0.1)
