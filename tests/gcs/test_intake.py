@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import threading
 import time
+from dataclasses import dataclass, field
 
 import pytest
 
@@ -13,7 +14,7 @@ from protocol.keys import GCS, MissionKeys, uav_sender
 from protocol.messages import UavState
 from protocol.receive import Received
 from protocol.testing import LoopbackNet, wait_for
-from protocol.transport import Qos
+from protocol.transport import DrainedSubscription, Publisher, Qos
 
 KEYS = MissionKeys("intake")
 
@@ -23,23 +24,38 @@ def state(uav_id: int, x: float) -> UavState:
                     yaw=0.0, stamp=time.time())
 
 
-def test_the_intake_takes_every_state_in_rounds_at_its_rate(net: LoopbackNet) -> None:
+@dataclass
+class Six:
+    """Six UAVs' publishers of their states, the ground's drained subscription to them, and
+    a sink that keeps what it is given: the messages, the calls' sizes, the threads."""
+
+    sub: DrainedSubscription[UavState]
+    pubs: list[Publisher[UavState]]
+    got: list[Received[UavState]] = field(default_factory=list)
+    calls: list[int] = field(default_factory=list)
+    threads: set[str] = field(default_factory=set)
+
+    def sink(self, msgs: list[Received[UavState]]) -> None:
+        self.got.extend(msgs)
+        self.calls.append(len(msgs))
+        self.threads.add(threading.current_thread().name)
+
+
+def six_uavs(net: LoopbackNet, capacity: int) -> Six:
     ground = net.listener(GCS)
     fleet = [net.connector(uav_sender(u)) for u in range(1, 7)]
-    sub = ground.subscribe_drained(KEYS.all_states, UavState, capacity=4096)
-    got: list[Received[UavState]] = []
-    calls: list[int] = []
-    threads: set[str] = set()
-
-    def sink(msgs: list[Received[UavState]]) -> None:
-        got.extend(msgs)
-        calls.append(len(msgs))
-        threads.add(threading.current_thread().name)
-
+    sub = ground.subscribe_drained(KEYS.all_states, UavState, capacity=capacity)
     pubs = [t.publisher(KEYS.state(u), UavState, Qos.STREAM)
             for u, t in enumerate(fleet, start=1)]
     for p in pubs:
         p.wait_matched(10.0)
+    return Six(sub, pubs)
+
+
+def test_the_intake_takes_every_state_in_rounds_at_its_rate(net: LoopbackNet) -> None:
+    six = six_uavs(net, capacity=4096)
+    sub, pubs, sink = six.sub, six.pubs, six.sink
+    got, calls, threads = six.got, six.calls, six.threads
     intake = Intake(sub, sink, period_s=0.05, name="test intake")
     intake.start()
     t0 = time.monotonic()
@@ -93,22 +109,9 @@ def test_the_burst_intake_is_woken_once_a_burst_and_ends_when_closed(net: Loopba
     """Six UAVs put one message each at once, 40 times 40 ms apart: the burst intake hands
     them on in about one call a burst (a callback makes six), every one in order, on its own
     thread; closed while it waits, its thread ends at once."""
-    ground = net.listener(GCS)
-    fleet = [net.connector(uav_sender(u)) for u in range(1, 7)]
-    sub = ground.subscribe_drained(KEYS.all_states, UavState, capacity=1024)
-    got: list[Received[UavState]] = []
-    calls: list[int] = []
-    threads: set[str] = set()
-
-    def sink(msgs: list[Received[UavState]]) -> None:
-        got.extend(msgs)
-        calls.append(len(msgs))
-        threads.add(threading.current_thread().name)
-
-    pubs = [t.publisher(KEYS.state(u), UavState, Qos.STREAM)
-            for u, t in enumerate(fleet, start=1)]
-    for p in pubs:
-        p.wait_matched(10.0)
+    six = six_uavs(net, capacity=1024)
+    sub, pubs, sink = six.sub, six.pubs, six.sink
+    got, calls, threads = six.got, six.calls, six.threads
     intake = BurstIntake(sub, sink, gather_s=0.005, name="test bursts")
     intake.start()
     wait_for(lambda: got, every=lambda: pubs[0].put(state(1, -1.0)))
