@@ -37,7 +37,7 @@ import numpy as np
 import numpy.typing as npt
 
 from gcs.missionlog import LogKind, LogRecord
-from gcs.perception_summary import PerceptionFigures, perception_figures
+from gcs.perception_summary import PerceptionFigures, perception_figures, phase_windows
 from infoswarm.columns import LANDING_VARIANT
 
 Array = npt.NDArray[np.float64]
@@ -271,18 +271,15 @@ def loop_rates(f: Flight) -> dict[str, float]:
     """Per phase of ``RATE_PHASES`` flown, the states per second each UAV sent while in it
     (every stretch of it: a re-plan goes back to formation), the median UAV's."""
     out: dict[str, float] = {}
+    phases = [(t, phase) for t, phase, _ in f.phases]
+    stamps = [np.sort([st[0] for st in seq]) for seq in f.states.values()]
     for name in RATE_PHASES:
-        windows = [(t, f.phases[k + 1][0] if k + 1 < len(f.phases) else f.t_end)
-                   for k, (t, phase, _) in enumerate(f.phases) if phase == name]
+        windows = [(a, min(b, f.t_end)) for a, b in phase_windows(phases, name)]
         length = sum(b - a for a, b in windows)
-        if length <= 0.0 or not f.states:
+        if length <= 0.0 or not stamps:
             continue
-        rates = []
-        for seq in f.states.values():
-            stamps = np.sort([st[0] for st in seq])
-            n = sum(int(np.searchsorted(stamps, b) - np.searchsorted(stamps, a))
-                    for a, b in windows)
-            rates.append(n / length)
+        rates = [sum(int(np.searchsorted(s, b) - np.searchsorted(s, a)) for a, b in windows)
+                 / length for s in stamps]
         out[name] = float(np.median(rates))
     return out
 
