@@ -1,5 +1,5 @@
-"""The ground's intake (gcs.intake): every UAV's states drained by one thread at its rate,
-over real Zenoh sessions on loopback."""
+"""The ground's intakes (gcs.intake): every UAV's states drained by one thread at its rate,
+and bursts taken on one wake-up each, over real Zenoh sessions on loopback."""
 
 from __future__ import annotations
 
