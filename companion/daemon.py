@@ -39,6 +39,7 @@ from pydantic import ValidationError
 
 from companion.commands import CommandWorker, Job, JobDone, JobKind
 from companion.control import ControlParams, SlotGeometry
+from companion.control.late import LateReaction
 from companion.failsafe import (
     Failsafe,
     GroundVerdict,
@@ -118,6 +119,7 @@ class Companion:
         o = settings.origin
         self.origin = GeodeticOrigin(o.lat_deg, o.lon_deg, o.alt_m)
         self.params = ControlParams.from_settings(settings.control)
+        self._late = LateReaction(self.params)  # a late loop's wider separation zone
         self.period = 1.0 / settings.control.rate_hz
         self.lifecycle = Lifecycle(mono())
         self.lifecycle.on_transition(self._on_transition)
@@ -743,9 +745,12 @@ class Companion:
             gain = self.settings.limits.station_gain_per_s
             return station_velocity(own.position, self._station, gain), own.yaw
         f = self.settings.failsafe
+        params = self._late.at(now, self._setpoint_at)
+        if params is not self.params:
+            self.counters["late_zone_ticks"] += 1
         step = formation_step(
             self.settings.uav_id, own, self._plan, self._geometry, self._target,
-            self._neighbours, wall, self.period, self.params, f.neighbour_stale_s,
+            self._neighbours, wall, self.period, params, f.neighbour_stale_s,
             f.autopilot_offboard_timeout_s)
         if step is None:
             return zero, own.yaw

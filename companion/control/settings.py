@@ -82,6 +82,16 @@ class ControlSettings(BaseModel):
         le=5,
         description="sideways part of the push (z x n), per unit of push: pass on the right",
     )
+    separation_late_window_s: float = Field(
+        default=1.0,
+        ge=0,
+        le=60,
+        description="a loop running late widens the zone's reaction time by its longest gap "
+        "(less the period) in this window, s; 0: never (chosen, companion.control.late)",
+    )
+    separation_late_cap_s: float = Field(
+        default=1.0, ge=0, le=5, description="the most a late loop widens the reaction time, s"
+    )
     vehicle_lag_s: float = Field(
         default=0.0,
         ge=0,

@@ -128,6 +128,8 @@ class ControlParams:
     separation: bool
     zone_base: float  # m, where the separation zone starts at zero closing speed: d_sep + buffer
     reaction_s: float
+    late_window: float  # s: a late loop's longest gap in it widens reaction_s (0: never)
+    late_cap: float  # s: the most it widens it
     sep_gain: float
     sidestep: float
     inv_mass: float
@@ -160,6 +162,8 @@ class ControlParams:
             separation=s.separation,
             zone_base=s.d_sep_m + s.separation_buffer_m,
             reaction_s=s.separation_reaction_s,
+            late_window=s.separation_late_window_s,
+            late_cap=s.separation_late_cap_s,
             sep_gain=s.separation_gain,
             sidestep=s.separation_sidestep,
             inv_mass=1.0 / s.mass_kg,
