@@ -8,15 +8,17 @@ docs/scale.md, "A pair closer than d_sep at 48") the autopilot flies the last se
 through each gap, and the pair closes that much farther before either answers. So the
 zone's reaction time is::
 
-    t_react' = t_react + min(cap, g - period)    when g > 1.5 period, else t_react
+    t_react' = t_react + min(cap, max(0, g - allowance))
 
 with ``g`` the longest gap between two of this loop's setpoints in the last ``window``
 seconds: the gap just past is the best guess of the next, and the longest of a window
-keeps the zone wide through a stall's run of slow ticks. A gap within 1.5 periods is on
-time (the issue's measure of a late interval, ``benchmarks/demo.py``): a loop's jitter
-leaves the settings as they are. ``window = 0`` turns it off.
-The widening is rounded up to :data:`STEP_S`, so that a loop holds one
-:class:`ControlParams` per step, made once, and the on-time loop the settings' own.
+keeps the zone wide through a stall's run of slow ticks. ``allowance`` is the gap that
+``t_react`` already allows for (at least a period; 0.1 s by default, chosen with
+``benchmarks/late_separation.py``: a loop whose late gaps are 30-80 ms, as in the 24-UAV
+demo, flies its zone as set, where widening by them moved the closest approach either way
+and slowed that demo's formation). ``window = 0`` turns it off. The widening is rounded up
+to :data:`STEP_S`, so that a loop holds one :class:`ControlParams` per step, made once,
+and the loop within its allowance the settings' own.
 
 Pure: the caller gives the times (seconds on one monotonic clock).
 """
@@ -31,19 +33,16 @@ from companion.control.types import ControlParams
 STEP_S = 0.01
 """The widening is rounded up to a multiple of this, s."""
 
-ON_TIME_PERIODS = 1.5
-"""A gap of up to this many periods is on time: it widens nothing."""
-
 
 class LateReaction:
-    """The control parameters for this tick of a loop: the settings' own while it is on
-    time, the zone's reaction time widened (above) while it runs late."""
+    """The control parameters for this tick of a loop: the settings' own while its gaps
+    are within the allowance, the zone's reaction time widened (above) while it runs late."""
 
-    __slots__ = ("_base", "_by_step", "_cap", "_gap", "_gap_at", "_period", "_window")
+    __slots__ = ("_allowance", "_base", "_by_step", "_cap", "_gap", "_gap_at", "_window")
 
     def __init__(self, params: ControlParams) -> None:
         self._base = params
-        self._period = params.period
+        self._allowance = max(params.late_allowance, params.period)
         self._window = params.late_window
         self._cap = params.late_cap
         self._gap = 0.0  # the longest gap of the window, s
@@ -52,7 +51,7 @@ class LateReaction:
 
     @property
     def widening_s(self) -> float:
-        """How much the last :meth:`at` widened the reaction time, s (0 when on time)."""
+        """How much the last :meth:`at` widened the reaction time, s (0 within the allowance)."""
         return self._widening(self._gap)
 
     def at(self, now: float, previous: float | None) -> ControlParams:
@@ -75,6 +74,4 @@ class LateReaction:
         return params
 
     def _widening(self, gap: float) -> float:
-        if gap <= ON_TIME_PERIODS * self._period:
-            return 0.0
-        return min(self._cap, gap - self._period)
+        return min(self._cap, max(0.0, gap - self._allowance))

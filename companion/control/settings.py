@@ -87,7 +87,14 @@ class ControlSettings(BaseModel):
         ge=0,
         le=60,
         description="a loop running late widens the zone's reaction time by its longest gap "
-        "(less the period) in this window, s; 0: never (chosen, companion.control.late)",
+        "(less the allowance) in this window, s; 0: never (chosen, companion.control.late)",
+    )
+    separation_late_allowance_s: float = Field(
+        default=0.1,
+        ge=0,
+        le=5,
+        description="the gap between two setpoints the reaction time already allows for, s: "
+        "a longer one widens it by the rest (chosen, companion.control.late)",
     )
     separation_late_cap_s: float = Field(
         default=1.0, ge=0, le=5, description="the most a late loop widens the reaction time, s"

@@ -129,6 +129,7 @@ class ControlParams:
     zone_base: float  # m, where the separation zone starts at zero closing speed: d_sep + buffer
     reaction_s: float
     late_window: float  # s: a late loop's longest gap in it widens reaction_s (0: never)
+    late_allowance: float  # s: the gap reaction_s already allows for
     late_cap: float  # s: the most it widens it
     sep_gain: float
     sidestep: float
@@ -163,6 +164,7 @@ class ControlParams:
             zone_base=s.d_sep_m + s.separation_buffer_m,
             reaction_s=s.separation_reaction_s,
             late_window=s.separation_late_window_s,
+            late_allowance=s.separation_late_allowance_s,
             late_cap=s.separation_late_cap_s,
             sep_gain=s.separation_gain,
             sidestep=s.separation_sidestep,

@@ -39,6 +39,8 @@ Gaps = Callable[[np.random.Generator], float]
 """One gap between two ticks of a loop, s, drawn from the loop's own generator."""
 
 ALTITUDE_M = 10.0
+CONVERGED_M = 0.5
+"""Every UAV this near its slot: the crossing is done (the demo's formation tolerance)."""
 
 
 @dataclass(frozen=True, slots=True)
@@ -46,6 +48,7 @@ class Crossing:
     closest_m: float  # the closest approach of any pair
     close_pairs: int  # pairs that came closer than d_sep
     off_slot_m: float  # the farthest any UAV ended from its slot (the crossing was flown)
+    converged_s: float | None  # when every UAV was first within CONVERGED_M of its slot
 
 
 def fly_crossing(
@@ -83,6 +86,8 @@ def fly_crossing(
     closest = math.inf
     close: set[tuple[int, int]] = set()
     rows, cols = np.triu_indices(m, 1)
+    slots = np.array(offsets)
+    converged: float | None = None
     for step in range(round(duration_s / physics_dt)):
         now = step * physics_dt
         for i in range(m):
@@ -105,7 +110,9 @@ def fly_crossing(
         p, v, _ = lagged_velocity_step(p, v, cmd, physics_dt, tau_s, limits)
         d = np.linalg.norm(p[rows] - p[cols], axis=1)
         closest = min(closest, float(d.min()))
+        if converged is None and np.linalg.norm(p - slots, axis=1).max() <= CONVERGED_M:
+            converged = now + physics_dt
         close.update(zip(rows[d < control.d_sep_m].tolist(), cols[d < control.d_sep_m].tolist(),
                          strict=True))
-    off_slot = float(np.linalg.norm(p - np.array(offsets), axis=1).max())
-    return Crossing(closest, len(close), off_slot)
+    off_slot = float(np.linalg.norm(p - slots, axis=1).max())
+    return Crossing(closest, len(close), off_slot, converged)

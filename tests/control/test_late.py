@@ -1,7 +1,7 @@
 """A loop that runs late widens its separation zone's reaction time by its own gaps
-(companion.control.late): the zone then starts farther out, so a pair closing while
-neither UAV can answer is pushed apart sooner; a loop on time flies the settings as they
-are."""
+beyond the allowance (companion.control.late): the zone then starts farther out, so a
+pair closing while neither UAV can answer is pushed apart sooner; a loop whose gaps stay
+within the allowance flies the settings as they are."""
 
 from __future__ import annotations
 
@@ -41,8 +41,21 @@ def test_a_loop_on_time_flies_the_settings_own_parameters() -> None:
     base = params()
     late = LateReaction(base)
     jittered = [PERIOD, 1.2 * PERIOD, 0.8 * PERIOD, 1.45 * PERIOD, PERIOD] * 20
-    assert all(p is base for p in ticks(late, jittered))
+    # late by the demo's measure (over 1.5 periods), within what t_react allows for
+    slow = [3 * PERIOD, PERIOD, base.late_allowance, PERIOD]
+    assert all(p is base for p in ticks(late, jittered + slow))
     assert late.widening_s == 0.0
+
+
+def test_the_widening_is_the_gap_beyond_the_allowance() -> None:
+    base = params(separation_late_allowance_s=0.1)
+    assert ticks(LateReaction(base), [0.15])[-1].reaction_s == pytest.approx(
+        base.reaction_s + 0.05)
+    # the allowance is at least a period: an on-time loop never widens
+    tiny = params(separation_late_allowance_s=0.0)
+    assert all(p is tiny for p in ticks(LateReaction(tiny), [PERIOD] * 10))
+    assert ticks(LateReaction(tiny), [0.05])[-1].reaction_s == pytest.approx(
+        tiny.reaction_s + 0.05 - PERIOD)
 
 
 def test_a_late_gap_widens_the_reaction_time_for_a_window_then_it_ages_out() -> None:
@@ -51,11 +64,11 @@ def test_a_late_gap_widens_the_reaction_time_for_a_window_then_it_ages_out() -> 
     window = base.late_window
     gaps = [PERIOD] * 10 + [0.36] + [PERIOD] * int(0.9 * window / PERIOD)
     seen = ticks(late, gaps)
-    widened = base.reaction_s + math.ceil((0.36 - PERIOD) / STEP_S - 1e-9) * STEP_S
+    widened = base.reaction_s + math.ceil((0.36 - base.late_allowance) / STEP_S - 1e-9) * STEP_S
     assert all(p is base for p in seen[:11])
     assert [p.reaction_s for p in seen[11:]] == pytest.approx([widened] * (len(seen) - 11))
     assert len({id(p) for p in seen[11:]}) == 1  # one parameter set per widening, made once
-    assert late.widening_s == pytest.approx(0.36 - PERIOD)
+    assert late.widening_s == pytest.approx(0.36 - base.late_allowance)
     # the rest of the parameters are the settings' own
     assert seen[-1].zone_base == base.zone_base and seen[-1].k1 == base.k1
     late_at = 100.0 + sum(gaps[:11])
@@ -66,7 +79,8 @@ def test_a_late_gap_widens_the_reaction_time_for_a_window_then_it_ages_out() -> 
 def test_the_longest_gap_of_the_window_holds_over_shorter_late_ones() -> None:
     late = LateReaction(params())
     seen = ticks(late, [0.5, 0.1, 0.1, 0.1])
-    assert [p.reaction_s for p in seen[1:]] == pytest.approx([params().reaction_s + 0.48] * 4)
+    widened = params().reaction_s + 0.5 - params().late_allowance
+    assert [p.reaction_s for p in seen[1:]] == pytest.approx([widened] * 4)
 
 
 def test_the_widening_is_capped_and_can_be_turned_off() -> None:
@@ -85,7 +99,7 @@ def test_the_first_setpoint_of_a_stream_has_no_gap_to_judge() -> None:
 
 def test_the_widened_zone_pushes_a_closing_pair_apart_where_the_on_time_one_does_not() -> None:
     """Another UAV closing at 2 m/s, at a distance between the edges of the on-time zone
-    and the late loop's (wider by 0.34 s at 2 m/s): only the late loop's law pushes away.
+    and the late loop's (wider by 0.26 s at 2 m/s): only the late loop's law pushes away.
     The formation's part of the two steps is the same."""
     base = params()
     late = ticks(LateReaction(base), [0.36])[-1]
