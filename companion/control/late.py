@@ -10,9 +10,10 @@ zone's reaction time is::
 
     t_react' = t_react + min(cap, max(0, g - allowance))
 
-with ``g`` the longest gap between two of this loop's setpoints in the last ``window``
-seconds: the gap just past is the best guess of the next, and the longest of a window
-keeps the zone wide through a stall's run of slow ticks. ``allowance`` is the gap that
+with ``g`` the longest gap between two of this loop's setpoints, held for ``window``
+seconds after it ended (then the gaps since count afresh): the gap just past is the best
+guess of the next, and holding the longest keeps the zone wide through a stall's run of
+slow ticks. ``allowance`` is the gap that
 ``t_react`` already allows for (at least a period; 0.1 s by default, chosen with
 ``benchmarks/late_separation.py``: a loop whose late gaps are 30-80 ms, as in the 24-UAV
 demo, flies its zone as set, where widening by them moved the closest approach either way
