@@ -13,13 +13,13 @@ zone's reaction time is::
 with ``g`` the longest gap between two of this loop's setpoints, held for ``window``
 seconds after it ended (then the gaps since count afresh): the gap just past is the best
 guess of the next, and holding the longest keeps the zone wide through a stall's run of
-slow ticks. ``allowance`` is the gap that
-``t_react`` already allows for (at least a period; 0.1 s by default, chosen with
-``benchmarks/late_separation.py``: a loop whose late gaps are 30-80 ms, as in the 24-UAV
-demo, flies its zone as set, where widening by them moved the closest approach either way
-and slowed that demo's formation). ``window = 0`` turns it off. The widening is rounded up
-to :data:`STEP_S`, so that a loop holds one :class:`ControlParams` per step, made once,
-and the loop within its allowance the settings' own.
+slow ticks. ``allowance`` is the gap that ``t_react`` already allows for (at least a
+period; 0.1 s by default, chosen with ``benchmarks/late_separation.py``: a loop whose late
+gaps are 30-80 ms, as in the 24-UAV demo, flies its zone as set, where widening by them
+brought the closest pair closer in the benchmark and slowed that demo's formation).
+``window = 0`` turns it off. The widening is rounded up to :data:`STEP_S`, so that a loop
+holds one :class:`ControlParams` per step, made once, and the loop within its allowance
+the settings' own.
 
 Pure: the caller gives the times (seconds on one monotonic clock).
 """
