@@ -40,16 +40,7 @@ if sys.path and Path(sys.path[0] or ".").resolve() == Path(__file__).resolve().p
     sys.path.pop(0)
 
 from companion.settings import COMPANION_CONTROL
-from sim_bridge.simulator.crossing import Crossing, Gaps, fly_crossing
-
-PROFILES: dict[str, Gaps] = {
-    "ontime": lambda rng: 0.02 * rng.uniform(0.9, 1.1),
-    "sporadic": lambda rng: (rng.uniform(0.03, 0.08) if rng.random() < 0.03
-                             else 0.02 * rng.uniform(0.9, 1.1)),
-    "stalls": lambda rng: 0.36 if rng.random() < 0.12 else rng.uniform(0.02, 0.06),
-    "late150": lambda rng: 0.15 * rng.uniform(0.5, 1.5),
-    "late360": lambda rng: 0.36 * rng.uniform(0.5, 1.5),
-}
+from sim_bridge.simulator.crossing import GAP_PROFILES, Crossing, Gaps, fly_crossing
 
 
 def fly(m: int, gaps: Gaps, seed: int, allowance: float | None, physics_dt: float,
@@ -66,8 +57,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=4, help="seeds per size and profile")
     ap.add_argument("--sizes", default="8,16", help="ring sizes, comma-separated")
-    ap.add_argument("--profiles", default=",".join(PROFILES),
-                    help=f"gap profiles, comma-separated, of {sorted(PROFILES)}")
+    ap.add_argument("--profiles", default=",".join(GAP_PROFILES),
+                    help=f"gap profiles, comma-separated, of {sorted(GAP_PROFILES)}")
     ap.add_argument("--physics-dt", type=float, default=0.005,
                     help="the vehicles' step, s (a tick falls on the first step at or after it)")
     ap.add_argument("--spacing", type=float, default=1.2,
@@ -81,9 +72,9 @@ def main() -> None:
     arms.update({f"on {a}": float(a) for a in args.allowances.split(",")})
     sizes = [int(s) for s in args.sizes.split(",")]
     profiles = args.profiles.split(",")
-    unknown = sorted(set(profiles) - set(PROFILES))
+    unknown = sorted(set(profiles) - set(GAP_PROFILES))
     if unknown:
-        ap.error(f"unknown --profiles {unknown}; known: {sorted(PROFILES)}")
+        ap.error(f"unknown --profiles {unknown}; known: {sorted(GAP_PROFILES)}")
     print(f"closest approach of any pair, m (d_sep {COMPANION_CONTROL.d_sep_m} m), pairs "
           "below d_sep in brackets; off: the zone as set, on A: widened by the gaps beyond "
           "an allowance of A s; converged: median time every UAV was within 0.5 m of its "
@@ -91,7 +82,7 @@ def main() -> None:
     for m in sizes:
         for name in profiles:
             for arm, allowance in arms.items():
-                runs = [fly(m, PROFILES[name], seed, allowance, args.physics_dt, args.spacing)
+                runs = [fly(m, GAP_PROFILES[name], seed, allowance, args.physics_dt, args.spacing)
                         for seed in range(args.seeds)]
                 seeds = " ".join(f"{r.closest_m:5.2f} ({r.close_pairs})" for r in runs)
                 median = statistics.median(r.closest_m for r in runs)

@@ -38,6 +38,20 @@ from sim_bridge.physics import Limits, lagged_velocity_step
 Gaps = Callable[[np.random.Generator], float]
 """One gap between two ticks of a loop, s, drawn from the loop's own generator."""
 
+GAP_PROFILES: dict[str, Gaps] = {
+    # a loop on time
+    "ontime": lambda rng: 0.02 * rng.uniform(0.9, 1.1),
+    # a host at 24 UAVs: 1-3 % of the intervals late (benchmarks/demo.py)
+    "sporadic": lambda rng: (rng.uniform(0.03, 0.08) if rng.random() < 0.03
+                             else 0.02 * rng.uniform(0.9, 1.1)),
+    # a fleet host at 48 UAVs on two cores (docs/scale.md, "A pair closer than d_sep at 48")
+    "stalls": lambda rng: 0.36 if rng.random() < 0.12 else rng.uniform(0.02, 0.06),
+    # hosts that never keep up
+    "late150": lambda rng: 0.15 * rng.uniform(0.5, 1.5),
+    "late360": lambda rng: 0.36 * rng.uniform(0.5, 1.5),
+}
+"""The gap profiles of ``benchmarks/late_separation.py`` (and its CI subset), by name."""
+
 ALTITUDE_M = 10.0
 CONVERGED_M = 0.5
 """Every UAV this near its slot: the crossing is done (the demo's formation tolerance)."""
@@ -112,7 +126,7 @@ def fly_crossing(
         closest = min(closest, float(d.min()))
         if converged is None and np.linalg.norm(p - slots, axis=1).max() <= CONVERGED_M:
             converged = now + physics_dt
-        close.update(zip(rows[d < control.d_sep_m].tolist(), cols[d < control.d_sep_m].tolist(),
-                         strict=True))
+        inside = d < control.d_sep_m
+        close.update(zip(rows[inside].tolist(), cols[inside].tolist(), strict=True))
     off_slot = float(np.linalg.norm(p - slots, axis=1).max())
     return Crossing(closest, len(close), off_slot, converged)

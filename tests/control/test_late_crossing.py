@@ -6,12 +6,11 @@ with the loops on time both fly the same crossing."""
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 from companion.control import ControlSettings
 from companion.settings import COMPANION_CONTROL
-from sim_bridge.simulator.crossing import fly_crossing
+from sim_bridge.simulator.crossing import GAP_PROFILES, fly_crossing
 
 
 def control(late: bool) -> ControlSettings:
@@ -19,12 +18,8 @@ def control(late: bool) -> ControlSettings:
         update={"separation_late_window_s": 1.0 if late else 0.0})
 
 
-def late_360(rng: np.random.Generator) -> float:
-    return 0.36 * rng.uniform(0.5, 1.5)
-
-
-def on_time(rng: np.random.Generator) -> float:
-    return 0.02 * rng.uniform(0.9, 1.1)
+late_360 = GAP_PROFILES["late360"]
+on_time = GAP_PROFILES["ontime"]
 
 
 @pytest.mark.parametrize("seed", [0, 1])
